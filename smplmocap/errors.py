@@ -1,0 +1,48 @@
+"""Typed exceptions raised by the library.
+
+Only the command line (:mod:`smplmocap.cli`) turns these into a one-line message and an exit code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class SmplmocapError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class AcclaimParseError(SmplmocapError, ValueError):
+    """An ASF or AMC file that does not follow the Acclaim format.
+
+    The message names the file, the line number (1-based) and what was expected.
+    """
+
+    def __init__(self, message: str, *, path: str | Path | None = None, line: int | None = None):
+        self.path = str(path) if path is not None else None
+        self.line = line
+        where = self.path or "<text>"
+        if line is not None:
+            where = f"{where}:{line}"
+        super().__init__(f"{where}: {message}")
+        self.reason = message
+
+
+class ModelFormatError(SmplmocapError, ValueError):
+    """A body-model file that cannot be read (bad layout, truncated, refused pickle content)."""
+
+
+class RetargetError(SmplmocapError, ValueError):
+    """A skeleton the imitator cannot map onto SMPL (for example, bones the joint map needs are missing)."""
+
+
+class OutputExistsError(SmplmocapError, FileExistsError):
+    """An output file exists and overwriting was not asked for."""
+
+
+class DisplayUnavailableError(SmplmocapError, RuntimeError):
+    """No window system / OpenGL / EGL context could be created, or a GUI dependency is missing."""
+
+
+class MissingDependencyError(SmplmocapError, ImportError):
+    """An optional dependency is needed for this feature; the message says what to install."""
