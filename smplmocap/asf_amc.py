@@ -1,0 +1,1052 @@
+"""Acclaim ASF skeletons and AMC motions: reading, writing and forward kinematics.
+
+File format (see ``DESIGN.md``): an ASF holds ``:units``, ``:root``, ``:bonedata`` and
+``:hierarchy``; an AMC holds frames, each a frame-number line followed by one ``name v1 v2 ...``
+line per bone that has dofs, values in that bone's ``dof`` order, bones in any order.
+
+Reading copes with what real files contain: keywords in any case, CRLF or LF, ``#`` comments
+anywhere (a ``#`` starts a comment to the end of the line), bytes that are not UTF-8 (decoded as
+Latin-1), ``inf`` limits, ``tx ty tz l`` dofs, any axis order, ``:RADIANS`` / ``angle rad``,
+exponent floats and angles far outside +-180 degrees. Bad input raises
+:class:`~smplmocap.errors.AcclaimParseError` naming the file and the 1-based line.
+
+Kinematics (the CMU player's convention; column vectors, ``R @ v``):
+
+- ``C_b`` = rotation from the bone's ``axis`` angles in its axis order (``"XYZ"`` -> Rz Ry Rx);
+- ``M_b`` = rotation from the frame's rotational dof values in dof order (``rx rz`` -> Rz Rx);
+- ``L_b = C_b M_b C_b^-1`` is the bone's rotation relative to its parent, in world-aligned axes;
+- ``W_b = W_parent L_b`` is its world rotation; the far end is at
+  ``parent far end + W_b (length_b * scale * direction_b)``.
+- Root: ``C_root`` from ``orientation`` in the root ``axis`` order; ``M_root`` from the RX RY RZ
+  channels (found by name in the root ``order``) composed in the root ``axis`` order (CMU: XYZ);
+  the root position is ``(position + (TX, TY, TZ)) * scale``.
+- Translation dofs on other bones (rare; not in CMU files): ``tx ty tz`` move the bone's start
+  (its joint) by ``W_parent C_b (tx, ty, tz) * scale`` from the parent's far end, that is along
+  the bone's own axes before its rotation; ``l`` adds to the bone's length.
+
+Units: lengths are multiplied by ``Skeleton.scale`` (metres per length unit; by default the CMU
+convention ``0.0254 / units["length"]``). Angles are radians inside the library.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import re
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Iterable, Iterator, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._io import atomic_open
+from .errors import AcclaimParseError
+from .rotations import euler_to_rotmats
+
+__all__ = [
+    "Bone",
+    "Skeleton",
+    "Motion",
+    "FKResult",
+    "read_asf",
+    "read_amc",
+    "write_amc",
+    "forward_kinematics",
+    "rest_positions",
+    "HUMAN_HEIGHT_RANGE",
+]
+
+log = logging.getLogger(__name__)
+
+#: rest heights (metres) outside this range get a logged warning
+HUMAN_HEIGHT_RANGE = (1.0, 2.3)
+
+_ROT_DOFS = ("rx", "ry", "rz")
+_TRANS_DOFS = ("tx", "ty", "tz")
+_ALL_DOFS = frozenset(("rx", "ry", "rz", "tx", "ty", "tz", "l"))
+
+
+# --------------------------------------------------------------------------------------------
+# Data classes
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Bone:
+    """One ASF bone.
+
+    direction : (3,) float64 unit vector, rest pose, world axes.
+    length : float, ASF length units (times ``Skeleton.scale`` for metres).
+    axis : (3,) float64 radians, in ``axis_order`` order.
+    dof : subset of ``rx ry rz tx ty tz l`` in file order (for the root: its channel ``order``).
+    limits : one ``(lo, hi)`` per dof, may be +-inf; radians for rotational dofs, length units
+        for the others. Empty for the root.
+    """
+
+    name: str
+    id: int
+    direction: NDArray[np.float64]
+    length: float
+    axis: NDArray[np.float64]
+    axis_order: str = "XYZ"
+    dof: tuple[str, ...] = ()
+    limits: tuple[tuple[float, float], ...] = ()
+
+    @property
+    def C(self) -> NDArray[np.float64]:
+        """(3, 3) the bone's axis rotation ``C_b`` (axis angles in ``axis_order``)."""
+        return euler_to_rotmats(self.axis, self.axis_order)
+
+    def __repr__(self) -> str:
+        return f"Bone({self.name!r}, id={self.id}, length={self.length:g}, dof={' '.join(self.dof) or '-'})"
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Skeleton:
+    """An ASF skeleton. ``bones[0]`` is the root (name ``"root"``, length 0); parents come first.
+
+    units : ``{"mass": float, "length": float, "angle": "deg" | "rad"}`` as in the file.
+    root_order : the root's AMC channels, e.g. ``("TX", "TY", "TZ", "RX", "RY", "RZ")``.
+    root_axis : the root's rotation order, e.g. ``"XYZ"``.
+    root_position : (3,) length units. root_orientation : (3,) radians, in ``root_axis`` order.
+    parents : (B,) int, -1 for the root.
+    length_scale : metres per length unit if overridden (``read_asf(..., scale=)``), else None.
+    """
+
+    name: str
+    path: str | None
+    units: dict
+    root_order: tuple[str, ...]
+    root_axis: str
+    root_position: NDArray[np.float64]
+    root_orientation: NDArray[np.float64]
+    bones: tuple[Bone, ...]
+    parents: NDArray[np.int64]
+    version: str = ""
+    documentation: str = ""
+    length_scale: float | None = None
+    _index: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self._index:
+            self._index.update({b.name: i for i, b in enumerate(self.bones)})
+        offs = np.cumsum([0] + [len(b.dof) for b in self.bones])
+        object.__setattr__(
+            self, "_slices", tuple(slice(int(a), int(b)) for a, b in zip(offs[:-1], offs[1:]))
+        )
+
+    @property
+    def scale(self) -> float:
+        """Metres per ASF length unit: the override, else the CMU convention 0.0254 / length."""
+        if self.length_scale is not None:
+            return float(self.length_scale)
+        return 0.0254 / float(self.units.get("length", 1.0) or 1.0)
+
+    @property
+    def bone_names(self) -> tuple[str, ...]:
+        return tuple(b.name for b in self.bones)
+
+    @property
+    def channel_slices(self) -> tuple[slice, ...]:
+        """Columns of ``Motion.channels`` for each bone (the root has ``len(root_order)``)."""
+        return self._slices  # type: ignore[attr-defined]
+
+    @property
+    def num_channels(self) -> int:
+        return self._slices[-1].stop if self._slices else 0  # type: ignore[attr-defined]
+
+    @property
+    def num_dofs(self) -> int:
+        """Number of AMC channels (the root's six included)."""
+        return self.num_channels
+
+    def bone_index(self, name: str) -> int:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"skeleton {self.name!r} has no bone {name!r}") from None
+
+    def bone(self, name: str) -> Bone:
+        return self.bones[self.bone_index(name)]
+
+    def rest_height(self, *, scale: float | None = None) -> float:
+        """Height in metres of the rest pose: top minus bottom of all bone far ends (Y-up)."""
+        p = rest_positions(self, scale=scale)
+        return float(p[:, 1].max() - p[:, 1].min())
+
+    def with_scale(self, scale: float | None) -> "Skeleton":
+        """A copy with ``length_scale`` overridden (None restores the CMU convention)."""
+        return replace(self, length_scale=scale, _index={})
+
+    def __repr__(self) -> str:
+        return (
+            f"Skeleton({self.name!r}, bones={len(self.bones)}, channels={self.num_channels}, "
+            f"scale={self.scale:.5g} m/unit, path={self.path!r})"
+        )
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Motion:
+    """An AMC motion.
+
+    frame_numbers : (F,) int64, as found in the file.
+    channels : (F, C) float64, the values as in the file (degrees unless ``angle_unit == "rad"``;
+        lengths in ASF units); columns ``skeleton.channel_slices[b]`` belong to bone ``b``.
+    angle_unit : ``"deg"`` or ``"rad"``.
+    """
+
+    skeleton: Skeleton
+    path: str | None
+    frame_numbers: NDArray[np.int64]
+    channels: NDArray[np.float64]
+    angle_unit: str = "deg"
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.channels.shape[0])
+
+    def __len__(self) -> int:
+        return self.num_frames
+
+    def bone_values(self, name: str) -> NDArray[np.float64]:
+        """(F, len(dof)) the channel values of one bone, as in the file."""
+        return self.channels[:, self.skeleton.channel_slices[self.skeleton.bone_index(name)]]
+
+    def crop(self, start: int = 0, stop: int | None = None, step: int = 1) -> "Motion":
+        """A motion holding frames ``[start:stop:step]`` (frame numbers kept)."""
+        sl = slice(start, stop, step)
+        return replace(self, frame_numbers=self.frame_numbers[sl].copy(), channels=self.channels[sl].copy())
+
+    def duration(self, fps: float = 120.0) -> float:
+        """Seconds at ``fps`` frames per second."""
+        return self.num_frames / float(fps)
+
+    def __repr__(self) -> str:
+        return (
+            f"Motion({self.skeleton.name!r}, frames={self.num_frames}, channels={self.channels.shape[1]}, "
+            f"angle_unit={self.angle_unit!r}, path={self.path!r})"
+        )
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class FKResult:
+    """Forward kinematics of all frames.
+
+    glob_rotmats : (F, B, 3, 3) float64, bone world rotations W_b.
+    positions : (F, B, 3) float64 metres, far end of each bone (root: the root position).
+    root_position : (F, 3) float64 metres.
+    """
+
+    glob_rotmats: NDArray[np.float64]
+    positions: NDArray[np.float64]
+    root_position: NDArray[np.float64]
+    bone_names: tuple[str, ...] = ()
+    parents: NDArray[np.int64] | None = None
+    scale: float = 1.0
+
+    def __repr__(self) -> str:
+        f, b = self.positions.shape[:2]
+        return f"FKResult(frames={f}, bones={b}, scale={self.scale:.5g})"
+
+
+# --------------------------------------------------------------------------------------------
+# Input helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _load_bytes(path_or_text: str | os.PathLike[str] | bytes) -> tuple[bytes, str | None]:
+    """(raw bytes, path or None). A str containing a newline is text; otherwise a path."""
+    if isinstance(path_or_text, bytes):
+        return path_or_text, None
+    if isinstance(path_or_text, str) and ("\n" in path_or_text or "\r" in path_or_text):
+        return path_or_text.encode("utf-8"), None
+    p = Path(path_or_text)
+    if p.is_dir():
+        raise IsADirectoryError(f"{p}: is a directory, expected an ASF/AMC file")
+    with open(p, "rb") as fh:  # FileNotFoundError propagates with the path in it
+        data = fh.read()
+    return data, str(p)
+
+
+def _decode(data: bytes, path: str | None, kind: str) -> str:
+    if not data.strip():
+        raise AcclaimParseError(f"empty file, expected an {kind} file", path=path, line=1)
+    nul = data.find(b"\x00")
+    if nul >= 0:
+        line = data.count(b"\n", 0, nul) + 1
+        raise AcclaimParseError(f"binary data (NUL byte), expected an {kind} text file", path=path, line=line)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        return data.decode("latin-1")
+
+
+def _strip_comment(line: str) -> str:
+    i = line.find("#")
+    if i >= 0:
+        line = line[:i]
+    return line.strip()
+
+
+def _float(tok: str, path: str | None, line: int, what: str) -> float:
+    try:
+        return float(tok)
+    except ValueError:
+        raise AcclaimParseError(f"{what}: {tok!r} is not a number", path=path, line=line) from None
+
+
+def _floats(toks: Sequence[str], n: int, path: str | None, line: int, what: str) -> NDArray[np.float64]:
+    if len(toks) != n:
+        raise AcclaimParseError(f"{what}: expected {n} numbers, found {len(toks)}", path=path, line=line)
+    return np.array([_float(t, path, line, what) for t in toks], dtype=np.float64)
+
+
+def _axis_order(tok: str, path: str | None, line: int) -> str:
+    order = tok.upper()
+    if not order or any(c not in "XYZ" for c in order) or len(set(order)) != len(order):
+        raise AcclaimParseError(f"axis order {tok!r}: expected letters from XYZ such as 'XYZ'", path=path, line=line)
+    return order
+
+
+# --------------------------------------------------------------------------------------------
+# ASF
+# --------------------------------------------------------------------------------------------
+
+
+def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | None = None) -> Skeleton:
+    """Read an ASF skeleton from a path, or from the file's text (a str with newlines, or bytes).
+
+    scale : metres per length unit, overriding the CMU convention ``0.0254 / units.length``.
+    Logs a warning when the rest height falls outside :data:`HUMAN_HEIGHT_RANGE`.
+    Raises :class:`AcclaimParseError` naming the file and line on malformed input.
+    """
+    data, path = _load_bytes(path_or_text)
+    text = _decode(data, path, "ASF")
+    lines = text.splitlines()
+
+    # split into sections: name -> list of (lineno, stripped content)
+    sections: dict[str, list[tuple[int, str]]] = {}
+    section_line: dict[str, int] = {}
+    current: list[tuple[int, str]] | None = None
+    for i, raw in enumerate(lines, start=1):
+        s = _strip_comment(raw)
+        if not s:
+            continue
+        if s.startswith(":"):
+            head, _, rest = s[1:].partition(" ")
+            key = head.strip().lower()
+            if key in sections and key != "documentation":
+                raise AcclaimParseError(f"section :{key} appears twice", path=path, line=i)
+            current = sections.setdefault(key, [])
+            section_line.setdefault(key, i)
+            rest = rest.strip()
+            if rest:
+                current.append((i, rest))
+            continue
+        if current is None:
+            raise AcclaimParseError(f"expected a ':' section keyword, found {s[:40]!r}", path=path, line=i)
+        current.append((i, s))
+
+    end_line = len(lines)
+    for key in ("root", "bonedata", "hierarchy"):
+        if key not in sections:
+            raise AcclaimParseError(f"no :{key} section (is this an ASF file?)", path=path, line=end_line)
+    for key in sections:
+        if key not in ("version", "name", "units", "documentation", "root", "bonedata", "hierarchy"):
+            log.debug("%s: ignoring section :%s", path or "<text>", key)
+
+    version = " ".join(s for _, s in sections.get("version", []))
+    name = " ".join(s for _, s in sections.get("name", [])) or "unnamed"
+    documentation = "\n".join(s for _, s in sections.get("documentation", []))
+
+    units: dict = {"mass": 1.0, "length": 1.0, "angle": "deg"}
+    for ln, s in sections.get("units", []):
+        toks = s.split()
+        key = toks[0].lower()
+        if len(toks) < 2:
+            raise AcclaimParseError(f"units: {key} has no value", path=path, line=ln)
+        if key == "angle":
+            v = toks[1].lower()
+            if v.startswith("deg"):
+                units["angle"] = "deg"
+            elif v.startswith("rad"):
+                units["angle"] = "rad"
+            else:
+                raise AcclaimParseError(f"units: angle {toks[1]!r}, expected 'deg' or 'rad'", path=path, line=ln)
+        elif key in ("mass", "length"):
+            units[key] = _float(toks[1], path, ln, f"units {key}")
+            if key == "length" and not units[key] > 0:
+                raise AcclaimParseError(f"units: length {toks[1]} must be positive", path=path, line=ln)
+        else:
+            units[key] = " ".join(toks[1:])
+    to_rad = (math.pi / 180.0) if units["angle"] == "deg" else 1.0
+
+    # root
+    root_order: tuple[str, ...] = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+    root_axis = "XYZ"
+    root_position = np.zeros(3)
+    root_orientation = np.zeros(3)
+    for ln, s in sections["root"]:
+        toks = s.split()
+        key = toks[0].lower()
+        if key == "order":
+            root_order = tuple(t.upper() for t in toks[1:])
+            bad = [t for t in root_order if t.lower() not in _ALL_DOFS]
+            if bad or len(set(root_order)) != len(root_order):
+                raise AcclaimParseError(
+                    f"root order {' '.join(toks[1:])!r}: expected distinct channels among TX TY TZ RX RY RZ",
+                    path=path, line=ln,
+                )
+        elif key == "axis":
+            if len(toks) != 2:
+                raise AcclaimParseError("root axis: expected one order such as XYZ", path=path, line=ln)
+            root_axis = _axis_order(toks[1], path, ln)
+        elif key == "position":
+            root_position = _floats(toks[1:], 3, path, ln, "root position")
+        elif key == "orientation":
+            root_orientation = _floats(toks[1:], 3, path, ln, "root orientation") * to_rad
+        else:
+            log.debug("%s:%d: ignoring root keyword %r", path or "<text>", ln, key)
+    if len(root_axis) != 3:
+        raise AcclaimParseError(f"root axis {root_axis!r}: expected three axes", path=path, line=section_line["root"])
+
+    root = Bone(
+        name="root", id=0, direction=np.zeros(3), length=0.0, axis=root_orientation.copy(),
+        axis_order=root_axis, dof=tuple(t.lower() for t in root_order), limits=(),
+    )
+
+    # bonedata
+    bones: list[Bone] = [root]
+    bone_line: dict[str, int] = {"root": section_line["root"]}
+    block: list[tuple[int, str]] | None = None
+    for ln, s in sections["bonedata"]:
+        low = s.lower()
+        if low == "begin":
+            if block is not None:
+                raise AcclaimParseError("'begin' inside a bone block: expected 'end' first", path=path, line=ln)
+            block = [(ln, s)]
+        elif low == "end":
+            if block is None:
+                raise AcclaimParseError("'end' without 'begin' in :bonedata", path=path, line=ln)
+            bone = _parse_bone(block, path, to_rad)
+            if bone.name in bone_line:
+                raise AcclaimParseError(f"bone {bone.name!r} defined twice", path=path, line=block[0][0])
+            bone_line[bone.name] = block[0][0]
+            bones.append(bone)
+            block = None
+        else:
+            if block is None:
+                raise AcclaimParseError(f"expected 'begin' in :bonedata, found {s[:40]!r}", path=path, line=ln)
+            block.append((ln, s))
+    if block is not None:
+        raise AcclaimParseError("bone block not closed: expected 'end'", path=path, line=block[-1][0])
+
+    # hierarchy
+    by_name = {b.name: b for b in bones}
+    parent_of: dict[str, str] = {}
+    children: dict[str, list[str]] = {b.name: [] for b in bones}
+    state = "before"
+    for ln, s in sections["hierarchy"]:
+        toks = s.split()
+        low = toks[0].lower()
+        if low == "begin" and len(toks) == 1:
+            state = "in"
+            continue
+        if low == "end" and len(toks) == 1:
+            state = "after"
+            continue
+        if state != "in":
+            log.debug("%s:%d: hierarchy line outside begin/end", path or "<text>", ln)
+        for t in toks:
+            if t not in by_name:
+                raise AcclaimParseError(f"hierarchy names unknown bone {t!r}", path=path, line=ln)
+        par = toks[0]
+        for child in toks[1:]:
+            if child == "root":
+                raise AcclaimParseError("hierarchy makes the root a child (cycle)", path=path, line=ln)
+            if child in parent_of:
+                raise AcclaimParseError(
+                    f"bone {child!r} already has parent {parent_of[child]!r}", path=path, line=ln
+                )
+            # cycle: is `child` an ancestor of `par`?
+            a = par
+            while a in parent_of:
+                a = parent_of[a]
+                if a == child:
+                    raise AcclaimParseError(
+                        f"hierarchy has a cycle through {child!r} and {par!r}", path=path, line=ln
+                    )
+            if a == child:  # par == child
+                raise AcclaimParseError(f"bone {child!r} is its own parent (cycle)", path=path, line=ln)
+            parent_of[child] = par
+            children[par].append(child)
+    for b in bones[1:]:
+        a = b.name
+        seen = 0
+        while a in parent_of and seen <= len(bones):
+            a = parent_of[a]
+            seen += 1
+        if a != "root":
+            raise AcclaimParseError(
+                f"bone {b.name!r} is not connected to the root in :hierarchy", path=path, line=bone_line[b.name]
+            )
+
+    # parent-first order, keeping file order where possible (stable topological sort)
+    placed: dict[str, int] = {"root": 0}
+    ordered: list[Bone] = [root]
+    pending = [b for b in bones[1:]]
+    while pending:
+        rest: list[Bone] = []
+        for b in pending:
+            if parent_of[b.name] in placed:
+                placed[b.name] = len(ordered)
+                ordered.append(b)
+            else:
+                rest.append(b)
+        pending = rest
+    parents = np.array([-1] + [placed[parent_of[b.name]] for b in ordered[1:]], dtype=np.int64)
+
+    skel = Skeleton(
+        name=name, path=path, units=units, root_order=root_order, root_axis=root_axis,
+        root_position=root_position, root_orientation=root_orientation, bones=tuple(ordered),
+        parents=parents, version=version, documentation=documentation,
+        length_scale=None if scale is None else float(scale),
+    )
+    _check_height(skel)
+    return skel
+
+
+_BONE_KEYS = ("id", "name", "direction", "length", "axis", "dof", "limits")
+
+
+def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -> Bone:
+    """One begin..end block -> Bone. Keys may span lines (limits do)."""
+    fields: dict[str, list[tuple[int, str]]] = {}
+    key_line: dict[str, int] = {}
+    cur: list[tuple[int, str]] | None = None
+    for ln, s in block[1:]:
+        toks = s.split()
+        k = toks[0].lower()
+        if k in _BONE_KEYS or k in ("bodymass", "cofmass"):
+            cur = fields.setdefault(k, [])
+            key_line[k] = ln
+            cur.extend((ln, t) for t in toks[1:])
+        elif cur is not None and k.startswith("("):
+            cur.extend((ln, t) for t in toks)
+        else:
+            # unknown keyword: ignore its line
+            log.debug("%s:%d: ignoring bone keyword %r", path or "<text>", ln, k)
+            cur = None
+    start = block[0][0]
+    for k in ("name", "direction", "length"):
+        if k not in fields:
+            raise AcclaimParseError(f"bone block has no '{k}'", path=path, line=start)
+
+    def one(k: str) -> tuple[int, str]:
+        vals = fields[k]
+        if len(vals) != 1:
+            raise AcclaimParseError(f"bone '{k}': expected one value, found {len(vals)}", path=path, line=key_line[k])
+        return vals[0]
+
+    ln, name = one("name")
+    bone_id = 0
+    if "id" in fields:
+        ln, t = one("id")
+        try:
+            bone_id = int(float(t))
+        except ValueError:
+            raise AcclaimParseError(f"bone id {t!r} is not a number", path=path, line=ln) from None
+    ln = key_line["direction"]
+    direction = _floats([t for _, t in fields["direction"]], 3, path, ln, f"bone {name!r} direction")
+    ln, t = one("length")
+    length = _float(t, path, ln, f"bone {name!r} length")
+    if not (length >= 0 and math.isfinite(length)):
+        raise AcclaimParseError(f"bone {name!r} length {t} must be finite and >= 0", path=path, line=ln)
+    norm = float(np.linalg.norm(direction))
+    if not math.isfinite(norm):
+        raise AcclaimParseError(f"bone {name!r} direction is not finite", path=path, line=key_line["direction"])
+    if norm > 0:
+        direction = direction / norm
+    elif length > 0:
+        raise AcclaimParseError(f"bone {name!r} has a zero direction but length {length:g}", path=path,
+                                line=key_line["direction"])
+    axis = np.zeros(3)
+    axis_order = "XYZ"
+    if "axis" in fields:
+        toks = [t for _, t in fields["axis"]]
+        ln = key_line["axis"]
+        if len(toks) != 4:
+            raise AcclaimParseError(f"bone {name!r} axis: expected 3 angles and an order such as XYZ",
+                                    path=path, line=ln)
+        axis = _floats(toks[:3], 3, path, ln, f"bone {name!r} axis") * to_rad
+        axis_order = _axis_order(toks[3], path, ln)
+        if len(axis_order) != 3:
+            raise AcclaimParseError(f"bone {name!r} axis order {toks[3]!r}: expected three axes", path=path, line=ln)
+    dof: tuple[str, ...] = ()
+    if "dof" in fields:
+        dof = tuple(t.lower() for _, t in fields["dof"])
+        ln = key_line["dof"]
+        bad = [d for d in dof if d not in _ALL_DOFS]
+        if bad:
+            raise AcclaimParseError(f"bone {name!r} dof {bad[0]!r}: expected rx ry rz tx ty tz l", path=path, line=ln)
+        if len(set(dof)) != len(dof):
+            raise AcclaimParseError(f"bone {name!r} repeats a dof", path=path, line=ln)
+    limits: tuple[tuple[float, float], ...] = ()
+    if "limits" in fields:
+        raw = " ".join(t for _, t in fields["limits"]).replace("(", " ").replace(")", " ").split()
+        ln = key_line["limits"]
+        if len(raw) != 2 * len(dof):
+            raise AcclaimParseError(
+                f"bone {name!r} limits: expected {len(dof)} (lo hi) pairs for dof {' '.join(dof)}, "
+                f"found {len(raw)} numbers", path=path, line=ln,
+            )
+        vals = [_float(t, path, ln, f"bone {name!r} limits") for t in raw]
+        lim = []
+        for j, d in enumerate(dof):
+            f = to_rad if d in _ROT_DOFS else 1.0
+            lim.append((vals[2 * j] * f, vals[2 * j + 1] * f))
+        limits = tuple(lim)
+    return Bone(name=name, id=bone_id, direction=direction, length=length, axis=axis,
+                axis_order=axis_order, dof=dof, limits=limits)
+
+
+def _check_height(skel: Skeleton, scale: float | None = None) -> None:
+    h = skel.rest_height(scale=scale)
+    lo, hi = HUMAN_HEIGHT_RANGE
+    if not (lo <= h <= hi):
+        log.warning(
+            "%s: rest height is %.3f m at %.5g m per length unit, outside the human range %.1f-%.1f m; "
+            "pass scale= (CLI: --scale) if the length unit is not CMU's",
+            skel.path or skel.name, h, skel.scale if scale is None else scale, lo, hi,
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# AMC
+# --------------------------------------------------------------------------------------------
+
+_CHUNK_BYTES = 8 << 20  # fast path works on pieces of about this size (bounded extra memory)
+_FRAME_LINE = re.compile(rb"\n[ \t]*\d+[ \t\r]*(?=\n)")
+
+
+def read_amc(
+    path_or_text: str | os.PathLike[str] | bytes,
+    skeleton: Skeleton,
+    *,
+    allow_truncated: bool = False,
+) -> Motion:
+    """Read an AMC motion for ``skeleton`` from a path, or from the file's text.
+
+    Every frame must list each bone that has dofs exactly once (any order), with as many values
+    as the bone has dofs; bones without dofs may be left out (or listed with no values).
+    A file that ends in the middle of a frame raises, unless ``allow_truncated`` is true: then the
+    incomplete last frame is dropped with a logged warning.
+
+    Raises :class:`AcclaimParseError` naming the file and the line.
+    """
+    data, path = _load_bytes(path_or_text)
+    text = _decode(data, path, "AMC")
+    encoding = "utf-8"
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError:
+        encoding = "latin-1"
+    # header: ':' keywords, '#' comments, blank lines, up to the first frame number
+    angle_unit = skeleton.units.get("angle", "deg")
+    pos = 0
+    lineno = 0
+    n = len(data)
+    body_start = None
+    while pos < n:
+        end = data.find(b"\n", pos)
+        if end < 0:
+            end = n
+        lineno += 1
+        s = data[pos:end].split(b"#", 1)[0].strip()
+        if s:
+            if s.startswith(b":"):
+                kw = s[1:].decode(encoding).strip().lower()
+                if kw.startswith("rad"):
+                    angle_unit = "rad"
+                elif kw.startswith("deg"):
+                    angle_unit = "deg"
+                # :FULLY-SPECIFIED and others carry no information we need
+            elif s.isdigit():
+                body_start = pos
+                break
+            else:
+                raise AcclaimParseError(
+                    f"expected a frame number or a ':' keyword before the first frame, found "
+                    f"{s[:40].decode(encoding, 'replace')!r}", path=path, line=lineno,
+                )
+        pos = end + 1
+    if body_start is None:
+        raise AcclaimParseError("no frames found (expected a frame number line)", path=path, line=max(lineno, 1))
+    result = _amc_fast(data, body_start, skeleton, encoding)
+    if result is None:
+        frame_numbers, channels = _amc_slow(text, skeleton, path, allow_truncated=allow_truncated)
+    else:
+        frame_numbers, channels = result
+    return Motion(skeleton=skeleton, path=path, frame_numbers=frame_numbers, channels=channels,
+                  angle_unit=angle_unit)
+
+
+def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
+    """Vectorised parse when every frame has the first frame's layout; None to use the slow path.
+
+    Learns the layout (bone lines in order, values per line) from the first frame, then splits the
+    text into whitespace tokens and converts all values of a chunk of frames at once. Any
+    deviation (comments, blank lines, another bone order, wrong counts) returns None.
+    """
+    if b"#" in data[start:]:
+        return None
+    # layout from the first frame
+    layout: list[int] = []  # bone index per bone line
+    counts: list[int] = []
+    pos = data.find(b"\n", start)
+    if pos < 0:
+        return None
+    pos += 1
+    n = len(data)
+    while pos < n:
+        end = data.find(b"\n", pos)
+        if end < 0:
+            end = n
+        toks = data[pos:end].split()
+        if not toks:
+            return None
+        if toks[0].isdigit() and len(toks) == 1:
+            break
+        try:
+            b = skeleton.bone_index(toks[0].decode(encoding))
+        except KeyError:
+            return None
+        layout.append(b)
+        counts.append(len(toks) - 1)
+        pos = end + 1
+    slices = skeleton.channel_slices
+    needed = {i for i, bo in enumerate(skeleton.bones) if bo.dof}
+    if len(set(layout)) != len(layout) or not needed.issubset(layout):
+        return None
+    for b, c in zip(layout, counts):
+        if c != len(skeleton.bones[b].dof):
+            return None
+    names = [skeleton.bones[b].name.encode(encoding) for b in layout]
+    period = 1 + sum(1 + c for c in counts)  # tokens per frame
+    lines_per_frame = 1 + len(layout)
+    name_cols: list[int] = []
+    value_cols: list[int] = []
+    chan_cols: list[int] = []
+    j = 1
+    for b, c in zip(layout, counts):
+        name_cols.append(j)
+        value_cols.extend(range(j + 1, j + 1 + c))
+        chan_cols.extend(range(slices[b].start, slices[b].stop))
+        j += 1 + c
+    value_idx = np.asarray(value_cols, dtype=np.intp)
+    chan_idx = np.asarray(chan_cols, dtype=np.intp)
+    identity = bool(np.array_equal(chan_idx, np.arange(skeleton.num_channels)))
+
+    fnums: list[NDArray[np.int64]] = []
+    chans: list[NDArray[np.float64]] = []
+    a = start
+    while a < n:
+        b_ = min(a + _CHUNK_BYTES, n)
+        if b_ < n:
+            m = _FRAME_LINE.search(data, b_ - 1)
+            b_ = n if m is None else m.start() + 1
+        piece = data[a:b_]
+        a = b_
+        toks = piece.split()
+        if not toks:
+            continue
+        if len(toks) % period:
+            return None
+        nf = len(toks) // period
+        nl = piece.count(b"\n")
+        if not (nf * lines_per_frame - 1 <= nl <= nf * lines_per_frame):
+            return None
+        for c, nm in zip(name_cols, names):
+            if toks[c::period].count(nm) != nf:
+                return None
+        heads = toks[0::period]
+        try:
+            fn = np.array([int(h) for h in heads], dtype=np.int64)
+        except ValueError:
+            return None
+        if not all(h.isdigit() for h in heads):
+            return None
+        obj = np.array(toks, dtype=object).reshape(nf, period)
+        try:
+            vals = obj[:, value_idx].astype(np.float64)  # (nf, C) in layout order
+        except (ValueError, TypeError):
+            return None
+        if identity:
+            ch = vals
+        else:
+            ch = np.empty((nf, skeleton.num_channels), dtype=np.float64)
+            ch[:, chan_idx] = vals
+        fnums.append(fn)
+        chans.append(ch)
+    if not chans:
+        return None
+    return np.concatenate(fnums), np.ascontiguousarray(np.concatenate(chans, axis=0))
+
+
+def _iter_lines(text: str) -> Iterator[tuple[int, str]]:
+    """(1-based line number, line) lazily, for LF, CRLF or CR endings."""
+    for i, line in enumerate(text.splitlines() if len(text) < (64 << 20) else _lazy_lines(text), start=1):
+        yield i, line
+
+
+def _lazy_lines(text: str) -> Iterable[str]:
+    pos = 0
+    n = len(text)
+    while pos < n:
+        end = text.find("\n", pos)
+        if end < 0:
+            end = n
+        yield text[pos:end].rstrip("\r")
+        pos = end + 1
+
+
+def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncated: bool):
+    """Line-by-line parse of any valid AMC; exact line numbers in errors."""
+    bones = skeleton.bones
+    slices = skeleton.channel_slices
+    index = {b.name: i for i, b in enumerate(bones)}
+    ndof = [len(b.dof) for b in bones]
+    needed = [i for i, b in enumerate(bones) if b.dof]
+    nch = skeleton.num_channels
+
+    fnums: list[int] = []
+    rows: list[NDArray[np.float64]] = []
+    row: NDArray[np.float64] | None = None
+    seen: set[int] = set()
+    frame_line = 0
+    last_line = 0
+    in_header = True
+
+    def finish(at_eof: bool) -> bool:
+        missing = [bones[i].name for i in needed if i not in seen]
+        if missing:
+            if at_eof and allow_truncated:
+                log.warning(
+                    "%s:%d: file ends in the middle of frame %d (missing %s); dropped that frame",
+                    path or "<text>", last_line, fnums[-1], ", ".join(missing[:5]),
+                )
+                fnums.pop()
+                return False
+            where = last_line if at_eof else frame_line
+            what = "file ends in the middle of frame" if at_eof else "incomplete frame"
+            raise AcclaimParseError(
+                f"{what} {fnums[-1]}: expected values for {', '.join(missing[:5])}"
+                + (" ..." if len(missing) > 5 else ""),
+                path=path, line=where,
+            )
+        rows.append(row)  # type: ignore[arg-type]
+        return True
+
+    for ln, raw in _iter_lines(text):
+        s = _strip_comment(raw)
+        if not s:
+            continue
+        last_line = ln
+        if in_header:
+            if s.startswith(":"):
+                continue
+            in_header = False
+        toks = s.split()
+        if len(toks) == 1 and toks[0].isdigit():
+            if row is not None:
+                finish(False)
+            fnums.append(int(toks[0]))
+            row = np.zeros(nch, dtype=np.float64)
+            seen = set()
+            frame_line = ln
+            continue
+        if row is None:
+            raise AcclaimParseError(f"expected a frame number, found {s[:40]!r}", path=path, line=ln)
+        name = toks[0]
+        b = index.get(name)
+        if b is None:
+            if name[0].isdigit() or name[0] in "+-.":
+                raise AcclaimParseError(
+                    f"expected a bone name or a frame number (an integer), found {name!r}", path=path, line=ln
+                )
+            raise AcclaimParseError(
+                f"bone {name!r} is not in the skeleton {skeleton.name!r}"
+                + (f" ({skeleton.path})" if skeleton.path else ""),
+                path=path, line=ln,
+            )
+        if b in seen:
+            raise AcclaimParseError(f"bone {name!r} appears twice in frame {fnums[-1]}", path=path, line=ln)
+        vals = toks[1:]
+        if len(vals) != ndof[b]:
+            dof = " ".join(bones[b].dof) or "none"
+            raise AcclaimParseError(
+                f"bone {name!r}: expected {ndof[b]} values (dof {dof}), found {len(vals)}", path=path, line=ln
+            )
+        sl = slices[b]
+        for k, t in enumerate(vals):
+            try:
+                row[sl.start + k] = float(t)
+            except ValueError:
+                raise AcclaimParseError(
+                    f"bone {name!r}: value {t!r} is not a number", path=path, line=ln
+                ) from None
+        seen.add(b)
+    if row is None:
+        raise AcclaimParseError("no frames found (expected a frame number line)", path=path, line=max(last_line, 1))
+    finish(True)
+    if not rows:
+        raise AcclaimParseError("no complete frame in the file", path=path, line=max(last_line, 1))
+    return np.array(fnums[: len(rows)], dtype=np.int64), np.vstack(rows)
+
+
+def write_amc(
+    path: str | os.PathLike[str],
+    skeleton: Skeleton,
+    motion: Motion,
+    *,
+    overwrite: bool = False,
+) -> Path:
+    """Write ``motion`` as an AMC file (atomically; refuses to overwrite unless asked).
+
+    Bones are written in skeleton order, bones without dofs left out. Values are written with the
+    shortest repr that reads back to the same float64, so ``read_amc`` reproduces them exactly.
+    """
+    if motion.channels.shape[1] != skeleton.num_channels:
+        raise ValueError(
+            f"motion has {motion.channels.shape[1]} channels, skeleton {skeleton.name!r} has {skeleton.num_channels}"
+        )
+    parts = ["%d"]
+    for b, sl in zip(skeleton.bones, skeleton.channel_slices):
+        if b.dof:
+            parts.append(b.name + " %r" * (sl.stop - sl.start))
+    template = "\n".join(parts) + "\n"
+    unit = ":RADIANS" if motion.angle_unit == "rad" else ":DEGREES"
+    header = f"# written by smplmocap\n:FULLY-SPECIFIED\n{unit}\n"
+    out = Path(path)
+    with atomic_open(out, "w", overwrite=overwrite, encoding="utf-8", newline="\n") as fh:
+        fh.write(header)
+        fnums = motion.frame_numbers.tolist()
+        for fn, row in zip(fnums, motion.channels.tolist()):
+            fh.write(template % (fn, *row))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Kinematics
+# --------------------------------------------------------------------------------------------
+
+
+def _bone_dof_columns(bone: Bone, sl: slice, root: bool):
+    """(rotation order, rotation columns, translation cols per axis or -1, l column or -1)."""
+    order = ""
+    rcols: list[int] = []
+    tcols = [-1, -1, -1]
+    lcol = -1
+    if root:
+        # rotation channels by name, composed in the root axis order
+        pos = {d: sl.start + k for k, d in enumerate(bone.dof)}
+        for ax in bone.axis_order:
+            c = pos.get("r" + ax.lower())
+            if c is not None:
+                order += ax
+                rcols.append(c)
+        for k, d in enumerate(_TRANS_DOFS):
+            if d in pos:
+                tcols[k] = pos[d]
+        return order, rcols, tcols, lcol
+    for k, d in enumerate(bone.dof):
+        c = sl.start + k
+        if d in _ROT_DOFS:
+            order += d[1].upper()
+            rcols.append(c)
+        elif d in _TRANS_DOFS:
+            tcols[_TRANS_DOFS.index(d)] = c
+        elif d == "l":
+            lcol = c
+    return order, rcols, tcols, lcol
+
+
+def rest_positions(skeleton: Skeleton, *, scale: float | None = None) -> NDArray[np.float64]:
+    """(B, 3) metres: far ends in the rest pose (all dofs zero): parent's + length * direction."""
+    s = skeleton.scale if scale is None else float(scale)
+    out = np.zeros((len(skeleton.bones), 3))
+    out[0] = skeleton.root_position * s
+    for i in range(1, len(skeleton.bones)):
+        b = skeleton.bones[i]
+        out[i] = out[skeleton.parents[i]] + b.direction * (b.length * s)
+    return out
+
+
+def forward_kinematics(
+    skeleton: Skeleton, motion: Motion | NDArray[np.float64], *, scale: float | None = None,
+    angle_unit: str | None = None,
+) -> FKResult:
+    """World rotations and far-end positions of every bone in every frame (no loop over frames).
+
+    motion : a :class:`Motion`, or a (F, C) channel matrix (then ``angle_unit`` defaults to the
+        skeleton's unit).
+    scale : metres per length unit; default ``skeleton.scale`` (CMU: 0.0254 / units.length).
+    Returns :class:`FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3) m,
+    root_position (F, 3) m.
+    """
+    if isinstance(motion, Motion):
+        channels = motion.channels
+        unit = motion.angle_unit if angle_unit is None else angle_unit
+    else:
+        channels = np.asarray(motion, dtype=np.float64)
+        unit = angle_unit or skeleton.units.get("angle", "deg")
+    if channels.ndim != 2 or channels.shape[1] != skeleton.num_channels:
+        raise ValueError(f"channels have shape {channels.shape}, expected (F, {skeleton.num_channels})")
+    s = skeleton.scale if scale is None else float(scale)
+    if scale is not None and scale != skeleton.scale:
+        _check_height(skeleton, s)
+    to_rad = math.pi / 180.0 if unit == "deg" else 1.0
+    F = channels.shape[0]
+    B = len(skeleton.bones)
+    glob = np.empty((F, B, 3, 3))  # W_b
+    pos = np.empty((F, B, 3))  # far ends, metres
+
+    for b, (bone, sl) in enumerate(zip(skeleton.bones, skeleton.channel_slices)):
+        is_root = b == 0
+        order, rcols, tcols, lcol = _bone_dof_columns(bone, sl, is_root)
+        C = bone.C  # (3, 3)
+        if order:
+            M = euler_to_rotmats(channels[:, rcols] * to_rad, order)  # (F, 3, 3)
+            L = C @ M @ C.T  # (F, 3, 3)  C M C^-1
+        else:
+            L = None
+        if is_root:
+            glob[:, 0] = L if L is not None else np.eye(3)
+            t = np.zeros((F, 3))
+            for k, c in enumerate(tcols):
+                if c >= 0:
+                    t[:, k] = channels[:, c]
+            pos[:, 0] = (skeleton.root_position + t) * s  # (F, 3)
+            continue
+        p = skeleton.parents[b]
+        Wp = glob[:, p]  # (F, 3, 3)
+        glob[:, b] = Wp if L is None else Wp @ L  # (F, 3, 3)
+        start = pos[:, p]  # (F, 3)
+        if any(c >= 0 for c in tcols):
+            t = np.zeros((F, 3))
+            for k, c in enumerate(tcols):
+                if c >= 0:
+                    t[:, k] = channels[:, c]
+            start = start + np.einsum("fij,fj->fi", Wp, t @ C.T) * s  # (F, 3)  W_parent C_b t
+        if lcol >= 0:
+            length = (bone.length + channels[:, lcol]) * s  # (F,)
+            offset = (glob[:, b] @ bone.direction) * length[:, None]
+        else:
+            offset = glob[:, b] @ (bone.direction * (bone.length * s))  # (F, 3)
+        pos[:, b] = start + offset
+    return FKResult(
+        glob_rotmats=glob, positions=pos, root_position=pos[:, 0].copy(),
+        bone_names=skeleton.bone_names, parents=skeleton.parents.copy(), scale=s,
+    )
