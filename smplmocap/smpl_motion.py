@@ -1,14 +1,71 @@
 """SMPLMotion: retargeted SMPL parameters for a whole trial, and the AMASS-style ``.npz`` layout.
 
 (Owned by the imitator work, issue 4. Fields are the contract other modules rely on.)
+
+The library works Y-up (SMPL and CMU). AMASS files are Z-up: the whole scene is turned by
+``Y_TO_Z`` (+90 degrees about X, so ``(x, y, z) -> (x, -z, y)``). Turning a posed SMPL body by a
+rotation ``Q`` changes two parameters: the root orientation becomes ``Q @ R_root`` and the
+translation becomes ``Q @ (rest_pelvis + trans) - rest_pelvis``, because SMPL rotates the body
+about the pelvis rest joint ``J_0(betas)`` before adding ``trans``. So a Z-up conversion needs the
+pelvis rest joint of the body that the betas describe; :class:`SMPLMotion` carries it as
+``rest_pelvis`` (filled in by the imitator) and ``save`` stores it in the file.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import logging
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
+
+from ._io import atomic_path
+from .errors import ModelFormatError
+from .rotations import continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
+
+__all__ = ["SMPLMotion", "load_npz", "Y_TO_Z", "Z_TO_Y", "up_rotation"]
+
+log = logging.getLogger(__name__)
+
+#: (3, 3) rotation taking Y-up coordinates to Z-up (AMASS): +90 degrees about X, (x, y, z) -> (x, -z, y).
+Y_TO_Z: NDArray[np.float64] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+#: (3, 3) the inverse, Z-up to Y-up.
+Z_TO_Y: NDArray[np.float64] = Y_TO_Z.T.copy()
+
+_UPS = ("y", "z")
+
+
+def up_rotation(from_up: str, to_up: str) -> NDArray[np.float64]:
+    """(3, 3) rotation taking coordinates with ``from_up`` as up axis to ``to_up`` ("y" or "z")."""
+    for u in (from_up, to_up):
+        if u not in _UPS:
+            raise ValueError(f"up axis must be 'y' or 'z', got {u!r}")
+    if from_up == to_up:
+        return np.eye(3)
+    return Y_TO_Z.copy() if from_up == "y" else Z_TO_Y.copy()
+
+
+def rotate_params(
+    pose: ArrayLike, trans: ArrayLike, rest_pelvis: ArrayLike, Q: ArrayLike
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Turn a whole SMPL body sequence by the rotation ``Q`` about the world origin.
+
+    pose : (F, 24, 3) rotvecs; trans : (F, 3) metres; rest_pelvis : (3,) metres (J_0(betas));
+    Q : (3, 3). Returns (pose', trans') where only the root rotation and trans change:
+    ``R_0' = Q R_0`` and ``t' = Q (J_0 + t) - J_0``. The root rotvecs are kept continuous.
+    """
+    pose = np.asarray(pose, dtype=np.float64)
+    trans = np.asarray(trans, dtype=np.float64)
+    J0 = np.asarray(rest_pelvis, dtype=np.float64).reshape(3)
+    Q = np.asarray(Q, dtype=np.float64)
+    glob_root = rotvecs_to_rotmats(pose[:, 0])  # (F, 3, 3)
+    new_root = np.einsum("ij,fjk->fik", Q, glob_root)  # (F, 3, 3)
+    out = pose.copy()
+    out[:, 0] = continuous_rotvecs(rotmats_to_rotvecs(new_root))  # (F, 3)
+    new_trans = (J0[None] + trans) @ Q.T - J0[None]  # (F, 3)
+    return out.astype(np.float32), new_trans.astype(np.float32)
 
 
 @dataclass(frozen=True, repr=False)
@@ -24,6 +81,9 @@ class SMPLMotion:
     up : "y" (SMPL/CMU convention, what the library works in) or "z" (AMASS).
     source_asf, source_amc : file names the motion came from, if any.
     model_name : what body model produced the betas (path, or "standin").
+    extra : free-form metadata (not saved).
+    rest_pelvis : (3,) float32 metres or None: the pelvis rest joint J_0(betas) of the body the
+        betas were fitted with. Needed (only) to change the up axis, see :meth:`to_up`.
     """
 
     pose: NDArray[np.float32]
@@ -36,6 +96,26 @@ class SMPLMotion:
     source_amc: str | None = None
     model_name: str | None = None
     extra: dict = field(default_factory=dict)
+    rest_pelvis: NDArray[np.float32] | None = None
+
+    def __post_init__(self) -> None:
+        pose = np.asarray(self.pose, dtype=np.float32)
+        if pose.ndim == 2 and pose.shape[1] == 72:
+            pose = pose.reshape(-1, 24, 3)
+        if pose.ndim != 3 or pose.shape[1:] != (24, 3):
+            raise ValueError(f"pose has shape {pose.shape}, expected (F, 24, 3) or (F, 72)")
+        trans = np.asarray(self.trans, dtype=np.float32)
+        if trans.shape != (pose.shape[0], 3):
+            raise ValueError(f"trans has shape {trans.shape}, expected ({pose.shape[0]}, 3)")
+        if self.up not in _UPS:
+            raise ValueError(f"up must be 'y' or 'z', got {self.up!r}")
+        object.__setattr__(self, "pose", pose)
+        object.__setattr__(self, "trans", trans)
+        object.__setattr__(self, "betas", np.asarray(self.betas, dtype=np.float32).reshape(-1))
+        if self.rest_pelvis is not None:
+            object.__setattr__(
+                self, "rest_pelvis", np.asarray(self.rest_pelvis, dtype=np.float32).reshape(3)
+            )
 
     @property
     def num_frames(self) -> int:
@@ -46,9 +126,156 @@ class SMPLMotion:
         """Seconds covered: num_frames / fps."""
         return self.num_frames / float(self.fps)
 
+    @property
+    def poses(self) -> NDArray[np.float32]:
+        """(F, 72) float32: the pose flattened, as AMASS stores it."""
+        return self.pose.reshape(self.num_frames, 72)
+
     def __repr__(self) -> str:
         src = self.source_amc or "?"
         return (
             f"SMPLMotion({self.num_frames} frames @ {self.fps:g} Hz, {self.duration:.2f} s, "
             f"betas={self.betas.shape[0]}, gender={self.gender}, up={self.up}, source={src})"
         )
+
+    # ------------------------------------------------------------------ up axis
+    def to_up(self, up: str, *, model=None) -> SMPLMotion:
+        """The same motion with ``up`` ("y" or "z") as the vertical axis.
+
+        Only the root orientation and ``trans`` change. The pelvis rest joint comes from
+        ``self.rest_pelvis`` or, when that is missing, from ``model.rest_joints(self.betas)[0]``.
+        Raises ValueError when neither is available.
+        """
+        if up == self.up:
+            return self
+        Q = up_rotation(self.up, up)
+        pelvis = self._pelvis(model)
+        pose, trans = rotate_params(self.pose, self.trans, pelvis, Q)
+        return replace(self, pose=pose, trans=trans, up=up, rest_pelvis=pelvis)
+
+    def _pelvis(self, model=None) -> NDArray[np.float32]:
+        if self.rest_pelvis is not None:
+            return self.rest_pelvis
+        if model is not None:
+            betas = self.betas[: model.num_betas]
+            return np.asarray(model.rest_joints(betas)[0], dtype=np.float32)
+        raise ValueError(
+            "changing the up axis needs the pelvis rest joint: pass model= (the body the betas "
+            "belong to) or build the SMPLMotion with rest_pelvis="
+        )
+
+    # ------------------------------------------------------------------ files
+    def to_npz_dict(self) -> dict[str, np.ndarray]:
+        """The AMASS-style arrays written by :meth:`save` (in this motion's own up axis)."""
+        from . import __version__
+
+        d: dict[str, np.ndarray] = {
+            "poses": self.poses.astype(np.float32),
+            "trans": self.trans.astype(np.float32),
+            "betas": self.betas.astype(np.float32),
+            "gender": np.array(self.gender),
+            "mocap_framerate": np.array(float(self.fps)),
+            "up": np.array(self.up),
+            "source_asf": np.array(self.source_asf or ""),
+            "source_amc": np.array(self.source_amc or ""),
+            "model_name": np.array(self.model_name or ""),
+            "smplmocap_version": np.array(__version__),
+        }
+        if self.rest_pelvis is not None:
+            d["rest_pelvis"] = self.rest_pelvis.astype(np.float32)
+        return d
+
+    def save(
+        self, path: str | os.PathLike[str], *, up: str | None = None, overwrite: bool = False, model=None
+    ) -> Path:
+        """Write an AMASS-style ``.npz`` atomically; returns the path.
+
+        Keys: ``poses`` (F, 72) float32, ``trans`` (F, 3) float32 metres, ``betas`` (B,),
+        ``gender``, ``mocap_framerate``, ``up``, ``source_asf``, ``source_amc``, ``model_name``,
+        ``smplmocap_version`` and ``rest_pelvis`` (3,) when known.
+        up : "y" (default: this motion's own axis) or "z" (AMASS), converted on the way out.
+        Refuses to replace an existing file unless ``overwrite`` (:class:`OutputExistsError`).
+        """
+        motion = self.to_up(up, model=model) if up is not None else self
+        p = Path(path)
+        if p.suffix != ".npz":
+            raise ValueError(f"{p}: SMPL motion files are .npz")
+        arrays = motion.to_npz_dict()
+        with atomic_path(p, overwrite=overwrite) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
+                fh.flush()
+                os.fsync(fh.fileno())
+        log.info("wrote %s (%d frames, up=%s)", p, motion.num_frames, motion.up)
+        return p
+
+
+def _str(data, key: str, default: str | None = None) -> str | None:
+    if key not in data.files:
+        return default
+    v = data[key]
+    v = v.item() if v.shape == () else (v.tolist()[0] if v.size else "")
+    if isinstance(v, bytes):
+        v = v.decode("utf-8", "replace")
+    return str(v)
+
+
+def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMotion:
+    """Read an AMASS-style ``.npz`` (ours or AMASS's own) into an :class:`SMPLMotion`.
+
+    Accepts ``mocap_framerate`` and the newer ``mocap_frame_rate``; ``poses`` of (F, 72) (SMPL)
+    or (F, 156) / (F, 165) (SMPL-H / SMPL-X: the 22 body joints are kept, the SMPL hand joints
+    set to zero). Files without an ``up`` key are taken as AMASS, Z-up.
+    up : convert to this up axis on load ("y" or "z"); needs ``rest_pelvis`` in the file.
+    Raises FileNotFoundError, or ModelFormatError naming the file for a wrong layout.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: no such file")
+    try:
+        data = np.load(p, allow_pickle=False)
+    except Exception as exc:  # zipfile / format errors
+        raise ModelFormatError(f"{p}: not a readable .npz file ({exc})") from exc
+    with data:
+        for key in ("poses", "trans"):
+            if key not in data.files:
+                raise ModelFormatError(f"{p}: missing array {key!r} (expected AMASS-style keys poses, trans, betas)")
+        poses = np.asarray(data["poses"], dtype=np.float32)
+        if poses.ndim != 2 or poses.shape[1] % 3:
+            raise ModelFormatError(f"{p}: poses has shape {poses.shape}, expected (F, 72)")
+        if poses.shape[1] == 72:
+            pose = poses.reshape(-1, 24, 3)
+        elif poses.shape[1] > 72:
+            log.warning("%s: poses has %d columns (SMPL-H/X); keeping the 22 body joints", p, poses.shape[1])
+            pose = np.zeros((poses.shape[0], 24, 3), np.float32)
+            pose[:, :22] = poses[:, :66].reshape(-1, 22, 3)
+        else:
+            raise ModelFormatError(f"{p}: poses has shape {poses.shape}, expected (F, 72)")
+        trans = np.asarray(data["trans"], dtype=np.float32)
+        if trans.shape != (pose.shape[0], 3):
+            raise ModelFormatError(f"{p}: trans has shape {trans.shape}, expected ({pose.shape[0]}, 3)")
+        betas = np.asarray(data["betas"], dtype=np.float32).reshape(-1) if "betas" in data.files else np.zeros(10, np.float32)
+        fps = 120.0
+        for key in ("mocap_framerate", "mocap_frame_rate"):
+            if key in data.files:
+                fps = float(data[key])
+                break
+        file_up = _str(data, "up", "z") or "z"
+        if file_up not in _UPS:
+            raise ModelFormatError(f"{p}: up is {file_up!r}, expected 'y' or 'z'")
+        rest_pelvis = np.asarray(data["rest_pelvis"], np.float32) if "rest_pelvis" in data.files else None
+        motion = SMPLMotion(
+            pose=pose,
+            trans=trans,
+            betas=betas,
+            fps=fps,
+            gender=_str(data, "gender", "neutral") or "neutral",
+            up=file_up,
+            source_asf=_str(data, "source_asf") or None,
+            source_amc=_str(data, "source_amc") or None,
+            model_name=_str(data, "model_name") or None,
+            rest_pelvis=rest_pelvis,
+        )
+    if up is not None:
+        motion = motion.to_up(up)
+    return motion
