@@ -1,13 +1,173 @@
-"""`smplmocap export` (not implemented yet)."""
+"""`smplmocap export`: a trial as animated glTF (.glb), BVH, or a mesh sequence (.obj/.ply/.npz).
+
+smplmocap export SUBJECT.asf MOTION.amc -o walk.glb [--up z]
+smplmocap export SUBJECT.asf MOTION.amc -o walk.bvh [--bvh-units cm]
+smplmocap export SUBJECT.asf MOTION.amc -o walk_obj/ [--format ply] [--frames 0:240:2]
+smplmocap export SUBJECT.asf MOTION.amc -o walk_vertices.npz
+smplmocap export RETARGETED.npz -o walk.glb          # an SMPLMotion saved by `convert`
+"""
 
 from __future__ import annotations
 
 import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+FORMATS = ("glb", "bvh", "obj", "ply", "npz")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument(
+        "asf", help="subject skeleton (.asf), or an SMPL motion .npz from `convert`"
+    )
+    parser.add_argument("amc", nargs="?", help="motion (.amc); not used with an .npz input")
+    parser.add_argument(
+        "-m", "--model", help="SMPL model file (.pkl/.npz); default: the bundled stand-in body"
+    )
+    parser.add_argument(
+        "-o", "--output", required=True,
+        help="OUT.glb, OUT.bvh, OUT.npz, or a folder OUT_DIR/ for one mesh file per frame",
+    )  # fmt: skip
+    parser.add_argument(
+        "--format", choices=FORMATS,
+        help="output format (default: from the -o suffix; a folder gets obj)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--fps", type=float, help="output frame rate (resampled by slerp; default: the capture's)"
+    )
+    parser.add_argument(
+        "--capture-fps", type=float, default=120.0, help="frame rate of the AMC (CMU: 120, default)"
+    )
+    parser.add_argument(
+        "--frames", metavar="START:STOP[:STEP]", help="export only these frames (Python slice)"
+    )
+    parser.add_argument(
+        "--up", choices=("y", "z"), default="y", help="up axis of the output (default y)"
+    )
+    parser.add_argument(
+        "--bvh-units", choices=("m", "cm"), default="m", help="BVH length unit (default m)"
+    )
+    parser.add_argument(
+        "--interpolation",
+        choices=("linear", "step"),
+        default="linear",
+        help="glTF keyframe interpolation",
+    )
+    parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _infer_format(args: argparse.Namespace) -> str:
+    from smplmocap._export_util import ExportError
+
+    out = str(args.output)
+    suffix = Path(out).suffix.lower().lstrip(".")
+    if args.format:
+        fmt = args.format
+        if fmt in ("glb", "bvh") and suffix != fmt:
+            raise ExportError(f"{out}: --format {fmt} needs an output name ending in .{fmt}")
+        if fmt in ("obj", "ply") and suffix in ("glb", "bvh", "npz", "obj", "ply"):
+            raise ExportError(
+                f"{out}: --format {fmt} writes one file per frame; -o must be a folder"
+            )
+        return fmt
+    if suffix in ("glb", "bvh", "npz"):
+        return suffix
+    if suffix in ("gltf", "obj", "ply", "fbx"):
+        raise ExportError(
+            f"{out}: cannot write .{suffix}; use OUT.glb, OUT.bvh, OUT.npz or a folder with --format obj|ply"
+        )
+    return "obj"
+
+
+def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
+    import smplmocap
+    from smplmocap._export_util import ExportError
+
+    src = Path(args.asf)
+    if src.suffix.lower() == ".npz":
+        if args.amc:
+            raise ExportError(f"{args.amc}: an .npz input is already an SMPL motion; give no AMC")
+        from smplmocap.smpl_motion import load_npz
+
+        return load_npz(src)
+    if not args.amc:
+        raise ExportError(
+            f"{src}: need the motion file too: smplmocap export SUBJECT.asf MOTION.amc -o ..."
+        )
+    stages = _stage_bar(progress)
+    stages.set_description("parse")
+    motion = smplmocap.load(src, args.amc)
+    stages.update(1)
+    stages.set_description("retarget")
+    smpl = smplmocap.retarget(motion, model=model, fps=args.capture_fps)
+    stages.update(1)
+    stages.close()
+    return smpl
+
+
+class _NoBar:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def set_description(self, s: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _stage_bar(progress: bool) -> Any:
+    if not progress:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=2, unit="step", leave=False, bar_format="{desc}: {n}/{total} {bar} {elapsed}")
 
 
 def run(args: argparse.Namespace) -> int:
-    raise NotImplementedError("smplmocap export")
+    from smplmocap import export as ex
+    from smplmocap._export_util import load_model, resample_motion
+    from smplmocap._io import check_writable
+
+    fmt = _infer_format(args)
+    out = Path(args.output)
+    # fail before the (slow) retargeting if the output is refused anyway
+    if fmt in ("glb", "bvh") or (fmt == "npz" and out.suffix.lower() == ".npz"):
+        check_writable(out, overwrite=args.overwrite)
+        if out.is_dir():
+            raise ex.ExportError(f"{out}: is a directory, expected a .{fmt} file name")
+    if args.frames is not None:
+        ex.parse_frames(args.frames)
+    progress = not args.no_progress and sys.stderr.isatty()
+    model = load_model(args.model)
+    smpl = _motion(args, model, progress)
+    if args.fps:
+        smpl = resample_motion(smpl, args.fps)
+    if fmt == "glb":
+        path = ex.export_glb(
+            smpl, model, out, up=args.up, frames=args.frames, interpolation=args.interpolation,
+            overwrite=args.overwrite,
+        )  # fmt: skip
+    elif fmt == "bvh":
+        path = ex.export_bvh(
+            smpl,
+            model,
+            out,
+            units=args.bvh_units,
+            up=args.up,
+            frames=args.frames,
+            overwrite=args.overwrite,
+        )
+    else:
+        path = ex.export_mesh_sequence(
+            smpl, model, out, format=fmt, frames=args.frames, up=args.up, overwrite=args.overwrite,
+            progress=progress,
+        )  # fmt: skip
+    n = ex.frame_indices(args.frames, smpl.num_frames).size
+    print(f"wrote {path} ({n} frames @ {smpl.fps:g} Hz, {fmt})")
+    return 0

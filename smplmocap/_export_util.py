@@ -1,0 +1,202 @@
+"""Shared pieces of the exporters: frame selection, resampling, the shaped rest body, up axis.
+
+Only NumPy and SciPy are imported here (core rule); the glTF writer imports pygltflib itself.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import SmplmocapError
+
+log = logging.getLogger(__name__)
+
+#: rotation taking the library's Y-up coordinates to a Z-up frame: +90 degrees about X,
+#: (x, y, z) -> (x, -z, y); the body's up (+Y) becomes +Z, its front (+Z) becomes -Y.
+Y_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+class ExportError(SmplmocapError, ValueError):
+    """An export that cannot be done as asked (bad frame range, unknown format, bad motion)."""
+
+
+def up_rotation(up: str) -> NDArray[np.float64]:
+    """(3, 3) rotation from the library's Y-up frame to the requested ``up`` ("y" or "z")."""
+    up = str(up).lower()
+    if up == "y":
+        return np.eye(3)
+    if up == "z":
+        return Y_TO_Z_UP.copy()
+    raise ExportError(f"up axis must be 'y' or 'z', got {up!r}")
+
+
+def parse_frames(spec: str | slice | None) -> slice:
+    """``"START:STOP[:STEP]"`` (Python slice syntax, parts may be empty) -> ``slice``.
+
+    ``None`` or ``""`` means every frame. A single integer ``"K"`` means frame K only.
+    """
+    if spec is None or isinstance(spec, slice):
+        return spec if isinstance(spec, slice) else slice(None)
+    text = str(spec).strip()
+    if not text:
+        return slice(None)
+    parts = text.split(":")
+    if len(parts) > 3:
+        raise ExportError(f"frames {spec!r}: expected START:STOP[:STEP]")
+    try:
+        nums = [int(p) if p.strip() else None for p in parts]
+    except ValueError:
+        raise ExportError(f"frames {spec!r}: expected integers in START:STOP[:STEP]") from None
+    if len(nums) == 1:
+        k = nums[0]
+        assert k is not None
+        return slice(k, k + 1 if k != -1 else None)
+    if len(nums) == 3 and nums[2] is not None and nums[2] <= 0:
+        raise ExportError(f"frames {spec!r}: STEP must be positive")
+    return slice(*nums)
+
+
+def frame_indices(spec: str | slice | None, num_frames: int) -> NDArray[np.int64]:
+    """Indices (K,) selected by ``spec`` out of ``num_frames``; raises if the selection is empty."""
+    sl = parse_frames(spec)
+    idx = np.arange(num_frames, dtype=np.int64)[sl]
+    if idx.size == 0:
+        raise ExportError(f"frames {spec!r} select no frame of the {num_frames} in the motion")
+    return idx
+
+
+def load_model(model: Any = None) -> Any:
+    """``None`` -> bundled stand-in body; a path -> ``SMPLModel.load(path)``; a model -> itself."""
+    if model is None or isinstance(model, (str, Path)):
+        from .smpl_model import SMPLModel
+
+        return SMPLModel.load(None if model is None else model)
+    return model
+
+
+def joint_names(num_joints: int) -> tuple[str, ...]:
+    """SMPL's joint names for a 24-joint model, ``joint_K`` otherwise."""
+    if num_joints == 24:
+        from .smpl_model import SMPL_JOINT_NAMES
+
+        return tuple(SMPL_JOINT_NAMES)
+    return tuple(f"joint_{k}" for k in range(num_joints))
+
+
+def check_motion(motion: Any, model: Any) -> None:
+    """Raise :class:`ExportError` unless ``motion.pose`` is (F, J, 3) with J the model's joints."""
+    pose = np.asarray(motion.pose)
+    trans = np.asarray(motion.trans)
+    nj = len(model.parents)
+    if pose.ndim != 3 or pose.shape[1:] != (nj, 3) or pose.shape[0] < 1:
+        raise ExportError(f"motion pose has shape {pose.shape}, expected (F, {nj}, 3) with F >= 1")
+    if trans.shape != (pose.shape[0], 3):
+        raise ExportError(f"motion trans has shape {trans.shape}, expected ({pose.shape[0]}, 3)")
+    if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(trans))):
+        raise ExportError("motion pose/trans contain NaN or infinite values")
+    if not float(motion.fps) > 0:
+        raise ExportError(f"motion fps must be positive, got {motion.fps!r}")
+
+
+def select_motion(motion: Any, spec: str | slice | None) -> tuple[Any, NDArray[np.int64]]:
+    """(motion restricted to the selected frames, their indices (K,) in the original motion)."""
+    idx = frame_indices(spec, int(np.asarray(motion.pose).shape[0]))
+    if idx.size == np.asarray(motion.pose).shape[0]:
+        return motion, idx
+    return replace(
+        motion, pose=np.asarray(motion.pose)[idx], trans=np.asarray(motion.trans)[idx]
+    ), idx
+
+
+def resample_motion(motion: Any, fps: float) -> Any:
+    """The motion resampled to ``fps`` (slerp of every joint rotation, linear root translation).
+
+    Output frame k is at time k / fps, k = 0 .. floor(duration_between_first_and_last * fps).
+    Returns the same motion when ``fps`` equals ``motion.fps``.
+    """
+    from scipy.spatial.transform import Rotation, Slerp
+
+    fps = float(fps)
+    if not fps > 0:
+        raise ExportError(f"fps must be positive, got {fps!r}")
+    src_fps = float(motion.fps)
+    if abs(fps - src_fps) < 1e-9:
+        return motion
+    pose = np.asarray(motion.pose, dtype=np.float64)  # (F, J, 3)
+    trans = np.asarray(motion.trans, dtype=np.float64)  # (F, 3)
+    f_in = pose.shape[0]
+    t_in = np.arange(f_in) / src_fps  # (F,)
+    n_out = int(np.floor(t_in[-1] * fps + 1e-9)) + 1
+    t_out = np.minimum(np.arange(n_out) / fps, t_in[-1])  # (F',)
+    if f_in == 1:
+        return replace(motion, fps=fps)
+    out = np.empty((n_out, pose.shape[1], 3))
+    for j in range(pose.shape[1]):  # loop over joints, batched over frames
+        out[:, j] = Slerp(t_in, Rotation.from_rotvec(pose[:, j]))(t_out).as_rotvec()
+    from .rotations import continuous_rotvecs
+
+    out = continuous_rotvecs(out)
+    trans_out = np.stack([np.interp(t_out, t_in, trans[:, c]) for c in range(3)], axis=-1)
+    return replace(
+        motion,
+        pose=out.astype(np.float32),
+        trans=trans_out.astype(np.float32),
+        fps=fps,
+    )
+
+
+@dataclass(frozen=True, repr=False)
+class RestBody:
+    """The model's body for one shape, in its rest (zero) pose: what skinning exporters bind to.
+
+    vertices : (N, 3) float64, metres, Y-up; v_template + shapedirs . betas (shape blend shapes in)
+    joints : (J, 3) float64, metres; rest joint positions J_regressor @ vertices
+    parents : (J,) int, -1 for the root
+    weights : (N, J) float64 skinning weights
+    faces : (M, 3) int64
+    names : J joint names
+    """
+
+    vertices: NDArray[np.float64]
+    joints: NDArray[np.float64]
+    parents: NDArray[np.int64]
+    weights: NDArray[np.float64]
+    faces: NDArray[np.int64]
+    names: tuple[str, ...]
+
+    def __repr__(self) -> str:
+        return f"RestBody({self.vertices.shape[0]} vertices, {self.joints.shape[0]} joints)"
+
+
+def rest_body(model: Any, betas: Any) -> RestBody:
+    """The shaped rest body of ``model`` for ``betas``, from the model's own forward pass.
+
+    With every joint rotation zero the pose blend shapes vanish (R - I = 0) and skinning is the
+    identity, so ``model.forward(0, betas).vertices`` is exactly v_template + shapedirs . betas.
+    """
+    parents = np.asarray(model.parents, dtype=np.int64).reshape(-1)
+    nj = parents.shape[0]
+    betas = None if betas is None else np.asarray(betas, dtype=np.float64)
+    out = model.forward(np.zeros((1, nj, 3)), betas=betas, trans=np.zeros((1, 3)))
+    vertices = np.asarray(out.vertices, dtype=np.float64).reshape(-1, 3)  # (N, 3)
+    joints = np.asarray(out.joints, dtype=np.float64).reshape(nj, 3)  # (J, 3)
+    return RestBody(
+        vertices=vertices,
+        joints=joints,
+        parents=parents,
+        weights=np.asarray(model.weights, dtype=np.float64),
+        faces=np.asarray(model.faces, dtype=np.int64),
+        names=tuple(getattr(model, "joint_names", None) or joint_names(nj)),
+    )
+
+
+def default_name(motion: Any) -> str:
+    """A short name for the motion: the AMC file's stem, else ``"motion"``."""
+    src = getattr(motion, "source_amc", None)
+    return Path(src).stem if src else "motion"
