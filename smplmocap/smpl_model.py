@@ -1,0 +1,988 @@
+"""A NumPy SMPL body model: safe loading of the official files, a batched forward pass, normals.
+
+The math (Loper et al. 2015, "SMPL: A Skinned Multi-Person Linear Model"; seed section 3) lives in
+pure module-level functions that take and return arrays:
+
+- :func:`batch_rodrigues`      axis-angle (..., 3) -> rotation matrices (..., 3, 3)
+- :func:`shape_blend`          v_shaped = T + S . beta
+- :func:`pose_feature`         flatten(R_1..R_23 - I) -> (F, 207)
+- :func:`kinematic_chain`      world transforms G_k and skinning transforms G'_k
+- :func:`skin_vertices`        linear blend skinning  v' = sum_k w_ik G'_k [v_i; 1]
+- :func:`lbs`                  all of the above for a batch of frames
+- :func:`vertex_normals`       area-weighted vertex normals, batched, no np.add.at
+
+:class:`SMPLModel` holds the arrays, loads them (``.pkl`` official layout, ``.npz`` smplx layout,
+plain pickles of arrays, or the bundled stand-in body) and calls those functions in chunks of
+frames, so that long sequences never need F x N x 3 x 4 temporaries all at once.
+
+Loading is safe: pickles are read with an unpickler that resolves only the handful of classes
+that body-model files contain (NumPy arrays and dtypes, a stand-in for ``chumpy.ch.Ch``, a
+stand-in for ``scipy.sparse`` matrices) and refuses everything else, naming the refused class,
+before anything runs. ``chumpy`` is never imported.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+import pickle
+import zipfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from ._io import atomic_open
+from .errors import ModelFormatError
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "NUM_JOINTS",
+    "SMPL_JOINT_NAMES",
+    "SMPL_PARENTS",
+    "SMPLModel",
+    "SMPLOutput",
+    "batch_rodrigues",
+    "face_vertex_matrix",
+    "kinematic_chain",
+    "lbs",
+    "pose_feature",
+    "safe_load_pickle",
+    "shape_blend",
+    "skin_vertices",
+    "vertex_normals",
+]
+
+#: SMPL's 24 joints in file order.
+SMPL_JOINT_NAMES: tuple[str, ...] = (
+    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2",
+    "left_ankle", "right_ankle", "spine3", "left_foot", "right_foot", "neck", "left_collar",
+    "right_collar", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+    "left_wrist", "right_wrist", "left_hand", "right_hand",
+)  # fmt: skip
+
+#: Parent of each SMPL joint (-1 for the root, the pelvis). Parents come before children.
+SMPL_PARENTS: NDArray[np.int64] = np.array(
+    [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21],
+    dtype=np.int64,
+)
+SMPL_PARENTS.setflags(write=False)
+
+NUM_JOINTS = 24
+NUM_POSE_FEATURES = 9 * (NUM_JOINTS - 1)  # 207
+_ROOT_PARENT_U32 = 4294967295  # 2**32 - 1, the root's parent in official kintree_table
+_REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights",
+                  "kintree_table", "f")  # fmt: skip
+#: frames per chunk in :func:`lbs` when the caller gives none (about 30 MB of float32 temporaries
+#: per chunk for a 6890-vertex body)
+DEFAULT_CHUNK = 128
+
+
+# --------------------------------------------------------------------------------------------
+# Math: pure functions on arrays
+# --------------------------------------------------------------------------------------------
+
+
+def batch_rodrigues(rotvecs: ArrayLike, *, dtype: Any = None) -> NDArray[np.floating]:
+    """Rodrigues' formula, batched: exp(omega) for axis-angle vectors.
+
+    rotvecs : (..., 3) axis-angle, radians (angle = |omega|, axis = omega / |omega|).
+    Returns (..., 3, 3) rotation matrices ``R = I + a K + b K^2`` with ``K = [omega]_x``,
+    ``a = sin(t) / t`` and ``b = (1 - cos t) / t^2`` (Taylor series near t = 0, so exact 0 gives I).
+    """
+    r = np.asarray(rotvecs)
+    if dtype is None:
+        dtype = r.dtype if r.dtype in (np.float32, np.float64) else np.float64
+    r64 = r.astype(np.float64, copy=False)  # (..., 3) work in float64, cast at the end
+    t2 = np.einsum("...i,...i->...", r64, r64)  # (...,) squared angle
+    t = np.sqrt(t2)
+    small = t2 < 1e-8
+    ts = np.where(small, 1.0, t)
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(ts) / ts)  # (...,)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / (ts * ts))  # (...,)
+    x, y, z = r64[..., 0], r64[..., 1], r64[..., 2]
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    out = np.empty(r.shape[:-1] + (3, 3), dtype=np.float64)  # (..., 3, 3)
+    # K^2 = omega omega^T - t^2 I
+    out[..., 0, 0] = 1.0 - b * (yy + zz)
+    out[..., 1, 1] = 1.0 - b * (xx + zz)
+    out[..., 2, 2] = 1.0 - b * (xx + yy)
+    out[..., 0, 1] = b * xy - a * z
+    out[..., 1, 0] = b * xy + a * z
+    out[..., 0, 2] = b * xz + a * y
+    out[..., 2, 0] = b * xz - a * y
+    out[..., 1, 2] = b * yz - a * x
+    out[..., 2, 1] = b * yz + a * x
+    return out.astype(dtype, copy=False)
+
+
+def shape_blend(
+    v_template: NDArray, shapedirs: NDArray, betas: NDArray
+) -> NDArray[np.floating]:
+    """Shape blend shapes: ``v_shaped = T + S . beta`` (paper eq. 8).
+
+    v_template : (N, 3); shapedirs : (N, 3, B); betas : (B,) or (F, B).
+    Returns (N, 3) for (B,) betas, (F, N, 3) for (F, B).
+    """
+    n, _, nb = shapedirs.shape
+    flat = shapedirs.reshape(n * 3, nb)  # (3N, B)
+    if betas.ndim == 1:
+        return v_template + (flat @ betas).reshape(n, 3)  # (N, 3)
+    return v_template[None] + (betas @ flat.T).reshape(-1, n, 3)  # (F, N, 3)
+
+
+def pose_feature(rotmats: NDArray) -> NDArray[np.floating]:
+    """Pose blend shape input: flatten(R_k - I) for joints 1..23, root excluded (paper eq. 9).
+
+    rotmats : (F, 24, 3, 3) joint rotations relative to the parent. Returns (F, 207).
+    """
+    f = rotmats.shape[0]
+    eye = np.eye(3, dtype=rotmats.dtype)
+    return (rotmats[:, 1:] - eye).reshape(f, -1)  # (F, 23*9)
+
+
+def kinematic_chain(
+    rotmats: NDArray, joints: NDArray, parents: NDArray
+) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
+    """World transforms of the joints along the kinematic tree, and the skinning transforms.
+
+    rotmats : (F, 24, 3, 3) rotations relative to the parent; joints : (24, 3) or (F, 24, 3)
+    rest joint positions; parents : (24,) with -1 for the root, parents before children.
+
+    ``G_0 = [R_0 | J_0]``, ``G_k = G_parent(k) [R_k | J_k - J_parent(k)]`` and the skinning
+    transform ``G'_k = G_k - [0 | G_k [J_k; 0]]`` (the rest joint removed, seed eqs. 9-10).
+
+    Returns ``glob`` (F, 24, 4, 4) = G_k, and ``rel`` (F, 24, 3, 4) = top three rows of G'_k.
+    """
+    f, k = rotmats.shape[:2]
+    dtype = rotmats.dtype
+    jb = np.broadcast_to(joints, (f, k, 3))  # (F, 24, 3)
+    rel_t = jb.copy()  # (F, 24, 3) joint offsets from the parent
+    rel_t[:, 1:] -= jb[:, parents[1:]]
+    glob_r = np.empty((f, k, 3, 3), dtype=dtype)  # (F, 24, 3, 3)
+    glob_t = np.empty((f, k, 3), dtype=dtype)  # (F, 24, 3)
+    glob_r[:, 0] = rotmats[:, 0]
+    glob_t[:, 0] = rel_t[:, 0]
+    for j in range(1, k):
+        p = parents[j]
+        np.matmul(glob_r[:, p], rotmats[:, j], out=glob_r[:, j])  # (F, 3, 3)
+        glob_t[:, j] = np.einsum("fij,fj->fi", glob_r[:, p], rel_t[:, j]) + glob_t[:, p]
+    glob = np.zeros((f, k, 4, 4), dtype=dtype)  # (F, 24, 4, 4)
+    glob[..., :3, :3] = glob_r
+    glob[..., :3, 3] = glob_t
+    glob[..., 3, 3] = 1.0
+    rel = np.empty((f, k, 3, 4), dtype=dtype)  # (F, 24, 3, 4)
+    rel[..., :3] = glob_r
+    # t_k - R_k J_k, by the recurrence  rel_t_k = rel_t_parent + (R_parent - R_k) J_k  (the same
+    # value; exact zero for the zero pose, where every R is I)
+    rel[:, 0, :, 3] = glob_t[:, 0] - np.einsum("fij,fj->fi", glob_r[:, 0], jb[:, 0])
+    for j in range(1, k):
+        p = parents[j]
+        rel[:, j, :, 3] = rel[:, p, :, 3] + np.einsum("fij,fj->fi", glob_r[:, p] - glob_r[:, j], jb[:, j])
+    return glob, rel
+
+
+def skin_vertices(weights: NDArray, rel: NDArray, v_posed: NDArray) -> NDArray[np.floating]:
+    """Linear blend skinning: ``v'_i = sum_k w_ik G'_k [v_i; 1]`` (paper eq. 2).
+
+    weights : (N, 24); rel : (F, 24, 3, 4) skinning transforms from :func:`kinematic_chain`;
+    v_posed : (F, N, 3) or (N, 3). Returns (F, N, 3).
+    """
+    f, k = rel.shape[:2]
+    n = weights.shape[0]
+    # Written as v' = v + sum_k w_ik (G'_k - [I|0]) [v; 1], equal to the paper's form since the
+    # weights sum to 1, and exactly v for the zero pose.
+    d = rel.transpose(1, 0, 2, 3).copy()  # (24, F, 3, 4)
+    d[..., 0, 0] -= 1.0
+    d[..., 1, 1] -= 1.0
+    d[..., 2, 2] -= 1.0
+    # one GEMM for all frames: (N, 24) @ (24, F*12) -> (N, F, 3, 4) per-vertex blended transforms
+    t = weights @ d.reshape(k, f * 12)  # (N, F*12)
+    t = t.reshape(n, f, 3, 4).transpose(1, 0, 2, 3)  # (F, N, 3, 4) view
+    vp = np.broadcast_to(v_posed, (f, n, 3))  # (F, N, 3)
+    out = t[..., 3] + vp  # (F, N, 3) translation part plus the rest position
+    for j in range(3):  # rotation part, column by column
+        out += t[..., j] * vp[..., j, None]
+    return out
+
+
+def lbs(
+    rotmats: NDArray,
+    betas: NDArray,
+    v_template: NDArray,
+    shapedirs: NDArray,
+    posedirs_flat: NDArray,
+    j_regressor: NDArray,
+    weights: NDArray,
+    parents: NDArray,
+    *,
+    v_shaped: NDArray | None = None,
+    rest_joints: NDArray | None = None,
+) -> tuple[NDArray, NDArray, NDArray]:
+    """The SMPL forward pass for one chunk of frames (no chunking here, no translation).
+
+    rotmats : (F, 24, 3, 3); betas : (B,) shared or (F, B) per frame; v_template (N, 3);
+    shapedirs (N, 3, B); posedirs_flat (207, 3N) (= posedirs reshaped, see SMPLModel);
+    j_regressor (24, N) dense; weights (N, 24); parents (24,).
+    v_shaped / rest_joints : optional precomputed (N, 3) / (24, 3) for shared betas.
+
+    Returns vertices (F, N, 3), joints (F, 24, 3), glob_transforms (F, 24, 4, 4).
+    """
+    f = rotmats.shape[0]
+    n = v_template.shape[0]
+    # 1. shape blend shapes and joints regressed from the shaped template
+    if v_shaped is None:
+        v_shaped = shape_blend(v_template, shapedirs, betas)  # (N, 3) or (F, N, 3)
+    if rest_joints is None:
+        rest_joints = np.matmul(j_regressor, v_shaped)  # (24, 3) or (F, 24, 3)
+    # 2.-3. pose blend shapes from (R - I) of joints 1..23
+    feat = pose_feature(rotmats)  # (F, 207)
+    v_posed = (feat @ posedirs_flat).reshape(f, n, 3)  # (F, N, 3)
+    v_posed += v_shaped
+    # 4. kinematic chain
+    glob, rel = kinematic_chain(rotmats, rest_joints, parents)  # (F,24,4,4), (F,24,3,4)
+    # 5. linear blend skinning
+    verts = skin_vertices(weights, rel, v_posed)  # (F, N, 3)
+    joints = np.ascontiguousarray(glob[..., :3, 3])  # (F, 24, 3)
+    return verts, joints, glob
+
+
+def face_vertex_matrix(faces: NDArray, n_vertices: int, dtype: Any = np.float32) -> sp.csr_matrix:
+    """Sparse (N, M) incidence matrix: entry (i, m) = 1 when vertex i is a corner of face m."""
+    faces = np.asarray(faces)
+    m = faces.shape[0]
+    rows = faces.reshape(-1)
+    cols = np.repeat(np.arange(m), 3)
+    data = np.ones(rows.shape[0], dtype=dtype)
+    return sp.csr_matrix((data, (rows, cols)), shape=(n_vertices, m))
+
+
+def vertex_normals(
+    vertices: NDArray, faces: NDArray, *, incidence: sp.spmatrix | None = None
+) -> NDArray[np.floating]:
+    """Unit vertex normals, the area-weighted average of the adjacent face normals.
+
+    vertices : (N, 3) or (F, N, 3); faces : (M, 3) int, counter-clockwise seen from outside.
+    incidence : optional :func:`face_vertex_matrix` result, to skip building it every call.
+    Returns the shape of ``vertices``. Vertices without faces get (0, 0, 0).
+    """
+    v = np.asarray(vertices)
+    single = v.ndim == 2
+    if single:
+        v = v[None]
+    f, n, _ = v.shape
+    if incidence is None:
+        incidence = face_vertex_matrix(faces, n, dtype=v.dtype)
+    v0 = v[:, faces[:, 0]]  # (F, M, 3)
+    fn = np.cross(v[:, faces[:, 1]] - v0, v[:, faces[:, 2]] - v0)  # (F, M, 3), |.| = 2 area
+    m = fn.shape[1]
+    vn = incidence @ fn.transpose(1, 0, 2).reshape(m, f * 3)  # (N, F*3)
+    vn = np.ascontiguousarray(vn.reshape(n, f, 3).transpose(1, 0, 2))  # (F, N, 3)
+    norm = np.sqrt(np.einsum("fni,fni->fn", vn, vn))[..., None]  # (F, N, 1)
+    np.divide(vn, norm, out=vn, where=norm > 0)
+    return vn[0] if single else vn
+
+
+# --------------------------------------------------------------------------------------------
+# Safe unpickling
+# --------------------------------------------------------------------------------------------
+
+
+class _ChumpyStandIn:
+    """Receives the pickled state of a ``chumpy.ch.Ch``; the array is under ``'x'``."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.state: Any = None
+
+    def __setstate__(self, state: Any) -> None:
+        self.state = state
+
+
+class _SparseStandIn:
+    """Receives the pickled state of a ``scipy.sparse`` csc/csr/coo matrix (never runs scipy code)."""
+
+    fmt = "csc"
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.state: Any = None
+
+    def __setstate__(self, state: Any) -> None:
+        self.state = state
+
+
+def _sparse_class(fmt: str) -> type:
+    return type(f"_{fmt}_matrix_standin", (_SparseStandIn,), {"fmt": fmt})
+
+
+_SPARSE_CLASSES = {fmt: _sparse_class(fmt) for fmt in ("csc", "csr", "coo")}
+
+
+def _safe_reconstructor(cls: Any, base: Any, state: Any) -> Any:
+    """``copy_reg._reconstructor`` (Python 2 protocol 0/1 pickles), for stand-in classes only."""
+    if base is not object or not (isinstance(cls, type) and issubclass(cls, (_ChumpyStandIn, _SparseStandIn))):
+        raise pickle.UnpicklingError(f"copy_reg._reconstructor refused for {cls!r}")
+    obj = cls.__new__(cls)
+    obj.state = None
+    return obj
+
+
+def _safe_codecs_encode(obj: Any, encoding: str = "utf-8", errors: str = "strict") -> bytes:
+    """``_codecs.encode`` as Python 3 pickles of bytes (protocol < 3) use it: text codecs only."""
+    if not isinstance(obj, str) or encoding.lower().replace("_", "-") not in (
+        "latin1", "latin-1", "iso-8859-1", "utf-8", "utf8", "ascii",
+    ):  # fmt: skip
+        raise pickle.UnpicklingError(f"_codecs.encode refused for encoding {encoding!r}")
+    return obj.encode(encoding, errors)
+
+
+def _allowed_globals() -> dict[tuple[str, str], Any]:
+    try:
+        from numpy._core import multiarray as _ma
+        from numpy._core import numeric as _num
+    except ImportError:  # NumPy < 2
+        from numpy.core import multiarray as _ma  # type: ignore[no-redef]
+        from numpy.core import numeric as _num  # type: ignore[no-redef]
+    table: dict[tuple[str, str], Any] = {}
+    for mod in ("numpy.core", "numpy._core"):
+        table[(f"{mod}.multiarray", "_reconstruct")] = _ma._reconstruct
+        table[(f"{mod}.multiarray", "scalar")] = _ma.scalar
+        table[(f"{mod}.numeric", "_frombuffer")] = _num._frombuffer
+    table[("numpy", "ndarray")] = np.ndarray
+    table[("numpy", "dtype")] = np.dtype
+    table[("chumpy.ch", "Ch")] = _ChumpyStandIn
+    for mod in ("scipy.sparse.csc", "scipy.sparse._csc", "scipy.sparse.csr", "scipy.sparse._csr",
+                "scipy.sparse.coo", "scipy.sparse._coo"):  # fmt: skip
+        fmt = mod.rsplit(".", 1)[1].lstrip("_")
+        table[(mod, f"{fmt}_matrix")] = _SPARSE_CLASSES[fmt]
+        table[(mod, f"{fmt}_array")] = _SPARSE_CLASSES[fmt]
+    table[("copy_reg", "_reconstructor")] = _safe_reconstructor
+    table[("copyreg", "_reconstructor")] = _safe_reconstructor
+    table[("__builtin__", "object")] = object
+    table[("builtins", "object")] = object
+    table[("_codecs", "encode")] = _safe_codecs_encode
+    return table
+
+
+class _RefusedClass(Exception):
+    def __init__(self, module: str, name: str):
+        super().__init__(f"{module}.{name}")
+        self.qualname = f"{module}.{name}"
+
+
+class _SafeUnpickler(pickle.Unpickler):
+    """Resolves only the classes body-model files need; anything else stops the load at once."""
+
+    _table = _allowed_globals()
+
+    def find_class(self, module: str, name: str) -> Any:
+        try:
+            return self._table[(module, name)]
+        except KeyError:
+            raise _RefusedClass(module, name) from None
+
+    def persistent_load(self, pid: Any) -> Any:
+        raise _RefusedClass("<persistent id>", repr(pid)[:40])
+
+
+def safe_load_pickle(data: bytes, *, source: str = "<bytes>") -> Any:
+    """Unpickle untrusted model data: NumPy arrays, chumpy ``Ch`` and scipy sparse stand-ins only.
+
+    Python 2 pickles are read with latin-1 strings. Raises :class:`ModelFormatError` naming the
+    refused class for anything outside the allow-list, before it can run.
+    """
+    try:
+        return _SafeUnpickler(io.BytesIO(data), encoding="latin1").load()
+    except _RefusedClass as exc:
+        raise ModelFormatError(
+            f"{source}: refused to load: the pickle asks for {exc.qualname}, which a body-model "
+            "file never needs (model files are untrusted; only NumPy arrays, chumpy.ch.Ch and "
+            "scipy.sparse matrices are allowed)"
+        ) from None
+    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError,
+            KeyError, MemoryError, OverflowError, UnicodeDecodeError) as exc:  # fmt: skip
+        raise ModelFormatError(f"{source}: not a readable model pickle ({type(exc).__name__}: {exc})") from None
+
+
+def _plain(value: Any, key: str, source: str) -> Any:
+    """Turn stand-ins into arrays: Ch -> its 'x', sparse -> scipy matrix; strings decoded."""
+    if isinstance(value, _ChumpyStandIn):
+        st = value.state
+        if not isinstance(st, dict) or "x" not in st:
+            raise ModelFormatError(f"{source}: {key!r} is a chumpy object without an 'x' array")
+        return _plain(st["x"], key, source)
+    if isinstance(value, _SparseStandIn):
+        st = value.state
+        if not isinstance(st, dict):
+            raise ModelFormatError(f"{source}: {key!r} is a sparse matrix without a state dict")
+        shape = st.get("_shape", st.get("shape"))
+        try:
+            shape = tuple(int(s) for s in shape)
+            if value.fmt == "coo":
+                row, col = np.asarray(st["row"]), np.asarray(st["col"])
+                mat = sp.coo_matrix((np.asarray(st["data"]), (row, col)), shape=shape)
+            else:
+                cls = sp.csc_matrix if value.fmt == "csc" else sp.csr_matrix
+                mat = cls((np.asarray(st["data"]), np.asarray(st["indices"]),
+                           np.asarray(st["indptr"])), shape=shape)  # fmt: skip
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFormatError(f"{source}: {key!r} is a broken sparse matrix ({exc})") from None
+        return mat
+    if isinstance(value, bytes):
+        return value.decode("latin1")
+    if isinstance(value, np.ndarray) and value.dtype == object:
+        raise ModelFormatError(f"{source}: {key!r} is an object array, expected numbers")
+    return value
+
+
+# --------------------------------------------------------------------------------------------
+# Reading model files into a dict of arrays
+# --------------------------------------------------------------------------------------------
+
+
+def _read_npz(path: Path) -> dict[str, Any]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except ValueError as exc:  # object arrays need pickle: refused
+        raise ModelFormatError(f"{path}: npz holds pickled objects, refused ({exc})") from None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ModelFormatError(f"{path}: not a readable .npz file ({exc})") from None
+
+
+def _read_model_dict(path: Path) -> dict[str, Any]:
+    """Read any supported model file into {key: array or str}, without running code from it."""
+    data = path.read_bytes()
+    if data[:4] == b"PK\x03\x04" or (data[:2] == b"PK" and path.suffix == ".npz"):
+        raw = _read_npz(path)
+    elif data[:1] == b"\x80" or path.suffix in (".pkl", ".pickle"):
+        raw = safe_load_pickle(data, source=str(path))
+    else:
+        raise ModelFormatError(
+            f"{path}: not a body-model file (expected an SMPL .pkl pickle or .npz archive)"
+        )
+    if not isinstance(raw, dict):
+        raise ModelFormatError(f"{path}: expected a dict of model arrays, found {type(raw).__name__}")
+    out: dict[str, Any] = {}
+    for k, v in raw.items():
+        key = k.decode("latin1") if isinstance(k, bytes) else str(k)
+        out[key] = _plain(v, key, str(path))
+    return out
+
+
+def _to_str(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        value = value.item() if value.size == 1 else value.tolist()
+    if isinstance(value, bytes):
+        value = value.decode("latin1")
+    return str(value)
+
+
+def _guess_gender(path: Path | None, d: dict[str, Any]) -> str:
+    if "gender" in d:
+        return _to_str(d["gender"]).lower()
+    name = path.name.lower() if path is not None else ""
+    for g, tags in (("female", ("female", "_f_", "_f.", "smpl_f")),
+                    ("male", ("_male", "male_", "_m_", "_m.", "smpl_m")),
+                    ("neutral", ("neutral", "_n_", "_n."))):  # fmt: skip
+        if any(t in name for t in tags):
+            return g
+    return "unknown"
+
+
+def _array(d: dict[str, Any], key: str, source: str) -> NDArray:
+    try:
+        v = d[key]
+    except KeyError:
+        raise ModelFormatError(f"{source}: missing key {key!r} (an SMPL model needs {', '.join(_REQUIRED_KEYS)})") from None
+    if sp.issparse(v):
+        v = v.toarray()
+    try:
+        a = np.asarray(v)
+    except (TypeError, ValueError) as exc:
+        raise ModelFormatError(f"{source}: {key!r} is not an array ({exc})") from None
+    if a.dtype.kind not in "biuf":
+        raise ModelFormatError(f"{source}: {key!r} has dtype {a.dtype}, expected numbers")
+    return a
+
+
+def _check_shape(a: NDArray, expected: tuple, key: str, source: str) -> None:
+    ok = a.ndim == len(expected) and all(e is None or s == e for s, e in zip(a.shape, expected))
+    if not ok:
+        exp = "(" + ", ".join("*" if e is None else str(e) for e in expected) + ")"
+        raise ModelFormatError(f"{source}: {key!r} has shape {a.shape}, expected {exp}")
+
+
+def _identify_variant(d: dict[str, Any], source: str) -> None:
+    """Refuse SMPL-H / SMPL-X / MANO files by name instead of mis-reading them."""
+    kt = d.get("kintree_table")
+    nj = None
+    if kt is not None:
+        kt = np.asarray(kt)
+        if kt.ndim == 2 and kt.shape[0] == 2:
+            nj = kt.shape[1]
+    w = d.get("weights")
+    if nj is None and w is not None and np.ndim(w) == 2:
+        nj = np.shape(w)[1]
+    if nj is None or nj == NUM_JOINTS:
+        return
+    nv = np.shape(d.get("v_template", np.zeros((0, 3))))[0]
+    if nj == 52 or "hands_components" in d or "hands_mean" in d and nj != 55:
+        what = "an SMPL-H model (52 joints: body plus articulated fingers)"
+    elif nj == 55 or nv == 10475:
+        what = "an SMPL-X model (55 joints, 10475 vertices)"
+    elif nj == 16:
+        what = "a MANO hand model (16 joints)"
+    else:
+        what = f"a model with {nj} joints"
+    raise ModelFormatError(
+        f"{source}: this is {what}; smplmocap drives the 24-joint SMPL body only. "
+        "Use the SMPL file (basicModel_*.pkl / SMPL_*.pkl) of the same release."
+    )
+
+
+def _parents_from_kintree(kt: NDArray, source: str) -> NDArray[np.int64]:
+    _check_shape(kt, (2, NUM_JOINTS), "kintree_table", source)
+    par = kt[0].astype(np.int64)
+    par[(par == _ROOT_PARENT_U32) | (par == -1)] = -1
+    if par[0] != -1 or np.any(par[1:] < 0) or np.any(par[1:] >= np.arange(1, NUM_JOINTS)):
+        raise ModelFormatError(
+            f"{source}: kintree_table parents {par.tolist()} are not a tree rooted at joint 0 "
+            "with parents before children"
+        )
+    return par
+
+
+# --------------------------------------------------------------------------------------------
+# The model
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, repr=False)
+class SMPLOutput:
+    """Posed body.
+
+    vertices : (F, N, 3) metres (translation applied); joints : (F, 24, 3) metres, world
+    positions of the joints (translation applied); glob_transforms : (F, 24, 4, 4) world
+    transform G_k of each joint's frame (rotation = joint's world rotation, translation = joint).
+    """
+
+    vertices: NDArray
+    joints: NDArray
+    glob_transforms: NDArray
+
+    def __repr__(self) -> str:
+        f, n = self.vertices.shape[:2]
+        return f"SMPLOutput(frames={f}, vertices={n}, dtype={self.vertices.dtype})"
+
+
+class SMPLModel:
+    """SMPL body model arrays plus the forward pass.
+
+    Attributes (names as in the official files):
+
+    v_template : (N, 3) rest template, metres, Y-up
+    shapedirs : (N, 3, B) shape blend shapes, B = num_betas
+    posedirs : (N, 3, 207) pose blend shapes
+    J_regressor : (24, N) dense joint regressor
+    weights : (N, 24) skinning weights
+    parents : (24,) int, -1 for the root
+    faces : (M, 3) int32
+    gender, path, is_standin, num_betas, dtype
+
+    Use :meth:`load` to build one. The stateful ``set_params`` / ``update`` / ``verts`` / ``J`` /
+    ``R`` / ``rodrigues`` layer of the seed design is kept for notebooks.
+    """
+
+    def __init__(
+        self,
+        *,
+        v_template: ArrayLike,
+        shapedirs: ArrayLike,
+        posedirs: ArrayLike,
+        J_regressor: ArrayLike,
+        weights: ArrayLike,
+        parents: ArrayLike,
+        faces: ArrayLike,
+        gender: str = "neutral",
+        path: str | None = None,
+        is_standin: bool = False,
+        model_name: str | None = None,
+        dtype: Any = np.float32,
+    ) -> None:
+        self.dtype = np.dtype(dtype)
+        self.v_template = np.ascontiguousarray(v_template, dtype=self.dtype)
+        n = self.v_template.shape[0]
+        self.shapedirs = np.ascontiguousarray(shapedirs, dtype=self.dtype)
+        self.posedirs = np.ascontiguousarray(posedirs, dtype=self.dtype)
+        self.J_regressor = np.ascontiguousarray(J_regressor, dtype=self.dtype)
+        self.weights = np.ascontiguousarray(weights, dtype=self.dtype)
+        self.parents = np.asarray(parents, dtype=np.int64).copy()
+        self.faces = np.ascontiguousarray(faces, dtype=np.int32)
+        self.gender = gender
+        self.path = path
+        self.is_standin = bool(is_standin)
+        self._model_name = model_name
+        self.num_betas = self.shapedirs.shape[2]
+        # derived, for speed
+        self._posedirs_flat = np.ascontiguousarray(
+            self.posedirs.reshape(n * 3, -1).T
+        )  # (207, 3N)
+        self._posedirs_zero = not np.any(self._posedirs_flat)
+        self._j_template = self.J_regressor @ self.v_template  # (24, 3)
+        self._joint_shapedirs = np.einsum("kn,nib->kib", self.J_regressor, self.shapedirs)
+        self._incidence: sp.csr_matrix | None = None
+        self._shape_cache: tuple[bytes, NDArray, NDArray] | None = None
+        for arr in (self.v_template, self.shapedirs, self.posedirs, self.J_regressor,
+                    self.weights, self.parents, self.faces, self._posedirs_flat,
+                    self._j_template, self._joint_shapedirs):  # fmt: skip
+            arr.setflags(write=False)
+        # seed-compatible state
+        self.pose = np.zeros((NUM_JOINTS, 3), dtype=self.dtype)
+        self.beta = np.zeros(self.num_betas, dtype=self.dtype)
+        self.trans = np.zeros(3, dtype=self.dtype)
+        self.verts: NDArray | None = None
+        self.J: NDArray | None = None
+        self.R: NDArray | None = None
+        self.G: NDArray | None = None
+
+    # ---- description -----------------------------------------------------------------------
+
+    @property
+    def name(self) -> str:
+        """Human-readable name; says "stand-in body (not SMPL)" for the bundled body."""
+        if self._model_name:
+            return self._model_name
+        if self.is_standin:
+            return "stand-in body (not SMPL)"
+        return f"SMPL {self.gender}"
+
+    @property
+    def num_vertices(self) -> int:
+        return int(self.v_template.shape[0])
+
+    @property
+    def parent(self) -> dict[int, int]:
+        """Seed-style {child: parent} dict (the root left out)."""
+        return {j: int(p) for j, p in enumerate(self.parents) if p >= 0}
+
+    def __repr__(self) -> str:
+        src = self.path or "<memory>"
+        return (f"SMPLModel(name={self.name!r}, gender={self.gender!r}, vertices={self.num_vertices}, "
+                f"num_betas={self.num_betas}, dtype={self.dtype}, path={src!r})")  # fmt: skip
+
+    # ---- loading -------------------------------------------------------------------------------
+
+    @classmethod
+    def load(
+        cls,
+        path: str | os.PathLike[str] | None = None,
+        *,
+        num_betas: int = 10,
+        dtype: Any = np.float32,
+    ) -> SMPLModel:
+        """Load a body model: official SMPL ``.pkl``, smplx-style ``.npz``, a plain pickle of arrays.
+
+        path : None for the bundled stand-in body (not SMPL).
+        num_betas : how many shape components to keep (the first ones; files hold 10, 300 or 16).
+        dtype : float32 (default) or float64 arrays.
+
+        Raises FileNotFoundError for a missing file and :class:`ModelFormatError` for anything
+        that is not a valid 24-joint SMPL-layout model (including refused pickle content).
+        """
+        standin_default = path is None
+        if path is None:
+            from .samples import standin_body_path
+
+            p = standin_body_path()
+        else:
+            p = Path(os.fspath(path)).expanduser()
+        if not p.is_file():
+            if p.is_dir():
+                raise ModelFormatError(f"{p}: is a folder; give the model file itself (.pkl or .npz)")
+            raise FileNotFoundError(f"body model not found: looked for {p.resolve()}")
+        d = _read_model_dict(p)
+        return cls.from_dict(d, path=str(p), num_betas=num_betas, dtype=dtype,
+                             standin_default=standin_default)  # fmt: skip
+
+    @classmethod
+    def from_dict(
+        cls,
+        d: dict[str, Any],
+        *,
+        path: str | None = None,
+        num_betas: int = 10,
+        dtype: Any = np.float32,
+        standin_default: bool = False,
+    ) -> SMPLModel:
+        """Build a model from a dict with the official keys (validated; see :meth:`load`)."""
+        src = path or "<dict>"
+        _identify_variant(d, src)
+        vt = _array(d, "v_template", src)
+        if vt.ndim != 2 or vt.shape[1] != 3 or vt.shape[0] < 1:
+            raise ModelFormatError(f"{src}: 'v_template' has shape {vt.shape}, expected (N, 3)")
+        n = vt.shape[0]
+        sd = _array(d, "shapedirs", src)
+        _check_shape(sd, (n, 3, None), "shapedirs", src)
+        if num_betas < 0 or sd.shape[2] < num_betas:
+            raise ModelFormatError(
+                f"{src}: asked for num_betas={num_betas} but the file has {sd.shape[2]} shape components"
+            )
+        pd = _array(d, "posedirs", src)
+        _check_shape(pd, (n, 3, NUM_POSE_FEATURES), "posedirs", src)
+        jr = _array(d, "J_regressor", src)
+        _check_shape(jr, (NUM_JOINTS, n), "J_regressor", src)
+        w = _array(d, "weights", src)
+        _check_shape(w, (n, NUM_JOINTS), "weights", src)
+        parents = _parents_from_kintree(_array(d, "kintree_table", src), src)
+        f = _array(d, "f", src)
+        if f.ndim != 2 or f.shape[1] != 3 or f.dtype.kind not in "iu":
+            raise ModelFormatError(f"{src}: 'f' (faces) has shape {f.shape} dtype {f.dtype}, expected (M, 3) integers")
+        if f.size and (f.min() < 0 or f.max() >= n):
+            raise ModelFormatError(f"{src}: 'f' refers to vertex {int(f.max())}, the model has {n}")
+        for key, a in (("v_template", vt), ("shapedirs", sd), ("posedirs", pd), ("J_regressor", jr), ("weights", w)):
+            if not np.all(np.isfinite(a)):
+                raise ModelFormatError(f"{src}: {key!r} holds NaN or infinite values")
+        is_standin = bool(np.asarray(d["is_standin"]).item()) if "is_standin" in d else False
+        model_name = _to_str(d["model_name"]) if "model_name" in d else None
+        return cls(
+            v_template=vt, shapedirs=sd[:, :, :num_betas], posedirs=pd, J_regressor=jr, weights=w,
+            parents=parents, faces=f, gender=_guess_gender(Path(src) if path else None, d),
+            path=path, is_standin=is_standin, model_name=model_name, dtype=dtype,
+        )  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        """The model as the official keys (kintree_table with -1 root parent in row 0)."""
+        kt = np.stack([self.parents, np.arange(NUM_JOINTS)]).astype(np.int64)
+        d: dict[str, Any] = {
+            "v_template": np.asarray(self.v_template), "shapedirs": np.asarray(self.shapedirs),
+            "posedirs": np.asarray(self.posedirs), "J_regressor": np.asarray(self.J_regressor),
+            "weights": np.asarray(self.weights), "kintree_table": kt, "f": np.asarray(self.faces),
+            "J": self._j_template.copy(), "gender": self.gender,
+        }  # fmt: skip
+        if self.is_standin:
+            d["is_standin"] = True
+            d["model_name"] = self.name
+        return d
+
+    def save_npz(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+        """Write the smplx-style ``.npz`` (same keys as the official files, no pickled objects)."""
+        d = self.to_dict()
+        d["gender"] = np.array(self.gender)
+        if "model_name" in d:
+            d["model_name"] = np.array(d["model_name"])
+            d["is_standin"] = np.array(True)
+        with atomic_open(path, "wb", overwrite=overwrite) as fh:
+            np.savez(fh, **d)
+        return Path(path)
+
+    def save_pkl(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+        """Write a pickle in the official layout without chumpy: plain arrays, J_regressor as a
+        scipy csc matrix, kintree_table root parent 4294967295, ``bs_style`` / ``bs_type`` strings."""
+        d = self.to_dict()
+        d["kintree_table"] = d["kintree_table"].astype(np.uint32)
+        d["kintree_table"][0, 0] = _ROOT_PARENT_U32
+        d["J_regressor"] = sp.csc_matrix(d["J_regressor"].astype(np.float64))
+        d["f"] = d["f"].astype(np.uint32)
+        d["bs_style"] = "lbs"
+        d["bs_type"] = "lrotmin"
+        for k in ("v_template", "shapedirs", "posedirs", "weights", "J"):
+            d[k] = d[k].astype(np.float64)
+        with atomic_open(path, "wb", overwrite=overwrite) as fh:
+            pickle.dump(d, fh, protocol=2)
+        return Path(path)
+
+    # ---- math entry points -----------------------------------------------------------------------
+
+    @property
+    def joint_shapedirs(self) -> NDArray:
+        """(24, 3, B): J_regressor applied to shapedirs; rest joints = J(0) + joint_shapedirs . beta."""
+        return self._joint_shapedirs
+
+    def _betas(self, betas: ArrayLike | None, frames: int | None = None) -> NDArray:
+        if betas is None:
+            return np.zeros(self.num_betas, dtype=self.dtype)
+        b = np.asarray(betas, dtype=self.dtype)
+        if b.ndim not in (1, 2) or b.shape[-1] > self.num_betas:
+            raise ValueError(f"betas have shape {b.shape}, expected ({self.num_betas},) or (F, {self.num_betas})")
+        if b.shape[-1] < self.num_betas:  # fewer given: the rest are zero
+            b = np.concatenate([b, np.zeros(b.shape[:-1] + (self.num_betas - b.shape[-1],), self.dtype)], -1)
+        if b.ndim == 2 and frames is not None and b.shape[0] not in (1, frames):
+            raise ValueError(f"betas have {b.shape[0]} frames, pose has {frames}")
+        if b.ndim == 2 and b.shape[0] == 1:
+            b = b[0]
+        return b
+
+    def rest_joints(self, betas: ArrayLike | None = None) -> NDArray:
+        """(24, 3) rest-pose joints J_regressor @ (v_template + shapedirs . betas); (F, 24, 3) for (F, B)."""
+        b = self._betas(betas)
+        return self._j_template + np.einsum("kib,...b->...ki", self._joint_shapedirs, b)
+
+    def shaped_vertices(self, betas: ArrayLike | None = None) -> NDArray:
+        """(N, 3) rest-pose vertices v_template + shapedirs . betas ((F, N, 3) for (F, B) betas)."""
+        return shape_blend(self.v_template, self.shapedirs, self._betas(betas))
+
+    def _shaped(self, b: NDArray) -> tuple[NDArray, NDArray]:
+        key = b.tobytes()
+        if self._shape_cache is not None and self._shape_cache[0] == key:
+            return self._shape_cache[1], self._shape_cache[2]
+        v_shaped = shape_blend(self.v_template, self.shapedirs, b)  # (N, 3)
+        joints = self.J_regressor @ v_shaped  # (24, 3)
+        self._shape_cache = (key, v_shaped, joints)
+        return v_shaped, joints
+
+    def _rotmats(self, pose: ArrayLike) -> tuple[NDArray, bool]:
+        p = np.asarray(pose)
+        if p.dtype.kind not in "iuf":
+            raise ValueError(f"pose has dtype {p.dtype}, expected numbers")
+        single = False
+        if p.shape == (NUM_JOINTS * 3,) or p.shape == (NUM_JOINTS, 3) or p.shape == (NUM_JOINTS, 3, 3):
+            p = p[None]
+            single = True
+        if p.ndim == 2 and p.shape[1] == NUM_JOINTS * 3:
+            rotmats = batch_rodrigues(p.reshape(-1, NUM_JOINTS, 3), dtype=self.dtype)
+        elif p.ndim == 3 and p.shape[1:] == (NUM_JOINTS, 3):
+            rotmats = batch_rodrigues(p, dtype=self.dtype)
+        elif p.ndim == 4 and p.shape[1:] == (NUM_JOINTS, 3, 3):
+            rotmats = p.astype(self.dtype, copy=False)
+        else:
+            raise ValueError(
+                f"pose has shape {np.shape(pose)}, expected (F, 72), (F, 24, 3) axis-angle or "
+                "(F, 24, 3, 3) rotation matrices (or one frame without F)"
+            )
+        if not np.all(np.isfinite(rotmats)):
+            raise ValueError("pose holds NaN or infinite values")
+        return rotmats, single
+
+    def forward(
+        self,
+        pose: ArrayLike,
+        betas: ArrayLike | None = None,
+        trans: ArrayLike | None = None,
+        *,
+        chunk: int = DEFAULT_CHUNK,
+    ) -> SMPLOutput:
+        """Pose the body (paper eqs. 1-9).
+
+        pose : (F, 72) | (F, 24, 3) axis-angle radians | (F, 24, 3, 3) rotation matrices; or one
+            frame without F (then the output keeps F = 1).
+        betas : (B,) shared by every frame, or (F, B); fewer than num_betas are zero-padded.
+        trans : (3,) or (F, 3) metres, added to vertices, joints and transforms.
+        chunk : frames per chunk (bounds the temporaries; the result arrays hold all frames).
+        Returns :class:`SMPLOutput` (vertices (F, N, 3), joints (F, 24, 3), glob_transforms (F, 24, 4, 4)).
+        """
+        rotmats, _ = self._rotmats(pose)
+        f = rotmats.shape[0]
+        b = self._betas(betas, f)
+        t = np.zeros((f, 3), self.dtype) if trans is None else np.asarray(trans, dtype=self.dtype)
+        if t.shape == (3,):
+            t = np.broadcast_to(t, (f, 3))
+        if t.shape != (f, 3):
+            raise ValueError(f"trans has shape {np.shape(trans)}, expected (3,) or ({f}, 3)")
+        n = self.num_vertices
+        verts = np.empty((f, n, 3), dtype=self.dtype)
+        joints = np.empty((f, NUM_JOINTS, 3), dtype=self.dtype)
+        glob = np.empty((f, NUM_JOINTS, 4, 4), dtype=self.dtype)
+        shared = b.ndim == 1
+        if shared:
+            v_shaped, rest_j = self._shaped(b)
+        for s in _chunks(f, max(1, int(chunk))):
+            if shared:
+                vs, rj, bb = v_shaped, rest_j, b
+            else:
+                bb = b[s]
+                vs = shape_blend(self.v_template, self.shapedirs, bb)  # (Fc, N, 3)
+                rj = np.matmul(self.J_regressor, vs)  # (Fc, 24, 3)
+            v, j, g = self._lbs_chunk(rotmats[s], bb, vs, rj)
+            v += t[s, None, :]
+            j += t[s, None, :]
+            g[..., :3, 3] += t[s, None, :]
+            verts[s], joints[s], glob[s] = v, j, g
+        return SMPLOutput(vertices=verts, joints=joints, glob_transforms=glob)
+
+    __call__ = forward
+
+    def _lbs_chunk(self, rotmats: NDArray, b: NDArray, v_shaped: NDArray, rest_j: NDArray):
+        f = rotmats.shape[0]
+        n = self.num_vertices
+        if self._posedirs_zero:
+            v_posed = v_shaped
+        else:
+            feat = pose_feature(rotmats)  # (F, 207)
+            v_posed = (feat @ self._posedirs_flat).reshape(f, n, 3)  # (F, N, 3)
+            v_posed += v_shaped
+        glob, rel = kinematic_chain(rotmats, rest_j, self.parents)
+        verts = skin_vertices(self.weights, rel, v_posed)
+        joints = np.ascontiguousarray(glob[..., :3, 3])
+        return verts, joints, glob
+
+    def vertex_normals(self, vertices: ArrayLike) -> NDArray:
+        """Unit vertex normals of posed vertices (N, 3) or (F, N, 3), incidence matrix cached."""
+        v = np.asarray(vertices)
+        if self._incidence is None or self._incidence.dtype != v.dtype:
+            self._incidence = face_vertex_matrix(self.faces, self.num_vertices, dtype=v.dtype)
+        return vertex_normals(v, self.faces, incidence=self._incidence)
+
+    # ---- seed-compatible stateful layer ---------------------------------------------------------
+
+    @staticmethod
+    def rodrigues(r: ArrayLike) -> NDArray:
+        """Axis-angle (..., 3) -> rotation matrices (..., 3, 3) (seed name; see batch_rodrigues)."""
+        return batch_rodrigues(r)
+
+    def set_params(self, pose: ArrayLike | None = None, beta: ArrayLike | None = None,
+                   trans: ArrayLike | None = None) -> NDArray:  # fmt: skip
+        """Set pose (24, 3) / (72,), beta (num_betas,), trans (3,) and recompute; returns verts."""
+        if pose is not None:
+            p = np.asarray(pose, dtype=self.dtype)
+            if p.size != NUM_JOINTS * 3:
+                raise ValueError(f"pose has shape {p.shape}, expected (24, 3) or (72,)")
+            self.pose = p.reshape(NUM_JOINTS, 3).copy()
+        if beta is not None:
+            self.beta = self._betas(beta).reshape(-1).copy()
+        if trans is not None:
+            t = np.asarray(trans, dtype=self.dtype)
+            if t.shape != (3,):
+                raise ValueError(f"trans has shape {t.shape}, expected (3,)")
+            self.trans = t.copy()
+        return self.update()
+
+    def compute_R_G(self) -> NDArray:
+        """Seed name: rotations R (24, 3, 3) from the pose and world transforms G (24, 4, 4)."""
+        self.R = batch_rodrigues(self.pose, dtype=self.dtype)
+        _, rest_j = self._shaped(self.beta)
+        glob, _ = kinematic_chain(self.R[None], rest_j, self.parents)
+        self.G = glob[0]
+        return self.G
+
+    def update(self) -> NDArray:
+        """Recompute ``verts`` (N, 3), ``J`` (24, 3) world joints and ``R`` from the state."""
+        self.R = batch_rodrigues(self.pose, dtype=self.dtype)
+        out = self.forward(self.R, self.beta, self.trans)
+        self.verts = out.vertices[0]
+        self.J = out.joints[0]
+        self.G = out.glob_transforms[0]
+        return self.verts
+
+    def pose_frame(self, pose: ArrayLike, betas: ArrayLike | None = None,
+                   trans: ArrayLike | None = None) -> tuple[NDArray, NDArray]:  # fmt: skip
+        """Fast single-frame path: (vertices (N, 3), joints (24, 3)) for one pose (24,3)/(72,)/(24,3,3)."""
+        rotmats, _ = self._rotmats(pose)
+        b = self._betas(betas)
+        v_shaped, rest_j = self._shaped(b)
+        v, j, _ = self._lbs_chunk(rotmats[:1], b, v_shaped, rest_j)
+        if trans is not None:
+            t = np.asarray(trans, dtype=self.dtype).reshape(3)
+            v += t
+            j += t
+        return v[0], j[0]
+
+
+def _chunks(total: int, size: int) -> Iterator[slice]:
+    for start in range(0, total, size):
+        yield slice(start, min(start + size, total))
