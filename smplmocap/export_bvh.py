@@ -176,7 +176,7 @@ def bvh_text(
         _close(lines, open_stack, ends, depth_of)
     lines.append("MOTION")
     lines.append(f"Frames: {nf}")
-    lines.append(f"Frame Time: {1.0 / float(sel.fps):.8f}")
+    lines.append(f"Frame Time: {1.0 / float(sel.fps):.10f}")
     header = "\n".join(lines) + "\n"
     row = " ".join(["%.6f"] * values.shape[1]) + "\n"
     body_text = (row * nf) % tuple(values.ravel().tolist())
