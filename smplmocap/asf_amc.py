@@ -30,13 +30,14 @@ convention ``0.0254 / units["length"]``). Angles are radians inside the library.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import os
 import re
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,16 +47,16 @@ from .errors import AcclaimParseError
 from .rotations import euler_to_rotmats
 
 __all__ = [
-    "Bone",
-    "Skeleton",
-    "Motion",
-    "FKResult",
-    "read_asf",
-    "read_amc",
-    "write_amc",
-    "forward_kinematics",
-    "rest_positions",
     "HUMAN_HEIGHT_RANGE",
+    "Bone",
+    "FKResult",
+    "Motion",
+    "Skeleton",
+    "forward_kinematics",
+    "read_amc",
+    "read_asf",
+    "rest_positions",
+    "write_amc",
 ]
 
 log = logging.getLogger(__name__)
@@ -134,7 +135,7 @@ class Skeleton:
             self._index.update({b.name: i for i, b in enumerate(self.bones)})
         offs = np.cumsum([0] + [len(b.dof) for b in self.bones])
         object.__setattr__(
-            self, "_slices", tuple(slice(int(a), int(b)) for a, b in zip(offs[:-1], offs[1:]))
+            self, "_slices", tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(offs))
         )
 
     @property
@@ -176,7 +177,7 @@ class Skeleton:
         p = rest_positions(self, scale=scale)
         return float(p[:, 1].max() - p[:, 1].min())
 
-    def with_scale(self, scale: float | None) -> "Skeleton":
+    def with_scale(self, scale: float | None) -> Skeleton:
         """A copy with ``length_scale`` overridden (None restores the CMU convention)."""
         return replace(self, length_scale=scale, _index={})
 
@@ -214,7 +215,7 @@ class Motion:
         """(F, len(dof)) the channel values of one bone, as in the file."""
         return self.channels[:, self.skeleton.channel_slices[self.skeleton.bone_index(name)]]
 
-    def crop(self, start: int = 0, stop: int | None = None, step: int = 1) -> "Motion":
+    def crop(self, start: int = 0, stop: int | None = None, step: int = 1) -> Motion:
         """A motion holding frames ``[start:stop:step]`` (frame numbers kept)."""
         sl = slice(start, stop, step)
         return replace(self, frame_numbers=self.frame_numbers[sl].copy(), channels=self.channels[sl].copy())
@@ -270,17 +271,26 @@ def _load_bytes(path_or_text: str | os.PathLike[str] | bytes) -> tuple[bytes, st
     return data, str(p)
 
 
-def _decode(data: bytes, path: str | None, kind: str) -> str:
-    if not data.strip():
+def _check_bytes(data: bytes, path: str | None, kind: str) -> str:
+    """Reject empty and binary input; return the encoding to use ("utf-8", else "latin-1")."""
+    if not data or data.isspace():
         raise AcclaimParseError(f"empty file, expected an {kind} file", path=path, line=1)
     nul = data.find(b"\x00")
     if nul >= 0:
         line = data.count(b"\n", 0, nul) + 1
         raise AcclaimParseError(f"binary data (NUL byte), expected an {kind} text file", path=path, line=line)
+    if data.isascii():
+        return "utf-8"
     try:
-        return data.decode("utf-8")
+        data.decode("utf-8")
+        return "utf-8"
     except UnicodeDecodeError:
-        return data.decode("latin-1")
+        log.debug("%s: not UTF-8, reading as Latin-1", path or "<text>")
+        return "latin-1"
+
+
+def _decode(data: bytes, path: str | None, kind: str) -> str:
+    return data.decode(_check_bytes(data, path, kind))
 
 
 def _strip_comment(line: str) -> str:
@@ -324,7 +334,7 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
     """
     data, path = _load_bytes(path_or_text)
     text = _decode(data, path, "ASF")
-    lines = text.splitlines()
+    lines = [line for _, line in _iter_lines(text)]
 
     # split into sections: name -> list of (lineno, stripped content)
     sections: dict[str, list[tuple[int, str]]] = {}
@@ -647,12 +657,7 @@ def read_amc(
     Raises :class:`AcclaimParseError` naming the file and the line.
     """
     data, path = _load_bytes(path_or_text)
-    text = _decode(data, path, "AMC")
-    encoding = "utf-8"
-    try:
-        data.decode("utf-8")
-    except UnicodeDecodeError:
-        encoding = "latin-1"
+    encoding = _check_bytes(data, path, "AMC")
     # header: ':' keywords, '#' comments, blank lines, up to the first frame number
     angle_unit = skeleton.units.get("angle", "deg")
     pos = 0
@@ -686,6 +691,7 @@ def read_amc(
         raise AcclaimParseError("no frames found (expected a frame number line)", path=path, line=max(lineno, 1))
     result = _amc_fast(data, body_start, skeleton, encoding)
     if result is None:
+        text = data.decode(encoding)
         frame_numbers, channels = _amc_slow(text, skeleton, path, allow_truncated=allow_truncated)
     else:
         frame_numbers, channels = result
@@ -700,7 +706,7 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
     text into whitespace tokens and converts all values of a chunk of frames at once. Any
     deviation (comments, blank lines, another bone order, wrong counts) returns None.
     """
-    if b"#" in data[start:]:
+    if data.find(b"#", start) >= 0:
         return None
     # layout from the first frame
     layout: list[int] = []  # bone index per bone line
@@ -769,7 +775,9 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         if not (nf * lines_per_frame - 1 <= nl <= nf * lines_per_frame):
             return None
         for c, nm in zip(name_cols, names):
-            if toks[c::period].count(nm) != nf:
+            # tokens hold no whitespace, so the joined column equals the expected text exactly
+            # when every token in it is the expected name
+            if b" ".join(toks[c::period]) != (nm + b" ") * (nf - 1) + nm:
                 return None
         heads = toks[0::period]
         try:
@@ -778,11 +786,12 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
             return None
         if not all(h.isdigit() for h in heads):
             return None
-        obj = np.array(toks, dtype=object).reshape(nf, period)
+        obj = np.array(toks, dtype=object).reshape(nf, period)  # (nf, period) in file order
         try:
             vals = obj[:, value_idx].astype(np.float64)  # (nf, C) in layout order
         except (ValueError, TypeError):
             return None
+        del obj
         if identity:
             ch = vals
         else:
@@ -796,19 +805,21 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
 
 
 def _iter_lines(text: str) -> Iterator[tuple[int, str]]:
-    """(1-based line number, line) lazily, for LF, CRLF or CR endings."""
-    for i, line in enumerate(text.splitlines() if len(text) < (64 << 20) else _lazy_lines(text), start=1):
-        yield i, line
+    """(1-based line number, line) lazily, for LF, CRLF or (old Mac) CR-only endings.
 
-
-def _lazy_lines(text: str) -> Iterable[str]:
+    Only ``\n`` (or ``\r`` when the text has no ``\n``) ends a line, so line numbers match what
+    editors show even for Latin-1 text holding other control characters.
+    """
+    sep = "\n" if "\n" in text or "\r" not in text else "\r"
     pos = 0
     n = len(text)
+    ln = 0
     while pos < n:
-        end = text.find("\n", pos)
+        end = text.find(sep, pos)
         if end < 0:
             end = n
-        yield text[pos:end].rstrip("\r")
+        ln += 1
+        yield ln, text[pos:end].rstrip("\r")
         pos = end + 1
 
 
@@ -984,6 +995,74 @@ def rest_positions(skeleton: Skeleton, *, scale: float | None = None) -> NDArray
     return out
 
 
+@dataclass(frozen=True)
+class _FKPlan:
+    """Index tables for :func:`forward_kinematics`, computed once per skeleton."""
+
+    rot_cols: NDArray[np.intp]  # (R,) channel columns holding rotation angles
+    groups: tuple  # per slot count k in 1..3: (bones (n,), rows (n, k) into rot_cols, axes u (n, k, 3))
+    no_rot: NDArray[np.intp]  # bones without rotation dofs
+    levels: tuple  # per tree depth >= 1: (bones, their parents)
+    vec: NDArray[np.float64]  # (B, 3) length * direction, length units
+    specials: tuple  # bones with translation or length dofs: (b, tcols, lcol)
+    root_t: tuple  # root TX TY TZ columns, -1 when absent
+
+
+def _fk_plan(skeleton: Skeleton) -> _FKPlan:
+    plan = getattr(skeleton, "_fk_plan_cache", None)
+    if plan is not None:
+        return plan
+    B = len(skeleton.bones)
+    rot_cols: list[int] = []
+    per_k: dict[int, list] = {1: [], 2: [], 3: []}
+    no_rot = []
+    specials = []
+    root_t: list[int] = [-1, -1, -1]
+    for b, (bone, sl) in enumerate(zip(skeleton.bones, skeleton.channel_slices)):
+        order, rcols, tcols, lcol = _bone_dof_columns(bone, sl, b == 0)
+        if order:
+            rows = []
+            for c in rcols:
+                rows.append(len(rot_cols))
+                rot_cols.append(c)
+            C = bone.C
+            # C R_k(a) C^-1 is the rotation by a about u = C e_k
+            u = np.array([C[:, "XYZ".index(ax)] for ax in order])  # (k, 3)
+            per_k[len(order)].append((b, rows, u))
+        else:
+            no_rot.append(b)
+        if b == 0:
+            root_t = list(tcols)
+        elif lcol >= 0 or any(c >= 0 for c in tcols):
+            specials.append((b, tuple(tcols), lcol))
+    groups = []
+    for k in (1, 2, 3):
+        items = per_k[k]
+        if items:
+            groups.append((
+                np.array([i[0] for i in items], dtype=np.intp),
+                np.array([i[1] for i in items], dtype=np.intp).reshape(len(items), k),
+                np.array([i[2] for i in items]).reshape(len(items), k, 3),
+            ))
+        else:
+            groups.append(None)
+    depth = np.zeros(B, dtype=np.int64)
+    for b in range(1, B):
+        depth[b] = depth[skeleton.parents[b]] + 1
+    levels = []
+    for d in range(1, int(depth.max()) + 1 if B > 1 else 1):
+        idx = np.flatnonzero(depth == d)
+        levels.append((idx, skeleton.parents[idx]))
+    plan = _FKPlan(
+        rot_cols=np.array(rot_cols, dtype=np.intp), groups=tuple(groups),
+        no_rot=np.array(no_rot, dtype=np.intp), levels=tuple(levels),
+        vec=np.array([bone.direction * bone.length for bone in skeleton.bones]).reshape(B, 3),
+        specials=tuple(specials), root_t=tuple(root_t),
+    )
+    object.__setattr__(skeleton, "_fk_plan_cache", plan)
+    return plan
+
+
 def forward_kinematics(
     skeleton: Skeleton, motion: Motion | NDArray[np.float64], *, scale: float | None = None,
     angle_unit: str | None = None,
@@ -995,6 +1074,11 @@ def forward_kinematics(
     scale : metres per length unit; default ``skeleton.scale`` (CMU: 0.0254 / units.length).
     Returns :class:`FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3) m,
     root_position (F, 3) m.
+
+    Implementation: ``C_b R_k(a) C_b^-1`` is the rotation by ``a`` about ``u = C_b e_k``, so each
+    ``L_b`` is a product of rotations about fixed per-bone axes. These are composed as quaternions
+    for all frames and bones at once (bones grouped by dof count, arrays bone-major ``(n, F)``),
+    then ``W_b = W_parent L_b`` is walked one tree level at a time (about 10 levels for CMU).
     """
     if isinstance(motion, Motion):
         channels = motion.channels
@@ -1008,44 +1092,109 @@ def forward_kinematics(
     if scale is not None and scale != skeleton.scale:
         _check_height(skeleton, s)
     to_rad = math.pi / 180.0 if unit == "deg" else 1.0
+    plan = _fk_plan(skeleton)
     F = channels.shape[0]
     B = len(skeleton.bones)
-    glob = np.empty((F, B, 3, 3))  # W_b
-    pos = np.empty((F, B, 3))  # far ends, metres
 
-    for b, (bone, sl) in enumerate(zip(skeleton.bones, skeleton.channel_slices)):
-        is_root = b == 0
-        order, rcols, tcols, lcol = _bone_dof_columns(bone, sl, is_root)
-        C = bone.C  # (3, 3)
-        if order:
-            M = euler_to_rotmats(channels[:, rcols] * to_rad, order)  # (F, 3, 3)
-            L = C @ M @ C.T  # (F, 3, 3)  C M C^-1
-        else:
-            L = None
-        if is_root:
-            glob[:, 0] = L if L is not None else np.eye(3)
-            t = np.zeros((F, 3))
-            for k, c in enumerate(tcols):
-                if c >= 0:
-                    t[:, k] = channels[:, c]
-            pos[:, 0] = (skeleton.root_position + t) * s  # (F, 3)
+    # cos and sin of the half angles via t = tan(angle / 4) (one transcendental call)
+    t = np.ascontiguousarray(channels[:, plan.rot_cols].T)  # (R, F) angles as in the file
+    t *= 0.25 * to_rad
+    np.tan(t, out=t)
+    t2 = t * t  # (R, F)
+    den = 1.0 + t2
+    np.reciprocal(den, out=den)  # 1 / (1 + t^2)
+    ch = (1.0 - t2) * den  # cos(angle / 2), (R, F)
+    sh = 2.0 * t * den  # sin(angle / 2), (R, F)
+    del t, t2, den
+
+    # L_b as quaternions (w, x, y, z), bone-major: Q (4, B, F)
+    Q = np.empty((4, B, F))
+    Q[0, plan.no_rot] = 1.0
+    Q[1:, plan.no_rot] = 0.0
+    for k, grp in zip((1, 2, 3), plan.groups):
+        if grp is None:
             continue
-        p = skeleton.parents[b]
-        Wp = glob[:, p]  # (F, 3, 3)
-        glob[:, b] = Wp if L is None else Wp @ L  # (F, 3, 3)
-        start = pos[:, p]  # (F, 3)
-        if any(c >= 0 for c in tcols):
-            t = np.zeros((F, 3))
+        idx, rows, u = grp
+        c0, s0 = ch[rows[:, 0]], sh[rows[:, 0]]  # (n, F)
+        u0 = u[:, 0, :, None]  # (n, 3, 1)
+        if k == 1:
+            Q[0, idx] = c0
+            for i in range(3):
+                Q[1 + i, idx] = s0 * u0[:, i]
+            continue
+        # q01 = q(u1, a1) q(u0, a0)
+        c1, s1 = ch[rows[:, 1]], sh[rows[:, 1]]
+        u1 = u[:, 1, :, None]
+        d10 = np.sum(u[:, 1] * u[:, 0], axis=-1)[:, None]  # (n, 1)
+        x10 = np.cross(u[:, 1], u[:, 0])[:, :, None]  # (n, 3, 1)
+        cs, sc, ss = c1 * s0, s1 * c0, s1 * s0  # (n, F)
+        w = c1 * c0 - ss * d10
+        v = [cs * u0[:, i] + sc * u1[:, i] + ss * x10[:, i] for i in range(3)]  # 3 x (n, F)
+        if k == 2:
+            Q[0, idx] = w
+            for i in range(3):
+                Q[1 + i, idx] = v[i]
+            continue
+        # q = q(u2, a2) q01
+        c2, s2 = ch[rows[:, 2]], sh[rows[:, 2]]
+        u2 = u[:, 2, :, None]
+        a = [s2 * u2[:, i] for i in range(3)]  # sin(a2 / 2) u2, 3 x (n, F)
+        Q[0, idx] = c2 * w - (a[0] * v[0] + a[1] * v[1] + a[2] * v[2])
+        Q[1, idx] = c2 * v[0] + w * a[0] + (a[1] * v[2] - a[2] * v[1])
+        Q[2, idx] = c2 * v[1] + w * a[1] + (a[2] * v[0] - a[0] * v[2])
+        Q[3, idx] = c2 * v[2] + w * a[2] + (a[0] * v[1] - a[1] * v[0])
+    del ch, sh
+
+    # W_b = W_parent L_b, one tree level at a time (Q becomes W)
+    for idx, par in plan.levels:
+        aw, ax, ay, az = Q[:, par]  # (n, F) each
+        bw, bx, by, bz = Q[:, idx]
+        Q[0, idx] = aw * bw - ax * bx - ay * by - az * bz
+        Q[1, idx] = aw * bx + ax * bw + ay * bz - az * by
+        Q[2, idx] = aw * by - ax * bz + ay * bw + az * bx
+        Q[3, idx] = aw * bz + ax * by - ay * bx + az * bw
+    w, x, y, z = Q  # (B, F) each
+
+    # world rotation matrices: 9 components (B, F), written into (F, B, 3, 3)
+    x2, y2, z2 = 2.0 * x, 2.0 * y, 2.0 * z
+    xx, yy, zz = x * x2, y * y2, z * z2
+    xy, xz, yz = x * y2, x * z2, y * z2
+    wx, wy, wz = w * x2, w * y2, w * z2
+    r = (
+        (1.0 - (yy + zz), xy - wz, xz + wy),
+        (xy + wz, 1.0 - (xx + zz), yz - wx),
+        (xz - wy, yz + wx, 1.0 - (xx + yy)),
+    )
+    glob = np.empty((F, B, 3, 3))
+    for i in range(3):
+        for j in range(3):
+            glob[:, :, i, j] = r[i][j].T
+
+    # far ends: parent's + W_b (length_b * scale * direction_b); bone-major P (3, B, F)
+    vec = plan.vec * s  # (B, 3) metres
+    vx, vy, vz = vec[:, 0, None], vec[:, 1, None], vec[:, 2, None]  # (B, 1)
+    P = np.empty((3, B, F))
+    for i in range(3):
+        P[i] = r[i][0] * vx + r[i][1] * vy + r[i][2] * vz
+    for b, tcols, lcol in plan.specials:  # translation / length dofs (not in CMU files)
+        if lcol >= 0:  # length + l along the rotated direction
+            length = (skeleton.bones[b].length + channels[:, lcol]) * s  # (F,)
+            P[:, b] = (glob[:, b] @ skeleton.bones[b].direction).T * length
+        if any(c >= 0 for c in tcols):  # start moved by W_parent C_b (tx, ty, tz)
+            tr = np.zeros((F, 3))
             for k, c in enumerate(tcols):
                 if c >= 0:
-                    t[:, k] = channels[:, c]
-            start = start + np.einsum("fij,fj->fi", Wp, t @ C.T) * s  # (F, 3)  W_parent C_b t
-        if lcol >= 0:
-            length = (bone.length + channels[:, lcol]) * s  # (F,)
-            offset = (glob[:, b] @ bone.direction) * length[:, None]
-        else:
-            offset = glob[:, b] @ (bone.direction * (bone.length * s))  # (F, 3)
-        pos[:, b] = start + offset
+                    tr[:, k] = channels[:, c]
+            Wp = glob[:, skeleton.parents[b]]  # (F, 3, 3)
+            P[:, b] += (np.einsum("fij,fj->fi", Wp, tr @ skeleton.bones[b].C.T) * s).T
+    # root position = (position + (TX, TY, TZ)) * scale
+    for i, c in enumerate(plan.root_t):
+        P[i, 0] = skeleton.root_position[i] * s
+        if c >= 0:
+            P[i, 0] += channels[:, c] * s
+    for idx, par in plan.levels:
+        P[:, idx] += P[:, par]
+    pos = np.ascontiguousarray(P.transpose(2, 1, 0))  # (F, B, 3)
     return FKResult(
         glob_rotmats=glob, positions=pos, root_position=pos[:, 0].copy(),
         bone_names=skeleton.bone_names, parents=skeleton.parents.copy(), scale=s,
