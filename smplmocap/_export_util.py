@@ -104,6 +104,19 @@ def check_motion(motion: Any, model: Any) -> None:
         raise ExportError(f"motion fps must be positive, got {motion.fps!r}")
 
 
+def prepare_motion(
+    motion: Any, model: Any, spec: str | slice | None
+) -> tuple[Any, NDArray[np.int64]]:
+    """Check ``motion`` against ``model``, bring it to the library's Y-up frame (an AMASS-style
+    Z-up ``SMPLMotion`` is turned back with ``to_up("y")``) and select the frames."""
+    check_motion(motion, model)
+    if str(getattr(motion, "up", "y")).lower() != "y":
+        if not hasattr(motion, "to_up"):
+            raise ExportError(f"motion is {motion.up!r}-up and cannot be turned to Y-up")
+        motion = motion.to_up("y", model=model)
+    return select_motion(motion, spec)
+
+
 def select_motion(motion: Any, spec: str | slice | None) -> tuple[Any, NDArray[np.int64]]:
     """(motion restricted to the selected frames, their indices (K,) in the original motion)."""
     idx = frame_indices(spec, int(np.asarray(motion.pose).shape[0]))

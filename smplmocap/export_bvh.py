@@ -35,10 +35,9 @@ from scipy.spatial.transform import Rotation
 from ._export_util import (
     ExportError,
     RestBody,
-    check_motion,
     load_model,
+    prepare_motion,
     rest_body,
-    select_motion,
     up_rotation,
 )
 from ._io import atomic_open, check_writable
@@ -125,8 +124,7 @@ def bvh_text(
         raise ExportError(f"BVH units must be 'm' or 'cm', got {units!r}")
     scale = _UNITS[units]
     model = load_model(model)
-    check_motion(motion, model)
-    sel, _ = select_motion(motion, frames)
+    sel, _ = prepare_motion(motion, model, frames)
     U = up_rotation(up)  # (3, 3)
     body = rest_body(model, sel.betas)
     parents = body.parents

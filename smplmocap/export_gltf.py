@@ -37,11 +37,10 @@ from . import __version__
 from ._export_util import (
     ExportError,
     RestBody,
-    check_motion,
     default_name,
     load_model,
+    prepare_motion,
     rest_body,
-    select_motion,
     up_rotation,
 )
 from ._io import atomic_path
@@ -201,12 +200,11 @@ def build_gltf(
     """
     gl = _pygltflib()
     model = load_model(model)
-    check_motion(motion, model)
     interpolation = interpolation.upper()
     if interpolation not in ("LINEAR", "STEP"):
         raise ExportError(f"interpolation must be LINEAR or STEP, got {interpolation!r}")
     up_R = up_rotation(up)
-    sel, idx = select_motion(motion, frames)
+    sel, idx = prepare_motion(motion, model, frames)
     body: RestBody = rest_body(model, motion.betas)
     nj = body.joints.shape[0]
     pose = np.asarray(sel.pose, dtype=np.float64)  # (F, J, 3)

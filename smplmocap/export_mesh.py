@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._export_util import ExportError, check_motion, load_model, select_motion, up_rotation
+from ._export_util import ExportError, load_model, prepare_motion, up_rotation
 from ._io import atomic_open, atomic_path, check_writable
 from .errors import MissingDependencyError, OutputExistsError
 
@@ -140,9 +140,8 @@ def export_mesh_sequence(
     if fmt not in MESH_FORMATS:
         raise ExportError(f"mesh format must be one of {', '.join(MESH_FORMATS)}, got {format!r}")
     model = load_model(model)
-    check_motion(motion, model)
     up_rotation(up)
-    sel, idx = select_motion(motion, frames)
+    sel, idx = prepare_motion(motion, model, frames)
     out_p = Path(out)
     faces = np.asarray(model.faces)
     bar = _progress(progress, idx.size, out_p)
