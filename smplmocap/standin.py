@@ -300,9 +300,9 @@ def skin_weights(v: NDArray, joints: NDArray) -> NDArray[np.float64]:
     w = np.zeros((v.shape[0], NUM_JOINTS))
     # torso chain along +y: pelvis | spine1 | spine2 | spine3 | neck | head
     tor = _chain([
-        _ss(y, J["spine1"][1] - 0.05, J["spine1"][1] + 0.04),
-        _ss(y, J["spine2"][1] - 0.03, J["spine2"][1] + 0.025),
-        _ss(y, J["spine3"][1] - 0.02, J["spine3"][1] + 0.04),
+        _ss(y, J["spine1"][1] - 0.06, J["spine1"][1] + 0.06),
+        _ss(y, J["spine2"][1] - 0.06, J["spine2"][1] + 0.05),
+        _ss(y, J["spine3"][1] - 0.04, J["spine3"][1] + 0.07),
         _ss(y, J["neck"][1] - 0.05, J["neck"][1] + 0.02),
         _ss(y, J["head"][1] - 0.015, J["head"][1] + 0.03),
     ])  # fmt: skip
@@ -429,7 +429,7 @@ def shape_directions(v: NDArray, joints: NDArray, weights: NDArray) -> NDArray[n
     # 5 shoulder width: arms and shoulders 1.5 cm per unit further out
     dirs[:, 0, 5] = sx * 0.015 * _ss(ax, 0.02, J["left_shoulder"][0]) * _ss(y, 0.0, 0.12)
     # 6 hip width: legs 1.2 cm per unit further out
-    dirs[:, 0, 6] = sx * 0.012 * _ss(ax, 0.0, J["left_hip"][0]) * (1.0 - _ss(y, J["spine1"][1] - 0.05, J["spine1"][1] + 0.05))
+    dirs[:, 0, 6] = sx * 0.012 * _ss(ax, 0.0, 0.035) * (1.0 - _ss(y, J["spine1"][1] - 0.05, J["spine1"][1] + 0.05))
     # 7 neck length: head 1.5 cm per unit higher, neck stretches
     head_y = J["head"][1]
     dirs[:, 1, 7] = 0.015 * _ss(y, neck_y - 0.02, head_y) * (1.0 - _ss(ax, 0.14, 0.2))
@@ -474,16 +474,12 @@ def build_standin(h: float = 0.018) -> dict[str, NDArray]:
 
 
 def write_standin(path: str | Path, *, overwrite: bool = True, h: float = 0.018) -> Path:
-    """Build the stand-in body and write it as a compressed ``.npz`` (float32 arrays, sparse-free)."""
+    """Build the stand-in body and write it as a compressed ``.npz`` (float64 arrays, no pickles)."""
     from ._io import atomic_open
 
     d = build_standin(h)
-    out = {}
-    for k, a in d.items():
-        a = np.asarray(a)
-        if a.dtype == np.float64 and k != "J_regressor":
-            a = a.astype(np.float32)
-        out[k] = a
+    # float64 throughout, so that a float64 load is exact (weights sum to 1 to 1e-16)
+    out = {k: np.asarray(a) for k, a in d.items()}
     with atomic_open(path, "wb", overwrite=overwrite) as fh:
         np.savez_compressed(fh, **out)
     return Path(path)

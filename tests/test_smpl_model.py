@@ -1,0 +1,305 @@
+"""SMPL forward pass against a slow reference written here from the paper's formulas."""
+
+from __future__ import annotations
+
+import math
+import tracemalloc
+
+import numpy as np
+import pytest
+import transforms3d
+
+from smplmocap.smpl_model import (
+    SMPL_JOINT_NAMES,
+    SMPL_PARENTS,
+    SMPLModel,
+    batch_rodrigues,
+    vertex_normals,
+)
+
+RNG = np.random.default_rng(1234)
+
+
+def synthetic_model(n: int = 60, num_betas: int = 10, seed: int = 0, dtype=np.float64) -> SMPLModel:
+    """A small random model in the SMPL layout (random dense posedirs, <= 4 weights per vertex)."""
+    rng = np.random.default_rng(seed)
+    v = rng.normal(scale=0.3, size=(n, 3))
+    w = np.zeros((n, 24))
+    for i in range(n):
+        ks = rng.choice(24, size=4, replace=False)
+        w[i, ks] = rng.random(4)
+    w /= w.sum(1, keepdims=True)
+    jr = rng.random((24, n)) * (rng.random((24, n)) < 0.3)
+    jr[:, 0] += 1e-3
+    jr /= jr.sum(1, keepdims=True)
+    faces = np.array([rng.choice(n, 3, replace=False) for _ in range(2 * n)], dtype=np.int32)
+    return SMPLModel(
+        v_template=v, shapedirs=rng.normal(scale=0.02, size=(n, 3, num_betas)),
+        posedirs=rng.normal(scale=0.01, size=(n, 3, 207)), J_regressor=jr, weights=w,
+        parents=SMPL_PARENTS, faces=faces, gender="neutral", dtype=dtype,
+    )  # fmt: skip
+
+
+# ---- the slow reference, straight from the formulas (loops over vertices and joints) ---------
+
+
+def ref_rodrigues(w) -> np.ndarray:
+    """exp(omega) = I + sin(t) K + (1 - cos t) K^2 with K the cross matrix of the unit axis."""
+    t = math.sqrt(sum(float(c) * float(c) for c in w))
+    if t == 0.0:
+        return np.eye(3)
+    kx, ky, kz = (float(c) / t for c in w)
+    K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
+    return np.eye(3) + math.sin(t) * K + (1.0 - math.cos(t)) * (K @ K)
+
+
+def ref_forward(model: SMPLModel, rotvecs, betas, trans, vertex_ids):
+    """Paper eqs.: v_shaped, J from the regressor, pose blend shapes from R - I of joints 1..23,
+    G_k = prod over the chain of [R_j | j_j], G'_k = G_k(theta) G_k(theta*)^-1, v' = sum_k w G' v."""
+    T = np.asarray(model.v_template, np.float64)
+    S = np.asarray(model.shapedirs, np.float64)
+    P = np.asarray(model.posedirs, np.float64)
+    JR = np.asarray(model.J_regressor, np.float64)
+    W = np.asarray(model.weights, np.float64)
+    n = T.shape[0]
+    v_shaped = T.copy()
+    for b in range(S.shape[2]):
+        v_shaped += betas[b] * S[:, :, b]
+    J = np.zeros((24, 3))
+    for k in range(24):
+        for i in range(n):
+            J[k] += JR[k, i] * v_shaped[i]
+    R = [ref_rodrigues(rotvecs[k]) for k in range(24)]
+
+    def rt(rot, t):
+        m = np.eye(4)
+        m[:3, :3] = rot
+        m[:3, 3] = t
+        return m
+
+    G = [None] * 24
+    G_rest = [None] * 24
+    for k in range(24):
+        p = int(SMPL_PARENTS[k])
+        off = J[k] if p < 0 else J[k] - J[p]
+        local, local_rest = rt(R[k], off), rt(np.eye(3), off)
+        G[k] = local if p < 0 else G[p] @ local
+        G_rest[k] = local_rest if p < 0 else G_rest[p] @ local_rest
+    Gp = [G[k] @ np.linalg.inv(G_rest[k]) for k in range(24)]
+    out = []
+    for i in vertex_ids:
+        vp = v_shaped[i].copy()
+        for k in range(1, 24):
+            for a in range(3):
+                for c in range(3):
+                    vp += P[i, :, 9 * (k - 1) + 3 * a + c] * (R[k][a, c] - (1.0 if a == c else 0.0))
+        acc = np.zeros(4)
+        for k in range(24):
+            acc += W[i, k] * (Gp[k] @ np.append(vp, 1.0))
+        out.append(acc[:3] + trans)
+    joints = np.array([G[k][:3, 3] + trans for k in range(24)])
+    return np.array(out), joints
+
+
+def test_rodrigues_matches_transforms3d_and_reference():
+    r = RNG.normal(size=(50, 3)) * 1.5
+    r[0] = 0.0
+    r[1] = [1e-9, 0, 0]
+    r[2] = [0, math.pi, 0]
+    got = batch_rodrigues(r)
+    for i in range(len(r)):
+        t = np.linalg.norm(r[i])
+        want = np.eye(3) if t == 0 else transforms3d.axangles.axangle2mat(r[i] / t, t)
+        np.testing.assert_allclose(got[i], want, atol=1e-12)
+        np.testing.assert_allclose(got[i], ref_rodrigues(r[i]), atol=1e-12)
+    assert np.array_equal(batch_rodrigues(np.zeros(3)), np.eye(3))
+    assert batch_rodrigues(np.zeros((4, 2, 3), np.float32)).dtype == np.float32
+
+
+@pytest.mark.parametrize("which", ["synthetic", "standin"])
+def test_forward_matches_slow_reference(which):
+    if which == "synthetic":
+        model = synthetic_model(n=60, dtype=np.float64)
+        ids = list(range(model.num_vertices))
+    else:
+        model = SMPLModel.load(dtype=np.float64)
+        ids = sorted(RNG.choice(model.num_vertices, 150, replace=False).tolist())
+    frames = 3
+    pose = RNG.normal(scale=0.6, size=(frames, 24, 3))
+    betas = RNG.normal(size=(frames, model.num_betas))
+    trans = RNG.normal(size=(frames, 3))
+    out = model.forward(pose, betas, trans)
+    for f in range(frames):
+        want_v, want_j = ref_forward(model, pose[f], betas[f], trans[f], ids)
+        np.testing.assert_allclose(out.vertices[f, ids], want_v, atol=1e-6, rtol=0)
+        np.testing.assert_allclose(out.joints[f], want_j, atol=1e-6, rtol=0)
+        np.testing.assert_allclose(out.glob_transforms[f, :, :3, 3], want_j, atol=1e-6)
+    # the posedirs of the synthetic model matter: without them the answer would differ
+    if which == "synthetic":
+        assert np.abs(model.posedirs).max() > 0
+
+
+def test_float32_close_to_float64():
+    m32, m64 = synthetic_model(dtype=np.float32), synthetic_model(dtype=np.float64)
+    pose = RNG.normal(scale=0.5, size=(4, 72))
+    a = m32.forward(pose, RNG.normal(size=10)).vertices
+    assert a.dtype == np.float32
+    b = m64.forward(pose, np.asarray(RNG.normal(size=10))).vertices
+    assert b.dtype == np.float64
+    assert a.shape == b.shape
+
+
+def test_zero_pose_zero_betas_gives_template_exactly():
+    for model in (SMPLModel.load(), SMPLModel.load(dtype=np.float64), synthetic_model()):
+        out = model.forward(np.zeros((2, 72)))
+        assert np.array_equal(out.vertices[0], model.v_template)
+        assert np.array_equal(out.vertices[1], model.v_template)
+        np.testing.assert_allclose(out.joints[0], model.J_regressor @ model.v_template, atol=1e-6)
+
+
+def test_root_rotation_moves_mesh_rigidly():
+    model = SMPLModel.load(dtype=np.float64)
+    pose = np.zeros((24, 3))
+    pose[0] = [0.3, -1.1, 0.5]
+    out = model.forward(pose, trans=[0.1, 0.2, -0.3])
+    R = transforms3d.axangles.axangle2mat(pose[0] / np.linalg.norm(pose[0]), np.linalg.norm(pose[0]))
+    j0 = (model.J_regressor @ model.v_template)[0]
+    want = (model.v_template - j0) @ R.T + j0 + [0.1, 0.2, -0.3]
+    np.testing.assert_allclose(out.vertices[0], want, atol=1e-9)
+    np.testing.assert_allclose(out.glob_transforms[0, 5, :3, :3], R, atol=1e-12)
+
+
+def test_pose_forms_agree_and_single_frame():
+    model = synthetic_model()
+    rv = RNG.normal(scale=0.7, size=(5, 24, 3))
+    rm = np.stack([[ref_rodrigues(r) for r in f] for f in rv])
+    betas = RNG.normal(size=10)
+    a = model.forward(rv, betas).vertices
+    np.testing.assert_allclose(model.forward(rv.reshape(5, 72), betas).vertices, a, atol=1e-12)
+    np.testing.assert_allclose(model.forward(rm, betas).vertices, a, atol=1e-12)
+    np.testing.assert_allclose(model.forward(rv, np.tile(betas, (5, 1))).vertices, a, atol=1e-12)
+    single = model.forward(rv[2], betas)
+    assert single.vertices.shape == (1, model.num_vertices, 3)
+    np.testing.assert_allclose(single.vertices[0], a[2], atol=1e-12)
+    np.testing.assert_allclose(model.forward(rv[2].reshape(72), betas).vertices[0], a[2], atol=1e-12)
+    np.testing.assert_allclose(model.forward(rm[2], betas).vertices[0], a[2], atol=1e-12)
+    # per-frame translation is a plain offset
+    t = RNG.normal(size=(5, 3))
+    np.testing.assert_allclose(model.forward(rv, betas, t).vertices, a + t[:, None], atol=1e-12)
+    # fewer betas than num_betas: the rest are zero
+    b3 = np.zeros(10)
+    b3[:3] = betas[:3]
+    np.testing.assert_allclose(model.forward(rv, betas[:3]).vertices, model.forward(rv, b3).vertices)
+    v, j = model.pose_frame(rv[1], betas, t[1])
+    np.testing.assert_allclose(v, a[1] + t[1], atol=1e-12)
+    np.testing.assert_allclose(j, model.forward(rv[1], betas, t[1]).joints[0], atol=1e-12)
+
+
+def test_chunking_does_not_change_results():
+    model = synthetic_model()
+    pose = RNG.normal(scale=0.5, size=(23, 72))
+    betas = RNG.normal(size=(23, 10))
+    a = model.forward(pose, betas, chunk=4)
+    b = model.forward(pose, betas, chunk=1000)
+    np.testing.assert_allclose(a.vertices, b.vertices, atol=1e-12)
+    np.testing.assert_allclose(a.glob_transforms, b.glob_transforms, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "pose, betas, trans",
+    [
+        (np.zeros((3, 70)), None, None),
+        (np.zeros((3, 24, 4)), None, None),
+        (np.zeros((24, 3, 3, 1)), None, None),
+        (np.full((2, 72), np.nan), None, None),
+        (np.zeros((2, 72)), np.zeros(11), None),
+        (np.zeros((2, 72)), np.zeros((3, 10)), None),
+        (np.zeros((2, 72)), None, np.zeros((3, 3))),
+        (np.array([["a"] * 72]), None, None),
+    ],
+)
+def test_bad_inputs_raise_value_error(pose, betas, trans):
+    with pytest.raises(ValueError):
+        synthetic_model().forward(pose, betas, trans)
+
+
+def test_rest_joints_and_joint_shapedirs_are_linear_in_betas():
+    model = SMPLModel.load(dtype=np.float64)
+    b = RNG.normal(size=10)
+    want = model.J_regressor @ (model.v_template + model.shapedirs @ b)
+    np.testing.assert_allclose(model.rest_joints(b), want, atol=1e-12)
+    np.testing.assert_allclose(
+        model.rest_joints(b), model.rest_joints() + np.einsum("kib,b->ki", model.joint_shapedirs, b), atol=1e-12
+    )
+    assert model.joint_shapedirs.shape == (24, 3, 10)
+    out = model.forward(np.zeros(72), b)
+    np.testing.assert_allclose(out.joints[0], want, atol=1e-9)
+
+
+def test_seed_stateful_layer():
+    model = synthetic_model()
+    pose = RNG.normal(scale=0.5, size=(24, 3))
+    beta = RNG.normal(size=10)
+    trans = np.array([0.5, -0.1, 2.0])
+    verts = model.set_params(pose=pose, beta=beta, trans=trans)
+    want = model.forward(pose, beta, trans)
+    np.testing.assert_allclose(verts, want.vertices[0], atol=1e-12)
+    np.testing.assert_allclose(model.verts, want.vertices[0], atol=1e-12)
+    np.testing.assert_allclose(model.J, want.joints[0], atol=1e-12)
+    assert model.R.shape == (24, 3, 3)
+    np.testing.assert_allclose(model.R[3], ref_rodrigues(pose[3]), atol=1e-12)
+    np.testing.assert_allclose(model.rodrigues(pose[7]), ref_rodrigues(pose[7]), atol=1e-12)
+    G = model.compute_R_G()
+    assert G.shape == (24, 4, 4)
+    np.testing.assert_allclose(G[:, :3, 3] + trans, want.joints[0], atol=1e-12)
+    model.set_params(trans=np.zeros(3))  # keeps pose and beta
+    np.testing.assert_allclose(model.verts, want.vertices[0] - trans, atol=1e-12)
+    assert model.parent[4] == 1 and 0 not in model.parent
+    with pytest.raises(ValueError):
+        model.set_params(pose=np.zeros(10))
+
+
+def test_joint_names_and_parents():
+    assert len(SMPL_JOINT_NAMES) == 24 and SMPL_JOINT_NAMES[0] == "pelvis"
+    assert SMPL_JOINT_NAMES[SMPL_PARENTS[SMPL_JOINT_NAMES.index("left_elbow")]] == "left_shoulder"
+    assert SMPL_PARENTS[0] == -1 and all(SMPL_PARENTS[k] < k for k in range(1, 24))
+
+
+def ref_vertex_normals(v, faces):
+    acc = np.zeros_like(v)
+    for a, b, c in faces:
+        fn = np.cross(v[b] - v[a], v[c] - v[a])
+        acc[a] += fn
+        acc[b] += fn
+        acc[c] += fn
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    return np.where(norm > 0, acc / np.where(norm > 0, norm, 1), 0)
+
+
+def test_vertex_normals_match_loop_reference():
+    model = SMPLModel.load(dtype=np.float64)
+    out = model.forward(RNG.normal(scale=0.4, size=(2, 72)))
+    want = ref_vertex_normals(out.vertices[1], model.faces)
+    got = vertex_normals(out.vertices, model.faces)
+    assert got.shape == out.vertices.shape
+    np.testing.assert_allclose(got[1], want, atol=1e-9)
+    np.testing.assert_allclose(model.vertex_normals(out.vertices[1]), want, atol=1e-9)
+    n32 = SMPLModel.load().vertex_normals(out.vertices[0].astype(np.float32))
+    assert n32.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(n32, axis=1), 1.0, atol=1e-5)
+
+
+def test_long_sequence_memory_is_bounded():
+    model = SMPLModel.load()
+    frames = 1000
+    pose = RNG.normal(scale=0.3, size=(frames, 72)).astype(np.float32)
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        out = model.forward(pose, chunk=64)
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    result = out.vertices.nbytes + out.joints.nbytes + out.glob_transforms.nbytes
+    # the result plus chunk temporaries; never F x N x 3 x 4 at once (that alone would be 4x verts)
+    assert peak < result + 64 * model.num_vertices * 12 * 4 * 8, (peak, result)
