@@ -65,6 +65,7 @@ log = logging.getLogger(__name__)
 HUMAN_HEIGHT_RANGE = (1.0, 2.3)
 
 _ROT_DOFS = ("rx", "ry", "rz")
+_ASF_PUNCT = str.maketrans(",()", "   ")
 _TRANS_DOFS = ("tx", "ty", "tz")
 _ALL_DOFS = frozenset(("rx", "ry", "rz", "tx", "ty", "tz", "l"))
 
@@ -340,16 +341,22 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
     sections: dict[str, list[tuple[int, str]]] = {}
     section_line: dict[str, int] = {}
     current: list[tuple[int, str]] | None = None
+    doc_lines: list[tuple[int, str]] | None = None
     for i, raw in enumerate(lines, start=1):
         s = _strip_comment(raw)
         if not s:
             continue
+        if current is not doc_lines:
+            s = s.translate(_ASF_PUNCT).strip()  # ASF 1.10: commas and parentheses are whitespace
+            if not s:
+                continue
         if s.startswith(":"):
             head, _, rest = s[1:].partition(" ")
             key = head.strip().lower()
             if key in sections and key != "documentation":
                 raise AcclaimParseError(f"section :{key} appears twice", path=path, line=i)
             current = sections.setdefault(key, [])
+            doc_lines = sections["documentation"] if key == "documentation" else None
             section_line.setdefault(key, i)
             rest = rest.strip()
             if rest:
@@ -423,7 +430,8 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
         raise AcclaimParseError(f"root axis {root_axis!r}: expected three axes", path=path, line=section_line["root"])
 
     root = Bone(
-        name="root", id=0, direction=np.zeros(3), length=0.0, axis=root_orientation.copy(),
+        name="root", id=0, direction=np.zeros(3), length=0.0,
+        axis=root_orientation[["XYZ".index(c) for c in root_axis]],
         axis_order=root_axis, dof=tuple(t.lower() for t in root_order), limits=(),
     )
 
@@ -543,8 +551,8 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
             cur = fields.setdefault(k, [])
             key_line[k] = ln
             cur.extend((ln, t) for t in toks[1:])
-        elif cur is not None and k.startswith("("):
-            cur.extend((ln, t) for t in toks)
+        elif cur is not None and key_line.get("limits") is not None and cur is fields.get("limits"):
+            cur.extend((ln, t) for t in toks)  # limits continue on the following lines
         else:
             # unknown keyword: ignore its line
             log.debug("%s:%d: ignoring bone keyword %r", path or "<text>", ln, k)
@@ -590,10 +598,11 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
         if len(toks) != 4:
             raise AcclaimParseError(f"bone {name!r} axis: expected 3 angles and an order such as XYZ",
                                     path=path, line=ln)
-        axis = _floats(toks[:3], 3, path, ln, f"bone {name!r} axis") * to_rad
+        xyz = _floats(toks[:3], 3, path, ln, f"bone {name!r} axis") * to_rad  # about X, Y, Z
         axis_order = _axis_order(toks[3], path, ln)
         if len(axis_order) != 3:
             raise AcclaimParseError(f"bone {name!r} axis order {toks[3]!r}: expected three axes", path=path, line=ln)
+        axis = xyz[["XYZ".index(c) for c in axis_order]]  # in axis_order order
     dof: tuple[str, ...] = ()
     if "dof" in fields:
         dof = tuple(t.lower() for _, t in fields["dof"])
@@ -605,7 +614,7 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
             raise AcclaimParseError(f"bone {name!r} repeats a dof", path=path, line=ln)
     limits: tuple[tuple[float, float], ...] = ()
     if "limits" in fields:
-        raw = " ".join(t for _, t in fields["limits"]).replace("(", " ").replace(")", " ").split()
+        raw = [t for _, t in fields["limits"]]
         ln = key_line["limits"]
         if len(raw) != 2 * len(dof):
             raise AcclaimParseError(
@@ -960,18 +969,10 @@ def _bone_dof_columns(bone: Bone, sl: slice, root: bool):
     rcols: list[int] = []
     tcols = [-1, -1, -1]
     lcol = -1
-    if root:
-        # rotation channels by name, composed in the root axis order
-        pos = {d: sl.start + k for k, d in enumerate(bone.dof)}
-        for ax in bone.axis_order:
-            c = pos.get("r" + ax.lower())
-            if c is not None:
-                order += ax
-                rcols.append(c)
-        for k, d in enumerate(_TRANS_DOFS):
-            if d in pos:
-                tcols[k] = pos[d]
-        return order, rcols, tcols, lcol
+    # the root's rotation channels are composed in the sequence they have in its `order` (the
+    # VICON/CMU definition: "order ... sequence in which root rotations are calculated about fixed,
+    # global axes"), exactly like a bone's dofs; `root` only changes how the caller uses tcols.
+    del root
     for k, d in enumerate(bone.dof):
         c = sl.start + k
         if d in _ROT_DOFS:
