@@ -1178,7 +1178,8 @@ class OffscreenContext:
     Works with Mesa (llvmpipe) and no display, and with GPU drivers that ship EGL. Raises
     :class:`DisplayUnavailableError` with a plain explanation when no context can be made.
     EGL is called through ctypes so that this works whichever platform PyOpenGL picked.
-    Use as a context manager, or call :meth:`close`.
+    Use as a context manager, or call :meth:`close`. ``SMPLMOCAP_EGL_LIBRARY`` names the EGL
+    library to load instead of the system's ``libEGL``.
     """
 
     _EGL_PLATFORM_SURFACELESS_MESA = 0x31DD
@@ -1213,17 +1214,23 @@ class OffscreenContext:
     def _make_context(self) -> None:
         import ctypes.util
 
-        name = ctypes.util.find_library("EGL") or "libEGL.so.1"
-        try:
-            egl = ctypes.CDLL(name)
-        except OSError:
+        override = os.environ.get("SMPLMOCAP_EGL_LIBRARY")
+        names = [override] if override else [ctypes.util.find_library("EGL"), "libEGL.so.1"]
+        egl = None
+        for name in names:
+            if not name:
+                continue
             try:
-                egl = ctypes.CDLL("libEGL.so.1")
-            except OSError as exc:
-                raise DisplayUnavailableError(
-                    "no EGL library found (libEGL); headless rendering needs EGL "
-                    "(Debian/Ubuntu: apt install libegl1 libegl-mesa0 libgl1-mesa-dri)"
-                ) from exc
+                egl = ctypes.CDLL(name)
+                break
+            except OSError:
+                continue
+        if egl is None:
+            raise DisplayUnavailableError(
+                f"no EGL library found ({', '.join(n for n in names if n)}); headless rendering "
+                "needs EGL (Debian/Ubuntu: apt install libegl1 libegl-mesa0 libgl1-mesa-dri) or a "
+                "GPU driver with EGL"
+            )
         vp, ci = ctypes.c_void_p, ctypes.c_int
         egl.eglGetProcAddress.restype = vp
         egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]

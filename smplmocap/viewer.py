@@ -594,6 +594,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Open the window for parsed arguments; returns the exit code."""
+    _require_pygame()  # say what to install before spending time loading the trial
     if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
         raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
     trial = load_trial(args.asf, args.amc, args.model, fps=args.fps)

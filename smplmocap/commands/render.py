@@ -8,6 +8,7 @@ view. Videos of the bundled stand-in body carry the caption "stand-in body (not 
 from __future__ import annotations
 
 import argparse
+import itertools
 import logging
 import os
 from pathlib import Path
@@ -98,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
         sequence=seq, lazy=True, size=(w, h), fps=args.fps, frames=frames, camera=args.camera,
         skeleton=skeleton, joints=bool(args.joints),
     )  # fmt: skip
+    # the first frame creates the EGL context: fail with its message before any progress bar
+    first = next(iter(images))
+    images = itertools.chain([first], images)
     if tqdm is not None and not args.no_progress:
         images = tqdm(images, total=int(idx.size), unit="frame", desc=out.name or "render")
     from .._io import atomic_path
