@@ -25,7 +25,7 @@ from ._io import atomic_path
 from .errors import ModelFormatError
 from .rotations import continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
 
-__all__ = ["SMPLMotion", "load_npz", "Y_TO_Z", "Z_TO_Y", "up_rotation"]
+__all__ = ["Y_TO_Z", "Z_TO_Y", "SMPLMotion", "load_npz", "up_rotation"]
 
 log = logging.getLogger(__name__)
 
@@ -201,11 +201,10 @@ class SMPLMotion:
         if p.suffix != ".npz":
             raise ValueError(f"{p}: SMPL motion files are .npz")
         arrays = motion.to_npz_dict()
-        with atomic_path(p, overwrite=overwrite) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
+        with atomic_path(p, overwrite=overwrite) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
         log.info("wrote %s (%d frames, up=%s)", p, motion.num_frames, motion.up)
         return p
 

@@ -1,13 +1,325 @@
-"""`smplmocap convert` (not implemented yet)."""
+"""``smplmocap convert``: ASF/AMC to AMASS-style SMPL ``.npz``, one trial or a whole tree.
+
+Single trial::
+
+    smplmocap convert 07.asf 07_05.amc -o 07_05.npz [-m MODEL] [--fps 120] [--up y|z]
+                      [--no-fit-shape] [--scale S] [--overwrite]
+
+Batch (CMU layout ``SS/SS.asf`` + ``SS/SS_TT.amc``, or any folder where one ASF sits beside its
+AMCs)::
+
+    smplmocap convert --batch IN_DIR -o OUT_DIR [-j N] [--overwrite]
+
+Every output is written atomically (hidden temporary file, renamed when complete). A batch
+skips outputs that exist, carries on past bad trials, prints a summary of the failures and
+exits 1 if any trial failed; an interrupted batch leaves no partial output and a rerun
+finishes the rest.
+"""
 
 from __future__ import annotations
 
 import argparse
+import logging
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+_TMP_PATTERN = re.compile(r"^\..+\.part\.npz$")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument("asf", nargs="?", help="subject skeleton (.asf)")
+    parser.add_argument("amc", nargs="?", help="motion (.amc)")
+    parser.add_argument("-o", "--output", required=True, help="output .npz (with --batch: output folder)")
+    parser.add_argument("-m", "--model", default=None, help="SMPL model file (.pkl/.npz); default: bundled stand-in body")
+    parser.add_argument("--batch", metavar="IN_DIR", default=None, help="convert every AMC under IN_DIR")
+    parser.add_argument("-j", "--jobs", type=int, default=1, help="worker processes for --batch (default 1)")
+    parser.add_argument("--fps", type=float, default=120.0, help="capture frame rate written to the file (CMU: 120)")
+    parser.add_argument("--up", choices=("y", "z"), default="y", help="up axis of the output (z = AMASS convention)")
+    parser.add_argument("--no-fit-shape", dest="fit_shape", action="store_false", help="keep betas at zero")
+    parser.add_argument("--scale", type=float, default=None, help="metres per ASF length unit (default: CMU 0.0254/length)")
+    parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+
+
+@dataclass(frozen=True)
+class ConvertOptions:
+    model: str | None = None
+    fps: float = 120.0
+    up: str = "y"
+    fit_shape: bool = True
+    scale: float | None = None
+    overwrite: bool = False
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One batch job: ``asf`` may be None when no skeleton was found for the AMC."""
+
+    amc: Path
+    asf: Path | None
+    out: Path
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    amc: str
+    ok: bool
+    frames: int = 0
+    seconds: float = 0.0
+    error: str = ""
+
+
+# --------------------------------------------------------------------------------------------
+# One trial
+# --------------------------------------------------------------------------------------------
+
+_MODEL_CACHE: dict[str | None, Any] = {}
+
+
+def _model(path: str | None):
+    if path not in _MODEL_CACHE:
+        from ..smpl_model import SMPLModel
+
+        _MODEL_CACHE[path] = SMPLModel.load(path)
+    return _MODEL_CACHE[path]
+
+
+def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str], out: str | os.PathLike[str],
+                  options: ConvertOptions = ConvertOptions()) -> int:  # fmt: skip
+    """Convert one trial to ``out`` (atomic); returns the number of frames. Raises on bad input."""
+    from .._io import check_writable
+    from ..imitator import Imitator, load
+
+    out_p = Path(out)
+    if out_p.suffix != ".npz":
+        raise ValueError(f"{out_p}: the output must be a .npz file")
+    check_writable(out_p, overwrite=options.overwrite)
+    model = _model(options.model)
+    motion = load(asf, amc, scale=options.scale)
+    smpl = Imitator(motion.skeleton, model, scale=options.scale).retarget(
+        motion, fps=options.fps, fit_shape=options.fit_shape
+    )
+    smpl.save(out_p, up=options.up, overwrite=options.overwrite)
+    return smpl.num_frames
+
+
+def _run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
+    """Batch worker body: never raises for a bad trial (except on interrupt)."""
+    t0 = time.perf_counter()
+    try:
+        if trial.asf is None:
+            from ..errors import RetargetError
+
+            raise RetargetError(
+                f"{trial.amc}: no ASF skeleton found beside it (expected {_subject(trial.amc)}.asf or a single .asf in that folder)"
+            )
+        n = convert_trial(trial.asf, trial.amc, trial.out, options)
+        return TrialResult(str(trial.amc), True, n, time.perf_counter() - t0)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # noqa: BLE001 - carry on past anything a bad trial does
+        return TrialResult(str(trial.amc), False, 0, time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
+
+
+# --------------------------------------------------------------------------------------------
+# Batch
+# --------------------------------------------------------------------------------------------
+
+
+def _subject(amc: Path) -> str:
+    """CMU subject of an AMC name: ``07_05-walk`` -> ``07``; no underscore: the whole stem."""
+    return re.split(r"[_\-. ]", amc.stem, maxsplit=1)[0]
+
+
+def find_asf(amc: Path) -> Path | None:
+    """The skeleton for ``amc``: ``SS.asf`` for ``SS_TT.amc``, else an ASF whose name starts with
+    the subject (``07-walk.asf``), else the only ASF in the folder; None when ambiguous/missing."""
+    asfs = sorted(p for p in amc.parent.iterdir() if p.suffix.lower() == ".asf" and p.is_file())
+    if not asfs:
+        return None
+    subj = _subject(amc)
+    exact = [p for p in asfs if p.stem == subj]
+    if exact:
+        return exact[0]
+    prefixed = [p for p in asfs if re.match(re.escape(subj) + r"([_\-. ]|$)", p.stem)]
+    if len(prefixed) == 1:
+        return prefixed[0]
+    if len(asfs) == 1:
+        return asfs[0]
+    return None
+
+
+def discover(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> list[Trial]:
+    """Every ``.amc`` under ``in_dir`` (sorted), with its ASF and its output path under ``out_dir``
+    (same relative folder, ``.npz`` suffix)."""
+    root = Path(in_dir)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: batch input folder not found")
+    out_root = Path(out_dir)
+    trials = []
+    for amc in sorted(p for p in root.rglob("*") if p.suffix.lower() == ".amc" and p.is_file()):
+        rel = amc.relative_to(root).with_suffix(".npz")
+        trials.append(Trial(amc=amc, asf=find_asf(amc), out=out_root / rel))
+    return trials
+
+
+def _clean_stale_temps(out_dir: Path) -> int:
+    """Remove hidden temporary files left by a killed earlier run; returns how many."""
+    n = 0
+    if out_dir.is_dir():
+        for p in out_dir.rglob(".*.part.npz"):
+            if _TMP_PATTERN.match(p.name):
+                try:
+                    p.unlink()
+                    n += 1
+                except OSError:  # pragma: no cover
+                    pass
+    return n
+
+
+def _worker_init(model: str | None) -> None:  # pragma: no cover - runs in the workers
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and cancels
+    try:
+        _model(model)
+    except Exception as exc:  # noqa: BLE001 - reported per trial instead
+        log.debug("worker could not preload the model: %s", exc)
+
+
+def run_batch(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], options: ConvertOptions,
+              *, jobs: int = 1, progress: bool = True, stream=None) -> tuple[list[TrialResult], int]:  # fmt: skip
+    """Convert a tree; returns (results of the trials attempted, number skipped as existing)."""
+    out_root = Path(out_dir)
+    trials = discover(in_dir, out_root)
+    stale = _clean_stale_temps(out_root)
+    if stale:
+        log.info("removed %d stale temporary file(s) under %s", stale, out_root)
+    todo = [t for t in trials if options.overwrite or not t.out.exists()]
+    skipped = len(trials) - len(todo)
+    results: list[TrialResult] = []
+    bar = _progress_bar(len(todo), progress, stream)
+    try:
+        if jobs <= 1 or len(todo) <= 1:
+            for t in todo:
+                results.append(_run_one(t, options))
+                _tick(bar, results[-1])
+        else:
+            _run_pool(todo, options, jobs, results, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    return results, skipped
+
+
+def _run_pool(todo: list[Trial], options: ConvertOptions, jobs: int, results: list[TrialResult], bar) -> None:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    attempts = {t.amc: 0 for t in todo}
+    pending = list(todo)
+    while pending:
+        pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
+                                      initargs=(options.model,))  # fmt: skip
+        futures = {pool.submit(_run_one, t, options): t for t in pending}
+        for t in pending:
+            attempts[t.amc] += 1
+        pending = []
+        try:
+            for fut in cf.as_completed(futures):
+                t = futures[fut]
+                try:
+                    res = fut.result()
+                except BrokenProcessPool:
+                    if attempts[t.amc] < 2:
+                        pending.append(t)  # retry once in a fresh pool
+                        continue
+                    res = TrialResult(str(t.amc), False, 0, 0.0, "worker process died (killed or out of memory)")
+                results.append(res)
+                _tick(bar, res)
+        except KeyboardInterrupt:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+        if pending:
+            log.warning("a worker process died; retrying %d trial(s) in a new pool", len(pending))
+
+
+def _progress_bar(total: int, enabled: bool, stream):
+    if not enabled or total == 0:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # progress is optional
+        return None
+    return tqdm(total=total, unit="trial", file=stream or sys.stderr, dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, {rate_fmt}]")  # fmt: skip
+
+
+def _tick(bar, res: TrialResult) -> None:
+    if bar is not None:
+        bar.update(1)
+        bar.set_postfix_str(Path(res.amc).name if res.ok else f"FAILED {Path(res.amc).name}", refresh=False)
+
+
+# --------------------------------------------------------------------------------------------
+# Entry point
+# --------------------------------------------------------------------------------------------
+
+
+def _options(args: argparse.Namespace) -> ConvertOptions:
+    if args.scale is not None and not args.scale > 0:
+        raise ValueError(f"--scale must be positive, got {args.scale}")
+    if not args.fps > 0:
+        raise ValueError(f"--fps must be positive, got {args.fps}")
+    return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
+                          scale=args.scale, overwrite=args.overwrite)  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
-    raise NotImplementedError("smplmocap convert")
+    try:
+        options = _options(args)
+    except ValueError as exc:
+        print(f"smplmocap convert: error: {exc}", file=sys.stderr)
+        return 2
+    if args.batch is not None:
+        if args.asf or args.amc:
+            print("smplmocap convert: error: give either ASF AMC or --batch IN_DIR, not both", file=sys.stderr)
+            return 2
+        if args.model is not None:
+            _model(args.model)  # a bad model is one error, not one per trial
+        t0 = time.perf_counter()
+        results, skipped = run_batch(args.batch, args.output, options, jobs=max(1, args.jobs), progress=args.progress)
+        dt = time.perf_counter() - t0
+        ok = [r for r in results if r.ok]
+        bad = [r for r in results if not r.ok]
+        rate = len(results) / dt if dt > 0 else 0.0
+        print(f"smplmocap convert: {len(ok)} converted, {skipped} skipped (exist), {len(bad)} failed "
+              f"in {dt:.1f} s ({rate:.2f} trials/s)", file=sys.stderr)  # fmt: skip
+        for r in sorted(bad, key=lambda r: r.amc):
+            print(f"  FAILED {r.amc}: {r.error}", file=sys.stderr)
+        return 1 if bad else 0
+    if not args.asf or not args.amc:
+        print("smplmocap convert: error: need SUBJECT.asf MOTION.amc (or --batch IN_DIR)", file=sys.stderr)
+        return 2
+    try:
+        n = convert_trial(args.asf, args.amc, args.output, options)
+    except ValueError as exc:  # e.g. a wrong output suffix; library errors go to the dispatcher
+        from ..errors import SmplmocapError
+
+        if isinstance(exc, SmplmocapError):
+            raise
+        print(f"smplmocap convert: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"smplmocap convert: wrote {args.output} ({n} frames, up={options.up})", file=sys.stderr)
+    return 0

@@ -1,0 +1,906 @@
+"""The imitator: an Acclaim skeleton and motion as SMPL pose, translation and body shape.
+
+Approach (see ``DESIGN.md``, "Imitator"):
+
+1. **Joint map.** Every SMPL joint ``k`` is driven by one ASF bone ``b = joint_map[k]``: the
+   SMPL joint sits where that bone starts (its parent's far end) and turns as that bone turns.
+   ``CMU_JOINT_MAP`` is the map for CMU skeletons; ``bench/convert.py`` measures the choices for
+   the spine, neck, head and hands (see :data:`SPINE_CANDIDATES`, :data:`HAND_CANDIDATES`).
+2. **Alignment.** In the rest pose each SMPL bone (joint ``k`` to its child) points a little
+   differently from its ASF bone. ``align_R[k]`` takes SMPL's rest bone frame onto the ASF rest
+   bone frame: the bone direction onto the ASF direction *and* a twist reference onto its ASF
+   counterpart. For knees, elbows and ankles the reference is the hinge: SMPL's flexion axis
+   goes onto the ASF bone's first local axis (``C_b`` column 0, the Acclaim ``rx`` axis), so
+   the knees bend forward and the elbows the right way although CMU's arm frames are twisted
+   by 30 degrees.
+3. **World rotations.** ``G_k = W_b @ align_R[k]`` for every frame (W_b from
+   ``asf_amc.forward_kinematics``), then parent-relative ``R_k = G_parent(k)^T G_k`` and
+   axis-angle, made continuous over frames. Nothing accumulates along the chain: every SMPL
+   bone points exactly where its ASF bone points, whatever happens upstream.
+4. **Shape.** ``fit_shape=True`` fits betas to the subject's segment lengths. Rest joints are
+   linear in betas (``J(beta) = J_0 + joint_shapedirs . beta``), so the lengths, linearised about
+   the current estimate, give a small regularised least-squares problem with bounds
+   ``|beta| <= BETA_LIMIT`` (a few Gauss-Newton steps, exact for that objective).
+5. **Translation.** The SMPL pelvis follows the ASF root rigidly:
+   ``pelvis_t = root_t + W_root,t @ root_offset``, where ``root_offset`` (in the root's frame,
+   metres) is the least-squares offset that puts the SMPL hips, knees, ankles and feet on the
+   captured ones over the whole trial, so the feet reach the captured floor. Then
+   ``trans_t = pelvis_t - J_0(beta)``.
+
+Public: :class:`Imitator`, :func:`load`, :func:`retarget`, :func:`fidelity`,
+:class:`FidelityReport`, :data:`CMU_JOINT_MAP`, :func:`smpl_joints`.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import RetargetError
+from .rotations import continuous_rotvecs, rotvecs_to_rotmats
+from .smpl_motion import SMPLMotion
+
+__all__ = [
+    "BETA_LIMIT",
+    "CMU_HINGES",
+    "CMU_JOINT_MAP",
+    "HAND_CANDIDATES",
+    "SPINE_CANDIDATES",
+    "FidelityReport",
+    "Imitator",
+    "JointFidelity",
+    "align_frames",
+    "fidelity",
+    "fit_betas",
+    "load",
+    "retarget",
+    "smpl_joints",
+]
+
+log = logging.getLogger(__name__)
+
+SMPL_NAMES: tuple[str, ...] = (
+    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2",
+    "left_ankle", "right_ankle", "spine3", "left_foot", "right_foot", "neck", "left_collar",
+    "right_collar", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+    "left_wrist", "right_wrist", "left_hand", "right_hand",
+)  # fmt: skip
+SMPL_PARENTS_DEFAULT = np.array(
+    [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
+)
+
+#: SMPL joint -> the CMU ASF bone whose world rotation drives it (and where it starts).
+#: Spine: SMPL spine1/2/3 <- lowerback/upperback/thorax, neck <- upperneck, head <- head
+#: (lowerneck folded into the neck); hands: wrist <- lhand, hand <- lfingers (thumbs and the
+#: lwrist forearm-twist bone are not separate SMPL joints). bench/convert.py measures why.
+CMU_JOINT_MAP: dict[str, str] = {
+    "pelvis": "root",
+    "left_hip": "lfemur",
+    "right_hip": "rfemur",
+    "spine1": "lowerback",
+    "left_knee": "ltibia",
+    "right_knee": "rtibia",
+    "spine2": "upperback",
+    "left_ankle": "lfoot",
+    "right_ankle": "rfoot",
+    "spine3": "thorax",
+    "left_foot": "ltoes",
+    "right_foot": "rtoes",
+    "neck": "upperneck",
+    "left_collar": "lclavicle",
+    "right_collar": "rclavicle",
+    "head": "head",
+    "left_shoulder": "lhumerus",
+    "right_shoulder": "rhumerus",
+    "left_elbow": "lradius",
+    "right_elbow": "rradius",
+    "left_wrist": "lhand",
+    "right_wrist": "rhand",
+    "left_hand": "lfingers",
+    "right_hand": "rfingers",
+}
+
+#: SMPL joint -> (ASF bone, fraction along it): where on the capture each SMPL joint sits. Used
+#: by the shape fit (segment lengths), the pelvis offset and :func:`fidelity` (position errors);
+#: independent of which bone drives the joint's rotation, so rotation maps can be compared.
+#: Most SMPL joints sit where their bone starts; SMPL's spine3, neck, head and collars sit
+#: partway along the ASF thorax, upperneck, head and clavicle (rest heights: SMPL spine3 ~0.30 m
+#: above the pelvis, ASF thorax spans 0.25-0.375 m; SMPL collars sit ~8 cm off the midline,
+#: half way along the clavicle).
+CMU_JOINT_POSITIONS: dict[str, tuple[str, float]] = {
+    "pelvis": ("root", 0.0),
+    "left_hip": ("lfemur", 0.0),
+    "right_hip": ("rfemur", 0.0),
+    "spine1": ("upperback", 0.0),
+    "left_knee": ("ltibia", 0.0),
+    "right_knee": ("rtibia", 0.0),
+    "spine2": ("thorax", 0.0),
+    "left_ankle": ("lfoot", 0.0),
+    "right_ankle": ("rfoot", 0.0),
+    "spine3": ("thorax", 0.5),
+    "left_foot": ("ltoes", 0.0),
+    "right_foot": ("rtoes", 0.0),
+    "neck": ("upperneck", 0.5),
+    "left_collar": ("lclavicle", 0.5),
+    "right_collar": ("rclavicle", 0.5),
+    "head": ("head", 0.5),
+    "left_shoulder": ("lhumerus", 0.0),
+    "right_shoulder": ("rhumerus", 0.0),
+    "left_elbow": ("lradius", 0.0),
+    "right_elbow": ("rradius", 0.0),
+    "left_wrist": ("lhand", 0.0),
+    "right_wrist": ("rhand", 0.0),
+    "left_hand": ("lfingers", 0.0),
+    "right_hand": ("rfingers", 0.0),
+}
+
+#: Candidate spine/neck/head maps measured by bench/convert.py (the first is the default).
+SPINE_CANDIDATES: dict[str, dict[str, str]] = {
+    "neck<-upperneck, head<-head": {"spine1": "lowerback", "spine2": "upperback", "spine3": "thorax", "neck": "upperneck", "head": "head"},
+    "neck<-lowerneck, head<-upperneck (seed)": {"spine1": "lowerback", "spine2": "upperback", "spine3": "thorax", "neck": "lowerneck", "head": "upperneck"},
+    "neck<-lowerneck, head<-head": {"spine1": "lowerback", "spine2": "upperback", "spine3": "thorax", "neck": "lowerneck", "head": "head"},
+    "shifted: spine1<-upperback ... head<-head": {"spine1": "upperback", "spine2": "thorax", "spine3": "lowerneck", "neck": "upperneck", "head": "head"},
+}  # fmt: skip
+
+#: Candidate hand maps measured by bench/convert.py (the first is the default).
+HAND_CANDIDATES: dict[str, dict[str, str]] = {
+    "wrist<-hand, hand<-fingers": {"left_wrist": "lhand", "right_wrist": "rhand", "left_hand": "lfingers", "right_hand": "rfingers"},
+    "wrist<-wrist, hand<-hand": {"left_wrist": "lwrist", "right_wrist": "rwrist", "left_hand": "lhand", "right_hand": "rhand"},
+    "wrist<-hand, hand<-thumb": {"left_wrist": "lhand", "right_wrist": "rhand", "left_hand": "lthumb", "right_hand": "rthumb"},
+}  # fmt: skip
+
+#: SMPL flexion axes (rest pose, world) of hinge-like joints. For these joints (and their parent
+#: limb, so that the hinge sees no twist) ``align_R`` maps this axis onto the ASF bone's first
+#: local axis ``C_b[:, 0]`` (Acclaim ``rx``). Knee: +x moves the shin back; left elbow: -y moves
+#: the forearm forward (right elbow: +y).
+CMU_HINGES: dict[str, tuple[float, float, float]] = {
+    "left_hip": (1.0, 0.0, 0.0),
+    "right_hip": (1.0, 0.0, 0.0),
+    "left_knee": (1.0, 0.0, 0.0),
+    "right_knee": (1.0, 0.0, 0.0),
+    "left_ankle": (1.0, 0.0, 0.0),
+    "right_ankle": (1.0, 0.0, 0.0),
+    "left_shoulder": (0.0, -1.0, 0.0),
+    "left_elbow": (0.0, -1.0, 0.0),
+    "right_shoulder": (0.0, 1.0, 0.0),
+    "right_elbow": (0.0, 1.0, 0.0),
+}
+
+#: SMPL bones (joint names) whose direction errors make the limb figure of :class:`FidelityReport`.
+LIMB_JOINTS: tuple[str, ...] = (
+    "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+    "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+)  # fmt: skip
+
+#: Joints whose captured positions set the pelvis offset (legs: keeps the feet on the floor).
+OFFSET_JOINTS: tuple[str, ...] = (
+    "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+    "left_foot", "right_foot",
+)  # fmt: skip
+
+#: Torso joints whose alignment aims at the capture points of their children (see
+#: :meth:`Imitator.align_rotmats`); limbs keep exact bone directions.
+AIM_JOINTS: tuple[str, ...] = ("spine1", "spine2", "spine3", "neck", "left_collar", "right_collar")
+
+#: Largest |beta| the shape fit may use.
+BETA_LIMIT = 3.0
+
+#: Joints with several SMPL children: the child whose segment is "the" bone of the joint.
+_PRIMARY_CHILD = {"pelvis": "spine1", "spine3": "neck"}
+
+
+# --------------------------------------------------------------------------------------------
+# Pure functions
+# --------------------------------------------------------------------------------------------
+
+
+def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 1e-12, n, 1.0)
+
+
+def _frame(direction: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """(3, 3) orthonormal frame [d, u, d x u] with u = ref made perpendicular to d; None if degenerate."""
+    d = _unit(np.asarray(direction, np.float64))
+    r = np.asarray(ref, np.float64)
+    u = r - np.dot(r, d) * d
+    if np.linalg.norm(u) < 0.2 * max(np.linalg.norm(r), 1e-12):
+        return None
+    u = _unit(u)
+    return np.stack([d, u, np.cross(d, u)], axis=1)
+
+
+def _fallback_ref(direction: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The world axis most perpendicular to ``direction`` (twist reference when none is given)."""
+    return np.eye(3)[int(np.argmin(np.abs(_unit(direction))))]
+
+
+def align_frames(
+    smpl_dir: ArrayLike, asf_dir: ArrayLike, smpl_ref: ArrayLike | None = None, asf_ref: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """(3, 3) rotation A with ``A @ smpl_dir ~ asf_dir`` (exactly, as directions) and the twist fixed.
+
+    The twist about the bone is fixed by taking ``smpl_ref`` (made perpendicular to the SMPL
+    direction) onto ``asf_ref`` (made perpendicular to the ASF direction). Without references
+    (or when one is nearly parallel to its bone) the same world axis is used on both sides,
+    which, for nearly equal directions, is the smallest rotation between them.
+    """
+    ds = np.asarray(smpl_dir, np.float64)
+    da = np.asarray(asf_dir, np.float64)
+    if np.linalg.norm(ds) < 1e-9 or np.linalg.norm(da) < 1e-9:
+        return np.eye(3)
+    Fs = _frame(ds, smpl_ref) if smpl_ref is not None else None
+    Fa = _frame(da, asf_ref) if asf_ref is not None else None
+    if Fs is None or Fa is None:
+        ref = _fallback_ref(da)
+        if abs(np.dot(_unit(ds), ref)) > 0.95:
+            ref = _fallback_ref(ds)
+        Fs, Fa = _frame(ds, ref), _frame(da, ref)
+        if Fs is None or Fa is None:  # pragma: no cover - needs a pathological pair
+            from .rotations import rotation_between
+
+            return rotation_between(ds, da)
+    return Fa @ Fs.T
+
+
+def continuous_rotvecs_from_rotmats(rotmats: ArrayLike) -> NDArray[np.float64]:
+    """(F, J, 3) axis-angle of (F, J, 3, 3) rotations, continuous over frames, vectorised.
+
+    Quaternions are made sign-continuous (q_f . q_f-1 >= 0, by a cumulative product of sign
+    flips, frame 0 with w >= 0), then turned into axis-angle with angles in [0, 2 pi], which is
+    continuous wherever the quaternion is, including through 180 degrees. Only if a joint's
+    angle crosses 2 pi (a joint turning over a full turn) is a step left, and then
+    ``rotations.continuous_rotvecs`` picks the 2 pi k equivalents frame by frame.
+    """
+    from scipy.spatial.transform import Rotation
+
+    m = np.asarray(rotmats, np.float64)
+    F, J = m.shape[:2]
+    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat().reshape(F, J, 4)  # (F, J, 4) x y z w
+    q[0] *= np.where(q[0, :, 3:] < 0, -1.0, 1.0)  # frame 0: angle <= pi
+    if F > 1:
+        flip = np.einsum("fjc,fjc->fj", q[1:], q[:-1]) < 0  # (F-1, J)
+        q[1:] *= np.cumprod(np.where(flip, -1.0, 1.0), axis=0)[..., None]
+    v, w = q[..., :3], q[..., 3]
+    n = np.linalg.norm(v, axis=-1)  # (F, J) = |sin(angle / 2)|
+    angle = 2.0 * np.arctan2(n, w)  # (F, J) in [0, 2 pi]
+    ratio = np.where(n > 1e-9, angle / np.where(n > 1e-9, n, 1.0), 2.0 / np.where(np.abs(w) > 0.5, w, 1.0))
+    rotvecs = v * ratio[..., None]  # (F, J, 3)
+    if F > 1 and np.any(np.linalg.norm(np.diff(rotvecs, axis=0), axis=-1) > 1.0):
+        rotvecs = continuous_rotvecs(rotvecs)
+    return rotvecs
+
+
+def _kabsch(src: NDArray[np.float64], dst: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(3, 3) rotation R minimising sum |R src_i - dst_i|^2 (src, dst : (K, 3), K >= 2)."""
+    H = src.T @ dst  # (3, 3)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    return Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+
+
+def chain_positions(
+    glob_rotmats: NDArray[np.float64], rest_joints: NDArray[np.float64], parents: NDArray[np.int64]
+) -> NDArray[np.float64]:
+    """(F, J, 3) joint positions of a kinematic chain with the root joint at its rest position.
+
+    glob_rotmats : (F, J, 3, 3) world rotations G_k; rest_joints : (J, 3); parents : (J,).
+    p_k = p_parent + G_parent (J_k - J_parent), p_0 = J_0.
+    """
+    F, J = glob_rotmats.shape[:2]
+    pos = np.empty((F, J, 3))
+    pos[:, 0] = rest_joints[0]
+    for k in range(1, J):
+        p = parents[k]
+        pos[:, k] = pos[:, p] + glob_rotmats[:, p] @ (rest_joints[k] - rest_joints[p])  # (F, 3)
+    return pos
+
+
+def glob_from_rel(rel_rotmats: NDArray[np.float64], parents: NDArray[np.int64]) -> NDArray[np.float64]:
+    """(F, J, 3, 3) world rotations from parent-relative ones (G_k = G_parent R_k)."""
+    glob = np.empty_like(rel_rotmats)
+    glob[:, 0] = rel_rotmats[:, 0]
+    for k in range(1, rel_rotmats.shape[1]):
+        glob[:, k] = glob[:, parents[k]] @ rel_rotmats[:, k]
+    return glob
+
+
+def smpl_joints(model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None) -> NDArray[np.float64]:
+    """(F, 24, 3) posed SMPL joint positions (metres), without skinning any vertex.
+
+    Same joints as ``model.forward(pose, betas, trans).joints`` (the kinematic chain of the rest
+    joints ``model.rest_joints(betas)``), but cheap enough for long trials.
+    pose : (F, 24, 3) rotvecs or (F, 72); trans : (F, 3) or None.
+    """
+    pose = np.asarray(pose, np.float64)
+    pose = pose.reshape(pose.shape[0], -1, 3)
+    parents = np.asarray(model.parents)
+    J = np.asarray(model.rest_joints(None if betas is None else np.asarray(betas)), np.float64)
+    glob = glob_from_rel(rotvecs_to_rotmats(pose), parents)  # (F, 24, 3, 3)
+    pos = chain_positions(glob, J, parents)  # (F, 24, 3)
+    if trans is not None:
+        pos = pos + np.asarray(trans, np.float64)[:, None, :]
+    return pos
+
+
+def fit_betas(
+    rest_joints0: NDArray[np.float64],
+    joint_shapedirs: NDArray[np.float64],
+    segments: Sequence[tuple[int, int]],
+    targets: ArrayLike,
+    *,
+    weights: ArrayLike | None = None,
+    reg: float = 1e-5,
+    limit: float = BETA_LIMIT,
+    iterations: int = 4,
+) -> NDArray[np.float64]:
+    """Betas whose rest-joint segment lengths match ``targets`` (regularised, bounded least squares).
+
+    rest_joints0 : (J, 3) joints at beta = 0; joint_shapedirs : (J, 3, B) (J is linear in beta);
+    segments : (i, j) joint index pairs; targets : (S,) metres; weights : (S,) or None.
+    Minimises sum_s w_s (|J_i(b) - J_j(b)| - L_s)^2 + reg |b|^2 subject to |b_m| <= limit, by
+    Gauss-Newton on the lengths (each step a bounded linear least squares, scipy lsq_linear).
+    Returns (B,) float64.
+    """
+    from scipy.optimize import lsq_linear
+
+    J0 = np.asarray(rest_joints0, np.float64)
+    S = np.asarray(joint_shapedirs, np.float64)
+    B = S.shape[-1]
+    seg = np.asarray(segments, dtype=np.int64).reshape(-1, 2)
+    L = np.asarray(targets, np.float64)
+    w = np.sqrt(np.ones(len(L)) if weights is None else np.asarray(weights, np.float64))
+    dJ0 = J0[seg[:, 0]] - J0[seg[:, 1]]  # (S, 3)
+    dS = S[seg[:, 0]] - S[seg[:, 1]]  # (S, 3, B)
+    beta = np.zeros(B)
+    sreg = np.sqrt(reg) * np.eye(B)
+    for _ in range(iterations):
+        d = dJ0 + dS @ beta  # (S, 3) current segment vectors
+        u = _unit(d)  # (S, 3)
+        # |d(b)| ~ u . (dJ0 + dS b): linear in b
+        A = np.einsum("si,sib->sb", u, dS) * w[:, None]  # (S, B)
+        y = (L - np.einsum("si,si->s", u, dJ0)) * w  # (S,)
+        res = lsq_linear(np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)]), bounds=(-limit, limit))
+        step = res.x - beta
+        beta = res.x
+        if np.max(np.abs(step)) < 1e-6:
+            break
+    return beta
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+# --------------------------------------------------------------------------------------------
+
+
+def load(asf: str | os.PathLike[str], amc: str | os.PathLike[str], *, scale: float | None = None):
+    """Read a skeleton and a motion: ``smplmocap.load("07.asf", "07_05.amc") -> Motion``.
+
+    The returned :class:`smplmocap.asf_amc.Motion` carries its ``.skeleton``.
+    scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
+    Raises FileNotFoundError for a missing file, AcclaimParseError for a malformed one.
+    """
+    from . import asf_amc
+
+    asf_p, amc_p = Path(asf), Path(amc)
+    for p, what in ((asf_p, "ASF skeleton"), (amc_p, "AMC motion")):
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: {what} file not found")
+    skeleton = asf_amc.read_asf(asf_p, scale=scale) if scale is not None else asf_amc.read_asf(asf_p)
+    return asf_amc.read_amc(amc_p, skeleton)
+
+
+# --------------------------------------------------------------------------------------------
+# The imitator
+# --------------------------------------------------------------------------------------------
+
+
+class Imitator:
+    """Retargets motions of one Acclaim skeleton onto one SMPL body model.
+
+    skeleton : ``asf_amc.Skeleton``; model : ``smpl_model.SMPLModel``;
+    joint_map : SMPL joint name -> ASF bone name (default :data:`CMU_JOINT_MAP`); SMPL joints
+        left out keep a zero relative rotation. hinges : SMPL joint -> SMPL flexion axis
+        (default :data:`CMU_HINGES`); scale : metres per ASF length unit (default the skeleton's).
+    Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
+    """
+
+    def __init__(
+        self,
+        skeleton,
+        model,
+        *,
+        joint_map: Mapping[str, str] = CMU_JOINT_MAP,
+        hinges: Mapping[str, Sequence[float]] | None = None,
+        joint_positions: Mapping[str, tuple[str, float]] | None = None,
+        aim: Sequence[str] | None = None,
+        scale: float | None = None,
+    ) -> None:
+        self.skeleton = skeleton
+        self.model = model
+        self.joint_map = dict(joint_map)
+        self.hinges = dict(CMU_HINGES if hinges is None else hinges)
+        self.aim = tuple(AIM_JOINTS if aim is None else aim)
+        self.scale = float(skeleton.scale if scale is None else scale)
+        names = _model_joint_names(model)
+        self.joint_names = names
+        self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
+        unknown = sorted(set(self.joint_map) - set(names))
+        if unknown:
+            raise RetargetError(f"joint_map names SMPL joints that do not exist: {', '.join(unknown)}")
+        bone_names = [b.name for b in skeleton.bones]
+        missing = sorted({b for b in self.joint_map.values() if b not in bone_names})
+        if missing:
+            where = getattr(skeleton, "path", None) or getattr(skeleton, "name", "skeleton")
+            needed = ", ".join(f"{k}<-{v}" for k, v in self.joint_map.items() if v in missing)
+            raise RetargetError(
+                f"{where}: skeleton lacks bones the joint map needs: {', '.join(missing)} "
+                f"(for SMPL {needed}); its bones are {', '.join(bone_names[1:])}. Pass "
+                f"joint_map= (SMPL joint -> ASF bone name, see smplmocap.CMU_JOINT_MAP) to map "
+                f"this skeleton."
+            )
+        #: SMPL joint index -> ASF bone index, for mapped joints
+        self.bone_of = {names.index(k): bone_names.index(v) for k, v in self.joint_map.items()}
+        from .asf_amc import rest_positions
+
+        # where each mapped SMPL joint sits on the capture: (bone index, fraction along it)
+        jp = dict(CMU_JOINT_POSITIONS if joint_positions is None else joint_positions)
+        self.point_of: dict[int, tuple[int, float]] = {}
+        for k, b in self.bone_of.items():
+            bone_name, frac = jp.get(names[k], (None, 0.0))
+            if bone_name in bone_names:
+                self.point_of[k] = (bone_names.index(bone_name), float(frac))
+            else:
+                self.point_of[k] = (b, 0.0)
+        self._rest_ends = rest_positions(skeleton, scale=self.scale)  # (B, 3) far ends
+        self._children = {k: [c for c in range(len(names)) if self.parents[c] == k] for k in range(len(names))}
+
+    def points(self, ends: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(..., 24, 3) capture position of every mapped SMPL joint from bone far ends (..., B, 3).
+
+        Point of joint k = start + fraction * (end - start) of its bone (see CMU_JOINT_POSITIONS);
+        unmapped joints get NaN.
+        """
+        ends = np.asarray(ends, np.float64)
+        sp = np.asarray(self.skeleton.parents)
+        out = np.full(ends.shape[:-2] + (len(self.joint_names), 3), np.nan)
+        for k, (b, frac) in self.point_of.items():
+            end = ends[..., b, :]
+            start = end if b == 0 else ends[..., sp[b], :]
+            out[..., k, :] = start + frac * (end - start)
+        return out
+
+    # ---------------------------------------------------------------------------------- shape
+    def segments(self) -> tuple[list[tuple[int, int]], NDArray[np.float64]]:
+        """Segments the shape fit matches: SMPL joint pairs and their ASF rest lengths (metres).
+
+        Each mapped SMPL joint with a mapped parent gives the rest distance between the two
+        capture points (CMU_JOINT_POSITIONS), except segments touching the pelvis, the collars or
+        the hands (the ASF root sits behind the hips, the clavicles start at the midline, CMU
+        hands are short marker segments); the hip width and the shoulder width are added.
+        """
+        names = self.joint_names
+        pairs: list[tuple[int, int]] = []
+        for k in self.bone_of:
+            p = int(self.parents[k])
+            if p < 0 or p not in self.bone_of:
+                continue
+            if {names[p], names[k]} & {"pelvis", "left_collar", "right_collar", "left_hand", "right_hand"}:
+                continue
+            pairs.append((k, p))
+        for a, c in (("left_hip", "right_hip"), ("left_shoulder", "right_shoulder")):
+            if a in names and c in names and names.index(a) in self.bone_of and names.index(c) in self.bone_of:
+                pairs.append((names.index(a), names.index(c)))
+        P = self.points(self._rest_ends)  # (24, 3)
+        L = np.array([np.linalg.norm(P[i] - P[j]) for i, j in pairs])
+        keep = L > 1e-6
+        return [pr for pr, k in zip(pairs, keep) if k], L[keep]
+
+    def fit_betas(self, *, limit: float = BETA_LIMIT, reg: float = 1e-5) -> NDArray[np.float64]:
+        """(num_betas,) betas whose rest segment lengths match the skeleton's (see :func:`fit_betas`)."""
+        pairs, L = self.segments()
+        nb = int(self.model.num_betas)
+        J0 = np.asarray(self.model.rest_joints(np.zeros(nb)), np.float64)
+        S = np.asarray(self.model.joint_shapedirs, np.float64)[..., :nb]
+        return fit_betas(J0, S, pairs, L, reg=reg, limit=limit)
+
+    # ---------------------------------------------------------------------------------- alignment
+    def rest_directions(self, betas: ArrayLike | None = None) -> NDArray[np.float64]:
+        """(24, 3) SMPL rest bone direction of every joint (towards its primary child; leaves: mesh)."""
+        names = self.joint_names
+        nb = int(self.model.num_betas)
+        b = np.zeros(nb) if betas is None else np.asarray(betas, np.float64)
+        J = np.asarray(self.model.rest_joints(b), np.float64)
+        dirs = np.zeros((len(names), 3))
+        leaf_tips = None
+        for k in range(len(names)):
+            kids = self._children[k]
+            if kids:
+                c = names.index(_PRIMARY_CHILD[names[k]]) if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names else kids[0]
+                dirs[k] = J[c] - J[k]
+            else:
+                if leaf_tips is None:
+                    leaf_tips = self._leaf_tips(b)
+                tip = leaf_tips.get(k)
+                dirs[k] = (tip - J[k]) if tip is not None else (J[k] - J[self.parents[k]])
+        return dirs
+
+    def _leaf_tips(self, betas: NDArray[np.float64]) -> dict[int, NDArray[np.float64]]:
+        """Centroid of the vertices each leaf joint drives most (shaped), for leaf bone directions."""
+        m = self.model
+        W = np.asarray(m.weights)
+        owner = np.argmax(W, axis=1)  # (N,)
+        v = np.asarray(m.v_template, np.float64) + np.asarray(m.shapedirs, np.float64)[..., : len(betas)] @ betas
+        tips = {}
+        for k in range(len(self.joint_names)):
+            if not self._children[k]:
+                sel = owner == k
+                if np.count_nonzero(sel) >= 3:
+                    tips[k] = v[sel].mean(axis=0)
+        return tips
+
+    def align_rotmats(self, betas: ArrayLike | None = None) -> NDArray[np.float64]:
+        """(24, 3, 3) ``align_R`` per SMPL joint: SMPL rest bone frame -> ASF rest bone frame.
+
+        Limb joints (and every joint not in ``self.aim``): the SMPL bone direction goes exactly
+        onto the ASF bone direction, twist fixed by the hinge (CMU_HINGES) or a world axis.
+        Torso joints in ``self.aim`` (spine, neck, collars): SMPL's torso proportions differ
+        from the subject's, so in the capture's rest pose each such SMPL bone is aimed from
+        where the SMPL joint actually lands at its child's capture point (several children,
+        like spine3 with the neck and both collars: the least-squares rotation, Kabsch). This
+        puts the shoulders and neck where the capture has them instead of carrying the offset
+        down the arms.
+        """
+        names = self.joint_names
+        nb = int(self.model.num_betas)
+        beta = np.zeros(nb) if betas is None else np.asarray(betas, np.float64)
+        dirs = self.rest_directions(beta)
+        A = np.broadcast_to(np.eye(3), (len(names), 3, 3)).copy()
+        bones = self.skeleton.bones
+        for k, b in self.bone_of.items():
+            bone = bones[b]
+            if b == 0 or bone.length <= 0:
+                continue  # the root: both rest poses share the world frame
+            hinge = self.hinges.get(names[k])
+            if hinge is not None:
+                A[k] = align_frames(dirs[k], bone.direction, np.asarray(hinge, np.float64), bone.C[:, 0])
+            else:
+                A[k] = align_frames(dirs[k], bone.direction)
+        aim = [k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of]
+        if not aim:
+            return A
+        # capture rest pose: every W_b = I, so G_k = A_k; SMPL rest-posed joints X (24, 3)
+        J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
+        P = self.points(self._rest_ends)  # (24, 3) capture points
+        X = chain_positions(A[None], J, self.parents)[0]  # (24, 3), pelvis at J_0
+        legs = [names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in self.bone_of]
+        X0 = P[0] + (np.mean(P[legs] - P[0] - (X[legs] - X[0]), axis=0) if legs else 0.0)
+        X = X - X[0] + X0  # (24, 3) pelvis placed as retarget places it
+        for k in aim:  # parents first (SMPL order)
+            p = self.parents[k]
+            if p >= 0:
+                X[k] = X[p] + A[p] @ (J[k] - J[p])
+            kids = [c for c in self._children[k] if c in self.point_of]
+            if not kids:
+                continue
+            src = np.stack([J[c] - J[k] for c in kids])  # (K, 3) SMPL rest offsets
+            dst = np.stack([P[c] - X[k] for c in kids])  # (K, 3) towards the capture points
+            if len(kids) == 1:
+                A[k] = align_frames(src[0], dst[0])
+            else:
+                A[k] = _kabsch(src, dst)
+        return A
+
+    # ---------------------------------------------------------------------------------- motion
+    def retarget(
+        self, motion, *, fps: float = 120.0, fit_shape: bool = True, betas: ArrayLike | None = None
+    ) -> SMPLMotion:
+        """SMPL parameters that move the body as ``motion`` moves the skeleton.
+
+        motion : ``asf_amc.Motion`` of this skeleton (F frames).
+        fit_shape : fit betas to the skeleton's segment lengths (else zeros, or ``betas``).
+        Returns :class:`SMPLMotion` with pose (F, 24, 3) float32 continuous axis-angle,
+        trans (F, 3) float32 metres (Y-up), betas (num_betas,), fps, gender, source names.
+        """
+        from .asf_amc import forward_kinematics
+
+        fk = forward_kinematics(self.skeleton, motion, scale=self.scale)
+        return self.retarget_fk(
+            fk,
+            fps=fps,
+            fit_shape=fit_shape,
+            betas=betas,
+            source_asf=_name(getattr(self.skeleton, "path", None)),
+            source_amc=_name(getattr(motion, "path", None)),
+        )
+
+    def retarget_fk(
+        self,
+        fk,
+        *,
+        fps: float = 120.0,
+        fit_shape: bool = True,
+        betas: ArrayLike | None = None,
+        source_asf: str | None = None,
+        source_amc: str | None = None,
+    ) -> SMPLMotion:
+        """As :meth:`retarget`, from an ``FKResult`` (glob_rotmats (F, B, 3, 3), positions (F, B, 3))."""
+        nb = int(self.model.num_betas)
+        if betas is not None:
+            beta = np.zeros(nb)
+            bb = np.asarray(betas, np.float64).reshape(-1)[:nb]
+            beta[: len(bb)] = bb
+        elif fit_shape:
+            beta = self.fit_betas()
+        else:
+            beta = np.zeros(nb)
+        W = np.asarray(fk.glob_rotmats, np.float64)  # (F, B, 3, 3)
+        F = W.shape[0]
+        nj = len(self.joint_names)
+        A = self.align_rotmats(beta)  # (24, 3, 3)
+        glob = np.empty((F, nj, 3, 3))  # (F, 24, 3, 3) G_k
+        for k in range(nj):
+            if k in self.bone_of:
+                glob[:, k] = W[:, self.bone_of[k]] @ A[k]  # (F, 3, 3)  W_b align_R
+            elif k == 0:
+                glob[:, 0] = np.eye(3)
+            else:
+                glob[:, k] = glob[:, self.parents[k]]  # unmapped: no relative rotation
+        rel = np.empty_like(glob)  # (F, 24, 3, 3) R_k = G_parent^T G_k
+        rel[:, 0] = glob[:, 0]
+        for k in range(1, nj):
+            rel[:, k] = np.swapaxes(glob[:, self.parents[k]], -1, -2) @ glob[:, k]
+        rotvecs = continuous_rotvecs_from_rotmats(rel)  # (F, 24, 3)
+
+        J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
+        rel_joints = chain_positions(glob, J, self.parents) - J[0]  # (F, 24, 3) pelvis at origin
+        root_pos = np.asarray(fk.positions, np.float64)[:, 0]  # (F, 3)
+        offset = self._root_offset(fk, glob[:, 0], rel_joints)  # (3,) in the root's frame
+        pelvis = root_pos + glob[:, 0] @ offset  # (F, 3)
+        trans = pelvis - J[0]  # (F, 3)
+        m = self.model
+        return SMPLMotion(
+            pose=rotvecs.astype(np.float32),
+            trans=trans.astype(np.float32),
+            betas=beta.astype(np.float32),
+            fps=float(fps),
+            gender=str(getattr(m, "gender", "neutral")),
+            up="y",
+            source_asf=source_asf,
+            source_amc=source_amc,
+            model_name=_model_name(m),
+            rest_pelvis=J[0].astype(np.float32),
+            extra={"root_offset": offset, "joint_map": dict(self.joint_map)},
+        )
+
+    def _root_offset(self, fk, glob_root: NDArray[np.float64], rel_joints: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(3,) pelvis offset in the root's frame putting the SMPL leg joints on the captured ones.
+
+        Least squares over frames and OFFSET_JOINTS of |root + W_root o + rel_joint - P_asf|^2:
+        o = mean of W_root^T (P_asf - root - rel_joint) (W_root orthonormal).
+        """
+        names = self.joint_names
+        ks = [names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in self.bone_of]
+        if not ks:
+            return np.zeros(3)
+        pos = np.asarray(fk.positions, np.float64)  # (F, B, 3) far ends
+        target = self.points(pos)[:, ks]  # (F, K, 3)
+        d = target - pos[:, None, 0] - rel_joints[:, ks]  # (F, K, 3)
+        local = np.einsum("fji,fkj->fki", glob_root, d)  # (F, K, 3)  W_root^T d
+        return local.reshape(-1, 3).mean(axis=0)
+
+    def asf_joint_positions(self, fk) -> NDArray[np.float64]:
+        """(F, 24, 3) metres: the captured position of each mapped SMPL joint (see :meth:`points`)."""
+        return self.points(np.asarray(fk.positions, np.float64))
+
+    def __repr__(self) -> str:
+        return (
+            f"Imitator(skeleton={getattr(self.skeleton, 'name', '?')}, model={_model_name(self.model)}, "
+            f"mapped={len(self.bone_of)}/24)"
+        )
+
+
+def _model_joint_names(model) -> list[str]:
+    n = len(np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT)))
+    if n != len(SMPL_NAMES):
+        raise RetargetError(f"the body model has {n} joints; the imitator needs SMPL's 24")
+    return list(SMPL_NAMES)
+
+
+def _model_name(model) -> str:
+    if getattr(model, "is_standin", False):
+        return "standin"
+    path = getattr(model, "path", None)
+    return Path(path).name if path else str(getattr(model, "name", "smpl"))
+
+
+def _name(path) -> str | None:
+    return Path(path).name if path else None
+
+
+def retarget(
+    motion,
+    model=None,
+    *,
+    joint_map: Mapping[str, str] = CMU_JOINT_MAP,
+    fps: float = 120.0,
+    fit_shape: bool = True,
+    scale: float | None = None,
+) -> SMPLMotion:
+    """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
+
+    model : an ``SMPLModel``, a path to a model file, or None for the bundled stand-in body.
+    See :meth:`Imitator.retarget`.
+    """
+    from .smpl_model import SMPLModel
+
+    if model is None or isinstance(model, (str, os.PathLike)):
+        model = SMPLModel.load(model)
+    return Imitator(motion.skeleton, model, joint_map=joint_map, scale=scale).retarget(
+        motion, fps=fps, fit_shape=fit_shape
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Fidelity
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class JointFidelity:
+    """Errors of one mapped SMPL joint over a trial.
+
+    direction_* : degrees between the SMPL bone (joint to its primary child; NaN for leaves) and
+        its ASF bone, over frames. position_* : mm between the posed SMPL joint and the start of
+        its ASF bone.
+    """
+
+    joint: str
+    bone: str
+    direction_mean: float
+    direction_p95: float
+    direction_max: float
+    position_mean: float
+    position_p95: float
+    position_max: float
+
+
+@dataclass(frozen=True, repr=False)
+class FidelityReport:
+    """How closely the posed SMPL body follows the capture (see :func:`fidelity`).
+
+    joints : one :class:`JointFidelity` per mapped SMPL joint.
+    limb_direction_mean / _p95 / _max : degrees, over LIMB_JOINTS (femur, tibia, foot, humerus,
+        radius bones) and all frames. direction_mean : degrees over every mapped non-leaf bone.
+    position_mean / _p95 / _max : mm over all mapped joints and frames.
+    frames : F; any_nan : NaN found in the SMPL parameters; max_rotvec_step : largest change of
+        any joint's axis-angle between neighbouring frames (radians; a 2 pi flip shows as > 3).
+    """
+
+    joints: tuple[JointFidelity, ...]
+    limb_direction_mean: float
+    limb_direction_p95: float
+    limb_direction_max: float
+    direction_mean: float
+    position_mean: float
+    position_p95: float
+    position_max: float
+    frames: int
+    any_nan: bool
+    max_rotvec_step: float
+
+    def joint(self, name: str) -> JointFidelity:
+        for j in self.joints:
+            if j.joint == name:
+                return j
+        raise KeyError(name)
+
+    def table(self) -> str:
+        """A plain-text table, one row per joint."""
+        rows = [f"{'joint':<15}{'bone':<11}{'dir mean':>9}{'dir p95':>9}{'pos mean':>10}{'pos p95':>9}"]
+        for j in self.joints:
+            rows.append(
+                f"{j.joint:<15}{j.bone:<11}{j.direction_mean:9.2f}{j.direction_p95:9.2f}"
+                f"{j.position_mean:10.1f}{j.position_p95:9.1f}"
+            )
+        return "\n".join(rows)
+
+    def __repr__(self) -> str:
+        return (
+            f"FidelityReport({self.frames} frames, limb direction mean {self.limb_direction_mean:.2f} deg "
+            f"p95 {self.limb_direction_p95:.2f} deg, position mean {self.position_mean:.1f} mm "
+            f"p95 {self.position_p95:.1f} mm, nan={self.any_nan}, max step {self.max_rotvec_step:.2f} rad)"
+        )
+
+
+def _angles_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Angle in degrees between (..., 3) vectors, robust near 0 and 180."""
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    dot = np.sum(a * b, axis=-1)
+    return np.degrees(np.arctan2(cross, dot))
+
+
+def fidelity(skeleton, motion, smpl_motion: SMPLMotion, model, *, joint_map: Mapping[str, str] | None = None, scale: float | None = None) -> FidelityReport:
+    """Measure how closely ``smpl_motion`` posed on ``model`` follows ``motion`` of ``skeleton``.
+
+    For every mapped SMPL joint k (bone b = joint_map[k]) and frame:
+    - direction error: angle (degrees) between the posed SMPL bone (joint k to its primary
+      child, from the posed joints) and the ASF bone's world direction W_b direction_b;
+    - position error: distance (mm) between the posed SMPL joint (with trans) and its capture
+      point (CMU_JOINT_POSITIONS: where on the ASF skeleton that joint sits; the root for the
+      pelvis).
+    Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
+    joint_map : default the one recorded by the imitator, else CMU_JOINT_MAP.
+    """
+    from .asf_amc import forward_kinematics
+
+    jm = dict(joint_map or smpl_motion.extra.get("joint_map") or CMU_JOINT_MAP)
+    if smpl_motion.up != "y":
+        smpl_motion = smpl_motion.to_up("y", model=model)
+    im = Imitator(skeleton, model, joint_map=jm, scale=scale)
+    fk = forward_kinematics(skeleton, motion, scale=im.scale)
+    names = im.joint_names
+    nb = int(model.num_betas)
+    beta = np.zeros(nb)
+    bb = np.asarray(smpl_motion.betas, np.float64)[:nb]
+    beta[: len(bb)] = bb
+    pose = np.asarray(smpl_motion.pose, np.float64)
+    joints = smpl_joints(model, pose, beta, smpl_motion.trans)  # (F, 24, 3)
+    target = im.asf_joint_positions(fk)  # (F, 24, 3)
+    W = np.asarray(fk.glob_rotmats, np.float64)
+    per: list[JointFidelity] = []
+    limb_dirs, all_dirs, all_pos = [], [], []
+    for k, b in im.bone_of.items():
+        bone = skeleton.bones[b]
+        kids = im._children[k]
+        dir_err = np.full(pose.shape[0], np.nan)
+        if kids and b != 0 and bone.length > 0:
+            c = names.index(_PRIMARY_CHILD[names[k]]) if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names else kids[0]
+            smpl_dir = joints[:, c] - joints[:, k]  # (F, 3)
+            asf_dir = W[:, b] @ np.asarray(bone.direction, np.float64)  # (F, 3)
+            dir_err = _angles_deg(smpl_dir, asf_dir)
+            all_dirs.append(dir_err)
+            if names[k] in LIMB_JOINTS:
+                limb_dirs.append(dir_err)
+        pos_err = np.linalg.norm(joints[:, k] - target[:, k], axis=-1) * 1000.0  # (F,) mm
+        all_pos.append(pos_err)
+        has_dir = bool(np.isfinite(dir_err).any())
+        per.append(
+            JointFidelity(
+                joint=names[k],
+                bone=bone.name,
+                direction_mean=float(np.mean(dir_err)) if has_dir else float("nan"),
+                direction_p95=float(np.percentile(dir_err, 95)) if has_dir else float("nan"),
+                direction_max=float(np.max(dir_err)) if has_dir else float("nan"),
+                position_mean=float(np.mean(pos_err)),
+                position_p95=float(np.percentile(pos_err, 95)),
+                position_max=float(np.max(pos_err)),
+            )
+        )
+    per.sort(key=lambda j: names.index(j.joint))
+    limb = np.concatenate(limb_dirs) if limb_dirs else np.array([np.nan])
+    alld = np.concatenate(all_dirs) if all_dirs else np.array([np.nan])
+    allp = np.concatenate(all_pos)
+    steps = np.linalg.norm(np.diff(pose, axis=0), axis=-1) if pose.shape[0] > 1 else np.zeros(1)
+    any_nan = bool(
+        np.isnan(smpl_motion.pose).any() or np.isnan(smpl_motion.trans).any() or np.isnan(smpl_motion.betas).any()
+    )
+    return FidelityReport(
+        joints=tuple(per),
+        limb_direction_mean=float(np.mean(limb)),
+        limb_direction_p95=float(np.percentile(limb, 95)),
+        limb_direction_max=float(np.max(limb)),
+        direction_mean=float(np.mean(alld)),
+        position_mean=float(np.mean(allp)),
+        position_p95=float(np.percentile(allp, 95)),
+        position_max=float(np.max(allp)),
+        frames=int(pose.shape[0]),
+        any_nan=any_nan,
+        max_rotvec_step=float(np.max(steps)) if steps.size else 0.0,
+    )
