@@ -1,13 +1,89 @@
-"""`smplmocap info` (not implemented yet)."""
+"""``smplmocap info FILE.asf [FILE.amc]``: summarise a skeleton and, optionally, a motion."""
 
 from __future__ import annotations
 
 import argparse
+import json
+from typing import Any
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument("asf", help="ASF skeleton file")
+    parser.add_argument("amc", nargs="?", help="AMC motion file (optional)")
+    parser.add_argument("--fps", type=float, default=120.0, help="frame rate for the duration (default 120, CMU)")
+    parser.add_argument(
+        "--scale", type=float, default=None,
+        help="metres per ASF length unit (default: CMU convention 0.0254 / units.length)",
+    )
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+def summarise(asf: str, amc: str | None = None, *, fps: float = 120.0, scale: float | None = None) -> dict[str, Any]:
+    """The summary as a JSON-ready dict (also used by ``run``)."""
+    from ..asf_amc import read_amc, read_asf
+
+    skel = read_asf(asf, scale=scale)
+    rot = sum(1 for b in skel.bones for d in b.dof if d.startswith("r"))
+    info: dict[str, Any] = {
+        "asf": str(asf),
+        "skeleton": skel.name,
+        "version": skel.version,
+        "bones": len(skel.bones),
+        "bones_with_dof": sum(1 for b in skel.bones[1:] if b.dof),
+        "dof": skel.num_channels,
+        "rotational_dof": rot,
+        "units": dict(skel.units),
+        "scale_m_per_unit": skel.scale,
+        "rest_height_m": round(skel.rest_height(), 6),
+        "root_order": " ".join(skel.root_order),
+        "root_axis": skel.root_axis,
+        "bone_names": list(skel.bone_names),
+    }
+    if amc is not None:
+        if not fps > 0:
+            raise ValueError(f"--fps must be positive, got {fps}")
+        motion = read_amc(amc, skel)
+        info.update(
+            amc=str(amc),
+            frames=motion.num_frames,
+            first_frame=int(motion.frame_numbers[0]),
+            last_frame=int(motion.frame_numbers[-1]),
+            angle_unit=motion.angle_unit,
+            fps=fps,
+            duration_s=round(motion.duration(fps), 6),
+        )
+    return info
 
 
 def run(args: argparse.Namespace) -> int:
-    raise NotImplementedError("smplmocap info")
+    if args.fps is not None and not args.fps > 0:
+        from ..errors import SmplmocapError
+
+        raise SmplmocapError(f"--fps must be positive, got {args.fps}")
+    if args.scale is not None and not args.scale > 0:
+        from ..errors import SmplmocapError
+
+        raise SmplmocapError(f"--scale must be positive, got {args.scale}")
+    info = summarise(args.asf, args.amc, fps=args.fps, scale=args.scale)
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    u = info["units"]
+    lines = [
+        f"skeleton      {info['skeleton']}  ({info['asf']})",
+        f"bones         {info['bones']} (root included; {info['bones_with_dof']} bones with dof)",
+        (f"dof           {info['dof']} channels ({info['rotational_dof']} rotational), root order "
+        f"{info['root_order']}, axis {info['root_axis']}"),
+        (f"units         mass {u.get('mass')}, length {u.get('length')}, angle {u.get('angle')}"
+        f"  ->  {info['scale_m_per_unit']:.6g} m per length unit"),
+        f"rest height   {info['rest_height_m']:.3f} m",
+    ]
+    if "frames" in info:
+        lines += [
+            f"motion        {info['amc']}",
+            (f"frames        {info['frames']} (numbered {info['first_frame']}..{info['last_frame']}), "
+            f"angles in {info['angle_unit']}"),
+            f"duration      {info['duration_s']:.3f} s at {info['fps']:g} fps",
+        ]
+    print("\n".join(lines))
+    return 0
