@@ -219,7 +219,9 @@ class Motion:
     def crop(self, start: int = 0, stop: int | None = None, step: int = 1) -> Motion:
         """A motion holding frames ``[start:stop:step]`` (frame numbers kept)."""
         sl = slice(start, stop, step)
-        return replace(self, frame_numbers=self.frame_numbers[sl].copy(), channels=self.channels[sl].copy())
+        return replace(
+            self, frame_numbers=self.frame_numbers[sl].copy(), channels=self.channels[sl].copy()
+        )
 
     def duration(self, fps: float = 120.0) -> float:
         """Seconds at ``fps`` frames per second."""
@@ -279,7 +281,9 @@ def _check_bytes(data: bytes, path: str | None, kind: str) -> str:
     nul = data.find(b"\x00")
     if nul >= 0:
         line = data.count(b"\n", 0, nul) + 1
-        raise AcclaimParseError(f"binary data (NUL byte), expected an {kind} text file", path=path, line=line)
+        raise AcclaimParseError(
+            f"binary data (NUL byte), expected an {kind} text file", path=path, line=line
+        )
     if data.isascii():
         return "utf-8"
     try:
@@ -308,16 +312,22 @@ def _float(tok: str, path: str | None, line: int, what: str) -> float:
         raise AcclaimParseError(f"{what}: {tok!r} is not a number", path=path, line=line) from None
 
 
-def _floats(toks: Sequence[str], n: int, path: str | None, line: int, what: str) -> NDArray[np.float64]:
+def _floats(
+    toks: Sequence[str], n: int, path: str | None, line: int, what: str
+) -> NDArray[np.float64]:
     if len(toks) != n:
-        raise AcclaimParseError(f"{what}: expected {n} numbers, found {len(toks)}", path=path, line=line)
+        raise AcclaimParseError(
+            f"{what}: expected {n} numbers, found {len(toks)}", path=path, line=line
+        )
     return np.array([_float(t, path, line, what) for t in toks], dtype=np.float64)
 
 
 def _axis_order(tok: str, path: str | None, line: int) -> str:
     order = tok.upper()
     if not order or any(c not in "XYZ" for c in order) or len(set(order)) != len(order):
-        raise AcclaimParseError(f"axis order {tok!r}: expected letters from XYZ such as 'XYZ'", path=path, line=line)
+        raise AcclaimParseError(
+            f"axis order {tok!r}: expected letters from XYZ such as 'XYZ'", path=path, line=line
+        )
     return order
 
 
@@ -326,7 +336,9 @@ def _axis_order(tok: str, path: str | None, line: int) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | None = None) -> Skeleton:
+def read_asf(
+    path_or_text: str | os.PathLike[str] | bytes, *, scale: float | None = None
+) -> Skeleton:
     """Read an ASF skeleton from a path, or from the file's text (a str with newlines, or bytes).
 
     scale : metres per length unit, overriding the CMU convention ``0.0254 / units.length``.
@@ -363,15 +375,27 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
                 current.append((i, rest))
             continue
         if current is None:
-            raise AcclaimParseError(f"expected a ':' section keyword, found {s[:40]!r}", path=path, line=i)
+            raise AcclaimParseError(
+                f"expected a ':' section keyword, found {s[:40]!r}", path=path, line=i
+            )
         current.append((i, s))
 
     end_line = len(lines)
     for key in ("root", "bonedata", "hierarchy"):
         if key not in sections:
-            raise AcclaimParseError(f"no :{key} section (is this an ASF file?)", path=path, line=end_line)
+            raise AcclaimParseError(
+                f"no :{key} section (is this an ASF file?)", path=path, line=end_line
+            )
     for key in sections:
-        if key not in ("version", "name", "units", "documentation", "root", "bonedata", "hierarchy"):
+        if key not in (
+            "version",
+            "name",
+            "units",
+            "documentation",
+            "root",
+            "bonedata",
+            "hierarchy",
+        ):
             log.debug("%s: ignoring section :%s", path or "<text>", key)
 
     version = " ".join(s for _, s in sections.get("version", []))
@@ -391,11 +415,15 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
             elif v.startswith("rad"):
                 units["angle"] = "rad"
             else:
-                raise AcclaimParseError(f"units: angle {toks[1]!r}, expected 'deg' or 'rad'", path=path, line=ln)
+                raise AcclaimParseError(
+                    f"units: angle {toks[1]!r}, expected 'deg' or 'rad'", path=path, line=ln
+                )
         elif key in ("mass", "length"):
             units[key] = _float(toks[1], path, ln, f"units {key}")
             if key == "length" and not units[key] > 0:
-                raise AcclaimParseError(f"units: length {toks[1]} must be positive", path=path, line=ln)
+                raise AcclaimParseError(
+                    f"units: length {toks[1]} must be positive", path=path, line=ln
+                )
         else:
             units[key] = " ".join(toks[1:])
     to_rad = (math.pi / 180.0) if units["angle"] == "deg" else 1.0
@@ -414,11 +442,14 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
             if bad or len(set(root_order)) != len(root_order):
                 raise AcclaimParseError(
                     f"root order {' '.join(toks[1:])!r}: expected distinct channels among TX TY TZ RX RY RZ",
-                    path=path, line=ln,
+                    path=path,
+                    line=ln,
                 )
         elif key == "axis":
             if len(toks) != 2:
-                raise AcclaimParseError("root axis: expected one order such as XYZ", path=path, line=ln)
+                raise AcclaimParseError(
+                    "root axis: expected one order such as XYZ", path=path, line=ln
+                )
             root_axis = _axis_order(toks[1], path, ln)
         elif key == "position":
             root_position = _floats(toks[1:], 3, path, ln, "root position")
@@ -427,12 +458,19 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
         else:
             log.debug("%s:%d: ignoring root keyword %r", path or "<text>", ln, key)
     if len(root_axis) != 3:
-        raise AcclaimParseError(f"root axis {root_axis!r}: expected three axes", path=path, line=section_line["root"])
+        raise AcclaimParseError(
+            f"root axis {root_axis!r}: expected three axes", path=path, line=section_line["root"]
+        )
 
     root = Bone(
-        name="root", id=0, direction=np.zeros(3), length=0.0,
+        name="root",
+        id=0,
+        direction=np.zeros(3),
+        length=0.0,
         axis=root_orientation[["XYZ".index(c) for c in root_axis]],
-        axis_order=root_axis, dof=tuple(t.lower() for t in root_order), limits=(),
+        axis_order=root_axis,
+        dof=tuple(t.lower() for t in root_order),
+        limits=(),
     )
 
     # bonedata
@@ -443,23 +481,31 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
         low = s.lower()
         if low == "begin":
             if block is not None:
-                raise AcclaimParseError("'begin' inside a bone block: expected 'end' first", path=path, line=ln)
+                raise AcclaimParseError(
+                    "'begin' inside a bone block: expected 'end' first", path=path, line=ln
+                )
             block = [(ln, s)]
         elif low == "end":
             if block is None:
                 raise AcclaimParseError("'end' without 'begin' in :bonedata", path=path, line=ln)
             bone = _parse_bone(block, path, to_rad)
             if bone.name in bone_line:
-                raise AcclaimParseError(f"bone {bone.name!r} defined twice", path=path, line=block[0][0])
+                raise AcclaimParseError(
+                    f"bone {bone.name!r} defined twice", path=path, line=block[0][0]
+                )
             bone_line[bone.name] = block[0][0]
             bones.append(bone)
             block = None
         else:
             if block is None:
-                raise AcclaimParseError(f"expected 'begin' in :bonedata, found {s[:40]!r}", path=path, line=ln)
+                raise AcclaimParseError(
+                    f"expected 'begin' in :bonedata, found {s[:40]!r}", path=path, line=ln
+                )
             block.append((ln, s))
     if block is not None:
-        raise AcclaimParseError("bone block not closed: expected 'end'", path=path, line=block[-1][0])
+        raise AcclaimParseError(
+            "bone block not closed: expected 'end'", path=path, line=block[-1][0]
+        )
 
     # hierarchy
     by_name = {b.name: b for b in bones}
@@ -483,7 +529,9 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
         par = toks[0]
         for child in toks[1:]:
             if child == "root":
-                raise AcclaimParseError("hierarchy makes the root a child (cycle)", path=path, line=ln)
+                raise AcclaimParseError(
+                    "hierarchy makes the root a child (cycle)", path=path, line=ln
+                )
             if child in parent_of:
                 raise AcclaimParseError(
                     f"bone {child!r} already has parent {parent_of[child]!r}", path=path, line=ln
@@ -497,7 +545,9 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
                         f"hierarchy has a cycle through {child!r} and {par!r}", path=path, line=ln
                     )
             if a == child:  # par == child
-                raise AcclaimParseError(f"bone {child!r} is its own parent (cycle)", path=path, line=ln)
+                raise AcclaimParseError(
+                    f"bone {child!r} is its own parent (cycle)", path=path, line=ln
+                )
             parent_of[child] = par
             children[par].append(child)
     for b in bones[1:]:
@@ -508,7 +558,9 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
             seen += 1
         if a != "root":
             raise AcclaimParseError(
-                f"bone {b.name!r} is not connected to the root in :hierarchy", path=path, line=bone_line[b.name]
+                f"bone {b.name!r} is not connected to the root in :hierarchy",
+                path=path,
+                line=bone_line[b.name],
             )
 
     # parent-first order, keeping file order where possible (stable topological sort)
@@ -527,9 +579,17 @@ def read_asf(path_or_text: str | os.PathLike[str] | bytes, *, scale: float | Non
     parents = np.array([-1] + [placed[parent_of[b.name]] for b in ordered[1:]], dtype=np.int64)
 
     skel = Skeleton(
-        name=name, path=path, units=units, root_order=root_order, root_axis=root_axis,
-        root_position=root_position, root_orientation=root_orientation, bones=tuple(ordered),
-        parents=parents, version=version, documentation=documentation,
+        name=name,
+        path=path,
+        units=units,
+        root_order=root_order,
+        root_axis=root_axis,
+        root_position=root_position,
+        root_orientation=root_orientation,
+        bones=tuple(ordered),
+        parents=parents,
+        version=version,
+        documentation=documentation,
         length_scale=None if scale is None else float(scale),
     )
     _check_height(skel)
@@ -565,7 +625,9 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
     def one(k: str) -> tuple[int, str]:
         vals = fields[k]
         if len(vals) != 1:
-            raise AcclaimParseError(f"bone '{k}': expected one value, found {len(vals)}", path=path, line=key_line[k])
+            raise AcclaimParseError(
+                f"bone '{k}': expected one value, found {len(vals)}", path=path, line=key_line[k]
+            )
         return vals[0]
 
     ln, name = one("name")
@@ -577,31 +639,45 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
         except ValueError:
             raise AcclaimParseError(f"bone id {t!r} is not a number", path=path, line=ln) from None
     ln = key_line["direction"]
-    direction = _floats([t for _, t in fields["direction"]], 3, path, ln, f"bone {name!r} direction")
+    direction = _floats(
+        [t for _, t in fields["direction"]], 3, path, ln, f"bone {name!r} direction"
+    )
     ln, t = one("length")
     length = _float(t, path, ln, f"bone {name!r} length")
     if not (length >= 0 and math.isfinite(length)):
-        raise AcclaimParseError(f"bone {name!r} length {t} must be finite and >= 0", path=path, line=ln)
+        raise AcclaimParseError(
+            f"bone {name!r} length {t} must be finite and >= 0", path=path, line=ln
+        )
     norm = float(np.linalg.norm(direction))
     if not math.isfinite(norm):
-        raise AcclaimParseError(f"bone {name!r} direction is not finite", path=path, line=key_line["direction"])
+        raise AcclaimParseError(
+            f"bone {name!r} direction is not finite", path=path, line=key_line["direction"]
+        )
     if norm > 0:
         direction = direction / norm
     elif length > 0:
-        raise AcclaimParseError(f"bone {name!r} has a zero direction but length {length:g}", path=path,
-                                line=key_line["direction"])
+        raise AcclaimParseError(
+            f"bone {name!r} has a zero direction but length {length:g}",
+            path=path,
+            line=key_line["direction"],
+        )
     axis = np.zeros(3)
     axis_order = "XYZ"
     if "axis" in fields:
         toks = [t for _, t in fields["axis"]]
         ln = key_line["axis"]
         if len(toks) != 4:
-            raise AcclaimParseError(f"bone {name!r} axis: expected 3 angles and an order such as XYZ",
-                                    path=path, line=ln)
+            raise AcclaimParseError(
+                f"bone {name!r} axis: expected 3 angles and an order such as XYZ",
+                path=path,
+                line=ln,
+            )
         xyz = _floats(toks[:3], 3, path, ln, f"bone {name!r} axis") * to_rad  # about X, Y, Z
         axis_order = _axis_order(toks[3], path, ln)
         if len(axis_order) != 3:
-            raise AcclaimParseError(f"bone {name!r} axis order {toks[3]!r}: expected three axes", path=path, line=ln)
+            raise AcclaimParseError(
+                f"bone {name!r} axis order {toks[3]!r}: expected three axes", path=path, line=ln
+            )
         axis = xyz[["XYZ".index(c) for c in axis_order]]  # in axis_order order
     dof: tuple[str, ...] = ()
     if "dof" in fields:
@@ -609,7 +685,9 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
         ln = key_line["dof"]
         bad = [d for d in dof if d not in _ALL_DOFS]
         if bad:
-            raise AcclaimParseError(f"bone {name!r} dof {bad[0]!r}: expected rx ry rz tx ty tz l", path=path, line=ln)
+            raise AcclaimParseError(
+                f"bone {name!r} dof {bad[0]!r}: expected rx ry rz tx ty tz l", path=path, line=ln
+            )
         if len(set(dof)) != len(dof):
             raise AcclaimParseError(f"bone {name!r} repeats a dof", path=path, line=ln)
     limits: tuple[tuple[float, float], ...] = ()
@@ -619,7 +697,9 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
         if len(raw) != 2 * len(dof):
             raise AcclaimParseError(
                 f"bone {name!r} limits: expected {len(dof)} (lo hi) pairs for dof {' '.join(dof)}, "
-                f"found {len(raw)} numbers", path=path, line=ln,
+                f"found {len(raw)} numbers",
+                path=path,
+                line=ln,
             )
         vals = [_float(t, path, ln, f"bone {name!r} limits") for t in raw]
         lim = []
@@ -627,8 +707,16 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
             f = to_rad if d in _ROT_DOFS else 1.0
             lim.append((vals[2 * j] * f, vals[2 * j + 1] * f))
         limits = tuple(lim)
-    return Bone(name=name, id=bone_id, direction=direction, length=length, axis=axis,
-                axis_order=axis_order, dof=dof, limits=limits)
+    return Bone(
+        name=name,
+        id=bone_id,
+        direction=direction,
+        length=length,
+        axis=axis,
+        axis_order=axis_order,
+        dof=dof,
+        limits=limits,
+    )
 
 
 def _check_height(skel: Skeleton, scale: float | None = None) -> None:
@@ -638,7 +726,11 @@ def _check_height(skel: Skeleton, scale: float | None = None) -> None:
         log.warning(
             "%s: rest height is %.3f m at %.5g m per length unit, outside the human range %.1f-%.1f m; "
             "pass scale= (CLI: --scale) if the length unit is not CMU's",
-            skel.path or skel.name, h, skel.scale if scale is None else scale, lo, hi,
+            skel.path or skel.name,
+            h,
+            skel.scale if scale is None else scale,
+            lo,
+            hi,
         )
 
 
@@ -693,19 +785,28 @@ def read_amc(
             else:
                 raise AcclaimParseError(
                     f"expected a frame number or a ':' keyword before the first frame, found "
-                    f"{s[:40].decode(encoding, 'replace')!r}", path=path, line=lineno,
+                    f"{s[:40].decode(encoding, 'replace')!r}",
+                    path=path,
+                    line=lineno,
                 )
         pos = end + 1
     if body_start is None:
-        raise AcclaimParseError("no frames found (expected a frame number line)", path=path, line=max(lineno, 1))
+        raise AcclaimParseError(
+            "no frames found (expected a frame number line)", path=path, line=max(lineno, 1)
+        )
     result = _amc_fast(data, body_start, skeleton, encoding)
     if result is None:
         text = data.decode(encoding)
         frame_numbers, channels = _amc_slow(text, skeleton, path, allow_truncated=allow_truncated)
     else:
         frame_numbers, channels = result
-    return Motion(skeleton=skeleton, path=path, frame_numbers=frame_numbers, channels=channels,
-                  angle_unit=angle_unit)
+    return Motion(
+        skeleton=skeleton,
+        path=path,
+        frame_numbers=frame_numbers,
+        channels=channels,
+        angle_unit=angle_unit,
+    )
 
 
 def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
@@ -855,7 +956,10 @@ def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncate
             if at_eof and allow_truncated:
                 log.warning(
                     "%s:%d: file ends in the middle of frame %d (missing %s); dropped that frame",
-                    path or "<text>", last_line, fnums[-1], ", ".join(missing[:5]),
+                    path or "<text>",
+                    last_line,
+                    fnums[-1],
+                    ", ".join(missing[:5]),
                 )
                 fnums.pop()
                 return False
@@ -864,7 +968,8 @@ def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncate
             raise AcclaimParseError(
                 f"{what} {fnums[-1]}: expected values for {', '.join(missing[:5])}"
                 + (" ..." if len(missing) > 5 else ""),
-                path=path, line=where,
+                path=path,
+                line=where,
             )
         rows.append(row)  # type: ignore[arg-type]
         return True
@@ -888,26 +993,35 @@ def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncate
             frame_line = ln
             continue
         if row is None:
-            raise AcclaimParseError(f"expected a frame number, found {s[:40]!r}", path=path, line=ln)
+            raise AcclaimParseError(
+                f"expected a frame number, found {s[:40]!r}", path=path, line=ln
+            )
         name = toks[0]
         b = index.get(name)
         if b is None:
             if name[0].isdigit() or name[0] in "+-.":
                 raise AcclaimParseError(
-                    f"expected a bone name or a frame number (an integer), found {name!r}", path=path, line=ln
+                    f"expected a bone name or a frame number (an integer), found {name!r}",
+                    path=path,
+                    line=ln,
                 )
             raise AcclaimParseError(
                 f"bone {name!r} is not in the skeleton {skeleton.name!r}"
                 + (f" ({skeleton.path})" if skeleton.path else ""),
-                path=path, line=ln,
+                path=path,
+                line=ln,
             )
         if b in seen:
-            raise AcclaimParseError(f"bone {name!r} appears twice in frame {fnums[-1]}", path=path, line=ln)
+            raise AcclaimParseError(
+                f"bone {name!r} appears twice in frame {fnums[-1]}", path=path, line=ln
+            )
         vals = toks[1:]
         if len(vals) != ndof[b]:
             dof = " ".join(bones[b].dof) or "none"
             raise AcclaimParseError(
-                f"bone {name!r}: expected {ndof[b]} values (dof {dof}), found {len(vals)}", path=path, line=ln
+                f"bone {name!r}: expected {ndof[b]} values (dof {dof}), found {len(vals)}",
+                path=path,
+                line=ln,
             )
         sl = slices[b]
         for k, t in enumerate(vals):
@@ -919,7 +1033,9 @@ def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncate
                 ) from None
         seen.add(b)
     if row is None:
-        raise AcclaimParseError("no frames found (expected a frame number line)", path=path, line=max(last_line, 1))
+        raise AcclaimParseError(
+            "no frames found (expected a frame number line)", path=path, line=max(last_line, 1)
+        )
     finish(True)
     if not rows:
         raise AcclaimParseError("no complete frame in the file", path=path, line=max(last_line, 1))
@@ -1001,7 +1117,9 @@ class _FKPlan:
     """Index tables for :func:`forward_kinematics`, computed once per skeleton."""
 
     rot_cols: NDArray[np.intp]  # (R,) channel columns holding rotation angles
-    groups: tuple  # per slot count k in 1..3: (bones (n,), rows (n, k) into rot_cols, axes u (n, k, 3))
+    groups: (
+        tuple  # per slot count k in 1..3: (bones (n,), rows (n, k) into rot_cols, axes u (n, k, 3))
+    )
     no_rot: NDArray[np.intp]  # bones without rotation dofs
     levels: tuple  # per tree depth >= 1: (bones, their parents)
     vec: NDArray[np.float64]  # (B, 3) length * direction, length units
@@ -1040,11 +1158,13 @@ def _fk_plan(skeleton: Skeleton) -> _FKPlan:
     for k in (1, 2, 3):
         items = per_k[k]
         if items:
-            groups.append((
-                np.array([i[0] for i in items], dtype=np.intp),
-                np.array([i[1] for i in items], dtype=np.intp).reshape(len(items), k),
-                np.array([i[2] for i in items]).reshape(len(items), k, 3),
-            ))
+            groups.append(
+                (
+                    np.array([i[0] for i in items], dtype=np.intp),
+                    np.array([i[1] for i in items], dtype=np.intp).reshape(len(items), k),
+                    np.array([i[2] for i in items]).reshape(len(items), k, 3),
+                )
+            )
         else:
             groups.append(None)
     depth = np.zeros(B, dtype=np.int64)
@@ -1055,17 +1175,23 @@ def _fk_plan(skeleton: Skeleton) -> _FKPlan:
         idx = np.flatnonzero(depth == d)
         levels.append((idx, skeleton.parents[idx]))
     plan = _FKPlan(
-        rot_cols=np.array(rot_cols, dtype=np.intp), groups=tuple(groups),
-        no_rot=np.array(no_rot, dtype=np.intp), levels=tuple(levels),
+        rot_cols=np.array(rot_cols, dtype=np.intp),
+        groups=tuple(groups),
+        no_rot=np.array(no_rot, dtype=np.intp),
+        levels=tuple(levels),
         vec=np.array([bone.direction * bone.length for bone in skeleton.bones]).reshape(B, 3),
-        specials=tuple(specials), root_t=tuple(root_t),
+        specials=tuple(specials),
+        root_t=tuple(root_t),
     )
     object.__setattr__(skeleton, "_fk_plan_cache", plan)
     return plan
 
 
 def forward_kinematics(
-    skeleton: Skeleton, motion: Motion | NDArray[np.float64], *, scale: float | None = None,
+    skeleton: Skeleton,
+    motion: Motion | NDArray[np.float64],
+    *,
+    scale: float | None = None,
     angle_unit: str | None = None,
 ) -> FKResult:
     """World rotations and far-end positions of every bone in every frame (no loop over frames).
@@ -1088,7 +1214,9 @@ def forward_kinematics(
         channels = np.asarray(motion, dtype=np.float64)
         unit = angle_unit or skeleton.units.get("angle", "deg")
     if channels.ndim != 2 or channels.shape[1] != skeleton.num_channels:
-        raise ValueError(f"channels have shape {channels.shape}, expected (F, {skeleton.num_channels})")
+        raise ValueError(
+            f"channels have shape {channels.shape}, expected (F, {skeleton.num_channels})"
+        )
     s = skeleton.scale if scale is None else float(scale)
     if scale is not None and scale != skeleton.scale:
         _check_height(skeleton, s)
@@ -1197,6 +1325,10 @@ def forward_kinematics(
         P[:, idx] += P[:, par]
     pos = np.ascontiguousarray(P.transpose(2, 1, 0))  # (F, B, 3)
     return FKResult(
-        glob_rotmats=glob, positions=pos, root_position=pos[:, 0].copy(),
-        bone_names=skeleton.bone_names, parents=skeleton.parents.copy(), scale=s,
+        glob_rotmats=glob,
+        positions=pos,
+        root_position=pos[:, 0].copy(),
+        bone_names=skeleton.bone_names,
+        parents=skeleton.parents.copy(),
+        scale=s,
     )

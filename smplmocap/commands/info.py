@@ -10,15 +10,21 @@ from typing import Any
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("asf", help="ASF skeleton file")
     parser.add_argument("amc", nargs="?", help="AMC motion file (optional)")
-    parser.add_argument("--fps", type=float, default=120.0, help="frame rate for the duration (default 120, CMU)")
     parser.add_argument(
-        "--scale", type=float, default=None,
+        "--fps", type=float, default=120.0, help="frame rate for the duration (default 120, CMU)"
+    )
+    parser.add_argument(
+        "--scale",
+        type=float,
+        default=None,
         help="metres per ASF length unit (default: CMU convention 0.0254 / units.length)",
     )
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
-def summarise(asf: str, amc: str | None = None, *, fps: float = 120.0, scale: float | None = None) -> dict[str, Any]:
+def summarise(
+    asf: str, amc: str | None = None, *, fps: float = 120.0, scale: float | None = None
+) -> dict[str, Any]:
     """The summary as a JSON-ready dict (also used by ``run``)."""
     from ..asf_amc import read_amc, read_asf
 
@@ -72,17 +78,23 @@ def run(args: argparse.Namespace) -> int:
     lines = [
         f"skeleton      {info['skeleton']}  ({info['asf']})",
         f"bones         {info['bones']} (root included; {info['bones_with_dof']} bones with dof)",
-        (f"dof           {info['dof']} channels ({info['rotational_dof']} rotational), root order "
-        f"{info['root_order']}, axis {info['root_axis']}"),
-        (f"units         mass {u.get('mass')}, length {u.get('length')}, angle {u.get('angle')}"
-        f"  ->  {info['scale_m_per_unit']:.6g} m per length unit"),
+        (
+            f"dof           {info['dof']} channels ({info['rotational_dof']} rotational), root order "
+            f"{info['root_order']}, axis {info['root_axis']}"
+        ),
+        (
+            f"units         mass {u.get('mass')}, length {u.get('length')}, angle {u.get('angle')}"
+            f"  ->  {info['scale_m_per_unit']:.6g} m per length unit"
+        ),
         f"rest height   {info['rest_height_m']:.3f} m",
     ]
     if "frames" in info:
         lines += [
             f"motion        {info['amc']}",
-            (f"frames        {info['frames']} (numbered {info['first_frame']}..{info['last_frame']}), "
-            f"angles in {info['angle_unit']}"),
+            (
+                f"frames        {info['frames']} (numbered {info['first_frame']}..{info['last_frame']}), "
+                f"angles in {info['angle_unit']}"
+            ),
             f"duration      {info['duration_s']:.3f} s at {info['fps']:g} fps",
         ]
     print("\n".join(lines))
