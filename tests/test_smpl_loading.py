@@ -186,7 +186,7 @@ def test_official_pkl_loads_without_chumpy_in_subprocess(tmp_path, numpy_module,
     out = tmp_path / "arrays.npz"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     r = subprocess.run([sys.executable, "-c", LOADER, str(path), str(out), "10"], capture_output=True,
-                       text=True, env=env, timeout=120)  # fmt: skip
+                       text=True, env=env, timeout=120, check=False)  # fmt: skip
     assert r.returncode == 0, r.stderr
     info = json.loads(r.stdout.strip().splitlines()[-1])
     assert info["gender"] == "female" and info["path"] == str(path) and not info["standin"]
