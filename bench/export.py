@@ -47,7 +47,6 @@ def naive_quaternions(pose: np.ndarray) -> np.ndarray:
 
     out = np.empty(pose.shape[:2] + (4,), np.float32)
     for f in range(pose.shape[0]):
-        prev = None
         for j in range(pose.shape[1]):
             r = pose[f, j].astype(np.float64)
             angle = float(np.linalg.norm(r))
@@ -56,8 +55,6 @@ def naive_quaternions(pose: np.ndarray) -> np.ndarray:
             if f and np.dot(q, out[f - 1, j]) < 0:
                 q = [-c for c in q]
             out[f, j] = struct.unpack("4f", struct.pack("4f", *q))  # one pack per keyframe
-            prev = q
-        del prev
     return out
 
 

@@ -69,7 +69,7 @@ class BVHParseError(SmplmocapError, ValueError):
 
 def _depth_first(parents: NDArray[np.int64]) -> list[int]:
     children: list[list[int]] = [[] for _ in parents]
-    roots = []
+    roots: list[int] = []
     for j, p in enumerate(parents):
         (children[p] if p >= 0 else roots).append(j)
     if len(roots) != 1:

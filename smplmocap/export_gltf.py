@@ -13,9 +13,16 @@ What the file holds (written with ``pygltflib``; nothing of the binary layout is
   J_0 + trans; ``LINEAR`` interpolation (slerp) by default, ``STEP`` on request.
 
 Skinning the file reproduces SMPL's linear blend skinning exactly except for two things glTF
-cannot express: SMPL's pose blend shapes (pose-dependent correctives, ``posedirs``), and weights
-beyond the 4 largest per vertex. :func:`gltf_skinned_vertices` re-reads a file and skins it the
-glTF way, which is how the difference from ``SMPLModel.forward`` is measured.
+skinning cannot express: SMPL's pose blend shapes (pose-dependent correctives, ``posedirs``;
+glTF has no pose-driven deformation), and weights beyond the 4 largest per vertex.
+:func:`gltf_skinned_vertices` re-reads a file and skins it the glTF way, which is how the
+difference from ``SMPLModel.forward`` is measured.
+
+Optionally (``pose_correctives=True``) the pose blend shapes are written as 207 morph targets
+whose weights are animated with flatten(R_k - I); glTF morphs before skinning, like SMPL, so the
+file then gives the full SMPL body. Morph weights are then outside [0, 1] (R - I entries lie in
+[-2, 2]), which the glTF spec allows; Blender 3.4's importer clamps them to the range of the
+first keyframe, so after importing widen every shape key's ``slider_min``/``slider_max``.
 
 Up axis: glTF is +Y up by definition, which is the library's convention, so ``up="y"`` writes the
 data unchanged. ``up="z"`` adds a scene root node ``z_up`` rotated +90 degrees about X above the
@@ -69,7 +76,7 @@ def _pygltflib() -> Any:
 
 def top_weights(
     weights: NDArray[np.floating], k: int = 4
-) -> tuple[NDArray[np.uint8] | NDArray[np.uint16], NDArray[np.float32]]:
+) -> tuple[NDArray[Any], NDArray[np.float32]]:
     """The k largest skinning weights of every vertex, renormalised for glTF.
 
     weights : (N, J) non-negative. Returns joints (N, k) unsigned byte (short if J > 256) and
@@ -191,12 +198,19 @@ def build_gltf(
     frames: str | slice | None = None,
     interpolation: str = "LINEAR",
     name: str | None = None,
+    pose_correctives: bool = False,
 ) -> Any:
     """The animated, skinned glTF document (``pygltflib.GLTF2`` with its binary blob set).
 
     motion : SMPLMotion (pose (F, 24, 3) radians, trans (F, 3) metres, betas, fps).
     model : SMPLModel (None = bundled stand-in body), the model the motion was retargeted to.
     frames : "START:STOP[:STEP]" selection; times stay the capture's, relative to the first one.
+    pose_correctives : also write SMPL's pose blend shapes as 207 morph targets (one per entry
+        of flatten(R_k - I), k = 1..23) whose weights are animated with those entries. glTF
+        applies morph targets before skinning, as SMPL does, so the file then reproduces the
+        full SMPL body; off by default (large files: 207 x N x 12 bytes, and not every viewer
+        handles hundreds of morph targets). Ignored, with a log message, for a model whose
+        posedirs are all zero (the bundled stand-in body).
     """
     gl = _pygltflib()
     model = load_model(model)
@@ -239,7 +253,19 @@ def build_gltf(
         material=0,
         mode=4,
     )
-    g.meshes.append(gl.Mesh(name="body", primitives=[prim]))
+    mesh = gl.Mesh(name="body", primitives=[prim])
+    posedirs = np.asarray(getattr(model, "posedirs", np.zeros((0, 3, 0))))  # (N, 3, 207)
+    morph = bool(pose_correctives) and posedirs.size > 0 and bool(np.any(posedirs))
+    if pose_correctives and not morph:
+        log.info("model has no pose blend shapes; no morph targets written")
+    if morph:
+        targets = []
+        for k in range(posedirs.shape[2]):  # one POSITION delta target per pose feature
+            i_k = b.add(posedirs[:, :, k], "VEC3", _FLOAT, target=_ARRAY_BUFFER, minmax=True)
+            targets.append({"POSITION": i_k})
+        prim.targets = targets
+        mesh.weights = [0.0] * posedirs.shape[2]
+    g.meshes.append(mesh)
 
     # --- skeleton: joint nodes 0..J-1 in SMPL order at the rest joints ------------------------
     rest_local = body.joints.copy()  # (J, 3) node translations
@@ -295,6 +321,19 @@ def build_gltf(
             target=gl.AnimationChannelTarget(node=roots[0], path="translation"),
         )
     )
+    if morph:
+        rotmats = (
+            Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(pose.shape[0], nj, 3, 3)
+        )
+        feat = (rotmats[:, 1:] - np.eye(3)).reshape(pose.shape[0], -1)  # (F, 207) flatten(R_k - I)
+        i_w = b.add(feat.reshape(-1), "SCALAR", _FLOAT)  # F * 207 weights, frame-major
+        samplers.append(gl.AnimationSampler(input=i_time, output=i_w, interpolation=interpolation))
+        channels.append(
+            gl.AnimationChannel(
+                sampler=len(samplers) - 1,
+                target=gl.AnimationChannelTarget(node=mesh_node, path="weights"),
+            )
+        )
     anim_name = name or default_name(motion)
     g.animations.append(gl.Animation(name=anim_name, samplers=samplers, channels=channels))
     g.asset.extras = {
@@ -302,7 +341,7 @@ def build_gltf(
         "fps": float(sel.fps),
         "frames": [int(idx[0]), int(idx[-1]) + 1, int(idx[1] - idx[0]) if idx.size > 1 else 1],
         "model": str(getattr(model, "name", "") or ""),
-        "note": "SMPL pose blend shapes are not representable in glTF and are omitted",
+        "pose_correctives": "morph targets" if morph else "omitted (skinning only)",
     }
     return b.finish()
 
@@ -317,6 +356,7 @@ def export_glb(
     interpolation: str = "LINEAR",
     overwrite: bool = False,
     name: str | None = None,
+    pose_correctives: bool = False,
 ) -> Path:
     """Write ``motion`` as an animated, skinned binary glTF (``.glb``); returns the path.
 
@@ -331,7 +371,10 @@ def export_glb(
     from ._io import check_writable
 
     check_writable(p, overwrite=overwrite)
-    g = build_gltf(motion, model, up=up, frames=frames, interpolation=interpolation, name=name)
+    g = build_gltf(
+        motion, model, up=up, frames=frames, interpolation=interpolation, name=name,
+        pose_correctives=pose_correctives,
+    )  # fmt: skip
     with atomic_path(p, overwrite=overwrite) as tmp:
         if not g.save_binary(str(tmp)):
             raise ExportError(f"{p}: pygltflib could not write the file")
@@ -375,6 +418,7 @@ def gltf_skinned_vertices(
     keys : keyframe indices (K,) of ``animation`` (default: all). Node TRS come from the rest
     values overridden by the animation channels sampled exactly at the keyframe times; joint
     matrices are world(joint) @ inverse_bind; vertices are sum_i w_i * joint_matrix_i @ position.
+    Morph targets (if any) are applied first with the animated (or default) mesh weights.
     Returns (vertices (K, N, 3), joint world positions (K, J, 3)) in the file's scene frame.
     """
     gl = _pygltflib()
@@ -397,14 +441,18 @@ def gltf_skinned_vertices(
             trs_q[i] = node.rotation
         if node.scale is not None:
             trs_s[i] = node.scale
+    morph_w: dict[int, NDArray[np.float64]] = {}
     for ch in anim.channels:
         smp = anim.samplers[ch.sampler]
         t_in = _accessor_array(g, blob, smp.input)
         if t_in.shape != times.shape or not np.array_equal(t_in, times):
             raise ExportError(f"{path}: channels with different keyframe times are not supported")
-        out = _accessor_array(g, blob, smp.output).astype(np.float64)[keys]
+        out = _accessor_array(g, blob, smp.output).astype(np.float64)
+        if ch.target.path == "weights":  # morph weights: (keys * targets,) frame-major
+            morph_w[ch.target.node] = out.reshape(times.shape[0], -1)[keys]
+            continue
         target = {"translation": trs_t, "rotation": trs_q, "scale": trs_s}[ch.target.path]
-        target[ch.target.node] = out
+        target[ch.target.node] = out[keys]
     local = np.stack(
         [_trs_matrices(trs_t[i], trs_q[i], trs_s[i]) for i in range(nn)]
     )  # (nodes, K, 4, 4)
@@ -436,9 +484,22 @@ def gltf_skinned_vertices(
     pos = _accessor_array(g, blob, prim.attributes.POSITION).astype(np.float64)  # (N, 3)
     jnt = _accessor_array(g, blob, prim.attributes.JOINTS_0).astype(np.int64)  # (N, 4)
     wgt = _accessor_array(g, blob, prim.attributes.WEIGHTS_0).astype(np.float64)  # (N, 4)
+    pos_k = np.broadcast_to(pos, (nk,) + pos.shape)  # (K, N, 3) morphed positions
+    if prim.targets:
+        mesh = g.meshes[g.nodes[mesh_node].mesh]
+        w = morph_w.get(mesh_node)
+        if w is None:
+            w = np.broadcast_to(
+                np.asarray(mesh.weights or [0.0] * len(prim.targets), float),
+                (nk, len(prim.targets)),
+            )
+        deltas = np.stack(
+            [_accessor_array(g, blob, t["POSITION"]) for t in prim.targets], -1
+        )  # (N, 3, T)
+        pos_k = pos[None] + np.einsum("nct,kt->knc", deltas.astype(np.float64), w)
     verts = np.zeros((nk, pos.shape[0], 3))
     for c in range(jnt.shape[1]):  # 4 influences, batched over keys and vertices
         m = jm[jnt[:, c]]  # (N, K, 4, 4)
-        pv = np.einsum("nkab,nb->kna", m[..., :3, :3], pos) + m[..., :3, 3].transpose(1, 0, 2)
+        pv = np.einsum("nkab,knb->kna", m[..., :3, :3], pos_k) + m[..., :3, 3].transpose(1, 0, 2)
         verts += wgt[None, :, c, None] * pv
     return verts, jworld[:, :, :3, 3].transpose(1, 0, 2)

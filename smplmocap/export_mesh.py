@@ -198,14 +198,12 @@ def _export_npz(
         out_p = out_p / "vertices.npz"
     check_writable(out_p, overwrite=overwrite)
     nf = idx.size
-    vertices = None
-    joints = None
+    n_verts = np.asarray(model.weights).shape[0]
+    vertices = np.empty((nf, n_verts, 3), np.float32)  # (F, N, 3)
+    joints = np.empty((nf, len(model.parents), 3), np.float32)  # (F, J, 3)
     for start, v, j in posed_vertices(sel, model, chunk=chunk, up=up):
-        if vertices is None:
-            vertices = np.empty((nf,) + v.shape[1:], np.float32)  # (F, N, 3)
-            joints = np.empty((nf,) + j.shape[1:], np.float32)  # (F, J, 3)
         vertices[start : start + v.shape[0]] = v
-        joints[start : start + j.shape[0]] = j  # type: ignore[index]
+        joints[start : start + j.shape[0]] = j
         bar.update(v.shape[0])
     with atomic_path(out_p, overwrite=overwrite) as tmp, open(tmp, "wb") as fh:
         np.savez(

@@ -3,7 +3,7 @@ tests/test_export_blender.py. Imports a .glb and/or a .bvh with Blender's own im
 what Blender sees: bone count, action frame range, and bone head world positions at given frames.
 
 ARGS_JSON: {"glb": path|null, "bvh": path|null, "fps": 120, "frames": [k...],
-            "bones": ["left_knee", ...], "out": path}
+            "bones": ["left_knee", ...], "out": path, "mesh_frames": [k...] (optional)}
 Frames k are 0-based frame indices of the exported motion.
 """
 
@@ -49,6 +49,23 @@ def sample(arm, frame_of, frames, bones):
     return out
 
 
+def mesh_vertices(frame_of, frames):
+    """World positions of the evaluated (skinned, shape-keyed) mesh vertices at each frame."""
+    scene = bpy.context.scene
+    (obj,) = [o for o in scene.objects if o.type == "MESH"]
+    out = {}
+    for k in frames:
+        f = frame_of(k)
+        whole = int(f // 1)
+        scene.frame_set(whole, subframe=float(f - whole))
+        dg = bpy.context.evaluated_depsgraph_get()
+        ev = obj.evaluated_get(dg)
+        me = ev.to_mesh()
+        out[str(k)] = [list(ev.matrix_world @ v.co) for v in me.vertices]
+        ev.to_mesh_clear()
+    return out
+
+
 def action_info(arm):
     act = arm.animation_data.action if arm.animation_data else None
     if act is None:
@@ -81,6 +98,17 @@ def main() -> None:
             # the importer puts key k (time k / fps) on scene frame first + k
             "heads": sample(arm, lambda k: first + k, args["frames"], args["bones"]),
         }
+        if args.get("widen_shape_keys"):
+            # Blender 3.4's glTF importer widens a shape key's slider range from the first keyframe
+            # only (gltf2_blender_animation_weight.py uses coords[1:2]), so later weights outside
+            # [0, 1] are clamped. Pose-corrective weights are R - I entries in [-2, 2].
+            for key in bpy.data.shape_keys:
+                for kb in key.key_blocks:
+                    kb.slider_min, kb.slider_max = -10.0, 10.0
+        if args.get("mesh_frames"):
+            result["glb"]["vertices"] = mesh_vertices(lambda k: first + k, args["mesh_frames"])
+            keys = bpy.data.shape_keys
+            result["glb"]["shape_keys"] = sum(len(k.key_blocks) for k in keys) if keys else 0
     if args.get("bvh"):
         clear()
         _patch_bvh_importer()

@@ -108,3 +108,40 @@ def test_blender_imports_glb_and_bvh(tmp_path):
         )
     assert res["bvh"]["scene_fps"] == pytest.approx(120, rel=1e-5)
     assert res["glb"]["meshes"] == 1
+
+
+@pytest.mark.skipif(
+    shutil.which("blender") is None, reason="blender not on PATH (apt-get install blender)"
+)
+def test_blender_plays_pose_corrective_morph_targets(tmp_path):
+    """With pose_correctives=True the mesh Blender evaluates (skin + animated shape keys) is the
+    full SMPL body of the reference formulas, which plain skinning misses by centimetres here.
+
+    Blender 3.4's importer clamps shape-key weights to the range seen at the first keyframe (an
+    importer bug); the script widens the ranges after import, as a Blender user has to."""
+    from scipy.spatial import cKDTree
+    from test_export_support import TinyModel, tiny_motion
+
+    model = TinyModel(pose_correctives=True)
+    motion = tiny_motion(8)
+    glb = export_glb(motion, model, tmp_path / "pc.glb", pose_correctives=True)
+    frames = [0, 5]
+    res = run_blender(
+        {"glb": str(glb), "fps": 120, "frames": frames, "bones": ["left_knee"], "mesh_frames": frames,
+         "widen_shape_keys": True, "out": str(tmp_path / "pc.json")},
+        tmp_path,
+    )["glb"]  # fmt: skip
+    assert res["shape_keys"] == 207 + 1  # the basis plus one key per pose feature
+    full = _yup_to_blender(model.forward(motion.pose, motion.betas, motion.trans).vertices)
+    model.posedirs[:] = 0
+    skin_only = _yup_to_blender(model.forward(motion.pose, motion.betas, motion.trans).vertices)
+    used = np.unique(model.faces)  # the importer drops vertices no face uses (the joint markers)
+    full, skin_only = full[:, used], skin_only[:, used]
+    for k in frames:
+        got = np.array(res["vertices"][str(k)])
+        assert got.shape == full[k].shape
+        # the importer may reorder vertices: compare as point sets (nearest neighbour both ways)
+        d_full = max(cKDTree(got).query(full[k])[0].max(), cKDTree(full[k]).query(got)[0].max())
+        d_skin = cKDTree(got).query(skin_only[k])[0].max()
+        assert d_full < 1e-3, (k, d_full)
+        assert d_skin > 5e-3, (k, d_skin)  # the correctives are really there

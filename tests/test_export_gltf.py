@@ -202,6 +202,28 @@ def test_glb_pose_correctives_are_the_only_difference(tmp_path):
     assert np.abs(verts - full).max() > 1e-4
 
 
+def test_glb_pose_corrective_morph_targets_reproduce_full_smpl(tmp_path):
+    model = TinyModel(pose_correctives=True)
+    motion = tiny_motion(9)
+    p = export_glb(motion, model, tmp_path / "pc.glb", pose_correctives=True, frames="1:9:2")
+    g = pygltflib.GLTF2.load(str(p))
+    prim = g.meshes[0].primitives[0]
+    assert len(prim.targets) == 207 and g.meshes[0].weights == [0.0] * 207
+    verts, _ = gltf_skinned_vertices(p)
+    full = model.forward(motion.pose[1:9:2], motion.betas, motion.trans[1:9:2]).vertices
+    assert np.abs(verts - full).max() < 2e-6
+    issues = validate(p)
+    assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+
+
+def test_glb_pose_correctives_skipped_for_a_model_without_them(tmp_path, tiny):
+    model, motion = tiny  # posedirs all zero
+    p = export_glb(motion, model, tmp_path / "n.glb", pose_correctives=True)
+    g = pygltflib.GLTF2.load(str(p))
+    assert not g.meshes[0].primitives[0].targets
+    assert {c.target.path for c in g.animations[0].channels} == {"rotation", "translation"}
+
+
 # ---- errors and file handling -------------------------------------------------------------------
 
 

@@ -57,6 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="linear",
         help="glTF keyframe interpolation",
     )
+    parser.add_argument(
+        "--pose-correctives", action="store_true",
+        help="glTF: also write SMPL's pose blend shapes as 207 animated morph targets (large file)",
+    )  # fmt: skip
     parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -151,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     if fmt == "glb":
         path = ex.export_glb(
             smpl, model, out, up=args.up, frames=args.frames, interpolation=args.interpolation,
-            overwrite=args.overwrite,
+            overwrite=args.overwrite, pose_correctives=args.pose_correctives,
         )  # fmt: skip
     elif fmt == "bvh":
         path = ex.export_bvh(
