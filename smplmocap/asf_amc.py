@@ -759,6 +759,8 @@ def read_amc(
     """
     data, path = _load_bytes(path_or_text)
     encoding = _check_bytes(data, path, "AMC")
+    if b"\n" not in data:  # old Mac files end lines with CR only
+        data = data.replace(b"\r", b"\n")
     # header: ':' keywords, '#' comments, blank lines, up to the first frame number
     angle_unit = skeleton.units.get("angle", "deg")
     pos = 0
