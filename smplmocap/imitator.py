@@ -222,7 +222,10 @@ def _fallback_ref(direction: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def align_frames(
-    smpl_dir: ArrayLike, asf_dir: ArrayLike, smpl_ref: ArrayLike | None = None, asf_ref: ArrayLike | None = None
+    smpl_dir: ArrayLike,
+    asf_dir: ArrayLike,
+    smpl_ref: ArrayLike | None = None,
+    asf_ref: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """(3, 3) rotation A with ``A @ smpl_dir ~ asf_dir`` (exactly, as directions) and the twist fixed.
 
@@ -270,7 +273,9 @@ def continuous_rotvecs_from_rotmats(rotmats: ArrayLike) -> NDArray[np.float64]:
     v, w = q[..., :3], q[..., 3]
     n = np.linalg.norm(v, axis=-1)  # (F, J) = |sin(angle / 2)|
     angle = 2.0 * np.arctan2(n, w)  # (F, J) in [0, 2 pi]
-    ratio = np.where(n > 1e-9, angle / np.where(n > 1e-9, n, 1.0), 2.0 / np.where(np.abs(w) > 0.5, w, 1.0))
+    ratio = np.where(
+        n > 1e-9, angle / np.where(n > 1e-9, n, 1.0), 2.0 / np.where(np.abs(w) > 0.5, w, 1.0)
+    )
     rotvecs = v * ratio[..., None]  # (F, J, 3)
     if F > 1 and np.any(np.linalg.norm(np.diff(rotvecs, axis=0), axis=-1) > 1.0):
         rotvecs = continuous_rotvecs(rotvecs)
@@ -302,7 +307,9 @@ def chain_positions(
     return pos
 
 
-def glob_from_rel(rel_rotmats: NDArray[np.float64], parents: NDArray[np.int64]) -> NDArray[np.float64]:
+def glob_from_rel(
+    rel_rotmats: NDArray[np.float64], parents: NDArray[np.int64]
+) -> NDArray[np.float64]:
     """(F, J, 3, 3) world rotations from parent-relative ones (G_k = G_parent R_k)."""
     glob = np.empty_like(rel_rotmats)
     glob[:, 0] = rel_rotmats[:, 0]
@@ -311,7 +318,9 @@ def glob_from_rel(rel_rotmats: NDArray[np.float64], parents: NDArray[np.int64]) 
     return glob
 
 
-def smpl_joints(model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None) -> NDArray[np.float64]:
+def smpl_joints(
+    model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
+) -> NDArray[np.float64]:
     """(F, 24, 3) posed SMPL joint positions (metres), without skinning any vertex.
 
     Same joints as ``model.forward(pose, betas, trans).joints`` (the kinematic chain of the rest
@@ -366,7 +375,9 @@ def fit_betas(
         # |d(b)| ~ u . (dJ0 + dS b): linear in b
         A = np.einsum("si,sib->sb", u, dS) * w[:, None]  # (S, B)
         y = (L - np.einsum("si,si->s", u, dJ0)) * w  # (S,)
-        res = lsq_linear(np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)]), bounds=(-limit, limit))
+        res = lsq_linear(
+            np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)]), bounds=(-limit, limit)
+        )
         step = res.x - beta
         beta = res.x
         if np.max(np.abs(step)) < 1e-6:
@@ -392,7 +403,9 @@ def load(asf: str | os.PathLike[str], amc: str | os.PathLike[str], *, scale: flo
     for p, what in ((asf_p, "ASF skeleton"), (amc_p, "AMC motion")):
         if not p.is_file():
             raise FileNotFoundError(f"{p}: {what} file not found")
-    skeleton = asf_amc.read_asf(asf_p, scale=scale) if scale is not None else asf_amc.read_asf(asf_p)
+    skeleton = (
+        asf_amc.read_asf(asf_p, scale=scale) if scale is not None else asf_amc.read_asf(asf_p)
+    )
     return asf_amc.read_amc(amc_p, skeleton)
 
 
@@ -433,7 +446,9 @@ class Imitator:
         self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
         unknown = sorted(set(self.joint_map) - set(names))
         if unknown:
-            raise RetargetError(f"joint_map names SMPL joints that do not exist: {', '.join(unknown)}")
+            raise RetargetError(
+                f"joint_map names SMPL joints that do not exist: {', '.join(unknown)}"
+            )
         bone_names = [b.name for b in skeleton.bones]
         missing = sorted({b for b in self.joint_map.values() if b not in bone_names})
         if missing:
@@ -459,7 +474,9 @@ class Imitator:
             else:
                 self.point_of[k] = (b, 0.0)
         self._rest_ends = rest_positions(skeleton, scale=self.scale)  # (B, 3) far ends
-        self._children = {k: [c for c in range(len(names)) if self.parents[c] == k] for k in range(len(names))}
+        self._children = {
+            k: [c for c in range(len(names)) if self.parents[c] == k] for k in range(len(names))
+        }
 
     def points(self, ends: NDArray[np.float64]) -> NDArray[np.float64]:
         """(..., 24, 3) capture position of every mapped SMPL joint from bone far ends (..., B, 3).
@@ -491,11 +508,22 @@ class Imitator:
             p = int(self.parents[k])
             if p < 0 or p not in self.bone_of:
                 continue
-            if {names[p], names[k]} & {"pelvis", "left_collar", "right_collar", "left_hand", "right_hand"}:
+            if {names[p], names[k]} & {
+                "pelvis",
+                "left_collar",
+                "right_collar",
+                "left_hand",
+                "right_hand",
+            }:
                 continue
             pairs.append((k, p))
         for a, c in (("left_hip", "right_hip"), ("left_shoulder", "right_shoulder")):
-            if a in names and c in names and names.index(a) in self.bone_of and names.index(c) in self.bone_of:
+            if (
+                a in names
+                and c in names
+                and names.index(a) in self.bone_of
+                and names.index(c) in self.bone_of
+            ):
                 pairs.append((names.index(a), names.index(c)))
         P = self.points(self._rest_ends)  # (24, 3)
         L = np.array([np.linalg.norm(P[i] - P[j]) for i, j in pairs])
@@ -522,7 +550,11 @@ class Imitator:
         for k in range(len(names)):
             kids = self._children[k]
             if kids:
-                c = names.index(_PRIMARY_CHILD[names[k]]) if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names else kids[0]
+                c = (
+                    names.index(_PRIMARY_CHILD[names[k]])
+                    if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names
+                    else kids[0]
+                )
                 dirs[k] = J[c] - J[k]
             else:
                 if leaf_tips is None:
@@ -536,7 +568,10 @@ class Imitator:
         m = self.model
         W = np.asarray(m.weights)
         owner = np.argmax(W, axis=1)  # (N,)
-        v = np.asarray(m.v_template, np.float64) + np.asarray(m.shapedirs, np.float64)[..., : len(betas)] @ betas
+        v = (
+            np.asarray(m.v_template, np.float64)
+            + np.asarray(m.shapedirs, np.float64)[..., : len(betas)] @ betas
+        )
         tips = {}
         for k in range(len(self.joint_names)):
             if not self._children[k]:
@@ -569,7 +604,9 @@ class Imitator:
                 continue  # the root: both rest poses share the world frame
             hinge = self.hinges.get(names[k])
             if hinge is not None:
-                A[k] = align_frames(dirs[k], bone.direction, np.asarray(hinge, np.float64), bone.C[:, 0])
+                A[k] = align_frames(
+                    dirs[k], bone.direction, np.asarray(hinge, np.float64), bone.C[:, 0]
+                )
             else:
                 A[k] = align_frames(dirs[k], bone.direction)
         aim = [k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of]
@@ -579,7 +616,9 @@ class Imitator:
         J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
         P = self.points(self._rest_ends)  # (24, 3) capture points
         X = chain_positions(A[None], J, self.parents)[0]  # (24, 3), pelvis at J_0
-        legs = [names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in self.bone_of]
+        legs = [
+            names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in self.bone_of
+        ]
         X0 = P[0] + (np.mean(P[legs] - P[0] - (X[legs] - X[0]), axis=0) if legs else 0.0)
         X = X - X[0] + X0  # (24, 3) pelvis placed as retarget places it
         for k in aim:  # parents first (SMPL order)
@@ -679,14 +718,18 @@ class Imitator:
             extra={"root_offset": offset, "joint_map": dict(self.joint_map)},
         )
 
-    def _root_offset(self, fk, glob_root: NDArray[np.float64], rel_joints: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _root_offset(
+        self, fk, glob_root: NDArray[np.float64], rel_joints: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """(3,) pelvis offset in the root's frame putting the SMPL leg joints on the captured ones.
 
         Least squares over frames and OFFSET_JOINTS of |root + W_root o + rel_joint - P_asf|^2:
         o = mean of W_root^T (P_asf - root - rel_joint) (W_root orthonormal).
         """
         names = self.joint_names
-        ks = [names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in self.bone_of]
+        ks = [
+            names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in self.bone_of
+        ]
         if not ks:
             return np.zeros(3)
         pos = np.asarray(fk.positions, np.float64)  # (F, B, 3) far ends
@@ -780,7 +823,9 @@ class FidelityReport:
         radius bones) and all frames. direction_mean : degrees over every mapped non-leaf bone.
     position_mean / _p95 / _max : mm over all mapped joints and frames.
     frames : F; any_nan : NaN found in the SMPL parameters; max_rotvec_step : largest change of
-        any joint's axis-angle between neighbouring frames (radians; a 2 pi flip shows as > 3).
+        any joint's axis-angle between neighbouring frames (radians; large where the capture
+        itself jumps); flips : (frame, joint) steps whose axis-angle is not the 2 pi k
+        equivalent nearest the previous frame's (0 = continuous).
     """
 
     joints: tuple[JointFidelity, ...]
@@ -794,6 +839,7 @@ class FidelityReport:
     frames: int
     any_nan: bool
     max_rotvec_step: float
+    flips: int = 0
 
     def joint(self, name: str) -> JointFidelity:
         for j in self.joints:
@@ -803,7 +849,9 @@ class FidelityReport:
 
     def table(self) -> str:
         """A plain-text table, one row per joint."""
-        rows = [f"{'joint':<15}{'bone':<11}{'dir mean':>9}{'dir p95':>9}{'pos mean':>10}{'pos p95':>9}"]
+        rows = [
+            f"{'joint':<15}{'bone':<11}{'dir mean':>9}{'dir p95':>9}{'pos mean':>10}{'pos p95':>9}"
+        ]
         for j in self.joints:
             rows.append(
                 f"{j.joint:<15}{j.bone:<11}{j.direction_mean:9.2f}{j.direction_p95:9.2f}"
@@ -815,7 +863,7 @@ class FidelityReport:
         return (
             f"FidelityReport({self.frames} frames, limb direction mean {self.limb_direction_mean:.2f} deg "
             f"p95 {self.limb_direction_p95:.2f} deg, position mean {self.position_mean:.1f} mm "
-            f"p95 {self.position_p95:.1f} mm, nan={self.any_nan}, max step {self.max_rotvec_step:.2f} rad)"
+            f"p95 {self.position_p95:.1f} mm, nan={self.any_nan}, flips={self.flips})"
         )
 
 
@@ -826,7 +874,15 @@ def _angles_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.fl
     return np.degrees(np.arctan2(cross, dot))
 
 
-def fidelity(skeleton, motion, smpl_motion: SMPLMotion, model, *, joint_map: Mapping[str, str] | None = None, scale: float | None = None) -> FidelityReport:
+def fidelity(
+    skeleton,
+    motion,
+    smpl_motion: SMPLMotion,
+    model,
+    *,
+    joint_map: Mapping[str, str] | None = None,
+    scale: float | None = None,
+) -> FidelityReport:
     """Measure how closely ``smpl_motion`` posed on ``model`` follows ``motion`` of ``skeleton``.
 
     For every mapped SMPL joint k (bone b = joint_map[k]) and frame:
@@ -861,7 +917,11 @@ def fidelity(skeleton, motion, smpl_motion: SMPLMotion, model, *, joint_map: Map
         kids = im._children[k]
         dir_err = np.full(pose.shape[0], np.nan)
         if kids and b != 0 and bone.length > 0:
-            c = names.index(_PRIMARY_CHILD[names[k]]) if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names else kids[0]
+            c = (
+                names.index(_PRIMARY_CHILD[names[k]])
+                if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names
+                else kids[0]
+            )
             smpl_dir = joints[:, c] - joints[:, k]  # (F, 3)
             asf_dir = W[:, b] @ np.asarray(bone.direction, np.float64)  # (F, 3)
             dir_err = _angles_deg(smpl_dir, asf_dir)
@@ -889,7 +949,9 @@ def fidelity(skeleton, motion, smpl_motion: SMPLMotion, model, *, joint_map: Map
     allp = np.concatenate(all_pos)
     steps = np.linalg.norm(np.diff(pose, axis=0), axis=-1) if pose.shape[0] > 1 else np.zeros(1)
     any_nan = bool(
-        np.isnan(smpl_motion.pose).any() or np.isnan(smpl_motion.trans).any() or np.isnan(smpl_motion.betas).any()
+        np.isnan(smpl_motion.pose).any()
+        or np.isnan(smpl_motion.trans).any()
+        or np.isnan(smpl_motion.betas).any()
     )
     return FidelityReport(
         joints=tuple(per),
@@ -903,4 +965,21 @@ def fidelity(skeleton, motion, smpl_motion: SMPLMotion, model, *, joint_map: Map
         frames=int(pose.shape[0]),
         any_nan=any_nan,
         max_rotvec_step=float(np.max(steps)) if steps.size else 0.0,
+        flips=count_flips(pose),
     )
+
+
+def count_flips(rotvecs: ArrayLike, *, tol: float = 1e-3) -> int:
+    """Number of (frame, joint) steps where the axis-angle is not, of its 2 pi k equivalents,
+    the one nearest the previous frame's. rotvecs : (F, J, 3)."""
+    r = np.asarray(rotvecs, np.float64)
+    if r.shape[0] < 2:
+        return 0
+    prev, cur = r[:-1], r[1:]
+    th = np.linalg.norm(cur, axis=-1, keepdims=True)
+    ax = cur / np.where(th > 1e-9, th, 1.0)
+    best = np.full(cur.shape[:-1], np.inf)
+    for k in range(-3, 4):
+        best = np.minimum(best, np.linalg.norm(ax * (th + 2 * np.pi * k) - prev, axis=-1))
+    step = np.linalg.norm(cur - prev, axis=-1)
+    return int(np.count_nonzero(step > best + tol))

@@ -186,7 +186,12 @@ class SMPLMotion:
         return d
 
     def save(
-        self, path: str | os.PathLike[str], *, up: str | None = None, overwrite: bool = False, model=None
+        self,
+        path: str | os.PathLike[str],
+        *,
+        up: str | None = None,
+        overwrite: bool = False,
+        model=None,
     ) -> Path:
         """Write an AMASS-style ``.npz`` atomically; returns the path.
 
@@ -238,22 +243,32 @@ def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMoti
     with data:
         for key in ("poses", "trans"):
             if key not in data.files:
-                raise ModelFormatError(f"{p}: missing array {key!r} (expected AMASS-style keys poses, trans, betas)")
+                raise ModelFormatError(
+                    f"{p}: missing array {key!r} (expected AMASS-style keys poses, trans, betas)"
+                )
         poses = np.asarray(data["poses"], dtype=np.float32)
         if poses.ndim != 2 or poses.shape[1] % 3:
             raise ModelFormatError(f"{p}: poses has shape {poses.shape}, expected (F, 72)")
         if poses.shape[1] == 72:
             pose = poses.reshape(-1, 24, 3)
         elif poses.shape[1] > 72:
-            log.warning("%s: poses has %d columns (SMPL-H/X); keeping the 22 body joints", p, poses.shape[1])
+            log.warning(
+                "%s: poses has %d columns (SMPL-H/X); keeping the 22 body joints", p, poses.shape[1]
+            )
             pose = np.zeros((poses.shape[0], 24, 3), np.float32)
             pose[:, :22] = poses[:, :66].reshape(-1, 22, 3)
         else:
             raise ModelFormatError(f"{p}: poses has shape {poses.shape}, expected (F, 72)")
         trans = np.asarray(data["trans"], dtype=np.float32)
         if trans.shape != (pose.shape[0], 3):
-            raise ModelFormatError(f"{p}: trans has shape {trans.shape}, expected ({pose.shape[0]}, 3)")
-        betas = np.asarray(data["betas"], dtype=np.float32).reshape(-1) if "betas" in data.files else np.zeros(10, np.float32)
+            raise ModelFormatError(
+                f"{p}: trans has shape {trans.shape}, expected ({pose.shape[0]}, 3)"
+            )
+        betas = (
+            np.asarray(data["betas"], dtype=np.float32).reshape(-1)
+            if "betas" in data.files
+            else np.zeros(10, np.float32)
+        )
         fps = 120.0
         for key in ("mocap_framerate", "mocap_frame_rate"):
             if key in data.files:
@@ -262,7 +277,9 @@ def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMoti
         file_up = _str(data, "up", "z") or "z"
         if file_up not in _UPS:
             raise ModelFormatError(f"{p}: up is {file_up!r}, expected 'y' or 'z'")
-        rest_pelvis = np.asarray(data["rest_pelvis"], np.float32) if "rest_pelvis" in data.files else None
+        rest_pelvis = (
+            np.asarray(data["rest_pelvis"], np.float32) if "rest_pelvis" in data.files else None
+        )
         motion = SMPLMotion(
             pose=pose,
             trans=trans,

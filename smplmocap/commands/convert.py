@@ -36,16 +36,40 @@ _TMP_PATTERN = re.compile(r"^\..+\.part\.npz$")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("asf", nargs="?", help="subject skeleton (.asf)")
     parser.add_argument("amc", nargs="?", help="motion (.amc)")
-    parser.add_argument("-o", "--output", required=True, help="output .npz (with --batch: output folder)")
-    parser.add_argument("-m", "--model", default=None, help="SMPL model file (.pkl/.npz); default: bundled stand-in body")
-    parser.add_argument("--batch", metavar="IN_DIR", default=None, help="convert every AMC under IN_DIR")
-    parser.add_argument("-j", "--jobs", type=int, default=1, help="worker processes for --batch (default 1)")
-    parser.add_argument("--fps", type=float, default=120.0, help="capture frame rate written to the file (CMU: 120)")
-    parser.add_argument("--up", choices=("y", "z"), default="y", help="up axis of the output (z = AMASS convention)")
-    parser.add_argument("--no-fit-shape", dest="fit_shape", action="store_false", help="keep betas at zero")
-    parser.add_argument("--scale", type=float, default=None, help="metres per ASF length unit (default: CMU 0.0254/length)")
+    parser.add_argument(
+        "-o", "--output", required=True, help="output .npz (with --batch: output folder)"
+    )
+    parser.add_argument(
+        "-m",
+        "--model",
+        default=None,
+        help="SMPL model file (.pkl/.npz); default: bundled stand-in body",
+    )
+    parser.add_argument(
+        "--batch", metavar="IN_DIR", default=None, help="convert every AMC under IN_DIR"
+    )
+    parser.add_argument(
+        "-j", "--jobs", type=int, default=1, help="worker processes for --batch (default 1)"
+    )
+    parser.add_argument(
+        "--fps", type=float, default=120.0, help="capture frame rate written to the file (CMU: 120)"
+    )
+    parser.add_argument(
+        "--up", choices=("y", "z"), default="y", help="up axis of the output (z = AMASS convention)"
+    )
+    parser.add_argument(
+        "--no-fit-shape", dest="fit_shape", action="store_false", help="keep betas at zero"
+    )
+    parser.add_argument(
+        "--scale",
+        type=float,
+        default=None,
+        help="metres per ASF length unit (default: CMU 0.0254/length)",
+    )
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
-    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    parser.add_argument(
+        "--no-progress", dest="progress", action="store_false", help="no progress bar"
+    )
 
 
 @dataclass(frozen=True)
@@ -125,7 +149,9 @@ def _run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:  # noqa: BLE001 - carry on past anything a bad trial does
-        return TrialResult(str(trial.amc), False, 0, time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
+        return TrialResult(
+            str(trial.amc), False, 0, time.perf_counter() - t0, f"{type(exc).__name__}: {exc}"
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -219,7 +245,9 @@ def run_batch(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], o
     return results, skipped
 
 
-def _run_pool(todo: list[Trial], options: ConvertOptions, jobs: int, results: list[TrialResult], bar) -> None:
+def _run_pool(
+    todo: list[Trial], options: ConvertOptions, jobs: int, results: list[TrialResult], bar
+) -> None:
     import concurrent.futures as cf
     import multiprocessing as mp
     from concurrent.futures.process import BrokenProcessPool
@@ -243,7 +271,9 @@ def _run_pool(todo: list[Trial], options: ConvertOptions, jobs: int, results: li
                     if attempts[t.amc] < 2:
                         pending.append(t)  # retry once in a fresh pool
                         continue
-                    res = TrialResult(str(t.amc), False, 0, 0.0, "worker process died (killed or out of memory)")
+                    res = TrialResult(
+                        str(t.amc), False, 0, 0.0, "worker process died (killed or out of memory)"
+                    )
                 results.append(res)
                 _tick(bar, res)
         except KeyboardInterrupt:
@@ -269,7 +299,9 @@ def _progress_bar(total: int, enabled: bool, stream):
 def _tick(bar, res: TrialResult) -> None:
     if bar is not None:
         bar.update(1)
-        bar.set_postfix_str(Path(res.amc).name if res.ok else f"FAILED {Path(res.amc).name}", refresh=False)
+        bar.set_postfix_str(
+            Path(res.amc).name if res.ok else f"FAILED {Path(res.amc).name}", refresh=False
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -294,12 +326,17 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.batch is not None:
         if args.asf or args.amc:
-            print("smplmocap convert: error: give either ASF AMC or --batch IN_DIR, not both", file=sys.stderr)
+            print(
+                "smplmocap convert: error: give either ASF AMC or --batch IN_DIR, not both",
+                file=sys.stderr,
+            )
             return 2
         if args.model is not None:
             _model(args.model)  # a bad model is one error, not one per trial
         t0 = time.perf_counter()
-        results, skipped = run_batch(args.batch, args.output, options, jobs=max(1, args.jobs), progress=args.progress)
+        results, skipped = run_batch(
+            args.batch, args.output, options, jobs=max(1, args.jobs), progress=args.progress
+        )
         dt = time.perf_counter() - t0
         ok = [r for r in results if r.ok]
         bad = [r for r in results if not r.ok]
@@ -310,7 +347,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"  FAILED {r.amc}: {r.error}", file=sys.stderr)
         return 1 if bad else 0
     if not args.asf or not args.amc:
-        print("smplmocap convert: error: need SUBJECT.asf MOTION.amc (or --batch IN_DIR)", file=sys.stderr)
+        print(
+            "smplmocap convert: error: need SUBJECT.asf MOTION.amc (or --batch IN_DIR)",
+            file=sys.stderr,
+        )
         return 2
     try:
         n = convert_trial(args.asf, args.amc, args.output, options)
