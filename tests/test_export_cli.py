@@ -142,3 +142,30 @@ def test_z_up_motion_exports_like_its_y_up_original(tmp_path):
     pa = bvh_joint_positions(read_bvh(export_bvh(motion, model, tmp_path / "y.bvh", frames="0:50")))
     pb = bvh_joint_positions(read_bvh(export_bvh(z, model, tmp_path / "z.bvh", frames="0:50")))
     assert np.abs(pa - pb).max() < 1e-4
+
+
+def test_core_export_imports_no_optional_dependency():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, smplmocap.export\n"
+        "bad = [m for m in ('pygltflib', 'tqdm', 'pygame', 'OpenGL', 'trimesh') if m in sys.modules]\n"
+        "assert not bad, bad\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_missing_pygltflib_is_a_clear_error(tmp_path, monkeypatch):
+    import sys
+
+    from smplmocap.errors import MissingDependencyError
+
+    motion, model = real_motion("07_05", 300)
+    monkeypatch.setitem(sys.modules, "pygltflib", None)  # import now raises ImportError
+    with pytest.raises(MissingDependencyError, match=r"smplmocap\[export\]"):
+        export_glb(motion, model, tmp_path / "x.glb")
+    assert list(tmp_path.iterdir()) == []
+    # BVH and mesh sequences do not need it
+    export_bvh(motion, model, tmp_path / "x.bvh", frames="0:3")

@@ -156,3 +156,11 @@ def test_real_trial_frames_against_smpl_forward(tmp_path):
         assert np.abs(mesh.vertices - ours[i]).max() < 1e-5
     p = export_mesh_sequence(motion, model, tmp_path / "real_ply", format="ply", frames="200:201")
     assert np.abs(_load(p / "frame_0200.ply").vertices - ours[1]).max() < 1e-5
+
+
+def test_progress_bar_is_shown(tmp_path, tiny, capsys):
+    pytest.importorskip("tqdm")
+    model, motion = tiny
+    export_mesh_sequence(motion, model, tmp_path / "bar", format="ply", progress=True)
+    err = capsys.readouterr().err
+    assert "export bar" in err and "/12 " in err
