@@ -145,3 +145,34 @@ def test_blender_plays_pose_corrective_morph_targets(tmp_path):
         d_skin = cKDTree(got).query(skin_only[k])[0].max()
         assert d_full < 1e-3, (k, d_full)
         assert d_skin > 5e-3, (k, d_skin)  # the correctives are really there
+
+
+@pytest.mark.skipif(
+    shutil.which("blender") is None, reason="blender not on PATH (apt-get install blender)"
+)
+def test_blender_imports_z_up_glb_and_centimetre_bvh(tmp_path):
+    """--up z adds a rotated scene root above the skeleton; --bvh-units cm scales the offsets."""
+    motion, model = real_motion("07_05", 300)
+    frames = "100:130"
+    glb = export_glb(motion, model, tmp_path / "z.glb", up="z", frames=frames)
+    bvh = export_bvh(motion, model, tmp_path / "cm.bvh", units="cm", frames=frames)
+    res = run_blender(
+        {"glb": str(glb), "bvh": str(bvh), "bvh_scale": 0.01, "fps": 120, "frames": [0, 29],
+         "bones": ["left_knee"], "out": str(tmp_path / "zcm.json")},
+        tmp_path,
+    )  # fmt: skip
+    ours = np.asarray(
+        model.forward(motion.pose[100:130], motion.betas, motion.trans[100:130]).joints, np.float64
+    )
+    from smplmocap.smpl_model import SMPL_JOINT_NAMES
+
+    knee = SMPL_JOINT_NAMES.index("left_knee")
+    for k in (0, 29):
+        p = ours[k, knee]
+        # file frame (x, -z, y) [Z-up root node], then the importer's Y-up -> Z-up: (x, -y, -z)
+        got = np.array(res["glb"]["heads"][str(k)]["left_knee"])
+        assert np.abs(got - [p[0], -p[1], -p[2]]).max() < 1e-3, (k, got, p)
+        got = np.array(res["bvh"]["heads"][str(k)]["left_knee"])
+        assert np.abs(got - _yup_to_blender(p)).max() < 1e-3, (k, got, p)
+    assert len(res["glb"]["bones"]) == 24 and res["glb"]["action"]["num_keys"] == 30
+    assert len(res["bvh"]["bones"]) == 24 and res["bvh"]["action"]["num_keys"] == 30
