@@ -212,6 +212,12 @@ def test_glb_pose_corrective_morph_targets_reproduce_full_smpl(tmp_path):
     verts, _ = gltf_skinned_vertices(p)
     full = model.forward(motion.pose[1:9:2], motion.betas, motion.trans[1:9:2]).vertices
     assert np.abs(verts - full).max() < 2e-6
+
+
+def test_glb_pose_corrective_morph_targets_pass_validator(tmp_path):
+    p = export_glb(
+        tiny_motion(5), TinyModel(pose_correctives=True), tmp_path / "pc.glb", pose_correctives=True
+    )
     issues = validate(p)
     assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
 
