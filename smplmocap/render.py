@@ -877,6 +877,9 @@ class Scene:
 
     def __init__(self, faces: Any = None, num_vertices: int = 0) -> None:
         GL = self.GL = import_gl()
+        from OpenGL.raw.GL.VERSION.GL_2_0 import glVertexAttribPointer
+
+        self._raw_attrib_pointer = glVertexAttribPointer
         try:
             self.lit = _compile(GL, _LIT_VS, _LIT_FS, ["a_pos", "a_nrm"])
             self.flat = _compile(GL, _FLAT_VS, _FLAT_FS, ["a_pos", "a_col"])
@@ -921,7 +924,10 @@ class Scene:
     def _attrib(self, loc: int, size: int, stride: int = 0, offset: int = 0) -> None:
         GL = self.GL
         GL.glEnableVertexAttribArray(loc)
-        GL.glVertexAttribPointer(loc, size, GL.GL_FLOAT, False, stride, ctypes.c_void_p(offset))
+        # the raw entry point: PyOpenGL's wrapper keeps the pointer in per-context data, which
+        # fails when the context was made by another window system than PyOpenGL's platform
+        # (a GLX pygame window under PYOPENGL_PLATFORM=egl, or our EGL context under GLX)
+        self._raw_attrib_pointer(loc, size, GL.GL_FLOAT, False, stride, ctypes.c_void_p(offset))
 
     def draw_flat(
         self,
@@ -1170,6 +1176,12 @@ def _prefer_egl_platform() -> None:
     """Ask PyOpenGL for its EGL platform, if OpenGL has not been imported yet in this process."""
     if "OpenGL" not in sys.modules and "PYOPENGL_PLATFORM" not in os.environ:
         os.environ["PYOPENGL_PLATFORM"] = "egl"
+        try:  # PyOpenGL reads the variable once, at import; do not leak it to child processes
+            import OpenGL.platform  # noqa: F401
+        except ImportError:
+            pass
+        finally:
+            os.environ.pop("PYOPENGL_PLATFORM", None)
 
 
 class OffscreenContext:

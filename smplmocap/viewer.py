@@ -268,7 +268,8 @@ class Viewer:
         elif event.type == pg.MOUSEBUTTONDOWN:
             _, h = self.size
             x, y = event.pos
-            shift = bool(pg.key.get_mods() & pg.KMOD_SHIFT)
+            mods = getattr(event, "mod", None)  # posted events may carry it; else the keyboard's
+            shift = bool((pg.key.get_mods() if mods is None else mods) & pg.KMOD_SHIFT)
             if event.button == 1 and y >= h - SLIDER_HEIGHT:
                 self._drag = "scrub"
                 self._scrub(x)
@@ -459,6 +460,8 @@ class Viewer:
         GL.glBindTexture(GL.GL_TEXTURE_2D, tex)
         GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR)
         GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MAG_FILTER, GL.GL_LINEAR)
+        GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_WRAP_S, GL.GL_CLAMP_TO_EDGE)
+        GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_WRAP_T, GL.GL_CLAMP_TO_EDGE)
         GL.glPixelStorei(GL.GL_UNPACK_ALIGNMENT, 1)
         GL.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_RGBA, tw, th, 0, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, data)
         GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
@@ -494,7 +497,7 @@ class Viewer:
         self._rect(x0, ys - 3, xk - x0, 6, (0.20, 0.35, 0.75, 1.0), mvp)
         self._rect(xk - 5, ys - 10, 10, 20, (0.12, 0.22, 0.55, 1.0), mvp)
         if self.state.show_help:
-            rows = [self._text_texture(f"{k:<12}", self.font_small, (255, 255, 255)) for k, _ in HELP_LINES]
+            rows = [self._text_texture(k, self.font_small, (255, 255, 255)) for k, _ in HELP_LINES]
             descs = [self._text_texture(d, self.font_small, (235, 235, 235)) for _, d in HELP_LINES]
             title = self._text_texture("smplmocap viewer keys", self.font, (255, 255, 255))
             kw = max(r[1] for r in rows) + 24

@@ -9,13 +9,12 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import ROOT, trial_paths
 
 from smplmocap import render
 from smplmocap.errors import DisplayUnavailableError
 from smplmocap.smpl_model import SMPLModel
 from smplmocap.smpl_motion import SMPLMotion
-
-from conftest import ROOT, trial_paths
 
 SMPL_PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
 
@@ -273,8 +272,8 @@ def test_render_skeleton_overlay_and_caption(standin):
     pts = np.zeros((4, 3, 3), np.float32)
     pts[:, :, 1] = [0.9, 1.3, 1.7]
     pts[:, :, 0] = motion.trans[:, None, 0]
-    kw = dict(size=(160, 120), fps=None, camera="fixed", skeleton_positions=pts,
-              skeleton_parents=[-1, 0, 1])  # fmt: skip
+    kw = {"size": (160, 120), "fps": None, "camera": "fixed", "skeleton_positions": pts,
+          "skeleton_parents": [-1, 0, 1]}  # fmt: skip
     plain = render.render_frames(motion, standin, skeleton=False, **kw)[0]
     skel = render.render_frames(motion, standin, skeleton=True, **kw)[0]
     green = render.SKELETON_COLOR
@@ -294,7 +293,7 @@ def test_render_skeleton_overlay_and_caption(standin):
 def _cli(*args, env=None, timeout=240):
     e = dict(os.environ)
     e.update(env or {})
-    return subprocess.run([sys.executable, "-m", "smplmocap", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "smplmocap", *map(str, args)], check=False, capture_output=True,
                           text=True, cwd=ROOT, env=e, timeout=timeout)  # fmt: skip
 
 
@@ -372,6 +371,6 @@ def test_offscreen_context_error_is_typed(monkeypatch, tmp_path):
 def test_render_module_imports_no_gl():
     code = ("import sys, smplmocap.render, smplmocap.viewer; "
             "print(any(m.split('.')[0] in ('OpenGL', 'pygame') for m in sys.modules))")  # fmt: skip
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd=ROOT)
     assert r.stdout.strip() == "False", r.stderr
 
