@@ -238,15 +238,21 @@ def run_batch(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], o
                 results.append(_run_one(t, options))
                 _tick(bar, results[-1])
         else:
-            _run_pool(todo, options, jobs, results, bar)
+            _run_pool(todo, options, jobs, results, bar, out_root)
     finally:
         if bar is not None:
             bar.close()
+        _clean_stale_temps(out_root)  # every worker has stopped by now
     return results, skipped
 
 
 def _run_pool(
-    todo: list[Trial], options: ConvertOptions, jobs: int, results: list[TrialResult], bar
+    todo: list[Trial],
+    options: ConvertOptions,
+    jobs: int,
+    results: list[TrialResult],
+    bar,
+    out_root: Path,
 ) -> None:
     import concurrent.futures as cf
     import multiprocessing as mp
@@ -258,30 +264,52 @@ def _run_pool(
     while pending:
         pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
                                       initargs=(options.model,))  # fmt: skip
-        futures = {pool.submit(_run_one, t, options): t for t in pending}
-        for t in pending:
-            attempts[t.amc] += 1
-        pending = []
+        queue, pending = list(reversed(pending)), []
+        running: dict[cf.Future, Trial] = {}
+        broken = False
         try:
-            for fut in cf.as_completed(futures):
-                t = futures[fut]
-                try:
-                    res = fut.result()
-                except BrokenProcessPool:
-                    if attempts[t.amc] < 2:
-                        pending.append(t)  # retry once in a fresh pool
-                        continue
-                    res = TrialResult(
-                        str(t.amc), False, 0, 0.0, "worker process died (killed or out of memory)"
-                    )
-                results.append(res)
-                _tick(bar, res)
+            # at most `jobs` trials in flight, so that Ctrl-C stops after the running ones
+            while queue or running:
+                while queue and len(running) < jobs and not broken:
+                    t = queue.pop()
+                    attempts[t.amc] += 1
+                    try:
+                        running[pool.submit(_run_one, t, options)] = t
+                    except BrokenProcessPool:
+                        attempts[t.amc] -= 1
+                        queue.append(t)
+                        broken = True
+                if broken and not running:
+                    pending.extend(reversed(queue))
+                    break
+                done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+                for fut in done:
+                    t = running.pop(fut)
+                    try:
+                        res = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        if attempts[t.amc] < 2:
+                            pending.append(t)  # retry once in a fresh pool
+                            continue
+                        res = TrialResult(
+                            str(t.amc),
+                            False,
+                            0,
+                            0.0,
+                            "worker process died (killed or out of memory)",
+                        )
+                    results.append(res)
+                    _tick(bar, res)
         except KeyboardInterrupt:
-            pool.shutdown(wait=False, cancel_futures=True)
+            for fut in running:
+                fut.cancel()
             raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
         if pending:
+            # the broken pool has stopped all its workers: temporaries left by the dead one go
+            _clean_stale_temps(out_root)
             log.warning("a worker process died; retrying %d trial(s) in a new pool", len(pending))
 
 
