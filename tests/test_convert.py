@@ -115,7 +115,7 @@ def test_smpl_motion_to_up_needs_the_pelvis():
 
 
 def test_convert_refuses_to_overwrite_and_options(tmp_path, capsys):
-    asf, amc, n = trial_paths("09_06")
+    asf, amc, _n = trial_paths("09_06")
     out = tmp_path / "o.npz"
     assert _convert(asf, amc, "-o", out, "--no-fit-shape", "--fps", "60") == 0
     d = load_npz(out)
