@@ -30,6 +30,7 @@ convention ``0.0254 / units["length"]``). Angles are radians inside the library.
 
 from __future__ import annotations
 
+import io
 import itertools
 import logging
 import math
@@ -814,9 +815,13 @@ def read_amc(
 def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
     """Vectorised parse when every frame has the first frame's layout; None to use the slow path.
 
-    Learns the layout (bone lines in order, values per line) from the first frame, then splits the
-    text into whitespace tokens and converts all values of a chunk of frames at once. Any
-    deviation (comments, blank lines, another bone order, wrong counts) returns None.
+    Learns the layout (bone lines in order, values per line) from the first frame. For each chunk
+    of frames it then checks with array operations that every frame has exactly that layout
+    (lines per frame, each line starting with the expected bone name, tokens per line, frame
+    lines holding only digits), joins each frame into one row and converts all values with one
+    ``np.loadtxt`` call (C parser, correctly rounded like ``float``). Any deviation (comments,
+    blank lines, leading blanks, another bone order, wrong counts, non-numbers) returns None and
+    the caller uses the line-by-line path, which also finds the exact line of an error.
     """
     if data.find(b"#", start) >= 0:
         return None
@@ -852,20 +857,22 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         if c != len(skeleton.bones[b].dof):
             return None
     names = [skeleton.bones[b].name.encode(encoding) for b in layout]
-    period = 1 + sum(1 + c for c in counts)  # tokens per frame
     lines_per_frame = 1 + len(layout)
-    name_cols: list[int] = []
     value_cols: list[int] = []
     chan_cols: list[int] = []
     j = 1
     for b, c in zip(layout, counts):
-        name_cols.append(j)
         value_cols.extend(range(j + 1, j + 1 + c))
         chan_cols.extend(range(slices[b].start, slices[b].stop))
         j += 1 + c
-    value_idx = np.asarray(value_cols, dtype=np.intp)
     chan_idx = np.asarray(chan_cols, dtype=np.intp)
     identity = bool(np.array_equal(chan_idx, np.arange(skeleton.num_channels)))
+
+    usecols = [0, *value_cols]  # frame number, then the values in layout order
+    L = lines_per_frame
+    expect_tokens = np.array([1] + [1 + c for c in counts], dtype=np.int32)  # per line of a frame
+    name_arrays = [np.frombuffer(nm, dtype=np.uint8) for nm in names]
+    offsets = [np.arange(len(nm) + 1) for nm in names]
 
     fnums: list[NDArray[np.int64]] = []
     chans: list[NDArray[np.float64]] = []
@@ -875,45 +882,72 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         if b_ < n:
             m = _FRAME_LINE.search(data, b_ - 1)
             b_ = n if m is None else m.start() + 1
-        piece = data[a:b_]
+        piece = data[a:b_].rstrip()
         a = b_
-        toks = piece.split()
-        if not toks:
+        if not piece:
             continue
-        if len(toks) % period:
+        piece += b"\n"
+        buf = np.frombuffer(piece, dtype=np.uint8)
+        nl = np.flatnonzero(buf == 10)  # (F * L,) line ends
+        if len(nl) % L:
             return None
-        nf = len(toks) // period
-        nl = piece.count(b"\n")
-        if not (nf * lines_per_frame - 1 <= nl <= nf * lines_per_frame):
-            return None
-        for c, nm in zip(name_cols, names):
-            # tokens hold no whitespace, so the joined column equals the expected text exactly
-            # when every token in it is the expected name
-            if b" ".join(toks[c::period]) != (nm + b" ") * (nf - 1) + nm:
+        nf = len(nl) // L
+        starts = np.empty(len(nl), dtype=np.int64)  # line starts
+        starts[0] = 0
+        starts[1:] = nl[:-1] + 1
+        # each bone line starts with its name followed by a blank
+        for j, (nm, off) in enumerate(zip(name_arrays, offsets)):
+            g = buf[starts[j + 1 :: L, None] + off]  # (F, len + 1)
+            if not (
+                np.array_equal(g[:, :-1], np.broadcast_to(nm, (nf, len(nm))))
+                and (g[:, -1] <= 32).all()
+            ):
                 return None
-        heads = toks[0::period]
+        # tokens per line as in the layout
+        blank = buf <= 32
+        tok_start = np.empty(len(buf), dtype=bool)
+        tok_start[0] = not blank[0]
+        np.greater(blank[:-1], blank[1:], out=tok_start[1:])
+        per_line = np.add.reduceat(tok_start, starts, dtype=np.int32)  # (F * L,)
+        if not (per_line.reshape(nf, L) == expect_tokens).all():
+            return None
+        # frame-number lines: digits, then blanks only
+        fs, fe = starts[0::L], nl[0::L]
+        width = int((fe - fs).max())
+        g = buf[np.minimum(fs[:, None] + np.arange(width), len(buf) - 1)]  # (F, width)
+        inside = np.arange(width) < (fe - fs)[:, None]
+        digit = (g >= 48) & (g <= 57)
+        if not (digit[:, 0].all() and (digit | (g <= 32) | ~inside).all()):
+            return None
+        # one row per frame: line ends inside a frame become blanks
+        rows = buf.copy()
+        rows[nl] = 32
+        rows[nl[L - 1 :: L]] = 10
+        if piece.find(b"\r") >= 0:  # CRLF: np.loadtxt would take a CR for a line end
+            rows[rows == 13] = 32
         try:
-            fn = np.array([int(h) for h in heads], dtype=np.int64)
+            vals = np.loadtxt(
+                io.BytesIO(rows), usecols=usecols, comments=None, ndmin=2, dtype=np.float64
+            )
         except ValueError:
             return None
-        if not all(h.isdigit() for h in heads):
+        if vals.shape != (nf, len(usecols)):
             return None
-        obj = np.array(toks, dtype=object).reshape(nf, period)  # (nf, period) in file order
-        try:
-            vals = obj[:, value_idx].astype(np.float64)  # (nf, C) in layout order
-        except (ValueError, TypeError):
+        fn = vals[:, 0]
+        if not (fn == np.floor(fn)).all() or (fn > 2**53).any():
             return None
-        del obj
         if identity:
-            ch = vals
+            ch = np.ascontiguousarray(vals[:, 1:])
         else:
             ch = np.empty((nf, skeleton.num_channels), dtype=np.float64)
-            ch[:, chan_idx] = vals
-        fnums.append(fn)
+            ch[:, chan_idx] = vals[:, 1:]
+        fnums.append(fn.astype(np.int64))
         chans.append(ch)
     if not chans:
         return None
-    return np.concatenate(fnums), np.ascontiguousarray(np.concatenate(chans, axis=0))
+    if len(chans) == 1:
+        return fnums[0], chans[0]
+    return np.concatenate(fnums), np.concatenate(chans, axis=0)
 
 
 def _iter_lines(text: str) -> Iterator[tuple[int, str]]:
@@ -986,7 +1020,7 @@ def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncate
                 continue
             in_header = False
         toks = s.split()
-        if len(toks) == 1 and toks[0].isdigit():
+        if len(toks) == 1 and toks[0].isascii() and toks[0].isdigit():
             if row is not None:
                 finish(False)
             fnums.append(int(toks[0]))

@@ -263,10 +263,15 @@ def test_fast_and_slow_paths_agree(trial):
     asf, amc, _ = trial_paths(trial)
     skel = read_asf(asf)
     motion = read_amc(amc, skel)
-    text = amc.read_bytes().decode("latin-1")
-    fnums, channels = asf_amc._amc_slow(text, skel, str(amc), allow_truncated=False)
+    data = amc.read_bytes()
+    fnums, channels = asf_amc._amc_slow(data.decode("latin-1"), skel, str(amc), allow_truncated=False)
     np.testing.assert_array_equal(fnums, motion.frame_numbers)
     np.testing.assert_array_equal(channels, motion.channels)
+    # the real files take the vectorised path (it must not silently fall back)
+    fast = asf_amc._amc_fast(data, data.index(b"\n1") + 1, skel, "utf-8")
+    assert fast is not None
+    np.testing.assert_array_equal(fast[0], fnums)
+    np.testing.assert_array_equal(fast[1], channels)
 
 
 def _shuffled_bones(text: str, seed: int = 0) -> str:
