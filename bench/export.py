@@ -158,6 +158,9 @@ def main() -> int:
     print()
     print(f"peer outputs agree with ours: BVH joints max {np.abs(a - b).max():.2e} m, "
           f"glTF vertices max {np.abs(va - vb).max():.2e} m")  # fmt: skip
+    print(
+        f"file sizes: .glb {(tmp / 'a.glb').stat().st_size / 1e6:.1f} MB, .bvh {(tmp / 'a.bvh').stat().st_size / 1e6:.1f} MB"
+    )
     target = "met" if max(ours_glb, ours_bvh) < 2.0 else "MISSED"
     print(f"target < 2 s each: {target}")
 
