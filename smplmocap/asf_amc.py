@@ -1223,41 +1223,19 @@ def _fk_plan(skeleton: Skeleton) -> _FKPlan:
     return plan
 
 
-def forward_kinematics(
+_FK_BLOCK = 512  # frames per block in forward_kinematics
+
+
+def _fk_block(
     skeleton: Skeleton,
-    motion: Motion | NDArray[np.float64],
-    *,
-    scale: float | None = None,
-    angle_unit: str | None = None,
-) -> FKResult:
-    """World rotations and far-end positions of every bone in every frame (no loop over frames).
-
-    motion : a :class:`Motion`, or a (F, C) channel matrix (then ``angle_unit`` defaults to the
-        skeleton's unit).
-    scale : metres per length unit; default ``skeleton.scale`` (CMU: 0.0254 / units.length).
-    Returns :class:`FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3) m,
-    root_position (F, 3) m.
-
-    Implementation: ``C_b R_k(a) C_b^-1`` is the rotation by ``a`` about ``u = C_b e_k``, so each
-    ``L_b`` is a product of rotations about fixed per-bone axes. These are composed as quaternions
-    for all frames and bones at once (bones grouped by dof count, arrays bone-major ``(n, F)``),
-    then ``W_b = W_parent L_b`` is walked one tree level at a time (about 10 levels for CMU).
-    """
-    if isinstance(motion, Motion):
-        channels = motion.channels
-        unit = motion.angle_unit if angle_unit is None else angle_unit
-    else:
-        channels = np.asarray(motion, dtype=np.float64)
-        unit = angle_unit or skeleton.units.get("angle", "deg")
-    if channels.ndim != 2 or channels.shape[1] != skeleton.num_channels:
-        raise ValueError(
-            f"channels have shape {channels.shape}, expected (F, {skeleton.num_channels})"
-        )
-    s = skeleton.scale if scale is None else float(scale)
-    if scale is not None and scale != skeleton.scale:
-        _check_height(skeleton, s)
-    to_rad = math.pi / 180.0 if unit == "deg" else 1.0
-    plan = _fk_plan(skeleton)
+    plan: _FKPlan,
+    channels: NDArray[np.float64],
+    to_rad: float,
+    s: float,
+    glob: NDArray[np.float64],
+    pos: NDArray[np.float64],
+) -> None:
+    """Forward kinematics of a block of frames into ``glob`` (F, B, 3, 3) and ``pos`` (F, B, 3)."""
     F = channels.shape[0]
     B = len(skeleton.bones)
 
@@ -1318,48 +1296,98 @@ def forward_kinematics(
         Q[1, idx] = aw * bx + ax * bw + ay * bz - az * by
         Q[2, idx] = aw * by - ax * bz + ay * bw + az * bx
         Q[3, idx] = aw * bz + ax * by - ay * bx + az * bw
-    w, x, y, z = Q  # (B, F) each
+    # frames-first from here on: one transposition of the quaternions, (4, F, B)
+    w, x, y, z = np.ascontiguousarray(Q.transpose(0, 2, 1))  # (F, B) each
+    del Q
 
-    # world rotation matrices: 9 components (B, F), written into (F, B, 3, 3)
-    x2, y2, z2 = 2.0 * x, 2.0 * y, 2.0 * z
+    # world rotation matrices (F, B, 3, 3) from the unit quaternions
+    x2, y2, z2 = 2.0 * x, 2.0 * y, 2.0 * z  # (F, B)
     xx, yy, zz = x * x2, y * y2, z * z2
     xy, xz, yz = x * y2, x * z2, y * z2
     wx, wy, wz = w * x2, w * y2, w * z2
     r = (
-        (1.0 - (yy + zz), xy - wz, xz + wy),
-        (xy + wz, 1.0 - (xx + zz), yz - wx),
-        (xz - wy, yz + wx, 1.0 - (xx + yy)),
-    )
-    glob = np.empty((F, B, 3, 3))
-    for i in range(3):
-        for j in range(3):
-            glob[:, :, i, j] = r[i][j].T
+        1.0 - (yy + zz),
+        xy - wz,
+        xz + wy,
+        xy + wz,
+        1.0 - (xx + zz),
+        yz - wx,
+        xz - wy,
+        yz + wx,
+        1.0 - (xx + yy),
+    )  # 9 x (F, B), row-major entries
+    del x2, y2, z2, xx, yy, zz, xy, xz, yz, wx, wy, wz
+    np.stack(r, axis=-1, out=glob.reshape(F, B, 9))
 
-    # far ends: parent's + W_b (length_b * scale * direction_b); bone-major P (3, B, F)
+    # far ends: parent's + W_b (length_b * scale * direction_b), (F, B, 3)
     vec = plan.vec * s  # (B, 3) metres
-    vx, vy, vz = vec[:, 0, None], vec[:, 1, None], vec[:, 2, None]  # (B, 1)
-    P = np.empty((3, B, F))
+    vx, vy, vz = vec[:, 0], vec[:, 1], vec[:, 2]  # (B,)
     for i in range(3):
-        P[i] = r[i][0] * vx + r[i][1] * vy + r[i][2] * vz
+        pos[..., i] = r[3 * i] * vx + r[3 * i + 1] * vy + r[3 * i + 2] * vz  # (F, B)
+    del r
     for b, tcols, lcol in plan.specials:  # translation / length dofs (not in CMU files)
         if lcol >= 0:  # length + l along the rotated direction
             length = (skeleton.bones[b].length + channels[:, lcol]) * s  # (F,)
-            P[:, b] = (glob[:, b] @ skeleton.bones[b].direction).T * length
+            pos[:, b] = (glob[:, b] @ skeleton.bones[b].direction) * length[:, None]
         if any(c >= 0 for c in tcols):  # start moved by W_parent C_b (tx, ty, tz)
             tr = np.zeros((F, 3))
             for k, c in enumerate(tcols):
                 if c >= 0:
                     tr[:, k] = channels[:, c]
             Wp = glob[:, skeleton.parents[b]]  # (F, 3, 3)
-            P[:, b] += (np.einsum("fij,fj->fi", Wp, tr @ skeleton.bones[b].C.T) * s).T
+            pos[:, b] += np.einsum("fij,fj->fi", Wp, tr @ skeleton.bones[b].C.T) * s
     # root position = (position + (TX, TY, TZ)) * scale
     for i, c in enumerate(plan.root_t):
-        P[i, 0] = skeleton.root_position[i] * s
+        pos[:, 0, i] = skeleton.root_position[i] * s
         if c >= 0:
-            P[i, 0] += channels[:, c] * s
+            pos[:, 0, i] += channels[:, c] * s
     for idx, par in plan.levels:
-        P[:, idx] += P[:, par]
-    pos = np.ascontiguousarray(P.transpose(2, 1, 0))  # (F, B, 3)
+        pos[:, idx] += pos[:, par]  # (F, n, 3)
+
+
+def forward_kinematics(
+    skeleton: Skeleton,
+    motion: Motion | NDArray[np.float64],
+    *,
+    scale: float | None = None,
+    angle_unit: str | None = None,
+) -> FKResult:
+    """World rotations and far-end positions of every bone in every frame (no loop over frames).
+
+    motion : a :class:`Motion`, or a (F, C) channel matrix (then ``angle_unit`` defaults to the
+        skeleton's unit).
+    scale : metres per length unit; default ``skeleton.scale`` (CMU: 0.0254 / units.length).
+    Returns :class:`FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3) m,
+    root_position (F, 3) m.
+
+    Implementation: ``C_b R_k(a) C_b^-1`` is the rotation by ``a`` about ``u = C_b e_k``, so each
+    ``L_b`` is a product of rotations about fixed per-bone axes. These are composed as quaternions
+    for all frames and bones at once (bones grouped by dof count, arrays bone-major ``(n, F)``),
+    then ``W_b = W_parent L_b`` is walked one tree level at a time (about 10 levels for CMU).
+    """
+    if isinstance(motion, Motion):
+        channels = motion.channels
+        unit = motion.angle_unit if angle_unit is None else angle_unit
+    else:
+        channels = np.asarray(motion, dtype=np.float64)
+        unit = angle_unit or skeleton.units.get("angle", "deg")
+    if channels.ndim != 2 or channels.shape[1] != skeleton.num_channels:
+        raise ValueError(
+            f"channels have shape {channels.shape}, expected (F, {skeleton.num_channels})"
+        )
+    s = skeleton.scale if scale is None else float(scale)
+    if scale is not None and scale != skeleton.scale:
+        _check_height(skeleton, s)
+    to_rad = math.pi / 180.0 if unit == "deg" else 1.0
+    plan = _fk_plan(skeleton)
+    F = channels.shape[0]
+    B = len(skeleton.bones)
+    glob = np.empty((F, B, 3, 3))
+    pos = np.empty((F, B, 3))
+    # blocks of frames keep every temporary in cache; each block is fully vectorised
+    for f0 in range(0, F, _FK_BLOCK):
+        f1 = min(f0 + _FK_BLOCK, F)
+        _fk_block(skeleton, plan, channels[f0:f1], to_rad, s, glob[f0:f1], pos[f0:f1])
     return FKResult(
         glob_rotmats=glob,
         positions=pos,
