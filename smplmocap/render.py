@@ -237,7 +237,16 @@ class BodyPoser:
         posedirs = np.asarray(model.posedirs, np.float32)  # (N, 3, P)
         self.num_pose_basis = posedirs.shape[-1]
         self.posedirs_t = np.ascontiguousarray(posedirs.reshape(n * 3, -1).T)  # (P, 3N)
+        self.has_pose_blend = bool(np.any(self.posedirs_t))
         self.weights = np.ascontiguousarray(np.asarray(model.weights, np.float32))  # (N, 24)
+        # Skinning weights are sparse (a few joints per vertex): a CSR product is ~10x faster
+        # than dense, and, like einsum below, never wakes OpenBLAS's thread pool, whose
+        # wake-up costs milliseconds per call on a busy machine.
+        self._weights_sparse = None
+        if np.count_nonzero(self.weights) < 0.5 * self.weights.size:
+            import scipy.sparse as sp
+
+            self._weights_sparse = sp.csr_matrix(self.weights)
         parents = getattr(model, "parents", None)
         self.parents = np.array(parents if parents is not None else _SMPL_PARENTS, np.int64)
         self.parents[0] = -1
@@ -255,8 +264,12 @@ class BodyPoser:
         R = _rodrigues(np.asarray(rotvecs, np.float64).reshape(-1, 3))  # (24, 3, 3)
         nj = self.num_joints
         # pose blend shapes: (P,) @ (P, 3N) -> (3N,)
-        feat = (R[1:] - np.eye(3, dtype=np.float32)).reshape(-1)  # (207,)
-        v_posed = self.v_shaped + (feat[: self.num_pose_basis] @ self.posedirs_t).reshape(-1, 3)
+        if self.has_pose_blend:
+            feat = (R[1:] - np.eye(3, dtype=np.float32)).reshape(-1)[: self.num_pose_basis]  # (207,)
+            blend = np.einsum("p,pn->n", feat, self.posedirs_t)  # (3N,) single-threaded
+            v_posed = self.v_shaped + blend.reshape(-1, 3)  # (N, 3)
+        else:
+            v_posed = self.v_shaped
         # kinematic chain: G_k = G_parent . [R_k | J_k - J_parent]
         J = self.rest_joints  # (24, 3)
         G = np.empty((nj, 4, 4), np.float32)
@@ -272,7 +285,10 @@ class BodyPoser:
         A = G[:, :3, :].copy()  # (24, 3, 4)
         A[:, :, 3] -= np.einsum("kij,kj->ki", G[:, :3, :3], J)
         # linear blend skinning: T = W @ A -> (N, 12)
-        T = self.weights @ A.reshape(nj, 12)  # (N, 12)
+        if self._weights_sparse is not None:
+            T = self._weights_sparse @ A.reshape(nj, 12)  # (N, 12)
+        else:
+            T = np.einsum("nk,kc->nc", self.weights, A.reshape(nj, 12))  # (N, 12)
         x, y, z = v_posed[:, 0:1], v_posed[:, 1:2], v_posed[:, 2:3]  # (N, 1) each
         verts = T[:, 0:9:4] * x + T[:, 1:10:4] * y + T[:, 2:11:4] * z + T[:, 3:12:4]  # (N, 3)
         if trans is not None:
@@ -437,16 +453,20 @@ class MotionSequence:
         return self._bounds
 
     def floor_height(self) -> float:
-        """Height (m) of the floor: the lowest point of the body (or skeleton) over the trial."""
+        """Height (m) of the floor: where the body's lowest point usually is.
+
+        The 10th percentile over (sampled) frames of each frame's lowest vertex (or ASF bone end):
+        a foot that dips below the floor in a few frames, or a jump, does not move the floor.
+        """
         if self._floor is None:
             if self.poser is not None:
                 lows = [
                     float(self.poser.pose(self.pose[i], self.trans[i])[0][:, 1].min())
                     for i in self._sample_indices(120)
                 ]
-                self._floor = min(lows)
             else:
-                self._floor = float(self.skeleton_positions[..., 1].min())
+                lows = self.skeleton_positions[..., 1].min(axis=1)  # (F,)
+            self._floor = float(np.percentile(lows, 10))
             if abs(self._floor) > 0.05:
                 log.info("floor drawn at y = %.3f m (lowest point of the motion)", self._floor)
         return self._floor

@@ -46,6 +46,7 @@ def synthetic_model(rings: int = 85, segs: int = 82, seed: int = 0) -> SMPLModel
     joints = np.stack([np.zeros(24), np.linspace(0.1, 1.7, 24), np.zeros(24)], -1)
     d = np.linalg.norm(v[:, None] - joints[None], axis=-1)  # (N, 24)
     w = np.exp(-d / 0.08)
+    w[d > np.sort(d, axis=1)[:, 3:4]] = 0.0  # like SMPL: at most 4 joints per vertex
     w /= w.sum(1, keepdims=True)
     jreg = np.exp(-d.T / 0.05)
     jreg /= jreg.sum(1, keepdims=True)
@@ -214,9 +215,11 @@ def test_sequence_frames_equal_forward_and_cache_is_bounded(standin):
     # nothing F x N is kept: the arrays the sequence owns are of parameter size
     owned = sum(a.nbytes for a in vars(seq).values() if isinstance(a, np.ndarray))
     assert owned < 300 * standin.num_vertices * 3 * 4 / 20
-    # the floor is the lowest point over the motion (checked against all frames)
+    # the floor is the 10th percentile of each frame's lowest point (checked on all frames)
     all_v = standin.forward(motion.pose, motion.betas, motion.trans).vertices
-    assert seq.floor_height() == pytest.approx(float(all_v[..., 1].min()), abs=2e-3)
+    lows = all_v[..., 1].min(axis=1)  # (F,)
+    assert seq.floor_height() == pytest.approx(float(np.percentile(lows, 10)), abs=5e-3)
+    assert lows.min() - 1e-3 <= seq.floor_height() <= np.median(lows)
     lo, hi = seq.bounds()
     assert np.all(all_v.reshape(-1, 3).min(0) >= lo - 0.02)
     assert np.all(all_v.reshape(-1, 3).max(0) <= hi + 0.02)
