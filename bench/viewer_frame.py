@@ -190,9 +190,9 @@ def main(argv: list[str] | None = None) -> int:
         sm6890 = SMPLMotion(pose=sm.pose, trans=sm.trans, betas=np.zeros(10, np.float32), fps=sm.fps)
         bodies = [
             ("stand-in (bundled)", trial),
-            ("synthetic SMPL-size", LoadedTrial(MotionSequence(sm6890, synth), "07.asf", "07_05.amc",
-                                                "synthetic 6890")),  # fmt: skip
-        ]
+            ("synthetic SMPL-size",
+             LoadedTrial(MotionSequence(sm6890, synth), "07.asf", "07_05.amc", "synthetic 6890")),
+        ]  # fmt: skip
         rng = np.random.default_rng(0)
         rows = []
         for name, tr in bodies:
@@ -210,8 +210,6 @@ def main(argv: list[str] | None = None) -> int:
                              float(np.median(naive)), float(np.median(fps)), float(np.median(imm))))  # fmt: skip
             finally:
                 viewer.close()
-        from OpenGL import GL  # noqa: F401  (renderer name printed below)
-
         print(f"viewer frame cost, 1280x720 window, {args.runs} runs, median of medians "
               f"({os.cpu_count()} cores; DISPLAY={os.environ.get('DISPLAY')})")  # fmt: skip
         print()
