@@ -540,13 +540,13 @@ class Imitator:
 
     # ---------------------------------------------------------------------------------- alignment
     def rest_directions(self, betas: ArrayLike | None = None) -> NDArray[np.float64]:
-        """(24, 3) SMPL rest bone direction of every joint (towards its primary child; leaves: mesh)."""
+        """(24, 3) SMPL rest bone direction of every joint: towards its primary child (leaves,
+        which have none, get their parent's)."""
         names = self.joint_names
         nb = int(self.model.num_betas)
         b = np.zeros(nb) if betas is None else np.asarray(betas, np.float64)
         J = np.asarray(self.model.rest_joints(b), np.float64)
         dirs = np.zeros((len(names), 3))
-        leaf_tips = None
         for k in range(len(names)):
             kids = self._children[k]
             if kids:
@@ -557,32 +557,13 @@ class Imitator:
                 )
                 dirs[k] = J[c] - J[k]
             else:
-                if leaf_tips is None:
-                    leaf_tips = self._leaf_tips(b)
-                tip = leaf_tips.get(k)
-                dirs[k] = (tip - J[k]) if tip is not None else (J[k] - J[self.parents[k]])
+                dirs[k] = J[k] - J[self.parents[k]]
         return dirs
-
-    def _leaf_tips(self, betas: NDArray[np.float64]) -> dict[int, NDArray[np.float64]]:
-        """Centroid of the vertices each leaf joint drives most (shaped), for leaf bone directions."""
-        m = self.model
-        W = np.asarray(m.weights)
-        owner = np.argmax(W, axis=1)  # (N,)
-        v = (
-            np.asarray(m.v_template, np.float64)
-            + np.asarray(m.shapedirs, np.float64)[..., : len(betas)] @ betas
-        )
-        tips = {}
-        for k in range(len(self.joint_names)):
-            if not self._children[k]:
-                sel = owner == k
-                if np.count_nonzero(sel) >= 3:
-                    tips[k] = v[sel].mean(axis=0)
-        return tips
 
     def align_rotmats(self, betas: ArrayLike | None = None) -> NDArray[np.float64]:
         """(24, 3, 3) ``align_R`` per SMPL joint: SMPL rest bone frame -> ASF rest bone frame.
 
+        Root and leaves (toes, head, hands): identity, the orientation carries over.
         Limb joints (and every joint not in ``self.aim``): the SMPL bone direction goes exactly
         onto the ASF bone direction, twist fixed by the hinge (CMU_HINGES) or a world axis.
         Torso joints in ``self.aim`` (spine, neck, collars): SMPL's torso proportions differ
@@ -600,8 +581,10 @@ class Imitator:
         bones = self.skeleton.bones
         for k, b in self.bone_of.items():
             bone = bones[b]
-            if b == 0 or bone.length <= 0:
-                continue  # the root: both rest poses share the world frame
+            if b == 0 or bone.length <= 0 or not self._children[k]:
+                # the root, and leaves (toes, head, hands: no SMPL child to point at): both rest
+                # poses share the world frame (facing +z, palms down), so orientation carries over
+                continue
             hinge = self.hinges.get(names[k])
             if hinge is not None:
                 A[k] = align_frames(
