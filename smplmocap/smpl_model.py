@@ -23,6 +23,7 @@ before anything runs. ``chumpy`` is never imported.
 
 from __future__ import annotations
 
+import functools
 import io
 import logging
 import os
@@ -147,6 +148,16 @@ def pose_feature(rotmats: NDArray) -> NDArray[np.floating]:
     return (rotmats[:, 1:] - eye).reshape(f, -1)  # (F, 23*9)
 
 
+@functools.lru_cache(maxsize=16)
+def _tree_levels(parents: tuple[int, ...]) -> list[tuple[NDArray, NDArray]]:
+    """Joints grouped by depth below the root: [(joints, their parents), ...], root excluded."""
+    par = np.asarray(parents, dtype=np.int64)
+    depth = np.zeros(len(par), dtype=np.int64)
+    for j in range(1, len(par)):
+        depth[j] = depth[par[j]] + 1
+    return [(np.flatnonzero(depth == d), par[depth == d]) for d in range(1, int(depth.max()) + 1)]
+
+
 def kinematic_chain(
     rotmats: NDArray, joints: NDArray, parents: NDArray
 ) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
@@ -156,36 +167,63 @@ def kinematic_chain(
     rest joint positions; parents : (24,) with -1 for the root, parents before children.
 
     ``G_0 = [R_0 | J_0]``, ``G_k = G_parent(k) [R_k | J_k - J_parent(k)]`` and the skinning
-    transform ``G'_k = G_k - [0 | G_k [J_k; 0]]`` (the rest joint removed, seed eqs. 9-10).
+    transform ``G'_k = G_k [I | -J_k]`` (the rest joint removed, seed eqs. 9-10). Computed as
+    ``G'_k = G'_parent(k) S_k`` with ``S_k = [R_k | J_k - R_k J_k]``, which is the same product
+    regrouped and gives exactly ``[I | 0]`` for the zero pose; then ``G_k = G'_k [I | J_k]``.
+    Worked level by level down the tree (8 levels for SMPL), batched over frames and joints.
 
     Returns ``glob`` (F, 24, 4, 4) = G_k, and ``rel`` (F, 24, 3, 4) = top three rows of G'_k.
     """
     f, k = rotmats.shape[:2]
     dtype = rotmats.dtype
-    jb = np.broadcast_to(joints, (f, k, 3))  # (F, 24, 3)
-    rel_t = jb.copy()  # (F, 24, 3) joint offsets from the parent
-    rel_t[:, 1:] -= jb[:, parents[1:]]
-    glob_r = np.empty((f, k, 3, 3), dtype=dtype)  # (F, 24, 3, 3)
-    glob_t = np.empty((f, k, 3), dtype=dtype)  # (F, 24, 3)
-    glob_r[:, 0] = rotmats[:, 0]
-    glob_t[:, 0] = rel_t[:, 0]
-    for j in range(1, k):
-        p = parents[j]
-        np.matmul(glob_r[:, p], rotmats[:, j], out=glob_r[:, j])  # (F, 3, 3)
-        glob_t[:, j] = np.einsum("fij,fj->fi", glob_r[:, p], rel_t[:, j]) + glob_t[:, p]
-    glob = np.zeros((f, k, 4, 4), dtype=dtype)  # (F, 24, 4, 4)
-    glob[..., :3, :3] = glob_r
-    glob[..., :3, 3] = glob_t
-    glob[..., 3, 3] = 1.0
-    rel = np.empty((f, k, 3, 4), dtype=dtype)  # (F, 24, 3, 4)
-    rel[..., :3] = glob_r
-    # t_k - R_k J_k, by the recurrence  rel_t_k = rel_t_parent + (R_parent - R_k) J_k  (the same
-    # value; exact zero for the zero pose, where every R is I)
-    rel[:, 0, :, 3] = glob_t[:, 0] - np.einsum("fij,fj->fi", glob_r[:, 0], jb[:, 0])
-    for j in range(1, k):
-        p = parents[j]
-        rel[:, j, :, 3] = rel[:, p, :, 3] + np.einsum("fij,fj->fi", glob_r[:, p] - glob_r[:, j], jb[:, j])
-    return glob, rel
+    jb = np.broadcast_to(joints, (f, k, 3)).astype(dtype, copy=False)  # (F, 24, 3)
+    S = np.zeros((f, k, 4, 4), dtype=dtype)  # (F, 24, 4, 4) local skinning transforms S_k
+    S[..., :3, :3] = rotmats
+    S[..., :3, 3] = jb - (rotmats @ jb[..., None])[..., 0]  # J_k - R_k J_k
+    S[..., 3, 3] = 1.0
+    gp = S.copy()  # (F, 24, 4, 4) becomes G'_k; the root's is S_0
+    for kids, par in _tree_levels(tuple(int(p) for p in parents)):
+        gp[:, kids] = gp[:, par] @ S[:, kids]  # (F, L, 4, 4)
+    glob = gp.copy()  # G_k = G'_k [I | J_k]: same rotation, translation G'_k [J_k; 1]
+    glob[..., :3, 3] += (gp[..., :3, :3] @ jb[..., None])[..., 0]
+    return glob, np.ascontiguousarray(gp[..., :3, :])
+
+
+def _skin_t(
+    weights_t: NDArray, rel: NDArray, v_posed_t: NDArray, out: NDArray, *, block: int = 4
+) -> NDArray:
+    """Linear blend skinning in the vertex-last layout (the fast path behind :func:`skin_vertices`).
+
+    weights_t : (24, N); rel : (F, 24, 3, 4); v_posed_t : (F, 3, N) or (3, N); out : (F, N, 3).
+    Written as v' = v + sum_k w_ik (G'_k - [I|0]) [v; 1]: equal to the paper's form since the
+    weights sum to 1, and exactly v for the zero pose. Works on blocks of a few frames so that
+    the blended transforms stay in cache between the GEMM and the multiply-adds.
+    """
+    f, k = rel.shape[:2]
+    n = weights_t.shape[1]
+    d = rel.transpose(0, 3, 2, 1).copy()  # (F, 4, 3, 24): column j, row r, joint k
+    for r in range(3):
+        d[:, r, r, :] -= 1.0  # subtract [I | 0]
+    d = d.reshape(f * 12, k)  # (F*12, 24)
+    shared = v_posed_t.ndim == 2
+    bsz = min(block, f)
+    t = np.empty((bsz * 12, n), dtype=out.dtype)  # (B*12, N) blended transforms of one block
+    acc = np.empty((bsz, 3, n), dtype=out.dtype)  # (B, 3, N)
+    tmp = np.empty_like(acc)
+    for s in range(0, f, bsz):
+        e = min(s + bsz, f)
+        m = e - s
+        tb = np.matmul(d[s * 12 : e * 12], weights_t, out=t[: m * 12]).reshape(m, 4, 3, n)
+        a, b = acc[:m], tmp[:m]
+        vb = v_posed_t if shared else v_posed_t[s:e]  # (3, N) or (B, 3, N)
+        np.add(tb[:, 3], vb, out=a)  # translation column + rest position
+        for j in range(3):  # rotation columns
+            vj = vb[None, j : j + 1] if shared else vb[:, j : j + 1]  # (1|B, 1, N)
+            np.multiply(tb[:, j], vj, out=b)
+            a += b
+        for r in range(3):  # (B, 3, N) -> (B, N, 3), one strided write per coordinate
+            out[s:e, :, r] = a[:, r]
+    return out
 
 
 def skin_vertices(weights: NDArray, rel: NDArray, v_posed: NDArray) -> NDArray[np.floating]:
@@ -194,22 +232,12 @@ def skin_vertices(weights: NDArray, rel: NDArray, v_posed: NDArray) -> NDArray[n
     weights : (N, 24); rel : (F, 24, 3, 4) skinning transforms from :func:`kinematic_chain`;
     v_posed : (F, N, 3) or (N, 3). Returns (F, N, 3).
     """
-    f, k = rel.shape[:2]
+    f = rel.shape[0]
     n = weights.shape[0]
-    # Written as v' = v + sum_k w_ik (G'_k - [I|0]) [v; 1], equal to the paper's form since the
-    # weights sum to 1, and exactly v for the zero pose.
-    d = rel.transpose(1, 0, 2, 3).copy()  # (24, F, 3, 4)
-    d[..., 0, 0] -= 1.0
-    d[..., 1, 1] -= 1.0
-    d[..., 2, 2] -= 1.0
-    # one GEMM for all frames: (N, 24) @ (24, F*12) -> (N, F, 3, 4) per-vertex blended transforms
-    t = weights @ d.reshape(k, f * 12)  # (N, F*12)
-    t = t.reshape(n, f, 3, 4).transpose(1, 0, 2, 3)  # (F, N, 3, 4) view
-    vp = np.broadcast_to(v_posed, (f, n, 3))  # (F, N, 3)
-    out = t[..., 3] + vp  # (F, N, 3) translation part plus the rest position
-    for j in range(3):  # rotation part, column by column
-        out += t[..., j] * vp[..., j, None]
-    return out
+    vp = np.asarray(v_posed)
+    vp_t = np.ascontiguousarray(np.swapaxes(vp, -1, -2))  # (F, 3, N) or (3, N)
+    out = np.empty((f, n, 3), dtype=np.result_type(rel.dtype, weights.dtype, vp.dtype))
+    return _skin_t(np.ascontiguousarray(weights.T), rel, vp_t, out)
 
 
 def lbs(
@@ -217,33 +245,27 @@ def lbs(
     betas: NDArray,
     v_template: NDArray,
     shapedirs: NDArray,
-    posedirs_flat: NDArray,
+    posedirs: NDArray,
     j_regressor: NDArray,
     weights: NDArray,
     parents: NDArray,
-    *,
-    v_shaped: NDArray | None = None,
-    rest_joints: NDArray | None = None,
 ) -> tuple[NDArray, NDArray, NDArray]:
-    """The SMPL forward pass for one chunk of frames (no chunking here, no translation).
+    """The SMPL forward pass for one batch of frames (no chunking, no translation).
 
     rotmats : (F, 24, 3, 3); betas : (B,) shared or (F, B) per frame; v_template (N, 3);
-    shapedirs (N, 3, B); posedirs_flat (207, 3N) (= posedirs reshaped, see SMPLModel);
-    j_regressor (24, N) dense; weights (N, 24); parents (24,).
-    v_shaped / rest_joints : optional precomputed (N, 3) / (24, 3) for shared betas.
+    shapedirs (N, 3, B); posedirs (N, 3, 207); j_regressor (24, N) dense; weights (N, 24);
+    parents (24,). :class:`SMPLModel` runs the same steps on pre-arranged arrays, in chunks.
 
     Returns vertices (F, N, 3), joints (F, 24, 3), glob_transforms (F, 24, 4, 4).
     """
     f = rotmats.shape[0]
     n = v_template.shape[0]
     # 1. shape blend shapes and joints regressed from the shaped template
-    if v_shaped is None:
-        v_shaped = shape_blend(v_template, shapedirs, betas)  # (N, 3) or (F, N, 3)
-    if rest_joints is None:
-        rest_joints = np.matmul(j_regressor, v_shaped)  # (24, 3) or (F, 24, 3)
+    v_shaped = shape_blend(v_template, shapedirs, betas)  # (N, 3) or (F, N, 3)
+    rest_joints = np.matmul(j_regressor, v_shaped)  # (24, 3) or (F, 24, 3)
     # 2.-3. pose blend shapes from (R - I) of joints 1..23
     feat = pose_feature(rotmats)  # (F, 207)
-    v_posed = (feat @ posedirs_flat).reshape(f, n, 3)  # (F, N, 3)
+    v_posed = (feat @ posedirs.reshape(n * 3, -1).T).reshape(f, n, 3)  # (F, N, 3)
     v_posed += v_shaped
     # 4. kinematic chain
     glob, rel = kinematic_chain(rotmats, rest_joints, parents)  # (F,24,4,4), (F,24,3,4)
@@ -629,18 +651,25 @@ class SMPLModel:
         self.is_standin = bool(is_standin)
         self._model_name = model_name
         self.num_betas = self.shapedirs.shape[2]
-        # derived, for speed
-        self._posedirs_flat = np.ascontiguousarray(
-            self.posedirs.reshape(n * 3, -1).T
-        )  # (207, 3N)
-        self._posedirs_zero = not np.any(self._posedirs_flat)
+        # derived, for speed: vertex-last layouts so that every big step is one GEMM or a
+        # contiguous elementwise pass
+        nb = self.num_betas
+        self._posedirs_t = np.ascontiguousarray(
+            self.posedirs.transpose(2, 1, 0).reshape(NUM_POSE_FEATURES, 3 * n)
+        )  # (207, 3N) in (207, 3, N) order
+        self._posedirs_zero = not np.any(self._posedirs_t)
+        self._shapedirs_t = np.ascontiguousarray(self.shapedirs.transpose(2, 1, 0).reshape(nb, 3 * n))  # (B, 3N)
+        self._v_template_t = np.ascontiguousarray(self.v_template.T)  # (3, N)
+        self._weights_t = np.ascontiguousarray(self.weights.T)  # (24, N)
+        self._j_regressor_t = np.ascontiguousarray(self.J_regressor.T)  # (N, 24)
         self._j_template = self.J_regressor @ self.v_template  # (24, 3)
         self._joint_shapedirs = np.einsum("kn,nib->kib", self.J_regressor, self.shapedirs)
         self._incidence: sp.csr_matrix | None = None
         self._shape_cache: tuple[bytes, NDArray, NDArray] | None = None
         for arr in (self.v_template, self.shapedirs, self.posedirs, self.J_regressor,
-                    self.weights, self.parents, self.faces, self._posedirs_flat,
-                    self._j_template, self._joint_shapedirs):  # fmt: skip
+                    self.weights, self.parents, self.faces, self._posedirs_t, self._shapedirs_t,
+                    self._v_template_t, self._weights_t, self._j_regressor_t, self._j_template,
+                    self._joint_shapedirs):  # fmt: skip
             arr.setflags(write=False)
         # seed-compatible state
         self.pose = np.zeros((NUM_JOINTS, 3), dtype=self.dtype)
@@ -828,13 +857,16 @@ class SMPLModel:
         return shape_blend(self.v_template, self.shapedirs, self._betas(betas))
 
     def _shaped(self, b: NDArray) -> tuple[NDArray, NDArray]:
+        """Shared betas (B,) -> shaped template (3, N) vertex-last and rest joints (24, 3); cached."""
         key = b.tobytes()
         if self._shape_cache is not None and self._shape_cache[0] == key:
             return self._shape_cache[1], self._shape_cache[2]
-        v_shaped = shape_blend(self.v_template, self.shapedirs, b)  # (N, 3)
-        joints = self.J_regressor @ v_shaped  # (24, 3)
-        self._shape_cache = (key, v_shaped, joints)
-        return v_shaped, joints
+        v_shaped_t = self._v_template_t + (b @ self._shapedirs_t).reshape(3, -1)  # (3, N)
+        joints = (v_shaped_t @ self._j_regressor_t).T.copy()  # (24, 3)
+        v_shaped_t.setflags(write=False)
+        joints.setflags(write=False)
+        self._shape_cache = (key, v_shaped_t, joints)
+        return v_shaped_t, joints
 
     def _rotmats(self, pose: ArrayLike) -> tuple[NDArray, bool]:
         p = np.asarray(pose)
@@ -886,40 +918,43 @@ class SMPLModel:
             raise ValueError(f"trans has shape {np.shape(trans)}, expected (3,) or ({f}, 3)")
         n = self.num_vertices
         verts = np.empty((f, n, 3), dtype=self.dtype)
-        joints = np.empty((f, NUM_JOINTS, 3), dtype=self.dtype)
         glob = np.empty((f, NUM_JOINTS, 4, 4), dtype=self.dtype)
         shared = b.ndim == 1
         if shared:
-            v_shaped, rest_j = self._shaped(b)
+            v_shaped_t, rest_j = self._shaped(b)
         for s in _chunks(f, max(1, int(chunk))):
             if shared:
-                vs, rj, bb = v_shaped, rest_j, b
+                vs, rj = v_shaped_t, rest_j
             else:
-                bb = b[s]
-                vs = shape_blend(self.v_template, self.shapedirs, bb)  # (Fc, N, 3)
-                rj = np.matmul(self.J_regressor, vs)  # (Fc, 24, 3)
-            v, j, g = self._lbs_chunk(rotmats[s], bb, vs, rj)
-            v += t[s, None, :]
-            j += t[s, None, :]
-            g[..., :3, 3] += t[s, None, :]
-            verts[s], joints[s], glob[s] = v, j, g
+                fc = s.stop - s.start
+                vs = (b[s] @ self._shapedirs_t).reshape(fc, 3, n) + self._v_template_t  # (Fc, 3, N)
+                rj = (vs @ self._j_regressor_t).transpose(0, 2, 1)  # (Fc, 24, 3)
+            glob[s] = self._lbs_chunk(rotmats[s], vs, rj, t[s], verts[s])
+        joints = np.ascontiguousarray(glob[..., :3, 3])  # (F, 24, 3)
         return SMPLOutput(vertices=verts, joints=joints, glob_transforms=glob)
 
     __call__ = forward
 
-    def _lbs_chunk(self, rotmats: NDArray, b: NDArray, v_shaped: NDArray, rest_j: NDArray):
+    def _lbs_chunk(
+        self, rotmats: NDArray, v_shaped_t: NDArray, rest_j: NDArray, trans: NDArray, out: NDArray
+    ) -> NDArray:
+        """One chunk: rotmats (F, 24, 3, 3), v_shaped_t (3, N) or (F, 3, N), rest_j (24, 3) or
+        (F, 24, 3), trans (F, 3); writes vertices into out (F, N, 3); returns G (F, 24, 4, 4)."""
         f = rotmats.shape[0]
         n = self.num_vertices
+        # pose blend shapes from (R - I) of joints 1..23, vertex-last: (F, 207) @ (207, 3N)
         if self._posedirs_zero:
-            v_posed = v_shaped
+            v_posed_t = v_shaped_t
         else:
             feat = pose_feature(rotmats)  # (F, 207)
-            v_posed = (feat @ self._posedirs_flat).reshape(f, n, 3)  # (F, N, 3)
-            v_posed += v_shaped
-        glob, rel = kinematic_chain(rotmats, rest_j, self.parents)
-        verts = skin_vertices(self.weights, rel, v_posed)
-        joints = np.ascontiguousarray(glob[..., :3, 3])
-        return verts, joints, glob
+            v_posed_t = (feat @ self._posedirs_t).reshape(f, 3, n)  # (F, 3, N)
+            v_posed_t += v_shaped_t
+        glob, rel = kinematic_chain(rotmats, rest_j, self.parents)  # (F,24,4,4), (F,24,3,4)
+        # translation folded into every skinning transform (the weights sum to 1)
+        glob[..., :3, 3] += trans[:, None, :]
+        rel[..., 3] += trans[:, None, :]
+        _skin_t(self._weights_t, rel, v_posed_t, out)
+        return glob
 
     def vertex_normals(self, vertices: ArrayLike) -> NDArray:
         """Unit vertex normals of posed vertices (N, 3) or (F, N, 3), incidence matrix cached."""
@@ -956,7 +991,7 @@ class SMPLModel:
         """Seed name: rotations R (24, 3, 3) from the pose and world transforms G (24, 4, 4)."""
         self.R = batch_rodrigues(self.pose, dtype=self.dtype)
         _, rest_j = self._shaped(self.beta)
-        glob, _ = kinematic_chain(self.R[None], rest_j, self.parents)
+        glob, _ = kinematic_chain(self.R[None], rest_j, self.parents)  # (1, 24, 4, 4)
         self.G = glob[0]
         return self.G
 
@@ -974,13 +1009,11 @@ class SMPLModel:
         """Fast single-frame path: (vertices (N, 3), joints (24, 3)) for one pose (24,3)/(72,)/(24,3,3)."""
         rotmats, _ = self._rotmats(pose)
         b = self._betas(betas)
-        v_shaped, rest_j = self._shaped(b)
-        v, j, _ = self._lbs_chunk(rotmats[:1], b, v_shaped, rest_j)
-        if trans is not None:
-            t = np.asarray(trans, dtype=self.dtype).reshape(3)
-            v += t
-            j += t
-        return v[0], j[0]
+        v_shaped_t, rest_j = self._shaped(b)
+        t = np.zeros((1, 3), self.dtype) if trans is None else np.asarray(trans, self.dtype).reshape(1, 3)
+        out = np.empty((1, self.num_vertices, 3), dtype=self.dtype)
+        glob = self._lbs_chunk(rotmats[:1], v_shaped_t, rest_j, t, out)
+        return out[0], glob[0, :, :3, 3].copy()
 
 
 def _chunks(total: int, size: int) -> Iterator[slice]:

@@ -1,0 +1,152 @@
+"""Benchmark: SMPL forward pass (with pose blend shapes), smplmocap NumPy vs smplx (PyTorch CPU).
+
+Builds a synthetic model the size of SMPL (6890 vertices, 13776 faces, random dense posedirs,
+<= 4 skin weights per vertex, sparse J_regressor), writes it in the official .pkl layout, and
+times both libraries loading that same file, at batch sizes 1, 32, 256 and 4096, float32.
+Prints frames per second (median of several runs) and the ratio. smplx is optional
+(``pip install 'smplmocap[bench]'``); without it only smplmocap's figures are printed.
+
+Run: ``python bench/smpl_forward.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from smplmocap.smpl_model import SMPL_PARENTS, SMPLModel
+
+N_VERTS = 6890
+N_FACES = 13776
+
+
+def synthetic_smpl(seed: int = 0) -> SMPLModel:
+    """A random model with SMPL's sizes (not a body: only the array sizes and sparsity matter)."""
+    rng = np.random.default_rng(seed)
+    v = rng.normal(scale=0.3, size=(N_VERTS, 3))
+    w = np.zeros((N_VERTS, 24))
+    for k in range(4):
+        w[np.arange(N_VERTS), rng.integers(0, 24, N_VERTS)] += rng.random(N_VERTS)
+    w /= w.sum(1, keepdims=True)
+    jr = rng.random((24, N_VERTS)) * (rng.random((24, N_VERTS)) < 0.02)
+    jr /= jr.sum(1, keepdims=True)
+    faces = rng.integers(0, N_VERTS, size=(N_FACES, 3)).astype(np.int32)
+    return SMPLModel(
+        v_template=v, shapedirs=rng.normal(scale=0.01, size=(N_VERTS, 3, 10)),
+        posedirs=rng.normal(scale=0.01, size=(N_VERTS, 3, 207)), J_regressor=jr, weights=w,
+        parents=SMPL_PARENTS, faces=faces, gender="neutral", dtype=np.float64,
+    )  # fmt: skip
+
+
+def median_time(fn, *, repeat: int, min_time: float = 0.2) -> float:
+    """Median over ``repeat`` runs of the time of one call (each run loops for >= min_time)."""
+    fn()  # warm up
+    times = []
+    for _ in range(repeat):
+        n = 0
+        t0 = time.perf_counter()
+        while True:
+            fn()
+            n += 1
+            dt = time.perf_counter() - t0
+            if dt >= min_time:
+                break
+        times.append(dt / n)
+    return statistics.median(times)
+
+
+def blas_info() -> str:
+    try:
+        from threadpoolctl import threadpool_info
+
+        return ", ".join(f"{d.get('internal_api')} {d.get('architecture')} x{d.get('num_threads')}"
+                         for d in threadpool_info())  # fmt: skip
+    except ImportError:
+        return "threadpoolctl not installed"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--batches", type=int, nargs="*", default=[1, 32, 256, 4096])
+    args = ap.parse_args(argv)
+    repeat = 3 if args.quick else 5
+    tmp = Path(tempfile.mkdtemp(prefix="smpl_bench_"))
+    model_file = tmp / "SMPL_SYNTH_NEUTRAL.pkl"
+    synthetic_smpl().save_pkl(model_file)
+    ours = SMPLModel.load(model_file, dtype=np.float32)
+    rng = np.random.default_rng(1)
+
+    try:
+        import smplx
+        import torch
+
+        torch.set_num_threads(2)
+        have_smplx = True
+    except ImportError:
+        have_smplx = False
+
+    print(f"model: {model_file.name} ({N_VERTS} vertices, {N_FACES} faces, 207 dense posedirs), float32")
+    print(f"numpy {np.__version__}; BLAS: {blas_info()}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}")
+    if have_smplx:
+        print(f"torch {torch.__version__} ({torch.get_num_threads()} threads), smplx on the same file")
+    rows = []
+    for b in args.batches:
+        pose = (rng.normal(scale=0.4, size=(b, 72))).astype(np.float32)
+        betas = rng.normal(size=10).astype(np.float32)
+        trans = rng.normal(size=(b, 3)).astype(np.float32)
+        if b == 1:
+            t_ours = median_time(lambda: ours.pose_frame(pose[0], betas, trans[0]), repeat=repeat)
+        else:
+            t_ours = median_time(lambda: ours.forward(pose, betas, trans), repeat=repeat,
+                                 min_time=0.2 if b < 1000 else 0.0)  # fmt: skip
+        t_ref = None
+        if have_smplx:
+            sm = smplx.SMPL(model_path=str(model_file), batch_size=b, num_betas=10)
+            sm.eval()
+            tp = torch.from_numpy(pose)
+            tb = torch.from_numpy(np.tile(betas, (b, 1)))
+            tt = torch.from_numpy(trans)
+
+            def run_ref():
+                with torch.no_grad():
+                    return sm(betas=tb, global_orient=tp[:, :3], body_pose=tp[:, 3:], transl=tt)
+
+            # same answer first (vertices within float32 noise)
+            with torch.no_grad():
+                ref_v = run_ref().vertices.numpy()
+            mine = ours.forward(pose, betas, trans).vertices
+            err = float(np.abs(ref_v - mine).max())
+            assert err < 1e-4, f"smplx and smplmocap disagree by {err} m at batch {b}"
+            t_ref = median_time(run_ref, repeat=repeat if b < 1000 else 2,
+                                min_time=0.2 if b < 1000 else 0.0)  # fmt: skip
+            del sm
+        rows.append((b, t_ours, t_ref))
+        print(f"  batch {b}: done", flush=True)
+    print()
+    print("| batch | smplmocap fps | smplmocap ms/call | smplx fps | smplx ms/call | ratio |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    for b, t_ours, t_ref in rows:
+        fps = b / t_ours
+        if t_ref is None:
+            print(f"| {b} | {fps:,.0f} | {t_ours * 1e3:.3f} | n/a | n/a | n/a |")
+        else:
+            print(f"| {b} | {fps:,.0f} | {t_ours * 1e3:.3f} | {b / t_ref:,.0f} | {t_ref * 1e3:.3f} | "
+                  f"{t_ref / t_ours:.2f}x |")  # fmt: skip
+    print()
+    print("batch 1 uses SMPLModel.pose_frame (the viewer's per-frame path); others SMPLModel.forward.")
+    print("targets: >= 2x smplx at every batch, >= 8000 fps batched, <= 0.5 ms single frame")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
