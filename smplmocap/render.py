@@ -685,10 +685,10 @@ def whole_motion_camera(seq: MotionSequence, aspect: float, *, yaw: float | None
 
 
 def follow_camera_distance(seq: MotionSequence, aspect: float, yaw: float) -> float:
-    """Distance that keeps a 2 m x 2 m x 2 m box around the body in view."""
+    """Distance that keeps a 1.4 m x 1.9 m x 1.4 m box around the body in view."""
     floor = seq.floor_height()
-    lo = np.array([-1.0, floor, -1.0])
-    hi = np.array([1.0, floor + 2.0, 1.0])
+    lo = np.array([-0.7, floor, -0.7])
+    hi = np.array([0.7, floor + 1.9, 0.7])
     return fit_camera(lo, hi, aspect, yaw=yaw).distance
 
 

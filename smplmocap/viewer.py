@@ -436,9 +436,10 @@ class Viewer:
         if st.follow:
             flags.append("follow")
         speed = f"x{st.speed:g}"
+        fps = f"{self.render_fps:5.1f}" if self.render_fps > 0 else "--"
         lines.append(
             f"frame {st.frame + 1}/{seq.num_frames}   {st.frame / seq.fps:6.2f} s / "
-            f"{seq.duration:.2f} s   speed {speed}   {self.render_fps:5.1f} fps   "
+            f"{seq.duration:.2f} s   speed {speed}   {fps} fps   "
             f"{' '.join(flags)}   (H: help)"
         )
         if t.message:
