@@ -319,14 +319,23 @@ def bench_batch(runs: int, copies: int) -> None:
     tmp = Path(tempfile.mkdtemp(prefix="smplmocap-batch-"))
     src = _tree(tmp, copies)
     n = copies * len(TRIALS)
+    import resource
+
+    def cpu() -> float:
+        a = resource.getrusage(resource.RUSAGE_SELF)
+        b = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
     rates: dict[int, list[float]] = {1: [], 2: []}
+    cpus: dict[int, list[float]] = {1: [], 2: []}
     load_before = os.getloadavg()[0]
     for r in range(runs):
         for jobs in (1, 2):  # interleaved, so that background load hits both alike
             out = tmp / f"out-j{jobs}-{r}"
-            t0 = time.perf_counter()
+            c0, t0 = cpu(), time.perf_counter()
             results, _ = run_batch(src, out, ConvertOptions(), jobs=jobs, progress=False)
             dt = time.perf_counter() - t0
+            cpus[jobs].append((cpu() - c0) / n)
             assert all(x.ok for x in results) and len(results) == n, [
                 x.error for x in results if not x.ok
             ]
@@ -338,6 +347,8 @@ def bench_batch(runs: int, copies: int) -> None:
     print("| work | -j 2 | -j 1 (peer) | ratio |")
     print("|---|---|---|---|")
     print(f"| batch convert, trials/s | {r2:.2f} | {r1:.2f} | {r2 / r1:.2f}x |")
+    c1, c2 = statistics.median(cpus[1]), statistics.median(cpus[2])
+    print(f"| CPU seconds per trial (all processes) | {c2:.3f} | {c1:.3f} | {c2 / c1:.2f}x |")
     print(
         f"\n{os.cpu_count()} CPUs; 1-minute load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after "
         "(other work on the machine takes cores away from -j 2)."

@@ -452,3 +452,24 @@ def test_load_missing_file_names_it(tmp_path):
     _, amc, _ = trial_paths("07_05")
     with pytest.raises(FileNotFoundError, match="nope.asf"):
         smplmocap.load(tmp_path / "nope.asf", amc)
+
+
+def test_retarget_with_more_betas_and_a_model_file(tmp_path):
+    """A model with 16 shape components (SMPL-H files have 16), saved to a file and loaded."""
+    d = body().to_dict()
+    sd = np.asarray(d["shapedirs"], np.float64)
+    extra = np.random.default_rng(5).normal(0, 2e-3, sd.shape[:2] + (6,))
+    d["shapedirs"] = np.concatenate([sd, extra], axis=2)
+    d.pop("is_standin", None)
+    big = SMPLModel.from_dict(d, num_betas=16)
+    path = big.save_npz(tmp_path / "sixteen.npz")
+    asf, amc, _ = trial_paths("09_06")
+    motion = smplmocap.load(asf, amc)
+    smpl = smplmocap.retarget(motion, path)  # a path works as the model
+    assert smpl.betas.shape == (10,)  # load() keeps 10 by default
+    model16 = SMPLModel.load(path, num_betas=16)
+    smpl16 = smplmocap.retarget(motion, model16)
+    assert smpl16.betas.shape == (16,) and np.abs(smpl16.betas).max() <= BETA_LIMIT + 1e-6
+    rep = fidelity(motion.skeleton, motion, smpl16, model16)
+    assert rep.limb_direction_mean <= 2.0 and rep.position_mean <= 30.0 and rep.flips == 0
+    assert smpl16.model_name == "sixteen.npz"
