@@ -172,7 +172,9 @@ class Viewer:
         pygame = self.pygame = _require_pygame()
         self.trial = trial
         self.seq = trial.sequence
-        self.state = ViewerState(speed=float(speed), loop=bool(loop))
+        # with no body (a skeleton the joint map cannot retarget) the skeleton is what there is
+        self.state = ViewerState(speed=float(speed), loop=bool(loop),
+                                 show_skeleton=not self.seq.has_body)  # fmt: skip
         self.playback = Playback(self.seq.num_frames, self.seq.fps)
         self.state.frame = self.playback.seek(start_frame)
         self.render_fps = 0.0
@@ -607,7 +609,7 @@ def run(args: argparse.Namespace) -> int:
     viewer = Viewer(trial, size=args.size, speed=args.speed, loop=not args.no_loop,
                     start_frame=args.frame)  # fmt: skip
     viewer.state.playing = not args.paused and not args.screenshot
-    viewer.state.show_skeleton = bool(args.skeleton)
+    viewer.state.show_skeleton = bool(args.skeleton) or not trial.sequence.has_body
     if args.follow:
         viewer.state.follow = True
         viewer._follow_zoomed = False

@@ -47,6 +47,9 @@ def test_playback_real_time_and_frame_skipping():
 # ------------------------------------------------------------------------------------- Xvfb
 
 
+_WINDOW: dict = {}  # the shared test window (pygame has one), see the `viewer` fixture
+
+
 def _free_display() -> int:
     for n in range(91, 400):
         if not Path(f"/tmp/.X{n}-lock").exists() and not Path(f"/tmp/.X11-unix/X{n}").exists():
@@ -74,6 +77,9 @@ def xvfb():
     os.environ["DISPLAY"] = f":{n}"
     os.environ["SDL_VIDEODRIVER"] = "x11"
     yield f":{n}"
+    window = _WINDOW.pop("v", None)
+    if window is not None:  # disconnect before the X server goes away
+        window.close()
     for k, v in old.items():
         if v is None:
             os.environ.pop(k, None)
@@ -84,20 +90,21 @@ def xvfb():
 
 
 @pytest.fixture(scope="module")
-def window(xvfb):
-    from smplmocap.viewer import Viewer
-
+def trial_07_05():
     asf, amc, _ = trial_paths("07_05")
-    v = Viewer(load_trial(asf, amc), size=(640, 480))
-    yield v
-    v.close()
+    return load_trial(asf, amc)
 
 
 @pytest.fixture
-def viewer(window):
-    """The shared window, reset to its starting state."""
-    from smplmocap.viewer import ViewerState
+def viewer(xvfb, trial_07_05):
+    """A 640x480 window on 07_05, shared between tests (pygame has one window) and reset to its
+    starting state; made again when a test that opens its own window has closed it."""
+    from smplmocap.viewer import Viewer, ViewerState
 
+    window = _WINDOW.get("v")
+    if window is None or window._closed or window.pygame.display.get_surface() is not _WINDOW["surface"]:
+        window = _WINDOW["v"] = Viewer(trial_07_05, size=(640, 480))
+        _WINDOW["surface"] = window.pygame.display.get_surface()
     window.state = ViewerState()
     window.seek(0)
     window._follow_zoomed = False
@@ -333,6 +340,12 @@ def test_run_loop_returns_after_max_frames(xvfb):
     assert trial.sequence.num_frames == 1 and trial.sequence.has_body
     v = Viewer(trial, size=(320, 240))
     assert v.run(max_frames=5) == 0
+    # closing the window (the QUIT event) ends run() cleanly
+    v = Viewer(trial, size=(320, 240))
+    v.pygame.event.post(v.pygame.event.Event(v.pygame.QUIT))
+    t0 = time.perf_counter()
+    assert v.run() == 0
+    assert time.perf_counter() - t0 < 5 and v._closed
 
 
 # --------------------------------------------------------------------- loading and the command line
@@ -357,7 +370,7 @@ def test_unmappable_skeleton_plays_as_skeleton(xvfb, tmp_path):
     v = Viewer(trial, size=(320, 240))
     try:
         assert "skeleton only" in v.title and trial.message in v.hud_lines()
-        v.state.show_skeleton = True
+        assert v.state.show_skeleton  # shown without asking: there is nothing else to see
         v.seek(4)
         img = v.read_image(hud=False)
         assert _colour(img, render.SKELETON_COLOR).sum() > 30
