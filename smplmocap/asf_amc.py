@@ -870,9 +870,22 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
 
     usecols = [0, *value_cols]  # frame number, then the values in layout order
     L = lines_per_frame
-    expect_tokens = np.array([1] + [1 + c for c in counts], dtype=np.int32)  # per line of a frame
-    name_arrays = [np.frombuffer(nm, dtype=np.uint8) for nm in names]
-    offsets = [np.arange(len(nm) + 1) for nm in names]
+    tokens_per_frame = 1 + sum(1 + c for c in counts)
+    # every bone line starts with its name then a blank. The names are compared 8 bytes at a time
+    # as little-endian uint64 words read at each line start: word k of name j covers its bytes
+    # 8k .. 8k+7, masked to the name's length.
+    name_lens = np.array([len(nm) for nm in names], dtype=np.int64)  # (nb,)
+    n_words = max(1, -(-int(name_lens.max()) // 8))
+    words = np.zeros((n_words, len(names)), dtype=np.uint64)  # expected, (words, nb)
+    masks = np.zeros((n_words, len(names)), dtype=np.uint64)
+    for j, nm in enumerate(names):
+        padded = nm.ljust(8 * n_words, b"\0")
+        for k in range(n_words):
+            chunk = padded[8 * k : 8 * k + 8]
+            used = max(0, min(8, len(nm) - 8 * k))
+            words[k, j] = int.from_bytes(chunk, "little")
+            masks[k, j] = (1 << (8 * used)) - 1
+    pad = 8 * n_words + 8
 
     fnums: list[NDArray[np.int64]] = []
     chans: list[NDArray[np.float64]] = []
@@ -886,8 +899,11 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         a = b_
         if not piece:
             continue
-        piece += b"\n"
-        buf = np.frombuffer(piece, dtype=np.uint8)
+        piece += b"\n" + bytes(pad)  # the padding keeps word reads inside the buffer
+        word_view = np.ndarray(  # word_view[i] = bytes i .. i+7 as a little-endian uint64
+            shape=(len(piece) - 7,), dtype="<u8", buffer=piece, strides=(1,)
+        )
+        buf = np.frombuffer(piece, dtype=np.uint8)[: len(piece) - pad]
         nl = np.flatnonzero(buf == 10)  # (F * L,) line ends
         if len(nl) % L:
             return None
@@ -896,20 +912,21 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         starts[0] = 0
         starts[1:] = nl[:-1] + 1
         # each bone line starts with its name followed by a blank
-        for j, (nm, off) in enumerate(zip(name_arrays, offsets)):
-            g = buf[starts[j + 1 :: L, None] + off]  # (F, len + 1)
-            if not (
-                np.array_equal(g[:, :-1], np.broadcast_to(nm, (nf, len(nm))))
-                and (g[:, -1] <= 32).all()
-            ):
+        bone_starts = starts.reshape(nf, L)[:, 1:]  # (F, nb)
+        if not (buf[bone_starts + name_lens] <= 32).all():  # the blank after each name
+            return None
+        for k in range(n_words):
+            got = word_view[bone_starts + 8 * k]  # (F, nb) uint64, unaligned reads
+            if not ((got & masks[k]) == words[k]).all():
                 return None
-        # tokens per line as in the layout
+        # tokens per frame as in the layout; with the names in place and every other column a
+        # number (checked by loadtxt below), this fixes the count of every line
         blank = buf <= 32
         tok_start = np.empty(len(buf), dtype=bool)
         tok_start[0] = not blank[0]
         np.greater(blank[:-1], blank[1:], out=tok_start[1:])
-        per_line = np.add.reduceat(tok_start, starts, dtype=np.int32)  # (F * L,)
-        if not (per_line.reshape(nf, L) == expect_tokens).all():
+        per_frame = np.add.reduceat(tok_start, starts[0::L], dtype=np.int32)  # (F,)
+        if not (per_frame == tokens_per_frame).all():
             return None
         # frame-number lines: digits, then blanks only
         fs, fe = starts[0::L], nl[0::L]
