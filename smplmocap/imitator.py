@@ -354,7 +354,8 @@ def fit_betas(
     rest_joints0 : (J, 3) joints at beta = 0; joint_shapedirs : (J, 3, B) (J is linear in beta);
     segments : (i, j) joint index pairs; targets : (S,) metres; weights : (S,) or None.
     Minimises sum_s w_s (|J_i(b) - J_j(b)| - L_s)^2 + reg |b|^2 subject to |b_m| <= limit, by
-    Gauss-Newton on the lengths (each step a bounded linear least squares, scipy lsq_linear).
+    Gauss-Newton on the lengths (each step a ridge least squares; if a bound is hit, the exact
+    bounded solution by scipy lsq_linear, method "bvls").
     Returns (B,) float64.
     """
     from scipy.optimize import lsq_linear
@@ -375,11 +376,12 @@ def fit_betas(
         # |d(b)| ~ u . (dJ0 + dS b): linear in b
         A = np.einsum("si,sib->sb", u, dS) * w[:, None]  # (S, B)
         y = (L - np.einsum("si,si->s", u, dJ0)) * w  # (S,)
-        res = lsq_linear(
-            np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)]), bounds=(-limit, limit)
-        )
-        step = res.x - beta
-        beta = res.x
+        M, rhs = np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)])
+        x = np.linalg.lstsq(M, rhs, rcond=None)[0]  # unconstrained ridge solution
+        if np.abs(x).max() > limit:  # bounds active: exact bounded least squares
+            x = lsq_linear(M, rhs, bounds=(-limit, limit), method="bvls").x
+        step = x - beta
+        beta = x
         if np.max(np.abs(step)) < 1e-6:
             break
     return beta
