@@ -329,3 +329,32 @@ def test_ctrl_c_stops_the_batch_cleanly(tmp_path):
     assert proc.returncode == 130, err.decode()
     assert "Traceback" not in err.decode()
     assert len(_valid_outputs(out)) < 8
+
+
+def test_find_asf_naming_rules(tmp_path):
+    from smplmocap.commands.convert import discover, find_asf
+
+    def touch(*names):
+        for n in names:
+            (tmp_path / n).parent.mkdir(parents=True, exist_ok=True)
+            (tmp_path / n).write_text("")
+        return [tmp_path / n for n in names]
+
+    (amc,) = touch("07/07_05.amc")[:1]
+    touch("07/07.asf", "07/07-old.asf")
+    assert find_asf(amc) == tmp_path / "07" / "07.asf"  # CMU layout wins
+    (amc2,) = touch("b/07_05-walk.amc")
+    touch("b/07-walk.asf", "b/09-run.asf")
+    assert find_asf(amc2) == tmp_path / "b" / "07-walk.asf"  # the subject's prefix
+    (amc3,) = touch("c/02_01.amc")
+    touch("c/walk.asf")
+    assert find_asf(amc3) == tmp_path / "c" / "walk.asf"  # the only ASF beside it
+    (amc4,) = touch("d/05_01.amc")
+    touch("d/x.asf", "d/y.asf")
+    assert find_asf(amc4) is None  # ambiguous: reported, not guessed
+    trials = discover(tmp_path, tmp_path / "out")
+    assert [t.out.relative_to(tmp_path / "out").as_posix() for t in trials] == [
+        "07/07_05.npz", "b/07_05-walk.npz", "c/02_01.npz", "d/05_01.npz",
+    ]  # fmt: skip
+    with pytest.raises(FileNotFoundError):
+        discover(tmp_path / "nowhere", tmp_path / "out")
