@@ -2,21 +2,26 @@
 
 Approach (see ``DESIGN.md``, "Imitator"):
 
-1. **Joint map.** Every SMPL joint ``k`` is driven by one ASF bone ``b = joint_map[k]``: the
-   SMPL joint sits where that bone starts (its parent's far end) and turns as that bone turns.
+1. **Joint map.** Every SMPL joint ``k`` turns as one ASF bone ``b = joint_map[k]`` turns.
    ``CMU_JOINT_MAP`` is the map for CMU skeletons; ``bench/convert.py`` measures the choices for
    the spine, neck, head and hands (see :data:`SPINE_CANDIDATES`, :data:`HAND_CANDIDATES`).
+   Separately, ``CMU_JOINT_POSITIONS`` says where on the capture each SMPL joint sits (a point
+   along an ASF bone); the shape fit, the pelvis offset and :func:`fidelity` use it.
 2. **Alignment.** In the rest pose each SMPL bone (joint ``k`` to its child) points a little
    differently from its ASF bone. ``align_R[k]`` takes SMPL's rest bone frame onto the ASF rest
    bone frame: the bone direction onto the ASF direction *and* a twist reference onto its ASF
-   counterpart. For knees, elbows and ankles the reference is the hinge: SMPL's flexion axis
-   goes onto the ASF bone's first local axis (``C_b`` column 0, the Acclaim ``rx`` axis), so
-   the knees bend forward and the elbows the right way although CMU's arm frames are twisted
-   by 30 degrees.
+   counterpart. For hips, knees, ankles, shoulders and elbows the reference is the hinge:
+   SMPL's flexion axis goes onto the ASF bone's first local axis (``C_b`` column 0, the Acclaim
+   ``rx`` axis), so the knees bend forward and the elbows the right way although CMU's arm
+   frames are twisted by 30 degrees about the bone. Torso joints (``AIM_JOINTS``) are instead
+   aimed at their children's capture points (SMPL's torso proportions differ from the
+   subject's); leaves (toes, head, hands) and the root keep ``align_R = I`` (both rest poses
+   face +z with palms down).
 3. **World rotations.** ``G_k = W_b @ align_R[k]`` for every frame (W_b from
    ``asf_amc.forward_kinematics``), then parent-relative ``R_k = G_parent(k)^T G_k`` and
-   axis-angle, made continuous over frames. Nothing accumulates along the chain: every SMPL
-   bone points exactly where its ASF bone points, whatever happens upstream.
+   axis-angle, made continuous over frames (:func:`continuous_rotvecs_from_rotmats`). Nothing
+   accumulates along the chain: every SMPL limb bone points exactly where its ASF bone points,
+   whatever happens upstream.
 4. **Shape.** ``fit_shape=True`` fits betas to the subject's segment lengths. Rest joints are
    linear in betas (``J(beta) = J_0 + joint_shapedirs . beta``), so the lengths, linearised about
    the current estimate, give a small regularised least-squares problem with bounds
