@@ -12,17 +12,30 @@ exponent floats and angles far outside +-180 degrees. Bad input raises
 
 Kinematics (the CMU player's convention; column vectors, ``R @ v``):
 
-- ``C_b`` = rotation from the bone's ``axis`` angles in its axis order (``"XYZ"`` -> Rz Ry Rx);
+- ``C_b`` = rotation from the bone's ``axis a b c ORDER`` line: ``a b c`` are the angles about X,
+  Y and Z, applied in ``ORDER`` about fixed axes (``XYZ`` -> Rz(c) Ry(b) Rx(a), ``ZYX`` ->
+  Rx(a) Ry(b) Rz(c)). ``Bone.axis`` stores them in ``ORDER`` order so that
+  ``Bone.C == euler_to_rotmats(bone.axis, bone.axis_order)``.
 - ``M_b`` = rotation from the frame's rotational dof values in dof order (``rx rz`` -> Rz Rx);
 - ``L_b = C_b M_b C_b^-1`` is the bone's rotation relative to its parent, in world-aligned axes;
 - ``W_b = W_parent L_b`` is its world rotation; the far end is at
   ``parent far end + W_b (length_b * scale * direction_b)``.
-- Root: ``C_root`` from ``orientation`` in the root ``axis`` order; ``M_root`` from the RX RY RZ
-  channels (found by name in the root ``order``) composed in the root ``axis`` order (CMU: XYZ);
-  the root position is ``(position + (TX, TY, TZ)) * scale``.
+- Root: ``C_root`` from ``orientation`` (angles about X, Y, Z) in the root ``axis`` order;
+  ``M_root`` from the RX RY RZ channels applied in the sequence they have in the root ``order``
+  (VICON/CMU ASF notes: ``order`` gives "the sequence in which root rotations are calculated
+  about fixed, global axes", ``axis`` the sequence for the pre-set ``orientation``). CMU files
+  have ``order TX TY TZ RX RY RZ``, ``axis XYZ`` and zero orientation, so both readings agree
+  there. The root position is ``(position + (TX, TY, TZ)) * scale``.
 - Translation dofs on other bones (rare; not in CMU files): ``tx ty tz`` move the bone's start
   (its joint) by ``W_parent C_b (tx, ty, tz) * scale`` from the parent's far end, that is along
   the bone's own axes before its rotation; ``l`` adds to the bone's length.
+- ``direction`` is normalised on reading (CMU directions are unit to about 1e-6).
+
+Reading AMC: when every frame has the first frame's layout (the usual case), a vectorised path
+checks the layout with array operations and converts all numbers with one ``np.loadtxt`` call;
+anything else (comments or blank lines in the body, bones reordered between frames, errors)
+goes through a line-by-line reader that gives identical values and exact error lines. Large
+files are processed in chunks of about 8 MB, so memory stays proportional to the file size.
 
 Units: lengths are multiplied by ``Skeleton.scale`` (metres per length unit; by default the CMU
 convention ``0.0254 / units["length"]``). Angles are radians inside the library.
