@@ -801,7 +801,7 @@ def read_amc(
             else:
                 raise AcclaimParseError(
                     f"expected a frame number or a ':' keyword before the first frame, found "
-                    f"{s[:40].decode(encoding, 'replace')!r}",
+                    f"{s[:40].decode(encoding, 'replace')!r} (is this an AMC file?)",
                     path=path,
                     line=lineno,
                 )
