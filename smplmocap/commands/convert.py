@@ -321,7 +321,7 @@ def _progress_bar(total: int, enabled: bool, stream):
     except ImportError:  # progress is optional
         return None
     return tqdm(total=total, unit="trial", file=stream or sys.stderr, dynamic_ncols=True,
-                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, {rate_fmt}]")  # fmt: skip
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, {rate_fmt}{postfix}]")  # fmt: skip
 
 
 def _tick(bar, res: TrialResult) -> None:
