@@ -453,10 +453,13 @@ class MotionSequence:
         return self._bounds
 
     def floor_height(self) -> float:
-        """Height (m) of the floor: where the body's lowest point usually is.
+        """Height (m) of the floor.
 
-        The 10th percentile over (sampled) frames of each frame's lowest vertex (or ASF bone end):
-        a foot that dips below the floor in a few frames, or a jump, does not move the floor.
+        The contact level is the 10th percentile over (sampled) frames of each frame's lowest
+        vertex (or ASF bone end), so that a foot dipping below the floor in a few frames, or a
+        jump, does not move it. Captures whose contact level is within 10 cm of y = 0 (CMU's
+        floor) get the floor at exactly 0, so feet that sink or float show as they are;
+        others (a different origin) get the floor at their contact level.
         """
         if self._floor is None:
             if self.poser is not None:
@@ -466,7 +469,8 @@ class MotionSequence:
                 ]
             else:
                 lows = self.skeleton_positions[..., 1].min(axis=1)  # (F,)
-            self._floor = float(np.percentile(lows, 10))
+            level = float(np.percentile(lows, 10))
+            self._floor = 0.0 if abs(level) <= 0.10 else level
             if abs(self._floor) > 0.05:
                 log.info("floor drawn at y = %.3f m (lowest point of the motion)", self._floor)
         return self._floor

@@ -215,11 +215,15 @@ def test_sequence_frames_equal_forward_and_cache_is_bounded(standin):
     # nothing F x N is kept: the arrays the sequence owns are of parameter size
     owned = sum(a.nbytes for a in vars(seq).values() if isinstance(a, np.ndarray))
     assert owned < 300 * standin.num_vertices * 3 * 4 / 20
-    # the floor is the 10th percentile of each frame's lowest point (checked on all frames)
+    # the floor is the 10th percentile of each frame's lowest point (checked on all frames),
+    # snapped to y = 0 when within 10 cm of it
     all_v = standin.forward(motion.pose, motion.betas, motion.trans).vertices
     lows = all_v[..., 1].min(axis=1)  # (F,)
-    assert seq.floor_height() == pytest.approx(float(np.percentile(lows, 10)), abs=5e-3)
-    assert lows.min() - 1e-3 <= seq.floor_height() <= np.median(lows)
+    level = float(np.percentile(lows, 10))
+    assert abs(level) > 0.1  # this synthetic motion does not stand on y = 0
+    assert seq.floor_height() == pytest.approx(level, abs=5e-3)
+    lifted = SMPLMotion(pose=motion.pose, trans=motion.trans + [0, 0.05 - level, 0], betas=motion.betas)
+    assert render.MotionSequence(lifted, standin).floor_height() == 0.0
     lo, hi = seq.bounds()
     assert np.all(all_v.reshape(-1, 3).min(0) >= lo - 0.02)
     assert np.all(all_v.reshape(-1, 3).max(0) <= hi + 0.02)
