@@ -734,7 +734,13 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
 
 
 def _check_height(skel: Skeleton, scale: float | None = None) -> None:
-    h = skel.rest_height(scale=scale)
+    """Log a warning (once per skeleton and scale) if the rest height is not a human's."""
+    s = skel.scale if scale is None else float(scale)
+    checked = skel.__dict__.setdefault("_heights_checked", set())
+    if s in checked:
+        return
+    checked.add(s)
+    h = skel.rest_height(scale=s)
     lo, hi = HUMAN_HEIGHT_RANGE
     if not (lo <= h <= hi):
         log.warning(

@@ -600,8 +600,11 @@ def test_scale_override_and_height_warning(caplog):
     with caplog.at_level(logging.WARNING, logger="smplmocap.asf_amc"):
         fk2 = forward_kinematics(skel, motion, scale=0.01)
     np.testing.assert_allclose(fk2.positions, fk.positions * (0.01 / skel.scale), atol=1e-12)
-    assert any("rest height" in r.getMessage() for r in caplog.records)
+    assert sum("rest height" in r.getMessage() for r in caplog.records) == 1
     caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="smplmocap.asf_amc"):
+        forward_kinematics(skel, motion, scale=0.01)  # same skeleton and scale: warned already
+    assert not caplog.records
     with caplog.at_level(logging.WARNING, logger="smplmocap.asf_amc"):
         small = read_asf(asf, scale=0.01)
     assert small.scale == 0.01 and any(
