@@ -260,7 +260,8 @@ def _run_pool(
 
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
     attempts = {t.amc: 0 for t in todo}
-    pending = list(todo)
+    # longest first (AMC size ~ frames), so that no long trial is left running alone at the end
+    pending = sorted(todo, key=lambda t: -_size(t.amc))
     while pending:
         pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
                                       initargs=(options.model,))  # fmt: skip
@@ -311,6 +312,13 @@ def _run_pool(
             # the broken pool has stopped all its workers: temporaries left by the dead one go
             _clean_stale_temps(out_root)
             log.warning("a worker process died; retrying %d trial(s) in a new pool", len(pending))
+
+
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
 
 
 def _progress_bar(total: int, enabled: bool, stream):
