@@ -192,6 +192,14 @@ class Viewer:
                 f"cannot open a window ({exc}); is there a display? For video without a display "
                 "use: smplmocap render ASF AMC -o out.mp4"
             ) from exc
+        driver = pygame.display.get_driver()
+        if driver in ("offscreen", "dummy") and not os.environ.get("SDL_VIDEODRIVER"):
+            # SDL falls back to an invisible window when there is no display: say so instead
+            pygame.display.quit()
+            raise DisplayUnavailableError(
+                "no display to open a window on (DISPLAY / WAYLAND_DISPLAY not set); for video "
+                "without a display use: smplmocap render ASF AMC -o out.mp4"
+            )
         self._open_window(size, hidden)
         from OpenGL import GL
 

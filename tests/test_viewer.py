@@ -416,3 +416,11 @@ def test_no_arguments_plays_bundled_sample(xvfb, tmp_path):
     r = subprocess.run([sys.executable, "-m", "smplmocap", "view", "--max-frames", "2"], check=False,
                        capture_output=True, text=True, cwd=ROOT, timeout=120)  # fmt: skip
     assert r.returncode == 0, r.stderr
+
+
+def test_no_display_is_a_clear_error():
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")}
+    r = subprocess.run([sys.executable, "-m", "smplmocap.viewer", "--max-frames", "2"], check=False,
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)  # fmt: skip
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert "no display" in r.stderr and "smplmocap render" in r.stderr
