@@ -426,6 +426,7 @@ class MotionSequence:
         """(F, 3) metres: the pelvis (body) or ASF root (skeleton) trajectory."""
         if self.poser is not None:
             return self.trans + self.poser.rest_joints[0]
+        assert self.skeleton_positions is not None
         return self.skeleton_positions[:, 0]
 
     def _sample_indices(self, count: int = 40) -> NDArray[np.int64]:
@@ -468,6 +469,7 @@ class MotionSequence:
                     for i in self._sample_indices(120)
                 ]
             else:
+                assert self.skeleton_positions is not None
                 lows = self.skeleton_positions[..., 1].min(axis=1)  # (F,)
             level = float(np.percentile(lows, 10))
             self._floor = 0.0 if abs(level) <= 0.10 else level
@@ -1050,6 +1052,7 @@ class Scene:
             self._draw_floor(vp, opt)
         has_body = frame is not None and frame.vertices is not None and self.num_indices > 0
         if has_body and opt.show_mesh and opt.show_shadow:
+            assert frame is not None
             self._draw_shadow(vp, frame)
         if has_body and opt.show_mesh:
             GL.glUseProgram(self.lit)
@@ -1105,6 +1108,7 @@ class Scene:
         GL.glDepthMask(False)
         # soft blob: concentric rings fading out, centred under the body's lower half
         v = frame.vertices
+        assert v is not None
         low = v[v[:, 1] < (v[:, 1].min() + 0.5)]
         if low.shape[0] == 0:
             low = v
@@ -1224,7 +1228,7 @@ class OffscreenContext:
     def __init__(self, width: int, height: int, *, samples: int = 4) -> None:
         _prefer_egl_platform()
         self.width, self.height = int(width), int(height)
-        self._egl = None
+        self._egl: Any = None
         self._display = None
         self._context = None
         try:
@@ -1335,7 +1339,7 @@ class OffscreenContext:
         w, h = self.width, self.height
         max_samples = int(GL.glGetIntegerv(GL.GL_MAX_SAMPLES))
         self.samples = int(min(samples, max_samples)) if samples > 1 else 0
-        self._rbs = []
+        self._rbs: list[int] = []
 
         def rb(fmt: int, n: int) -> int:
             r = int(GL.glGenRenderbuffers(1))
@@ -1538,10 +1542,10 @@ def iter_frames(
                 if camera == "orbit":
                     cam.yaw = yaw0 + 2 * math.pi * (k / out_fps) / 12.0  # one turn per 12 s
                 elif camera == "follow":
-                    cam.target = targets[i].copy()
+                    cam.target = targets[i].copy()  # type: ignore[index]
                     cam.distance = follow_dist
                 fd = seq.frame(int(i))
-                if fd.vertices is not None:
+                if fd.vertices is not None and fd.normals is not None:
                     scene.update_body(fd.vertices, fd.normals)
                 ctx.begin()
                 scene.draw(cam, w, h, fd, opts, skeleton_parents=seq.skeleton_parents,

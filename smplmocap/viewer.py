@@ -416,7 +416,7 @@ class Viewer:
         st = self.state
         w, h = self.size
         fd = self.seq.frame(st.frame)
-        if fd.vertices is not None and self._uploaded != st.frame:
+        if fd.vertices is not None and fd.normals is not None and self._uploaded != st.frame:
             self.scene.update_body(fd.vertices, fd.normals)
             self._uploaded = st.frame
         opts = DrawOptions(
@@ -494,7 +494,7 @@ class Viewer:
         panel_w = max(t[1] for t in texs) + 16
         panel_h = sum(t[2] + 2 for t in texs) + 10
         self._rect(0, 0, panel_w, panel_h, (1.0, 1.0, 1.0, 0.55), mvp)
-        y = 6
+        y = 6.0
         for tex, tw, th in texs:
             sc.draw_texture(tex, 8, y, tw, th, mvp)
             y += th + 2
@@ -517,7 +517,7 @@ class Viewer:
             px, py = (w - pw) / 2, max(10.0, (h - ph) / 2)
             self._rect(px, py, pw, ph, (0.08, 0.09, 0.12, 0.82), mvp)
             sc.draw_texture(title[0], px + 20, py + 12, title[1], title[2], mvp)
-            y = py + 20 + title[2]
+            y = float(py + 20 + title[2])
             for (tk, kw_, kh), (td, dw, dh) in zip(rows, descs):
                 sc.draw_texture(tk, px + 20, y, kw_, kh, mvp)
                 sc.draw_texture(td, px + 20 + kw, y, dw, dh, mvp)
