@@ -1,6 +1,7 @@
 """Benchmark: ``smplmocap convert`` end to end, fidelity per trial, mapping choices, batch rate.
 
-    python bench/convert.py [--runs 7] [--batch-runs 3] [--copies 4] [--skip-peer]
+    python bench/convert.py [--runs 7] [--batch-runs 3] [--copies 6] [--skip-peer]
+                            [--sections convert,fidelity,mapping,batch]
 
 1. End-to-end convert of CMU 135_06 (3261 frames: parse, forward kinematics, retarget, shape
    fit, save an .npz), median of several runs, body model loaded once (as a batch worker does).
@@ -364,14 +365,20 @@ def main() -> int:
     ap.add_argument("--batch-runs", type=int, default=3)
     ap.add_argument("--copies", type=int, default=6)
     ap.add_argument("--skip-peer", action="store_true")
+    ap.add_argument("--sections", default="convert,fidelity,mapping,batch", help="comma-separated")
     args = ap.parse_args()
     if not SHARED.is_dir():
         print(f"shared data not found at {SHARED}", file=sys.stderr)
         return 1
-    bench_convert(args.runs, args.skip_peer)
-    bench_fidelity()
-    bench_mapping()
-    bench_batch(args.batch_runs, args.copies)
+    sections = set(args.sections.split(","))
+    if "convert" in sections:
+        bench_convert(args.runs, args.skip_peer)
+    if "fidelity" in sections:
+        bench_fidelity()
+    if "mapping" in sections:
+        bench_mapping()
+    if "batch" in sections:
+        bench_batch(args.batch_runs, args.copies)
     return 0
 
 

@@ -328,6 +328,7 @@ def _progress_bar(total: int, enabled: bool, stream):
         from tqdm import tqdm
     except ImportError:  # progress is optional
         return None
+    tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked while it runs
     return tqdm(total=total, unit="trial", file=stream or sys.stderr, dynamic_ncols=True,
                 bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, {rate_fmt}{postfix}]")  # fmt: skip
 
