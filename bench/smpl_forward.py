@@ -74,6 +74,58 @@ def blas_info() -> str:
         return "threadpoolctl not installed"
 
 
+def bench_batch(b: int, ours: SMPLModel, model_file: Path, rng, repeat: int, have_smplx: bool):
+    """(batch, seconds per call for smplmocap, seconds per call for smplx or None)."""
+    pose = (rng.normal(scale=0.4, size=(b, 72))).astype(np.float32)
+    betas = rng.normal(size=10).astype(np.float32)
+    trans = rng.normal(size=(b, 3)).astype(np.float32)
+    big = b >= 1000
+    if b == 1:
+        t_ours = median_time(lambda: ours.pose_frame(pose[0], betas, trans[0]), repeat=repeat)
+    else:
+        t_ours = median_time(lambda: ours.forward(pose, betas, trans), repeat=repeat,
+                             min_time=0.0 if big else 0.2)  # fmt: skip
+    if not have_smplx:
+        return b, t_ours, None
+    import smplx
+    import torch
+
+    sm = smplx.SMPL(model_path=str(model_file), batch_size=b, num_betas=10)
+    sm.eval()
+    tp = torch.from_numpy(pose)
+    tb = torch.from_numpy(np.tile(betas, (b, 1)))
+    tt = torch.from_numpy(trans)
+
+    def run_ref():
+        with torch.no_grad():
+            return sm(betas=tb, global_orient=tp[:, :3], body_pose=tp[:, 3:], transl=tt)
+
+    # the same answer first (vertices within float32 noise), then the time
+    ref_v = run_ref().vertices.numpy()
+    mine = ours.forward(pose, betas, trans).vertices
+    err = float(np.abs(ref_v - mine).max())
+    if err > 1e-4:
+        raise SystemExit(f"smplx and smplmocap disagree by {err} m at batch {b}")
+    t_ref = median_time(run_ref, repeat=2 if big else repeat, min_time=0.0 if big else 0.2)
+    return b, t_ours, t_ref
+
+
+def memory_10k(ours: SMPLModel) -> tuple[float, float]:
+    """Peak traced memory (MB) of a 10,000-frame forward pass, and the result's size (MB)."""
+    import tracemalloc
+
+    pose = np.random.default_rng(2).normal(scale=0.4, size=(10_000, 72)).astype(np.float32)
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        out = ours.forward(pose)
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    size = out.vertices.nbytes + out.joints.nbytes + out.glob_transforms.nbytes
+    return peak / 1e6, size / 1e6
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
@@ -87,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(1)
 
     try:
-        import smplx
+        import smplx  # noqa: F401
         import torch
 
         torch.set_num_threads(2)
@@ -101,36 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"torch {torch.__version__} ({torch.get_num_threads()} threads), smplx on the same file")
     rows = []
     for b in args.batches:
-        pose = (rng.normal(scale=0.4, size=(b, 72))).astype(np.float32)
-        betas = rng.normal(size=10).astype(np.float32)
-        trans = rng.normal(size=(b, 3)).astype(np.float32)
-        if b == 1:
-            t_ours = median_time(lambda: ours.pose_frame(pose[0], betas, trans[0]), repeat=repeat)
-        else:
-            t_ours = median_time(lambda: ours.forward(pose, betas, trans), repeat=repeat,
-                                 min_time=0.2 if b < 1000 else 0.0)  # fmt: skip
-        t_ref = None
-        if have_smplx:
-            sm = smplx.SMPL(model_path=str(model_file), batch_size=b, num_betas=10)
-            sm.eval()
-            tp = torch.from_numpy(pose)
-            tb = torch.from_numpy(np.tile(betas, (b, 1)))
-            tt = torch.from_numpy(trans)
-
-            def run_ref():
-                with torch.no_grad():
-                    return sm(betas=tb, global_orient=tp[:, :3], body_pose=tp[:, 3:], transl=tt)
-
-            # same answer first (vertices within float32 noise)
-            with torch.no_grad():
-                ref_v = run_ref().vertices.numpy()
-            mine = ours.forward(pose, betas, trans).vertices
-            err = float(np.abs(ref_v - mine).max())
-            assert err < 1e-4, f"smplx and smplmocap disagree by {err} m at batch {b}"
-            t_ref = median_time(run_ref, repeat=repeat if b < 1000 else 2,
-                                min_time=0.2 if b < 1000 else 0.0)  # fmt: skip
-            del sm
-        rows.append((b, t_ours, t_ref))
+        rows.append(bench_batch(b, ours, model_file, rng, repeat, have_smplx))
         print(f"  batch {b}: done", flush=True)
     print()
     print("| batch | smplmocap fps | smplmocap ms/call | smplx fps | smplx ms/call | ratio |")
@@ -142,7 +165,9 @@ def main(argv: list[str] | None = None) -> int:
         else:
             print(f"| {b} | {fps:,.0f} | {t_ours * 1e3:.3f} | {b / t_ref:,.0f} | {t_ref * 1e3:.3f} | "
                   f"{t_ref / t_ours:.2f}x |")  # fmt: skip
+    peak, size = memory_10k(ours)
     print()
+    print(f"10,000 frames in one forward call: peak {peak:,.0f} MB traced (the result itself is {size:,.0f} MB)")
     print("batch 1 uses SMPLModel.pose_frame (the viewer's per-frame path); others SMPLModel.forward.")
     print("targets: >= 2x smplx at every batch, >= 8000 fps batched, <= 0.5 ms single frame")
     return 0

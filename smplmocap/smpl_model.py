@@ -30,6 +30,7 @@ import os
 import pickle
 import zipfile
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -189,31 +190,41 @@ def kinematic_chain(
     return glob, np.ascontiguousarray(gp[..., :3, :])
 
 
-def _skin_t(
-    weights_t: NDArray, rel: NDArray, v_posed_t: NDArray, out: NDArray, *, block: int = 4
-) -> NDArray:
-    """Linear blend skinning in the vertex-last layout (the fast path behind :func:`skin_vertices`).
+_POOL: ThreadPoolExecutor | None = None
 
-    weights_t : (24, N); rel : (F, 24, 3, 4); v_posed_t : (F, 3, N) or (3, N); out : (F, N, 3).
-    Written as v' = v + sum_k w_ik (G'_k - [I|0]) [v; 1]: equal to the paper's form since the
-    weights sum to 1, and exactly v for the zero pose. Works on blocks of a few frames so that
-    the blended transforms stay in cache between the GEMM and the multiply-adds.
-    """
-    f, k = rel.shape[:2]
+
+def _default_workers() -> int:
+    """Threads for the skinning multiply-adds: $SMPLMOCAP_THREADS, else min(2, CPUs)."""
+    env = os.environ.get("SMPLMOCAP_THREADS", "")
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None or _POOL._max_workers < workers:  # noqa: SLF001
+        _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="smplmocap-skin")
+    return _POOL
+
+
+def _skin_range(
+    weights_t: NDArray, d: NDArray, v_posed_t: NDArray, out: NDArray, start: int, stop: int, block: int
+) -> None:
+    """Skin frames [start, stop) in blocks of ``block`` frames (see :func:`_skin_t`)."""
     n = weights_t.shape[1]
-    d = rel.transpose(0, 3, 2, 1).copy()  # (F, 4, 3, 24): column j, row r, joint k
-    for r in range(3):
-        d[:, r, r, :] -= 1.0  # subtract [I | 0]
-    d = d.reshape(f * 12, k)  # (F*12, 24)
+    k = weights_t.shape[0]
     shared = v_posed_t.ndim == 2
-    bsz = min(block, f)
+    bsz = max(1, min(block, stop - start))
     t = np.empty((bsz * 12, n), dtype=out.dtype)  # (B*12, N) blended transforms of one block
     acc = np.empty((bsz, 3, n), dtype=out.dtype)  # (B, 3, N)
     tmp = np.empty_like(acc)
-    for s in range(0, f, bsz):
-        e = min(s + bsz, f)
+    for s in range(start, stop, bsz):
+        e = min(s + bsz, stop)
         m = e - s
-        tb = np.matmul(d[s * 12 : e * 12], weights_t, out=t[: m * 12]).reshape(m, 4, 3, n)
+        # (B*12, 24) @ (24, N) -> per-vertex blended transforms (B, 4, 3, N): column j, row r
+        tb = np.matmul(d[s * 12 : e * 12].reshape(m * 12, k), weights_t, out=t[: m * 12])
+        tb = tb.reshape(m, 4, 3, n)
         a, b = acc[:m], tmp[:m]
         vb = v_posed_t if shared else v_posed_t[s:e]  # (3, N) or (B, 3, N)
         np.add(tb[:, 3], vb, out=a)  # translation column + rest position
@@ -223,6 +234,42 @@ def _skin_t(
             a += b
         for r in range(3):  # (B, 3, N) -> (B, N, 3), one strided write per coordinate
             out[s:e, :, r] = a[:, r]
+
+
+def _skin_t(
+    weights_t: NDArray,
+    rel: NDArray,
+    v_posed_t: NDArray,
+    out: NDArray,
+    *,
+    block: int = 4,
+    workers: int | None = None,
+) -> NDArray:
+    """Linear blend skinning in the vertex-last layout (the fast path behind :func:`skin_vertices`).
+
+    weights_t : (24, N); rel : (F, 24, 3, 4); v_posed_t : (F, 3, N) or (3, N); out : (F, N, 3).
+    Written as v' = v + sum_k w_ik (G'_k - [I|0]) [v; 1]: equal to the paper's form since the
+    weights sum to 1, and exactly v for the zero pose. Works on blocks of a few frames so that
+    the blended transforms stay in cache between the GEMM and the multiply-adds; with
+    ``workers`` > 1 the frames are split between threads (NumPy releases the GIL in these loops).
+    """
+    f, k = rel.shape[:2]
+    d = rel.transpose(0, 3, 2, 1).copy()  # (F, 4, 3, 24): column j, row r, joint k
+    for r in range(3):
+        d[:, r, r, :] -= 1.0  # subtract [I | 0]
+    d = d.reshape(f * 12, k)  # (F*12, 24)
+    workers = _default_workers() if workers is None else max(1, int(workers))
+    if workers == 1 or f < 4 * block:
+        _skin_range(weights_t, d, v_posed_t, out, 0, f, block)
+        return out
+    bounds = np.linspace(0, f, workers + 1).round().astype(int)
+    jobs = [
+        _pool(workers).submit(_skin_range, weights_t, d, v_posed_t, out, int(a), int(b), block)
+        for a, b in zip(bounds[:-1], bounds[1:])
+        if b > a
+    ]
+    for job in jobs:
+        job.result()
     return out
 
 

@@ -303,3 +303,32 @@ def test_long_sequence_memory_is_bounded():
     result = out.vertices.nbytes + out.joints.nbytes + out.glob_transforms.nbytes
     # the result plus chunk temporaries; never F x N x 3 x 4 at once (that alone would be 4x verts)
     assert peak < result + 64 * model.num_vertices * 12 * 4 * 8, (peak, result)
+
+
+def test_matches_smplx_on_the_same_file(tmp_path):
+    """An independent implementation: smplx (PyTorch) on the bundled body, where installed."""
+    torch = pytest.importorskip("torch")
+    smplx = pytest.importorskip("smplx")
+    model = SMPLModel.load(dtype=np.float64)
+    # posedirs of the stand-in are zero: give it random ones so the pose blend shapes count too
+    rng = np.random.default_rng(7)
+    with_pd = SMPLModel(
+        v_template=model.v_template, shapedirs=model.shapedirs, J_regressor=model.J_regressor,
+        posedirs=rng.normal(scale=0.01, size=model.posedirs.shape), weights=model.weights,
+        parents=model.parents, faces=model.faces, dtype=np.float64,
+    )  # fmt: skip
+    path = with_pd.save_pkl(tmp_path / "SMPL_NEUTRAL.pkl")  # smplx reads .pkl files
+    ours = SMPLModel.load(path, dtype=np.float64)
+    frames = 4
+    pose = rng.normal(scale=0.5, size=(frames, 72))
+    betas = rng.normal(size=(frames, 10))
+    trans = rng.normal(size=(frames, 3))
+    ref = smplx.SMPL(model_path=str(path), batch_size=frames, num_betas=10, dtype=torch.float64)
+    with torch.no_grad():
+        out = ref(betas=torch.from_numpy(betas), global_orient=torch.from_numpy(pose[:, :3]),
+                  body_pose=torch.from_numpy(pose[:, 3:]), transl=torch.from_numpy(trans))  # fmt: skip
+    mine = ours.forward(pose, betas, trans)
+    # smplx's batch_rodrigues adds 1e-8 to the rotation vector before the norm: ~1e-7 m here
+    np.testing.assert_allclose(mine.vertices, out.vertices.numpy(), atol=1e-6)
+    np.testing.assert_allclose(mine.joints, out.joints.numpy()[:, :24], atol=1e-6)
+    assert np.abs(mine.vertices - ours.v_template).max() > 0.05  # the poses did something
