@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import io
+import itertools
 import logging
 import os
 import pickle
@@ -203,7 +204,7 @@ def _default_workers() -> int:
 
 def _pool(workers: int) -> ThreadPoolExecutor:
     global _POOL
-    if _POOL is None or _POOL._max_workers < workers:  # noqa: SLF001
+    if _POOL is None or _POOL._max_workers < workers:
         _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="smplmocap-skin")
     return _POOL
 
@@ -265,7 +266,7 @@ def _skin_t(
     bounds = np.linspace(0, f, workers + 1).round().astype(int)
     jobs = [
         _pool(workers).submit(_skin_range, weights_t, d, v_posed_t, out, int(a), int(b), block)
-        for a, b in zip(bounds[:-1], bounds[1:])
+        for a, b in itertools.pairwise(bounds)
         if b > a
     ]
     for job in jobs:
