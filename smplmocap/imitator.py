@@ -215,7 +215,7 @@ def _frame(direction: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[
     d = _unit(np.asarray(direction, np.float64))
     r = np.asarray(ref, np.float64)
     u = r - np.dot(r, d) * d
-    if np.linalg.norm(u) < 0.2 * max(np.linalg.norm(r), 1e-12):
+    if float(np.linalg.norm(u)) < 0.2 * max(float(np.linalg.norm(r)), 1e-12):
         return None
     u = _unit(u)
     return np.stack([d, u, np.cross(d, u)], axis=1)
@@ -243,8 +243,8 @@ def align_frames(
     da = np.asarray(asf_dir, np.float64)
     if np.linalg.norm(ds) < 1e-9 or np.linalg.norm(da) < 1e-9:
         return np.eye(3)
-    Fs = _frame(ds, smpl_ref) if smpl_ref is not None else None
-    Fa = _frame(da, asf_ref) if asf_ref is not None else None
+    Fs = _frame(ds, np.asarray(smpl_ref, np.float64)) if smpl_ref is not None else None
+    Fa = _frame(da, np.asarray(asf_ref, np.float64)) if asf_ref is not None else None
     if Fs is None or Fa is None:
         ref = _fallback_ref(da)
         if abs(np.dot(_unit(ds), ref)) > 0.95:
@@ -266,7 +266,7 @@ def continuous_rotvecs_from_rotmats(rotmats: ArrayLike) -> NDArray[np.float64]:
     angle crosses 2 pi (a joint turning over a full turn) is a step left, and then
     ``rotations.continuous_rotvecs`` picks the 2 pi k equivalents frame by frame.
     """
-    from scipy.spatial.transform import Rotation
+    from scipy.spatial.transform import Rotation  # type: ignore[import-untyped]
 
     m = np.asarray(rotmats, np.float64)
     F, J = m.shape[:2]
@@ -363,7 +363,7 @@ def fit_betas(
     bounded solution by scipy lsq_linear, method "bvls").
     Returns (B,) float64.
     """
-    from scipy.optimize import lsq_linear
+    from scipy.optimize import lsq_linear  # type: ignore[import-untyped]
 
     J0 = np.asarray(rest_joints0, np.float64)
     S = np.asarray(joint_shapedirs, np.float64)

@@ -207,7 +207,7 @@ class SMPLMotion:
             raise ValueError(f"{p}: SMPL motion files are .npz")
         arrays = motion.to_npz_dict()
         with atomic_path(p, overwrite=overwrite) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
             fh.flush()
             os.fsync(fh.fileno())
         log.info("wrote %s (%d frames, up=%s)", p, motion.num_frames, motion.up)

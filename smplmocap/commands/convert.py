@@ -325,7 +325,7 @@ def _progress_bar(total: int, enabled: bool, stream):
     if not enabled or total == 0:
         return None
     try:
-        from tqdm import tqdm
+        from tqdm import tqdm  # type: ignore[import-untyped]
     except ImportError:  # progress is optional
         return None
     tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked while it runs
