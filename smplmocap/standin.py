@@ -386,7 +386,21 @@ def joint_regressor(v: NDArray, joints: NDArray) -> NDArray[np.float64]:
     return jr
 
 
-def shape_directions(v: NDArray, joints: NDArray, weights: NDArray) -> NDArray[np.float64]:
+def _smooth_field(field: NDArray, faces: NDArray, iters: int) -> NDArray:
+    """Uniform Laplacian smoothing of a per-vertex field (N, 3) over the mesh."""
+    n = field.shape[0]
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    adj = ((adj + adj.T) > 0).astype(np.float64)
+    deg = np.asarray(adj.sum(axis=1)).ravel()
+    for _ in range(iters):
+        field = 0.5 * field + 0.5 * (adj @ field) / deg[:, None]
+    return field
+
+
+def shape_directions(
+    v: NDArray, joints: NDArray, weights: NDArray, faces: NDArray | None = None
+) -> NDArray[np.float64]:
     """(N, 3, 10) displacement fields, one per named shape direction (see module docstring)."""
     J = {name: joints[i] for i, name in enumerate(SMPL_JOINT_NAMES)}
     x, y, z = v[:, 0], v[:, 1], v[:, 2]
@@ -415,7 +429,8 @@ def shape_directions(v: NDArray, joints: NDArray, weights: NDArray) -> NDArray[n
         axis_pt += weights[:, k : k + 1] * (p + t[:, None] * seg)
     head_w = weights[:, SMPL_JOINT_NAMES.index("head")]
     hand_w = weights[:, [SMPL_JOINT_NAMES.index("left_hand"), SMPL_JOINT_NAMES.index("right_hand")]].sum(1)
-    dirs[:, :, 1] = 0.08 * (v - axis_pt) * (1.0 - head_w - hand_w)[:, None]
+    girth = 0.08 * (v - axis_pt) * (1.0 - head_w - hand_w)[:, None]
+    dirs[:, :, 1] = girth if faces is None else _smooth_field(girth, faces, 10)
     # 2 leg length: stretch the legs between hip and ankle level, feet move rigidly, 3 % per unit
     hip_y, ank_y = J["left_hip"][1], J["left_ankle"][1]
     dirs[:, 1, 2] = 0.03 * (np.clip(y, ank_y, hip_y) - hip_y)
@@ -453,7 +468,7 @@ def build_standin(h: float = 0.018) -> dict[str, NDArray]:
     v = _relax(body_sdf, v, f, iters=4)
     w = skin_weights(v, joints)
     jr = joint_regressor(v, joints)
-    sd = shape_directions(v, joints, w)
+    sd = shape_directions(v, joints, w, f)
     kt = np.stack([SMPL_PARENTS, np.arange(NUM_JOINTS)]).astype(np.int64)
     return {
         "v_template": v.astype(np.float64),
