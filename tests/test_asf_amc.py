@@ -527,7 +527,13 @@ def test_fk_matches_reference_on_real_frames(trial):
     asf, amc, n = trial_paths(trial)
     skel = read_asf(asf)
     motion = read_amc(amc, skel)
-    frames = np.unique(np.linspace(0, n - 1, 25).astype(int))
+    frames = np.linspace(0, n - 1, 25).astype(int)
+    # plus the frames holding the largest angles (135_06 has some beyond 1000 degrees)
+    rot = np.array([d[0] == "r" for b in skel.bones for d in b.dof])
+    extreme = np.argsort(np.abs(motion.channels[:, rot]).max(axis=1))[-5:]
+    frames = np.unique(np.concatenate([frames, extreme]))
+    if trial == "135_06":
+        assert np.abs(motion.channels[:, rot]).max() > 1000
     fk = forward_kinematics(skel, motion)
     W, P = reference_fk(skel, motion.channels[frames], motion.angle_unit, skel.scale)
     np.testing.assert_allclose(fk.glob_rotmats[frames], W, atol=1e-9, rtol=0)
