@@ -264,7 +264,9 @@ def test_fast_and_slow_paths_agree(trial):
     skel = read_asf(asf)
     motion = read_amc(amc, skel)
     data = amc.read_bytes()
-    fnums, channels = asf_amc._amc_slow(data.decode("latin-1"), skel, str(amc), allow_truncated=False)
+    fnums, channels = asf_amc._amc_slow(
+        data.decode("latin-1"), skel, str(amc), allow_truncated=False
+    )
     np.testing.assert_array_equal(fnums, motion.frame_numbers)
     np.testing.assert_array_equal(channels, motion.channels)
     # the real files take the vectorised path (it must not silently fall back)
