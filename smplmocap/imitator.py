@@ -80,10 +80,14 @@ SMPL_PARENTS_DEFAULT = np.array(
     [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
 )
 
-#: SMPL joint -> the CMU ASF bone whose world rotation drives it (and where it starts).
+#: SMPL joint -> the CMU ASF bone whose world rotation drives it.
 #: Spine: SMPL spine1/2/3 <- lowerback/upperback/thorax, neck <- upperneck, head <- head
 #: (lowerneck folded into the neck); hands: wrist <- lhand, hand <- lfingers (thumbs and the
-#: lwrist forearm-twist bone are not separate SMPL joints). bench/convert.py measures why.
+#: lwrist forearm-twist bone are not separate SMPL joints; the forearm twist shows at the SMPL
+#: wrist). Measured in bench/convert.py section 3 over the five shared trials: this map has the
+#: lowest torso position error (28.7 mm; seed map 28.9, shifted map 33.5 with shoulders 32.7
+#: vs 16.4 mm) and a head that faces where the captured head faces (seed map: 5.6 degrees
+#: off); wrist <- lwrist instead would put the palm 22.6 degrees off (4.3 here).
 CMU_JOINT_MAP: dict[str, str] = {
     "pelvis": "root",
     "left_hip": "lfemur",
