@@ -938,14 +938,12 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
             got = word_view[bone_starts + 8 * k]  # (F, nb) uint64, unaligned reads
             if not ((got & masks[k]) == words[k]).all():
                 return None
-        # tokens per frame as in the layout; with the names in place and every other column a
-        # number (checked by loadtxt below), this fixes the count of every line
+        # total token count as in the layout. loadtxt below raises on a row lacking a value
+        # column, so no row is short; with the total right, no row is long either. With the
+        # names in place and every other column a number, this fixes the count of every line.
         blank = buf <= 32
-        tok_start = np.empty(len(buf), dtype=bool)
-        tok_start[0] = not blank[0]
-        np.greater(blank[:-1], blank[1:], out=tok_start[1:])
-        per_frame = np.add.reduceat(tok_start, starts[0::L], dtype=np.int32)  # (F,)
-        if not (per_frame == tokens_per_frame).all():
+        n_tokens = int(np.count_nonzero(np.greater(blank[:-1], blank[1:]))) + int(not blank[0])
+        if n_tokens != nf * tokens_per_frame:
             return None
         # frame-number lines: digits, then blanks only
         fs, fe = starts[0::L], nl[0::L]

@@ -913,3 +913,26 @@ def test_huge_valid_amc_memory_proportional(tmp_path):
     frames_read, last, maxrss_kb = map(int, out.stdout.split())
     assert frames_read == reps * n == last
     assert maxrss_kb * 1024 < 4 * size, (maxrss_kb, size)
+
+
+def test_fast_path_rejects_compensating_count_errors(tmp_path):
+    """An extra value in one frame and a missing one in another must not slip through."""
+    skel, lines, p = _real(tmp_path)
+    i10, i20 = lines.index("10"), lines.index("20")
+    last10 = i10 + 29  # last bone line of frame 10 (29 bone lines per frame)
+    assert lines[last10 + 1] == "11"
+    lines[last10] += " 0.5"
+    lines[i20 + 5] = " ".join(lines[i20 + 5].split()[:-1])  # the total token count is kept
+    data = ("\n".join(lines) + "\n").encode()
+    assert asf_amc._amc_fast(data, data.index(b"\n1\n") + 1, skel, "utf-8") is None
+    p.write_bytes(data)
+    with pytest.raises(AcclaimParseError, match="expected") as ei:
+        read_amc(p, skel)
+    _expect(ei, p, last10 + 1)
+    # the same extra value alone
+    lines = _real(tmp_path)[1]
+    lines[last10] += " 0.5"
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(AcclaimParseError) as ei:
+        read_amc(p, skel)
+    _expect(ei, p, last10 + 1)
