@@ -936,3 +936,18 @@ def test_fast_path_rejects_compensating_count_errors(tmp_path):
     with pytest.raises(AcclaimParseError) as ei:
         read_amc(p, skel)
     _expect(ei, p, last10 + 1)
+
+
+def test_fast_path_rejects_values_moved_between_lines(tmp_path):
+    skel, lines, p = _real(tmp_path)
+    i = lines.index("50")
+    a, b = lines[i + 3].split(), lines[i + 4].split()
+    assert len(b) >= 3
+    lines[i + 3] = " ".join([*a, b[-1]])  # one value moved up a line: same tokens per frame
+    lines[i + 4] = " ".join(b[:-1])
+    data = ("\n".join(lines) + "\n").encode()
+    assert asf_amc._amc_fast(data, data.index(b"\n1\n") + 1, skel, "utf-8") is None
+    p.write_bytes(data)
+    with pytest.raises(AcclaimParseError, match="expected") as ei:
+        read_amc(p, skel)
+    _expect(ei, p, i + 4)
