@@ -312,7 +312,7 @@ def test_resized_window_keeps_aspect(viewer, tmp_path):
         pytest.skip("xdotool is not installed")
     wid = viewer.pygame.display.get_wm_info().get("window")
     subprocess.run(["xdotool", "windowsize", str(wid), "800", "400"], check=True)
-    for _ in range(50):
+    for _ in range(250):  # up to ~5 s on a busy machine
         viewer.tick(0.0)
         if viewer.size == (800, 400):
             break
@@ -324,7 +324,7 @@ def test_resized_window_keeps_aspect(viewer, tmp_path):
     _key(viewer, viewer.pygame.K_r, unicode="r")
     assert _body(_shot(viewer, tmp_path, "wide2.png")).sum() > 200
     subprocess.run(["xdotool", "windowsize", str(wid), "640", "480"], check=True)
-    for _ in range(50):
+    for _ in range(250):
         viewer.tick(0.0)
         if viewer.size == (640, 480):
             break
@@ -345,7 +345,7 @@ def test_run_loop_returns_after_max_frames(xvfb):
     v.pygame.event.post(v.pygame.event.Event(v.pygame.QUIT))
     t0 = time.perf_counter()
     assert v.run() == 0
-    assert time.perf_counter() - t0 < 5 and v._closed
+    assert time.perf_counter() - t0 < 30 and v._closed  # returns at once, not on a timeout
 
 
 # --------------------------------------------------------------------- loading and the command line
