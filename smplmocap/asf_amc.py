@@ -885,9 +885,12 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         chan_cols.extend(range(slices[b].start, slices[b].stop))
         j += 1 + c
     chan_idx = np.asarray(chan_cols, dtype=np.intp)
-    identity = bool(np.array_equal(chan_idx, np.arange(skeleton.num_channels)))
 
-    usecols = [0, *value_cols]  # frame number, then the values in layout order
+    # frame number, then the value columns in skeleton channel order (loadtxt returns columns in
+    # usecols order, so no reordering afterwards)
+    by_channel = np.empty(len(chan_idx), dtype=np.int64)
+    by_channel[chan_idx] = value_cols
+    usecols = [0, *by_channel.tolist()]
     L = lines_per_frame
     tokens_per_frame = 1 + sum(1 + c for c in counts)
     # every bone line starts with its name then a blank. The names are compared 8 bytes at a time
@@ -914,7 +917,10 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         if b_ < n:
             m = _FRAME_LINE.search(data, b_ - 1)
             b_ = n if m is None else m.start() + 1
-        piece = data[a:b_].rstrip()
+        k = b_
+        while k > a and data[k - 1] in b" \t\r\n\x0b\x0c":  # trailing blanks
+            k -= 1
+        piece = data[a:k]
         a = b_
         if not piece:
             continue
@@ -970,11 +976,7 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         fn = vals[:, 0]
         if not (fn == np.floor(fn)).all() or (fn > 2**53).any():
             return None
-        if identity:
-            ch = np.ascontiguousarray(vals[:, 1:])
-        else:
-            ch = np.empty((nf, skeleton.num_channels), dtype=np.float64)
-            ch[:, chan_idx] = vals[:, 1:]
+        ch = np.ascontiguousarray(vals[:, 1:])  # (F, C) in skeleton channel order
         fnums.append(fn.astype(np.int64))
         chans.append(ch)
     if not chans:
