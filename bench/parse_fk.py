@@ -154,13 +154,7 @@ def main(argv=None) -> int:
         f"| {'alt frames':>10} | {'speed-up':>8} |"
     )
     print(hdr)
-    print(
-        "|"
-        + "|".join("-" * (len(c) + 2) for c in hdr.strip("|").split("|")[:-1])
-        + "|"
-        + "-" * 10
-        + "|"
-    )
+    print("".join(ch if ch == "|" else "-" for ch in hdr))
     for task, ours, alt, theirs, n in rows:
         o = f"{med[ours]:.2f} [{med_cpu[ours]:.1f}]"
         a = f"{med[theirs]:.1f} [{med_cpu[theirs]:.0f}]"
