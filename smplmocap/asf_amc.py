@@ -759,6 +759,8 @@ def _check_height(skel: Skeleton, scale: float | None = None) -> None:
 # --------------------------------------------------------------------------------------------
 
 _CHUNK_BYTES = 8 << 20  # fast path works on pieces of about this size (bounded extra memory)
+_COMMENT = re.compile(rb"#[^\n]*")
+_BLANK_LINES = re.compile(rb"\n\s*\n")  # one or more blank lines (and the newline before)
 _FRAME_LINE = re.compile(rb"\n[ \t]*\d+[ \t\r]*(?=\n)")
 
 
@@ -817,6 +819,14 @@ def read_amc(
             "no frames found (expected a frame number line)", path=path, line=max(lineno, 1)
         )
     result = _amc_fast(data, body_start, skeleton, encoding)
+    if result is None and (
+        data.find(b"#", body_start) >= 0 or _BLANK_LINES.search(data, body_start)
+    ):
+        # comments or blank lines in the body: try again without them (line numbers are only
+        # needed for errors, and those come from the line-by-line reader below)
+        body = _COMMENT.sub(b"", data[body_start:])
+        body = _BLANK_LINES.sub(b"\n", body)
+        result = _amc_fast(body.lstrip(), 0, skeleton, encoding)
     if result is None:
         text = data.decode(encoding)
         frame_numbers, channels = _amc_slow(text, skeleton, path, allow_truncated=allow_truncated)
@@ -843,6 +853,8 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
     the caller uses the line-by-line path, which also finds the exact line of an error.
     """
     if data.find(b"#", start) >= 0:
+        return None
+    if not data[start : start + 1].isdigit():
         return None
     # layout from the first frame
     layout: list[int] = []  # bone index per bone line

@@ -951,3 +951,24 @@ def test_fast_path_rejects_values_moved_between_lines(tmp_path):
     with pytest.raises(AcclaimParseError, match="expected") as ei:
         read_amc(p, skel)
     _expect(ei, p, i + 4)
+
+
+def test_comments_and_blank_lines_keep_the_fast_path(monkeypatch):
+    asf, amc, _ = trial_paths("131_04")
+    skel = read_asf(asf)
+    text = amc.read_text()
+    ref = read_amc(text, skel)
+    messy = (
+        text.replace("\n100\n", "\n# comment line\n100\n")
+        .replace("\n200\n", "\n\n   \n200\n")
+        .replace("\n300\nroot", "\n300   # frame 300\nroot")
+        + "\n\n"
+    )
+
+    def no_slow(*args, **kwargs):
+        raise AssertionError("slow path used")
+
+    monkeypatch.setattr(asf_amc, "_amc_slow", no_slow)
+    np.testing.assert_array_equal(read_amc(messy, skel).channels, ref.channels)
+    with pytest.raises(AssertionError, match="slow path"):  # reordered bones do need it
+        read_amc(_shuffled_bones(text), skel)
