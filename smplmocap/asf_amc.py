@@ -33,8 +33,9 @@ Kinematics (the CMU player's convention; column vectors, ``R @ v``):
 
 Reading AMC: when every frame has the first frame's layout (the usual case), a vectorised path
 checks the layout with array operations and converts all numbers with one ``np.loadtxt`` call;
-anything else (comments or blank lines in the body, bones reordered between frames, errors)
-goes through a line-by-line reader that gives identical values and exact error lines. Large
+comments and blank lines in the body are stripped first. Anything else (bones reordered
+between frames, leading blanks, errors) goes through a line-by-line reader that gives identical
+values and the exact line of an error. Large
 files are processed in chunks of about 8 MB, so memory stays proportional to the file size.
 
 Units: lengths are multiplied by ``Skeleton.scale`` (metres per length unit; by default the CMU
