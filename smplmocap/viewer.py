@@ -589,13 +589,26 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _speed(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if v not in SPEEDS:
+        raise argparse.ArgumentTypeError(f"speed must be one of {', '.join(f'{s:g}' for s in SPEEDS)}")
+    return v
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The viewer's arguments (shared by ``python -m smplmocap.viewer`` and ``smplmocap view``)."""
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = "keys and mouse:\n" + "\n".join(f"  {k:<12} {d}" for k, d in HELP_LINES)
     parser.add_argument("asf", nargs="?", help="ASF skeleton (default: bundled CMU 07)")
     parser.add_argument("amc", nargs="?", help="AMC motion (default: bundled 07_05; omit: rest pose)")
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("--fps", type=float, default=None, help="capture frame rate (default 120)")
-    parser.add_argument("--speed", type=float, default=1.0, choices=SPEEDS, help="playback speed")
+    parser.add_argument("--speed", type=_speed, default=1.0,
+                        help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
     parser.add_argument("--no-loop", action="store_true", help="stop at the last frame")
     parser.add_argument("--size", type=_size, default=(1280, 720), help="window size WxH")
     parser.add_argument("--frame", type=int, default=0, help="start at this frame (0-based)")
