@@ -35,8 +35,8 @@ Reading AMC: when every frame has the first frame's layout (the usual case), a v
 checks the layout with array operations and converts all numbers with one ``np.loadtxt`` call;
 comments and blank lines in the body are stripped first. Anything else (bones reordered
 between frames, leading blanks, errors) goes through a line-by-line reader that gives identical
-values and the exact line of an error. Large
-files are processed in chunks of about 8 MB, so memory stays proportional to the file size.
+values and the exact line of an error. Large files are processed in chunks of about 8 MB, so
+memory stays proportional to the file size (a 200 MB AMC peaks at about 3x its size).
 
 Units: lengths are multiplied by ``Skeleton.scale`` (metres per length unit; by default the CMU
 convention ``0.0254 / units["length"]``). Angles are radians inside the library.
