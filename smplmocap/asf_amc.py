@@ -582,15 +582,15 @@ def read_asf(
     placed: dict[str, int] = {"root": 0}
     ordered: list[Bone] = [root]
     pending = [b for b in bones[1:]]
-    while pending:
-        rest: list[Bone] = []
+    while pending:  # terminates: every bone was checked above to reach the root
+        later: list[Bone] = []
         for b in pending:
             if parent_of[b.name] in placed:
                 placed[b.name] = len(ordered)
                 ordered.append(b)
             else:
-                rest.append(b)
-        pending = rest
+                later.append(b)
+        pending = later
     parents = np.array([-1] + [placed[parent_of[b.name]] for b in ordered[1:]], dtype=np.int64)
 
     skel = Skeleton(
@@ -979,8 +979,8 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         if piece.find(b"\r") >= 0:  # CRLF: np.loadtxt would take a CR for a line end
             rows[rows == 13] = 32
         try:
-            vals = np.loadtxt(
-                io.BytesIO(rows), usecols=usecols, comments=None, ndmin=2, dtype=np.float64
+            vals = np.loadtxt(  # type: ignore[call-overload]
+                io.BytesIO(rows.data), usecols=usecols, comments=None, ndmin=2, dtype=np.float64
             )
         except ValueError:
             return None
@@ -1239,7 +1239,7 @@ def _fk_plan(skeleton: Skeleton) -> _FKPlan:
             root_t = list(tcols)
         elif lcol >= 0 or any(c >= 0 for c in tcols):
             specials.append((b, tuple(tcols), lcol))
-    groups = []
+    groups: list[tuple | None] = []
     for k in (1, 2, 3):
         items = per_k[k]
         if items:
