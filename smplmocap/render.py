@@ -561,7 +561,7 @@ def load_trial(
         )  # fmt: skip
     except RetargetError as exc:
         message = f"no body: {exc}"
-        log.warning("%s", message)
+        log.info("%s", message)  # the caller shows it (HUD, command-line warning)
     except ImportError as exc:  # pragma: no cover - imitator missing in a broken install
         message = f"no body: the imitator is not available ({exc})"
     seq = MotionSequence(

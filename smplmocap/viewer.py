@@ -60,7 +60,7 @@ HELP_LINES = (
     ("F", "follow camera on / off"),
     ("R", "reset camera"),
     ("P", "screenshot (PNG in the current folder)"),
-    ("H or ?", "this help"),
+    ("H or ?", "help overlay (this list)"),
     ("Esc or Q", "quit"),
     ("mouse", "left drag: orbit; right or Shift+left drag: pan; wheel: zoom"),
     ("slider", "click or drag the bar at the bottom to scrub"),
@@ -452,8 +452,11 @@ class Viewer:
             f"{seq.duration:.2f} s   speed {speed}   {fps} fps   "
             f"{' '.join(flags)}   (H: help)"
         )
-        if t.message:
-            lines.append(t.message)
+        if t.message:  # wrapped: RetargetError messages list every missing bone
+            import textwrap
+
+            wrapped = textwrap.wrap(t.message, 110)
+            lines += wrapped[:4] + (["..."] if len(wrapped) > 4 else [])
         return lines
 
     def _text_texture(self, text: str, font: Any, color=(25, 25, 30)) -> tuple[int, int, int]:

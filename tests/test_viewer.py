@@ -369,7 +369,8 @@ def test_unmappable_skeleton_plays_as_skeleton(xvfb, tmp_path):
 
     v = Viewer(trial, size=(320, 240))
     try:
-        assert "skeleton only" in v.title and trial.message in v.hud_lines()
+        assert "skeleton only" in v.title
+        assert " ".join(v.hud_lines()[2:]).startswith("no body: ")
         assert v.state.show_skeleton  # shown without asking: there is nothing else to see
         v.seek(4)
         img = v.read_image(hud=False)
