@@ -381,3 +381,21 @@ def test_render_module_imports_no_gl():
     r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd=ROOT)
     assert r.stdout.strip() == "False", r.stderr
 
+
+
+@pytest.mark.display
+@pytest.mark.parametrize("camera", ["orbit", "fixed"])
+def test_default_cameras_keep_the_whole_motion_in_view(camera):
+    _egl_or_skip()
+    asf, amc, n = trial_paths("07_05")
+    seq = render.load_trial(asf, amc).sequence
+    # first, middle and last capture frames (a STEP: no resampling)
+    imgs = render.render_frames(sequence=seq, size=(160, 90), frames=f"0:{n}:{n // 2}", camera=camera,
+                                caption="")  # fmt: skip
+    assert imgs.shape[0] == 3
+    for img in imgs:
+        body = _warm_mask(img)
+        assert body.sum() > 20
+        ys, xs = np.nonzero(body)
+        # inside the frame, not cut at its edges
+        assert xs.min() > 0 and xs.max() < 159 and ys.min() > 0 and ys.max() < 89
