@@ -1272,19 +1272,14 @@ def _fk_plan(skeleton: Skeleton) -> _FKPlan:
     return plan
 
 
-_FK_BLOCK = 512  # frames per block in forward_kinematics
+_FK_BLOCK = 512  # frames per block for the matrices and positions in forward_kinematics
+_FK_BLOCK_QUATS = 2048  # frames per block for the quaternion chain
 
 
-def _fk_block(
-    skeleton: Skeleton,
-    plan: _FKPlan,
-    channels: NDArray[np.float64],
-    to_rad: float,
-    s: float,
-    glob: NDArray[np.float64],
-    pos: NDArray[np.float64],
-) -> None:
-    """Forward kinematics of a block of frames into ``glob`` (F, B, 3, 3) and ``pos`` (F, B, 3)."""
+def _fk_quats(
+    skeleton: Skeleton, plan: _FKPlan, channels: NDArray[np.float64], to_rad: float
+) -> NDArray[np.float64]:
+    """World rotations of a block of frames as quaternions (w, x, y, z): (4, B, F), bone-major."""
     F = channels.shape[0]
     B = len(skeleton.bones)
 
@@ -1345,6 +1340,23 @@ def _fk_block(
         Q[1, idx] = aw * bx + ax * bw + ay * bz - az * by
         Q[2, idx] = aw * by - ax * bz + ay * bw + az * bx
         Q[3, idx] = aw * bz + ax * by - ay * bx + az * bw
+    return Q
+
+
+def _fk_finish(
+    skeleton: Skeleton,
+    plan: _FKPlan,
+    Q: NDArray[np.float64],
+    channels: NDArray[np.float64],
+    s: float,
+    glob: NDArray[np.float64],
+    pos: NDArray[np.float64],
+) -> None:
+    """Rotation matrices and far ends of a block of frames from its quaternions Q (4, B, F),
+    into ``glob`` (F, B, 3, 3) and ``pos`` (F, B, 3)."""
+    F = channels.shape[0]
+    B = len(skeleton.bones)
+
     # frames-first from here on: one transposition of the quaternions, (4, F, B)
     w, x, y, z = np.ascontiguousarray(Q.transpose(0, 2, 1))  # (F, B) each
     del Q
@@ -1434,9 +1446,22 @@ def forward_kinematics(
     glob = np.empty((F, B, 3, 3))
     pos = np.empty((F, B, 3))
     # blocks of frames keep every temporary in cache; each block is fully vectorised
-    for f0 in range(0, F, _FK_BLOCK):
-        f1 = min(f0 + _FK_BLOCK, F)
-        _fk_block(skeleton, plan, channels[f0:f1], to_rad, s, glob[f0:f1], pos[f0:f1])
+    # the chain is cheap per frame but costs numpy calls per tree level: large blocks; the
+    # matrices and positions make big temporaries: blocks small enough to stay in cache
+    for a0 in range(0, F, _FK_BLOCK_QUATS):
+        a1 = min(a0 + _FK_BLOCK_QUATS, F)
+        Q = _fk_quats(skeleton, plan, channels[a0:a1], to_rad)  # (4, B, n)
+        for f0 in range(a0, a1, _FK_BLOCK):
+            f1 = min(f0 + _FK_BLOCK, a1)
+            _fk_finish(
+                skeleton,
+                plan,
+                Q[:, :, f0 - a0 : f1 - a0],
+                channels[f0:f1],
+                s,
+                glob[f0:f1],
+                pos[f0:f1],
+            )
     return FKResult(
         glob_rotmats=glob,
         positions=pos,
