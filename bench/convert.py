@@ -262,6 +262,67 @@ def bench_mapping() -> None:
             + f" | {sh:.1f} | {np.mean(vals):.1f} | "
             f"{np.mean(face):.1f} | {np.mean(allp):.1f} |"
         )
+    print(
+        "\nTorso alignment (how spine1..neck are aligned; bends = mean SMPL relative rotation over frames):\n"
+    )
+    print(
+        "| alignment | all joints pos mean (mm) | worst trial (mm) | torso pos mean (mm) | spine3 bend (deg) | neck bend (deg) | head bend (deg) |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    C = ("left_collar", "right_collar")
+    variants = {
+        "default: aim spine1, spine3 (<= 15 deg), collars; spine2, neck inherit": {},
+        "aim every torso joint (no limit)": {
+            "aim": ("spine1", "spine2", "spine3", "neck", *C),
+            "inherit": (),
+            "aim_limit": {},
+        },
+        "match every torso bone direction": {"aim": (), "inherit": ()},
+        "torso keeps SMPL rest orientation, collars aimed": {
+            "aim": C,
+            "inherit": (),
+            "orient": ("spine1", "spine2", "spine3", "neck"),
+        },
+    }
+    for vname, kw in variants.items():
+        pm, tor, bends = [], [], []
+        for n, motion in loaded.items():
+            smpl = Imitator(motion.skeleton, model, **kw).retarget(motion)
+            rep = fidelity(motion.skeleton, motion, smpl, model)
+            pm.append(rep.position_mean)
+            tor.append(np.mean([rep.joint(j).position_mean for j in torso]))
+            bends.append(
+                [
+                    np.degrees(np.linalg.norm(smpl.pose[:, NAMES.index(j)], axis=-1)).mean()
+                    for j in ("spine3", "neck", "head")
+                ]
+            )
+        b = np.mean(bends, axis=0)
+        print(
+            f"| {vname} | {np.mean(pm):.1f} | {max(pm):.1f} | {np.mean(tor):.1f} | {b[0]:.0f} | {b[1]:.0f} | {b[2]:.0f} |"
+        )
+    caps = []
+    for n, motion in loaded.items():
+        sk = motion.skeleton
+        W = fks[n].glob_rotmats
+        for bn in ("thorax", "lowerneck", "upperneck", "head"):
+            i = sk.bone_index(bn)
+            L = np.einsum("fji,fjk->fik", W[:, sk.parents[i]], W[:, i])
+            caps.append(
+                (
+                    bn,
+                    np.degrees(np.linalg.norm(Rotation.from_matrix(L).as_rotvec(), axis=-1)).mean(),
+                )
+            )
+    cm = {
+        bn: np.mean([v for b2, v in caps if b2 == bn])
+        for bn in ("thorax", "lowerneck", "upperneck", "head")
+    }
+    print(
+        "\nThe capture's own mean bends (ASF relative rotations): "
+        + ", ".join(f"{k} {v:.0f} deg" for k, v in cm.items())
+        + "."
+    )
     print("\nHands (thumbs have no SMPL joint):\n")
     print(
         "| choice | wrist pos (mm) | hand pos (mm) | palm normal error (deg) | finger direction error (deg) |"

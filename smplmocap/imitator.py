@@ -13,10 +13,14 @@ Approach (see ``DESIGN.md``, "Imitator"):
    counterpart. For hips, knees, ankles, shoulders and elbows the reference is the hinge:
    SMPL's flexion axis goes onto the ASF bone's first local axis (``C_b`` column 0, the Acclaim
    ``rx`` axis), so the knees bend forward and the elbows the right way although CMU's arm
-   frames are twisted by 30 degrees about the bone. Torso joints (``AIM_JOINTS``) are instead
-   aimed at their children's capture points (SMPL's torso proportions differ from the
-   subject's); leaves (toes, head, hands) and the root keep ``align_R = I`` (both rest poses
-   face +z with palms down).
+   frames are twisted by 30 degrees about the bone. Torso joints are different: SMPL's torso
+   proportions and short spine segments differ from the subject's, so spine1 and spine3 are
+   aimed at their children's capture points (``AIM_JOINTS``, at most ``AIM_LIMIT_DEG`` away from
+   their own rest orientation) and the collars at the shoulders, which puts the shoulders
+   where the capture has them; the short SMPL segments spine2 and neck take their parent's
+   alignment (``INHERIT_JOINTS``), so the SMPL neck bends as much as the captured neck, not
+   the 50-60 degrees that matching its odd rest direction would cost. Leaves (toes, head,
+   hands) and the root keep ``align_R = I`` (both rest poses face +z with palms down).
 3. **World rotations.** ``G_k = W_b @ align_R[k]`` for every frame (W_b from
    ``asf_amc.forward_kinematics``), then parent-relative ``R_k = G_parent(k)^T G_k`` and
    axis-angle, made continuous over frames (:func:`continuous_rotvecs_from_rotmats`). Nothing
@@ -48,7 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
-from .rotations import continuous_rotvecs, rotvecs_to_rotmats
+from .rotations import continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
 from .smpl_motion import SMPLMotion
 
 __all__ = [
@@ -81,13 +85,15 @@ SMPL_PARENTS_DEFAULT = np.array(
 )
 
 #: SMPL joint -> the CMU ASF bone whose world rotation drives it.
-#: Spine: SMPL spine1/2/3 <- lowerback/upperback/thorax, neck <- upperneck, head <- head
-#: (lowerneck folded into the neck); hands: wrist <- lhand, hand <- lfingers (thumbs and the
-#: lwrist forearm-twist bone are not separate SMPL joints; the forearm twist shows at the SMPL
-#: wrist). Measured in bench/convert.py section 3 over the five shared trials: this map has the
-#: lowest torso position error (28.7 mm; seed map 28.9, shifted map 33.5 with shoulders 32.7
-#: vs 16.4 mm) and a head that faces where the captured head faces (seed map: 5.6 degrees
-#: off); wrist <- lwrist instead would put the palm 22.6 degrees off (4.3 here).
+#: Spine: SMPL spine1/2/3 <- lowerback/upperback/thorax, neck <- lowerneck, head <- head
+#: (upperneck folded into the head's relative rotation); hands: wrist <- lhand, hand <-
+#: lfingers (thumbs and the lwrist forearm-twist bone are not separate SMPL joints; the forearm
+#: twist shows at the SMPL wrist). Measured in bench/convert.py section 3 over the five shared
+#: trials: of the candidates this map puts the head nearest its capture point (85 mm; with
+#: neck <- upperneck 92 mm) with the head facing where the captured head faces (the seed's
+#: head <- upperneck: 5.6 degrees off), and keeps the shoulders on the capture (17 mm; a
+#: shifted spine map: 33 mm); wrist <- lwrist instead would put the palm 22.7 degrees off
+#: (4.3 here).
 CMU_JOINT_MAP: dict[str, str] = {
     "pelvis": "root",
     "left_hip": "lfemur",
@@ -101,7 +107,7 @@ CMU_JOINT_MAP: dict[str, str] = {
     "spine3": "thorax",
     "left_foot": "ltoes",
     "right_foot": "rtoes",
-    "neck": "upperneck",
+    "neck": "lowerneck",
     "left_collar": "lclavicle",
     "right_collar": "rclavicle",
     "head": "head",
@@ -151,9 +157,9 @@ CMU_JOINT_POSITIONS: dict[str, tuple[str, float]] = {
 
 #: Candidate spine/neck/head maps measured by bench/convert.py (the first is the default).
 SPINE_CANDIDATES: dict[str, dict[str, str]] = {
+    "neck<-lowerneck, head<-head": {"spine1": "lowerback", "spine2": "upperback", "spine3": "thorax", "neck": "lowerneck", "head": "head"},
     "neck<-upperneck, head<-head": {"spine1": "lowerback", "spine2": "upperback", "spine3": "thorax", "neck": "upperneck", "head": "head"},
     "neck<-lowerneck, head<-upperneck (seed)": {"spine1": "lowerback", "spine2": "upperback", "spine3": "thorax", "neck": "lowerneck", "head": "upperneck"},
-    "neck<-lowerneck, head<-head": {"spine1": "lowerback", "spine2": "upperback", "spine3": "thorax", "neck": "lowerneck", "head": "head"},
     "shifted: spine1<-upperback ... head<-head": {"spine1": "upperback", "spine2": "thorax", "spine3": "lowerneck", "neck": "upperneck", "head": "head"},
 }  # fmt: skip
 
@@ -195,7 +201,17 @@ OFFSET_JOINTS: tuple[str, ...] = (
 
 #: Torso joints whose alignment aims at the capture points of their children (see
 #: :meth:`Imitator.align_rotmats`); limbs keep exact bone directions.
-AIM_JOINTS: tuple[str, ...] = ("spine1", "spine2", "spine3", "neck", "left_collar", "right_collar")
+AIM_JOINTS: tuple[str, ...] = ("spine1", "spine3", "left_collar", "right_collar")
+
+#: Joints whose alignment is the identity (besides the root and the leaves): the SMPL joint is
+#: at its own rest orientation when its ASF bone is at rest.
+ORIENT_JOINTS: tuple[str, ...] = ()
+
+#: Largest turn (degrees) an aimed joint may take away from its own rest orientation.
+AIM_LIMIT_DEG: dict[str, float] = {"spine1": 15.0, "spine3": 15.0}
+
+#: Joints that take their parent's alignment (short SMPL segments: spine2, neck).
+INHERIT_JOINTS: tuple[str, ...] = ("spine2", "neck")
 
 #: Largest |beta| the shape fit may use.
 BETA_LIMIT = 3.0
@@ -444,6 +460,9 @@ class Imitator:
         hinges: Mapping[str, Sequence[float]] | None = None,
         joint_positions: Mapping[str, tuple[str, float]] | None = None,
         aim: Sequence[str] | None = None,
+        orient: Sequence[str] | None = None,
+        aim_limit: Mapping[str, float] | None = None,
+        inherit: Sequence[str] | None = None,
         scale: float | None = None,
     ) -> None:
         self.skeleton = skeleton
@@ -451,6 +470,9 @@ class Imitator:
         self.joint_map = dict(joint_map)
         self.hinges = dict(CMU_HINGES if hinges is None else hinges)
         self.aim = tuple(AIM_JOINTS if aim is None else aim)
+        self.orient = tuple(ORIENT_JOINTS if orient is None else orient)
+        self.aim_limit = dict(AIM_LIMIT_DEG if aim_limit is None else aim_limit)
+        self.inherit = tuple(INHERIT_JOINTS if inherit is None else inherit)
         self.scale = float(skeleton.scale if scale is None else scale)
         names = _model_joint_names(model)
         self.joint_names = names
@@ -577,12 +599,13 @@ class Imitator:
         Root and leaves (toes, head, hands): identity, the orientation carries over.
         Limb joints (and every joint not in ``self.aim``): the SMPL bone direction goes exactly
         onto the ASF bone direction, twist fixed by the hinge (CMU_HINGES) or a world axis.
-        Torso joints in ``self.aim`` (spine, neck, collars): SMPL's torso proportions differ
+        Joints in ``self.aim`` (spine1, spine3, collars): SMPL's torso proportions differ
         from the subject's, so in the capture's rest pose each such SMPL bone is aimed from
         where the SMPL joint actually lands at its child's capture point (several children,
-        like spine3 with the neck and both collars: the least-squares rotation, Kabsch). This
-        puts the shoulders and neck where the capture has them instead of carrying the offset
-        down the arms.
+        like spine3 with the neck and both collars: the least-squares rotation, Kabsch), turned
+        at most ``self.aim_limit[name]`` degrees. This puts the shoulders where the capture has
+        them instead of carrying the offset down the arms. Joints in ``self.inherit`` (spine2,
+        neck) take their parent's alignment; joints in ``self.orient`` keep the identity.
         """
         names = self.joint_names
         nb = int(self.model.num_betas)
@@ -592,7 +615,7 @@ class Imitator:
         bones = self.skeleton.bones
         for k, b in self.bone_of.items():
             bone = bones[b]
-            if b == 0 or bone.length <= 0 or not self._children[k]:
+            if b == 0 or bone.length <= 0 or not self._children[k] or names[k] in self.orient:
                 # the root, and leaves (toes, head, hands: no SMPL child to point at): both rest
                 # poses share the world frame (facing +z, palms down), so orientation carries over
                 continue
@@ -604,7 +627,7 @@ class Imitator:
             else:
                 A[k] = align_frames(dirs[k], bone.direction)
         aim = [k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of]
-        if not aim:
+        if not aim and not self.inherit:
             return A
         # capture rest pose: every W_b = I, so G_k = A_k; SMPL rest-posed joints X (24, 3)
         J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
@@ -615,19 +638,28 @@ class Imitator:
         ]
         X0 = P[0] + (np.mean(P[legs] - P[0] - (X[legs] - X[0]), axis=0) if legs else 0.0)
         X = X - X[0] + X0  # (24, 3) pelvis placed as retarget places it
-        for k in aim:  # parents first (SMPL order)
+        for k in range(len(names)):  # parents first (SMPL order)
             p = self.parents[k]
             if p >= 0:
                 X[k] = X[p] + A[p] @ (J[k] - J[p])
+            if names[k] in self.inherit and p >= 0:
+                A[k] = A[p]  # a short SMPL segment moves with its parent's alignment
+                continue
+            if k not in aim:
+                continue
             kids = [c for c in self._children[k] if c in self.point_of]
             if not kids:
                 continue
             src = np.stack([J[c] - J[k] for c in kids])  # (K, 3) SMPL rest offsets
             dst = np.stack([P[c] - X[k] for c in kids])  # (K, 3) towards the capture points
-            if len(kids) == 1:
-                A[k] = align_frames(src[0], dst[0])
-            else:
-                A[k] = _kabsch(src, dst)
+            R = align_frames(src[0], dst[0]) if len(kids) == 1 else _kabsch(src, dst)
+            limit = self.aim_limit.get(names[k])
+            if limit is not None:  # at most `limit` away from the SMPL joint's own rest orientation
+                rv = rotmats_to_rotvecs(R)
+                ang = float(np.linalg.norm(rv))
+                if ang > np.radians(limit):
+                    R = rotvecs_to_rotmats(rv * (np.radians(limit) / ang))
+            A[k] = R
         return A
 
     # ---------------------------------------------------------------------------------- motion

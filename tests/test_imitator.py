@@ -473,3 +473,42 @@ def test_retarget_with_more_betas_and_a_model_file(tmp_path):
     rep = fidelity(motion.skeleton, motion, smpl16, model16)
     assert rep.limb_direction_mean <= 2.0 and rep.position_mean <= 30.0 and rep.flips == 0
     assert smpl16.model_name == "sixteen.npz"
+
+
+def _bend_excess(motion, smpl) -> dict[str, float]:
+    """Mean SMPL torso bend minus the capture's mean bends of the ASF bones it stands for
+    (angles of W_parent^T W_bone from forward kinematics), degrees."""
+    sk = motion.skeleton
+    W = forward_kinematics(sk, motion).glob_rotmats
+
+    def capture_bend(bone):
+        i = sk.bone_index(bone)
+        rel = np.einsum("fji,fjk->fik", W[:, sk.parents[i]], W[:, i])
+        return np.degrees(np.linalg.norm(Rotation.from_matrix(rel).as_rotvec(), axis=-1)).mean()
+
+    merged = {"spine1": ["lowerback"], "spine2": ["upperback"], "spine3": ["thorax"],
+              "neck": ["lowerneck"], "head": ["upperneck", "head"]}  # fmt: skip
+    out = {}
+    for joint, bones in merged.items():
+        smpl_bend = np.degrees(
+            np.linalg.norm(smpl.pose[:, NAMES.index(joint)].astype(np.float64), axis=-1)
+        ).mean()
+        out[joint] = smpl_bend - sum(capture_bend(b) for b in bones)
+    return out
+
+
+@pytest.mark.parametrize("name", sorted(TRIALS))
+def test_torso_bends_stay_natural(name):
+    """The SMPL spine and neck must not zig-zag to chase capture points: each SMPL torso joint
+    bends (on average) at most 25 degrees more than the captured bones it stands for. Matching
+    SMPL's neck rest direction to CMU's neck bones would bend the SMPL neck by ~57 degrees on
+    average against the capture's 6-25, which this catches (next test)."""
+    motion, smpl = retargeted(name)
+    for joint, excess in _bend_excess(motion, smpl).items():
+        assert excess < 25.0, joint
+
+
+def test_torso_check_catches_the_direction_matched_neck():
+    motion, _ = retargeted("07_05")
+    smpl = Imitator(motion.skeleton, body(), aim=(), inherit=()).retarget(motion)
+    assert max(_bend_excess(motion, smpl).values()) > 25.0
