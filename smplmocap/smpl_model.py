@@ -209,29 +209,30 @@ def _pool(workers: int) -> ThreadPoolExecutor:
     return _POOL
 
 
-def _skin_range(
-    weights_t: NDArray, d: NDArray, v_posed_t: NDArray, out: NDArray, start: int, stop: int, block: int
+def _skin_elementwise(
+    tb: NDArray, v_posed_t: NDArray, out: NDArray, start: int, stop: int, base: int, block: int
 ) -> None:
-    """Skin frames [start, stop) in blocks of ``block`` frames (see :func:`_skin_t`)."""
-    n = weights_t.shape[1]
-    k = weights_t.shape[0]
+    """Multiply-adds of linear blend skinning for frames [start, stop).
+
+    tb : (S, 4, 3, N) blended transforms of frames base .. base+S (column j, row r);
+    v_posed_t : (3, N) shared or (F, 3, N); out : (F, N, 3). Works in blocks of ``block`` frames
+    that fit in cache.
+    """
+    n = tb.shape[-1]
     shared = v_posed_t.ndim == 2
     bsz = max(1, min(block, stop - start))
-    t = np.empty((bsz * 12, n), dtype=out.dtype)  # (B*12, N) blended transforms of one block
     acc = np.empty((bsz, 3, n), dtype=out.dtype)  # (B, 3, N)
     tmp = np.empty_like(acc)
     for s in range(start, stop, bsz):
         e = min(s + bsz, stop)
         m = e - s
-        # (B*12, 24) @ (24, N) -> per-vertex blended transforms (B, 4, 3, N): column j, row r
-        tb = np.matmul(d[s * 12 : e * 12].reshape(m * 12, k), weights_t, out=t[: m * 12])
-        tb = tb.reshape(m, 4, 3, n)
+        t = tb[s - base : e - base]  # (B, 4, 3, N)
         a, b = acc[:m], tmp[:m]
         vb = v_posed_t if shared else v_posed_t[s:e]  # (3, N) or (B, 3, N)
-        np.add(tb[:, 3], vb, out=a)  # translation column + rest position
+        np.add(t[:, 3], vb, out=a)  # translation column + rest position
         for j in range(3):  # rotation columns
             vj = vb[None, j : j + 1] if shared else vb[:, j : j + 1]  # (1|B, 1, N)
-            np.multiply(tb[:, j], vj, out=b)
+            np.multiply(t[:, j], vj, out=b)
             a += b
         for r in range(3):  # (B, 3, N) -> (B, N, 3), one strided write per coordinate
             out[s:e, :, r] = a[:, r]
@@ -244,33 +245,42 @@ def _skin_t(
     out: NDArray,
     *,
     block: int = 4,
+    sub: int = 32,
     workers: int | None = None,
 ) -> NDArray:
     """Linear blend skinning in the vertex-last layout (the fast path behind :func:`skin_vertices`).
 
     weights_t : (24, N); rel : (F, 24, 3, 4); v_posed_t : (F, 3, N) or (3, N); out : (F, N, 3).
     Written as v' = v + sum_k w_ik (G'_k - [I|0]) [v; 1]: equal to the paper's form since the
-    weights sum to 1, and exactly v for the zero pose. Works on blocks of a few frames so that
-    the blended transforms stay in cache between the GEMM and the multiply-adds; with
-    ``workers`` > 1 the frames are split between threads (NumPy releases the GIL in these loops).
+    weights sum to 1, and exactly v for the zero pose. For every ``sub`` frames one GEMM gives
+    the per-vertex blended transforms (on this thread, so BLAS threads are never nested), then
+    the multiply-adds run in cache-sized blocks, split between ``workers`` threads (NumPy
+    releases the GIL in these loops).
     """
     f, k = rel.shape[:2]
+    n = weights_t.shape[1]
     d = rel.transpose(0, 3, 2, 1).copy()  # (F, 4, 3, 24): column j, row r, joint k
     for r in range(3):
         d[:, r, r, :] -= 1.0  # subtract [I | 0]
     d = d.reshape(f * 12, k)  # (F*12, 24)
     workers = _default_workers() if workers is None else max(1, int(workers))
-    if workers == 1 or f < 4 * block:
-        _skin_range(weights_t, d, v_posed_t, out, 0, f, block)
-        return out
-    bounds = np.linspace(0, f, workers + 1).round().astype(int)
-    jobs = [
-        _pool(workers).submit(_skin_range, weights_t, d, v_posed_t, out, int(a), int(b), block)
-        for a, b in itertools.pairwise(bounds)
-        if b > a
-    ]
-    for job in jobs:
-        job.result()
+    sub = max(1, min(sub, f))
+    t = np.empty((sub * 12, n), dtype=out.dtype)  # (S*12, N)
+    for s in range(0, f, sub):
+        e = min(s + sub, f)
+        # (S*12, 24) @ (24, N) -> per-vertex blended transforms (S, 4, 3, N)
+        tb = np.matmul(d[s * 12 : e * 12], weights_t, out=t[: (e - s) * 12]).reshape(e - s, 4, 3, n)
+        if workers == 1 or e - s < 2 * block:
+            _skin_elementwise(tb, v_posed_t, out, s, e, s, block)
+            continue
+        bounds = np.linspace(s, e, workers + 1).round().astype(int)
+        jobs = [
+            _pool(workers - 1).submit(_skin_elementwise, tb, v_posed_t, out, int(a), int(b), s, block)
+            for a, b in itertools.pairwise(bounds[1:])
+        ]
+        _skin_elementwise(tb, v_posed_t, out, int(bounds[0]), int(bounds[1]), s, block)
+        for job in jobs:
+            job.result()
     return out
 
 
@@ -714,6 +724,7 @@ class SMPLModel:
         self._joint_shapedirs = np.einsum("kn,nib->kib", self.J_regressor, self.shapedirs)
         self._incidence: sp.csr_matrix | None = None
         self._shape_cache: tuple[bytes, NDArray, NDArray] | None = None
+        self._aug_cache: tuple[NDArray, NDArray] | None = None
         for arr in (self.v_template, self.shapedirs, self.posedirs, self.J_regressor,
                     self.weights, self.parents, self.faces, self._posedirs_t, self._shapedirs_t,
                     self._v_template_t, self._weights_t, self._j_regressor_t, self._j_template,
@@ -916,6 +927,18 @@ class SMPLModel:
         self._shape_cache = (key, v_shaped_t, joints)
         return v_shaped_t, joints
 
+    def _augmented_posedirs(self, v_shaped_t: NDArray) -> NDArray:
+        """(208, 3N): posedirs (vertex-last) with the shaped template appended as the last row."""
+        cached = self._aug_cache
+        if cached is not None and cached[0] is v_shaped_t:
+            return cached[1]
+        aug = np.empty((NUM_POSE_FEATURES + 1, self._posedirs_t.shape[1]), dtype=self.dtype)
+        aug[:NUM_POSE_FEATURES] = self._posedirs_t
+        aug[NUM_POSE_FEATURES] = v_shaped_t.reshape(-1)
+        aug.setflags(write=False)
+        self._aug_cache = (v_shaped_t, aug)
+        return aug
+
     def _rotmats(self, pose: ArrayLike) -> tuple[NDArray, bool]:
         p = np.asarray(pose)
         if p.dtype.kind not in "iuf":
@@ -995,8 +1018,15 @@ class SMPLModel:
             v_posed_t = v_shaped_t
         else:
             feat = pose_feature(rotmats)  # (F, 207)
-            v_posed_t = (feat @ self._posedirs_t).reshape(f, 3, n)  # (F, 3, N)
-            v_posed_t += v_shaped_t
+            if v_shaped_t.ndim == 2:  # shared shape: one GEMM with the template as a 208th row
+                aug = self._augmented_posedirs(v_shaped_t)  # (208, 3N)
+                feat1 = np.empty((f, NUM_POSE_FEATURES + 1), dtype=self.dtype)  # (F, 208)
+                feat1[:, :NUM_POSE_FEATURES] = feat
+                feat1[:, NUM_POSE_FEATURES] = 1.0
+                v_posed_t = (feat1 @ aug).reshape(f, 3, n)  # (F, 3, N) = v_shaped + P . feat
+            else:
+                v_posed_t = (feat @ self._posedirs_t).reshape(f, 3, n)  # (F, 3, N)
+                v_posed_t += v_shaped_t
         glob, rel = kinematic_chain(rotmats, rest_j, self.parents)  # (F,24,4,4), (F,24,3,4)
         # translation folded into every skinning transform (the weights sum to 1)
         glob[..., :3, 3] += trans[:, None, :]
