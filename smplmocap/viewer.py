@@ -204,6 +204,12 @@ class Viewer:
         from OpenGL import GL
 
         self.GL = GL
+        renderer = (GL.glGetString(GL.GL_RENDERER) or b"").decode("ascii", "replace")
+        #: software rasterisers (Mesa llvmpipe under Xvfb) draw ~3x faster without multisampling;
+        #: screenshots still use it (see read_image)
+        self.software_gl = any(k in renderer.lower() for k in ("llvmpipe", "softpipe", "swiftshader"))
+        self.multisample = not self.software_gl
+        self._set_multisample(self.multisample)
         self.scene = Scene(self.seq.faces, self.seq.poser.num_vertices if self.seq.poser else 0)
         prepare_scene(self.scene, self.seq)
         self.font = pygame.font.Font(None, 22)
@@ -533,9 +539,20 @@ class Viewer:
         self.scene.draw_flat(self.GL.GL_TRIANGLE_FAN, pts, rgba, mvp)
 
     # -- output ----------------------------------------------------------------------------
+    def _set_multisample(self, on: bool) -> None:
+        GL = self.GL
+        try:
+            (GL.glEnable if on else GL.glDisable)(GL.GL_MULTISAMPLE)
+        except _cleanup_errors() as exc:  # no multisample buffers: nothing to switch
+            log.debug("GL_MULTISAMPLE: %s", exc)
+
     def read_image(self, *, hud: bool = True) -> np.ndarray:
-        """Draw the current frame and read it back: (H, W, 3) uint8, top row first."""
-        self.draw(hud=hud)
+        """Draw the current frame (antialiased) and read it back: (H, W, 3) uint8, top row first."""
+        self._set_multisample(True)
+        try:
+            self.draw(hud=hud)
+        finally:
+            self._set_multisample(self.multisample)
         GL = self.GL
         GL.glReadBuffer(GL.GL_BACK)
         w, h = self.size
