@@ -12,7 +12,8 @@ Columns:
 - naive ms: what one would write with the library's batch API: ``SMPLModel.forward`` of the
   one frame, normals accumulated with ``np.add.at``, and the same upload.
 - render fps: ``Viewer.tick()`` (events, playback, upload, draw with HUD, swap) in a real
-  window under Xvfb with Mesa llvmpipe, median of runs.
+  window under Xvfb with Mesa llvmpipe (the viewer turns multisampling off on software GL),
+  median of runs. Drawing, not the CPU preparation, is what limits it there.
 - immediate fps: the same body drawn with glBegin/glNormal/glVertex (the fixed-function
   immediate mode a quick PyOpenGL viewer would use), floor and HUD included.
 
