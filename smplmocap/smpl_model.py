@@ -351,6 +351,7 @@ def vertex_normals(
     vertices : (N, 3) or (F, N, 3); faces : (M, 3) int, counter-clockwise seen from outside.
     incidence : optional :func:`face_vertex_matrix` result, to skip building it every call.
     Returns the shape of ``vertices``. Vertices without faces get (0, 0, 0).
+    The face sums go through one sparse (N, M) @ (M, F*3) product, no ``np.add.at``.
     """
     v = np.asarray(vertices)
     single = v.ndim == 2
@@ -359,14 +360,21 @@ def vertex_normals(
     f, n, _ = v.shape
     if incidence is None:
         incidence = face_vertex_matrix(faces, n, dtype=v.dtype)
-    v0 = v[:, faces[:, 0]]  # (F, M, 3)
-    fn = np.cross(v[:, faces[:, 1]] - v0, v[:, faces[:, 2]] - v0)  # (F, M, 3), |.| = 2 area
-    m = fn.shape[1]
-    vn = incidence @ fn.transpose(1, 0, 2).reshape(m, f * 3)  # (N, F*3)
-    vn = np.ascontiguousarray(vn.reshape(n, f, 3).transpose(1, 0, 2))  # (F, N, 3)
-    norm = np.sqrt(np.einsum("fni,fni->fn", vn, vn))[..., None]  # (F, N, 1)
+    m = faces.shape[0]
+    vf = v.transpose(1, 0, 2)  # (N, F, 3) view: gathers of whole rows below
+    p0 = vf[faces[:, 0]]  # (M, F, 3)
+    e1 = vf[faces[:, 1]] - p0
+    e2 = vf[faces[:, 2]] - p0
+    fn = np.empty_like(e1)  # (M, F, 3) cross products, |.| = 2 area
+    fn[..., 0] = e1[..., 1] * e2[..., 2] - e1[..., 2] * e2[..., 1]
+    fn[..., 1] = e1[..., 2] * e2[..., 0] - e1[..., 0] * e2[..., 2]
+    fn[..., 2] = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
+    vn = incidence @ fn.reshape(m, f * 3)  # (N, F*3)
+    vn = vn.reshape(n, f, 3)
+    norm = np.sqrt(np.einsum("nfi,nfi->nf", vn, vn))[..., None]  # (N, F, 1)
     np.divide(vn, norm, out=vn, where=norm > 0)
-    return vn[0] if single else vn
+    out = vn.transpose(1, 0, 2)  # (F, N, 3)
+    return np.ascontiguousarray(out[0] if single else out)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1072,6 +1080,23 @@ class SMPLModel:
         glob, _ = kinematic_chain(self.R[None], rest_j, self.parents)  # (1, 24, 4, 4)
         self.G = glob[0]
         return self.G
+
+    def do_skinning(self, G: ArrayLike) -> NDArray:
+        """Seed name: apply world transforms G (24, 4, 4) (from :meth:`compute_R_G`) to the shaped,
+        pose-blended template; sets and returns ``verts`` (N, 3) (translation ``trans`` added)."""
+        g = np.asarray(G, dtype=self.dtype).reshape(1, NUM_JOINTS, 4, 4)
+        v_shaped_t, rest_j = self._shaped(self.beta)
+        rotmats = batch_rodrigues(self.pose, dtype=self.dtype)[None]  # pose blend shapes need R
+        feat = pose_feature(rotmats)  # (1, 207)
+        v_posed_t = v_shaped_t + (feat @ self._posedirs_t).reshape(3, -1)  # (3, N)
+        rel = np.empty((1, NUM_JOINTS, 3, 4), dtype=self.dtype)
+        rel[..., :3] = g[..., :3, :3]
+        rel[..., 3] = g[..., :3, 3] - (g[..., :3, :3] @ rest_j[None, :, :, None])[..., 0]
+        rel[..., 3] += self.trans
+        out = np.empty((1, self.num_vertices, 3), dtype=self.dtype)
+        _skin_t(self._weights_t, rel, v_posed_t, out, workers=1)
+        self.verts = out[0]
+        return self.verts
 
     def update(self) -> NDArray:
         """Recompute ``verts`` (N, 3), ``J`` (24, 3) world joints and ``R`` from the state."""

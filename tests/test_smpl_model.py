@@ -252,6 +252,7 @@ def test_seed_stateful_layer():
     G = model.compute_R_G()
     assert G.shape == (24, 4, 4)
     np.testing.assert_allclose(G[:, :3, 3] + trans, want.joints[0], atol=1e-12)
+    np.testing.assert_allclose(model.do_skinning(G), want.vertices[0], atol=1e-12)
     model.set_params(trans=np.zeros(3))  # keeps pose and beta
     np.testing.assert_allclose(model.verts, want.vertices[0] - trans, atol=1e-12)
     assert model.parent[4] == 1 and 0 not in model.parent
