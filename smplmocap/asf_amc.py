@@ -941,7 +941,8 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         word_view = np.ndarray(  # word_view[i] = bytes i .. i+7 as a little-endian uint64
             shape=(len(piece) - 7,), dtype="<u8", buffer=piece, strides=(1,)
         )
-        buf = np.frombuffer(piece, dtype=np.uint8)[: len(piece) - pad]
+        padded_buf = np.frombuffer(piece, dtype=np.uint8)
+        buf = padded_buf[: len(piece) - pad]
         nl = np.flatnonzero(buf == 10)  # (F * L,) line ends
         if len(nl) % L:
             return None
@@ -951,7 +952,7 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         starts[1:] = nl[:-1] + 1
         # each bone line starts with its name followed by a blank
         bone_starts = starts.reshape(nf, L)[:, 1:]  # (F, nb)
-        if not (buf[bone_starts + name_lens] <= 32).all():  # the blank after each name
+        if not (padded_buf[bone_starts + name_lens] <= 32).all():  # the blank after each name
             return None
         for k in range(n_words):
             got = word_view[bone_starts + 8 * k]  # (F, nb) uint64, unaligned reads
