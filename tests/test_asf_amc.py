@@ -972,3 +972,23 @@ def test_comments_and_blank_lines_keep_the_fast_path(monkeypatch):
     np.testing.assert_array_equal(read_amc(messy, skel).channels, ref.channels)
     with pytest.raises(AssertionError, match="slow path"):  # reordered bones do need it
         read_amc(_shuffled_bones(text), skel)
+
+
+def test_bad_cut_inside_a_bone_name(tmp_path):
+    # regression: the fast path read past the end when the file stopped inside a name
+    skel, lines, p = _real(tmp_path)
+    i = lines.index("141")
+    for cut in (1, 2, 3):
+        text = "\n".join(lines[: i + 5]) + "\n" + lines[i + 5][:cut]
+        p.write_text(text)
+        with pytest.raises(AcclaimParseError) as ei:
+            read_amc(p, skel)
+        _expect(ei, p, i + 6)
+    # a line lost earlier, so that the line count still fits the layout, and a last line cut
+    # inside its name: the fast path's name check must not read past the end
+    j = lines.index("10")
+    damaged = lines[: j + 3] + lines[j + 4 :] + ["l"]
+    p.write_text("\n".join(damaged))
+    with pytest.raises(AcclaimParseError, match="incomplete frame 10") as ei:
+        read_amc(p, skel)
+    _expect(ei, p, j + 1)
