@@ -1514,6 +1514,11 @@ def iter_frames(
     seq = sequence or MotionSequence(
         smpl_motion, model, skeleton_positions=skeleton_positions, skeleton_parents=skeleton_parents
     )
+    if skeleton and seq.skeleton_positions is None:
+        raise ValueError(
+            "skeleton=True needs skeleton_positions (F, B, 3) and skeleton_parents (B,), e.g. from "
+            "smplmocap.forward_kinematics, or sequence=load_trial(asf, amc).sequence"
+        )
     if isinstance(frames, str):
         frames = parse_frames(frames)
     idx = output_frame_indices(seq.num_frames, seq.fps, fps, frames)
