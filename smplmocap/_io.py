@@ -19,6 +19,12 @@ def check_writable(path: str | os.PathLike[str], *, overwrite: bool = False) -> 
     return p
 
 
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str], *, overwrite: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success rename it onto ``path``.
@@ -36,6 +42,9 @@ def atomic_path(path: str | os.PathLike[str], *, overwrite: bool = False) -> Ite
         yield tmp_path
         if not overwrite and p.exists():
             raise OutputExistsError(f"{p}: appeared while writing; not overwritten")
+        if tmp_path.is_file():
+            # mkstemp creates 0600; give the output the usual permissions (0666 less the umask)
+            os.chmod(tmp_path, 0o666 & ~_current_umask())
         os.replace(tmp_path, p)
     finally:
         with contextlib.suppress(FileNotFoundError):

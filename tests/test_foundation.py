@@ -138,3 +138,16 @@ def test_import_core_without_gui_libraries():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "ok"
+
+
+def test_atomic_output_gets_umask_permissions(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        out = tmp_path / "perm.bin"
+        with atomic_open(out) as fh:
+            fh.write(b"x")
+        assert (out.stat().st_mode & 0o777) == 0o644
+    finally:
+        os.umask(old)
