@@ -130,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--batches", type=int, nargs="*", default=[1, 32, 256, 4096])
+    ap.add_argument("--torch-threads", type=int, default=2, help="torch.set_num_threads (default 2)")
     args = ap.parse_args(argv)
     repeat = 3 if args.quick else 5
     tmp = Path(tempfile.mkdtemp(prefix="smpl_bench_"))
@@ -142,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         import smplx  # noqa: F401
         import torch
 
-        torch.set_num_threads(2)
+        torch.set_num_threads(args.torch_threads)
         have_smplx = True
     except ImportError:
         have_smplx = False

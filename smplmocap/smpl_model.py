@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
 
 from ._io import atomic_open
 from .errors import ModelFormatError
@@ -1109,14 +1110,57 @@ class SMPLModel:
 
     def pose_frame(self, pose: ArrayLike, betas: ArrayLike | None = None,
                    trans: ArrayLike | None = None) -> tuple[NDArray, NDArray]:  # fmt: skip
-        """Fast single-frame path: (vertices (N, 3), joints (24, 3)) for one pose (24,3)/(72,)/(24,3,3)."""
-        rotmats, _ = self._rotmats(pose)
+        """Fast single-frame path for viewers: the same math as :meth:`forward` with F = 1 and
+        as few NumPy calls as possible.
+
+        pose : (72,) | (24, 3) axis-angle or (24, 3, 3) rotation matrices; betas (B,); trans (3,).
+        Returns vertices (N, 3) and joints (24, 3), metres.
+        """
+        p = np.asarray(pose)
+        if p.shape in ((NUM_JOINTS * 3,), (NUM_JOINTS, 3)):
+            rot = Rotation.from_rotvec(p.reshape(NUM_JOINTS, 3).astype(np.float64)).as_matrix()
+            rot = rot.astype(self.dtype)  # (24, 3, 3)
+        elif p.shape == (NUM_JOINTS, 3, 3):
+            rot = p.astype(self.dtype)
+        else:
+            raise ValueError(f"pose has shape {p.shape}, expected (72,), (24, 3) or (24, 3, 3)")
+        if not np.isfinite(rot).all():
+            raise ValueError("pose holds NaN or infinite values")
         b = self._betas(betas)
-        v_shaped_t, rest_j = self._shaped(b)
-        t = np.zeros((1, 3), self.dtype) if trans is None else np.asarray(trans, self.dtype).reshape(1, 3)
-        out = np.empty((1, self.num_vertices, 3), dtype=self.dtype)
-        glob = self._lbs_chunk(rotmats[:1], v_shaped_t, rest_j, t, out)
-        return out[0], glob[0, :, :3, 3].copy()
+        if b.ndim != 1:
+            raise ValueError(f"betas have shape {b.shape}, expected ({self.num_betas},)")
+        v_shaped_t, rest_j = self._shaped(b)  # (3, N), (24, 3)
+        t = np.zeros(3, self.dtype) if trans is None else np.asarray(trans, self.dtype).reshape(3)
+        n = self.num_vertices
+        # pose blend shapes (template folded in as the 208th row): one GEMV
+        if self._posedirs_zero:
+            v_posed_t = v_shaped_t
+        else:
+            feat1 = np.empty(NUM_POSE_FEATURES + 1, dtype=self.dtype)  # (208,)
+            feat1[:NUM_POSE_FEATURES] = (rot[1:] - np.eye(3, dtype=self.dtype)).reshape(-1)
+            feat1[NUM_POSE_FEATURES] = 1.0
+            v_posed_t = (feat1 @ self._augmented_posedirs(v_shaped_t)).reshape(3, n)  # (3, N)
+        # kinematic chain, G'_k = G'_parent S_k with S_k = [R_k | J_k - R_k J_k]
+        S = np.zeros((NUM_JOINTS, 4, 4), dtype=self.dtype)  # (24, 4, 4)
+        S[:, :3, :3] = rot
+        S[:, :3, 3] = rest_j - np.einsum("kij,kj->ki", rot, rest_j)
+        S[:, 3, 3] = 1.0
+        gp = S  # updated in place, parents first
+        par = self.parents
+        for k in range(1, NUM_JOINTS):
+            gp[k] = gp[par[k]] @ S[k]
+        joints = np.einsum("kij,kj->ki", gp[:, :3, :3], rest_j) + gp[:, :3, 3] + t  # (24, 3)
+        # skinning: (12, 24) @ (24, N) blended transforms minus [I | 0], then multiply-adds
+        d = gp[:, :3, :].copy()  # (24, 3, 4)
+        d[:, :, 3] += t
+        d[:, 0, 0] -= 1.0
+        d[:, 1, 1] -= 1.0
+        d[:, 2, 2] -= 1.0
+        tb = (d.transpose(2, 1, 0).reshape(12, NUM_JOINTS) @ self._weights_t).reshape(4, 3, n)
+        acc = tb[3] + v_posed_t  # (3, N)
+        for j in range(3):
+            acc += tb[j] * v_posed_t[j]
+        return np.ascontiguousarray(acc.T), joints
 
 
 def _chunks(total: int, size: int) -> Iterator[slice]:
