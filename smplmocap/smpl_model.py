@@ -23,12 +23,14 @@ before anything runs. ``chumpy`` is never imported.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import io
 import itertools
 import logging
 import os
 import pickle
+import threading
 import zipfile
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -193,10 +195,12 @@ def kinematic_chain(
 
 
 _POOL: ThreadPoolExecutor | None = None
+_BLAS_LOCK = threading.Lock()
+_BLAS_STATE = {"depth": 0, "saved": 0}
 
 
 def _default_workers() -> int:
-    """Threads for the skinning multiply-adds: $SMPLMOCAP_THREADS, else min(2, CPUs)."""
+    """Threads for batched forward passes: $SMPLMOCAP_THREADS, else min(2, CPUs)."""
     env = os.environ.get("SMPLMOCAP_THREADS", "")
     if env.isdigit() and int(env) > 0:
         return int(env)
@@ -206,8 +210,65 @@ def _default_workers() -> int:
 def _pool(workers: int) -> ThreadPoolExecutor:
     global _POOL
     if _POOL is None or _POOL._max_workers < workers:
-        _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="smplmocap-skin")
+        _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="smplmocap")
     return _POOL
+
+
+@functools.lru_cache(maxsize=1)
+def _numpy_openblas() -> tuple[Any, Any] | None:
+    """(get_num_threads, set_num_threads) of the OpenBLAS that NumPy's matmul uses, or None.
+
+    Found by name in the libraries this process has loaded (as threadpoolctl does), Linux only.
+    Used to run the batched forward pass as one single-threaded BLAS pipeline per core: on two
+    cores that beat one pipeline with two-threaded GEMMs by about 30 %, because NumPy's
+    elementwise steps then run on both cores too.
+    """
+    import ctypes
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as fh:
+            paths = {ln.split()[-1] for ln in fh if "openblas" in ln.lower() and "/" in ln}
+    except OSError:
+        return None
+    np_dir = os.path.dirname(os.path.dirname(np.__file__))
+    for path in sorted(paths, key=lambda p: not p.startswith(np_dir)):  # NumPy's own first
+        if "numpy" not in path:
+            continue
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for prefix in ("scipy_openblas", "openblas"):
+            for suffix in ("64_", ""):
+                get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
+                set_ = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
+                if get is not None and set_ is not None:
+                    get.restype = ctypes.c_int
+                    set_.argtypes = [ctypes.c_int]
+                    return get, set_
+    return None
+
+
+@contextlib.contextmanager
+def _single_threaded_blas() -> Iterator[bool]:
+    """Make NumPy's OpenBLAS single-threaded for the block; yields False if that is not possible."""
+    fns = _numpy_openblas()
+    if fns is None:
+        yield False
+        return
+    get, set_ = fns
+    with _BLAS_LOCK:
+        if _BLAS_STATE["depth"] == 0:
+            _BLAS_STATE["saved"] = int(get())
+            set_(1)
+        _BLAS_STATE["depth"] += 1
+    try:
+        yield True
+    finally:
+        with _BLAS_LOCK:
+            _BLAS_STATE["depth"] -= 1
+            if _BLAS_STATE["depth"] == 0 and _BLAS_STATE["saved"] > 1:
+                set_(_BLAS_STATE["saved"])
 
 
 def _skin_elementwise(
@@ -247,16 +308,13 @@ def _skin_t(
     *,
     block: int = 4,
     sub: int = 32,
-    workers: int | None = None,
 ) -> NDArray:
     """Linear blend skinning in the vertex-last layout (the fast path behind :func:`skin_vertices`).
 
     weights_t : (24, N); rel : (F, 24, 3, 4); v_posed_t : (F, 3, N) or (3, N); out : (F, N, 3).
     Written as v' = v + sum_k w_ik (G'_k - [I|0]) [v; 1]: equal to the paper's form since the
     weights sum to 1, and exactly v for the zero pose. For every ``sub`` frames one GEMM gives
-    the per-vertex blended transforms (on this thread, so BLAS threads are never nested), then
-    the multiply-adds run in cache-sized blocks, split between ``workers`` threads (NumPy
-    releases the GIL in these loops).
+    the per-vertex blended transforms, then the multiply-adds run in cache-sized blocks.
     """
     f, k = rel.shape[:2]
     n = weights_t.shape[1]
@@ -264,24 +322,13 @@ def _skin_t(
     for r in range(3):
         d[:, r, r, :] -= 1.0  # subtract [I | 0]
     d = d.reshape(f * 12, k)  # (F*12, 24)
-    workers = _default_workers() if workers is None else max(1, int(workers))
     sub = max(1, min(sub, f))
     t = np.empty((sub * 12, n), dtype=out.dtype)  # (S*12, N)
     for s in range(0, f, sub):
         e = min(s + sub, f)
         # (S*12, 24) @ (24, N) -> per-vertex blended transforms (S, 4, 3, N)
         tb = np.matmul(d[s * 12 : e * 12], weights_t, out=t[: (e - s) * 12]).reshape(e - s, 4, 3, n)
-        if workers == 1 or e - s < 2 * block:
-            _skin_elementwise(tb, v_posed_t, out, s, e, s, block)
-            continue
-        bounds = np.linspace(s, e, workers + 1).round().astype(int)
-        jobs = [
-            _pool(workers - 1).submit(_skin_elementwise, tb, v_posed_t, out, int(a), int(b), s, block)
-            for a, b in itertools.pairwise(bounds[1:])
-        ]
-        _skin_elementwise(tb, v_posed_t, out, int(bounds[0]), int(bounds[1]), s, block)
-        for job in jobs:
-            job.result()
+        _skin_elementwise(tb, v_posed_t, out, s, e, s, block)
     return out
 
 
@@ -1002,14 +1049,36 @@ class SMPLModel:
         shared = b.ndim == 1
         if shared:
             v_shaped_t, rest_j = self._shaped(b)
-        for s in _chunks(f, max(1, int(chunk))):
-            if shared:
-                vs, rj = v_shaped_t, rest_j
-            else:
-                fc = s.stop - s.start
-                vs = (b[s] @ self._shapedirs_t).reshape(fc, 3, n) + self._v_template_t  # (Fc, 3, N)
-                rj = (vs @ self._j_regressor_t).transpose(0, 2, 1)  # (Fc, 24, 3)
-            glob[s] = self._lbs_chunk(rotmats[s], vs, rj, t[s], verts[s])
+        else:
+            v_shaped_t = rest_j = None
+        chunk = max(1, int(chunk))
+
+        def run(lo: int, hi: int) -> None:
+            for s in _chunks(lo, hi, chunk):
+                if shared:
+                    vs, rj = v_shaped_t, rest_j
+                else:
+                    fc = s.stop - s.start
+                    vs = (b[s] @ self._shapedirs_t).reshape(fc, 3, n) + self._v_template_t  # (Fc, 3, N)
+                    rj = (vs @ self._j_regressor_t).transpose(0, 2, 1)  # (Fc, 24, 3)
+                glob[s] = self._lbs_chunk(rotmats[s], vs, rj, t[s], verts[s])
+
+        workers = _default_workers()
+        if workers > 1 and f >= 128 * workers:  # smaller batches: one pipeline, threaded GEMMs
+            if shared and not self._posedirs_zero:
+                self._augmented_posedirs(v_shaped_t)  # build the shared cache before the threads
+            with _single_threaded_blas() as ok:
+                if ok:  # one single-threaded pipeline per core over contiguous frame ranges
+                    bounds = np.linspace(0, f, workers + 1).round().astype(int)
+                    jobs = [_pool(workers - 1).submit(run, int(lo), int(hi))
+                            for lo, hi in itertools.pairwise(bounds[1:])]  # fmt: skip
+                    run(int(bounds[0]), int(bounds[1]))
+                    for job in jobs:
+                        job.result()
+                else:
+                    run(0, f)
+        else:
+            run(0, f)
         joints = np.ascontiguousarray(glob[..., :3, 3])  # (F, 24, 3)
         return SMPLOutput(vertices=verts, joints=joints, glob_transforms=glob)
 
@@ -1095,7 +1164,7 @@ class SMPLModel:
         rel[..., 3] = g[..., :3, 3] - (g[..., :3, :3] @ rest_j[None, :, :, None])[..., 0]
         rel[..., 3] += self.trans
         out = np.empty((1, self.num_vertices, 3), dtype=self.dtype)
-        _skin_t(self._weights_t, rel, v_posed_t, out, workers=1)
+        _skin_t(self._weights_t, rel, v_posed_t, out)
         self.verts = out[0]
         return self.verts
 
@@ -1163,6 +1232,6 @@ class SMPLModel:
         return np.ascontiguousarray(acc.T), joints
 
 
-def _chunks(total: int, size: int) -> Iterator[slice]:
-    for start in range(0, total, size):
-        yield slice(start, min(start + size, total))
+def _chunks(lo: int, hi: int, size: int) -> Iterator[slice]:
+    for start in range(lo, hi, size):
+        yield slice(start, min(start + size, hi))

@@ -333,3 +333,25 @@ def test_matches_smplx_on_the_same_file(tmp_path):
     np.testing.assert_allclose(mine.vertices, out.vertices.numpy(), atol=1e-6)
     np.testing.assert_allclose(mine.joints, out.joints.numpy()[:, :24], atol=1e-6)
     assert np.abs(mine.vertices - ours.v_template).max() > 0.05  # the poses did something
+
+
+def test_threaded_batches_match_serial_and_restore_blas_threads(monkeypatch):
+    from smplmocap import smpl_model
+
+    model = synthetic_model(n=80, dtype=np.float32)
+    frames = 3 * 128 + 5  # enough frames for three threads
+    pose = RNG.normal(scale=0.5, size=(frames, 72))
+    betas = RNG.normal(size=10)
+    fns = smpl_model._numpy_openblas()
+    before = fns[0]() if fns else None
+    monkeypatch.setenv("SMPLMOCAP_THREADS", "1")
+    serial = model.forward(pose, betas, chunk=16)
+    monkeypatch.setenv("SMPLMOCAP_THREADS", "3")
+    threaded = model.forward(pose, betas, chunk=16)
+    # the same math; only float32 rounding differs (BLAS blocking, chunk borders)
+    np.testing.assert_allclose(threaded.vertices, serial.vertices, atol=2e-6)
+    np.testing.assert_allclose(threaded.glob_transforms, serial.glob_transforms, atol=2e-6)
+    per_frame = model.forward(pose, np.tile(betas, (frames, 1)), chunk=16)
+    np.testing.assert_allclose(per_frame.vertices, serial.vertices, atol=1e-5)
+    if fns:
+        assert fns[0]() == before
