@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import statistics
 import sys
 import tempfile
@@ -71,7 +72,10 @@ def blas_info() -> str:
         return ", ".join(f"{d.get('internal_api')} {d.get('architecture')} x{d.get('num_threads')}"
                          for d in threadpool_info())  # fmt: skip
     except ImportError:
-        return "threadpoolctl not installed"
+        from smplmocap.smpl_model import _numpy_openblas
+
+        fns = _numpy_openblas()
+        return f"NumPy's OpenBLAS x{fns[0]()}" if fns else "unknown (threadpoolctl not installed)"
 
 
 def bench_batch(b: int, ours: SMPLModel, model_file: Path, rng, repeat: int, have_smplx: bool):
@@ -134,9 +138,20 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     repeat = 3 if args.quick else 5
     tmp = Path(tempfile.mkdtemp(prefix="smpl_bench_"))
+    try:
+        return _run(args, repeat, tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _run(args: argparse.Namespace, repeat: int, tmp: Path) -> int:
     model_file = tmp / "SMPL_SYNTH_NEUTRAL.pkl"
-    synthetic_smpl().save_pkl(model_file)
+    synth = synthetic_smpl()
+    synth.save_pkl(model_file)  # the official layout (J_regressor sparse, kintree root 2**32-1)
+    synth.save_npz(model_file.with_suffix(".npz"))  # the smplx .npz layout
     ours = SMPLModel.load(model_file, dtype=np.float32)
+    same = SMPLModel.load(model_file.with_suffix(".npz"), dtype=np.float32)
+    assert np.array_equal(same.posedirs, ours.posedirs) and np.array_equal(same.weights, ours.weights)
     rng = np.random.default_rng(1)
 
     try:
@@ -149,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
         have_smplx = False
 
     print(f"model: {model_file.name} ({N_VERTS} vertices, {N_FACES} faces, 207 dense posedirs), float32")
-    print(f"numpy {np.__version__}; BLAS: {blas_info()}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}")
+    print(f"numpy {np.__version__}; BLAS: {blas_info()}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}; "
+          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")  # fmt: skip
     if have_smplx:
         print(f"torch {torch.__version__} ({torch.get_num_threads()} threads), smplx on the same file")
     rows = []
