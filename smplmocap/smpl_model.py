@@ -207,6 +207,18 @@ def _default_workers() -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
+def _after_fork_in_child() -> None:
+    """A forked child has none of the parent's worker threads: start afresh."""
+    global _POOL, _BLAS_LOCK
+    _POOL = None
+    _BLAS_LOCK = threading.Lock()
+    _BLAS_STATE["depth"] = 0
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 def _pool(workers: int) -> ThreadPoolExecutor:
     global _POOL
     if _POOL is None or _POOL._max_workers < workers:

@@ -355,3 +355,27 @@ def test_threaded_batches_match_serial_and_restore_blas_threads(monkeypatch):
     np.testing.assert_allclose(per_frame.vertices, serial.vertices, atol=1e-5)
     if fns:
         assert fns[0]() == before
+
+
+def test_threaded_forward_works_in_a_forked_child():
+    """The worker pool made in the parent must not be reused (dead) in a forked child."""
+    import multiprocessing as mp
+    import os
+
+    if not hasattr(os, "fork"):
+        pytest.skip("no fork on this platform")
+    model = synthetic_model(n=30, dtype=np.float32)
+    pose = RNG.normal(scale=0.5, size=(600, 72))
+    os.environ["SMPLMOCAP_THREADS"] = "2"
+    try:
+        want = model.forward(pose).vertices  # creates the pool in this process
+        ctx = mp.get_context("fork")
+        with ctx.Pool(1) as pool:
+            got = pool.apply_async(_forward_in_child, (model, pose)).get(timeout=30)
+    finally:
+        del os.environ["SMPLMOCAP_THREADS"]
+    np.testing.assert_allclose(got, want, atol=2e-6)
+
+
+def _forward_in_child(model, pose):
+    return model.forward(pose).vertices
