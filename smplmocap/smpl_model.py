@@ -85,9 +85,9 @@ NUM_POSE_FEATURES = 9 * (NUM_JOINTS - 1)  # 207
 _ROOT_PARENT_U32 = 4294967295  # 2**32 - 1, the root's parent in official kintree_table
 _REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights",
                   "kintree_table", "f")  # fmt: skip
-#: frames per chunk in :func:`lbs` when the caller gives none (about 30 MB of float32 temporaries
-#: per chunk for a 6890-vertex body)
-DEFAULT_CHUNK = 128
+#: frames per chunk in :meth:`SMPLModel.forward` (about 40 MB of float32 temporaries per chunk for
+#: a 6890-vertex body; larger chunks keep the single-threaded pose-blend GEMMs efficient)
+DEFAULT_CHUNK = 256
 
 
 # --------------------------------------------------------------------------------------------
