@@ -1046,6 +1046,11 @@ class SMPLModel:
         trans : (3,) or (F, 3) metres, added to vertices, joints and transforms.
         chunk : frames per chunk (bounds the temporaries; the result arrays hold all frames).
         Returns :class:`SMPLOutput` (vertices (F, N, 3), joints (F, 24, 3), glob_transforms (F, 24, 4, 4)).
+
+        Batches of 256 frames or more on a multi-core machine run as one pipeline per core (2 by
+        default; ``SMPLMOCAP_THREADS=1`` turns it off), with NumPy's OpenBLAS switched to one
+        thread for the duration of the call and restored afterwards. Smaller batches run in
+        this thread with BLAS's own threads.
         """
         rotmats, _ = self._rotmats(pose)
         f = rotmats.shape[0]
