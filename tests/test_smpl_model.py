@@ -142,11 +142,14 @@ def test_forward_matches_slow_reference(which):
 def test_float32_close_to_float64():
     m32, m64 = synthetic_model(dtype=np.float32), synthetic_model(dtype=np.float64)
     pose = RNG.normal(scale=0.5, size=(4, 72))
-    a = m32.forward(pose, RNG.normal(size=10)).vertices
-    assert a.dtype == np.float32
-    b = m64.forward(pose, np.asarray(RNG.normal(size=10))).vertices
-    assert b.dtype == np.float64
-    assert a.shape == b.shape
+    betas = RNG.normal(size=10)
+    a = m32.forward(pose, betas).vertices
+    b = m64.forward(pose, betas).vertices
+    assert a.dtype == np.float32 and b.dtype == np.float64
+    np.testing.assert_allclose(a, b, atol=2e-6)
+    v32, _ = m32.pose_frame(pose[1], betas)
+    assert v32.dtype == np.float32
+    np.testing.assert_allclose(v32, b[1], atol=2e-6)
 
 
 def test_zero_pose_zero_betas_gives_template_exactly():
