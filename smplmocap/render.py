@@ -2,11 +2,11 @@
 
 Two halves, split the way aitviewer splits them:
 
-- **Data** (NumPy only, no GL): :class:`BodyPoser` poses one frame of an SMPL-layout body fast
-  (betas fixed, so the shaped template and rest joints are computed once), :func:`vertex_normals`
-  recomputes smooth normals vectorised, and :class:`MotionSequence` holds a trial's parameters
-  (pose, trans, optional ASF joint positions) and produces frame ``i`` on demand with a small
-  bounded cache. Nothing F x N is ever stored.
+- **Data** (NumPy only, no GL): :class:`BodyPoser` poses one frame of an SMPL body fast with
+  :meth:`SMPLModel.pose_frame` (betas fixed, so the shaped template and rest joints are computed
+  once), :func:`vertex_normals` (the model module's) recomputes smooth normals vectorised, and
+  :class:`MotionSequence` holds a trial's parameters (pose, trans, optional ASF joint positions)
+  and produces frame ``i`` on demand with a small bounded cache. Nothing F x N is ever stored.
 - **GL** (PyOpenGL, imported inside functions): :class:`Scene` owns shaders and vertex buffers
   (VBOs: the body is uploaded with ``glBufferSubData`` every frame, never drawn in immediate
   mode), draws a lit body, a grid floor at the floor height, a projected shadow with a soft
@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import DisplayUnavailableError, MissingDependencyError, RetargetError
+from .smpl_model import _single_threaded_blas, batch_rodrigues, face_vertex_matrix, vertex_normals
 
 log = logging.getLogger(__name__)
 
@@ -72,11 +73,6 @@ SKELETON_COLOR = (0.05, 0.80, 0.20)
 JOINT_COLOR = (0.90, 0.10, 0.60)
 BACKGROUND_COLOR = (0.86, 0.89, 0.93)
 FLOOR_COLOR = (0.80, 0.80, 0.78)
-
-# SMPL kinematic tree, used only when a model does not give parents.
-_SMPL_PARENTS = np.array(
-    [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
-)
 
 
 # --------------------------------------------------------------------------------------------
@@ -125,43 +121,10 @@ def look_at(eye: Any, target: Any, up: Any = (0.0, 1.0, 0.0)) -> NDArray[np.floa
 def vertex_face_incidence(faces: NDArray[np.integer], num_vertices: int):
     """Sparse (N, M) matrix with a 1 where vertex n is a corner of face m (scipy CSR, float32).
 
-    ``incidence @ face_normals`` sums the (area-weighted) normals of the faces around each vertex,
-    the vectorised equivalent of ``np.add.at(vn, faces[:, k], fn)`` for k = 0, 1, 2.
+    The same as :func:`smplmocap.smpl_model.face_vertex_matrix` (kept as a name of this module);
+    pass it to :func:`vertex_normals` as ``incidence=`` to reuse it per frame.
     """
-    import scipy.sparse as sp
-
-    faces = np.asarray(faces, dtype=np.int64)
-    m = faces.shape[0]
-    rows = faces.reshape(-1)  # (3M,)
-    cols = np.repeat(np.arange(m), 3)  # (3M,)
-    data = np.ones(rows.shape[0], np.float32)
-    return sp.csr_matrix((data, (rows, cols)), shape=(num_vertices, m))
-
-
-def vertex_normals(
-    vertices: NDArray[np.floating], faces: NDArray[np.integer], incidence: Any = None
-) -> NDArray[np.float32]:
-    """Smooth unit vertex normals: area-weighted sum of the adjacent face normals.
-
-    vertices : (N, 3) or (F, N, 3); faces : (M, 3) int, counter-clockwise = outward.
-    incidence : optional :func:`vertex_face_incidence` for these faces (reuse it per frame).
-    Returns float32 of the vertices' shape. Vertices in no face get (0, 0, 0).
-    """
-    v = np.asarray(vertices, dtype=np.float32)
-    single = v.ndim == 2
-    if single:
-        v = v[None]
-    f = np.asarray(faces)
-    v0, v1, v2 = v[:, f[:, 0]], v[:, f[:, 1]], v[:, f[:, 2]]  # (F, M, 3) each
-    fn = np.cross(v1 - v0, v2 - v0)  # (F, M, 3), length = 2 * area
-    if incidence is None:
-        incidence = vertex_face_incidence(f, v.shape[1])
-    out = np.empty_like(v)
-    for k in range(v.shape[0]):  # frames: normally 1 in the hot path
-        out[k] = incidence @ fn[k]  # (N, 3)
-    norm = np.linalg.norm(out, axis=-1, keepdims=True)  # (F, N, 1)
-    np.divide(out, norm, out=out, where=norm > 1e-20)
-    return out[0] if single else out
+    return face_vertex_matrix(faces, num_vertices, dtype=np.float32)
 
 
 def shadow_matrix(light_dir: Any, floor_y: float) -> NDArray[np.float32]:
@@ -182,77 +145,40 @@ def shadow_matrix(light_dir: Any, floor_y: float) -> NDArray[np.float32]:
     return m.astype(np.float32)
 
 
-def _rodrigues(rotvecs: NDArray[np.floating]) -> NDArray[np.float32]:
-    """(J, 3) axis-angle -> (J, 3, 3) rotation matrices, stable at zero (small batch, no SciPy)."""
-    r = np.asarray(rotvecs, np.float64)
-    angle = np.linalg.norm(r, axis=-1, keepdims=True)  # (J, 1)
-    safe = np.maximum(angle, 1e-12)
-    k = r / safe  # (J, 3)
-    kx, ky, kz = k[:, 0], k[:, 1], k[:, 2]
-    zero = np.zeros_like(kx)
-    K = np.stack([zero, -kz, ky, kz, zero, -kx, -ky, kx, zero], -1).reshape(-1, 3, 3)  # (J, 3, 3)
-    s = np.sin(angle)[..., None]
-    c = np.cos(angle)[..., None]
-    R = np.eye(3) + s * K + (1.0 - c) * (K @ K)  # (J, 3, 3)
-    return R.astype(np.float32)
-
-
 # --------------------------------------------------------------------------------------------
 # data side: posing one frame fast, and a sequence with a bounded cache
 # --------------------------------------------------------------------------------------------
 
 
 class BodyPoser:
-    """Poses single frames of an SMPL-layout model for fixed betas (the viewer's hot path).
+    """Poses single frames of one :class:`~smplmocap.smpl_model.SMPLModel` for fixed betas (the
+    viewer's hot path); results equal ``model.forward(pose, betas, trans)``.
 
-    The shaped template ``v_shaped`` (N, 3) and rest joints ``J`` (24, 3) depend only on betas,
-    so they are computed once; per frame the work is Rodrigues for 24 joints, one (207,) x
-    (207, 3N) product for the pose blend shapes, the 24-joint chain, and linear blend skinning
-    with the (N, 24) weights. Results equal ``model.forward(pose, betas, trans)``.
+    The math is :meth:`SMPLModel.pose_frame <smplmocap.smpl_model.SMPLModel.pose_frame>` (it
+    caches the shaped template and rest joints for the betas) and
+    :func:`smplmocap.smpl_model.vertex_normals`. This class adds what a viewer needs around
+    them: the betas fixed once (truncated / zero-padded to the model's B), the faces as uint32
+    for GL, the vertex-face incidence matrix built once, float32 output, and OpenBLAS held
+    single-threaded during the frame: waking its thread pool for the two small products costs
+    milliseconds per frame on a busy 2-core machine (measured 10-16 ms instead of 1.8 ms).
 
-    model : anything with SMPL arrays ``v_template (N,3)``, ``shapedirs (N,3,B)``,
-        ``posedirs (N,3,207)``, ``J_regressor (24,N)``, ``weights (N,24)``, ``faces (M,3)``,
-        optional ``parents (24,)`` (for example :class:`smplmocap.smpl_model.SMPLModel`).
-    betas : (B',) shape coefficients (truncated / zero-padded to the model's B).
+    model : :class:`smplmocap.smpl_model.SMPLModel`. betas : (B',) shape coefficients.
     """
 
     def __init__(self, model: Any, betas: Any = None) -> None:
-        v_template = np.asarray(model.v_template, np.float64)  # (N, 3)
-        shapedirs = np.asarray(model.shapedirs, np.float64)  # (N, 3, B)
-        n = v_template.shape[0]
-        nb = shapedirs.shape[-1] if shapedirs.ndim == 3 else 0
-        b = np.zeros(nb)
+        self.model = model
+        nb = int(model.num_betas)
+        b = np.zeros(nb, model.dtype)
         if betas is not None and nb:
-            src = np.asarray(betas, np.float64).reshape(-1)[:nb]
+            src = np.asarray(betas, model.dtype).reshape(-1)[:nb]
             b[: src.shape[0]] = src
-        v_shaped = v_template + (shapedirs @ b if nb else 0.0)  # (N, 3)
-        jreg = model.J_regressor
-        if hasattr(jreg, "toarray"):
-            jreg = jreg.toarray()
-        jreg = np.asarray(jreg, np.float64)  # (24, N)
-        self.num_vertices = n
-        self.betas = b.astype(np.float32)
-        self.v_shaped = v_shaped.astype(np.float32)  # (N, 3)
-        self.rest_joints = (jreg @ v_shaped).astype(np.float32)  # (24, 3)
-        posedirs = np.asarray(model.posedirs, np.float32)  # (N, 3, P)
-        self.num_pose_basis = posedirs.shape[-1]
-        self.posedirs_t = np.ascontiguousarray(posedirs.reshape(n * 3, -1).T)  # (P, 3N)
-        self.has_pose_blend = bool(np.any(self.posedirs_t))
-        self.weights = np.ascontiguousarray(np.asarray(model.weights, np.float32))  # (N, 24)
-        # Skinning weights are sparse (a few joints per vertex): a CSR product is ~10x faster
-        # than dense, and, like einsum below, never wakes OpenBLAS's thread pool, whose
-        # wake-up costs milliseconds per call on a busy machine.
-        self._weights_sparse = None
-        if np.count_nonzero(self.weights) < 0.5 * self.weights.size:
-            import scipy.sparse as sp
-
-            self._weights_sparse = sp.csr_matrix(self.weights)
-        parents = getattr(model, "parents", None)
-        self.parents = np.array(parents if parents is not None else _SMPL_PARENTS, np.int64)
-        self.parents[0] = -1
-        self.num_joints = self.rest_joints.shape[0]
+        self.betas = b  # (B,)
+        self.rest_joints = np.asarray(model.rest_joints(b), np.float32)  # (24, 3) metres
+        self.num_vertices = int(model.num_vertices)
+        self.parents = np.array(model.parents, np.int64)  # (24,)
+        self.num_joints = self.parents.shape[0]
         self.faces = np.ascontiguousarray(np.asarray(model.faces, np.uint32))  # (M, 3)
-        self.incidence = vertex_face_incidence(self.faces, n)
+        self.incidence = vertex_face_incidence(self.faces, self.num_vertices)  # (N, M)
 
     def pose(
         self, rotvecs: Any, trans: Any = None
@@ -261,45 +187,14 @@ class BodyPoser:
 
         Returns vertices (N, 3) float32 and joints (24, 3) float32 (posed, translated).
         """
-        R = _rodrigues(np.asarray(rotvecs, np.float64).reshape(-1, 3))  # (24, 3, 3)
-        nj = self.num_joints
-        # pose blend shapes: (P,) @ (P, 3N) -> (3N,)
-        if self.has_pose_blend:
-            feat = (R[1:] - np.eye(3, dtype=np.float32)).reshape(-1)[: self.num_pose_basis]  # (207,)
-            blend = np.einsum("p,pn->n", feat, self.posedirs_t)  # (3N,) single-threaded
-            v_posed = self.v_shaped + blend.reshape(-1, 3)  # (N, 3)
-        else:
-            v_posed = self.v_shaped
-        # kinematic chain: G_k = G_parent . [R_k | J_k - J_parent]
-        J = self.rest_joints  # (24, 3)
-        G = np.empty((nj, 4, 4), np.float32)
-        G[:, 3] = (0.0, 0.0, 0.0, 1.0)
-        G[0, :3, :3] = R[0]
-        G[0, :3, 3] = J[0]
-        for k in range(1, nj):
-            p = self.parents[k]
-            G[k, :3, :3] = G[p, :3, :3] @ R[k]
-            G[k, :3, 3] = G[p, :3, :3] @ (J[k] - J[p]) + G[p, :3, 3]
-        posed_joints = G[:, :3, 3].copy()  # (24, 3)
-        # remove the rest joint: G'_k = G_k - G_k [J_k; 0]
-        A = G[:, :3, :].copy()  # (24, 3, 4)
-        A[:, :, 3] -= np.einsum("kij,kj->ki", G[:, :3, :3], J)
-        # linear blend skinning: T = W @ A -> (N, 12)
-        if self._weights_sparse is not None:
-            T = self._weights_sparse @ A.reshape(nj, 12)  # (N, 12)
-        else:
-            T = np.einsum("nk,kc->nc", self.weights, A.reshape(nj, 12))  # (N, 12)
-        x, y, z = v_posed[:, 0:1], v_posed[:, 1:2], v_posed[:, 2:3]  # (N, 1) each
-        verts = T[:, 0:9:4] * x + T[:, 1:10:4] * y + T[:, 2:11:4] * z + T[:, 3:12:4]  # (N, 3)
-        if trans is not None:
-            t = np.asarray(trans, np.float32).reshape(3)
-            verts += t
-            posed_joints += t
-        return verts, posed_joints
+        with _single_threaded_blas():
+            verts, joints = self.model.pose_frame(rotvecs, self.betas, trans)  # (N, 3), (24, 3)
+        return verts.astype(np.float32, copy=False), joints.astype(np.float32, copy=False)
 
     def normals(self, vertices: NDArray[np.float32]) -> NDArray[np.float32]:
         """(N, 3) unit vertex normals of posed vertices."""
-        return vertex_normals(vertices, self.faces, self.incidence)
+        v = np.asarray(vertices, np.float32)
+        return vertex_normals(v, self.faces, incidence=self.incidence)
 
 
 @dataclass(frozen=True, repr=False)
@@ -677,7 +572,7 @@ def default_yaw(seq: MotionSequence) -> float:
         return math.atan2(d[0], d[1]) + math.radians(55.0)
     yaw = 0.0
     if seq.has_body:  # face the body: SMPL faces +Z at rest
-        fwd = _rodrigues(seq.pose[0, :1])[0] @ np.array([0.0, 0.0, 1.0], np.float32)
+        fwd = batch_rodrigues(seq.pose[0, 0]) @ np.array([0.0, 0.0, 1.0], np.float32)
         yaw = math.atan2(float(fwd[0]), float(fwd[2]))
     return yaw + math.radians(35.0)
 
