@@ -52,7 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
-from .rotations import continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
+from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
 from .smpl_motion import SMPLMotion
 
 __all__ = [
@@ -275,36 +275,6 @@ def align_frames(
 
             return rotation_between(ds, da)
     return Fa @ Fs.T
-
-
-def continuous_rotvecs_from_rotmats(rotmats: ArrayLike) -> NDArray[np.float64]:
-    """(F, J, 3) axis-angle of (F, J, 3, 3) rotations, continuous over frames, vectorised.
-
-    Quaternions are made sign-continuous (q_f . q_f-1 >= 0, by a cumulative product of sign
-    flips, frame 0 with w >= 0), then turned into axis-angle with angles in [0, 2 pi], which is
-    continuous wherever the quaternion is, including through 180 degrees. Only if a joint's
-    angle crosses 2 pi (a joint turning over a full turn) is a step left, and then
-    ``rotations.continuous_rotvecs`` picks the 2 pi k equivalents frame by frame.
-    """
-    from scipy.spatial.transform import Rotation  # type: ignore[import-untyped]
-
-    m = np.asarray(rotmats, np.float64)
-    F, J = m.shape[:2]
-    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat().reshape(F, J, 4)  # (F, J, 4) x y z w
-    q[0] *= np.where(q[0, :, 3:] < 0, -1.0, 1.0)  # frame 0: angle <= pi
-    if F > 1:
-        flip = np.einsum("fjc,fjc->fj", q[1:], q[:-1]) < 0  # (F-1, J)
-        q[1:] *= np.cumprod(np.where(flip, -1.0, 1.0), axis=0)[..., None]
-    v, w = q[..., :3], q[..., 3]
-    n = np.linalg.norm(v, axis=-1)  # (F, J) = |sin(angle / 2)|
-    angle = 2.0 * np.arctan2(n, w)  # (F, J) in [0, 2 pi]
-    ratio = np.where(
-        n > 1e-9, angle / np.where(n > 1e-9, n, 1.0), 2.0 / np.where(np.abs(w) > 0.5, w, 1.0)
-    )
-    rotvecs = v * ratio[..., None]  # (F, J, 3)
-    if F > 1 and np.any(np.linalg.norm(np.diff(rotvecs, axis=0), axis=-1) > 1.0):
-        rotvecs = continuous_rotvecs(rotvecs)
-    return rotvecs
 
 
 def _kabsch(src: NDArray[np.float64], dst: NDArray[np.float64]) -> NDArray[np.float64]:

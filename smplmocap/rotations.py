@@ -20,11 +20,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 __all__ = [
-    "euler_to_rotmats",
-    "rotvecs_to_rotmats",
-    "rotmats_to_rotvecs",
     "continuous_rotvecs",
+    "continuous_rotvecs_from_rotmats",
+    "euler_to_rotmats",
     "rotation_between",
+    "rotmats_to_rotvecs",
+    "rotvecs_to_rotmats",
 ]
 
 
@@ -62,36 +63,86 @@ def rotmats_to_rotvecs(rotmats: ArrayLike) -> NDArray[np.float64]:
 
 
 def continuous_rotvecs(rotvecs: ArrayLike) -> NDArray[np.float64]:
-    """Make axis-angle sequences continuous over frames (axis 0).
+    """Make axis-angle sequences continuous over frames (axis 0), vectorised over frames.
 
     A rotation has many axis-angle vectors: ``w`` with angle ``t`` equals ``w/|w| * (t + 2 pi k)``
-    and ``-w/|w| * (2 pi - t)``. Frame by frame this picks, for every joint, the equivalent vector
-    closest to the previous frame's, so that learning code and interpolation see no 2 pi flips.
+    for every integer k (k = -1 gives ``-w/|w| * (2 pi - t)``). For every joint this picks,
+    frame after frame, the equivalent closest to the previous frame's, so that learning code and
+    interpolation see no 2 pi flips; frame 0 and frames already continuous are kept as given.
+
+    How, without a loop over frames: with unit axes ``a_f`` made sign-consistent
+    (``s_f = prod sign(a_g . a_g-1)``; frames with angle ~0 take the previous axis), a smooth
+    sequence's equivalents are ``s_f a_f (s_f t_f + 2 pi k)``, so choosing k is unwrapping the
+    signed angle ``s_f t_f`` with period 2 pi (``np.unwrap``). Where the rotation itself jumps
+    (the axis turns within a frame, as CMU hand bones do), the nearest equivalent is
+    ``a_f (t_f + 2 pi k)`` with k = round((a_f . r_f-1 - t_f) / 2 pi); the first such frame of each
+    joint is corrected and the rest re-unwrapped from it, once per jump.
 
     rotvecs : (F, ..., 3) radians. Returns the same shape, float64.
     """
     r = np.array(rotvecs, dtype=np.float64, copy=True)
-    if r.shape[0] < 2:
+    F = r.shape[0]
+    if F < 2:
         return r
-    angle = np.linalg.norm(r, axis=-1, keepdims=True)
-    safe = np.where(angle > 1e-12, angle, 1.0)
-    axis = r / safe
-    # Work per frame (a loop over frames is unavoidable: each choice depends on the previous one),
-    # but vectorised over joints, with a fast path for the common case of no wrap at all.
-    ks = np.arange(-2, 3, dtype=np.float64)  # candidate 2 pi multiples
-    out = r
-    for f in range(1, r.shape[0]):
-        prev = out[f - 1]
-        cur = out[f]
-        if np.all(np.sum((cur - prev) ** 2, axis=-1) < 1.0):  # no joint moved by > 1 rad
-            continue
-        ax = axis[f]
-        th = angle[f]
-        cands = ax[..., None, :] * (th[..., None, :] + 2.0 * np.pi * ks[:, None])  # (..., 5, 3)
-        d = np.sum((cands - prev[..., None, :]) ** 2, axis=-1)  # (..., 5)
-        best = np.argmin(d, axis=-1)
-        out[f] = np.take_along_axis(cands, best[..., None, None], axis=-2)[..., 0, :]
-    return out
+    flat = r.reshape(F, -1, 3)  # (F, J, 3) view of r
+    theta = np.linalg.norm(flat, axis=-1)  # (F, J) angles as given
+    defined = theta > 1e-9
+    axis = flat / np.where(defined, theta, 1.0)[..., None]  # (F, J, 3), ~0 where undefined
+    # frames with no axis take the last defined one (a forward fill over frames)
+    last = np.maximum.accumulate(np.where(defined, np.arange(F)[:, None], 0), axis=0)  # (F, J)
+    axis = np.take_along_axis(axis, last[..., None], axis=0)  # (F, J, 3)
+    cos = np.einsum("fjc,fjc->fj", axis[1:], axis[:-1])  # (F-1, J) a_f . a_f-1
+    sign = np.ones_like(theta)  # (F, J) s_f
+    sign[1:] = np.cumprod(np.where(cos < 0, -1.0, 1.0), axis=0)
+    alpha = sign * theta  # (F, J) signed angle along s_f a_f
+    alpha_u = np.unwrap(alpha, period=2.0 * np.pi, axis=0)  # (F, J) plus 2 pi k
+    lifted = sign * alpha_u  # (F, J) chosen angle along a_f: the output is a_f * lifted
+    two_pi = 2.0 * np.pi
+    for _ in range(F):  # one pass per rotation jump, each vectorised over frames and joints
+        target = cos * lifted[:-1]  # (F-1, J) previous output projected on the current axis
+        best = theta[1:] + two_pi * np.round((target - theta[1:]) / two_pi)  # (F-1, J)
+        # |a L - p|^2 = (L - a.p)^2 + const: compare the distances along the axis
+        bad = np.abs(lifted[1:] - target) > np.abs(best - target) + 1e-9  # (F-1, J)
+        if not bad.any():
+            break
+        cols = np.flatnonzero(bad.any(axis=0))  # joints still with a jump to fix
+        f0 = np.argmax(bad[:, cols], axis=0) + 1  # (K,) first bad frame of each
+        shift = sign[f0, cols] * (best[f0 - 1, cols] - lifted[f0, cols])  # (K,) in alpha
+        later = np.arange(F)[:, None] >= f0[None, :]  # (F, K)
+        lifted[:, cols] += np.where(later, sign[:, cols] * shift[None, :], 0.0)
+    step = lifted - theta  # (F, J): 2 pi k, mostly exactly 0
+    moved = np.abs(step) > 1e-12
+    if np.any(moved):
+        flat += np.where(moved[..., None], step[..., None] * axis, 0.0)  # (F, J, 3)
+    return r
+
+
+def continuous_rotvecs_from_rotmats(rotmats: ArrayLike) -> NDArray[np.float64]:
+    """(F, J, 3) axis-angle of (F, J, 3, 3) rotations, continuous over frames, vectorised.
+
+    Quaternions are made sign-continuous (q_f . q_f-1 >= 0, by a cumulative product of sign
+    flips, frame 0 with w >= 0), then turned into axis-angle with angles in [0, 2 pi], which is
+    continuous wherever the quaternion is, including through 180 degrees. Where a joint's
+    angle crosses 2 pi (a joint turning over a full turn), :func:`continuous_rotvecs` picks the
+    2 pi k equivalents.
+    """
+    m = np.asarray(rotmats, np.float64)
+    F, J = m.shape[:2]
+    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat().reshape(F, J, 4)  # (F, J, 4) x y z w
+    q[0] *= np.where(q[0, :, 3:] < 0, -1.0, 1.0)  # frame 0: angle <= pi
+    if F > 1:
+        flip = np.einsum("fjc,fjc->fj", q[1:], q[:-1]) < 0  # (F-1, J)
+        q[1:] *= np.cumprod(np.where(flip, -1.0, 1.0), axis=0)[..., None]
+    v, w = q[..., :3], q[..., 3]
+    n = np.linalg.norm(v, axis=-1)  # (F, J) = |sin(angle / 2)|
+    angle = 2.0 * np.arctan2(n, w)  # (F, J) in [0, 2 pi]
+    ratio = np.where(
+        n > 1e-9, angle / np.where(n > 1e-9, n, 1.0), 2.0 / np.where(np.abs(w) > 0.5, w, 1.0)
+    )
+    rotvecs = v * ratio[..., None]  # (F, J, 3)
+    if F > 1 and np.any(np.linalg.norm(np.diff(rotvecs, axis=0), axis=-1) > 1.0):
+        rotvecs = continuous_rotvecs(rotvecs)
+    return rotvecs
 
 
 def rotation_between(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
