@@ -3,8 +3,8 @@
     python bench/viewer_frame.py [--frames 200] [--runs 3] [--seconds 2]
 
 Bodies: the bundled stand-in body, and a synthetic SMPL-sized model (6890 vertices, 13776
-faces, dense pose blend shapes, <= 4 skinning joints per vertex, like SMPL), both driven by the
-retargeted CMU 07_05 walk.
+faces, dense pose blend shapes, <= 4 skinning joints per vertex, like SMPL;
+``smplmocap._synthetic.synthetic_model``), both driven by the retargeted CMU 07_05 walk.
 
 Columns:
 - prep ms: ``MotionSequence.frame(i)`` (per-frame BodyPoser skinning + vectorised normals) plus
@@ -34,45 +34,6 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-
-SMPL_PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
-
-
-def synthetic_model(rings: int = 85, segs: int = 82, seed: int = 0):
-    """An SMPL-sized ellipsoid body: N = 2 + (rings - 1) segs = 6890, M = 13776 faces."""
-    from smplmocap.smpl_model import SMPLModel
-
-    rng = np.random.default_rng(seed)
-    th = np.linspace(0, np.pi, rings + 1)[1:-1]
-    ph = np.linspace(0, 2 * np.pi, segs, endpoint=False)
-    T, P = np.meshgrid(th, ph, indexing="ij")
-    ring_pts = np.stack([np.sin(T) * np.cos(P), np.cos(T), np.sin(T) * np.sin(P)], -1).reshape(-1, 3)
-    v = np.concatenate([[[0, 1, 0]], ring_pts, [[0, -1, 0]]]) * [0.25, 0.85, 0.15] + [0, 0.9, 0]
-    n = v.shape[0]
-
-    def ring(r):
-        return 1 + r * segs + np.arange(segs)
-
-    a = ring(0)
-    faces = [np.stack([np.zeros(segs, int), np.roll(a, -1), a], -1)]
-    for r in range(rings - 2):
-        a, b = ring(r), ring(r + 1)
-        faces += [np.stack([a, np.roll(a, -1), b], -1), np.stack([b, np.roll(a, -1), np.roll(b, -1)], -1)]
-    a = ring(rings - 2)
-    faces.append(np.stack([np.full(segs, n - 1), a, np.roll(a, -1)], -1))
-    joints = np.stack([np.zeros(24), np.linspace(0.1, 1.7, 24), np.zeros(24)], -1)
-    d = np.linalg.norm(v[:, None] - joints[None], axis=-1)  # (N, 24)
-    w = np.exp(-d / 0.08)
-    w[d > np.sort(d, axis=1)[:, 3:4]] = 0.0  # at most 4 joints per vertex, like SMPL
-    w /= w.sum(1, keepdims=True)
-    jreg = np.exp(-d.T / 0.05)
-    jreg /= jreg.sum(1, keepdims=True)
-    return SMPLModel(
-        v_template=v, shapedirs=rng.normal(0, 0.01, (n, 3, 10)),
-        posedirs=rng.normal(0, 0.002, (n, 3, 207)), J_regressor=jreg, weights=w,
-        parents=SMPL_PARENTS, faces=np.concatenate(faces),
-    )  # fmt: skip
-
 
 def start_xvfb() -> subprocess.Popen | None:
     if os.environ.get("DISPLAY"):
@@ -181,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     xvfb = start_xvfb()
     try:
+        from smplmocap._synthetic import synthetic_model
         from smplmocap.render import LoadedTrial, MotionSequence, load_trial
         from smplmocap.smpl_motion import SMPLMotion
         from smplmocap.viewer import Viewer
