@@ -5,20 +5,24 @@ Only the command line (:mod:`smplmocap.cli`) turns these into a one-line message
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
 
 class SmplmocapError(Exception):
     """Base class of every error this package raises on purpose."""
 
 
-class AcclaimParseError(SmplmocapError, ValueError):
-    """An ASF or AMC file that does not follow the Acclaim format.
+class LocatedError(SmplmocapError, ValueError):
+    """Bad content at a place in an input file: the message starts ``path:line: ``.
 
-    The message names the file, the line number (1-based) and what was expected.
+    ``path`` (None for text given directly, shown as ``<text>``), ``line`` (1-based, or None)
+    and ``reason`` (the message without the location) are kept as attributes. Base of the
+    parse errors of every text format read here.
     """
 
-    def __init__(self, message: str, *, path: str | Path | None = None, line: int | None = None):
+    def __init__(
+        self, message: str, *, path: str | os.PathLike[str] | None = None, line: int | None = None
+    ):
         self.path = str(path) if path is not None else None
         self.line = line
         where = self.path or "<text>"
@@ -26,6 +30,13 @@ class AcclaimParseError(SmplmocapError, ValueError):
             where = f"{where}:{line}"
         super().__init__(f"{where}: {message}")
         self.reason = message
+
+
+class AcclaimParseError(LocatedError):
+    """An ASF or AMC file that does not follow the Acclaim format.
+
+    The message names the file, the line number (1-based) and what was expected.
+    """
 
 
 class ModelFormatError(SmplmocapError, ValueError):

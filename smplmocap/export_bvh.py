@@ -41,7 +41,7 @@ from ._export_util import (
     up_rotation,
 )
 from ._io import atomic_open, check_writable
-from .errors import SmplmocapError
+from .errors import LocatedError
 
 log = logging.getLogger(__name__)
 
@@ -52,19 +52,8 @@ JOINT_CHANNELS = ("Zrotation", "Xrotation", "Yrotation")
 _UNITS = {"m": 1.0, "cm": 100.0}
 
 
-class BVHParseError(SmplmocapError, ValueError):
+class BVHParseError(LocatedError):
     """A BVH file that does not follow the format; the message names the file and line."""
-
-    def __init__(
-        self, message: str, *, path: str | os.PathLike[str] | None = None, line: int | None = None
-    ):
-        self.path = str(path) if path is not None else None
-        self.line = line
-        where = self.path or "<text>"
-        if line is not None:
-            where = f"{where}:{line}"
-        super().__init__(f"{where}: {message}")
-        self.reason = message
 
 
 def _depth_first(parents: NDArray[np.int64]) -> list[int]:
