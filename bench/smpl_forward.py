@@ -48,21 +48,28 @@ def synthetic_smpl(seed: int = 0) -> SMPLModel:
     )  # fmt: skip
 
 
-def median_time(fn, *, repeat: int, min_time: float = 0.2) -> float:
-    """Median over ``repeat`` runs of the time of one call (each run loops for >= min_time)."""
-    fn()  # warm up
-    times = []
+def time_per_call(fn, *, min_time: float = 0.2) -> float:
+    """Seconds per call of ``fn``, from a loop that runs for at least ``min_time`` (>= 1 call)."""
+    n = 0
+    t0 = time.perf_counter()
+    while True:
+        fn()
+        n += 1
+        dt = time.perf_counter() - t0
+        if dt >= min_time:
+            return dt / n
+
+
+def interleaved_medians(fns: list, *, repeat: int, min_time: float = 0.2) -> list[list[float]]:
+    """Time every function ``repeat`` times, alternating between them (so that load from other
+    processes on a noisy machine hits all of them alike); returns the per-run times of each."""
+    for fn in fns:
+        fn()  # warm up
+    runs: list[list[float]] = [[] for _ in fns]
     for _ in range(repeat):
-        n = 0
-        t0 = time.perf_counter()
-        while True:
-            fn()
-            n += 1
-            dt = time.perf_counter() - t0
-            if dt >= min_time:
-                break
-        times.append(dt / n)
-    return statistics.median(times)
+        for i, fn in enumerate(fns):
+            runs[i].append(time_per_call(fn, min_time=min_time))
+    return runs
 
 
 def blas_info() -> str:
@@ -79,17 +86,18 @@ def blas_info() -> str:
 
 
 def bench_batch(b: int, ours: SMPLModel, model_file: Path, rng, repeat: int, have_smplx: bool):
-    """(batch, seconds per call for smplmocap, seconds per call for smplx or None)."""
+    """(batch, per-run seconds per call for smplmocap, the same for smplx or None), interleaved."""
     pose = (rng.normal(scale=0.4, size=(b, 72))).astype(np.float32)
     betas = rng.normal(size=10).astype(np.float32)
     trans = rng.normal(size=(b, 3)).astype(np.float32)
     big = b >= 1000
+    min_time = 0.0 if big else 0.2
     if b == 1:
-        t_ours = median_time(lambda: ours.pose_frame(pose[0], betas, trans[0]), repeat=repeat)
+        run_ours = lambda: ours.pose_frame(pose[0], betas, trans[0])
     else:
-        t_ours = median_time(lambda: ours.forward(pose, betas, trans), repeat=repeat,
-                             min_time=0.0 if big else 0.2)  # fmt: skip
+        run_ours = lambda: ours.forward(pose, betas, trans)
     if not have_smplx:
+        (t_ours,) = interleaved_medians([run_ours], repeat=repeat, min_time=min_time)
         return b, t_ours, None
     import smplx
     import torch
@@ -108,9 +116,12 @@ def bench_batch(b: int, ours: SMPLModel, model_file: Path, rng, repeat: int, hav
     ref_v = run_ref().vertices.numpy()
     mine = ours.forward(pose, betas, trans).vertices
     err = float(np.abs(ref_v - mine).max())
+    if b == 1:
+        err = max(err, float(np.abs(ref_v[0] - ours.pose_frame(pose[0], betas, trans[0])[0]).max()))
     if err > 1e-4:
         raise SystemExit(f"smplx and smplmocap disagree by {err} m at batch {b}")
-    t_ref = median_time(run_ref, repeat=2 if big else repeat, min_time=0.0 if big else 0.2)
+    t_ours, t_ref = interleaved_medians([run_ours, run_ref], repeat=3 if big else repeat,
+                                        min_time=min_time)  # fmt: skip
     return b, t_ours, t_ref
 
 
@@ -173,20 +184,48 @@ def _run(args: argparse.Namespace, repeat: int, tmp: Path) -> int:
         rows.append(bench_batch(b, ours, model_file, rng, repeat, have_smplx))
         print(f"  batch {b}: done", flush=True)
     print()
+    print(f"medians of {repeat} interleaved runs (3 at batch >= 1000); load average now "
+          f"{os.getloadavg()[0]:.2f}")  # fmt: skip
     print("| batch | smplmocap fps | smplmocap ms/call | smplx fps | smplx ms/call | ratio |")
     print("|---:|---:|---:|---:|---:|---:|")
-    for b, t_ours, t_ref in rows:
-        fps = b / t_ours
+    med = {}
+    for b, runs_ours, runs_ref in rows:
+        t_ours = statistics.median(runs_ours)
+        t_ref = None if runs_ref is None else statistics.median(runs_ref)
+        med[b] = (t_ours, t_ref)
         if t_ref is None:
-            print(f"| {b} | {fps:,.0f} | {t_ours * 1e3:.3f} | n/a | n/a | n/a |")
+            print(f"| {b} | {b / t_ours:,.0f} | {t_ours * 1e3:.3f} | n/a | n/a | n/a |")
         else:
-            print(f"| {b} | {fps:,.0f} | {t_ours * 1e3:.3f} | {b / t_ref:,.0f} | {t_ref * 1e3:.3f} | "
+            print(f"| {b} | {b / t_ours:,.0f} | {t_ours * 1e3:.3f} | {b / t_ref:,.0f} | {t_ref * 1e3:.3f} | "
                   f"{t_ref / t_ours:.2f}x |")  # fmt: skip
+    print()
+    print("run-to-run spread of smplmocap (min / max ms per call): " + "; ".join(
+        f"batch {b}: {min(r) * 1e3:.3f} / {max(r) * 1e3:.3f}" for b, r, _ in rows))  # fmt: skip
     peak, size = memory_10k(ours)
     print()
     print(f"10,000 frames in one forward call: peak {peak:,.0f} MB traced (the result itself is {size:,.0f} MB)")
     print("batch 1 uses SMPLModel.pose_frame (the viewer's per-frame path); others SMPLModel.forward.")
-    print("targets: >= 2x smplx at every batch, >= 8000 fps batched, <= 0.5 ms single frame")
+    print()
+    print("targets (medians above):")
+    verdicts = []
+    if 1 in med:
+        t1 = med[1][0] * 1e3
+        verdicts.append((t1 <= 0.5, f"single frame <= 0.5 ms: {t1:.3f} ms"))
+    for b in (256, 4096):
+        if b in med:
+            fps = b / med[b][0]
+            verdicts.append((fps >= 8000, f">= 8,000 frames/s at batch {b}: {fps:,.0f}"))
+    if have_smplx:
+        for b, (t_ours, t_ref) in med.items():
+            verdicts.append((t_ref / t_ours >= 2.0, f">= 2x smplx at batch {b}: {t_ref / t_ours:.2f}x"))
+    else:
+        print("  (smplx not installed: the ratio targets were not measured)")
+    for ok, text in verdicts:
+        print(f"  {'PASS' if ok else 'FAIL'}  {text}")
+    if peak > 2000:
+        print(f"  FAIL  10,000 frames in well under 2 GB: {peak:,.0f} MB")
+    else:
+        print(f"  PASS  10,000 frames in well under 2 GB: {peak:,.0f} MB")
     return 0
 
 
