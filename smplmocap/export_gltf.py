@@ -109,16 +109,16 @@ def top_weights(
 def vertex_normals(
     vertices: NDArray[np.floating], faces: NDArray[np.integer]
 ) -> NDArray[np.float32]:
-    """(N, 3) unit vertex normals, area-weighted from the faces; unused vertices get +Y."""
+    """(N, 3) unit vertex normals, area-weighted from the faces; unused vertices get +Y.
+
+    :func:`smplmocap.smpl_model.vertex_normals` in float64, with the zero normals of vertices in
+    no face replaced by +Y (glTF requires unit normals), renormalised after the float32 cast.
+    """
+    from .smpl_model import vertex_normals as smooth_normals
+
     v = np.asarray(vertices, dtype=np.float64)  # (N, 3)
-    f = np.asarray(faces, dtype=np.int64)  # (M, 3)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # (M, 3), |fn| = 2 area
-    n = np.zeros_like(v)
-    for c in range(3):  # accumulate the face normal on its three corners
-        for axis in range(3):
-            n[:, axis] += np.bincount(f[:, c], weights=fn[:, axis], minlength=v.shape[0])
-    length = np.linalg.norm(n, axis=1, keepdims=True)  # (N, 1)
-    n = np.where(length > 1e-20, n / np.where(length > 1e-20, length, 1.0), [0.0, 1.0, 0.0])
+    n = smooth_normals(v, np.asarray(faces, dtype=np.int64))  # (N, 3), (0, 0, 0) where unused
+    n[~np.any(n != 0.0, axis=1)] = (0.0, 1.0, 0.0)
     n32 = n.astype(np.float32)
     return n32 / np.linalg.norm(n32, axis=1, keepdims=True)
 
