@@ -36,10 +36,11 @@ def up_rotation(up: str) -> NDArray[np.float64]:
     raise ExportError(f"up axis must be 'y' or 'z', got {up!r}")
 
 
-def parse_frames(spec: str | slice | None) -> slice:
+def parse_frames(spec: str | slice | None, *, name: str = "frames") -> slice:
     """``"START:STOP[:STEP]"`` (Python slice syntax, parts may be empty) -> ``slice``.
 
     ``None`` or ``""`` means every frame. A single integer ``"K"`` means frame K only.
+    ``name`` starts the error messages (the CLI option, e.g. ``"--frames"``).
     """
     if spec is None or isinstance(spec, slice):
         return spec if isinstance(spec, slice) else slice(None)
@@ -48,17 +49,17 @@ def parse_frames(spec: str | slice | None) -> slice:
         return slice(None)
     parts = text.split(":")
     if len(parts) > 3:
-        raise ExportError(f"frames {spec!r}: expected START:STOP[:STEP]")
+        raise ExportError(f"{name} {spec!r}: expected START:STOP[:STEP]")
     try:
         nums = [int(p) if p.strip() else None for p in parts]
     except ValueError:
-        raise ExportError(f"frames {spec!r}: expected integers in START:STOP[:STEP]") from None
+        raise ExportError(f"{name} {spec!r}: expected integers in START:STOP[:STEP]") from None
     if len(nums) == 1:
         k = nums[0]
         assert k is not None
         return slice(k, k + 1 if k != -1 else None)
     if len(nums) == 3 and nums[2] is not None and nums[2] <= 0:
-        raise ExportError(f"frames {spec!r}: STEP must be positive")
+        raise ExportError(f"{name} {spec!r}: STEP must be positive")
     return slice(*nums)
 
 

@@ -1319,21 +1319,14 @@ class OffscreenContext:
 
 
 def parse_frames(spec: str | None) -> slice:
-    """``"START:STOP[:STEP]"`` (capture frames, Python slice rules, parts may be empty) -> slice."""
-    if spec is None or spec == "":
-        return slice(None)
-    parts = spec.split(":")
-    if len(parts) not in (1, 2, 3):
-        raise ValueError(f"--frames {spec!r}: expected START:STOP[:STEP]")
-    try:
-        vals = [int(p) if p.strip() else None for p in parts]
-    except ValueError:
-        raise ValueError(f"--frames {spec!r}: expected integers as START:STOP[:STEP]") from None
-    if len(vals) == 1:
-        return slice(vals[0], vals[0] + 1 if vals[0] is not None else None)
-    if len(vals) == 3 and vals[2] is not None and vals[2] <= 0:
-        raise ValueError(f"--frames {spec!r}: STEP must be positive")
-    return slice(*vals)
+    """``"START:STOP[:STEP]"`` (capture frames, Python slice rules, parts may be empty) -> slice.
+
+    The exporters' parser (:func:`smplmocap.export.parse_frames`); errors are
+    :class:`~smplmocap.export.ExportError` (a ``ValueError``) naming ``--frames``.
+    """
+    from ._export_util import parse_frames as parse
+
+    return parse(spec, name="--frames")
 
 
 def output_frame_indices(
