@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
 from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
+from .smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 from .smpl_motion import SMPLMotion
 
 __all__ = [
@@ -74,15 +75,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-SMPL_NAMES: tuple[str, ...] = (
-    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2",
-    "left_ankle", "right_ankle", "spine3", "left_foot", "right_foot", "neck", "left_collar",
-    "right_collar", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
-    "left_wrist", "right_wrist", "left_hand", "right_hand",
-)  # fmt: skip
-SMPL_PARENTS_DEFAULT = np.array(
-    [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
-)
+SMPL_NAMES = SMPL_JOINT_NAMES  # (24,) SMPL joint names, file order
+SMPL_PARENTS_DEFAULT = SMPL_PARENTS  # (24,) int64, read-only; for models without ``parents``
 
 #: SMPL joint -> the CMU ASF bone whose world rotation drives it.
 #: Spine: SMPL spine1/2/3 <- lowerback/upperback/thorax, neck <- lowerneck, head <- head
