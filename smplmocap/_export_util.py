@@ -63,6 +63,20 @@ def parse_frames(spec: str | slice | None, *, name: str = "frames") -> slice:
     return slice(*nums)
 
 
+def output_file(path: str | Path, suffix: str, kind: str, *, overwrite: bool = False) -> Path:
+    """Check a single-file export target: name ends in ``suffix`` (e.g. ``".bvh"``), is not a
+    folder, and does not exist unless ``overwrite``. ``kind`` names the format in the message."""
+    from ._io import check_writable
+
+    p = Path(path)
+    if p.suffix.lower() != suffix:
+        raise ExportError(f"{p}: a {kind} file name must end in {suffix}")
+    if p.is_dir():
+        raise ExportError(f"{p}: is a directory, expected a {suffix} file name")
+    check_writable(p, overwrite=overwrite)
+    return p
+
+
 def frame_indices(spec: str | slice | None, num_frames: int) -> NDArray[np.int64]:
     """Indices (K,) selected by ``spec`` out of ``num_frames``; raises if the selection is empty."""
     sl = parse_frames(spec)

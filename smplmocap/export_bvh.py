@@ -36,11 +36,12 @@ from ._export_util import (
     ExportError,
     RestBody,
     load_model,
+    output_file,
     prepare_motion,
     rest_body,
     up_rotation,
 )
-from ._io import atomic_open, check_writable
+from ._io import atomic_open
 from .errors import LocatedError
 
 log = logging.getLogger(__name__)
@@ -197,12 +198,7 @@ def export_bvh(
     overwrite: bool = False,
 ) -> Path:
     """Write ``motion`` as BVH (see the module docstring); atomic, refuses to overwrite by default."""
-    p = Path(path)
-    if p.suffix.lower() != ".bvh":
-        raise ExportError(f"{p}: a BVH file name must end in .bvh")
-    if p.is_dir():
-        raise ExportError(f"{p}: is a directory, expected a .bvh file name")
-    check_writable(p, overwrite=overwrite)
+    p = output_file(path, ".bvh", "BVH", overwrite=overwrite)
     text = bvh_text(motion, model, units=units, up=up, frames=frames)
     with atomic_open(p, "w", overwrite=overwrite, encoding="ascii", newline="\n") as fh:
         fh.write(text)

@@ -46,6 +46,7 @@ from ._export_util import (
     RestBody,
     default_name,
     load_model,
+    output_file,
     prepare_motion,
     rest_body,
     up_rotation,
@@ -363,14 +364,7 @@ def export_glb(
     Atomic (temporary file + rename); refuses an existing ``path`` unless ``overwrite``.
     See the module docstring for the contents and :func:`build_gltf` for the arguments.
     """
-    p = Path(path)
-    if p.suffix.lower() != ".glb":
-        raise ExportError(f"{p}: a binary glTF file name must end in .glb")
-    if p.is_dir():
-        raise ExportError(f"{p}: is a directory, expected a .glb file name")
-    from ._io import check_writable
-
-    check_writable(p, overwrite=overwrite)
+    p = output_file(path, ".glb", "binary glTF", overwrite=overwrite)
     g = build_gltf(
         motion, model, up=up, frames=frames, interpolation=interpolation, name=name,
         pose_correctives=pose_correctives,
