@@ -6,6 +6,7 @@ Only NumPy and SciPy are imported here (core rule); the glTF writer imports pygl
 from __future__ import annotations
 
 import logging
+import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -63,7 +64,9 @@ def parse_frames(spec: str | slice | None, *, name: str = "frames") -> slice:
     return slice(*nums)
 
 
-def output_file(path: str | Path, suffix: str, kind: str, *, overwrite: bool = False) -> Path:
+def output_file(
+    path: str | os.PathLike[str], suffix: str, kind: str, *, overwrite: bool = False
+) -> Path:
     """Check a single-file export target: name ends in ``suffix`` (e.g. ``".bvh"``), is not a
     folder, and does not exist unless ``overwrite``. ``kind`` names the format in the message."""
     from ._io import check_writable
