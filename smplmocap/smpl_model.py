@@ -790,6 +790,13 @@ class SMPLModel:
         self._j_regressor_t = np.ascontiguousarray(self.J_regressor.T)  # (N, 24)
         self._j_template = self.J_regressor @ self.v_template  # (24, 3)
         self._joint_shapedirs = np.einsum("kn,nib->kib", self.J_regressor, self.shapedirs)
+        # constants of the single-frame path (pose_frame)
+        self._chain_steps = _doubling_steps(self.parents)
+        self._eye4 = np.eye(4, dtype=self.dtype)
+        self._eye9 = np.eye(3, dtype=self.dtype).reshape(9)
+        self._unit_row = np.array([0.0, 0.0, 0.0, 1.0], dtype=self.dtype)
+        self._eye34 = np.zeros((NUM_JOINTS, 3, 4), dtype=self.dtype)  # [I | 0] per joint
+        self._eye34[:, [0, 1, 2], [0, 1, 2]] = 1.0
         self._incidence: sp.csr_matrix | None = None
         self._shape_cache: tuple[bytes, NDArray, NDArray] | None = None
         self._aug_cache: tuple[NDArray, NDArray] | None = None
@@ -1203,11 +1210,12 @@ class SMPLModel:
         Returns vertices (N, 3) and joints (24, 3), metres.
         """
         p = np.asarray(pose)
+        dt = self.dtype
         if p.shape in ((NUM_JOINTS * 3,), (NUM_JOINTS, 3)):
             rot = Rotation.from_rotvec(p.reshape(NUM_JOINTS, 3).astype(np.float64)).as_matrix()
-            rot = rot.astype(self.dtype)  # (24, 3, 3)
+            rot = rot.astype(dt)  # (24, 3, 3)
         elif p.shape == (NUM_JOINTS, 3, 3):
-            rot = p.astype(self.dtype)
+            rot = p.astype(dt)
         else:
             raise ValueError(f"pose has shape {p.shape}, expected (72,), (24, 3) or (24, 3, 3)")
         if not np.isfinite(rot).all():
@@ -1215,38 +1223,61 @@ class SMPLModel:
         b = self._betas(betas)
         if b.ndim != 1:
             raise ValueError(f"betas have shape {b.shape}, expected ({self.num_betas},)")
-        v_shaped_t, rest_j = self._shaped(b)  # (3, N), (24, 3)
-        t = np.zeros(3, self.dtype) if trans is None else np.asarray(trans, self.dtype).reshape(3)
+        v_shaped_t, rest_j = self._shaped(b)  # (3, N), (24, 3): cached per betas
         n = self.num_vertices
-        # pose blend shapes (template folded in as the 208th row): one GEMV
+        # kinematic chain, G'_k = G'_parent S_k with S_k = [R_k | J_k - R_k J_k], by pointer
+        # doubling: 4 batched (25, 4, 4) products for SMPL's 9 levels (row 24 is the identity)
+        a = np.empty((NUM_JOINTS + 1, 4, 4), dtype=dt)  # (25, 4, 4)
+        a[:NUM_JOINTS, :3, :3] = rot
+        a[:NUM_JOINTS, :3, 3] = rest_j - (rot @ rest_j[:, :, None])[..., 0]
+        a[:NUM_JOINTS, 3] = self._unit_row
+        a[NUM_JOINTS] = self._eye4
+        for anc in self._chain_steps:  # a_k <- a_anc(k) a_k, anc(k) <- anc(anc(k))
+            a = a[anc] @ a
+        gp = a[:NUM_JOINTS]  # (24, 4, 4) G'_k
+        joints = (gp[:, :3, :3] @ rest_j[:, :, None])[..., 0] + gp[:, :3, 3]  # (24, 3) G'_k [J_k; 1]
+        d = gp[:, :3, :] - self._eye34  # (24, 3, 4) G'_k - [I | 0]
+        if trans is not None:
+            t = np.asarray(trans, dt).reshape(3)
+            d[:, :, 3] += t
+            joints += t
+        # blended transforms minus [I | 0] per vertex: (12, 24) @ (24, N) -> (4, 3, N) [column, row]
+        tb = (d.transpose(0, 2, 1).reshape(NUM_JOINTS, 12).T @ self._weights_t).reshape(4, 3, n)
+        # pose blend shapes (template folded in as the 208th row): one GEMV -> (3, N)
         if self._posedirs_zero:
             v_posed_t = v_shaped_t
         else:
-            feat1 = np.empty(NUM_POSE_FEATURES + 1, dtype=self.dtype)  # (208,)
-            feat1[:NUM_POSE_FEATURES] = (rot[1:] - np.eye(3, dtype=self.dtype)).reshape(-1)
+            feat1 = np.empty(NUM_POSE_FEATURES + 1, dtype=dt)  # (208,)
+            np.subtract(rot[1:].reshape(NUM_JOINTS - 1, 9), self._eye9,
+                        out=feat1[:NUM_POSE_FEATURES].reshape(NUM_JOINTS - 1, 9))  # fmt: skip
             feat1[NUM_POSE_FEATURES] = 1.0
             v_posed_t = (feat1 @ self._augmented_posedirs(v_shaped_t)).reshape(3, n)  # (3, N)
-        # kinematic chain, G'_k = G'_parent S_k with S_k = [R_k | J_k - R_k J_k]
-        S = np.zeros((NUM_JOINTS, 4, 4), dtype=self.dtype)  # (24, 4, 4)
-        S[:, :3, :3] = rot
-        S[:, :3, 3] = rest_j - np.einsum("kij,kj->ki", rot, rest_j)
-        S[:, 3, 3] = 1.0
-        gp = S  # updated in place, parents first
-        par = self.parents
-        for k in range(1, NUM_JOINTS):
-            gp[k] = gp[par[k]] @ S[k]
-        joints = np.einsum("kij,kj->ki", gp[:, :3, :3], rest_j) + gp[:, :3, 3] + t  # (24, 3)
-        # skinning: (12, 24) @ (24, N) blended transforms minus [I | 0], then multiply-adds
-        d = gp[:, :3, :].copy()  # (24, 3, 4)
-        d[:, :, 3] += t
-        d[:, 0, 0] -= 1.0
-        d[:, 1, 1] -= 1.0
-        d[:, 2, 2] -= 1.0
-        tb = (d.transpose(2, 1, 0).reshape(12, NUM_JOINTS) @ self._weights_t).reshape(4, 3, n)
-        acc = tb[3] + v_posed_t  # (3, N)
-        for j in range(3):
-            acc += tb[j] * v_posed_t[j]
-        return np.ascontiguousarray(acc.T), joints
+        # v' = v + (T - [I|0]) [v; 1]: rotation part in one einsum, then translation and v
+        acc = np.einsum("jrn,jn->rn", tb[:3], v_posed_t)  # (3, N)
+        acc += tb[3]
+        acc += v_posed_t
+        verts = np.empty((n, 3), dtype=dt)  # (N, 3): three strided row writes beat acc.T.copy()
+        for r in range(3):
+            verts[:, r] = acc[r]
+        return verts, joints
+
+
+def _doubling_steps(parents: NDArray) -> tuple[NDArray[np.intp], ...]:
+    """Ancestor tables for composing transforms down a tree by pointer doubling.
+
+    parents : (K,) with -1 for the root. Index K stands for the identity. Step s holds, for every
+    joint, its 2**s-th ancestor (K once past the root); applying ``a = a[anc] @ a`` for each
+    step in turn turns local transforms into root-to-joint products. ceil(log2(depth + 1)) steps.
+    """
+    k = len(parents)
+    anc = np.append(np.where(np.asarray(parents) < 0, k, parents), k).astype(np.intp)  # (K+1,)
+    steps = []
+    while np.any(anc[:k] != k):
+        steps.append(anc.copy())
+        anc = anc[anc]
+    for s in steps:
+        s.setflags(write=False)
+    return tuple(steps)
 
 
 def _chunks(lo: int, hi: int, size: int) -> Iterator[slice]:
