@@ -283,50 +283,22 @@ def _single_threaded_blas() -> Iterator[bool]:
                 set_(_BLAS_STATE["saved"])
 
 
-def _skin_elementwise(
-    tb: NDArray, v_posed_t: NDArray, out: NDArray, start: int, stop: int, base: int, block: int
-) -> None:
-    """Multiply-adds of linear blend skinning for frames [start, stop).
-
-    tb : (S, 4, 3, N) blended transforms of frames base .. base+S (column j, row r);
-    v_posed_t : (3, N) shared or (F, 3, N); out : (F, N, 3). Works in blocks of ``block`` frames
-    that fit in cache.
-    """
-    n = tb.shape[-1]
-    shared = v_posed_t.ndim == 2
-    bsz = max(1, min(block, stop - start))
-    acc = np.empty((bsz, 3, n), dtype=out.dtype)  # (B, 3, N)
-    tmp = np.empty_like(acc)
-    for s in range(start, stop, bsz):
-        e = min(s + bsz, stop)
-        m = e - s
-        t = tb[s - base : e - base]  # (B, 4, 3, N)
-        a, b = acc[:m], tmp[:m]
-        vb = v_posed_t if shared else v_posed_t[s:e]  # (3, N) or (B, 3, N)
-        np.add(t[:, 3], vb, out=a)  # translation column + rest position
-        for j in range(3):  # rotation columns
-            vj = vb[None, j : j + 1] if shared else vb[:, j : j + 1]  # (1|B, 1, N)
-            np.multiply(t[:, j], vj, out=b)
-            a += b
-        for r in range(3):  # (B, 3, N) -> (B, N, 3), one strided write per coordinate
-            out[s:e, :, r] = a[:, r]
-
-
 def _skin_t(
     weights_t: NDArray,
     rel: NDArray,
     v_posed_t: NDArray,
     out: NDArray,
     *,
-    block: int = 4,
-    sub: int = 32,
+    sub: int = 8,
 ) -> NDArray:
     """Linear blend skinning in the vertex-last layout (the fast path behind :func:`skin_vertices`).
 
     weights_t : (24, N); rel : (F, 24, 3, 4); v_posed_t : (F, 3, N) or (3, N); out : (F, N, 3).
     Written as v' = v + sum_k w_ik (G'_k - [I|0]) [v; 1]: equal to the paper's form since the
-    weights sum to 1, and exactly v for the zero pose. For every ``sub`` frames one GEMM gives
-    the per-vertex blended transforms, then the multiply-adds run in cache-sized blocks.
+    weights sum to 1, and exactly v for the zero pose. For every ``sub`` frames (sized so that the
+    blended transforms stay in cache, 8 x 12 x N floats = 2.6 MB for SMPL) one GEMM gives the
+    per-vertex blended transforms, one einsum applies their rotation parts, two adds the
+    translations and the rest positions, and three strided writes put the result in (F, N, 3).
     """
     f, k = rel.shape[:2]
     n = weights_t.shape[1]
@@ -334,13 +306,26 @@ def _skin_t(
     for r in range(3):
         d[:, r, r, :] -= 1.0  # subtract [I | 0]
     d = d.reshape(f * 12, k)  # (F*12, 24)
+    shared = v_posed_t.ndim == 2
     sub = max(1, min(sub, f))
     t = np.empty((sub * 12, n), dtype=out.dtype)  # (S*12, N)
+    acc = np.empty((sub, 3, n), dtype=out.dtype)  # (S, 3, N)
     for s in range(0, f, sub):
         e = min(s + sub, f)
-        # (S*12, 24) @ (24, N) -> per-vertex blended transforms (S, 4, 3, N)
-        tb = np.matmul(d[s * 12 : e * 12], weights_t, out=t[: (e - s) * 12]).reshape(e - s, 4, 3, n)
-        _skin_elementwise(tb, v_posed_t, out, s, e, s, block)
+        m = e - s
+        # (S*12, 24) @ (24, N) -> per-vertex blended transforms minus [I|0], (S, 4, 3, N)
+        tb = np.matmul(d[s * 12 : e * 12], weights_t, out=t[: m * 12]).reshape(m, 4, 3, n)
+        a = acc[:m]
+        if shared:  # (S, 3, N) = sum_j T[:, j, r] v[j]
+            np.einsum("bjrn,jn->brn", tb[:, :3], v_posed_t, out=a)
+            a += v_posed_t
+        else:
+            vb = v_posed_t[s:e]  # (S, 3, N)
+            np.einsum("bjrn,bjn->brn", tb[:, :3], vb, out=a)
+            a += vb
+        a += tb[:, 3]  # translation column
+        for r in range(3):  # (S, 3, N) -> (S, N, 3), one strided write per coordinate
+            out[s:e, :, r] = a[:, r]
     return out
 
 
