@@ -88,6 +88,9 @@ _REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights
 #: frames per chunk in :meth:`SMPLModel.forward` (about 40 MB of float32 temporaries per chunk for
 #: a 6890-vertex body; larger chunks keep the single-threaded pose-blend GEMMs efficient)
 DEFAULT_CHUNK = 256
+#: batches of at least this many frames per core run as one single-threaded pipeline per core;
+#: smaller ones as one pipeline with BLAS's own threads (measured faster up to ~512 frames on 2 cores)
+_PIPELINE_MIN_FRAMES = 512
 
 
 # --------------------------------------------------------------------------------------------
@@ -1039,9 +1042,9 @@ class SMPLModel:
         chunk : frames per chunk (bounds the temporaries; the result arrays hold all frames).
         Returns :class:`SMPLOutput` (vertices (F, N, 3), joints (F, 24, 3), glob_transforms (F, 24, 4, 4)).
 
-        Batches of 256 frames or more on a multi-core machine run as one pipeline per core (2 by
-        default; ``SMPLMOCAP_THREADS=1`` turns it off), with NumPy's OpenBLAS switched to one
-        thread for the duration of the call and restored afterwards. Smaller batches run in
+        Batches of ``_PIPELINE_MIN_FRAMES`` (512) frames per core or more on a multi-core machine
+        run as one pipeline per core (2 by default; ``SMPLMOCAP_THREADS=1`` turns it off), with
+        NumPy's OpenBLAS switched to one thread for the call and restored afterwards. Smaller batches run in
         this thread with BLAS's own threads.
         """
         rotmats, _ = self._rotmats(pose)
@@ -1073,7 +1076,7 @@ class SMPLModel:
                 glob[s] = self._lbs_chunk(rotmats[s], vs, rj, t[s], verts[s])
 
         workers = _default_workers()
-        if workers > 1 and f >= 128 * workers:  # smaller batches: one pipeline, threaded GEMMs
+        if workers > 1 and f >= _PIPELINE_MIN_FRAMES * workers:  # smaller: one pipeline, threaded GEMMs
             if shared and not self._posedirs_zero:
                 self._augmented_posedirs(v_shaped_t)  # build the shared cache before the threads
             with _single_threaded_blas() as ok:

@@ -342,7 +342,7 @@ def test_threaded_batches_match_serial_and_restore_blas_threads(monkeypatch):
     from smplmocap import smpl_model
 
     model = synthetic_model(n=80, dtype=np.float32)
-    frames = 3 * 128 + 5  # enough frames for three threads
+    frames = 3 * smpl_model._PIPELINE_MIN_FRAMES + 5  # enough frames for three pipelines
     pose = RNG.normal(scale=0.5, size=(frames, 72))
     betas = RNG.normal(size=10)
     fns = smpl_model._numpy_openblas()
@@ -367,8 +367,10 @@ def test_threaded_forward_works_in_a_forked_child():
 
     if not hasattr(os, "fork"):
         pytest.skip("no fork on this platform")
+    from smplmocap import smpl_model
+
     model = synthetic_model(n=30, dtype=np.float32)
-    pose = RNG.normal(scale=0.5, size=(600, 72))
+    pose = RNG.normal(scale=0.5, size=(2 * smpl_model._PIPELINE_MIN_FRAMES + 88, 72))
     os.environ["SMPLMOCAP_THREADS"] = "2"
     try:
         want = model.forward(pose).vertices  # creates the pool in this process
@@ -382,3 +384,27 @@ def test_threaded_forward_works_in_a_forked_child():
 
 def _forward_in_child(model, pose):
     return model.forward(pose).vertices
+
+
+def test_pointer_doubling_chain_matches_parent_by_parent_products():
+    """pose_frame composes transforms by pointer doubling; check it on random trees of any depth
+    against the obvious loop G_k = G_parent(k) A_k."""
+    from smplmocap.smpl_model import _doubling_steps
+
+    for depth_bias in (0.0, 0.9):  # bushy trees and long chains
+        k = 24
+        parents = np.array([-1] + [j - 1 if RNG.random() < depth_bias else int(RNG.integers(0, j))
+                                   for j in range(1, k)])  # fmt: skip
+        local = RNG.normal(size=(k, 4, 4))
+        want = local.copy()
+        for j in range(1, k):
+            want[j] = want[parents[j]] @ local[j]
+        a = np.concatenate([local, np.eye(4)[None]])  # row k: the identity
+        steps = _doubling_steps(parents)
+        for anc in steps:
+            a = a[anc] @ a
+        np.testing.assert_allclose(a[:k], want, rtol=1e-9, atol=1e-9)
+        depth = np.zeros(k, int)
+        for j in range(1, k):
+            depth[j] = depth[parents[j]] + 1
+        assert len(steps) == int(np.ceil(np.log2(depth.max() + 1)))
