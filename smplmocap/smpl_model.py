@@ -41,7 +41,6 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 from ._io import atomic_open
 from .errors import ModelFormatError
@@ -89,7 +88,7 @@ _REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights
 #: a 6890-vertex body; larger chunks keep the single-threaded pose-blend GEMMs efficient)
 DEFAULT_CHUNK = 256
 #: batches of at least this many frames per core run as one single-threaded pipeline per core;
-#: smaller ones as one pipeline with BLAS's own threads (measured faster up to ~512 frames on 2 cores)
+#: smaller ones as one pipeline with BLAS's own threads (measured faster below ~1024 frames on 2 cores)
 _PIPELINE_MIN_FRAMES = 512
 
 
@@ -129,6 +128,29 @@ def batch_rodrigues(rotvecs: ArrayLike, *, dtype: Any = None) -> NDArray[np.floa
     out[..., 1, 2] = b * yz - a * x
     out[..., 2, 1] = b * yz + a * x
     return out.astype(dtype, copy=False)
+
+
+_K_INDEX = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])  # omega component in each entry of [omega]_x
+_K_SIGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
+_EYE9 = np.eye(3).reshape(9)
+
+
+def _rodrigues_small(rotvecs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rodrigues' formula for a few rotation vectors (K, 3) float64 in ~15 NumPy calls.
+
+    ``R = (1 - b t^2) I + a [omega]_x + b omega omega^T`` (the same a, b and Taylor limits as
+    :func:`batch_rodrigues`); the single-frame path uses it because it touches less code than
+    SciPy's ``Rotation`` (whose array-API layer dominates for 24 vectors). Returns (K, 3, 3).
+    """
+    t2 = np.einsum("ij,ij->i", rotvecs, rotvecs)  # (K,) squared angles
+    small = t2 < 1e-12
+    t = np.sqrt(np.where(small, 1.0, t2))
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(t) / t)  # (K,)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(t)) / (t * t))  # (K,)
+    out = (rotvecs[:, :, None] * rotvecs[:, None, :]).reshape(-1, 9) * b[:, None]  # b omega omega^T
+    out += (rotvecs[:, _K_INDEX] * _K_SIGN) * a[:, None]  # a [omega]_x
+    out += (1.0 - b * t2)[:, None] * _EYE9
+    return out.reshape(-1, 3, 3)
 
 
 def shape_blend(
@@ -298,10 +320,10 @@ def _skin_t(
 
     weights_t : (24, N); rel : (F, 24, 3, 4); v_posed_t : (F, 3, N) or (3, N); out : (F, N, 3).
     Written as v' = v + sum_k w_ik (G'_k - [I|0]) [v; 1]: equal to the paper's form since the
-    weights sum to 1, and exactly v for the zero pose. For every ``sub`` frames (sized so that the
-    blended transforms stay in cache, 8 x 12 x N floats = 2.6 MB for SMPL) one GEMM gives the
-    per-vertex blended transforms, one einsum applies their rotation parts, two adds the
-    translations and the rest positions, and three strided writes put the result in (F, N, 3).
+    weights sum to 1, and exactly v for the zero pose. For every ``sub`` frames (8 measured best
+    on 2 cores for SMPL: 12 x 8 x N floats, 2.6 MB) one GEMM gives the per-vertex blended
+    transforms, one einsum applies their rotation parts, two adds the translations and the rest
+    positions, and three strided writes put the result in (F, N, 3) without a transpose copy.
     """
     f, k = rel.shape[:2]
     n = weights_t.shape[1]
@@ -1042,10 +1064,10 @@ class SMPLModel:
         chunk : frames per chunk (bounds the temporaries; the result arrays hold all frames).
         Returns :class:`SMPLOutput` (vertices (F, N, 3), joints (F, 24, 3), glob_transforms (F, 24, 4, 4)).
 
-        Batches of ``_PIPELINE_MIN_FRAMES`` (512) frames per core or more on a multi-core machine
-        run as one pipeline per core (2 by default; ``SMPLMOCAP_THREADS=1`` turns it off), with
-        NumPy's OpenBLAS switched to one thread for the call and restored afterwards. Smaller batches run in
-        this thread with BLAS's own threads.
+        Batches of ``_PIPELINE_MIN_FRAMES`` (512) frames per core or more (1024 on 2 cores) run as
+        one pipeline per core (2 by default; ``SMPLMOCAP_THREADS=1`` turns it off), with NumPy's
+        OpenBLAS switched to one thread for the call and restored afterwards. Smaller batches run
+        in this thread with BLAS's own threads (measured faster below ~1024 frames on 2 cores).
         """
         rotmats, _ = self._rotmats(pose)
         f = rotmats.shape[0]
@@ -1196,12 +1218,15 @@ class SMPLModel:
 
         pose : (72,) | (24, 3) axis-angle or (24, 3, 3) rotation matrices; betas (B,); trans (3,).
         Returns vertices (N, 3) and joints (24, 3), metres.
+
+        For a 6890-vertex SMPL with dense pose blend shapes most of the time is the (208,) @
+        (208, 3N) GEMV over 17 MB of float32 posedirs, which is memory-bound (about 0.35 ms on 2
+        cores with OpenBLAS's two threads); the rest is about 30 NumPy calls.
         """
         p = np.asarray(pose)
         dt = self.dtype
         if p.shape in ((NUM_JOINTS * 3,), (NUM_JOINTS, 3)):
-            rot = Rotation.from_rotvec(p.reshape(NUM_JOINTS, 3).astype(np.float64)).as_matrix()
-            rot = rot.astype(dt)  # (24, 3, 3)
+            rot = _rodrigues_small(p.reshape(NUM_JOINTS, 3).astype(np.float64)).astype(dt)  # (24, 3, 3)
         elif p.shape == (NUM_JOINTS, 3, 3):
             rot = p.astype(dt)
         else:

@@ -408,3 +408,20 @@ def test_pointer_doubling_chain_matches_parent_by_parent_products():
         for j in range(1, k):
             depth[j] = depth[parents[j]] + 1
         assert len(steps) == int(np.ceil(np.log2(depth.max() + 1)))
+
+
+def test_small_rodrigues_matches_transforms3d_and_exact_identity():
+    """The single-frame path's Rodrigues: an independent oracle (transforms3d), tiny angles, zero."""
+    import transforms3d.axangles as t3d
+
+    from smplmocap.smpl_model import _rodrigues_small
+
+    rv = RNG.normal(scale=1.5, size=(24, 3))
+    rv[3] = 0.0
+    rv[4] = [1e-9, -2e-9, 3e-9]
+    got = _rodrigues_small(rv)
+    for k in range(24):
+        angle = np.linalg.norm(rv[k])
+        want = np.eye(3) if angle == 0 else t3d.axangle2mat(rv[k] / angle, angle)
+        np.testing.assert_allclose(got[k], want, atol=1e-12)
+    np.testing.assert_array_equal(got[3], np.eye(3))
