@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import DisplayUnavailableError, MissingDependencyError, RetargetError
-from .smpl_model import _single_threaded_blas, batch_rodrigues, face_vertex_matrix, vertex_normals
+from .smpl_model import batch_rodrigues, face_vertex_matrix, single_threaded_blas, vertex_normals
 
 log = logging.getLogger(__name__)
 
@@ -187,7 +187,7 @@ class BodyPoser:
 
         Returns vertices (N, 3) float32 and joints (24, 3) float32 (posed, translated).
         """
-        with _single_threaded_blas():
+        with single_threaded_blas():
             verts, joints = self.model.pose_frame(rotvecs, self.betas, trans)  # (N, 3), (24, 3)
         return verts.astype(np.float32, copy=False), joints.astype(np.float32, copy=False)
 

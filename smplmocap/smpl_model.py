@@ -60,6 +60,7 @@ __all__ = [
     "pose_feature",
     "safe_load_pickle",
     "shape_blend",
+    "single_threaded_blas",
     "skin_vertices",
     "vertex_normals",
 ]
@@ -287,7 +288,7 @@ def _numpy_openblas() -> tuple[Any, Any] | None:
 
 
 @contextlib.contextmanager
-def _single_threaded_blas() -> Iterator[bool]:
+def single_threaded_blas() -> Iterator[bool]:
     """Make NumPy's OpenBLAS single-threaded for the block; yields False if that is not possible."""
     fns = _numpy_openblas()
     if fns is None:
@@ -1101,7 +1102,7 @@ class SMPLModel:
         if workers > 1 and f >= _PIPELINE_MIN_FRAMES * workers:  # smaller: one pipeline, threaded GEMMs
             if shared and not self._posedirs_zero:
                 self._augmented_posedirs(v_shaped_t)  # build the shared cache before the threads
-            with _single_threaded_blas() as ok:
+            with single_threaded_blas() as ok:
                 if ok:  # one single-threaded pipeline per core over contiguous frame ranges
                     bounds = np.linspace(0, f, workers + 1).round().astype(int)
                     jobs = [_pool(workers - 1).submit(run, int(lo), int(hi))
