@@ -41,7 +41,28 @@ _LAZY: dict[str, tuple[str, str]] = {
     "export_mesh_sequence": ("export", "export_mesh_sequence"),
 }
 
-__all__ = ["__version__", *_LAZY]
+__all__ = [
+    "CMU_JOINT_MAP",
+    "Bone",
+    "Imitator",
+    "Motion",
+    "SMPLModel",
+    "SMPLMotion",
+    "Skeleton",
+    "__version__",
+    "export_bvh",
+    "export_glb",
+    "export_mesh_sequence",
+    "fidelity",
+    "forward_kinematics",
+    "load",
+    "load_npz",
+    "read_amc",
+    "read_asf",
+    "render_frames",
+    "retarget",
+    "write_amc",
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -5,8 +5,9 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO
 
 from .errors import OutputExistsError
 
@@ -56,8 +57,7 @@ def atomic_open(
     path: str | os.PathLike[str], mode: str = "wb", *, overwrite: bool = False, **kwargs
 ) -> Iterator[IO]:
     """Open a temporary file for writing; it replaces ``path`` only when the block succeeds."""
-    with atomic_path(path, overwrite=overwrite) as tmp:
-        with open(tmp, mode, **kwargs) as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
+    with atomic_path(path, overwrite=overwrite) as tmp, open(tmp, mode, **kwargs) as fh:
+        yield fh
+        fh.flush()
+        os.fsync(fh.fileno())

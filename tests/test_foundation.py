@@ -7,13 +7,12 @@ import sys
 
 import numpy as np
 import pytest
-import transforms3d.euler as t3d_euler
 import transforms3d.axangles as t3d_axangles
+import transforms3d.euler as t3d_euler
 
 from smplmocap import rotations
 from smplmocap._io import atomic_open, atomic_path
 from smplmocap.errors import AcclaimParseError, OutputExistsError, SmplmocapError
-
 
 # ---------------------------------------------------------------- rotations
 
@@ -88,9 +87,8 @@ def test_atomic_open_writes_and_refuses_overwrite(tmp_path):
     with atomic_open(out, "w") as fh:
         fh.write("one")
     assert out.read_text() == "one"
-    with pytest.raises(OutputExistsError):
-        with atomic_open(out, "w") as fh:
-            fh.write("two")
+    with pytest.raises(OutputExistsError), atomic_open(out, "w") as fh:
+        fh.write("two")
     assert out.read_text() == "one"
     with atomic_open(out, "w", overwrite=True) as fh:
         fh.write("three")
@@ -100,11 +98,10 @@ def test_atomic_open_writes_and_refuses_overwrite(tmp_path):
 
 def test_atomic_path_failure_leaves_nothing(tmp_path):
     out = tmp_path / "b.bin"
-    with pytest.raises(RuntimeError):
-        with atomic_path(out) as tmp:
-            tmp.write_bytes(b"partial")
-            assert tmp.suffix == ".bin" and tmp.parent == tmp_path
-            raise RuntimeError("writer died")
+    with pytest.raises(RuntimeError), atomic_path(out) as tmp:
+        tmp.write_bytes(b"partial")
+        assert tmp.suffix == ".bin" and tmp.parent == tmp_path
+        raise RuntimeError("writer died")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -135,7 +132,7 @@ def test_import_core_without_gui_libraries():
         "cli.build_parser()\n"
         "print('ok')\n"
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "ok"
 
@@ -151,3 +148,13 @@ def test_atomic_output_gets_umask_permissions(tmp_path):
         assert (out.stat().st_mode & 0o777) == 0o644
     finally:
         os.umask(old)
+
+
+def test_public_names_resolve():
+    import smplmocap
+
+    assert set(smplmocap.__all__) == {"__version__", *smplmocap._LAZY}
+    for name in smplmocap._LAZY:
+        if name == "render_frames":
+            continue  # needs OpenGL; covered by tests/test_render.py
+        assert getattr(smplmocap, name) is not None
