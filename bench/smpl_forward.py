@@ -1,17 +1,27 @@
-"""Benchmark: SMPL forward pass (with pose blend shapes), smplmocap NumPy vs smplx (PyTorch CPU).
+"""Benchmark: SMPL forward pass (with pose blend shapes), smplmocap vs smplx (PyTorch CPU).
 
 Builds a synthetic model the size of SMPL (6890 vertices, 13776 faces, random dense posedirs,
 <= 4 skin weights per vertex, sparse J_regressor), writes it in the official .pkl layout, and
-times both libraries loading that same file, at batch sizes 1, 32, 256 and 4096, float32.
-Prints frames per second (median of several runs) and the ratio. smplx is optional
-(``pip install 'smplmocap[bench]'``); without it only smplmocap's figures are printed.
+times both libraries loading that same file, at batch sizes 1, 32, 256 and 4096, float32:
 
-Run: ``python bench/smpl_forward.py [--quick]``.
+- smplmocap with its default backend (the optional Numba kernels when Numba is installed);
+- smplmocap with NumPy alone (``set_backend("numpy")``), what a user without Numba gets;
+- smplx (PyTorch, CPU, 2 threads), where torch and smplx are installed
+  (``pip install 'smplmocap[bench]'``).
+
+Each of the three runs in a process of its own, so that their thread pools (OpenBLAS, PyTorch's
+OpenMP) never spin against each other; the parent alternates between them, round after round,
+with a short pause between turns, so that load from elsewhere on a noisy machine hits all of
+them alike. A round times single calls; the figure is the median over all calls of all rounds.
+Before timing, the parent checks that the three give the same vertices.
+
+Run: ``python bench/smpl_forward.py [--quick] [--batches 1 32 256 4096]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import os
 import shutil
 import statistics
@@ -22,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from smplmocap.smpl_model import SMPL_PARENTS, SMPLModel
 
@@ -48,84 +59,122 @@ def synthetic_smpl(seed: int = 0) -> SMPLModel:
     )  # fmt: skip
 
 
-def time_per_call(fn, *, min_time: float = 0.2) -> float:
-    """Seconds per call of ``fn``, from a loop that runs for at least ``min_time`` (>= 1 call)."""
-    n = 0
-    t0 = time.perf_counter()
-    while True:
-        fn()
-        n += 1
-        dt = time.perf_counter() - t0
-        if dt >= min_time:
-            return dt / n
-
-
-def interleaved_medians(fns: list, *, repeat: int, min_time: float = 0.2) -> list[list[float]]:
-    """Time every function ``repeat`` times, alternating between them (so that load from other
-    processes on a noisy machine hits all of them alike); returns the per-run times of each."""
-    for fn in fns:
-        fn()  # warm up
-    runs: list[list[float]] = [[] for _ in fns]
-    for _ in range(repeat):
-        for i, fn in enumerate(fns):
-            runs[i].append(time_per_call(fn, min_time=min_time))
-    return runs
-
-
-def blas_info() -> str:
-    try:
-        from threadpoolctl import threadpool_info
-
-        return ", ".join(f"{d.get('internal_api')} {d.get('architecture')} x{d.get('num_threads')}"
-                         for d in threadpool_info())  # fmt: skip
-    except ImportError:
-        from smplmocap.smpl_model import _numpy_openblas
-
-        fns = _numpy_openblas()
-        return f"NumPy's OpenBLAS x{fns[0]()}" if fns else "unknown (threadpoolctl not installed)"
-
-
-def bench_batch(b: int, ours: SMPLModel, model_file: Path, rng, repeat: int, have_smplx: bool):
-    """(batch, per-run seconds per call for smplmocap, the same for smplx or None), interleaved."""
-    pose = (rng.normal(scale=0.4, size=(b, 72))).astype(np.float32)
+def inputs(batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same pose (B, 72), betas (10,) and trans (B, 3), float32, in every worker."""
+    rng = np.random.default_rng(1000 + batch)
+    pose = rng.normal(scale=0.4, size=(batch, 72)).astype(np.float32)
     betas = rng.normal(size=10).astype(np.float32)
-    trans = rng.normal(size=(b, 3)).astype(np.float32)
-    big = b >= 1000
-    min_time = 0.0 if big else 0.2
-    if b == 1:
-        run_ours = lambda: ours.pose_frame(pose[0], betas, trans[0])
-    else:
-        run_ours = lambda: ours.forward(pose, betas, trans)
-    if not have_smplx:
-        (t_ours,) = interleaved_medians([run_ours], repeat=repeat, min_time=min_time)
-        return b, t_ours, None
+    trans = rng.normal(size=(batch, 3)).astype(np.float32)
+    return pose, betas, trans
+
+
+# ---- workers ----------------------------------------------------------------------------------
+
+
+def _make_runner(lib: str, model_file: str, batch: int, torch_threads: int):
+    """A zero-argument callable doing one forward pass of ``batch`` frames, and its vertices."""
+    pose, betas, trans = inputs(batch)
+    if lib in ("numba", "numpy"):
+        from smplmocap import smpl_model
+
+        smpl_model.set_backend(lib)
+        model = SMPLModel.load(model_file, dtype=np.float32)
+        if batch == 1:  # the viewer's per-frame path
+            run = lambda: model.pose_frame(pose[0], betas, trans[0])
+            verts = lambda: run()[0][None]
+        else:
+            run = lambda: model.forward(pose, betas, trans)
+            verts = lambda: run().vertices
+        return run, verts
     import smplx
     import torch
 
-    sm = smplx.SMPL(model_path=str(model_file), batch_size=b, num_betas=10)
+    torch.set_num_threads(torch_threads)
+    sm = smplx.SMPL(model_path=model_file, batch_size=batch, num_betas=10)
     sm.eval()
-    tp = torch.from_numpy(pose)
-    tb = torch.from_numpy(np.tile(betas, (b, 1)))
-    tt = torch.from_numpy(trans)
+    tp, tt = torch.from_numpy(pose), torch.from_numpy(trans)
+    tb = torch.from_numpy(np.tile(betas, (batch, 1)))
 
-    def run_ref():
+    def run():
         with torch.no_grad():
             return sm(betas=tb, global_orient=tp[:, :3], body_pose=tp[:, 3:], transl=tt)
 
-    # the same answer first (vertices within float32 noise), then the time
-    ref_v = run_ref().vertices.numpy()
-    mine = ours.forward(pose, betas, trans).vertices
-    err = float(np.abs(ref_v - mine).max())
-    if b == 1:
-        err = max(err, float(np.abs(ref_v[0] - ours.pose_frame(pose[0], betas, trans[0])[0]).max()))
-    if err > 1e-4:
-        raise SystemExit(f"smplx and smplmocap disagree by {err} m at batch {b}")
-    t_ours, t_ref = interleaved_medians([run_ours, run_ref], repeat=3 if big else repeat,
-                                        min_time=min_time)  # fmt: skip
-    return b, t_ours, t_ref
+    return run, lambda: run().vertices.numpy()
 
 
-def memory_10k(ours: SMPLModel) -> tuple[float, float]:
+def _worker(conn, lib: str, model_file: str, torch_threads: int) -> None:
+    """Serve ("setup", batch) -> info, ("verts",) -> array, ("time", calls) -> [s], ("stop",)."""
+    run = verts = None
+    while True:
+        msg = conn.recv()
+        if msg[0] == "stop":
+            return
+        try:
+            if msg[0] == "setup":
+                run, verts = _make_runner(lib, model_file, msg[1], torch_threads)
+                run()  # warm up (Numba loads its cache or compiles here)
+                conn.send(("ok", _describe(lib)))
+            elif msg[0] == "verts":
+                conn.send(("ok", verts()))
+            elif msg[0] == "time":
+                times = []
+                for _ in range(msg[1]):
+                    t0 = time.perf_counter()
+                    run()
+                    times.append(time.perf_counter() - t0)
+                conn.send(("ok", times))
+        except Exception as exc:  # noqa: BLE001 - reported to the parent
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def _describe(lib: str) -> str:
+    if lib in ("numba", "numpy"):
+        from smplmocap.smpl_model import _numpy_openblas, backend
+
+        fns = _numpy_openblas()
+        threads = fns[0]() if fns else "?"
+        return f"smplmocap backend={backend()}, numpy {np.__version__}, OpenBLAS threads {threads}"
+    import torch
+
+    return f"smplx, torch {torch.__version__} ({torch.get_num_threads()} threads)"
+
+
+class Worker:
+    def __init__(self, ctx, lib: str, model_file: Path, torch_threads: int) -> None:
+        self.lib = lib
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(
+            target=_worker, args=(child, lib, str(model_file), torch_threads), daemon=True
+        )
+        self.proc.start()
+
+    def ask(self, *msg):
+        self.conn.send(msg)
+        status, value = self.conn.recv()
+        if status != "ok":
+            raise SystemExit(f"{self.lib} worker failed: {value}")
+        return value
+
+    def stop(self) -> None:
+        self.conn.send(("stop",))
+        self.proc.join(timeout=10)
+
+
+# ---- the run ----------------------------------------------------------------------------------
+
+
+def calls_per_turn(batch: int, quick: bool) -> tuple[int, int]:
+    """(rounds, calls per turn) for a batch size: about 0.1-0.5 s of work per turn."""
+    if batch == 1:
+        return (5 if quick else 7), 400
+    if batch <= 32:
+        return (5 if quick else 7), 40
+    if batch <= 256:
+        return (5 if quick else 7), 5
+    return (3 if quick else 5), 1
+
+
+def memory_10k(model: SMPLModel) -> tuple[float, float]:
     """Peak traced memory (MB) of a 10,000-frame forward pass, and the result's size (MB)."""
     import tracemalloc
 
@@ -133,7 +182,7 @@ def memory_10k(ours: SMPLModel) -> tuple[float, float]:
     tracemalloc.start()
     try:
         base = tracemalloc.get_traced_memory()[0]
-        out = ours.forward(pose)
+        out = model.forward(pose)
         peak = tracemalloc.get_traced_memory()[1] - base
     finally:
         tracemalloc.stop()
@@ -143,89 +192,117 @@ def memory_10k(ours: SMPLModel) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--quick", action="store_true", help="fewer rounds")
     ap.add_argument("--batches", type=int, nargs="*", default=[1, 32, 256, 4096])
-    ap.add_argument("--torch-threads", type=int, default=2, help="torch.set_num_threads (default 2)")
+    ap.add_argument(
+        "--torch-threads", type=int, default=2, help="torch.set_num_threads (default 2)"
+    )
+    ap.add_argument("--pause", type=float, default=0.3, help="seconds between turns (default 0.3)")
     args = ap.parse_args(argv)
-    repeat = 3 if args.quick else 5
     tmp = Path(tempfile.mkdtemp(prefix="smpl_bench_"))
     try:
-        return _run(args, repeat, tmp)
+        return _run(args, tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _run(args: argparse.Namespace, repeat: int, tmp: Path) -> int:
+def _have(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
+def _run(args: argparse.Namespace, tmp: Path) -> int:
     model_file = tmp / "SMPL_SYNTH_NEUTRAL.pkl"
     synth = synthetic_smpl()
     synth.save_pkl(model_file)  # the official layout (J_regressor sparse, kintree root 2**32-1)
     synth.save_npz(model_file.with_suffix(".npz"))  # the smplx .npz layout
     ours = SMPLModel.load(model_file, dtype=np.float32)
     same = SMPLModel.load(model_file.with_suffix(".npz"), dtype=np.float32)
-    assert np.array_equal(same.posedirs, ours.posedirs) and np.array_equal(same.weights, ours.weights)
-    rng = np.random.default_rng(1)
+    assert np.array_equal(same.posedirs, ours.posedirs) and np.array_equal(
+        same.weights, ours.weights
+    )
 
+    libs = (["numba"] if _have("numba") else []) + ["numpy"]
+    if _have("smplx") and _have("torch"):
+        libs.append("smplx")
+    ctx = mp.get_context("spawn")
+    workers = {lib: Worker(ctx, lib, model_file, args.torch_threads) for lib in libs}
+    print(
+        f"model: {model_file.name} ({N_VERTS} vertices, {N_FACES} faces, 207 dense posedirs), float32"
+    )
+    print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}; one process per library")
+    times: dict[tuple[str, int], list[float]] = {}
     try:
-        import smplx  # noqa: F401
-        import torch
+        for b in args.batches:
+            for lib, w in workers.items():
+                desc = w.ask("setup", b)
+                if b == args.batches[0]:
+                    print(f"  {lib}: {desc}")
+            ref = None
+            for lib, w in workers.items():  # the same answer first (float32 noise), then the time
+                v = w.ask("verts")
+                ref = v if ref is None else ref
+                err = float(np.abs(v - ref).max())
+                if err > 1e-4:
+                    raise SystemExit(f"{lib} and {libs[0]} disagree by {err} m at batch {b}")
+            rounds, calls = calls_per_turn(b, args.quick)
+            for _ in range(rounds):
+                for lib, w in workers.items():
+                    time.sleep(args.pause)  # let the other processes' spinning threads go idle
+                    times.setdefault((lib, b), []).extend(w.ask("time", calls))
+            print(f"  batch {b}: {rounds} rounds x {calls} calls each", flush=True)
+    finally:
+        for w in workers.values():
+            w.stop()
 
-        torch.set_num_threads(args.torch_threads)
-        have_smplx = True
-    except ImportError:
-        have_smplx = False
-
-    print(f"model: {model_file.name} ({N_VERTS} vertices, {N_FACES} faces, 207 dense posedirs), float32")
-    print(f"numpy {np.__version__}; BLAS: {blas_info()}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}; "
-          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")  # fmt: skip
-    if have_smplx:
-        print(f"torch {torch.__version__} ({torch.get_num_threads()} threads), smplx on the same file")
-    rows = []
+    med = {key: statistics.median(v) for key, v in times.items()}
+    names = {"numba": "smplmocap", "numpy": "smplmocap NumPy-only", "smplx": "smplx"}
+    print()
+    print(f"median seconds per call over all rounds; load average now {os.getloadavg()[0]:.2f}")
+    head = "| batch | " + " | ".join(f"{names[lib]} fps (ms/call)" for lib in libs)
+    ratios = [lib for lib in libs if lib != "smplx"] if "smplx" in libs else []
+    head += "".join(f" | {names[lib]} / smplx" for lib in ratios) + " |"
+    print(head)
+    print("|---:" * (1 + len(libs) + len(ratios)) + "|")
     for b in args.batches:
-        rows.append(bench_batch(b, ours, model_file, rng, repeat, have_smplx))
-        print(f"  batch {b}: done", flush=True)
+        row = f"| {b} | " + " | ".join(
+            f"{b / med[lib, b]:,.0f} ({med[lib, b] * 1e3:.3f})" for lib in libs
+        )
+        row += "".join(f" | {med['smplx', b] / med[lib, b]:.2f}x" for lib in ratios) + " |"
+        print(row)
     print()
-    print(f"medians of {repeat} interleaved runs (3 at batch >= 1000); load average now "
-          f"{os.getloadavg()[0]:.2f}")  # fmt: skip
-    print("| batch | smplmocap fps | smplmocap ms/call | smplx fps | smplx ms/call | ratio |")
-    print("|---:|---:|---:|---:|---:|---:|")
-    med = {}
-    for b, runs_ours, runs_ref in rows:
-        t_ours = statistics.median(runs_ours)
-        t_ref = None if runs_ref is None else statistics.median(runs_ref)
-        med[b] = (t_ours, t_ref)
-        if t_ref is None:
-            print(f"| {b} | {b / t_ours:,.0f} | {t_ours * 1e3:.3f} | n/a | n/a | n/a |")
-        else:
-            print(f"| {b} | {b / t_ours:,.0f} | {t_ours * 1e3:.3f} | {b / t_ref:,.0f} | {t_ref * 1e3:.3f} | "
-                  f"{t_ref / t_ours:.2f}x |")  # fmt: skip
-    print()
-    print("run-to-run spread of smplmocap (min / max ms per call): " + "; ".join(
-        f"batch {b}: {min(r) * 1e3:.3f} / {max(r) * 1e3:.3f}" for b, r, _ in rows))  # fmt: skip
+    print("spread (10th / 90th percentile ms per call): " + "; ".join(
+        f"{names[lib]} b{b}: {np.percentile(times[lib, b], 10) * 1e3:.3f} / {np.percentile(times[lib, b], 90) * 1e3:.3f}"
+        for b in args.batches for lib in libs if lib != "smplx"))  # fmt: skip
     peak, size = memory_10k(ours)
     print()
-    print(f"10,000 frames in one forward call: peak {peak:,.0f} MB traced (the result itself is {size:,.0f} MB)")
-    print("batch 1 uses SMPLModel.pose_frame (the viewer's per-frame path); others SMPLModel.forward.")
+    print(
+        f"10,000 frames in one forward call: peak {peak:,.0f} MB traced (the result itself is {size:,.0f} MB)"
+    )
+    print(
+        "batch 1 uses SMPLModel.pose_frame (the viewer's per-frame path); others SMPLModel.forward."
+    )
     print()
-    print("targets (medians above):")
+    main_lib = libs[0]
+    print(f"targets ({names[main_lib]}, backend {main_lib}; medians above):")
     verdicts = []
-    if 1 in med:
-        t1 = med[1][0] * 1e3
+    if 1 in args.batches:
+        t1 = med[main_lib, 1] * 1e3
         verdicts.append((t1 <= 0.5, f"single frame <= 0.5 ms: {t1:.3f} ms"))
-    for b in (256, 4096):
-        if b in med:
-            fps = b / med[b][0]
+    for b in args.batches:
+        if b >= 256:
+            fps = b / med[main_lib, b]
             verdicts.append((fps >= 8000, f">= 8,000 frames/s at batch {b}: {fps:,.0f}"))
-    if have_smplx:
-        for b, (t_ours, t_ref) in med.items():
-            verdicts.append((t_ref / t_ours >= 2.0, f">= 2x smplx at batch {b}: {t_ref / t_ours:.2f}x"))
+    if "smplx" in libs:
+        for b in args.batches:
+            r = med["smplx", b] / med[main_lib, b]
+            verdicts.append((r >= 2.0, f">= 2x smplx at batch {b}: {r:.2f}x"))
     else:
         print("  (smplx not installed: the ratio targets were not measured)")
+    verdicts.append((peak < 2000, f"10,000 frames in well under 2 GB: {peak:,.0f} MB"))
     for ok, text in verdicts:
         print(f"  {'PASS' if ok else 'FAIL'}  {text}")
-    if peak > 2000:
-        print(f"  FAIL  10,000 frames in well under 2 GB: {peak:,.0f} MB")
-    else:
-        print(f"  PASS  10,000 frames in well under 2 GB: {peak:,.0f} MB")
     return 0
 
 

@@ -43,7 +43,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from ._io import atomic_open
-from .errors import ModelFormatError
+from .errors import MissingDependencyError, ModelFormatError
 
 log = logging.getLogger(__name__)
 
@@ -53,12 +53,14 @@ __all__ = [
     "SMPL_PARENTS",
     "SMPLModel",
     "SMPLOutput",
+    "backend",
     "batch_rodrigues",
     "face_vertex_matrix",
     "kinematic_chain",
     "lbs",
     "pose_feature",
     "safe_load_pickle",
+    "set_backend",
     "shape_blend",
     "single_threaded_blas",
     "skin_vertices",
@@ -89,8 +91,9 @@ _REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights
 #: a 6890-vertex body; larger chunks keep the single-threaded pose-blend GEMMs efficient)
 DEFAULT_CHUNK = 256
 #: batches of at least this many frames per core run as one single-threaded pipeline per core;
-#: smaller ones as one pipeline with BLAS's own threads (measured faster below ~1024 frames on 2 cores)
-_PIPELINE_MIN_FRAMES = 512
+#: smaller ones as one pipeline with BLAS's own threads (NumPy backend: measured faster below
+#: ~1024 frames on 2 cores; Numba backend: the compiled skinning is then split over the cores)
+_PIPELINE_MIN_FRAMES = {"numpy": 512, "numba": 64}
 
 
 # --------------------------------------------------------------------------------------------
@@ -134,6 +137,8 @@ def batch_rodrigues(rotvecs: ArrayLike, *, dtype: Any = None) -> NDArray[np.floa
 _K_INDEX = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])  # omega component in each entry of [omega]_x
 _K_SIGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
 _EYE9 = np.eye(3).reshape(9)
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
 
 
 def _rodrigues_small(rotvecs: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -218,6 +223,64 @@ def kinematic_chain(
     glob = gp.copy()  # G_k = G'_k [I | J_k]: same rotation, translation G'_k [J_k; 1]
     glob[..., :3, 3] += (gp[..., :3, :3] @ jb[..., None])[..., 0]
     return glob, np.ascontiguousarray(gp[..., :3, :])
+
+
+# --------------------------------------------------------------------------------------------
+# Backend: the optional Numba kernels (smplmocap._kernels) or NumPy alone
+# --------------------------------------------------------------------------------------------
+
+_BACKEND: dict[str, Any] = {"choice": None, "kernels": None, "resolved": False}
+
+
+def _resolve_kernels() -> Any:
+    """The :mod:`smplmocap._kernels` module, or None when the NumPy backend is in use."""
+    if _BACKEND["resolved"]:
+        return _BACKEND["kernels"]
+    choice = _BACKEND["choice"] or os.environ.get("SMPLMOCAP_BACKEND", "auto").strip().lower() or "auto"
+    kernels = None
+    if choice not in ("auto", "numba", "numpy"):
+        log.warning("SMPLMOCAP_BACKEND=%r is not one of auto, numba, numpy; using auto", choice)
+        choice = "auto"
+    if choice != "numpy":
+        try:
+            from . import _kernels as kernels
+        except ImportError as exc:
+            if choice == "numba":
+                raise MissingDependencyError(
+                    "the numba backend needs Numba: pip install 'smplmocap[fast]'"
+                ) from exc
+            log.debug("Numba is not installed; the SMPL forward pass uses NumPy only (%s)", exc)
+            kernels = None
+    _BACKEND.update(kernels=kernels, resolved=True)
+    return kernels
+
+
+def backend() -> str:
+    """The forward-pass backend in use: ``"numba"`` (the optional compiled kernels) or ``"numpy"``.
+
+    ``"numba"`` when Numba is installed (``pip install 'smplmocap[fast]'``), unless
+    ``SMPLMOCAP_BACKEND=numpy`` is set or :func:`set_backend` chose otherwise. Both give the same
+    results to float rounding; the Numba kernels are faster (see ``bench/smpl_forward.py``).
+    """
+    return "numpy" if _resolve_kernels() is None else "numba"
+
+
+def set_backend(name: str) -> str:
+    """Choose the forward-pass backend: ``"auto"``, ``"numba"`` or ``"numpy"``; returns the one in use.
+
+    Raises :class:`~smplmocap.errors.MissingDependencyError` for ``"numba"`` without Numba.
+    """
+    name = str(name).strip().lower()
+    if name not in ("auto", "numba", "numpy"):
+        raise ValueError(f"backend {name!r} is not one of 'auto', 'numba', 'numpy'")
+    previous = dict(_BACKEND)
+    _BACKEND.update(choice=name, resolved=False)
+    try:
+        return backend()
+    except MissingDependencyError:
+        _BACKEND.clear()
+        _BACKEND.update(previous)
+        raise
 
 
 _POOL: ThreadPoolExecutor | None = None
@@ -782,6 +845,11 @@ class SMPLModel:
         self.J_regressor = np.ascontiguousarray(J_regressor, dtype=self.dtype)
         self.weights = np.ascontiguousarray(weights, dtype=self.dtype)
         self.parents = np.asarray(parents, dtype=np.int64).copy()
+        k = np.arange(len(self.parents))
+        if self.parents.shape != (NUM_JOINTS,) or self.parents[0] != -1 or np.any(self.parents[1:] < 0) \
+                or np.any(self.parents[1:] >= k[1:]):  # fmt: skip
+            raise ValueError(f"parents {self.parents.tolist()} are not a {NUM_JOINTS}-joint tree rooted at "
+                             "joint 0 with every parent before its children")  # fmt: skip
         self.faces = np.ascontiguousarray(faces, dtype=np.int32)
         self.gender = gender
         self.path = path
@@ -808,13 +876,21 @@ class SMPLModel:
         self._unit_row = np.array([0.0, 0.0, 0.0, 1.0], dtype=self.dtype)
         self._eye34 = np.zeros((NUM_JOINTS, 3, 4), dtype=self.dtype)  # [I | 0] per joint
         self._eye34[:, [0, 1, 2], [0, 1, 2]] = 1.0
+        # the Numba backend's sparse skinning weights (ELL: S slots per vertex, S = the most
+        # non-zero weights any vertex has; unused slots hold weight 0 and add exactly 0)
+        nonzero = self.weights != 0  # (N, 24)
+        slots = max(1, int(nonzero.sum(axis=1).max()))
+        ell = np.argsort(~nonzero, axis=1, kind="stable")[:, :slots]  # non-zero joints first
+        self._ell_idx = np.ascontiguousarray(ell, dtype=np.uint8)  # (N, S)
+        self._ell_val = np.ascontiguousarray(np.take_along_axis(self.weights, ell, axis=1))  # (N, S)
+        self._zero = self.dtype.type(0)
         self._incidence: sp.csr_matrix | None = None
         self._shape_cache: tuple[bytes, NDArray, NDArray] | None = None
         self._aug_cache: tuple[NDArray, NDArray] | None = None
         for arr in (self.v_template, self.shapedirs, self.posedirs, self.J_regressor,
                     self.weights, self.parents, self.faces, self._posedirs_t, self._shapedirs_t,
                     self._v_template_t, self._weights_t, self._j_regressor_t, self._j_template,
-                    self._joint_shapedirs):  # fmt: skip
+                    self._joint_shapedirs, self._ell_idx, self._ell_val):  # fmt: skip
             arr.setflags(write=False)
         # seed-compatible state
         self.pose = np.zeros((NUM_JOINTS, 3), dtype=self.dtype)
@@ -1065,10 +1141,11 @@ class SMPLModel:
         chunk : frames per chunk (bounds the temporaries; the result arrays hold all frames).
         Returns :class:`SMPLOutput` (vertices (F, N, 3), joints (F, 24, 3), glob_transforms (F, 24, 4, 4)).
 
-        Batches of ``_PIPELINE_MIN_FRAMES`` (512) frames per core or more (1024 on 2 cores) run as
-        one pipeline per core (2 by default; ``SMPLMOCAP_THREADS=1`` turns it off), with NumPy's
-        OpenBLAS switched to one thread for the call and restored afterwards. Smaller batches run
-        in this thread with BLAS's own threads (measured faster below ~1024 frames on 2 cores).
+        Batches of ``_PIPELINE_MIN_FRAMES`` frames per core or more (NumPy backend 512, Numba 64)
+        run as one pipeline per core (2 by default; ``SMPLMOCAP_THREADS=1`` turns it off), with
+        NumPy's OpenBLAS switched to one thread for the call and restored afterwards. Smaller
+        batches run in this thread with BLAS's own threads (and, with Numba, the skinning split
+        over the cores).
         """
         rotmats, _ = self._rotmats(pose)
         f = rotmats.shape[0]
@@ -1088,7 +1165,7 @@ class SMPLModel:
             v_shaped_t = rest_j = None
         chunk = max(1, int(chunk))
 
-        def run(lo: int, hi: int) -> None:
+        def run(lo: int, hi: int, skin_workers: int = 1) -> None:
             for s in _chunks(lo, hi, chunk):
                 if shared:
                     vs, rj = v_shaped_t, rest_j
@@ -1096,10 +1173,10 @@ class SMPLModel:
                     fc = s.stop - s.start
                     vs = (b[s] @ self._shapedirs_t).reshape(fc, 3, n) + self._v_template_t  # (Fc, 3, N)
                     rj = (vs @ self._j_regressor_t).transpose(0, 2, 1)  # (Fc, 24, 3)
-                glob[s] = self._lbs_chunk(rotmats[s], vs, rj, t[s], verts[s])
+                glob[s] = self._lbs_chunk(rotmats[s], vs, rj, t[s], verts[s], skin_workers=skin_workers)
 
         workers = _default_workers()
-        if workers > 1 and f >= _PIPELINE_MIN_FRAMES * workers:  # smaller: one pipeline, threaded GEMMs
+        if workers > 1 and f >= _PIPELINE_MIN_FRAMES[backend()] * workers:  # smaller: threaded GEMMs
             if shared and not self._posedirs_zero:
                 self._augmented_posedirs(v_shaped_t)  # build the shared cache before the threads
             with single_threaded_blas() as ok:
@@ -1112,18 +1189,20 @@ class SMPLModel:
                         job.result()
                 else:
                     run(0, f)
-        else:
-            run(0, f)
+        else:  # BLAS threads the GEMMs; the compiled skinning is split over the cores by frames
+            run(0, f, skin_workers=workers)
         joints = np.ascontiguousarray(glob[..., :3, 3])  # (F, 24, 3)
         return SMPLOutput(vertices=verts, joints=joints, glob_transforms=glob)
 
     __call__ = forward
 
     def _lbs_chunk(
-        self, rotmats: NDArray, v_shaped_t: NDArray, rest_j: NDArray, trans: NDArray, out: NDArray
+        self, rotmats: NDArray, v_shaped_t: NDArray, rest_j: NDArray, trans: NDArray, out: NDArray,
+        *, skin_workers: int = 1,
     ) -> NDArray:
         """One chunk: rotmats (F, 24, 3, 3), v_shaped_t (3, N) or (F, 3, N), rest_j (24, 3) or
-        (F, 24, 3), trans (F, 3); writes vertices into out (F, N, 3); returns G (F, 24, 4, 4)."""
+        (F, 24, 3), trans (F, 3); writes vertices into out (F, N, 3); returns G (F, 24, 4, 4).
+        skin_workers > 1 splits the compiled skinning (it releases the GIL) over that many threads."""
         f = rotmats.shape[0]
         n = self.num_vertices
         # pose blend shapes from (R - I) of joints 1..23, vertex-last: (F, 207) @ (207, 3N)
@@ -1144,7 +1223,23 @@ class SMPLModel:
         # translation folded into every skinning transform (the weights sum to 1)
         glob[..., :3, 3] += trans[:, None, :]
         rel[..., 3] += trans[:, None, :]
-        _skin_t(self._weights_t, rel, v_posed_t, out)
+        kernels = _resolve_kernels()
+        if kernels is None:
+            _skin_t(self._weights_t, rel, v_posed_t, out)
+        else:  # one pass over the vertices with the sparse weights
+            d = rel.reshape(f, NUM_JOINTS, 12)  # (F, 24, 12) row-major 3 x 4, a view of rel
+            d[..., [0, 5, 10]] -= 1.0  # G'_k - [I | 0]
+            vp = v_posed_t if v_posed_t.ndim == 3 else v_posed_t[None]  # (F or 1, 3, N)
+            parts = min(skin_workers, f)
+            bounds = [round(i * f / parts) for i in range(parts + 1)]
+            jobs = [_pool(parts - 1).submit(kernels.skin_ell, d[lo:hi], self._ell_idx, self._ell_val,
+                                            vp if len(vp) == 1 else vp[lo:hi], out[lo:hi], self._zero)
+                    for lo, hi in itertools.pairwise(bounds[1:])]  # fmt: skip
+            lo, hi = bounds[0], bounds[1]
+            kernels.skin_ell(d[lo:hi], self._ell_idx, self._ell_val, vp if len(vp) == 1 else vp[lo:hi],
+                             out[lo:hi], self._zero)  # fmt: skip
+            for job in jobs:
+                job.result()
         return glob
 
     def vertex_normals(self, vertices: ArrayLike) -> NDArray:
@@ -1215,29 +1310,39 @@ class SMPLModel:
     def pose_frame(self, pose: ArrayLike, betas: ArrayLike | None = None,
                    trans: ArrayLike | None = None) -> tuple[NDArray, NDArray]:  # fmt: skip
         """Fast single-frame path for viewers: the same math as :meth:`forward` with F = 1 and
-        as few NumPy calls as possible.
+        as few calls as possible.
 
         pose : (72,) | (24, 3) axis-angle or (24, 3, 3) rotation matrices; betas (B,); trans (3,).
         Returns vertices (N, 3) and joints (24, 3), metres.
 
         For a 6890-vertex SMPL with dense pose blend shapes most of the time is the (208,) @
-        (208, 3N) GEMV over 17 MB of float32 posedirs, which is memory-bound (about 0.35 ms on 2
-        cores with OpenBLAS's two threads); the rest is about 30 NumPy calls.
+        (208, 3N) GEMV over 17 MB of float32 posedirs, which is memory-bound (about 0.3 ms on 2
+        cores with OpenBLAS's two threads). With the Numba backend the rest is two compiled
+        calls (about 0.1 ms); with NumPy alone it is about 40 NumPy calls (about 0.25 ms).
         """
         p = np.asarray(pose)
         dt = self.dtype
         if p.shape in ((NUM_JOINTS * 3,), (NUM_JOINTS, 3)):
-            rot = _rodrigues_small(p.reshape(NUM_JOINTS, 3).astype(np.float64)).astype(dt)  # (24, 3, 3)
+            is_rotvecs = True
         elif p.shape == (NUM_JOINTS, 3, 3):
-            rot = p.astype(dt)
+            is_rotvecs = False
         else:
             raise ValueError(f"pose has shape {p.shape}, expected (72,), (24, 3) or (24, 3, 3)")
-        if not np.isfinite(rot).all():
+        if p.dtype.kind not in "iuf":
+            raise ValueError(f"pose has dtype {p.dtype}, expected numbers")
+        if not np.isfinite(p).all():
             raise ValueError("pose holds NaN or infinite values")
         b = self._betas(betas)
         if b.ndim != 1:
             raise ValueError(f"betas have shape {b.shape}, expected ({self.num_betas},)")
         v_shaped_t, rest_j = self._shaped(b)  # (3, N), (24, 3): cached per betas
+        kernels = _resolve_kernels()
+        if kernels is not None:
+            return self._pose_frame_compiled(kernels, p, is_rotvecs, v_shaped_t, rest_j, trans)
+        if is_rotvecs:
+            rot = _rodrigues_small(p.reshape(NUM_JOINTS, 3).astype(np.float64)).astype(dt)  # (24, 3, 3)
+        else:
+            rot = p.astype(dt)
         n = self.num_vertices
         # kinematic chain, G'_k = G'_parent S_k with S_k = [R_k | J_k - R_k J_k], by pointer
         # doubling: 4 batched (25, 4, 4) products for SMPL's 9 levels (row 24 is the identity)
@@ -1274,6 +1379,29 @@ class SMPLModel:
         for r in range(3):
             verts[:, r] = acc[r]
         return verts, joints
+
+    def _pose_frame_compiled(self, kernels: Any, p: NDArray, is_rotvecs: bool, v_shaped_t: NDArray,
+                             rest_j: NDArray, trans: ArrayLike | None) -> tuple[NDArray, NDArray]:  # fmt: skip
+        """pose_frame with the Numba kernels: prep (Rodrigues, chain, feature), one GEMV, skinning."""
+        dt = self.dtype
+        n = self.num_vertices
+        feat1 = np.empty(NUM_POSE_FEATURES + 1, dtype=dt)  # (208,) flatten(R_k - I), then 1
+        d = np.empty((1, NUM_JOINTS, 12), dtype=dt)  # (1, 24, 12) G'_k - [I | 0], trans added
+        joints = np.empty((NUM_JOINTS, 3), dtype=dt)  # (24, 3)
+        t = _ZERO3 if trans is None else np.asarray(trans, dtype=np.float64).reshape(3)
+        if is_rotvecs:
+            kernels.frame_prep_rotvecs(p.reshape(NUM_JOINTS, 3).astype(np.float64), rest_j, self.parents,
+                                       t, feat1, d[0], joints)  # fmt: skip
+        else:
+            kernels.frame_prep_rotmats(p.astype(np.float64), rest_j, self.parents, t, feat1, d[0],
+                                       joints)  # fmt: skip
+        if self._posedirs_zero:
+            v_posed_t = v_shaped_t  # (3, N)
+        else:  # pose blend shapes with the template folded in as the 208th row: (208,) @ (208, 3N)
+            v_posed_t = feat1 @ self._augmented_posedirs(v_shaped_t)  # (3N,) = (3, N) vertex-last
+        verts = np.empty((1, n, 3), dtype=dt)
+        kernels.skin_ell(d, self._ell_idx, self._ell_val, v_posed_t.reshape(1, 3, n), verts, self._zero)
+        return verts[0], joints
 
 
 def _doubling_steps(parents: NDArray) -> tuple[NDArray[np.intp], ...]:

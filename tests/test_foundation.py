@@ -125,16 +125,18 @@ def test_import_core_without_gui_libraries():
     # The core must import with NumPy and SciPy alone: block the GUI and optional libraries.
     code = (
         "import sys\n"
-        "for m in ['pygame','OpenGL','imageio','pygltflib','tqdm','torch','trimesh']:\n"
+        "for m in ['pygame','OpenGL','imageio','pygltflib','tqdm','torch','trimesh','numba']:\n"
         "    sys.modules[m] = None\n"
         "import smplmocap\n"
         "from smplmocap import asf_amc, smpl_model, imitator, smpl_motion, rotations, cli\n"
         "cli.build_parser()\n"
-        "print('ok')\n"
+        "m = smpl_model.SMPLModel.load()\n"
+        "m.forward([[0.1] * 72] * 3); m.pose_frame([0.1] * 72)\n"  # the NumPy backend, no Numba
+        "print('ok', smpl_model.backend())\n"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
-    assert res.stdout.strip() == "ok"
+    assert res.stdout.strip() == "ok numpy"
 
 
 def test_atomic_output_gets_umask_permissions(tmp_path):

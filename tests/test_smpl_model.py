@@ -20,6 +20,16 @@ from smplmocap.smpl_model import (
 RNG = np.random.default_rng(1234)
 
 
+@pytest.fixture(autouse=True, params=["numba", "numpy"])
+def backend(request):
+    """Every test here runs on both backends: the optional Numba kernels and NumPy alone."""
+    from smplmocap import smpl_model
+
+    assert smpl_model.set_backend(request.param) == request.param
+    yield request.param
+    smpl_model.set_backend("auto")
+
+
 def synthetic_model(n: int = 60, num_betas: int = 10, seed: int = 0, dtype=np.float64) -> SMPLModel:
     """A small random model in the SMPL layout (random dense posedirs, <= 4 weights per vertex)."""
     rng = np.random.default_rng(seed)
@@ -77,14 +87,22 @@ def ref_forward(model: SMPLModel, rotvecs, betas, trans, vertex_ids):
         m[:3, 3] = t
         return m
 
+    parents = [int(p) for p in model.parents]  # any order: parents are composed on demand
     G = [None] * 24
     G_rest = [None] * 24
+
+    def chain(k):
+        if G[k] is None:
+            p = parents[k]
+            off = J[k] if p < 0 else J[k] - J[p]
+            local, local_rest = rt(R[k], off), rt(np.eye(3), off)
+            if p >= 0:
+                chain(p)
+            G[k] = local if p < 0 else G[p] @ local
+            G_rest[k] = local_rest if p < 0 else G_rest[p] @ local_rest
+
     for k in range(24):
-        p = int(SMPL_PARENTS[k])
-        off = J[k] if p < 0 else J[k] - J[p]
-        local, local_rest = rt(R[k], off), rt(np.eye(3), off)
-        G[k] = local if p < 0 else G[p] @ local
-        G_rest[k] = local_rest if p < 0 else G_rest[p] @ local_rest
+        chain(k)
     Gp = [G[k] @ np.linalg.inv(G_rest[k]) for k in range(24)]
     out = []
     for i in vertex_ids:
@@ -342,7 +360,7 @@ def test_threaded_batches_match_serial_and_restore_blas_threads(monkeypatch):
     from smplmocap import smpl_model
 
     model = synthetic_model(n=80, dtype=np.float32)
-    frames = 3 * smpl_model._PIPELINE_MIN_FRAMES + 5  # enough frames for three pipelines
+    frames = 3 * max(smpl_model._PIPELINE_MIN_FRAMES.values()) + 5  # enough frames for three pipelines
     pose = RNG.normal(scale=0.5, size=(frames, 72))
     betas = RNG.normal(size=10)
     fns = smpl_model._numpy_openblas()
@@ -370,7 +388,7 @@ def test_threaded_forward_works_in_a_forked_child():
     from smplmocap import smpl_model
 
     model = synthetic_model(n=30, dtype=np.float32)
-    pose = RNG.normal(scale=0.5, size=(2 * smpl_model._PIPELINE_MIN_FRAMES + 88, 72))
+    pose = RNG.normal(scale=0.5, size=(2 * max(smpl_model._PIPELINE_MIN_FRAMES.values()) + 88, 72))
     os.environ["SMPLMOCAP_THREADS"] = "2"
     try:
         want = model.forward(pose).vertices  # creates the pool in this process
@@ -425,3 +443,92 @@ def test_small_rodrigues_matches_transforms3d_and_exact_identity():
         want = np.eye(3) if angle == 0 else t3d.axangle2mat(rv[k] / angle, angle)
         np.testing.assert_allclose(got[k], want, atol=1e-12)
     np.testing.assert_array_equal(got[3], np.eye(3))
+
+
+# ---- the backends ------------------------------------------------------------------------------
+
+
+def test_sparse_skinning_weights_rebuild_the_dense_weights_exactly():
+    model = synthetic_model(n=50)
+    dense = np.zeros_like(model.weights)
+    np.put_along_axis(dense, model._ell_idx.astype(np.intp), model._ell_val, axis=1)
+    assert np.array_equal(dense, model.weights)
+    assert model._ell_idx.shape == (50, 4)  # the synthetic model has 4 weights per vertex
+
+
+def test_dense_weights_match_the_reference(backend):
+    """Every joint weighting every vertex (24 weight slots): both backends against the loop
+    reference; and a tree with a child before its parent is refused, not mis-posed."""
+    base = synthetic_model(n=40)
+    rng = np.random.default_rng(5)
+    weights = rng.random((40, 24)) + 0.01
+    weights /= weights.sum(1, keepdims=True)
+    arrays = {"v_template": base.v_template, "shapedirs": base.shapedirs, "posedirs": base.posedirs,
+                  "J_regressor": base.J_regressor, "faces": base.faces, "dtype": np.float64}  # fmt: skip
+    model = SMPLModel(weights=weights, parents=SMPL_PARENTS, **arrays)
+    assert model._ell_idx.shape[1] == 24
+    pose = RNG.normal(scale=0.6, size=(3, 24, 3))
+    betas = RNG.normal(size=10)
+    trans = RNG.normal(size=(3, 3))
+    ids = list(range(40))
+    out = model.forward(pose, betas, trans)
+    for f in range(3):
+        want_v, want_j = ref_forward(model, pose[f], betas, trans[f], ids)
+        np.testing.assert_allclose(out.vertices[f], want_v, atol=1e-9)
+        np.testing.assert_allclose(out.joints[f], want_j, atol=1e-9)
+        v, j = model.pose_frame(pose[f], betas, trans[f])
+        np.testing.assert_allclose(v, want_v, atol=1e-9)
+        np.testing.assert_allclose(j, want_j, atol=1e-9)
+    parents = SMPL_PARENTS.copy()
+    parents[1] = 5  # joint 1 below joint 5, which comes after it
+    with pytest.raises(ValueError, match="every parent before its children"):
+        SMPLModel(weights=weights, parents=parents, **arrays)
+
+
+def test_backends_agree_on_every_entry_point():
+    from smplmocap import smpl_model
+
+    model = synthetic_model(n=70, dtype=np.float32)
+    pose = RNG.normal(scale=0.6, size=(150, 72))  # enough frames for the per-core pipelines
+    betas, per_frame = RNG.normal(size=10), RNG.normal(size=(150, 10))
+    trans = RNG.normal(size=(150, 3))
+    rotmats = batch_rodrigues(pose[7].reshape(24, 3))
+    results = {}
+    for name in ("numba", "numpy"):
+        smpl_model.set_backend(name)
+        results[name] = (
+            model.forward(pose, betas, trans).vertices,
+            model.forward(pose, per_frame, trans).vertices,
+            model.forward(pose[:5], betas).vertices,
+            *model.pose_frame(pose[7], betas, trans[7]),
+            *model.pose_frame(rotmats, betas),
+        )
+    for a, b in zip(results["numba"], results["numpy"], strict=True):
+        np.testing.assert_allclose(a, b, atol=2e-6)
+    assert np.abs(results["numba"][0] - model.v_template).max() > 0.05  # the poses did something
+
+
+def test_backend_choice_env_and_missing_numba(monkeypatch):
+    import os
+    import subprocess
+    import sys
+
+    from smplmocap import smpl_model
+    from smplmocap.errors import MissingDependencyError
+
+    code = "from smplmocap import smpl_model; print(smpl_model.backend())"
+    for env, want in (("numpy", "numpy"), ("auto", "numba"), ("bogus", "numba")):
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                             env={**os.environ, "SMPLMOCAP_BACKEND": env})  # fmt: skip
+        assert res.stdout.strip() == want, (env, res.stdout, res.stderr)
+    with pytest.raises(ValueError, match="not one of"):
+        smpl_model.set_backend("torch")
+    # without Numba: "numba" is refused with what to install, "auto" falls back to NumPy
+    monkeypatch.setitem(sys.modules, "numba", None)
+    monkeypatch.delitem(sys.modules, "smplmocap._kernels", raising=False)
+    monkeypatch.delattr(sys.modules["smplmocap"], "_kernels", raising=False)
+    smpl_model.set_backend("numpy")
+    with pytest.raises(MissingDependencyError, match=r"pip install 'smplmocap\[fast\]'"):
+        smpl_model.set_backend("numba")
+    assert smpl_model.backend() == "numpy"  # the failed choice changed nothing
+    assert smpl_model.set_backend("auto") == "numpy"
