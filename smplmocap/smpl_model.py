@@ -237,13 +237,15 @@ def _resolve_kernels() -> Any:
     if _BACKEND["resolved"]:
         return _BACKEND["kernels"]
     choice = _BACKEND["choice"] or os.environ.get("SMPLMOCAP_BACKEND", "auto").strip().lower() or "auto"
-    kernels = None
+    kernels: Any = None
     if choice not in ("auto", "numba", "numpy"):
         log.warning("SMPLMOCAP_BACKEND=%r is not one of auto, numba, numpy; using auto", choice)
         choice = "auto"
     if choice != "numpy":
         try:
-            from . import _kernels as kernels
+            from . import _kernels
+
+            kernels = _kernels
         except ImportError as exc:
             if choice == "numba":
                 raise MissingDependencyError(
