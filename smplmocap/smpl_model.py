@@ -93,7 +93,7 @@ DEFAULT_CHUNK = 256
 #: batches of at least this many frames per core run as one single-threaded pipeline per core;
 #: smaller ones as one pipeline with BLAS's own threads (NumPy backend: measured faster below
 #: ~1024 frames on 2 cores; Numba backend: the compiled skinning is then split over the cores)
-_PIPELINE_MIN_FRAMES = {"numpy": 512, "numba": 64}
+_PIPELINE_MIN_FRAMES = {"numpy": 512, "numba": 16}
 
 
 # --------------------------------------------------------------------------------------------
@@ -1143,7 +1143,7 @@ class SMPLModel:
         chunk : frames per chunk (bounds the temporaries; the result arrays hold all frames).
         Returns :class:`SMPLOutput` (vertices (F, N, 3), joints (F, 24, 3), glob_transforms (F, 24, 4, 4)).
 
-        Batches of ``_PIPELINE_MIN_FRAMES`` frames per core or more (NumPy backend 512, Numba 64)
+        Batches of ``_PIPELINE_MIN_FRAMES`` frames per core or more (NumPy backend 512, Numba 16)
         run as one pipeline per core (2 by default; ``SMPLMOCAP_THREADS=1`` turns it off), with
         NumPy's OpenBLAS switched to one thread for the call and restored afterwards. Smaller
         batches run in this thread with BLAS's own threads (and, with Numba, the skinning split
