@@ -12,7 +12,9 @@ times both libraries loading that same file, at batch sizes 1, 32, 256 and 4096,
 Each of the three runs in a process of its own, so that their thread pools (OpenBLAS, PyTorch's
 OpenMP) never spin against each other; the parent alternates between them, round after round,
 with a short pause between turns, so that load from elsewhere on a noisy machine hits all of
-them alike. A round times single calls; the figure is the median over all calls of all rounds.
+them alike. A turn starts with one untimed call (below 1000 frames; after a pause the first
+calls run measurably slower on this VM, for every library), then times single calls; the
+figure is the median over all calls of all rounds.
 Before timing, the parent checks that the three give the same vertices.
 
 Run: ``python bench/smpl_forward.py [--quick] [--batches 1 32 256 4096]``.
@@ -103,7 +105,7 @@ def _make_runner(lib: str, model_file: str, batch: int, torch_threads: int):
 
 
 def _worker(conn, lib: str, model_file: str, torch_threads: int) -> None:
-    """Serve ("setup", batch) -> info, ("verts",) -> array, ("time", calls) -> [s], ("stop",)."""
+    """Serve ("setup", batch) -> info, ("verts",) -> array, ("time", calls, warmup) -> [s], ("stop",)."""
     run = verts = None
     while True:
         msg = conn.recv()
@@ -117,6 +119,8 @@ def _worker(conn, lib: str, model_file: str, torch_threads: int) -> None:
             elif msg[0] == "verts":
                 conn.send(("ok", verts()))
             elif msg[0] == "time":
+                for _ in range(msg[2]):  # untimed warm-up calls: the turn starts after a pause
+                    run()
                 times = []
                 for _ in range(msg[1]):
                     t0 = time.perf_counter()
@@ -250,7 +254,9 @@ def _run(args: argparse.Namespace, tmp: Path) -> int:
             for _ in range(rounds):
                 for lib, w in workers.items():
                     time.sleep(args.pause)  # let the other processes' spinning threads go idle
-                    times.setdefault((lib, b), []).extend(w.ask("time", calls))
+                    times.setdefault((lib, b), []).extend(
+                        w.ask("time", calls, 1 if b < 1000 else 0)
+                    )
             print(f"  batch {b}: {rounds} rounds x {calls} calls each", flush=True)
     finally:
         for w in workers.values():
