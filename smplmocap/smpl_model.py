@@ -317,6 +317,17 @@ def _pool(workers: int) -> ThreadPoolExecutor:
     return _POOL
 
 
+def _run_in_parts(fn: Any, total: int, parts: int) -> None:
+    """Call ``fn(lo, hi)`` over ``parts`` contiguous ranges of ``range(total)``: the first range in
+    this thread, the others on the worker pool at the same time; returns when all are done."""
+    parts = max(1, min(parts, total))
+    bounds = [round(i * total / parts) for i in range(parts + 1)]
+    jobs = [_pool(parts - 1).submit(fn, lo, hi) for lo, hi in itertools.pairwise(bounds[1:])] if parts > 1 else []
+    fn(bounds[0], bounds[1])
+    for job in jobs:
+        job.result()
+
+
 @functools.lru_cache(maxsize=1)
 def _numpy_openblas() -> tuple[Any, Any] | None:
     """(get_num_threads, set_num_threads) of the OpenBLAS that NumPy's matmul uses, or None.
@@ -1183,12 +1194,7 @@ class SMPLModel:
                 self._augmented_posedirs(v_shaped_t)  # build the shared cache before the threads
             with single_threaded_blas() as ok:
                 if ok:  # one single-threaded pipeline per core over contiguous frame ranges
-                    bounds = np.linspace(0, f, workers + 1).round().astype(int)
-                    jobs = [_pool(workers - 1).submit(run, int(lo), int(hi))
-                            for lo, hi in itertools.pairwise(bounds[1:])]  # fmt: skip
-                    run(int(bounds[0]), int(bounds[1]))
-                    for job in jobs:
-                        job.result()
+                    _run_in_parts(run, f, workers)
                 else:
                     run(0, f)
         else:  # BLAS threads the GEMMs; the compiled skinning is split over the cores by frames
@@ -1232,16 +1238,12 @@ class SMPLModel:
             d = rel.reshape(f, NUM_JOINTS, 12)  # (F, 24, 12) row-major 3 x 4, a view of rel
             d[..., [0, 5, 10]] -= 1.0  # G'_k - [I | 0]
             vp = v_posed_t if v_posed_t.ndim == 3 else v_posed_t[None]  # (F or 1, 3, N)
-            parts = min(skin_workers, f)
-            bounds = [round(i * f / parts) for i in range(parts + 1)]
-            jobs = [_pool(parts - 1).submit(kernels.skin_ell, d[lo:hi], self._ell_idx, self._ell_val,
-                                            vp if len(vp) == 1 else vp[lo:hi], out[lo:hi], self._zero)
-                    for lo, hi in itertools.pairwise(bounds[1:])]  # fmt: skip
-            lo, hi = bounds[0], bounds[1]
-            kernels.skin_ell(d[lo:hi], self._ell_idx, self._ell_val, vp if len(vp) == 1 else vp[lo:hi],
-                             out[lo:hi], self._zero)  # fmt: skip
-            for job in jobs:
-                job.result()
+
+            def skin(lo: int, hi: int) -> None:
+                kernels.skin_ell(d[lo:hi], self._ell_idx, self._ell_val, vp if len(vp) == 1 else vp[lo:hi],
+                                 out[lo:hi], self._zero)  # fmt: skip
+
+            _run_in_parts(skin, f, skin_workers)
         return glob
 
     def vertex_normals(self, vertices: ArrayLike) -> NDArray:
