@@ -384,20 +384,12 @@ def fit_betas(
 def load(asf: str | os.PathLike[str], amc: str | os.PathLike[str], *, scale: float | None = None):
     """Read a skeleton and a motion: ``smplmocap.load("07.asf", "07_05.amc") -> Motion``.
 
-    The returned :class:`smplmocap.asf_amc.Motion` carries its ``.skeleton``.
-    scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
-    Raises FileNotFoundError for a missing file, AcclaimParseError for a malformed one.
+    The returned :class:`smplmocap.asf_amc.Motion` carries its ``.skeleton``. See
+    :func:`smplmocap.pipeline.read_motion`.
     """
-    from . import asf_amc
+    from .pipeline import read_motion
 
-    asf_p, amc_p = Path(asf), Path(amc)
-    for p, what in ((asf_p, "ASF skeleton"), (amc_p, "AMC motion")):
-        if not p.is_file():
-            raise FileNotFoundError(f"{p}: {what} file not found")
-    skeleton = (
-        asf_amc.read_asf(asf_p, scale=scale) if scale is not None else asf_amc.read_asf(asf_p)
-    )
-    return asf_amc.read_amc(amc_p, skeleton)
+    return read_motion(asf, amc, scale=scale)
 
 
 # --------------------------------------------------------------------------------------------

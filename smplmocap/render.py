@@ -28,13 +28,12 @@ import sys
 from collections import OrderedDict
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DisplayUnavailableError, MissingDependencyError, RetargetError
+from .errors import DisplayUnavailableError, MissingDependencyError
 from .smpl_model import batch_rodrigues, face_vertex_matrix, single_threaded_blas, vertex_normals
 
 log = logging.getLogger(__name__)
@@ -412,64 +411,15 @@ def load_trial(
     *,
     fps: float | None = None,
 ) -> LoadedTrial:
-    """Read, retarget and wrap a trial for drawing.
+    """:func:`smplmocap.pipeline.load_trial`, wrapped for drawing."""
+    from .pipeline import load_trial as _load
 
-    asf, amc : paths; both None = the bundled CMU 07_05 walk; amc None = the rest pose.
-    model : body model path, an SMPLModel, or None for the bundled stand-in body.
-    A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a skeleton-only
-    trial whose ``message`` says why there is no body.
-    """
-    from . import asf_amc
-    from .smpl_model import SMPLModel
-
-    if asf is None and amc is None:
-        from .samples import sample_amc, sample_asf
-
-        asf, amc = sample_asf(), sample_amc()
-    if asf is None:
-        raise ValueError("an AMC motion needs its ASF skeleton")
-    for p, what in ((asf, "ASF skeleton"), (amc, "AMC motion")):
-        if p is not None and not Path(p).is_file():
-            if Path(p).is_dir():
-                raise IsADirectoryError(f"{p}: is a folder, expected the {what} file")
-            raise FileNotFoundError(f"{p}: {what} file not found")
-    skeleton = asf_amc.read_asf(asf)
-    if amc is not None:
-        motion = asf_amc.read_amc(amc, skeleton)
-    else:  # rest pose: one frame with every channel at zero, root at its rest position
-        channels = np.zeros((1, skeleton.num_channels))
-        motion = asf_amc.Motion(skeleton, None, np.array([1]), channels)
-    fk = asf_amc.forward_kinematics(skeleton, motion)
-    fk_pos = fk.positions  # (F, B, 3) metres
-    if model is None or isinstance(model, (str, os.PathLike)):
-        model = SMPLModel.load(model)
-    capture_fps = float(fps or 120.0)
-    message = None
-    smpl = None
-    try:
-        from .imitator import Imitator
-
-        imitator = Imitator(skeleton, model)
-        smpl = imitator.retarget_fk(
-            fk, fps=capture_fps, source_asf=Path(asf).name,
-            source_amc=Path(amc).name if amc is not None else None,
-        )  # fmt: skip
-    except RetargetError as exc:
-        message = f"no body: {exc}"
-        log.info("%s", message)  # the caller shows it (HUD, command-line warning)
-    except ImportError as exc:  # pragma: no cover - imitator missing in a broken install
-        message = f"no body: the imitator is not available ({exc})"
+    t = _load(asf, amc, model, fps=fps)
     seq = MotionSequence(
-        smpl, model if smpl is not None else None, skeleton_positions=fk_pos,
-        skeleton_parents=skeleton.parents, fps=capture_fps,
+        t.smpl, t.model if t.smpl is not None else None, skeleton_positions=t.skeleton_positions,
+        skeleton_parents=t.skeleton.parents, fps=t.fps,
     )  # fmt: skip
-    return LoadedTrial(
-        seq,
-        Path(asf).name,
-        Path(amc).name if amc is not None else None,
-        getattr(model, "name", "SMPL"),
-        message,
-    )
+    return LoadedTrial(seq, t.asf_name, t.amc_name, t.model_name, t.message)
 
 
 # --------------------------------------------------------------------------------------------
