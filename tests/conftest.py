@@ -1,13 +1,22 @@
 """Shared test fixtures: where the real capture files live.
 
 The real CMU files are in ``../shared/data`` relative to the project root (override with
-``SMPLMOCAP_SHARED_DATA``). Tests that need them skip only when that folder is missing.
+``SMPLMOCAP_SHARED_DATA``). Tests that need them skip only when that folder is missing: that data adds breadth, and core
+behaviour is tested on the trial bundled with the package.
+
+A test that needs an optional tool (a library such as torch, or a program such as Xvfb or
+Blender) asks for it through :func:`require_module` / :func:`require_program` /
+:func:`missing_tool`. Locally a missing tool skips the test; under ``CI=true`` it fails, because
+``.ci/run`` installs every tool the suite needs and a skip there would hide a regression.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
+import shutil
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -37,3 +46,30 @@ def trial_paths(name: str) -> tuple[Path, Path, int]:
         pytest.skip(f"shared capture data not found at {SHARED_DATA}")
     asf, amc, n = TRIALS[name]
     return SHARED_DATA / asf, SHARED_DATA / amc, n
+
+
+IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def missing_tool(why: str) -> None:
+    """Skip (locally) or fail (under ``CI=true``) a test whose tool is not here."""
+    if IN_CI:
+        pytest.fail(f"CI=true and a tool the test needs is missing: {why}", pytrace=False)
+    pytest.skip(why)
+
+
+def require_module(name: str, hint: str = "") -> ModuleType:
+    """``pytest.importorskip`` that fails under ``CI=true``."""
+    try:
+        return importlib.import_module(name)
+    except ImportError as exc:
+        missing_tool(f"python module {name!r} not importable ({exc}){'; ' + hint if hint else ''}")
+        raise  # unreachable: missing_tool raises
+
+
+def require_program(name: str, hint: str = "") -> str:
+    """Path of a program on PATH; skips (locally) or fails (CI) when it is not there."""
+    path = shutil.which(name)
+    if path is None:
+        missing_tool(f"program {name!r} not on PATH{'; ' + hint if hint else ''}")
+    return str(path)
