@@ -28,6 +28,7 @@ __all__ = ["ROOT_PARENT_U32", "model_arrays", "read_model_dict", "safe_load_pick
 NUM_JOINTS = 24
 NUM_POSE_FEATURES = 9 * (NUM_JOINTS - 1)  # 207
 ROOT_PARENT_U32 = 4294967295  # 2**32 - 1, the root's parent in official kintree_table
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 _REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights",
                   "kintree_table", "f")  # fmt: skip
 
@@ -106,8 +107,13 @@ def _allowed_globals() -> dict[tuple[str, str], Any]:
         table[(mod, f"{fmt}_array")] = _SPARSE_CLASSES[fmt]
     table[("copy_reg", "_reconstructor")] = _safe_reconstructor
     table[("copyreg", "_reconstructor")] = _safe_reconstructor
-    table[("__builtin__", "object")] = object
-    table[("builtins", "object")] = object
+    # chumpy's Ch.__getstate__ copies the object's __dict__, whose _dirty_vars is a set: every
+    # official file that stores an array as a Ch carries GLOBAL '__builtin__ set'. Building a
+    # set or frozenset from already-unpickled items runs no code of the file's choosing.
+    for mod in ("__builtin__", "builtins"):
+        table[(mod, "object")] = object
+        table[(mod, "set")] = set
+        table[(mod, "frozenset")] = frozenset
     table[("_codecs", "encode")] = _safe_codecs_encode
     return table
 
@@ -144,12 +150,62 @@ def safe_load_pickle(data: bytes, *, source: str = "<bytes>") -> Any:
     except _RefusedClass as exc:
         raise ModelFormatError(
             f"{source}: refused to load: the pickle asks for {exc.qualname}, which a body-model "
-            "file never needs (model files are untrusted; only NumPy arrays, chumpy.ch.Ch and "
-            "scipy.sparse matrices are allowed)"
+            "file never needs (model files are untrusted; only NumPy arrays, chumpy.ch.Ch, "
+            "scipy.sparse matrices and plain containers are allowed)"
         ) from None
     except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError,
             KeyError, MemoryError, OverflowError, UnicodeDecodeError) as exc:  # fmt: skip
         raise ModelFormatError(f"{source}: not a readable model pickle ({type(exc).__name__}: {exc})") from None
+
+
+#: largest dense size (elements) a sparse matrix in a model file may claim; SMPL-X's biggest
+#: regressor is 55 x 10475, so this leaves room for any real body while refusing headers that
+#: would make toarray() allocate gigabytes
+_MAX_SPARSE_DENSE = 1 << 28
+
+
+def _index_array(st: dict[str, Any], name: str) -> NDArray[np.int64]:
+    a = np.asarray(st[name])
+    if a.ndim != 1 or a.dtype.kind not in "iu":
+        raise ValueError(f"{name} is not a 1-D integer array")
+    return a.astype(np.int64, copy=False)
+
+
+def _sparse_from_state(value: _SparseStandIn, key: str, source: str) -> sp.spmatrix:
+    """A scipy sparse matrix from a pickled state, its structure checked before SciPy sees it.
+
+    SciPy trusts the index arrays it is given (its compiled kernels index memory with them), so
+    a corrupt file could crash the process; every index is checked against the shape first.
+    """
+    st = value.state
+    if not isinstance(st, dict):
+        raise ModelFormatError(f"{source}: {key!r} is a sparse matrix without a state dict")
+    try:
+        shape = tuple(int(s) for s in st.get("_shape", st.get("shape")))
+        if len(shape) != 2 or min(shape) < 0 or shape[0] * shape[1] > _MAX_SPARSE_DENSE:
+            raise ValueError(f"shape {shape} is not a plausible body-model matrix")
+        data = np.asarray(st["data"])
+        if data.ndim != 1 or data.dtype.kind not in "biuf":
+            raise ValueError("data is not a 1-D array of numbers")
+        if value.fmt == "coo":
+            row, col = _index_array(st, "row"), _index_array(st, "col")
+            if not (len(row) == len(col) == len(data)):
+                raise ValueError("row, col and data differ in length")
+            if row.size and (row.min() < 0 or row.max() >= shape[0] or col.min() < 0
+                             or col.max() >= shape[1]):  # fmt: skip
+                raise ValueError("an index lies outside the shape")
+            return sp.coo_matrix((data, (row, col)), shape=shape)
+        indices, indptr = _index_array(st, "indices"), _index_array(st, "indptr")
+        major, minor = (shape[1], shape[0]) if value.fmt == "csc" else shape
+        if len(indptr) != major + 1 or indptr[0] != 0 or indptr[-1] != len(indices) \
+                or len(indices) != len(data) or np.any(np.diff(indptr) < 0):  # fmt: skip
+            raise ValueError("indptr does not describe the index arrays")
+        if indices.size and (indices.min() < 0 or indices.max() >= minor):
+            raise ValueError("an index lies outside the shape")
+        cls = sp.csc_matrix if value.fmt == "csc" else sp.csr_matrix
+        return cls((data, indices, indptr), shape=shape)
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        raise ModelFormatError(f"{source}: {key!r} is a broken sparse matrix ({exc})") from None
 
 
 def _plain(value: Any, key: str, source: str) -> Any:
@@ -160,22 +216,7 @@ def _plain(value: Any, key: str, source: str) -> Any:
             raise ModelFormatError(f"{source}: {key!r} is a chumpy object without an 'x' array")
         return _plain(st["x"], key, source)
     if isinstance(value, _SparseStandIn):
-        st = value.state
-        if not isinstance(st, dict):
-            raise ModelFormatError(f"{source}: {key!r} is a sparse matrix without a state dict")
-        shape = st.get("_shape", st.get("shape"))
-        try:
-            shape = tuple(int(s) for s in shape)
-            if value.fmt == "coo":
-                row, col = np.asarray(st["row"]), np.asarray(st["col"])
-                mat = sp.coo_matrix((np.asarray(st["data"]), (row, col)), shape=shape)
-            else:
-                cls = sp.csc_matrix if value.fmt == "csc" else sp.csr_matrix
-                mat = cls((np.asarray(st["data"]), np.asarray(st["indices"]),
-                           np.asarray(st["indptr"])), shape=shape)  # fmt: skip
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFormatError(f"{source}: {key!r} is a broken sparse matrix ({exc})") from None
-        return mat
+        return _sparse_from_state(value, key, source)
     if isinstance(value, bytes):
         return value.decode("latin1")
     if isinstance(value, np.ndarray) and value.dtype == object:
@@ -331,6 +372,10 @@ def model_arrays(d: dict[str, Any], *, path: str | None = None, num_betas: int =
     for key, a in (("v_template", vt), ("shapedirs", sd), ("posedirs", pd), ("J_regressor", jr), ("weights", w)):
         if not np.all(np.isfinite(a)):
             raise ModelFormatError(f"{src}: {key!r} holds NaN or infinite values")
+        # the model computes in float32 by default: a value past its range would become inf
+        if a.size and np.abs(a).max() > _FLOAT32_MAX:
+            raise ModelFormatError(f"{src}: {key!r} holds values beyond float32's range "
+                                   f"({float(np.abs(a).max()):.3g}), expected a body model in metres")
     is_standin = bool(np.asarray(d["is_standin"]).item()) if "is_standin" in d else False
     model_name = _to_str(d["model_name"]) if "model_name" in d else None
     return dict(

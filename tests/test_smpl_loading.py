@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import copyreg
-import io
-import json
 import os
 import pickle
-import struct
 import subprocess
 import sys
 import types
@@ -21,56 +18,6 @@ from smplmocap.errors import ModelFormatError
 from smplmocap.smpl_model import SMPL_PARENTS, SMPLModel, safe_load_pickle
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-# ---- a Python 2 style pickler: str as BINSTRING, arrays as numpy.core.multiarray._reconstruct ----
-
-
-class Py2Str(bytes):
-    """A Python 2 ``str``: written with the (SHORT_)BINSTRING opcode, read back with latin-1."""
-
-
-class _Global:
-    """Written as a GLOBAL opcode naming ``module.name`` (never called)."""
-
-    def __init__(self, module: str, name: str):
-        self.module, self.name = module, name
-
-    def __call__(self, *args):  # the pickler wants a callable
-        raise AssertionError("never called")
-
-
-class Py2Pickler(pickle._Pickler):  # the pure-Python pickler, so opcodes can be chosen
-    dispatch = pickle._Pickler.dispatch.copy()
-
-    def __init__(self, fh, *, numpy_module: str = "numpy.core.multiarray"):
-        super().__init__(fh, protocol=2)
-        self.numpy_module = numpy_module
-
-    def save_py2str(self, obj):
-        data = bytes(obj)
-        if len(data) < 256:
-            self.write(pickle.SHORT_BINSTRING + bytes([len(data)]) + data)
-        else:
-            self.write(pickle.BINSTRING + struct.pack("<i", len(data)) + data)
-        self.memoize(obj)
-
-    def save_global_marker(self, obj):
-        self.write(pickle.GLOBAL + obj.module.encode() + b"\n" + obj.name.encode() + b"\n")
-
-    dispatch[Py2Str] = save_py2str
-    dispatch[_Global] = save_global_marker
-
-    def reducer_override(self, obj):
-        if isinstance(obj, np.ndarray):
-            a = np.ascontiguousarray(obj)
-            state = (1, a.shape, a.dtype, False, Py2Str(a.tobytes()))
-            return (_Global(self.numpy_module, "_reconstruct"), (_Global("numpy", "ndarray"), (0,), Py2Str(b"b")), state)
-        if isinstance(obj, np.dtype):
-            code = Py2Str(f"{obj.kind}{obj.itemsize}".encode())
-            order = Py2Str(b"|" if obj.itemsize == 1 else b"<")
-            return (_Global("numpy", "dtype"), (code, 0, 1), (3, order, None, None, None, -1, -1, 0))
-        return NotImplemented
 
 
 def official_dict(model: SMPLModel, *, n_shape: int | None = None) -> dict:
@@ -97,51 +44,13 @@ def official_dict(model: SMPLModel, *, n_shape: int | None = None) -> dict:
     }
 
 
-def write_official_pkl(path: Path, d: dict, *, numpy_module: str = "numpy.core.multiarray",
-                       sparse_module: str = "scipy.sparse.csc") -> None:  # fmt: skip
-    """Write ``d`` like a Python 2 SMPL file: shapedirs as chumpy.ch.Ch (fake class in sys.modules
-    only while pickling) whose state dict holds 'x', J_regressor as a csc_matrix, str as bytes."""
-    chumpy = types.ModuleType("chumpy")
-    ch_mod = types.ModuleType("chumpy.ch")
+def write_pkl(path: Path, d: dict, *, protocol: int = 2) -> None:
+    """Pickle ``d`` with the standard pickler (plain arrays, a real scipy csc matrix).
 
-    class Ch:
-        def __init__(self, x):
-            self.x = x
-
-        def __reduce_ex__(self, protocol):
-            # protocol 2: NEWOBJ of the class, then BUILD with the state dict, as Python 2 wrote it
-            return (copyreg.__newobj__, (type(self),), {Py2Str(b"x"): self.x})
-
-    Ch.__module__ = "chumpy.ch"
-    Ch.__qualname__ = "Ch"
-    Ch.__name__ = "Ch"
-    ch_mod.Ch = Ch
-    chumpy.ch = ch_mod
-    saved = {k: sys.modules.get(k) for k in ("chumpy", "chumpy.ch")}
-    sys.modules["chumpy"], sys.modules["chumpy.ch"] = chumpy, ch_mod
-    try:
-        out = {}
-        for k, v in d.items():
-            key = Py2Str(k.encode())
-            if k == "shapedirs":
-                v = Ch(v)
-            elif isinstance(v, str):
-                v = Py2Str(v.encode())
-            out[key] = v
-        buf = io.BytesIO()
-        Py2Pickler(buf, numpy_module=numpy_module).dump(out)
-        data = buf.getvalue()
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                sys.modules.pop(k, None)
-            else:
-                sys.modules[k] = v
-    # the csc_matrix class as old scipy names it
-    data = data.replace(b"cscipy.sparse._csc\ncsc_matrix\n", f"c{sparse_module}\ncsc_matrix\n".encode())
-    assert f"c{sparse_module}\ncsc_matrix\n".encode() in data
-    assert b"cchumpy.ch\nCh\n" in data
-    path.write_bytes(data)
+    Files written by chumpy itself are in ``tests/data/official_pickles`` (see
+    ``tests/test_official_pickles.py``).
+    """
+    path.write_bytes(pickle.dumps(d, protocol=protocol))
 
 
 def small_model(n: int = 40, seed: int = 3) -> SMPLModel:
@@ -159,54 +68,12 @@ def small_model(n: int = 40, seed: int = 3) -> SMPLModel:
     )  # fmt: skip
 
 
-LOADER = r"""
-import sys, json, numpy as np
-sys.modules["chumpy"] = None          # import chumpy -> ImportError
-sys.modules["chumpy.ch"] = None
-try:
-    import chumpy  # noqa
-    raise SystemExit("chumpy importable")
-except ImportError:
-    pass
-from smplmocap.smpl_model import SMPLModel
-m = SMPLModel.load(sys.argv[1], num_betas=int(sys.argv[3]), dtype=np.float64)
-np.savez(sys.argv[2], v_template=m.v_template, shapedirs=m.shapedirs, posedirs=m.posedirs,
-         J_regressor=m.J_regressor, weights=m.weights, parents=m.parents, faces=m.faces)
-print(json.dumps({"gender": m.gender, "path": m.path, "standin": m.is_standin, "chumpy": "chumpy" in sys.modules and sys.modules["chumpy"] is not None}))
-"""
-
-
-@pytest.mark.parametrize("numpy_module", ["numpy.core.multiarray", "numpy._core.multiarray"])
-@pytest.mark.parametrize("sparse_module", ["scipy.sparse.csc", "scipy.sparse._csc"])
-def test_official_pkl_loads_without_chumpy_in_subprocess(tmp_path, numpy_module, sparse_module):
-    model = small_model()
-    d = official_dict(model, n_shape=300)
-    path = tmp_path / "basicModel_f_lbs_10_207_0_v1.0.0.pkl"
-    write_official_pkl(path, d, numpy_module=numpy_module, sparse_module=sparse_module)
-    out = tmp_path / "arrays.npz"
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    r = subprocess.run([sys.executable, "-c", LOADER, str(path), str(out), "10"], capture_output=True,
-                       text=True, env=env, timeout=120, check=False)  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    info = json.loads(r.stdout.strip().splitlines()[-1])
-    assert info["gender"] == "female" and info["path"] == str(path) and not info["standin"]
-    assert not info["chumpy"]
-    with np.load(out) as z:
-        np.testing.assert_array_equal(z["v_template"], d["v_template"])
-        np.testing.assert_array_equal(z["shapedirs"], d["shapedirs"][:, :, :10])
-        np.testing.assert_array_equal(z["posedirs"], d["posedirs"])
-        np.testing.assert_array_equal(z["J_regressor"], d["J_regressor"].toarray())
-        np.testing.assert_array_equal(z["weights"], d["weights"])
-        np.testing.assert_array_equal(z["parents"], SMPL_PARENTS)
-        np.testing.assert_array_equal(z["faces"], d["f"].astype(np.int32))
-
-
-def test_official_pkl_in_process_and_betas_counts(tmp_path):
+def test_official_layout_pkl_and_betas_counts(tmp_path):
     model = small_model()
     for n_shape, num_betas in ((10, 10), (300, 10), (300, 300), (16, 16), (16, 8)):
         path = tmp_path / f"m{n_shape}_{num_betas}.pkl"
         d = official_dict(model, n_shape=n_shape)
-        write_official_pkl(path, d)
+        write_pkl(path, d)
         m = SMPLModel.load(path, num_betas=num_betas, dtype=np.float64)
         assert m.num_betas == num_betas and m.shapedirs.shape == (40, 3, num_betas)
         np.testing.assert_array_equal(m.shapedirs, d["shapedirs"][:, :, :num_betas])
@@ -235,7 +102,7 @@ def test_plain_pickle_of_arrays_and_smplx_npz(tmp_path):
 def test_round_trip_pkl_npz_pkl(tmp_path):
     model = small_model()
     first = tmp_path / "basicmodel_m_lbs_10_207_0_v1.0.0.pkl"
-    write_official_pkl(first, official_dict(model))
+    write_pkl(first, official_dict(model))
     a = SMPLModel.load(first, dtype=np.float64)
     assert a.gender == "male"
     npz = a.save_npz(tmp_path / "m.npz")
@@ -304,9 +171,40 @@ def _audit(event, args):
 sys.addaudithook(_audit)
 
 
+class _ChumpyNamed:
+    """Pickles as ``chumpy.ch.Ch`` (NEWOBJ + BUILD, as chumpy does) with a chosen state dict."""
+
+    def __init__(self, state: dict):
+        self.state = state
+
+    def __reduce_ex__(self, protocol):
+        if protocol < 2:  # what object.__reduce_ex__ gives for protocols 0 and 1
+            return (copyreg._reconstructor, (type(self), object, None), self.state)
+        return (copyreg.__newobj__, (type(self),), self.state)
+
+
+def _evil_dump(obj, protocol: int) -> bytes:
+    pkg, mod = types.ModuleType("chumpy"), types.ModuleType("chumpy.ch")
+    pkg.ch, mod.Ch = mod, _ChumpyNamed
+    names = (_ChumpyNamed.__module__, _ChumpyNamed.__qualname__)
+    saved = {k: sys.modules.get(k) for k in ("chumpy", "chumpy.ch")}
+    _ChumpyNamed.__module__, _ChumpyNamed.__qualname__ = "chumpy.ch", "Ch"
+    sys.modules.update({"chumpy": pkg, "chumpy.ch": mod})
+    try:
+        return pickle.dumps(obj, protocol=protocol)
+    finally:
+        _ChumpyNamed.__module__, _ChumpyNamed.__qualname__ = names
+        for k, v in saved.items():
+            if v is None:
+                sys.modules.pop(k, None)
+            else:
+                sys.modules[k] = v
+
+
 @pytest.mark.parametrize("name", list(_payloads(Path("/x"))))
-@pytest.mark.parametrize("where", ["top", "inside_model"])
-def test_malicious_pickles_are_refused_before_running(tmp_path, name, where):
+@pytest.mark.parametrize("where", ["top", "inside_model", "inside_set", "inside_chumpy_state"])
+@pytest.mark.parametrize("protocol", range(6))
+def test_malicious_pickles_are_refused_before_running(tmp_path, name, where, protocol):
     marker = tmp_path / "pwned"
     evil = _payloads(marker)[name]
     if where == "top":
@@ -314,9 +212,15 @@ def test_malicious_pickles_are_refused_before_running(tmp_path, name, where):
     else:
         obj = official_dict(small_model())
         obj["J_regressor"] = obj["J_regressor"].toarray()
-        obj["bs_style"] = evil
+        if where == "inside_model":
+            obj["bs_style"] = evil
+        elif where == "inside_set":  # sets are allowed (chumpy writes them): their items are not
+            obj["pose_training_info"] = {"subjects": {1, evil}}
+        else:  # chumpy's own state keys, as Ch.__getstate__ writes them
+            obj["shapedirs"] = _ChumpyNamed({"x": obj["shapedirs"], "_dirty_vars": {evil},
+                                             "_depends_on_deps": {"a": evil}})  # fmt: skip
     path = tmp_path / "evil.pkl"
-    path.write_bytes(pickle.dumps(obj, protocol=2))
+    path.write_bytes(_evil_dump(obj, protocol))
     _AUDIT["events"].clear()
     _AUDIT["armed"] = True
     try:
@@ -325,7 +229,7 @@ def test_malicious_pickles_are_refused_before_running(tmp_path, name, where):
     finally:
         _AUDIT["armed"] = False
     msg = str(info.value)
-    assert str(path) in msg and "refused" in msg
+    assert str(path) in msg and "refused" in msg and "\n" not in msg
     assert name.split(".")[-1] in msg, msg  # names the refused callable
     assert not marker.exists()
     # nothing ran: no process, no code compiled or executed (opening the model file is fine)
@@ -389,7 +293,7 @@ def test_bad_model_contents_raise_model_format_error(tmp_path, mutate, match):
 
 def test_truncated_and_non_model_files(tmp_path):
     good = tmp_path / "good.pkl"
-    write_official_pkl(good, official_dict(small_model()))
+    write_pkl(good, official_dict(small_model()))
     data = good.read_bytes()
     for cut in (10, len(data) // 2, len(data) - 3):
         p = tmp_path / f"cut{cut}.pkl"
@@ -437,7 +341,7 @@ def _with_joints(nj: int, nv: int = 40, npose: int | None = None) -> dict:
 def test_models_with_more_joints_are_refused_by_name(tmp_path, nj, nv, what):
     p = tmp_path / "SMPLH_male.pkl"
     d = _with_joints(nj, nv)
-    write_official_pkl(p, d)
+    write_pkl(p, d)
     with pytest.raises(ModelFormatError, match=what) as info:
         SMPLModel.load(p)
     assert str(p) in str(info.value)
