@@ -11,6 +11,7 @@ and returns the keyword arguments of :class:`smplmocap.smpl_model.SMPLModel`.
 
 from __future__ import annotations
 
+import functools
 import io
 import pickle
 import zipfile
@@ -39,7 +40,13 @@ _REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights
 
 
 class _ChumpyStandIn:
-    """Receives the pickled state of a ``chumpy.ch.Ch``; the array is under ``'x'``."""
+    """Receives the pickled state of a ``chumpy.ch.Ch``; the array is under ``'x'``.
+
+    Other chumpy classes (expression nodes such as ``chumpy.ch_ops.add``) get a subclass that
+    only remembers the name: their state refers to other nodes and has no values of its own.
+    """
+
+    qualname = "chumpy.ch.Ch"
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self.state: Any = None
@@ -65,6 +72,12 @@ def _sparse_class(fmt: str) -> type:
 
 
 _SPARSE_CLASSES = {fmt: _sparse_class(fmt) for fmt in ("csc", "csr", "coo")}
+
+
+@functools.lru_cache(maxsize=256)
+def _chumpy_class(qualname: str) -> type:
+    """An inert stand-in for any chumpy class: no chumpy code is imported or run."""
+    return type("_ChumpyNode", (_ChumpyStandIn,), {"qualname": qualname})
 
 
 def _safe_reconstructor(cls: Any, base: Any, state: Any) -> Any:
@@ -133,6 +146,9 @@ class _SafeUnpickler(pickle.Unpickler):
         try:
             return self._table[(module, name)]
         except KeyError:
+            if module.startswith("chumpy.") and module.replace(".", "").isidentifier() \
+                    and name.isidentifier():  # fmt: skip
+                return _chumpy_class(f"{module}.{name}")
             raise _RefusedClass(module, name) from None
 
     def persistent_load(self, pid: Any) -> Any:
@@ -213,7 +229,7 @@ def _plain(value: Any, key: str, source: str) -> Any:
     if isinstance(value, _ChumpyStandIn):
         st = value.state
         if not isinstance(st, dict) or "x" not in st:
-            raise ModelFormatError(f"{source}: {key!r} is a chumpy object without an 'x' array")
+            return value  # an expression node: fine in a key the body does not need (see _array)
         return _plain(st["x"], key, source)
     if isinstance(value, _SparseStandIn):
         return _sparse_from_state(value, key, source)
@@ -284,6 +300,11 @@ def _array(d: dict[str, Any], key: str, source: str) -> NDArray:
         v = d[key]
     except KeyError:
         raise ModelFormatError(f"{source}: missing key {key!r} (an SMPL model needs {', '.join(_REQUIRED_KEYS)})") from None
+    if isinstance(v, _ChumpyStandIn):
+        raise ModelFormatError(
+            f"{source}: {key!r} is a chumpy expression ({v.qualname}), not stored values; "
+            "save the model with the evaluated arrays (chumpy's .r) instead"
+        )
     if sp.issparse(v):
         v = v.toarray()
     try:
@@ -378,8 +399,8 @@ def model_arrays(d: dict[str, Any], *, path: str | None = None, num_betas: int =
                                    f"({float(np.abs(a).max()):.3g}), expected a body model in metres")
     is_standin = bool(np.asarray(d["is_standin"]).item()) if "is_standin" in d else False
     model_name = _to_str(d["model_name"]) if "model_name" in d else None
-    return dict(
-        v_template=vt, shapedirs=sd[:, :, :num_betas], posedirs=pd, J_regressor=jr, weights=w,
-        parents=parents, faces=f, gender=_guess_gender(Path(src) if path else None, d),
-        path=path, is_standin=is_standin, model_name=model_name,
-    )  # fmt: skip
+    return {
+        "v_template": vt, "shapedirs": sd[:, :, :num_betas], "posedirs": pd, "J_regressor": jr, "weights": w,
+        "parents": parents, "faces": f, "gender": _guess_gender(Path(src) if path else None, d),
+        "path": path, "is_standin": is_standin, "model_name": model_name,
+    }  # fmt: skip

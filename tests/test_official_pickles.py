@@ -32,6 +32,7 @@ SMPL_FILES = {
     for tool in ("py2", "py3")
     for layout, betas in (("smpl10", 10), ("smpl11", 300), ("smplify_neutral", 10), ("all_ch", 10))
 }
+SMPL_FILES["py2_posed_extras"] = 10  # saved from a chumpy session: betas/pose/trans, expressions
 #: the layouts users hold most: SMPL 1.0 (10 betas) and SMPL 1.1 (300 betas)
 MAIN_FILES = ("py2_smpl10", "py2_smpl11", "py3_smpl11")
 
@@ -262,6 +263,13 @@ def test_viewer_window_with_a_chumpy_pickle(tmp_path, xvfb_display, name):
 
 
 # ---- refusals stay precise -------------------------------------------------------------------
+
+
+def test_a_chumpy_expression_where_values_belong_is_named():
+    with pytest.raises(ModelFormatError, match=r"'v_template' is a chumpy expression \(chumpy\.ch_ops"
+                       r"\.multiply\)") as info:  # fmt: skip
+        SMPLModel.load(pkl("py2_expression_template"))
+    assert str(pkl("py2_expression_template")) in str(info.value)
 
 
 def test_a_chumpy_smplh_file_gets_its_own_message():

@@ -149,6 +149,13 @@ def layout(name, a):
             d["hands_components" + side] = rs.normal(size=(45, 45))
             d["hands_mean" + side] = rs.normal(scale=0.1, size=45)
             d["hands_coeffs" + side] = rs.normal(size=(3, 12))
+    if name in ("posed_extras", "expression_template"):
+        # a model saved from a live chumpy session: its parameters, and derived expressions
+        betas = chumpy.zeros(a["shapedirs"].shape[2])
+        d["betas"], d["pose"], d["trans"] = betas, chumpy.zeros(72), chumpy.zeros(3)
+        d["v_shaped"] = d["shapedirs"].dot(betas) + a["v_template"]  # chumpy expression nodes
+    if name == "expression_template":  # a key the body needs holds an expression, not values
+        d["v_template"] = chumpy.array(a["v_template"]) * 1.0
     if name == "all_ch":  # every array a chumpy object
         for k in ("posedirs", "v_template", "J", "weights"):
             d[k] = chumpy.array(a[k])
@@ -159,7 +166,7 @@ def expected(d):
     """Every array as the writing library reports it."""
     out = {}
     for k, v in d.items():
-        if isinstance(v, chumpy.Ch):
+        if type(v) is chumpy.Ch:  # a stored array (expression nodes hold no values)
             out[k] = np.asarray(v.r)
         elif sp.issparse(v):
             out[k] = v.toarray()
@@ -171,14 +178,17 @@ def expected(d):
 
 
 LAYOUTS = {"smpl10": (10, 1), "smpl11": (300, 2), "smplify_neutral": (10, 3), "all_ch": (10, 4),
-           "mano_smplh": (10, 5)}  # fmt: skip
+           "mano_smplh": (10, 5), "posed_extras": (10, 6), "expression_template": (10, 7)}  # fmt: skip
+#: written by the Python 2 toolchain only (the MANO site's files are Python 2 pickles; chumpy's
+#: expression classes would carry the fork's module name under Python 3)
+PY2_ONLY = ("mano_smplh", "posed_extras", "expression_template")
 
 
 def main():
     for name, (num_betas, seed) in sorted(LAYOUTS.items()):
+        if name in PY2_ONLY and PREFIX != "py2_":
+            continue
         if name == "mano_smplh":
-            if PREFIX != "py2_":  # the MANO-site files are Python 2 pickles
-                continue
             a = arrays(num_betas, seed, SMPLH_PARENTS, smplh_joints())
         else:
             a = arrays(num_betas, seed)
