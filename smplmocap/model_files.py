@@ -14,7 +14,8 @@ from __future__ import annotations
 import functools
 import io
 import pickle
-import zipfile
+import pickletools
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from ._npz import read_npz
 from .errors import ModelFormatError
 
 __all__ = ["ROOT_PARENT_U32", "model_arrays", "read_model_dict", "safe_load_pickle"]
@@ -98,6 +100,16 @@ def _safe_codecs_encode(obj: Any, encoding: str = "utf-8", errors: str = "strict
     return obj.encode(encoding, errors)
 
 
+class _NDArrayName:
+    """What ``GLOBAL numpy ndarray`` resolves to: a name to pass to ``_reconstruct``, not callable."""
+
+    def __repr__(self) -> str:
+        return "numpy.ndarray"
+
+
+_NDARRAY = _NDArrayName()
+
+
 def _allowed_globals() -> dict[tuple[str, str], Any]:
     try:
         from numpy._core import multiarray as _ma
@@ -105,12 +117,21 @@ def _allowed_globals() -> dict[tuple[str, str], Any]:
     except ImportError:  # NumPy < 2
         from numpy.core import multiarray as _ma  # type: ignore[no-redef]
         from numpy.core import numeric as _num  # type: ignore[no-redef]
+    def reconstruct(subtype: Any, shape: Any, dtype: Any) -> Any:
+        # NumPy pickles an array as _reconstruct(ndarray, (0,), b'b') and then BUILD; the
+        # class is only ever an argument there. Handing out numpy.ndarray itself would let a
+        # file REDUCE ndarray(shape, dtype, buffer, offset, strides): a view of a few bytes
+        # with zero strides that claims a million vertices.
+        if subtype is not _NDARRAY:
+            raise pickle.UnpicklingError("numpy _reconstruct is only allowed for numpy.ndarray")
+        return _ma._reconstruct(np.ndarray, shape, dtype)
+
     table: dict[tuple[str, str], Any] = {}
     for mod in ("numpy.core", "numpy._core"):
-        table[(f"{mod}.multiarray", "_reconstruct")] = _ma._reconstruct
+        table[(f"{mod}.multiarray", "_reconstruct")] = reconstruct
         table[(f"{mod}.multiarray", "scalar")] = _ma.scalar
         table[(f"{mod}.numeric", "_frombuffer")] = _num._frombuffer
-    table[("numpy", "ndarray")] = np.ndarray
+    table[("numpy", "ndarray")] = _NDARRAY
     table[("numpy", "dtype")] = np.dtype
     table[("chumpy.ch", "Ch")] = _ChumpyStandIn
     for mod in ("scipy.sparse.csc", "scipy.sparse._csc", "scipy.sparse.csr", "scipy.sparse._csr",
@@ -155,13 +176,64 @@ class _SafeUnpickler(pickle.Unpickler):
         raise _RefusedClass("<persistent id>", repr(pid)[:40])
 
 
+#: Limits on a model pickle's opcode stream, checked before anything is unpickled. Real body-model
+#: files nest a few levels deep (dict -> chumpy object -> state dict -> array) and Python's
+#: pickler puts at most 1000 items of a container on the stack at once; these bounds are far
+#: above that and stop deep-nesting and memo-size attacks (one LONG_BINPUT could otherwise make
+#: the unpickler allocate a memo of 2**32 slots).
+MAX_PICKLE_MARKS = 64
+MAX_PICKLE_STACK = 10_000
+MAX_PICKLE_OPCODES = 5_000_000
+_NO_OPCODES = {"PERSID", "BINPERSID", "EXT1", "EXT2", "EXT4"}  # other tables, never in a model
+
+
+def _prescan(data: bytes, source: str) -> None:
+    """Walk the opcode stream (no object is built) and refuse what no model file contains."""
+
+    def unreadable(why: str) -> ModelFormatError:
+        return ModelFormatError(f"{source}: not a readable model pickle ({why})")
+
+    depth, marks, ops = 0, [], 0
+    try:
+        for op, arg, pos in pickletools.genops(data):
+            ops += 1
+            if ops > MAX_PICKLE_OPCODES:
+                raise ModelFormatError(f"{source}: refused to load: more than {MAX_PICKLE_OPCODES:,} "
+                                       "pickle opcodes, far beyond any body-model file")  # fmt: skip
+            if op.name in _NO_OPCODES:
+                raise _RefusedClass("<opcode>", op.name)
+            if op.name in ("PUT", "BINPUT", "LONG_BINPUT") and int(arg) > ops:
+                raise unreadable(f"memo index {arg} at byte {pos}")
+            before = op.stack_before
+            if pickletools.markobject in before:  # pops down to the last MARK
+                if not marks:
+                    raise unreadable(f"{op.name} without a MARK at byte {pos}")
+                depth = marks.pop() - before.index(pickletools.markobject)
+            else:
+                depth -= len(before)
+            if depth < 0:
+                raise unreadable(f"{op.name} on an empty stack at byte {pos}")
+            if op.name == "MARK":
+                marks.append(depth)
+            else:
+                depth += len(op.stack_after)
+            if len(marks) > MAX_PICKLE_MARKS or depth > MAX_PICKLE_STACK:
+                raise ModelFormatError(f"{source}: refused to load: objects nested deeper than any "
+                                       f"body-model file (at byte {pos})")  # fmt: skip
+    except (ValueError, IndexError, struct.error) as exc:
+        raise unreadable(str(exc)) from None
+
+
 def safe_load_pickle(data: bytes, *, source: str = "<bytes>") -> Any:
     """Unpickle untrusted model data: NumPy arrays, chumpy ``Ch`` and scipy sparse stand-ins only.
 
-    Python 2 pickles are read with latin-1 strings. Raises :class:`ModelFormatError` naming the
-    refused class for anything outside the allow-list, before it can run.
+    Python 2 pickles are read with latin-1 strings. The opcode stream is checked first
+    (:data:`MAX_PICKLE_DEPTH`, memo indices, no persistent ids or extension codes). Raises
+    :class:`ModelFormatError` naming the refused class for anything outside the allow-list,
+    before it can run.
     """
     try:
+        _prescan(data, source)
         return _SafeUnpickler(io.BytesIO(data), encoding="latin1").load()
     except _RefusedClass as exc:
         raise ModelFormatError(
@@ -175,9 +247,9 @@ def safe_load_pickle(data: bytes, *, source: str = "<bytes>") -> Any:
 
 
 #: largest dense size (elements) a sparse matrix in a model file may claim; SMPL-X's biggest
-#: regressor is 55 x 10475, so this leaves room for any real body while refusing headers that
+#: regressor is 55 x 10475 (0.6 M), so this leaves room for any real body while refusing headers that
 #: would make toarray() allocate gigabytes
-_MAX_SPARSE_DENSE = 1 << 28
+_MAX_SPARSE_DENSE = 1 << 24
 
 
 def _index_array(st: dict[str, Any], name: str) -> NDArray[np.int64]:
@@ -224,13 +296,26 @@ def _sparse_from_state(value: _SparseStandIn, key: str, source: str) -> sp.spmat
         raise ModelFormatError(f"{source}: {key!r} is a broken sparse matrix ({exc})") from None
 
 
-def _plain(value: Any, key: str, source: str) -> Any:
-    """Turn stand-ins into arrays: Ch -> its 'x', sparse -> scipy matrix; strings decoded."""
-    if isinstance(value, _ChumpyStandIn):
+def _plain(value: Any, key: str, source: str, file_bytes: int | None = None) -> Any:
+    """Turn stand-ins into arrays: Ch -> its 'x', sparse -> scipy matrix; strings decoded.
+
+    file_bytes : size of the pickle; an array claiming more bytes than that was not stored in
+    the file (zero strides, a forged shape) and is refused.
+    """
+    for _ in range(8):  # a Ch whose 'x' is a Ch ...: real files have one level
+        if not isinstance(value, _ChumpyStandIn):
+            break
         st = value.state
         if not isinstance(st, dict) or "x" not in st:
             return value  # an expression node: fine in a key the body does not need (see _array)
-        return _plain(st["x"], key, source)
+        value = st["x"]
+    else:
+        raise ModelFormatError(f"{source}: {key!r} is a chain of chumpy objects, expected an array")
+    if isinstance(value, np.ndarray) and file_bytes is not None and value.nbytes > file_bytes:
+        raise ModelFormatError(
+            f"{source}: {key!r} claims {value.shape} {value.dtype} ({value.nbytes:,} bytes), "
+            f"more than the whole file holds ({file_bytes:,} bytes)"
+        )
     if isinstance(value, _SparseStandIn):
         return _sparse_from_state(value, key, source)
     if isinstance(value, bytes):
@@ -245,22 +330,37 @@ def _plain(value: Any, key: str, source: str) -> Any:
 # --------------------------------------------------------------------------------------------
 
 
-def _read_npz(path: Path) -> dict[str, Any]:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except ValueError as exc:  # object arrays need pickle: refused
-        raise ModelFormatError(f"{path}: npz holds pickled objects, refused ({exc})") from None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise ModelFormatError(f"{path}: not a readable .npz file ({exc})") from None
+#: keys of a body-model ``.npz`` that are read; others (landmark tables, UV maps, pickled dicts
+#: in SMPL-X files) are never decompressed
+MODEL_KEYS = (
+    "v_template", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table", "f", "J",
+    "gender", "is_standin", "model_name", "shape_names", "bs_style", "bs_type",
+    "hands_componentsl", "hands_componentsr", "hands_meanl", "hands_meanr",
+    "hands_coeffsl", "hands_coeffsr", "expr_dirs",
+)  # fmt: skip
+#: the most vertices a body may have: 10x SMPL-X, and the derived layouts of the forward pass
+#: stay under a few GB
+MAX_VERTICES = 100_000
+#: a pickle is read whole into memory; the official SMPL-X pickle is about 0.5 GB
+MAX_MODEL_FILE_BYTES = 2 << 30
 
 
 def read_model_dict(path: Path) -> dict[str, Any]:
-    """Read any supported model file into {key: array or str}, without running code from it."""
-    data = path.read_bytes()
-    if data[:4] == b"PK\x03\x04" or (data[:2] == b"PK" and path.suffix == ".npz"):
-        raw = _read_npz(path)
-    elif data[:1] == b"\x80" or path.suffix in (".pkl", ".pickle"):
+    """Read any supported model file into {key: array or str}, without running code from it.
+
+    ``.npz`` archives: only :data:`MODEL_KEYS` are read, each after its header is checked.
+    """
+    with path.open("rb") as fh:
+        head = fh.read(4)
+    npz = head == b"PK\x03\x04" or (head[:2] == b"PK" and path.suffix == ".npz")
+    data = b""
+    if npz:
+        raw = read_npz(path, MODEL_KEYS, error=ModelFormatError, max_bytes=MAX_MODEL_FILE_BYTES)
+    elif head[:1] == b"\x80" or path.suffix in (".pkl", ".pickle"):
+        if path.stat().st_size > MAX_MODEL_FILE_BYTES:
+            raise ModelFormatError(f"{path}: {path.stat().st_size:,} bytes, larger than any body "
+                                   f"model ({MAX_MODEL_FILE_BYTES:,} bytes at most)")  # fmt: skip
+        data = path.read_bytes()
         raw = safe_load_pickle(data, source=str(path))
     else:
         raise ModelFormatError(
@@ -271,7 +371,7 @@ def read_model_dict(path: Path) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in raw.items():
         key = k.decode("latin1") if isinstance(k, bytes) else str(k)
-        out[key] = _plain(v, key, str(path))
+        out[key] = _plain(v, key, str(path), None if npz else len(data))
     return out
 
 
@@ -316,6 +416,16 @@ def _array(d: dict[str, Any], key: str, source: str) -> NDArray:
     return a
 
 
+def _flag(d: dict[str, Any], key: str, source: str) -> bool:
+    """A true/false value stored as a 0-d or 1-element array (False when absent)."""
+    if key not in d:
+        return False
+    a = _array(d, key, source)
+    if a.size != 1:
+        raise ModelFormatError(f"{source}: {key!r} has shape {a.shape}, expected one true/false value")
+    return bool(a.reshape(-1)[0])
+
+
 def _check_shape(a: NDArray, expected: tuple, key: str, source: str) -> None:
     ok = a.ndim == len(expected) and all(e is None or s == e for s, e in zip(a.shape, expected))
     if not ok:
@@ -325,10 +435,9 @@ def _check_shape(a: NDArray, expected: tuple, key: str, source: str) -> None:
 
 def _identify_variant(d: dict[str, Any], source: str) -> None:
     """Refuse SMPL-H / SMPL-X / MANO files by name instead of mis-reading them."""
-    kt = d.get("kintree_table")
     nj = None
-    if kt is not None:
-        kt = np.asarray(kt)
+    if "kintree_table" in d:
+        kt = _array(d, "kintree_table", source)
         if kt.ndim == 2 and kt.shape[0] == 2:
             nj = kt.shape[1]
     w = d.get("weights")
@@ -372,6 +481,9 @@ def model_arrays(d: dict[str, Any], *, path: str | None = None, num_betas: int =
     if vt.ndim != 2 or vt.shape[1] != 3 or vt.shape[0] < 1:
         raise ModelFormatError(f"{src}: 'v_template' has shape {vt.shape}, expected (N, 3)")
     n = vt.shape[0]
+    if n > MAX_VERTICES:
+        raise ModelFormatError(f"{src}: 'v_template' has {n:,} vertices; smplmocap reads bodies of "
+                               f"up to {MAX_VERTICES:,} (SMPL has 6,890, SMPL-X 10,475)")  # fmt: skip
     sd = _array(d, "shapedirs", src)
     _check_shape(sd, (n, 3, None), "shapedirs", src)
     if num_betas < 0 or sd.shape[2] < num_betas:
@@ -397,7 +509,13 @@ def model_arrays(d: dict[str, Any], *, path: str | None = None, num_betas: int =
         if a.size and np.abs(a).max() > _FLOAT32_MAX:
             raise ModelFormatError(f"{src}: {key!r} holds values beyond float32's range "
                                    f"({float(np.abs(a).max()):.3g}), expected a body model in metres")
-    is_standin = bool(np.asarray(d["is_standin"]).item()) if "is_standin" in d else False
+    sums = w.sum(axis=1)  # (N,) each vertex's weights blend rigid transforms: they sum to 1
+    bad = np.flatnonzero((np.abs(sums - 1.0) > 1e-3) | np.any(w < -1e-6, axis=1))
+    if bad.size:
+        i = int(bad[0])
+        raise ModelFormatError(f"{src}: 'weights' of vertex {i} sum to {float(sums[i]):.4g} (min "
+                               f"{float(w[i].min()):.3g}); skinning weights must be >= 0 and sum to 1")  # fmt: skip
+    is_standin = _flag(d, "is_standin", src)
     model_name = _to_str(d["model_name"]) if "model_name" in d else None
     return {
         "v_template": vt, "shapedirs": sd[:, :, :num_betas], "posedirs": pd, "J_regressor": jr, "weights": w,

@@ -162,9 +162,18 @@ def _payloads(marker: Path):
 _AUDIT = {"armed": False, "events": []}
 
 
+def _imported_module(event, args) -> bool:
+    """An 'exec' of a module file being imported (reading a protocol 0 pickle's text opcodes can
+    import a codec on first use): not code from the pickle, which would come from a string."""
+    code = args[0] if args else None
+    filename = getattr(code, "co_filename", "<string>")
+    return event == "exec" and getattr(code, "co_name", "") == "<module>" and os.path.isfile(filename)
+
+
 def _audit(event, args):
     if _AUDIT["armed"] and event in ("os.system", "subprocess.Popen", "exec", "compile", "open",
-                                     "os.exec", "os.posix_spawn", "os.spawn", "os.fork"):  # fmt: skip
+                                     "os.exec", "os.posix_spawn", "os.spawn", "os.fork") \
+            and not _imported_module(event, args):  # fmt: skip
         _AUDIT["events"].append(event)
 
 
@@ -315,8 +324,12 @@ def test_truncated_and_non_model_files(tmp_path):
     with pytest.raises(ModelFormatError, match="dict"):
         SMPLModel.load(lst)
     obj = tmp_path / "objects.npz"
-    np.savez(obj, **_good_npz_dict(), extra=np.array([{"a": 1}], dtype=object))
-    with pytest.raises(ModelFormatError, match="pickled objects"):
+    # SMPL-X files hold pickled dicts in keys the body does not need: those are never read
+    np.savez(obj, **_good_npz_dict(), joint2num=np.array([{"a": 1}], dtype=object))
+    assert SMPLModel.load(obj).num_vertices == 40
+    bad = dict(_good_npz_dict(), f=np.array([{"a": 1}], dtype=object))
+    np.savez(obj, **bad)
+    with pytest.raises(ModelFormatError, match="'f': holds pickled Python objects"):
         SMPLModel.load(obj)
     empty = tmp_path / "empty.pkl"
     empty.write_bytes(b"")
