@@ -187,41 +187,79 @@ MAX_PICKLE_OPCODES = 5_000_000
 _NO_OPCODES = {"PERSID", "BINPERSID", "EXT1", "EXT2", "EXT4"}  # other tables, never in a model
 
 
+_OPCODES = {ord(op.code): op for op in pickletools.opcodes}
+_LENGTH_PREFIX = {pickletools.TAKEN_FROM_ARGUMENT1: ("<B", 1), pickletools.TAKEN_FROM_ARGUMENT4: ("<i", 4),
+                  pickletools.TAKEN_FROM_ARGUMENT4U: ("<I", 4), pickletools.TAKEN_FROM_ARGUMENT8U: ("<Q", 8)}  # fmt: skip
+
+
 def _prescan(data: bytes, source: str) -> None:
-    """Walk the opcode stream (no object is built) and refuse what no model file contains."""
+    """Walk the opcode stream (no object is built) and refuse what no model file contains.
+
+    Arguments are skipped by their length, not decoded (``pickletools.genops`` would decode
+    every array's bytes as text), so this costs a small fraction of the unpickling itself.
+    """
 
     def unreadable(why: str) -> ModelFormatError:
         return ModelFormatError(f"{source}: not a readable model pickle ({why})")
 
-    depth, marks, ops = 0, [], 0
-    try:
-        for op, arg, pos in pickletools.genops(data):
-            ops += 1
-            if ops > MAX_PICKLE_OPCODES:
-                raise ModelFormatError(f"{source}: refused to load: more than {MAX_PICKLE_OPCODES:,} "
-                                       "pickle opcodes, far beyond any body-model file")  # fmt: skip
-            if op.name in _NO_OPCODES:
-                raise _RefusedClass("<opcode>", op.name)
-            if op.name in ("PUT", "BINPUT", "LONG_BINPUT") and int(arg) > ops:
-                raise unreadable(f"memo index {arg} at byte {pos}")
-            before = op.stack_before
-            if pickletools.markobject in before:  # pops down to the last MARK
-                if not marks:
-                    raise unreadable(f"{op.name} without a MARK at byte {pos}")
-                depth = marks.pop() - before.index(pickletools.markobject)
+    depth, marks, ops, pos, end = 0, [], 0, 0, len(data)
+    while True:
+        if pos >= end:
+            raise unreadable("truncated: no STOP opcode")
+        start = pos
+        op = _OPCODES.get(data[pos])
+        if op is None:
+            raise unreadable(f"unknown opcode {data[pos]:#04x} at byte {pos}")
+        pos += 1
+        ops += 1
+        if ops > MAX_PICKLE_OPCODES:
+            raise ModelFormatError(f"{source}: refused to load: more than {MAX_PICKLE_OPCODES:,} "
+                                   "pickle opcodes, far beyond any body-model file")  # fmt: skip
+        if op.name in _NO_OPCODES:
+            raise _RefusedClass("<opcode>", op.name)
+        arg = op.arg
+        if arg is not None:
+            if arg.n >= 0:
+                size = arg.n
+            elif arg.n == pickletools.UP_TO_NEWLINE:  # GLOBAL and INST carry two lines
+                lines = 2 if arg.name == "stringnl_noescape_pair" else 1
+                stop = pos
+                for _ in range(lines):
+                    stop = data.find(b"\n", stop) + 1
+                    if stop == 0:
+                        raise unreadable(f"truncated {op.name} at byte {start}")
+                size = stop - pos
             else:
-                depth -= len(before)
-            if depth < 0:
-                raise unreadable(f"{op.name} on an empty stack at byte {pos}")
-            if op.name == "MARK":
-                marks.append(depth)
-            else:
-                depth += len(op.stack_after)
-            if len(marks) > MAX_PICKLE_MARKS or depth > MAX_PICKLE_STACK:
-                raise ModelFormatError(f"{source}: refused to load: objects nested deeper than any "
-                                       f"body-model file (at byte {pos})")  # fmt: skip
-    except (ValueError, IndexError, struct.error) as exc:
-        raise unreadable(str(exc)) from None
+                fmt, width = _LENGTH_PREFIX[arg.n]
+                if pos + width > end:
+                    raise unreadable(f"truncated {op.name} at byte {start}")
+                size = width + struct.unpack_from(fmt, data, pos)[0]
+            if size < 0 or pos + size > end:
+                raise unreadable(f"truncated {op.name} at byte {start}")
+            if op.name in ("BINPUT", "LONG_BINPUT", "PUT"):
+                index = int(data[pos:pos + size]) if op.name == "PUT" else int.from_bytes(
+                    data[pos:pos + size], "little")  # fmt: skip
+                if index > ops:  # real picklers number memo entries in order
+                    raise unreadable(f"memo index {index} at byte {start}")
+            pos += size
+        before = op.stack_before
+        if pickletools.markobject in before:  # pops down to the last MARK
+            if not marks:
+                raise unreadable(f"{op.name} without a MARK at byte {start}")
+            depth = marks.pop() - before.index(pickletools.markobject)
+        else:
+            depth -= len(before)
+        if depth < 0:
+            raise unreadable(f"{op.name} on an empty stack at byte {start}")
+        if op.name == "STOP":
+            return
+        if op.name == "MARK":
+            marks.append(depth)
+        else:
+            depth += len(op.stack_after)
+        if len(marks) > MAX_PICKLE_MARKS or depth > MAX_PICKLE_STACK:
+            raise ModelFormatError(f"{source}: refused to load: objects nested deeper than any "
+                                   f"body-model file (at byte {start})")  # fmt: skip
 
 
 def safe_load_pickle(data: bytes, *, source: str = "<bytes>") -> Any:
