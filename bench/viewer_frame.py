@@ -8,7 +8,8 @@ faces, dense pose blend shapes, <= 4 skinning joints per vertex, like SMPL;
 
 Columns:
 - prep ms: ``MotionSequence.frame(i)`` (per-frame BodyPoser skinning + vectorised normals) plus
-  ``Scene.update_body`` (glBufferSubData), median over frames, median of runs.
+  the body mesh's upload (``BodyMesh.update`` + ``upload``: glBufferSubData), median over
+  frames, median of runs.
 - naive ms: what one would write with the library's batch API: ``SMPLModel.forward`` of the
   one frame, normals accumulated with ``np.add.at``, and the same upload.
 - render fps: ``Viewer.tick()`` (events, playback, upload, draw with HUD, swap) in a real
@@ -77,7 +78,8 @@ def prep_times(viewer, frames: np.ndarray, naive: bool) -> float:
             seq._cache.clear()  # force the work: no cache hits
             fd = seq.frame(int(i))
             v, nrm = fd.vertices, fd.normals
-        scene.update_body(v, nrm)
+        scene.body.update(v, nrm)
+        scene.body.upload()
         ts.append(time.perf_counter() - t0)
     return 1e3 * float(np.median(ts))
 
@@ -103,7 +105,7 @@ def immediate_fps(viewer, seconds: float) -> float:
         viewer.step(1 / 60)
         fd = seq.frame(viewer.state.frame)
         w, h = viewer.size
-        viewer.scene.draw(viewer.camera, w, h, fd, _opts(mesh=False))
+        view = viewer.scene.draw(viewer.camera, w, h, fd, _opts(mesh=False))
         GL.glUseProgram(0)
         GL.glMatrixMode(GL.GL_PROJECTION)
         GL.glLoadMatrixf(viewer.camera.projection(w / h).T)
@@ -122,14 +124,14 @@ def immediate_fps(viewer, seconds: float) -> float:
                 GL.glVertex3fv(v[k])
         GL.glEnd()
         GL.glDisable(GL.GL_LIGHTING)
-        viewer._draw_hud(w, h)
+        viewer.draw_hud(view)
         viewer.pygame.display.flip()
         n += 1
     return n / (time.perf_counter() - t0)
 
 
 def _opts(mesh: bool):
-    from smplmocap.render import DrawOptions
+    from smplmocap.scene import DrawOptions
 
     return DrawOptions(show_mesh=mesh, show_shadow=mesh)
 
@@ -142,26 +144,27 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     xvfb = start_xvfb()
     try:
+        from dataclasses import replace
+
         from smplmocap._synthetic import synthetic_model
-        from smplmocap.render import LoadedTrial, MotionSequence, load_trial
+        from smplmocap.pipeline import load_trial
         from smplmocap.smpl_motion import SMPLMotion
         from smplmocap.viewer import Viewer
 
         trial = load_trial()  # bundled 07_05 on the bundled stand-in body
-        sm = trial.sequence.smpl_motion
+        sm = trial.smpl
         synth = synthetic_model()
         sm6890 = SMPLMotion(pose=sm.pose, trans=sm.trans, betas=np.zeros(10, np.float32), fps=sm.fps)
         bodies = [
             ("stand-in (bundled)", trial),
-            ("synthetic SMPL-size",
-             LoadedTrial(MotionSequence(sm6890, synth), "07.asf", "07_05.amc", "synthetic 6890")),
-        ]  # fmt: skip
+            ("synthetic SMPL-size", replace(trial, smpl=sm6890, model=synth)),
+        ]
         rng = np.random.default_rng(0)
         rows = []
         for name, tr in bodies:
             viewer = Viewer(tr, size=(1280, 720))
             try:
-                nf = tr.sequence.num_frames
+                nf = viewer.seq.num_frames
                 prep, naive, fps, imm = [], [], [], []
                 for _ in range(args.runs):
                     frames = rng.integers(0, nf, args.frames)
@@ -169,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
                     naive.append(prep_times(viewer, frames[: max(20, args.frames // 4)], naive=True))
                     fps.append(render_fps(viewer, args.seconds))
                     imm.append(immediate_fps(viewer, args.seconds / 2))
-                rows.append((name, tr.sequence.poser.num_vertices, float(np.median(prep)),
+                rows.append((name, viewer.seq.poser.num_vertices, float(np.median(prep)),
                              float(np.median(naive)), float(np.median(fps)), float(np.median(imm))))  # fmt: skip
             finally:
                 viewer.close()

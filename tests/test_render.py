@@ -1,5 +1,8 @@
-"""Tests of smplmocap.render: the fast per-frame posing, normals, camera maths, frame selection,
-the offscreen EGL renderer (in process) and ``smplmocap render`` (in a subprocess)."""
+"""Tests of smplmocap.render: frame selection, the offscreen EGL renderer (in process, on the
+bundled trial), its frame stream's lifecycle, and ``smplmocap render`` (in a subprocess).
+
+The drawing data (posing, cameras, floor) is tested with no GL in ``test_scene.py``.
+"""
 
 from __future__ import annotations
 
@@ -9,13 +12,17 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT, trial_paths
+from conftest import ROOT, missing_tool
+from test_scene import walk_motion
 
-from smplmocap import render
-from smplmocap._synthetic import synthetic_model
+from smplmocap import render, scene
 from smplmocap.errors import DisplayUnavailableError
+from smplmocap.gl.offscreen import OffscreenContext
+from smplmocap.pipeline import load_trial
+from smplmocap.samples import sample_amc, sample_asf
 from smplmocap.smpl_model import SMPLModel
-from smplmocap.smpl_motion import SMPLMotion
+
+ASF, AMC, FRAMES = sample_asf(), sample_amc(), 517  # the bundled CMU 07_05 walk
 
 
 @pytest.fixture(scope="module")
@@ -24,100 +31,13 @@ def standin() -> SMPLModel:
 
 
 @pytest.fixture(scope="module")
-def synth() -> SMPLModel:
-    return synthetic_model()
-
-
-# ------------------------------------------------------------------------------ posing, normals
-
-
-@pytest.mark.parametrize("which", ["standin", "synth"])
-def test_body_poser_matches_model_forward(which, request):
-    model = request.getfixturevalue(which)
-    rng = np.random.default_rng(3)
-    betas = rng.normal(0, 1, model.num_betas)
-    poser = render.BodyPoser(model, betas)
-    for _ in range(3):
-        pose = rng.normal(0, 0.5, (24, 3))
-        trans = rng.normal(0, 1, 3)
-        v, j = poser.pose(pose, trans)
-        ref = model.forward(pose, betas, trans)
-        assert v.shape == (model.num_vertices, 3) and j.shape == (24, 3)
-        np.testing.assert_allclose(v, ref.vertices[0], atol=2e-5)
-        np.testing.assert_allclose(j, ref.joints[0], atol=2e-5)
-
-
-def _normals_slow(v, f):
-    """The obvious implementation: accumulate each face's cross product on its corners."""
-    v = v.astype(np.float64)
-    out = np.zeros_like(v)
-    for a, b, c in f:
-        fn = np.cross(v[b] - v[a], v[c] - v[a])
-        out[a] += fn
-        out[b] += fn
-        out[c] += fn
-    with np.errstate(invalid="ignore"):  # vertices in no face
-        return out / np.linalg.norm(out, axis=1, keepdims=True)
-
-
-def test_vertex_normals_against_loop_and_sphere(synth):
-    rng = np.random.default_rng(0)
-    v = synth.v_template + rng.normal(0, 0.003, synth.v_template.shape)
-    f = synth.faces[:3000]
-    used = np.unique(f)
-    got = render.vertex_normals(v, f)
-    np.testing.assert_allclose(got[used], _normals_slow(v, f)[used], atol=5e-4)  # float32 inside
-    # on the undeformed unit sphere, smooth normals point radially
-    sphere = (synth.v_template - [0, 0.9, 0]) / [0.25, 0.85, 0.15]
-    nrm = render.vertex_normals(sphere, synth.faces)
-    cos = np.sum(nrm * sphere / np.linalg.norm(sphere, axis=1, keepdims=True), axis=1)
-    assert cos.min() > 0.99
-    # batched over frames = one by one
-    batch = render.vertex_normals(np.stack([v, 2 * v]), synth.faces)
-    np.testing.assert_allclose(batch[1], render.vertex_normals(2 * v, synth.faces), atol=1e-6)
-
-
-# ----------------------------------------------------------------------------------- camera maths
-
-
-def _project(cam, aspect, p):
-    clip = cam.projection(aspect) @ cam.view() @ np.append(p, 1.0)
-    return clip[:3] / clip[3]
-
-
-def test_look_at_and_perspective_hand_case():
-    # camera at (0, 0, 5) looking at the origin: a point at (1, 0, 0) sits at x_ndc = f/aspect/5
-    view = render.look_at([0, 0, 5], [0, 0, 0])
-    proj = render.perspective(90.0, 2.0, 0.1, 100.0)
-    clip = proj @ view @ np.array([1.0, 0.0, 0.0, 1.0])
-    ndc = clip[:3] / clip[3]
-    assert ndc[0] == pytest.approx(1.0 / 2.0 / 5.0, abs=1e-6)  # f = 1 / tan(45 deg) = 1
-    assert ndc[1] == pytest.approx(0.0, abs=1e-6)
-    # the target projects to the centre
-    cam = render.Camera(target=np.array([1.0, 2.0, 3.0]), distance=4.0, yaw=0.7, pitch=0.3)
-    assert np.allclose(_project(cam, 1.5, cam.target)[:2], 0.0, atol=1e-6)
-    assert np.linalg.norm(cam.eye() - cam.target) == pytest.approx(4.0)
-
-
-@pytest.mark.parametrize("yaw", [0.0, 1.0, 2.5])
-@pytest.mark.parametrize("aspect", [16 / 9, 0.6])
-def test_fit_camera_sees_every_corner_tightly(yaw, aspect):
-    lo, hi = np.array([-3.0, 0.0, -0.5]), np.array([2.0, 1.8, 1.5])
-    cam = render.fit_camera(lo, hi, aspect, yaw=yaw, margin=1.0)
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    ndc = np.array([_project(cam, aspect, c) for c in corners])
-    assert np.all(np.abs(ndc[:, :2]) <= 1.0 + 1e-5)
-    assert np.max(np.abs(ndc[:, :2])) > 0.999  # tight: some corner touches the frame
-
-
-def test_shadow_matrix_projects_along_light_onto_floor():
-    light = np.array([0.3, 1.0, -0.2])
-    m = render.shadow_matrix(light, 0.25)
-    p = np.array([1.0, 2.0, 3.0])
-    q = (m @ np.append(p, 1.0))[:3]
-    assert q[1] == pytest.approx(0.25)
-    d = p - q
-    assert np.allclose(np.cross(d, light), 0.0, atol=1e-6)  # moved along the light direction
+def egl() -> None:
+    """Skips (locally) or fails (CI) when no EGL context can be made here."""
+    try:
+        with OffscreenContext(32, 32):
+            pass
+    except DisplayUnavailableError as exc:
+        missing_tool(f"no EGL here: {exc}")
 
 
 # -------------------------------------------------------------------------------- frame selection
@@ -147,58 +67,7 @@ def test_parse_frames():
             render.parse_frames(bad)
 
 
-# ---------------------------------------------------------------------------- sequence, memory
-
-
-def _walk_motion(frames: int = 240) -> SMPLMotion:
-    """A synthetic walk-like motion: swinging hips and knees, moving forward along +x."""
-    t = np.arange(frames) / 120.0
-    pose = np.zeros((frames, 24, 3), np.float32)
-    pose[:, 1, 0] = 0.5 * np.sin(2 * np.pi * t)  # left hip
-    pose[:, 2, 0] = -0.5 * np.sin(2 * np.pi * t)  # right hip
-    pose[:, 4, 0] = 0.4 * (1 + np.sin(2 * np.pi * t))  # knees
-    pose[:, 5, 0] = 0.4 * (1 - np.sin(2 * np.pi * t))
-    trans = np.zeros((frames, 3), np.float32)
-    trans[:, 0] = 1.2 * t
-    return SMPLMotion(pose=pose, trans=trans, betas=np.zeros(10, np.float32), fps=120.0)
-
-
-def test_sequence_frames_equal_forward_and_cache_is_bounded(standin):
-    motion = _walk_motion(300)
-    seq = render.MotionSequence(motion, standin, cache_size=5)
-    for i in range(0, 300, 7):
-        seq.frame(i)
-    assert len(seq._cache) <= 5
-    fd = seq.frame(123)
-    ref = standin.forward(motion.pose[123], motion.betas, motion.trans[123])
-    np.testing.assert_allclose(fd.vertices, ref.vertices[0], atol=2e-5)
-    np.testing.assert_allclose(np.linalg.norm(fd.normals, axis=1), 1.0, atol=1e-4)
-    # nothing F x N is kept: the arrays the sequence owns are of parameter size
-    owned = sum(a.nbytes for a in vars(seq).values() if isinstance(a, np.ndarray))
-    assert owned < 300 * standin.num_vertices * 3 * 4 / 20
-    # the floor is the 10th percentile of each frame's lowest point (checked on all frames),
-    # snapped to y = 0 when within 10 cm of it
-    all_v = standin.forward(motion.pose, motion.betas, motion.trans).vertices
-    lows = all_v[..., 1].min(axis=1)  # (F,)
-    level = float(np.percentile(lows, 10))
-    assert abs(level) > 0.1  # this synthetic motion does not stand on y = 0
-    assert seq.floor_height() == pytest.approx(level, abs=5e-3)
-    lifted = SMPLMotion(pose=motion.pose, trans=motion.trans + [0, 0.05 - level, 0], betas=motion.betas)
-    assert render.MotionSequence(lifted, standin).floor_height() == 0.0
-    lo, hi = seq.bounds()
-    assert np.all(all_v.reshape(-1, 3).min(0) >= lo - 0.02)
-    assert np.all(all_v.reshape(-1, 3).max(0) <= hi + 0.02)
-
-
 # ---------------------------------------------------------------------- offscreen GL (in process)
-
-
-def _egl_or_skip():
-    try:
-        with render.OffscreenContext(32, 32):
-            pass
-    except DisplayUnavailableError as exc:
-        pytest.skip(f"no EGL here: {exc}")
 
 
 def _warm_mask(img):
@@ -213,9 +82,8 @@ def _color_mask(img, rgb, tol=40):
 
 
 @pytest.mark.display
-def test_render_frames_offscreen(standin):
-    _egl_or_skip()
-    motion = _walk_motion(240)
+def test_render_frames_offscreen(standin, egl):
+    motion = walk_motion(240)
     imgs = render.render_frames(motion, standin, size=(160, 120), fps=30, frames="0:120",
                                 camera="follow")  # fmt: skip
     assert imgs.shape == (30, 120, 160, 3) and imgs.dtype == np.uint8
@@ -226,16 +94,16 @@ def test_render_frames_offscreen(standin):
     assert (body[0] != body[15]).sum() > 30  # the legs moved
     # lit: the body is not a flat colour
     assert imgs[0][body[0]].std(axis=0).max() > 8
-    # the iterator gives the same first frame
-    it = render.render_frames(motion, standin, size=(160, 120), fps=30, frames="0:120",
-                              camera="follow", lazy=True)  # fmt: skip
-    np.testing.assert_array_equal(next(iter(it)), imgs[0])
+    # the stream gives the same first frame
+    with render.render_frames(motion, standin, size=(160, 120), fps=30, frames="0:120",
+                              camera="follow", lazy=True) as stream:  # fmt: skip
+        assert len(stream) == 30
+        np.testing.assert_array_equal(next(stream), imgs[0])
 
 
 @pytest.mark.display
-def test_render_skeleton_overlay_and_caption(standin):
-    _egl_or_skip()
-    motion = _walk_motion(4)
+def test_render_skeleton_overlay_and_caption(standin, egl):
+    motion = walk_motion(4)
     # a fake "ASF skeleton": a chain standing at the body's root path
     pts = np.zeros((4, 3, 3), np.float32)
     pts[:, :, 1] = [0.9, 1.3, 1.7]
@@ -244,7 +112,7 @@ def test_render_skeleton_overlay_and_caption(standin):
           "skeleton_parents": [-1, 0, 1]}  # fmt: skip
     plain = render.render_frames(motion, standin, skeleton=False, **kw)[0]
     skel = render.render_frames(motion, standin, skeleton=True, **kw)[0]
-    green = render.SKELETON_COLOR
+    green = scene.SKELETON_COLOR
     assert _color_mask(plain, green).sum() == 0
     assert _color_mask(skel, green).sum() > 20
     # the stand-in body gets a caption burned in at the bottom left; caption="" removes it
@@ -252,7 +120,7 @@ def test_render_skeleton_overlay_and_caption(standin):
     corner = (slice(100, 120), slice(0, 90))
     assert np.abs(plain[corner].astype(int) - none[corner]).sum() > 500
     # a real (not stand-in) model gets no caption by default
-    assert render.STANDIN_CAPTION.startswith("stand-in body")
+    assert scene.STANDIN_CAPTION.startswith("stand-in body")
 
 
 # ------------------------------------------------------------------ `smplmocap render` subprocess
@@ -267,11 +135,10 @@ def _cli(*args, env=None, timeout=240):
 
 @pytest.mark.display
 @pytest.mark.slow
-def test_cli_render_mp4_two_seconds(tmp_path):
-    _egl_or_skip()
-    asf, amc, _ = trial_paths("07_05")
+def test_cli_render_mp4_two_seconds(tmp_path, egl):
+    asf, amc = ASF, AMC
     out = tmp_path / "walk.mp4"
-    r = _cli("render", asf, amc, "-o", out, "--size", "320x240", "--fps", "30", "--frames", "0:240",
+    r = _cli("render", asf, amc, "-o", out, "--size", "320x240", "--out-fps", "30", "--frames", "0:240",
              "--no-progress")  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr
@@ -283,23 +150,30 @@ def test_cli_render_mp4_two_seconds(tmp_path):
     assert _warm_mask(frames[0]).sum() > 100  # the body is there
     assert np.abs(frames[0].astype(int) - frames[30]).mean() > 0.5  # it moves
     assert not list(tmp_path.glob(".*"))  # no temporary file left behind
+    assert "wrote" in r.stderr and not r.stdout  # status on stderr
     # existing output is refused without --overwrite, one line, no traceback
     r2 = _cli("render", asf, amc, "-o", out, "--frames", "0:8", "--no-progress")
     assert r2.returncode != 0 and "already exists" in r2.stderr and "Traceback" not in r2.stderr
 
 
 @pytest.mark.display
-def test_cli_render_gif_and_png_folder(tmp_path):
-    _egl_or_skip()
-    asf, amc, _ = trial_paths("07_05")
+def test_cli_render_gif_and_png_folder(tmp_path, egl):
+    asf, amc = ASF, AMC
     gif = tmp_path / "walk.gif"
-    r = _cli("render", asf, amc, "-o", gif, "--size", "96x64", "--fps", "10", "--frames", "0:48",
+    r = _cli("render", asf, amc, "-o", gif, "--size", "96x64", "--out-fps", "10", "--frames", "0:48",
              "--camera", "fixed", "--skeleton", "--no-progress")  # fmt: skip
     assert r.returncode == 0, r.stderr
     import imageio.v3 as iio
 
     g = iio.imread(gif)
     assert g.shape[0] == 4 and g.shape[1:3] == (64, 96)
+    # --fps is the capture rate: the same 48 capture frames at 60 Hz last 0.8 s, 8 frames at 10 fps;
+    # --capture-fps is its old spelling
+    for flag in ("--fps", "--capture-fps"):
+        r = _cli("render", asf, amc, "-o", gif, "--size", "96x64", "--out-fps", "10", flag, "60",
+                 "--frames", "0:48", "--overwrite", "--no-progress")  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        assert iio.imread(gif).shape[0] == 8, flag
     folder = tmp_path / "frames"
     r = _cli("render", asf, amc, "-o", f"{folder}/", "--size", "96x64", "--frames", "0:12:4",
              "--no-progress")  # fmt: skip
@@ -319,7 +193,7 @@ def test_cli_render_missing_trial_is_one_line(tmp_path):
 
 
 def test_cli_render_without_egl_says_so(tmp_path):
-    asf, amc, _ = trial_paths("07_05")
+    asf, amc = ASF, AMC
     out = tmp_path / "x.mp4"
     r = _cli("render", asf, amc, "-o", out, "--frames", "0:8", "--no-progress",
              env={"SMPLMOCAP_EGL_LIBRARY": str(tmp_path / "no-such-libEGL.so")})  # fmt: skip
@@ -333,23 +207,65 @@ def test_cli_render_without_egl_says_so(tmp_path):
 def test_offscreen_context_error_is_typed(monkeypatch, tmp_path):
     monkeypatch.setenv("SMPLMOCAP_EGL_LIBRARY", str(tmp_path / "missing.so"))
     with pytest.raises(DisplayUnavailableError, match="EGL"):
-        render.OffscreenContext(16, 16)
+        OffscreenContext(16, 16)
 
 
 def test_render_module_imports_no_gl():
-    code = ("import sys, smplmocap.render, smplmocap.viewer; "
+    code = ("import sys, smplmocap.render, smplmocap.viewer, smplmocap.commands.view; "
             "print(any(m.split('.')[0] in ('OpenGL', 'pygame') for m in sys.modules))")  # fmt: skip
     r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd=ROOT)
     assert r.stdout.strip() == "False", r.stderr
 
 
+def test_drawing_modules_load_no_data():
+    """Drawing takes a Trial or an SMPLMotion: it never imports the reader, the retargeting
+    or the exporters."""
+    code = ("import sys, smplmocap.render, smplmocap.viewer, smplmocap.scene, smplmocap.controls, "
+            "smplmocap.gl.renderer, smplmocap.gl.hud, smplmocap.gl.offscreen; "
+            "print(sorted(m for m in sys.modules if m.startswith('smplmocap.')))")  # fmt: skip
+    r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    loaded = r.stdout
+    for mod in ("asf_amc", "imitator", "pipeline", "_export_util", "export", "export_gltf"):
+        assert f"'smplmocap.{mod}'" not in loaded, mod
+
+
+@pytest.mark.display
+def test_frame_stream_closes_its_context(standin, egl):
+    motion = walk_motion(8)
+    stream = render.render_frames(motion, standin, size=(32, 32), fps=None, lazy=True)
+    assert stream._gl == {}  # nothing made before the first frame
+    next(stream)
+    assert set(stream._gl) == {"ctx", "scene"}
+    stream.close()
+    assert stream._gl == {}
+    with pytest.raises(StopIteration):
+        next(stream)
+    # exhausting the stream closes it too
+    stream = render.render_frames(motion, standin, size=(32, 32), fps=None, lazy=True)
+    assert len(list(stream)) == 8 and stream._gl == {}
+
+
+@pytest.mark.display
+def test_unclosed_stream_at_exit_is_silent():
+    """A lazy stream left open when the interpreter exits is closed before shutdown, with
+    nothing printed (no "Exception ignored")."""
+    code = ("import smplmocap; from smplmocap.pipeline import load_trial; t = load_trial(); "
+            "s = smplmocap.render_frames(t.smpl, t.model, size=(32, 32), frames='0:4', lazy=True); "
+            "next(s); print('ok')")  # fmt: skip
+    r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True,
+                       cwd=ROOT, timeout=120)  # fmt: skip
+    if "EGL" in r.stderr and "ok" not in r.stdout:
+        missing_tool(f"no EGL here: {r.stderr.strip()}")
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+    assert r.stderr == ""
+
 
 @pytest.mark.display
 @pytest.mark.parametrize("camera", ["orbit", "fixed"])
-def test_default_cameras_keep_the_whole_motion_in_view(camera):
-    _egl_or_skip()
-    asf, amc, n = trial_paths("07_05")
-    seq = render.load_trial(asf, amc).sequence
+def test_default_cameras_keep_the_whole_motion_in_view(camera, egl):
+    n = FRAMES
+    seq = scene.MotionSequence.from_trial(load_trial(ASF, AMC))
     # first, middle and last capture frames (a STEP: no resampling)
     imgs = render.render_frames(sequence=seq, size=(160, 90), frames=f"0:{n}:{n // 2}", camera=camera,
                                 caption="")  # fmt: skip

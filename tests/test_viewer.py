@@ -1,85 +1,53 @@
 """The viewer in a real window under Xvfb: keys, mouse, timing, screenshots; and its command line.
 
-Xvfb is started here on a free display number (skipped, with the reason shown, only when the
-``Xvfb`` program is missing; CI installs it). Events are real pygame events posted to the queue.
+Xvfb is started here on a free display number (a missing ``Xvfb`` skips locally and fails under
+CI=true). Events are real pygame events posted to the queue. Every test gets its own window on
+the bundled CMU 07_05 walk.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, trial_paths
+from conftest import ROOT, require_program
 
-from smplmocap import render
-from smplmocap.viewer import SPEEDS, Playback, load_trial, main
+from smplmocap import scene
+from smplmocap.controls import SPEEDS
+from smplmocap.pipeline import load_trial
+from smplmocap.samples import sample_asf
+from smplmocap.viewer import Viewer, main
 
 pytestmark = pytest.mark.display
-
-
-# --------------------------------------------------------------------------- timing (no window)
-
-
-def test_playback_real_time_and_frame_skipping():
-    pb = Playback(517, 120.0)
-    assert pb.frame == 0
-    pb.advance(0.5, 1.0, loop=True)  # half a second of wall time = 60 capture frames
-    assert pb.frame == 60
-    pb.advance(1 / 30, 1.0, loop=True)  # a slow 30 fps draw skips 4 frames, not slower motion
-    assert pb.frame == 64
-    pb.advance(0.25, 0.125, loop=True)  # x0.125
-    assert pb.frame == 67  # 64 + floor(0.25 * 0.125 * 120 = 3.75)
-    pb.seek(500)
-    pb.advance(0.5, 1.0, loop=True)  # wraps around: 500 + 60 - 517 = 43
-    assert pb.frame == 43
-    pb.seek(500)
-    assert pb.advance(0.5, 8.0, loop=False) is False  # stops at the end without loop
-    assert pb.frame == 516
-    assert pb.seek(-5) == 0 and pb.seek(10_000) == 516
 
 
 # ------------------------------------------------------------------------------------- Xvfb
 
 
-_WINDOW: dict = {}  # the shared test window (pygame has one), see the `viewer` fixture
-
-
-def _free_display() -> int:
-    for n in range(91, 400):
-        if not Path(f"/tmp/.X{n}-lock").exists() and not Path(f"/tmp/.X11-unix/X{n}").exists():
-            return n
-    raise RuntimeError("no free X display number")
-
-
 @pytest.fixture(scope="module")
 def xvfb():
-    exe = shutil.which("Xvfb")
-    if exe is None:
-        pytest.skip("Xvfb is not installed (apt install xvfb); the window tests need it")
-    n = _free_display()
-    proc = subprocess.Popen([exe, f":{n}", "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
+    exe = require_program("Xvfb", "apt install xvfb; the window tests need it")
+    # -displayfd: the server picks a free display number itself and writes it to the pipe, so
+    # that test runs started at the same time never share (and then lose) one server
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen([exe, "-displayfd", str(write_fd), "-screen", "0", "1280x1024x24",
+                             "-nolisten", "tcp"], pass_fds=(write_fd,),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    sock = Path(f"/tmp/.X11-unix/X{n}")
-    for _ in range(100):
-        if sock.exists() or proc.poll() is not None:
-            break
-        time.sleep(0.05)
-    if not sock.exists():
+    os.close(write_fd)
+    with os.fdopen(read_fd) as f:
+        number = f.readline().strip()  # empty when the server exits without starting
+    if not number.isdigit():
         proc.kill()
-        pytest.fail(f"Xvfb :{n} did not start")
+        pytest.fail("Xvfb did not start")
+    n = int(number)
     old = {k: os.environ.get(k) for k in ("DISPLAY", "SDL_VIDEODRIVER")}
     os.environ["DISPLAY"] = f":{n}"
     os.environ["SDL_VIDEODRIVER"] = "x11"
     yield f":{n}"
-    window = _WINDOW.pop("v", None)
-    if window is not None:  # disconnect before the X server goes away
-        window.close()
     for k, v in old.items():
         if v is None:
             os.environ.pop(k, None)
@@ -90,27 +58,19 @@ def xvfb():
 
 
 @pytest.fixture(scope="module")
-def trial_07_05():
-    asf, amc, _ = trial_paths("07_05")
-    return load_trial(asf, amc)
+def walk():
+    """The bundled 07_05 trial and its sequence (data only: no window state in it)."""
+    trial = load_trial()
+    return trial, scene.MotionSequence.from_trial(trial)
 
 
 @pytest.fixture
-def viewer(xvfb, trial_07_05):
-    """A 640x480 window on 07_05, shared between tests (pygame has one window) and reset to its
-    starting state; made again when a test that opens its own window has closed it."""
-    from smplmocap.viewer import Viewer, ViewerState
-
-    window = _WINDOW.get("v")
-    if window is None or window._closed or window.pygame.display.get_surface() is not _WINDOW["surface"]:
-        window = _WINDOW["v"] = Viewer(trial_07_05, size=(640, 480))
-        _WINDOW["surface"] = window.pygame.display.get_surface()
-    window.state = ViewerState()
-    window.seek(0)
-    window._follow_zoomed = False
-    window.reset_camera()
-    window.pygame.event.clear()
-    return window
+def viewer(xvfb, walk):
+    """A 640x480 window of its own on 07_05, closed after the test."""
+    trial, seq = walk
+    window = Viewer(trial, sequence=seq, size=(640, 480))
+    yield window
+    window.close()
 
 
 def _key(v, key, mod=0, unicode=""):
@@ -210,12 +170,15 @@ def test_escape_and_window_close_end_run(viewer):
     assert viewer.state.running is False
 
 
-def test_p_saves_timestamped_png_and_prints_path(viewer, tmp_path, monkeypatch, capsys):
+def test_p_saves_timestamped_png_and_tells_its_path(viewer, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
+    told: list[str] = []
+    viewer.notify = told.append
     _key(viewer, viewer.pygame.K_p, unicode="p")
     pngs = list(tmp_path.glob("smplmocap-*.png"))
     assert len(pngs) == 1 and "07_05" in pngs[0].name
-    assert str(pngs[0]) in capsys.readouterr().out
+    assert len(told) == 1 and str(pngs[0]) in told[0]
+    assert capsys.readouterr() == ("", "")  # the library prints nothing
 
 
 # ---------------------------------------------------------------------------------- mouse
@@ -279,7 +242,7 @@ def test_screenshots_body_centred_walk_moves_skeleton_coloured(viewer, tmp_path)
     viewer.tick(0.0)
     b = _shot(viewer, tmp_path, "b.png")
     assert (_body(a) != _body(b)).sum() > 0.002 * w * h, "two frames of the walk differ"
-    green = render.SKELETON_COLOR
+    green = scene.SKELETON_COLOR
     assert _colour(b, green).sum() < 20
     _key(viewer, pg.K_k, unicode="k")
     c = _shot(viewer, tmp_path, "c.png")
@@ -292,12 +255,12 @@ def test_screenshots_body_centred_walk_moves_skeleton_coloured(viewer, tmp_path)
     _key(viewer, pg.K_j, unicode="j")
     d = _shot(viewer, tmp_path, "d.png")
     assert _body(d).sum() < 0.1 * body.sum()
-    assert _colour(d, render.JOINT_COLOR).sum() > 50
+    assert _colour(d, scene.JOINT_COLOR).sum() > 50
 
 
 def test_hud_and_help_overlay(viewer, tmp_path):
     lines = viewer.hud_lines()
-    assert lines[0].startswith("07_05-walk.amc") and "stand-in body" in lines[0]
+    assert lines[0].startswith("07_05.amc | 07.asf") and "stand-in body" in lines[0]
     assert "frame 1/517" in lines[1] and "speed x1" in lines[1] and "fps" in lines[1]
     assert "stand-in body" in viewer.title
     plain = _shot(viewer, tmp_path, "hud.png", hud=True)
@@ -308,8 +271,7 @@ def test_hud_and_help_overlay(viewer, tmp_path):
 
 
 def test_resized_window_keeps_aspect(viewer, tmp_path):
-    if shutil.which("xdotool") is None:
-        pytest.skip("xdotool is not installed")
+    require_program("xdotool", "apt install xdotool")
     wid = viewer.pygame.display.get_wm_info().get("window")
     subprocess.run(["xdotool", "windowsize", str(wid), "800", "400"], check=True)
     for _ in range(250):  # up to ~5 s on a busy machine
@@ -323,21 +285,13 @@ def test_resized_window_keeps_aspect(viewer, tmp_path):
     # the whole-motion camera is refitted for the new aspect: the body is still in view
     _key(viewer, viewer.pygame.K_r, unicode="r")
     assert _body(_shot(viewer, tmp_path, "wide2.png")).sum() > 200
-    subprocess.run(["xdotool", "windowsize", str(wid), "640", "480"], check=True)
-    for _ in range(250):
-        viewer.tick(0.0)
-        if viewer.size == (640, 480):
-            break
-        time.sleep(0.02)
 
 
 def test_run_loop_returns_after_max_frames(xvfb):
-    from smplmocap.viewer import Viewer
-
-    asf, _, _ = trial_paths("07_05")
     # an ASF alone shows the rest pose: one frame, with a body
-    trial = load_trial(asf, None)
-    assert trial.sequence.num_frames == 1 and trial.sequence.has_body
+    trial = load_trial(sample_asf(), None)
+    seq = scene.MotionSequence.from_trial(trial)
+    assert seq.num_frames == 1 and seq.has_body
     v = Viewer(trial, size=(320, 240))
     assert v.run(max_frames=5) == 0
     # closing the window (the QUIT event) ends run() cleanly
@@ -364,9 +318,7 @@ def test_unmappable_skeleton_plays_as_skeleton(xvfb, tmp_path):
     amc.write_text(":FULLY-SPECIFIED\n:DEGREES\n" + "".join(
         f"{i}\nroot 0 17 0 0 {3 * i} 0\npole {10 * i} 0 0\n" for i in range(1, 6)))  # fmt: skip
     trial = load_trial(asf, amc)
-    assert not trial.sequence.has_body and trial.message and trial.message.startswith("no body")
-    from smplmocap.viewer import Viewer
-
+    assert trial.smpl is None and trial.message and trial.message.startswith("no body")
     v = Viewer(trial, size=(320, 240))
     try:
         assert "skeleton only" in v.title
@@ -374,7 +326,7 @@ def test_unmappable_skeleton_plays_as_skeleton(xvfb, tmp_path):
         assert v.state.show_skeleton  # shown without asking: there is nothing else to see
         v.seek(4)
         img = v.read_image(hud=False)
-        assert _colour(img, render.SKELETON_COLOR).sum() > 30
+        assert _colour(img, scene.SKELETON_COLOR).sum() > 30
     finally:
         v.close()
 
@@ -408,6 +360,7 @@ def test_no_arguments_plays_bundled_sample(xvfb, tmp_path):
     png = tmp_path / "start.png"
     r = _viewer_cli("--screenshot", png, "--frame", "200")
     assert r.returncode == 0, r.stderr
+    assert f"screenshot saved: {png}" in r.stderr and not r.stdout  # status on stderr
     import imageio.v3 as iio
 
     assert _body(iio.imread(png)[..., :3]).sum() > 500

@@ -1,6 +1,6 @@
 """`smplmocap render ASF AMC -o OUT.mp4|OUT.gif|OUT_DIR/`: draw a trial offscreen (EGL, no display).
 
-Capture time is resampled to ``--fps``; the video is written with imageio-ffmpeg to a temporary
+Capture time (at ``--fps``, the capture rate) is resampled to ``--out-fps``; the video is written with imageio-ffmpeg to a temporary
 file beside the target and renamed when complete. The default camera keeps the whole motion in
 view. Videos of the bundled stand-in body carry the caption "stand-in body (not SMPL)".
 """
@@ -11,6 +11,7 @@ import argparse
 import itertools
 import logging
 import os
+import sys
 from pathlib import Path
 
 from ..errors import MissingDependencyError, OutputExistsError, SmplmocapError
@@ -35,12 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip
     parser.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
-    parser.add_argument("--fps", type=float, default=30.0, help="output frames per second (default 30)")
-    parser.add_argument("--capture-fps", type=float, default=None,
-                        help="frame rate of the capture (default 120, CMU)")  # fmt: skip
+    parser.add_argument("--out-fps", type=float, default=30.0, help="output frames per second (default 30)")
+    parser.add_argument("--fps", type=float, default=None, help="capture frame rate (default 120, CMU)")
+    parser.add_argument("--capture-fps", dest="fps", type=float, help=argparse.SUPPRESS)  # old name
     parser.add_argument("--frames", default=None, metavar="START:STOP[:STEP]",
                         help="capture frames to render (0-based, end excluded); with STEP every "
-                        "STEP-th capture frame is taken instead of resampling to --fps")  # fmt: skip
+                        "STEP-th capture frame is taken instead of resampling to --out-fps")  # fmt: skip
     parser.add_argument("--camera", choices=("orbit", "follow", "fixed"), default="orbit",
                         help="orbit around the whole motion (default), follow the body, or fixed")  # fmt: skip
     parser.add_argument("--skeleton", action="store_true", help="draw the ASF skeleton on top")
@@ -59,11 +60,14 @@ def _kind(output: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..render import load_trial, output_frame_indices, parse_frames, render_frames
+    from ..pipeline import load_trial
+    from ..render import output_frame_indices, parse_frames, render_frames
+    from ..scene import MotionSequence
 
     kind = _kind(args.output)
     out = Path(args.output)
     w, h = args.size
+    out_fps = args.out_fps
     if kind == "mp4" and (w % 2 or h % 2):
         raise SmplmocapError(f"--size {w}x{h}: MP4 (H.264) needs an even width and height")
     if kind != "dir" and out.exists() and not args.overwrite:
@@ -86,51 +90,50 @@ def run(args: argparse.Namespace) -> int:
     except ImportError:  # progress bar is optional
         tqdm = None
 
-    trial = load_trial(args.asf, args.amc, args.model, fps=args.capture_fps)
-    seq = trial.sequence
+    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps)
+    seq = MotionSequence.from_trial(trial)
     skeleton = bool(args.skeleton)
     if trial.message:
         log.warning("%s; rendering the skeleton only", trial.message)
         skeleton = True
-    idx = output_frame_indices(seq.num_frames, seq.fps, args.fps, frames)
+    idx = output_frame_indices(seq.num_frames, seq.fps, out_fps, frames)
     if idx.size == 0:
         raise SmplmocapError(f"--frames {args.frames}: no frames selected (the trial has {seq.num_frames})")
-    images = render_frames(
-        sequence=seq, lazy=True, size=(w, h), fps=args.fps, frames=frames, camera=args.camera,
+    stream = render_frames(
+        sequence=seq, lazy=True, size=(w, h), fps=out_fps, frames=frames, camera=args.camera,
         skeleton=skeleton, joints=bool(args.joints),
     )  # fmt: skip
-    # the first frame creates the EGL context: fail with its message before any progress bar
-    first = next(iter(images))
-    images = itertools.chain([first], images)
-    if tqdm is not None and not args.no_progress:
-        images = tqdm(images, total=int(idx.size), unit="frame", desc=out.name or "render")
+    with stream:
+        # the first frame creates the EGL context: fail with its message before any progress bar
+        images = itertools.chain([next(stream)], stream)
+        if tqdm is not None and not args.no_progress:
+            images = tqdm(images, total=int(idx.size), unit="frame", desc=out.name or "render")
+        _write(kind, out, images, idx.size, out_fps, args.overwrite, imageio)
+    print(f"wrote {out} ({idx.size} frames, {w}x{h}, {out_fps:g} fps)", file=sys.stderr)
+    return 0
+
+
+def _write(kind: str, out: Path, images, count: int, out_fps: float, overwrite: bool, imageio) -> None:
     from .._io import atomic_path
 
     if kind == "dir":
         out.mkdir(parents=True, exist_ok=True)
-        names = [out / f"frame_{k:05d}.png" for k in range(idx.size)]
+        names = [out / f"frame_{k:05d}.png" for k in range(count)]
         clash = [p for p in names if p.exists()]
-        if clash and not args.overwrite:
+        if clash and not overwrite:
             raise OutputExistsError(f"{clash[0]}: already exists (pass --overwrite to replace it)")
         for p, img in zip(names, images):
-            with atomic_path(p, overwrite=args.overwrite) as tmp:
+            with atomic_path(p, overwrite=overwrite) as tmp:
                 imageio.imwrite(tmp, img, format="png")
-    elif kind == "mp4":
-        with atomic_path(out, overwrite=args.overwrite) as tmp:
-            writer = imageio.get_writer(tmp, format="FFMPEG", fps=args.fps, codec="libx264",
+        return
+    with atomic_path(out, overwrite=overwrite) as tmp:
+        if kind == "mp4":
+            writer = imageio.get_writer(tmp, format="FFMPEG", fps=out_fps, codec="libx264",
                                         quality=8, macro_block_size=2, pixelformat="yuv420p")  # fmt: skip
-            try:
-                for img in images:
-                    writer.append_data(img)
-            finally:
-                writer.close()
-    else:  # gif
-        with atomic_path(out, overwrite=args.overwrite) as tmp:
-            writer = imageio.get_writer(tmp, format="GIF", mode="I", duration=1000.0 / args.fps, loop=0)
-            try:
-                for img in images:
-                    writer.append_data(img)
-            finally:
-                writer.close()
-    print(f"wrote {out} ({idx.size} frames, {w}x{h}, {args.fps:g} fps)")
-    return 0
+        else:  # gif
+            writer = imageio.get_writer(tmp, format="GIF", mode="I", duration=1000.0 / out_fps, loop=0)
+        try:
+            for img in images:
+                writer.append_data(img)
+        finally:
+            writer.close()

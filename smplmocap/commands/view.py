@@ -1,20 +1,94 @@
 """`smplmocap view [ASF [AMC [MODEL]]]`: play a trial in a window (default: the bundled sample).
 
-The same as ``python -m smplmocap.viewer``; see :mod:`smplmocap.viewer` for keys and mouse.
+``python -m smplmocap.viewer ...`` is the same command. Keys and mouse: see :mod:`smplmocap.viewer`.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..controls import HELP_LINES, SPEEDS
+from ..errors import SmplmocapError
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    if w < 64 or h < 64:
+        raise argparse.ArgumentTypeError(f"window size {w}x{h} is too small")
+    return w, h
+
+
+def _speed(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if v not in SPEEDS:
+        raise argparse.ArgumentTypeError(f"speed must be one of {', '.join(f'{s:g}' for s in SPEEDS)}")
+    return v
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ..viewer import add_arguments as viewer_arguments
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = "keys and mouse:\n" + "\n".join(f"  {k:<12} {d}" for k, d in HELP_LINES)
+    parser.add_argument("asf", nargs="?", help="ASF skeleton (default: bundled CMU 07)")
+    parser.add_argument("amc", nargs="?", help="AMC motion (default: bundled 07_05; omit: rest pose)")
+    parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
+    parser.add_argument("--fps", type=float, default=None, help="capture frame rate (default 120)")
+    parser.add_argument("--speed", type=_speed, default=1.0,
+                        help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
+    parser.add_argument("--no-loop", action="store_true", help="stop at the last frame")
+    parser.add_argument("--size", type=_size, default=(1280, 720), help="window size WxH")
+    parser.add_argument("--frame", type=int, default=0, help="start at this frame (0-based)")
+    parser.add_argument("--paused", action="store_true", help="start paused")
+    parser.add_argument("--skeleton", action="store_true", help="start with the ASF skeleton shown")
+    parser.add_argument("--follow", action="store_true", help="start with the follow camera")
+    parser.add_argument("--screenshot", metavar="PNG", help="save one screenshot and exit")
+    parser.add_argument("--max-frames", type=int, default=None, help=argparse.SUPPRESS)
 
-    viewer_arguments(parser)
+
+def _status(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..viewer import run as viewer_run
+    from ..pipeline import load_trial
+    from ..scene import MotionSequence
+    from ..viewer import Viewer, require_pygame
 
-    return viewer_run(args)
+    require_pygame()  # say what to install before spending time loading the trial
+    if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
+        raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
+    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps)
+    if trial.message:
+        _status(f"smplmocap view: {trial.message}")
+    seq = MotionSequence.from_trial(trial)
+    viewer = Viewer(trial, sequence=seq, size=args.size, speed=args.speed, loop=not args.no_loop,
+                    start_frame=args.frame, notify=_status)  # fmt: skip
+    viewer.state.playing = not args.paused and not args.screenshot
+    viewer.state.show_skeleton = bool(args.skeleton) or not seq.has_body
+    if args.follow:
+        viewer.set_follow(True)
+    if args.screenshot:
+        try:
+            viewer.tick(0.0)
+            path = viewer.screenshot(args.screenshot, overwrite=True)
+            _status(f"screenshot saved: {path}")
+        finally:
+            viewer.close()
+        return 0
+    return viewer.run(max_frames=args.max_frames)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m smplmocap.viewer [ASF [AMC [MODEL]]]``: ``smplmocap view`` with the same
+    arguments, through the command line's one error path; returns the exit code."""
+    from ..cli import main as cli_main
+
+    return cli_main(["view", *(sys.argv[1:] if argv is None else argv)])
