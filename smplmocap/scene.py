@@ -139,8 +139,8 @@ class BodyPoser:
     :func:`smplmocap.smpl_model.vertex_normals`. This class adds what a viewer needs around
     them: the betas fixed once (truncated / zero-padded to the model's B), the faces as uint32
     for GL, the vertex-face incidence matrix built once, float32 output, and OpenBLAS held
-    single-threaded during the frame: waking its thread pool for the two small products costs
-    milliseconds per frame on a busy 2-core machine (measured 10-16 ms instead of 1.8 ms).
+    single-threaded during the frame: on a busy machine with few cores, waking its thread pool
+    for the two small products costs several times more than the products themselves.
 
     model : :class:`smplmocap.smpl_model.SMPLModel`. betas : (B',) shape coefficients.
     """
