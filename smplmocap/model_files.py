@@ -479,17 +479,18 @@ def _identify_variant(d: dict[str, Any], source: str) -> None:
         if kt.ndim == 2 and kt.shape[0] == 2:
             nj = kt.shape[1]
     w = d.get("weights")
-    if nj is None and w is not None and np.ndim(w) == 2:
-        nj = np.shape(w)[1]
+    if nj is None and isinstance(w, np.ndarray) and w.ndim == 2:
+        nj = w.shape[1]
     if nj is None or nj == NUM_JOINTS:
         return
-    nv = np.shape(d.get("v_template", np.zeros((0, 3))))[0]
-    if nj == 52 or "hands_components" in d or "hands_mean" in d and nj != 55:
+    vt = d.get("v_template")
+    nv = vt.shape[0] if isinstance(vt, np.ndarray) and vt.ndim == 2 else None
+    if nj == 16 or nv == 778:
+        what = "a MANO hand model (16 joints, 778 vertices)"
+    elif nj == 52:
         what = "an SMPL-H model (52 joints: body plus articulated fingers)"
     elif nj == 55 or nv == 10475:
         what = "an SMPL-X model (55 joints, 10475 vertices)"
-    elif nj == 16:
-        what = "a MANO hand model (16 joints)"
     else:
         what = f"a model with {nj} joints"
     raise ModelFormatError(

@@ -272,10 +272,12 @@ def test_a_chumpy_expression_where_values_belong_is_named():
     assert str(pkl("py2_expression_template")) in str(info.value)
 
 
-def test_a_chumpy_smplh_file_gets_its_own_message():
-    with pytest.raises(ModelFormatError, match="SMPL-H model") as info:
-        SMPLModel.load(pkl("py2_mano_smplh"))
-    assert str(pkl("py2_mano_smplh")) in str(info.value)
+@pytest.mark.parametrize("name, what", [("py2_mano_smplh", "an SMPL-H model"),
+                                        ("py2_mano_right", "a MANO hand model")])  # fmt: skip
+def test_chumpy_smplh_and_mano_files_get_their_own_message(name, what):
+    with pytest.raises(ModelFormatError, match=f"this is {what}") as info:
+        SMPLModel.load(pkl(name))
+    assert str(pkl(name)) in str(info.value)
 
 
 @pytest.mark.parametrize("name", ["py2_smpl10", "py3_smpl10"])

@@ -96,6 +96,10 @@ def smplh_joints():
     return np.array(out)
 
 
+#: MANO's right hand: the wrist, then 3 joints for each of 5 fingers
+MANO_PARENTS = [-1] + [p for f in range(5) for p in (0, 1 + 3 * f, 2 + 3 * f)]
+
+
 def arrays(num_betas, seed, parents=PARENTS, joints=JOINTS):
     """The model's numbers: a dict of float64/uint32 arrays in the official shapes."""
     rs = np.random.RandomState(seed)
@@ -108,6 +112,7 @@ def arrays(num_betas, seed, parents=PARENTS, joints=JOINTS):
     j_regressor[np.abs(j_regressor) < 1e-3] = 0.0
     weights = np.zeros((n, nj))
     for i, k in enumerate(LANDMARKS):
+        k = k % nj  # a hand model has fewer joints than the landmarks name
         weights[i, k] = 0.7
         weights[i, max(parents[k], 0)] += 0.3
     kintree = np.array([parents, list(range(nj))], dtype=np.int64)
@@ -144,6 +149,10 @@ def layout(name, a):
         d["cocoplus_regressor"] = sp.csr_matrix(a["J_regressor"][:19])
         if hasattr(sp, "csc_array"):  # SciPy's newer sparse arrays
             d["J_regressor_prior"] = sp.csc_array(a["J_regressor"])
+    if name == "mano_right":  # MANO_RIGHT.pkl: one hand, hand PCA without the l/r suffix
+        d["hands_components"] = rs.normal(size=(45, 45))
+        d["hands_mean"] = rs.normal(scale=0.1, size=45)
+        d["hands_coeffs"] = rs.normal(size=(3, 45))
     if name == "mano_smplh":  # SMPL-H as the MANO site ships it: hand PCA beside the body
         for side in "lr":
             d["hands_components" + side] = rs.normal(size=(45, 45))
@@ -178,10 +187,11 @@ def expected(d):
 
 
 LAYOUTS = {"smpl10": (10, 1), "smpl11": (300, 2), "smplify_neutral": (10, 3), "all_ch": (10, 4),
-           "mano_smplh": (10, 5), "posed_extras": (10, 6), "expression_template": (10, 7)}  # fmt: skip
+           "mano_smplh": (10, 5), "posed_extras": (10, 6), "expression_template": (10, 7),
+           "mano_right": (10, 8)}  # fmt: skip
 #: written by the Python 2 toolchain only (the MANO site's files are Python 2 pickles; chumpy's
 #: expression classes would carry the fork's module name under Python 3)
-PY2_ONLY = ("mano_smplh", "posed_extras", "expression_template")
+PY2_ONLY = ("mano_smplh", "posed_extras", "expression_template", "mano_right")
 
 
 def main():
@@ -190,6 +200,8 @@ def main():
             continue
         if name == "mano_smplh":
             a = arrays(num_betas, seed, SMPLH_PARENTS, smplh_joints())
+        elif name == "mano_right":
+            a = arrays(num_betas, seed, MANO_PARENTS, JOINTS[[21] * 16] + 0.01 * np.arange(16)[:, None])
         else:
             a = arrays(num_betas, seed)
         d = layout(name, a)
