@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from ._npz import read_npz
 from .errors import ModelFormatError
+from .families import FAMILIES, BodyFamily, family_by_joints
 
 __all__ = ["ROOT_PARENT_U32", "model_arrays", "read_model_dict", "safe_load_pickle"]
 
@@ -471,39 +472,47 @@ def _check_shape(a: NDArray, expected: tuple, key: str, source: str) -> None:
         raise ModelFormatError(f"{source}: {key!r} has shape {a.shape}, expected {exp}")
 
 
-def _identify_variant(d: dict[str, Any], source: str) -> None:
-    """Refuse SMPL-H / SMPL-X / MANO files by name instead of mis-reading them."""
-    nj = None
+def _num_joints(d: dict[str, Any], source: str) -> int | None:
     if "kintree_table" in d:
         kt = _array(d, "kintree_table", source)
         if kt.ndim == 2 and kt.shape[0] == 2:
-            nj = kt.shape[1]
+            return int(kt.shape[1])
     w = d.get("weights")
-    if nj is None and isinstance(w, np.ndarray) and w.ndim == 2:
-        nj = w.shape[1]
-    if nj is None or nj == NUM_JOINTS:
-        return
+    if isinstance(w, np.ndarray) and w.ndim == 2:
+        return int(w.shape[1])
+    return None
+
+
+def _family(d: dict[str, Any], source: str, accept: tuple[str, ...]) -> BodyFamily:
+    """Which body this file holds, refused by name when the caller does not drive that body."""
+    nj = _num_joints(d, source)
     vt = d.get("v_template")
     nv = vt.shape[0] if isinstance(vt, np.ndarray) and vt.ndim == 2 else None
+    family = family_by_joints(nj) if nj is not None else FAMILIES["smpl"]
+    if family is not None and family.name in accept:
+        return family
     if nj == 16 or nv == 778:
         what = "a MANO hand model (16 joints, 778 vertices)"
     elif nj == 52:
         what = "an SMPL-H model (52 joints: body plus articulated fingers)"
     elif nj == 55 or nv == 10475:
         what = "an SMPL-X model (55 joints, 10475 vertices)"
+    elif nj == 24:
+        what = "an SMPL model (24 joints)"
     else:
         what = f"a model with {nj} joints"
+    wanted = " / ".join(FAMILIES[a].label for a in accept)
     raise ModelFormatError(
-        f"{source}: this is {what}; smplmocap drives the 24-joint SMPL body only. "
+        f"{source}: this is {what}; smplmocap drives {wanted} bodies here. "
         "Use the SMPL file (basicModel_*.pkl / SMPL_*.pkl) of the same release."
     )
 
 
-def _parents_from_kintree(kt: NDArray, source: str) -> NDArray[np.int64]:
-    _check_shape(kt, (2, NUM_JOINTS), "kintree_table", source)
+def _parents_from_kintree(kt: NDArray, source: str, num_joints: int = NUM_JOINTS) -> NDArray[np.int64]:
+    _check_shape(kt, (2, num_joints), "kintree_table", source)
     par = kt[0].astype(np.int64)
     par[(par == ROOT_PARENT_U32) | (par == -1)] = -1
-    if par[0] != -1 or np.any(par[1:] < 0) or np.any(par[1:] >= np.arange(1, NUM_JOINTS)):
+    if par[0] != -1 or np.any(par[1:] < 0) or np.any(par[1:] >= np.arange(1, num_joints)):
         raise ModelFormatError(
             f"{source}: kintree_table parents {par.tolist()} are not a tree rooted at joint 0 "
             "with parents before children"
@@ -512,10 +521,57 @@ def _parents_from_kintree(kt: NDArray, source: str) -> NDArray[np.int64]:
 
 
 
-def model_arrays(d: dict[str, Any], *, path: str | None = None, num_betas: int = 10) -> dict[str, Any]:
-    """Validate a dict with the official keys; the keyword arguments of ``SMPLModel(...)``."""
+#: SMPL-X files keep the expression blend shapes after the shape columns: after 10 of them in the
+#: 20-column release, after 300 in the 400-column one (smplx reads them the same way)
+_SMPLX_SHAPE_COLUMNS = ((400, 300), (20, 10))
+_HAND_KEYS = ("hands_componentsl", "hands_componentsr", "hands_meanl", "hands_meanr")
+
+
+def _hands(d: dict[str, Any], src: str) -> dict[str, Any]:
+    """Hand PCA of SMPL+H / SMPL-X files: components (45, 45) per hand (rows), means (45,)."""
+    if not all(k in d for k in _HAND_KEYS):
+        return {"hand_components": None, "hand_mean": None}
+    comps, means = [], []
+    for side in "lr":
+        c = _array(d, f"hands_components{side}", src)
+        m = _array(d, f"hands_mean{side}", src).reshape(-1)
+        if c.ndim != 2 or c.shape[1] != 45 or c.shape[0] < 1 or m.shape != (45,):
+            raise ModelFormatError(f"{src}: 'hands_components{side}' {c.shape} / 'hands_mean{side}' "
+                                   f"{m.shape}: expected (K, 45) and (45,)")  # fmt: skip
+        _check_values(c, f"hands_components{side}", src)
+        _check_values(m, f"hands_mean{side}", src)
+        comps.append(c)
+        means.append(m)
+    return {"hand_components": tuple(comps), "hand_mean": tuple(means)}
+
+
+def _check_values(a: NDArray, key: str, src: str) -> None:
+    if not np.all(np.isfinite(a)):
+        raise ModelFormatError(f"{src}: {key!r} holds NaN or infinite values")
+    # the model computes in float32 by default: a value past its range would become inf
+    if a.size and np.abs(a).max() > _FLOAT32_MAX:
+        raise ModelFormatError(f"{src}: {key!r} holds values beyond float32's range "
+                               f"({float(np.abs(a).max()):.3g}), expected a body model in metres")  # fmt: skip
+
+
+def model_arrays(
+    d: dict[str, Any],
+    *,
+    path: str | None = None,
+    num_betas: int = 10,
+    num_expression: int = 10,
+    accept: tuple[str, ...] = ("smpl",),
+) -> dict[str, Any]:
+    """Validate a dict with the official keys; the keyword arguments of ``SMPLModel(...)``.
+
+    accept : the families ("smpl", "smplh", "smplx") the caller drives; a file of another is
+    refused by name. For SMPL the result holds exactly ``SMPLModel``'s arguments; for SMPL+H
+    and SMPL-X it adds ``family``, ``expr_dirs`` (N, 3, E) or None, ``hand_components``
+    ((K, 45), (K, 45)) or None and ``hand_mean`` ((45,), (45,)) or None.
+    """
     src = path or "<dict>"
-    _identify_variant(d, src)
+    family = _family(d, src, accept)
+    nj = family.num_joints
     vt = _array(d, "v_template", src)
     if vt.ndim != 2 or vt.shape[1] != 3 or vt.shape[0] < 1:
         raise ModelFormatError(f"{src}: 'v_template' has shape {vt.shape}, expected (N, 3)")
@@ -524,40 +580,56 @@ def model_arrays(d: dict[str, Any], *, path: str | None = None, num_betas: int =
         raise ModelFormatError(f"{src}: 'v_template' has {n:,} vertices; smplmocap reads bodies of "
                                f"up to {MAX_VERTICES:,} (SMPL has 6,890, SMPL-X 10,475)")  # fmt: skip
     sd = _array(d, "shapedirs", src)
+    if sd.ndim == 2:  # a single component, as some SMPL-X exports store it
+        sd = sd[:, :, None]
     _check_shape(sd, (n, 3, None), "shapedirs", src)
+    expr = None
+    if family.name == "smplx":
+        if "expr_dirs" in d:
+            expr = _array(d, "expr_dirs", src)
+            _check_shape(expr, (n, 3, None), "expr_dirs", src)
+        else:
+            split = next((k for cols, k in _SMPLX_SHAPE_COLUMNS if sd.shape[2] >= cols), None)
+            if split is None:
+                raise ModelFormatError(f"{src}: SMPL-X 'shapedirs' has {sd.shape[2]} columns, expected "
+                                       "20 (10 shape + 10 expression) or 400 (300 + 100)")  # fmt: skip
+            sd, expr = sd[:, :, :split], sd[:, :, split:]
+        if num_expression < 0 or expr.shape[2] < num_expression:
+            raise ModelFormatError(f"{src}: asked for {num_expression} expression components but "
+                                   f"the file has {expr.shape[2]}")  # fmt: skip
+        expr = expr[:, :, :num_expression]
     if num_betas < 0 or sd.shape[2] < num_betas:
         raise ModelFormatError(
             f"{src}: asked for num_betas={num_betas} but the file has {sd.shape[2]} shape components"
         )
     pd = _array(d, "posedirs", src)
-    _check_shape(pd, (n, 3, NUM_POSE_FEATURES), "posedirs", src)
+    _check_shape(pd, (n, 3, 9 * (nj - 1)), "posedirs", src)
     jr = _array(d, "J_regressor", src)
-    _check_shape(jr, (NUM_JOINTS, n), "J_regressor", src)
+    _check_shape(jr, (nj, n), "J_regressor", src)
     w = _array(d, "weights", src)
-    _check_shape(w, (n, NUM_JOINTS), "weights", src)
-    parents = _parents_from_kintree(_array(d, "kintree_table", src), src)
+    _check_shape(w, (n, nj), "weights", src)
+    parents = _parents_from_kintree(_array(d, "kintree_table", src), src, nj)
     f = _array(d, "f", src)
     if f.ndim != 2 or f.shape[1] != 3 or f.dtype.kind not in "iu":
         raise ModelFormatError(f"{src}: 'f' (faces) has shape {f.shape} dtype {f.dtype}, expected (M, 3) integers")
     if f.size and (f.min() < 0 or f.max() >= n):
         raise ModelFormatError(f"{src}: 'f' refers to vertex {int(f.max())}, the model has {n}")
-    for key, a in (("v_template", vt), ("shapedirs", sd), ("posedirs", pd), ("J_regressor", jr), ("weights", w)):
-        if not np.all(np.isfinite(a)):
-            raise ModelFormatError(f"{src}: {key!r} holds NaN or infinite values")
-        # the model computes in float32 by default: a value past its range would become inf
-        if a.size and np.abs(a).max() > _FLOAT32_MAX:
-            raise ModelFormatError(f"{src}: {key!r} holds values beyond float32's range "
-                                   f"({float(np.abs(a).max()):.3g}), expected a body model in metres")
+    for key, a in (("v_template", vt), ("shapedirs", sd), ("posedirs", pd), ("J_regressor", jr),
+                   ("weights", w), ("expr_dirs", expr)):  # fmt: skip
+        if a is not None:
+            _check_values(a, key, src)
     sums = w.sum(axis=1)  # (N,) each vertex's weights blend rigid transforms: they sum to 1
     bad = np.flatnonzero((np.abs(sums - 1.0) > 1e-3) | np.any(w < -1e-6, axis=1))
     if bad.size:
         i = int(bad[0])
         raise ModelFormatError(f"{src}: 'weights' of vertex {i} sum to {float(sums[i]):.4g} (min "
                                f"{float(w[i].min()):.3g}); skinning weights must be >= 0 and sum to 1")  # fmt: skip
-    is_standin = _flag(d, "is_standin", src)
-    model_name = _to_str(d["model_name"]) if "model_name" in d else None
-    return {
+    out = {
         "v_template": vt, "shapedirs": sd[:, :, :num_betas], "posedirs": pd, "J_regressor": jr, "weights": w,
         "parents": parents, "faces": f, "gender": _guess_gender(Path(src) if path else None, d),
-        "path": path, "is_standin": is_standin, "model_name": model_name,
+        "path": path, "is_standin": _flag(d, "is_standin", src),
+        "model_name": _to_str(d["model_name"]) if "model_name" in d else None,
     }  # fmt: skip
+    if family.name != "smpl":
+        out.update(family=family.name, expr_dirs=expr, **_hands(d, src))
+    return out
