@@ -44,9 +44,9 @@ from smplmocap.imitator import (
     SPINE_CANDIDATES,
     Imitator,
     fidelity,
-    glob_from_rel,
     smpl_joints,
 )
+from smplmocap.kinematics import compose_chain
 from smplmocap.smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 from smplmocap.smpl_motion import SMPLMotion
 
@@ -203,7 +203,7 @@ def _head_facing_deg(smpl, fk, sk) -> np.ndarray:
         .as_matrix()
         .reshape(-1, 24, 3, 3)
     )
-    glob = glob_from_rel(rel, np.asarray(SMPL_PARENTS))
+    glob = compose_chain(rel, np.asarray(SMPL_PARENTS))
     a = glob[:, NAMES.index("head"), :, 2]
     b = fk.glob_rotmats[:, sk.bone_index("head"), :, 2]
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
@@ -215,7 +215,7 @@ def _palm_deg(smpl, fk, sk, side) -> tuple[float, float]:
         .as_matrix()
         .reshape(-1, 24, 3, 3)
     )
-    glob = glob_from_rel(rel, np.asarray(SMPL_PARENTS))
+    glob = compose_chain(rel, np.asarray(SMPL_PARENTS))
     s = side[0]
     # palm normal: SMPL hands are palm-down (-y) in the rest pose, so are CMU's (W = I)
     a = glob[:, NAMES.index(f"{side}_wrist")] @ np.array([0.0, -1.0, 0.0])

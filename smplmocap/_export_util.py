@@ -89,15 +89,6 @@ def frame_indices(spec: str | slice | None, num_frames: int) -> NDArray[np.int64
     return idx
 
 
-def load_model(model: Any = None) -> Any:
-    """``None`` -> bundled stand-in body; a path -> ``SMPLModel.load(path)``; a model -> itself."""
-    if model is None or isinstance(model, (str, Path)):
-        from .smpl_model import SMPLModel
-
-        return SMPLModel.load(None if model is None else model)
-    return model
-
-
 def joint_names(num_joints: int) -> tuple[str, ...]:
     """SMPL's joint names for a 24-joint model, ``joint_K`` otherwise."""
     if num_joints == 24:

@@ -62,6 +62,7 @@ from .errors import AcclaimParseError
 from .rotations import euler_to_rotmats
 
 __all__ = [
+    "CMU_FPS",
     "HUMAN_HEIGHT_RANGE",
     "Bone",
     "FKResult",
@@ -75,6 +76,10 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: CMU's capture rate, frames per second. An AMC file stores no rate, so a motion read from one
+#: has this rate unless the caller gives another.
+CMU_FPS = 120.0
 
 #: rest heights (metres) outside this range get a logged warning
 HUMAN_HEIGHT_RANGE = (1.0, 2.3)
@@ -174,11 +179,6 @@ class Skeleton:
     def num_channels(self) -> int:
         return self._slices[-1].stop if self._slices else 0  # type: ignore[attr-defined]
 
-    @property
-    def num_dofs(self) -> int:
-        """Number of AMC channels (the root's six included)."""
-        return self.num_channels
-
     def bone_index(self, name: str) -> int:
         try:
             return self._index[name]
@@ -192,10 +192,6 @@ class Skeleton:
         """Height in metres of the rest pose: top minus bottom of all bone far ends (Y-up)."""
         p = rest_positions(self, scale=scale)
         return float(p[:, 1].max() - p[:, 1].min())
-
-    def with_scale(self, scale: float | None) -> Skeleton:
-        """A copy with ``length_scale`` overridden (None restores the CMU convention)."""
-        return replace(self, length_scale=scale, _index={})
 
     def __repr__(self) -> str:
         return (
@@ -212,6 +208,7 @@ class Motion:
     channels : (F, C) float64, the values as in the file (degrees unless ``angle_unit == "rad"``;
         lengths in ASF units); columns ``skeleton.channel_slices[b]`` belong to bone ``b``.
     angle_unit : ``"deg"`` or ``"rad"``.
+    fps : capture rate, frames per second (the file stores none: :data:`CMU_FPS` by default).
     """
 
     skeleton: Skeleton
@@ -219,6 +216,12 @@ class Motion:
     frame_numbers: NDArray[np.int64]
     channels: NDArray[np.float64]
     angle_unit: str = "deg"
+    fps: float = CMU_FPS
+
+    def __post_init__(self) -> None:
+        if not (self.fps > 0 and math.isfinite(self.fps)):
+            raise ValueError(f"fps must be a positive number, got {self.fps}")
+        object.__setattr__(self, "fps", float(self.fps))
 
     @property
     def num_frames(self) -> int:
@@ -238,14 +241,18 @@ class Motion:
             self, frame_numbers=self.frame_numbers[sl].copy(), channels=self.channels[sl].copy()
         )
 
-    def duration(self, fps: float = 120.0) -> float:
-        """Seconds at ``fps`` frames per second."""
-        return self.num_frames / float(fps)
+    def duration(self, fps: float | None = None) -> float:
+        """Seconds covered at ``fps`` frames per second (default: the motion's own rate)."""
+        return self.num_frames / float(self.fps if fps is None else fps)
+
+    def with_fps(self, fps: float | None) -> Motion:
+        """The same frames at capture rate ``fps`` (None: unchanged)."""
+        return self if fps is None or float(fps) == self.fps else replace(self, fps=float(fps))
 
     def __repr__(self) -> str:
         return (
             f"Motion({self.skeleton.name!r}, frames={self.num_frames}, channels={self.channels.shape[1]}, "
-            f"angle_unit={self.angle_unit!r}, path={self.path!r})"
+            f"fps={self.fps:g}, angle_unit={self.angle_unit!r}, path={self.path!r})"
         )
 
 
@@ -256,6 +263,7 @@ class FKResult:
     glob_rotmats : (F, B, 3, 3) float64, bone world rotations W_b.
     positions : (F, B, 3) float64 metres, far end of each bone (root: the root position).
     root_position : (F, 3) float64 metres.
+    fps : the motion's capture rate.
     """
 
     glob_rotmats: NDArray[np.float64]
@@ -264,6 +272,7 @@ class FKResult:
     bone_names: tuple[str, ...] = ()
     parents: NDArray[np.int64] | None = None
     scale: float = 1.0
+    fps: float = CMU_FPS
 
     def __repr__(self) -> str:
         f, b = self.positions.shape[:2]
@@ -770,8 +779,11 @@ def read_amc(
     skeleton: Skeleton,
     *,
     allow_truncated: bool = False,
+    fps: float = CMU_FPS,
 ) -> Motion:
     """Read an AMC motion for ``skeleton`` from a path, or from the file's text.
+
+    fps : the capture rate (AMC files do not store one; CMU captured at 120).
 
     Every frame must list each bone that has dofs exactly once (any order), with as many values
     as the bone has dofs; bones without dofs may be left out (or listed with no values).
@@ -839,6 +851,7 @@ def read_amc(
         frame_numbers=frame_numbers,
         channels=channels,
         angle_unit=angle_unit,
+        fps=fps,
     )
 
 
@@ -1417,7 +1430,7 @@ def forward_kinematics(
     """World rotations and far-end positions of every bone in every frame (no loop over frames).
 
     motion : a :class:`Motion`, or a (F, C) channel matrix (then ``angle_unit`` defaults to the
-        skeleton's unit).
+        skeleton's unit and the rate to :data:`CMU_FPS`).
     scale : metres per length unit; default ``skeleton.scale`` (CMU: 0.0254 / units.length).
     Returns :class:`FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3) m,
     root_position (F, 3) m.
@@ -1430,9 +1443,11 @@ def forward_kinematics(
     if isinstance(motion, Motion):
         channels = motion.channels
         unit = motion.angle_unit if angle_unit is None else angle_unit
+        fps = motion.fps
     else:
         channels = np.asarray(motion, dtype=np.float64)
         unit = angle_unit or skeleton.units.get("angle", "deg")
+        fps = CMU_FPS
     if channels.ndim != 2 or channels.shape[1] != skeleton.num_channels:
         raise ValueError(
             f"channels have shape {channels.shape}, expected (F, {skeleton.num_channels})"
@@ -1470,4 +1485,5 @@ def forward_kinematics(
         bone_names=skeleton.bone_names,
         parents=skeleton.parents.copy(),
         scale=s,
+        fps=fps,
     )

@@ -1,8 +1,23 @@
 """The ``smplmocap`` command line: ``info``, ``convert``, ``view``, ``render``, ``export``.
 
 Each subcommand lives in :mod:`smplmocap.commands` as a module with ``add_arguments(parser)`` and
-``run(args) -> int``. This module only dispatches and turns library exceptions into a one-line
-message and an exit code; the library itself never prints or exits.
+``run(args) -> int``. This module dispatches, and is the one place that turns an exception into
+a message and an exit code; the library and the commands never print errors or exit.
+
+The convention every command follows:
+
+- exit codes: 0 done; 1 a user mistake the command refused (a bad option value, a missing or
+  malformed input file, an existing output, a missing optional dependency): one line
+  ``smplmocap COMMAND: error: ...`` on stderr; 2 a command line argparse cannot parse;
+  130 interrupted. A command that processes many items (``convert --batch``) returns 1 when
+  any item failed.
+- stdout carries data only (``info`` and its ``--json``); status ("wrote ...", warnings,
+  progress bars) goes to stderr.
+- ``--fps`` is always the capture rate of the input motion (AMC stores none: CMU's 120 by
+  default); a command that writes at another rate calls that ``--out-fps``. Define them with
+  :func:`add_fps_argument` / :func:`add_out_fps_argument` so the names and checks stay the same.
+- Commands raise :class:`~smplmocap.errors.UsageError` for refused values
+  (:func:`check_positive` does the common check).
 """
 
 from __future__ import annotations
@@ -12,9 +27,10 @@ import importlib
 import logging
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from . import __version__
-from .errors import SmplmocapError
+from .errors import SmplmocapError, UsageError
 
 #: subcommand name -> (module under smplmocap.commands, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -26,6 +42,40 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def add_fps_argument(parser: argparse.ArgumentParser) -> None:
+    """``--fps``: the capture rate of the input (default: the motion's own, CMU 120 for AMC).
+
+    ``--capture-fps`` is kept as a hidden alias (the name ``export`` and ``render`` used).
+    """
+    from .asf_amc import CMU_FPS
+
+    parser.add_argument(
+        "--fps", type=float, default=None, metavar="HZ",
+        help=f"capture rate of the motion in frames/s (AMC stores none; default {CMU_FPS:g}, CMU's)",
+    )  # fmt: skip
+    parser.add_argument("--capture-fps", dest="fps", type=float, help=argparse.SUPPRESS)
+
+
+def add_out_fps_argument(parser: argparse.ArgumentParser, *, default: float | None = None) -> None:
+    """``--out-fps``: the frame rate written (resampled by slerp from the capture rate)."""
+    what = f"default {default:g}" if default is not None else "default: the capture rate"
+    parser.add_argument(
+        "--out-fps", type=float, default=default, metavar="HZ",
+        help=f"frame rate of the output in frames/s, resampled by slerp ({what})",
+    )  # fmt: skip
+
+
+def check_positive(args: argparse.Namespace, *names: str) -> None:
+    """Raise UsageError unless each option in ``names`` (dest names) is None or a finite positive number."""
+    import math
+
+    for name in names:
+        value: Any = getattr(args, name, None)
+        if value is not None and not (value > 0 and math.isfinite(value)):
+            flag = "--" + name.replace("_", "-")
+            raise UsageError(f"{flag} must be a positive number, got {value:g}")
 
 
 def build_parser() -> argparse.ArgumentParser:

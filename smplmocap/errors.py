@@ -57,3 +57,7 @@ class DisplayUnavailableError(SmplmocapError, RuntimeError):
 
 class MissingDependencyError(SmplmocapError, ImportError):
     """An optional dependency is needed for this feature; the message says what to install."""
+
+
+class UsageError(SmplmocapError, ValueError):
+    """A command-line value or combination of options that is refused (``--fps 0``, ``-o x.txt``)."""

@@ -35,7 +35,6 @@ from scipy.spatial.transform import Rotation
 from ._export_util import (
     ExportError,
     RestBody,
-    load_model,
     output_file,
     prepare_motion,
     rest_body,
@@ -43,6 +42,7 @@ from ._export_util import (
 )
 from ._io import atomic_open
 from .errors import LocatedError
+from .pipeline import resolve_model
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +113,7 @@ def bvh_text(
     if units not in _UNITS:
         raise ExportError(f"BVH units must be 'm' or 'cm', got {units!r}")
     scale = _UNITS[units]
-    model = load_model(model)
+    model = resolve_model(model)
     sel, _ = prepare_motion(motion, model, frames)
     U = up_rotation(up)  # (3, 3)
     body = rest_body(model, sel.betas)

@@ -45,14 +45,14 @@ from ._export_util import (
     ExportError,
     RestBody,
     default_name,
-    load_model,
     output_file,
     prepare_motion,
     rest_body,
     up_rotation,
 )
 from ._io import atomic_path
-from .errors import MissingDependencyError
+from ._optional import require
+from .pipeline import resolve_model
 
 log = logging.getLogger(__name__)
 
@@ -66,13 +66,7 @@ _DTYPE = {_FLOAT: np.float32, _UBYTE: np.uint8, _USHORT: np.uint16, _UINT: np.ui
 
 
 def _pygltflib() -> Any:
-    try:
-        import pygltflib
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError(
-            "glTF export needs pygltflib: pip install 'smplmocap[export]'"
-        ) from exc
-    return pygltflib
+    return require("pygltflib", "export", why="glTF export")
 
 
 def top_weights(
@@ -214,7 +208,7 @@ def build_gltf(
         posedirs are all zero (the bundled stand-in body).
     """
     gl = _pygltflib()
-    model = load_model(model)
+    model = resolve_model(model)
     interpolation = interpolation.upper()
     if interpolation not in ("LINEAR", "STEP"):
         raise ExportError(f"interpolation must be LINEAR or STEP, got {interpolation!r}")

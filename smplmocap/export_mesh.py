@@ -29,9 +29,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._export_util import ExportError, load_model, prepare_motion, up_rotation
+from ._export_util import ExportError, prepare_motion, up_rotation
 from ._io import atomic_open, atomic_path, check_writable
-from .errors import MissingDependencyError, OutputExistsError
+from ._optional import require
+from .errors import OutputExistsError
+from .pipeline import resolve_model
 
 log = logging.getLogger(__name__)
 
@@ -139,7 +141,7 @@ def export_mesh_sequence(
     fmt = str(format).lower().lstrip(".")
     if fmt not in MESH_FORMATS:
         raise ExportError(f"mesh format must be one of {', '.join(MESH_FORMATS)}, got {format!r}")
-    model = load_model(model)
+    model = resolve_model(model)
     up_rotation(up)
     sel, idx = prepare_motion(motion, model, frames)
     out_p = Path(out)
@@ -230,10 +232,5 @@ class _NoBar:
 def _progress(enabled: bool, total: int, out: Path) -> Any:
     if not enabled:
         return _NoBar()
-    try:
-        from tqdm import tqdm
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError(
-            "progress bars need tqdm: pip install 'smplmocap[export]'"
-        ) from exc
+    tqdm = require("tqdm", "export", why="progress bars").tqdm
     return tqdm(total=total, unit="frame", desc=f"export {out.name}", leave=False)

@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
+from .kinematics import chain_positions, compose_chain, relative_from_global
 from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
 from .smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 from .smpl_motion import SMPLMotion
@@ -197,10 +198,6 @@ OFFSET_JOINTS: tuple[str, ...] = (
 #: :meth:`Imitator.align_rotmats`); limbs keep exact bone directions.
 AIM_JOINTS: tuple[str, ...] = ("spine1", "spine3", "left_collar", "right_collar")
 
-#: Joints whose alignment is the identity (besides the root and the leaves): the SMPL joint is
-#: at its own rest orientation when its ASF bone is at rest.
-ORIENT_JOINTS: tuple[str, ...] = ()
-
 #: Largest turn (degrees) an aimed joint may take away from its own rest orientation.
 AIM_LIMIT_DEG: dict[str, float] = {"spine1": 15.0, "spine3": 15.0}
 
@@ -279,32 +276,14 @@ def _kabsch(src: NDArray[np.float64], dst: NDArray[np.float64]) -> NDArray[np.fl
     return Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
 
 
-def chain_positions(
-    glob_rotmats: NDArray[np.float64], rest_joints: NDArray[np.float64], parents: NDArray[np.int64]
+def _joint_offsets(
+    rest_joints: NDArray[np.float64], parents: NDArray[np.int64]
 ) -> NDArray[np.float64]:
-    """(F, J, 3) joint positions of a kinematic chain with the root joint at its rest position.
-
-    glob_rotmats : (F, J, 3, 3) world rotations G_k; rest_joints : (J, 3); parents : (J,).
-    p_k = p_parent + G_parent (J_k - J_parent), p_0 = J_0.
-    """
-    F, J = glob_rotmats.shape[:2]
-    pos = np.empty((F, J, 3))
-    pos[:, 0] = rest_joints[0]
-    for k in range(1, J):
-        p = parents[k]
-        pos[:, k] = pos[:, p] + glob_rotmats[:, p] @ (rest_joints[k] - rest_joints[p])  # (F, 3)
-    return pos
-
-
-def glob_from_rel(
-    rel_rotmats: NDArray[np.float64], parents: NDArray[np.int64]
-) -> NDArray[np.float64]:
-    """(F, J, 3, 3) world rotations from parent-relative ones (G_k = G_parent R_k)."""
-    glob = np.empty_like(rel_rotmats)
-    glob[:, 0] = rel_rotmats[:, 0]
-    for k in range(1, rel_rotmats.shape[1]):
-        glob[:, k] = glob[:, parents[k]] @ rel_rotmats[:, k]
-    return glob
+    """(J, 3) rest offset of each joint from its parent (the root keeps its rest position)."""
+    J = np.asarray(rest_joints, np.float64)
+    off = J.copy()
+    off[1:] = J[1:] - J[np.asarray(parents)[1:]]
+    return off
 
 
 def smpl_joints(
@@ -320,8 +299,8 @@ def smpl_joints(
     pose = pose.reshape(pose.shape[0], -1, 3)
     parents = np.asarray(model.parents)
     J = np.asarray(model.rest_joints(None if betas is None else np.asarray(betas)), np.float64)
-    glob = glob_from_rel(rotvecs_to_rotmats(pose), parents)  # (F, 24, 3, 3)
-    pos = chain_positions(glob, J, parents)  # (F, 24, 3)
+    glob = compose_chain(rotvecs_to_rotmats(pose), parents)  # (F, 24, 3, 3)
+    pos = chain_positions(glob, _joint_offsets(J, parents), parents)  # (F, 24, 3)
     if trans is not None:
         pos = pos + np.asarray(trans, np.float64)[:, None, :]
     return pos
@@ -381,15 +360,21 @@ def fit_betas(
 # --------------------------------------------------------------------------------------------
 
 
-def load(asf: str | os.PathLike[str], amc: str | os.PathLike[str], *, scale: float | None = None):
+def load(
+    asf: str | os.PathLike[str],
+    amc: str | os.PathLike[str],
+    *,
+    scale: float | None = None,
+    fps: float | None = None,
+):
     """Read a skeleton and a motion: ``smplmocap.load("07.asf", "07_05.amc") -> Motion``.
 
-    The returned :class:`smplmocap.asf_amc.Motion` carries its ``.skeleton``. See
-    :func:`smplmocap.pipeline.read_motion`.
+    The returned :class:`smplmocap.asf_amc.Motion` carries its ``.skeleton`` and capture rate
+    ``.fps`` (default CMU's 120). See :func:`smplmocap.pipeline.read_motion`.
     """
     from .pipeline import read_motion
 
-    return read_motion(asf, amc, scale=scale)
+    return read_motion(asf, amc, scale=scale, fps=fps)
 
 
 # --------------------------------------------------------------------------------------------
@@ -426,7 +411,7 @@ class Imitator:
         self.joint_map = dict(joint_map)
         self.hinges = dict(CMU_HINGES if hinges is None else hinges)
         self.aim = tuple(AIM_JOINTS if aim is None else aim)
-        self.orient = tuple(ORIENT_JOINTS if orient is None else orient)
+        self.orient = tuple(orient or ())
         self.aim_limit = dict(AIM_LIMIT_DEG if aim_limit is None else aim_limit)
         self.inherit = tuple(INHERIT_JOINTS if inherit is None else inherit)
         self.scale = float(skeleton.scale if scale is None else scale)
@@ -588,7 +573,8 @@ class Imitator:
         # capture rest pose: every W_b = I, so G_k = A_k; SMPL rest-posed joints X (24, 3)
         J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
         P = self.points(self._rest_ends)  # (24, 3) capture points
-        X = chain_positions(A[None], J, self.parents)[0]  # (24, 3), pelvis at J_0
+        offsets = _joint_offsets(J, self.parents)  # (24, 3)
+        X = chain_positions(A[None], offsets, self.parents)[0]  # (24, 3), pelvis at J_0
         legs = [
             names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in self.bone_of
         ]
@@ -620,18 +606,27 @@ class Imitator:
 
     # ---------------------------------------------------------------------------------- motion
     def retarget(
-        self, motion, *, fps: float = 120.0, fit_shape: bool = True, betas: ArrayLike | None = None
+        self,
+        motion,
+        *,
+        fps: float | None = None,
+        fit_shape: bool = True,
+        betas: ArrayLike | None = None,
+        fk=None,
     ) -> SMPLMotion:
         """SMPL parameters that move the body as ``motion`` moves the skeleton.
 
         motion : ``asf_amc.Motion`` of this skeleton (F frames).
+        fps : the capture rate recorded in the result (default: ``motion.fps``).
+        fk : the motion's ``FKResult`` at this imitator's scale, if already computed.
         fit_shape : fit betas to the skeleton's segment lengths (else zeros, or ``betas``).
         Returns :class:`SMPLMotion` with pose (F, 24, 3) float32 continuous axis-angle,
         trans (F, 3) float32 metres (Y-up), betas (num_betas,), fps, gender, source names.
         """
         from .asf_amc import forward_kinematics
 
-        fk = forward_kinematics(self.skeleton, motion, scale=self.scale)
+        if fk is None:
+            fk = forward_kinematics(self.skeleton, motion, scale=self.scale)
         return self.retarget_fk(
             fk,
             fps=fps,
@@ -645,13 +640,14 @@ class Imitator:
         self,
         fk,
         *,
-        fps: float = 120.0,
+        fps: float | None = None,
         fit_shape: bool = True,
         betas: ArrayLike | None = None,
         source_asf: str | None = None,
         source_amc: str | None = None,
     ) -> SMPLMotion:
-        """As :meth:`retarget`, from an ``FKResult`` (glob_rotmats (F, B, 3, 3), positions (F, B, 3))."""
+        """As :meth:`retarget`, from an ``FKResult`` (glob_rotmats (F, B, 3, 3), positions (F, B, 3));
+        ``fps`` defaults to ``fk.fps``."""
         nb = int(self.model.num_betas)
         if betas is not None:
             beta = np.zeros(nb)
@@ -673,14 +669,12 @@ class Imitator:
                 glob[:, 0] = np.eye(3)
             else:
                 glob[:, k] = glob[:, self.parents[k]]  # unmapped: no relative rotation
-        rel = np.empty_like(glob)  # (F, 24, 3, 3) R_k = G_parent^T G_k
-        rel[:, 0] = glob[:, 0]
-        for k in range(1, nj):
-            rel[:, k] = np.swapaxes(glob[:, self.parents[k]], -1, -2) @ glob[:, k]
+        rel = relative_from_global(glob, self.parents)  # (F, 24, 3, 3) R_k = G_parent^T G_k
         rotvecs = continuous_rotvecs_from_rotmats(rel)  # (F, 24, 3)
 
         J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
-        rel_joints = chain_positions(glob, J, self.parents) - J[0]  # (F, 24, 3) pelvis at origin
+        offsets = _joint_offsets(J, self.parents)  # (24, 3)
+        rel_joints = chain_positions(glob, offsets, self.parents) - J[0]  # (F, 24, 3) pelvis at 0
         root_pos = np.asarray(fk.positions, np.float64)[:, 0]  # (F, 3)
         offset = self._root_offset(fk, glob[:, 0], rel_joints)  # (3,) in the root's frame
         pelvis = root_pos + glob[:, 0] @ offset  # (F, 3)
@@ -690,7 +684,7 @@ class Imitator:
             pose=rotvecs.astype(np.float32),
             trans=trans.astype(np.float32),
             betas=beta.astype(np.float32),
-            fps=float(fps),
+            fps=float(fk.fps if fps is None else fps),
             gender=str(getattr(m, "gender", "neutral")),
             up="y",
             source_asf=source_asf,
@@ -754,22 +748,21 @@ def retarget(
     model=None,
     *,
     joint_map: Mapping[str, str] = CMU_JOINT_MAP,
-    fps: float = 120.0,
+    fps: float | None = None,
     fit_shape: bool = True,
     scale: float | None = None,
 ) -> SMPLMotion:
     """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
 
     model : an ``SMPLModel``, a path to a model file, or None for the bundled stand-in body.
-    See :meth:`Imitator.retarget`.
+    fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
+    See :func:`smplmocap.pipeline.retarget_motion` and :meth:`Imitator.retarget`.
     """
-    from .smpl_model import SMPLModel
+    from .pipeline import retarget_motion
 
-    if model is None or isinstance(model, (str, os.PathLike)):
-        model = SMPLModel.load(model)
-    return Imitator(motion.skeleton, model, joint_map=joint_map, scale=scale).retarget(
-        motion, fps=fps, fit_shape=fit_shape
-    )
+    if fps is not None:
+        motion = motion.with_fps(fps)
+    return retarget_motion(motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape)
 
 
 # --------------------------------------------------------------------------------------------

@@ -4,7 +4,8 @@ The window, the offscreen renderer and every command call :func:`load_trial`; th
 ``smplmocap.load`` / ``smplmocap.retarget`` are its two halves. Nothing here draws.
 
 - :func:`resolve_model`  ``None`` / a path / an ``SMPLModel`` -> ``SMPLModel``
-- :func:`read_motion`    skeleton + motion files -> ``Motion`` (with ``.skeleton``)
+- :func:`read_motion`    skeleton + motion files -> ``Motion`` (with ``.skeleton`` and ``.fps``)
+- :func:`retarget_motion`  ``Motion`` -> ``SMPLMotion`` at the motion's capture rate
 - :func:`load_trial`     files -> :class:`Trial`: source FK, ``SMPLMotion`` (or why there is none)
 """
 
@@ -19,14 +20,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
 from .errors import RetargetError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Trial", "load_trial", "read_motion", "resolve_model"]
-
-#: CMU's capture rate; the AMC file does not store one.
-CMU_FPS = 120.0
+__all__ = ["CMU_FPS", "Trial", "load_trial", "read_motion", "resolve_model", "retarget_motion"]
 
 PathLike = str | os.PathLike[str]
 
@@ -49,20 +48,48 @@ def _check_file(p: PathLike, what: str) -> Path:
     return path
 
 
-def read_motion(asf: PathLike, amc: PathLike | None, *, scale: float | None = None) -> Any:
+def read_motion(
+    asf: PathLike, amc: PathLike | None, *, scale: float | None = None, fps: float | None = None
+) -> Any:
     """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
 
     scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
+    fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
     Raises FileNotFoundError for a missing file, AcclaimParseError for a malformed one.
     """
     from . import asf_amc
 
-    asf_p = _check_file(asf, "ASF skeleton")
-    skeleton = asf_amc.read_asf(asf_p, scale=scale) if scale is not None else asf_amc.read_asf(asf_p)
+    rate = CMU_FPS if fps is None else float(fps)
+    skeleton = asf_amc.read_asf(_check_file(asf, "ASF skeleton"), scale=scale)
     if amc is None:  # rest pose: one frame with every channel at zero, root at its rest position
         channels = np.zeros((1, skeleton.num_channels))
-        return asf_amc.Motion(skeleton, None, np.array([1]), channels)
-    return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton)
+        return asf_amc.Motion(skeleton, None, np.array([1]), channels, fps=rate)
+    return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton, fps=rate)
+
+
+def retarget_motion(
+    motion: Any,
+    model: Any = None,
+    *,
+    scale: float | None = None,
+    fit_shape: bool = True,
+    fk: Any = None,
+    **imitator_options: Any,
+) -> Any:
+    """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
+
+    model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
+    imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...).
+    Raises RetargetError when the skeleton cannot be mapped onto the body.
+    """
+    from .imitator import Imitator
+
+    imitator = Imitator(motion.skeleton, resolve_model(model), scale=scale, **imitator_options)
+    return imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
+
+
+def _name(path: PathLike | None) -> str | None:
+    return Path(path).name if path else None
 
 
 @dataclass(frozen=True, repr=False)
@@ -110,7 +137,7 @@ def load_trial(
 
     asf, amc : paths; both None = the bundled CMU 07_05 walk; amc None = the rest pose.
     model : body model path, an SMPLModel, or None for the bundled stand-in body.
-    fps : the capture rate (default 120, CMU's).
+    fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why.
     """
@@ -122,22 +149,15 @@ def load_trial(
         asf, amc = sample_asf(), sample_amc()
     if asf is None:
         raise ValueError("an AMC motion needs its ASF skeleton")
-    motion = read_motion(asf, amc, scale=scale)
-    skeleton = motion.skeleton
-    fk = asf_amc.forward_kinematics(skeleton, motion)
+    motion = read_motion(asf, amc, scale=scale, fps=fps)
+    fk = asf_amc.forward_kinematics(motion.skeleton, motion)
     model = resolve_model(model)
-    capture_fps = float(fps or CMU_FPS)
-    asf_name = Path(asf).name
-    amc_name = Path(amc).name if amc is not None else None
     message = None
     smpl = None
     try:
-        from .imitator import Imitator
-
-        smpl = Imitator(skeleton, model, scale=scale).retarget_fk(
-            fk, fps=capture_fps, fit_shape=fit_shape, source_asf=asf_name, source_amc=amc_name
-        )
+        smpl = retarget_motion(motion, model, scale=scale, fit_shape=fit_shape, fk=fk)
     except RetargetError as exc:
         message = f"no body: {exc}"
         log.info("%s", message)  # the caller shows it (HUD, command-line warning)
-    return Trial(motion, fk.positions, smpl, model, capture_fps, asf_name, amc_name, message)
+    asf_name, amc_name = Path(asf).name, _name(amc)
+    return Trial(motion, fk.positions, smpl, model, motion.fps, asf_name, amc_name, message)

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._io import atomic_path
+from .asf_amc import CMU_FPS
 from .errors import ModelFormatError
 from .rotations import continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
 
@@ -76,7 +77,7 @@ class SMPLMotion:
         (joint 0 is the global root orientation), continuous over frames.
     trans : (F, 3) float32, metres, added to every vertex after skinning (SMPL/smplx ``transl``).
     betas : (B,) float32 shape coefficients (B = model.num_betas).
-    fps : frames per second of the capture (CMU: 120).
+    fps : frames per second of the capture (default :data:`~smplmocap.asf_amc.CMU_FPS`).
     gender : "neutral", "male", "female" (from the model used).
     up : "y" (SMPL/CMU convention, what the library works in) or "z" (AMASS).
     source_asf, source_amc : file names the motion came from, if any.
@@ -89,7 +90,7 @@ class SMPLMotion:
     pose: NDArray[np.float32]
     trans: NDArray[np.float32]
     betas: NDArray[np.float32]
-    fps: float = 120.0
+    fps: float = CMU_FPS
     gender: str = "neutral"
     up: str = "y"
     source_asf: str | None = None
@@ -269,7 +270,7 @@ def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMoti
             if "betas" in data.files
             else np.zeros(10, np.float32)
         )
-        fps = 120.0
+        fps = CMU_FPS  # no rate stored: the capture convention
         for key in ("mocap_framerate", "mocap_frame_rate"):
             if key in data.files:
                 fps = float(data[key])

@@ -143,7 +143,7 @@ def test_convert_refuses_to_overwrite_and_options(tmp_path, capsys):
     )
     assert np.ptp(root[:, 2]) > 8.0  # a doubled run covers twice the ground
     assert abs(np.ptp(pelvis[:, 2]) - np.ptp(root[:, 2])) < 0.1
-    assert _convert(asf, amc, "-o", tmp_path / "x.npz", "--scale", "-1") == 2
+    assert _convert(asf, amc, "-o", tmp_path / "x.npz", "--scale", "-1") == 1  # a refused value
     assert not list(tmp_path.glob(".*"))  # no temporaries left
 
 

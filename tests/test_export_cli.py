@@ -27,7 +27,8 @@ def test_cli_glb_bvh_and_refusal(tmp_path, trial, capsys):
     asf, amc = trial
     out = tmp_path / "run.glb"
     assert main(["export", asf, amc, "-o", str(out), "--frames", "0:60"]) == 0
-    assert "60 frames" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "60 frames" in captured.err and captured.out == ""  # status on stderr, no data
     verts, _ = gltf_skinned_vertices(out)
     assert verts.shape[0] == 60
     before = out.read_bytes()
@@ -76,7 +77,7 @@ def test_cli_mesh_folder_and_npz_and_fps(tmp_path, trial, capsys):
     assert main(["export", asf, amc, "-o", str(d2), "--format", "ply", "--frames", "5:6"]) == 0
     assert [x.name for x in d2.iterdir()] == ["frame_0005.ply"]
     npz = tmp_path / "v.npz"
-    assert main(["export", asf, amc, "-o", str(npz), "--fps", "30"]) == 0
+    assert main(["export", asf, amc, "-o", str(npz), "--out-fps", "30"]) == 0
     data = np.load(npz)
     assert float(data["fps"]) == 30.0
     assert (

@@ -2,7 +2,7 @@
 
 Single trial::
 
-    smplmocap convert 07.asf 07_05.amc -o 07_05.npz [-m MODEL] [--fps 120] [--up y|z]
+    smplmocap convert 07.asf 07_05.amc -o 07_05.npz [-m MODEL] [--fps HZ] [--up y|z]
                       [--no-fit-shape] [--scale S] [--overwrite]
 
 Batch (CMU layout ``SS/SS.asf`` + ``SS/SS_TT.amc``, or any folder where one ASF sits beside its
@@ -11,14 +11,15 @@ AMCs)::
     smplmocap convert --batch IN_DIR -o OUT_DIR [-j N] [--overwrite]
 
 Every output is written atomically (hidden temporary file, renamed when complete). A batch
-skips outputs that exist, carries on past bad trials, prints a summary of the failures and
-exits 1 if any trial failed; an interrupted batch leaves no partial output and a rerun
+skips outputs that exist, carries on past bad trials, reports a summary of the failures on
+stderr and exits 1 if any trial failed; an interrupted batch leaves no partial output and a rerun
 finishes the rest.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import os
 import re
@@ -26,7 +27,11 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+
+from .._optional import optional
+from ..asf_amc import CMU_FPS
+from ..cli import add_fps_argument, check_positive
+from ..errors import RetargetError, UsageError
 
 log = logging.getLogger(__name__)
 
@@ -51,9 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-j", "--jobs", type=int, default=1, help="worker processes for --batch (default 1)"
     )
-    parser.add_argument(
-        "--fps", type=float, default=120.0, help="capture frame rate written to the file (CMU: 120)"
-    )
+    add_fps_argument(parser)
     parser.add_argument(
         "--up", choices=("y", "z"), default="y", help="up axis of the output (z = AMASS convention)"
     )
@@ -75,7 +78,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 @dataclass(frozen=True)
 class ConvertOptions:
     model: str | None = None
-    fps: float = 120.0
+    fps: float = CMU_FPS
     up: str = "y"
     fit_shape: bool = True
     scale: float | None = None
@@ -104,32 +107,28 @@ class TrialResult:
 # One trial
 # --------------------------------------------------------------------------------------------
 
-_MODEL_CACHE: dict[str | None, Any] = {}
 
-
+@functools.lru_cache(maxsize=4)
 def _model(path: str | None):
-    if path not in _MODEL_CACHE:
-        from ..smpl_model import SMPLModel
+    """The body model, read once per process (a batch worker converts many trials with it)."""
+    from ..pipeline import resolve_model
 
-        _MODEL_CACHE[path] = SMPLModel.load(path)
-    return _MODEL_CACHE[path]
+    return resolve_model(path)
 
 
 def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str], out: str | os.PathLike[str],
                   options: ConvertOptions = ConvertOptions()) -> int:  # fmt: skip
     """Convert one trial to ``out`` (atomic); returns the number of frames. Raises on bad input."""
     from .._io import check_writable
-    from ..imitator import Imitator, load
+    from ..pipeline import read_motion, retarget_motion
 
     out_p = Path(out)
     if out_p.suffix != ".npz":
-        raise ValueError(f"{out_p}: the output must be a .npz file")
+        raise UsageError(f"{out_p}: the output must be a .npz file")
     check_writable(out_p, overwrite=options.overwrite)
     model = _model(options.model)
-    motion = load(asf, amc, scale=options.scale)
-    smpl = Imitator(motion.skeleton, model, scale=options.scale).retarget(
-        motion, fps=options.fps, fit_shape=options.fit_shape
-    )
+    motion = read_motion(asf, amc, scale=options.scale, fps=options.fps)
+    smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape)
     smpl.save(out_p, up=options.up, overwrite=options.overwrite)
     return smpl.num_frames
 
@@ -139,8 +138,6 @@ def _run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
     t0 = time.perf_counter()
     try:
         if trial.asf is None:
-            from ..errors import RetargetError
-
             raise RetargetError(
                 f"{trial.amc}: no ASF skeleton found beside it (expected {_subject(trial.amc)}.asf or a single .asf in that folder)"
             )
@@ -322,12 +319,10 @@ def _size(path: Path) -> int:
 
 
 def _progress_bar(total: int, enabled: bool, stream):
-    if not enabled or total == 0:
+    tqdm_module = optional("tqdm") if enabled and total else None  # progress is a nicety
+    if tqdm_module is None:
         return None
-    try:
-        from tqdm import tqdm  # type: ignore[import-untyped]
-    except ImportError:  # progress is optional
-        return None
+    tqdm = tqdm_module.tqdm
     tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked while it runs
     return tqdm(total=total, unit="trial", file=stream or sys.stderr, dynamic_ncols=True,
                 bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, {rate_fmt}{postfix}]")  # fmt: skip
@@ -347,27 +342,16 @@ def _tick(bar, res: TrialResult) -> None:
 
 
 def _options(args: argparse.Namespace) -> ConvertOptions:
-    if args.scale is not None and not args.scale > 0:
-        raise ValueError(f"--scale must be positive, got {args.scale}")
-    if not args.fps > 0:
-        raise ValueError(f"--fps must be positive, got {args.fps}")
-    return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
-                          scale=args.scale, overwrite=args.overwrite)  # fmt: skip
+    check_positive(args, "scale", "fps")
+    return ConvertOptions(model=args.model, fps=CMU_FPS if args.fps is None else args.fps, up=args.up,
+                          fit_shape=args.fit_shape, scale=args.scale, overwrite=args.overwrite)  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        options = _options(args)
-    except ValueError as exc:
-        print(f"smplmocap convert: error: {exc}", file=sys.stderr)
-        return 2
+    options = _options(args)
     if args.batch is not None:
         if args.asf or args.amc:
-            print(
-                "smplmocap convert: error: give either ASF AMC or --batch IN_DIR, not both",
-                file=sys.stderr,
-            )
-            return 2
+            raise UsageError("give either ASF AMC or --batch IN_DIR, not both")
         if args.model is not None:
             _model(args.model)  # a bad model is one error, not one per trial
         t0 = time.perf_counter()
@@ -384,19 +368,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  FAILED {r.amc}: {r.error}", file=sys.stderr)
         return 1 if bad else 0
     if not args.asf or not args.amc:
-        print(
-            "smplmocap convert: error: need SUBJECT.asf MOTION.amc (or --batch IN_DIR)",
-            file=sys.stderr,
-        )
-        return 2
-    try:
-        n = convert_trial(args.asf, args.amc, args.output, options)
-    except ValueError as exc:  # e.g. a wrong output suffix; library errors go to the dispatcher
-        from ..errors import SmplmocapError
-
-        if isinstance(exc, SmplmocapError):
-            raise
-        print(f"smplmocap convert: error: {exc}", file=sys.stderr)
-        return 1
+        raise UsageError("need SUBJECT.asf MOTION.amc (or --batch IN_DIR)")
+    n = convert_trial(args.asf, args.amc, args.output, options)
     print(f"smplmocap convert: wrote {args.output} ({n} frames, up={options.up})", file=sys.stderr)
     return 0

@@ -1,7 +1,7 @@
 """`smplmocap export`: a trial as animated glTF (.glb), BVH, or a mesh sequence (.obj/.ply/.npz).
 
 smplmocap export SUBJECT.asf MOTION.amc -o walk.glb [--up z]
-smplmocap export SUBJECT.asf MOTION.amc -o walk.bvh [--bvh-units cm]
+smplmocap export SUBJECT.asf MOTION.amc -o walk.bvh [--bvh-units cm] [--out-fps 30]
 smplmocap export SUBJECT.asf MOTION.amc -o walk_obj/ [--format ply] [--frames 0:240:2]
 smplmocap export SUBJECT.asf MOTION.amc -o walk_vertices.npz
 smplmocap export RETARGETED.npz -o walk.glb          # an SMPLMotion saved by `convert`
@@ -12,8 +12,12 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+from .._optional import require
+from ..cli import add_fps_argument, add_out_fps_argument, check_positive
 
 log = logging.getLogger(__name__)
 
@@ -36,12 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--format", choices=FORMATS,
         help="output format (default: from the -o suffix; a folder gets obj)",
     )  # fmt: skip
-    parser.add_argument(
-        "--fps", type=float, help="output frame rate (resampled by slerp; default: the capture's)"
-    )
-    parser.add_argument(
-        "--capture-fps", type=float, default=120.0, help="frame rate of the AMC (CMU: 120, default)"
-    )
+    add_fps_argument(parser)
+    add_out_fps_argument(parser)
     parser.add_argument(
         "--frames", metavar="START:STOP[:STEP]", help="export only these frames (Python slice)"
     )
@@ -89,7 +89,6 @@ def _infer_format(args: argparse.Namespace) -> str:
 
 
 def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
-    import smplmocap
     from smplmocap._export_util import ExportError
 
     src = Path(args.asf)
@@ -98,17 +97,20 @@ def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
             raise ExportError(f"{args.amc}: an .npz input is already an SMPL motion; give no AMC")
         from smplmocap.smpl_motion import load_npz
 
-        return load_npz(src)
+        smpl = load_npz(src)
+        return smpl if args.fps is None else replace(smpl, fps=float(args.fps))
     if not args.amc:
         raise ExportError(
             f"{src}: need the motion file too: smplmocap export SUBJECT.asf MOTION.amc -o ..."
         )
+    from smplmocap.pipeline import read_motion, retarget_motion
+
     stages = _stage_bar(progress)
     stages.set_description("parse")
-    motion = smplmocap.load(src, args.amc)
+    motion = read_motion(src, args.amc, fps=args.fps)
     stages.update(1)
     stages.set_description("retarget")
-    smpl = smplmocap.retarget(motion, model=model, fps=args.capture_fps)
+    smpl = retarget_motion(motion, model)
     stages.update(1)
     stages.close()
     return smpl
@@ -128,16 +130,17 @@ class _NoBar:
 def _stage_bar(progress: bool) -> Any:
     if not progress:
         return _NoBar()
-    from tqdm import tqdm
-
+    tqdm = require("tqdm", "export", why="progress bars").tqdm
     return tqdm(total=2, unit="step", leave=False, bar_format="{desc}: {n}/{total} {bar} {elapsed}")
 
 
 def run(args: argparse.Namespace) -> int:
     from smplmocap import export as ex
-    from smplmocap._export_util import load_model, resample_motion
+    from smplmocap._export_util import resample_motion
     from smplmocap._io import check_writable
+    from smplmocap.pipeline import resolve_model
 
+    check_positive(args, "fps", "out_fps")
     fmt = _infer_format(args)
     out = Path(args.output)
     # fail before the (slow) retargeting if the output is refused anyway
@@ -148,10 +151,10 @@ def run(args: argparse.Namespace) -> int:
     if args.frames is not None:
         ex.parse_frames(args.frames)
     progress = not args.no_progress and sys.stderr.isatty()
-    model = load_model(args.model)
+    model = resolve_model(args.model)
     smpl = _motion(args, model, progress)
-    if args.fps:
-        smpl = resample_motion(smpl, args.fps)
+    if args.out_fps is not None:
+        smpl = resample_motion(smpl, args.out_fps)
     if fmt == "glb":
         path = ex.export_glb(
             smpl, model, out, up=args.up, frames=args.frames, interpolation=args.interpolation,
@@ -173,5 +176,5 @@ def run(args: argparse.Namespace) -> int:
             progress=progress,
         )  # fmt: skip
     n = ex.frame_indices(args.frames, smpl.num_frames).size
-    print(f"wrote {path} ({n} frames @ {smpl.fps:g} Hz, {fmt})")
+    print(f"smplmocap export: wrote {path} ({n} frames @ {smpl.fps:g} Hz, {fmt})", file=sys.stderr)
     return 0

@@ -6,13 +6,13 @@ import argparse
 import json
 from typing import Any
 
+from ..cli import add_fps_argument, check_positive
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("asf", help="ASF skeleton file")
     parser.add_argument("amc", nargs="?", help="AMC motion file (optional)")
-    parser.add_argument(
-        "--fps", type=float, default=120.0, help="frame rate for the duration (default 120, CMU)"
-    )
+    add_fps_argument(parser)
     parser.add_argument(
         "--scale",
         type=float,
@@ -23,12 +23,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def summarise(
-    asf: str, amc: str | None = None, *, fps: float = 120.0, scale: float | None = None
+    asf: str, amc: str | None = None, *, fps: float | None = None, scale: float | None = None
 ) -> dict[str, Any]:
-    """The summary as a JSON-ready dict (also used by ``run``)."""
-    from ..asf_amc import read_amc, read_asf
+    """The summary as a JSON-ready dict (also used by ``run``); ``fps`` is the capture rate
+    (default CMU's 120), which sets the duration."""
+    from ..pipeline import read_motion
 
-    skel = read_asf(asf, scale=scale)
+    motion = read_motion(asf, amc, scale=scale, fps=fps)  # no AMC: the rest pose
+    skel = motion.skeleton
     rot = sum(1 for b in skel.bones for d in b.dof if d.startswith("r"))
     info: dict[str, Any] = {
         "asf": str(asf),
@@ -46,30 +48,20 @@ def summarise(
         "bone_names": list(skel.bone_names),
     }
     if amc is not None:
-        if not fps > 0:
-            raise ValueError(f"--fps must be positive, got {fps}")
-        motion = read_amc(amc, skel)
         info.update(
             amc=str(amc),
             frames=motion.num_frames,
             first_frame=int(motion.frame_numbers[0]),
             last_frame=int(motion.frame_numbers[-1]),
             angle_unit=motion.angle_unit,
-            fps=fps,
-            duration_s=round(motion.duration(fps), 6),
+            fps=motion.fps,
+            duration_s=round(motion.duration(), 6),
         )
     return info
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.fps is not None and not args.fps > 0:
-        from ..errors import SmplmocapError
-
-        raise SmplmocapError(f"--fps must be positive, got {args.fps}")
-    if args.scale is not None and not args.scale > 0:
-        from ..errors import SmplmocapError
-
-        raise SmplmocapError(f"--scale must be positive, got {args.scale}")
+    check_positive(args, "fps", "scale")
     info = summarise(args.asf, args.amc, fps=args.fps, scale=args.scale)
     if args.json:
         print(json.dumps(info, indent=2))
