@@ -40,8 +40,19 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
+#: the shared trial the package bundles byte for byte (smplmocap/data/07.asf, 07_05.amc)
+BUNDLED_TRIAL = "07_05"
+
+
 def trial_paths(name: str) -> tuple[Path, Path, int]:
-    """(asf path, amc path, frames) of a shared trial; skips the test if the data is missing."""
+    """(asf path, amc path, frames) of a shared trial; skips the test if the data is missing.
+
+    The bundled trial never skips: without the shared data it comes from the package.
+    """
+    if name == BUNDLED_TRIAL and not SHARED_DATA.is_dir():
+        from smplmocap.samples import sample_amc, sample_asf
+
+        return sample_asf(), sample_amc(), TRIALS[name][2]
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared capture data not found at {SHARED_DATA}")
     asf, amc, n = TRIALS[name]

@@ -65,7 +65,7 @@ def _check(fn, text: str, n_lines: int):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_damaged_amc(seed):
-    asf, amc, _ = trial_paths("09_06")
+    asf, amc, _ = trial_paths("07_05")
     skel = read_asf(asf)
     lines = amc.read_text().splitlines()
     rng = np.random.default_rng(seed)

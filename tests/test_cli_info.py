@@ -38,10 +38,10 @@ def test_info_text(capsys):
 
 
 def test_info_json_and_fps(capsys):
-    asf, amc, n = trial_paths("135_06")
+    asf, amc, n = trial_paths("07_05")
     assert main(["info", str(asf), str(amc), "--json", "--fps", "60"]) == 0
     info = json.loads(capsys.readouterr().out)
-    assert info["frames"] == n == 3261
+    assert info["frames"] == n == 517 and info["fps"] == 60.0
     assert info["duration_s"] == pytest.approx(n / 60, abs=1e-6)
     assert info["bones"] == 31 and info["dof"] == _dof_count_from_text(asf.read_text()) == 62
     assert info["units"] == {"mass": 1.0, "length": 0.45, "angle": "deg"}
@@ -52,7 +52,7 @@ def test_info_json_and_fps(capsys):
 
 
 def test_info_skeleton_only_and_scale(capsys, caplog):
-    asf, _, _ = trial_paths("09_06")
+    asf, _, _ = trial_paths("07_05")
     assert main(["info", str(asf), "--json"]) == 0
     base = json.loads(capsys.readouterr().out)
     assert "frames" not in base
@@ -69,7 +69,7 @@ def test_info_skeleton_only_and_scale(capsys, caplog):
 
 
 def test_info_errors_are_one_line(tmp_path, capsys):
-    asf, amc, _ = trial_paths("09_06")
+    asf, amc, _ = trial_paths("07_05")
     lines = amc.read_text().splitlines()
     lines[10] = lines[10].replace(lines[10].split()[0], "nosuchbone", 1)
     bad = tmp_path / "bad.amc"
@@ -86,7 +86,7 @@ def test_info_errors_are_one_line(tmp_path, capsys):
 
 
 def test_python_dash_m_runs():
-    asf, amc, n = trial_paths("09_06")
+    asf, amc, n = trial_paths("07_05")
     out = subprocess.run(
         [sys.executable, "-m", "smplmocap", "info", str(asf), str(amc), "--json"],
         capture_output=True,

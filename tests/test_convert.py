@@ -38,8 +38,8 @@ def _convert(*argv) -> int:
 
 
 def test_convert_writes_amass_layout_and_round_trips(tmp_path):
-    asf, amc, n = trial_paths("09_06")
-    out = tmp_path / "09_06.npz"
+    asf, amc, n = trial_paths("07_05")
+    out = tmp_path / "07_05.npz"
     assert _convert(asf, amc, "-o", out) == 0
     with np.load(out) as d:
         assert d["poses"].shape == (n, 72) and d["poses"].dtype == np.float32
@@ -115,7 +115,7 @@ def test_smpl_motion_to_up_needs_the_pelvis():
 
 
 def test_convert_refuses_to_overwrite_and_options(tmp_path, capsys):
-    asf, amc, _n = trial_paths("09_06")
+    asf, amc, _n = trial_paths("07_05")
     out = tmp_path / "o.npz"
     assert _convert(asf, amc, "-o", out, "--no-fit-shape", "--fps", "60") == 0
     d = load_npz(out)
@@ -141,7 +141,7 @@ def test_convert_refuses_to_overwrite_and_options(tmp_path, capsys):
         ).max()
         < 1e-3
     )
-    assert np.ptp(root[:, 2]) > 8.0  # a doubled run covers twice the ground
+    assert np.ptp(root[:, 2]) > 8.0  # a doubled walk covers twice the ground (4.2 m)
     assert abs(np.ptp(pelvis[:, 2]) - np.ptp(root[:, 2])) < 0.1
     assert _convert(asf, amc, "-o", tmp_path / "x.npz", "--scale", "-1") == 1  # a refused value
     assert not list(tmp_path.glob(".*"))  # no temporaries left
@@ -173,15 +173,20 @@ def test_convert_errors_are_readable(tmp_path, capsys):
 
 
 def _tree(root: Path) -> Path:
-    """A CMU-layout tree: 07/07.asf + 07_05.amc, 09/09.asf + 09_06.amc, 131 with the shared
-    names (131-dance.asf beside 131_04-dance.amc), a broken AMC and an AMC without an ASF."""
+    """A CMU-layout tree of copies of the bundled trial: 07/07.asf + 07_05.amc, 09/09.asf +
+    09_06.amc, 131 with the names the shared data uses (131-dance.asf beside 131_04-dance.amc),
+    a broken AMC and an AMC without an ASF."""
     src = root / "in"
-    for name, asf_name in (("07_05", "07.asf"), ("09_06", "09.asf"), ("131_04", None)):
-        asf, amc, _ = trial_paths(name)
-        d = src / name.split("_")[0]
+    asf, amc, _ = trial_paths("07_05")
+    for subject, asf_name, amc_name in (
+        ("07", "07.asf", "07_05.amc"),
+        ("09", "09.asf", "09_06.amc"),
+        ("131", "131-dance.asf", "131_04-dance.amc"),
+    ):
+        d = src / subject
         d.mkdir(parents=True, exist_ok=True)
-        shutil.copy(asf, d / (asf_name or asf.name))
-        shutil.copy(amc, d / (f"{name}.amc" if asf_name else amc.name))
+        shutil.copy(asf, d / asf_name)
+        shutil.copy(amc, d / amc_name)
     lines = (src / "07" / "07_05.amc").read_text().splitlines()
     (src / "07" / "07_99.amc").write_text(
         "\n".join(lines[:200] + ["lfemur 1.0 banana 3.0"] + lines[200:400]) + "\n"
@@ -204,7 +209,7 @@ def test_batch_converts_good_trials_reports_bad_and_exits_nonzero(tmp_path, caps
     assert "07_99.amc" in err and "banana" in err  # the parse error, with the file
     assert "99_01.amc" in err and "no ASF" in err
     # the same trial in memory gives the same numbers
-    asf, amc, _ = trial_paths("09_06")
+    asf, amc, _ = trial_paths("07_05")
     motion = smplmocap.load(asf, amc)
     mem = Imitator(motion.skeleton, body()).retarget(motion)
     np.testing.assert_array_equal(load_npz(good[1]).pose, mem.pose)

@@ -19,7 +19,7 @@ from smplmocap.export import (
 
 @pytest.fixture(scope="module")
 def trial():
-    asf, amc, _ = trial_paths("09_06")  # 141 frames: quick to retarget
+    asf, amc, _ = trial_paths("07_05")  # the bundled trial, 517 frames
     return str(asf), str(amc)
 
 
@@ -53,7 +53,7 @@ def test_cli_glb_bvh_and_refusal(tmp_path, trial, capsys):
         )
         == 0
     )
-    assert gltf_skinned_vertices(out)[0].shape[0] == 141
+    assert gltf_skinned_vertices(out)[0].shape[0] == 517
 
     m, cm = tmp_path / "m.bvh", tmp_path / "cm.bvh"
     assert main(["export", asf, amc, "-o", str(m), "--frames", "10:20"]) == 0
@@ -80,9 +80,8 @@ def test_cli_mesh_folder_and_npz_and_fps(tmp_path, trial, capsys):
     assert main(["export", asf, amc, "-o", str(npz), "--out-fps", "30"]) == 0
     data = np.load(npz)
     assert float(data["fps"]) == 30.0
-    assert (
-        data["vertices"].shape[0] == 36
-    )  # 141 frames at 120 Hz span 140/120 s -> 36 frames at 30 Hz
+    # 517 frames at 120 Hz span 516/120 s = 4.3 s -> 130 frames at 30 Hz
+    assert data["vertices"].shape[0] == 130
     assert data["vertices"].dtype == np.float32
 
 

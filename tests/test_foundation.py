@@ -160,3 +160,129 @@ def test_public_names_resolve():
         if name == "render_frames":
             continue  # needs OpenGL; covered by tests/test_render.py
         assert getattr(smplmocap, name) is not None
+
+
+# ---------------------------------------------------------------- the command-line convention
+
+
+def _sample_args() -> list[str]:
+    from smplmocap.samples import sample_amc, sample_asf
+
+    return [str(sample_asf()), str(sample_amc())]
+
+
+@pytest.mark.parametrize(
+    "command, extra, option",
+    [
+        ("info", [], "--fps"),
+        ("info", [], "--scale"),
+        ("convert", ["-o", "x.npz"], "--fps"),
+        ("convert", ["-o", "x.npz"], "--scale"),
+        ("export", ["-o", "x.bvh"], "--fps"),
+        ("export", ["-o", "x.bvh"], "--out-fps"),
+    ],
+)
+def test_a_refused_value_is_one_line_on_stderr_and_exit_1(
+    command, extra, option, tmp_path, monkeypatch, capsys
+):
+    """Every command refuses a bad value the same way: exit 1, one line on stderr, no stdout."""
+    from smplmocap.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main([command, *_sample_args(), *extra, option, "0"]) == 1
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.splitlines() == [f"smplmocap {command}: error: {option} must be a positive number, got 0"]
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["info", "convert", "export"])
+def test_an_unparsable_command_line_exits_2(command, capsys):
+    from smplmocap.cli import main
+
+    assert main([command, *_sample_args(), "-o", "x", "--fps", "fast"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "--fps" in err and "invalid float value" in err
+
+
+def test_convert_usage_mistakes_take_the_same_path(tmp_path, capsys):
+    from smplmocap.cli import main
+
+    asf, amc = _sample_args()
+    cases = {
+        ("convert", asf, "-o", str(tmp_path / "x.npz")): "need SUBJECT.asf MOTION.amc",
+        ("convert", asf, amc, "--batch", str(tmp_path), "-o", str(tmp_path)): "not both",
+        ("convert", asf, amc, "-o", str(tmp_path / "x.txt")): "must be a .npz file",
+    }
+    for argv, message in cases.items():
+        assert main(list(argv)) == 1, argv
+        out, err = capsys.readouterr()
+        assert out == "" and err.startswith("smplmocap convert: error: ") and message in err
+        assert len(err.splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_status_goes_to_stderr_and_data_to_stdout(tmp_path, capsys):
+    import json
+
+    from smplmocap.cli import main
+
+    asf, amc = _sample_args()
+    assert main(["convert", asf, amc, "-o", str(tmp_path / "a.npz"), "--no-fit-shape"]) == 0
+    out, err = capsys.readouterr()
+    assert out == "" and "wrote" in err
+    assert main(["export", asf, amc, "-o", str(tmp_path / "a.bvh"), "--frames", "0:4"]) == 0
+    out, err = capsys.readouterr()
+    assert out == "" and "wrote" in err
+    assert main(["info", asf, amc, "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["frames"] == 517 and err == ""
+
+
+def test_fps_is_the_capture_rate_in_every_command(tmp_path, capsys):
+    """--fps sets the capture rate (AMC stores none); export's output rate is --out-fps, and
+    its old name for the capture rate, --capture-fps, still works."""
+    import json
+
+    from smplmocap.cli import main
+    from smplmocap.smpl_motion import load_npz
+
+    asf, amc = _sample_args()
+    assert main(["info", asf, amc, "--json", "--fps", "60"]) == 0
+    assert json.loads(capsys.readouterr().out)["duration_s"] == pytest.approx(517 / 60)
+    out = tmp_path / "c.npz"
+    assert main(["convert", asf, amc, "-o", str(out), "--fps", "60", "--no-fit-shape"]) == 0
+    assert load_npz(out).fps == 60.0
+    for flag in ("--fps", "--capture-fps"):
+        v = tmp_path / f"v{flag}.npz"
+        assert main(["export", asf, amc, "-o", str(v), flag, "60", "--frames", "0:2"]) == 0
+        with np.load(v) as d:
+            assert float(d["fps"]) == 60.0 and d["vertices"].shape[0] == 2
+    # capture at 60 Hz resampled to 30 Hz: 517 frames span 516/60 s -> 259 output frames
+    v = tmp_path / "v30.npz"
+    assert main(["export", asf, amc, "-o", str(v), "--fps", "60", "--out-fps", "30", "--frames", "0:3"]) == 0  # fmt: skip
+    with np.load(v) as d:
+        assert float(d["fps"]) == 30.0 and d["vertices"].shape[0] == 3
+    capsys.readouterr()
+    assert main(["export", asf, amc, "-o", str(tmp_path / "w.npz"), "--fps", "60", "--out-fps", "30", "--frames", "258:300"]) == 0  # fmt: skip
+    assert "1 frames @ 30 Hz" in capsys.readouterr().err  # frame 258 is the last of 259
+
+
+# ---------------------------------------------------------------- optional dependencies
+
+
+def test_require_names_the_extra_to_install(monkeypatch):
+    from smplmocap._optional import optional, require
+    from smplmocap.errors import MissingDependencyError
+
+    monkeypatch.setitem(sys.modules, "pygltflib", None)  # import now raises ImportError
+    with pytest.raises(MissingDependencyError) as err:
+        require("pygltflib", "export", why="glTF export")
+    assert str(err.value) == "glTF export needs pygltflib: pip install 'smplmocap[export]'"
+    assert isinstance(err.value, ImportError) and isinstance(err.value, SmplmocapError)
+    monkeypatch.setitem(sys.modules, "OpenGL", None)
+    with pytest.raises(MissingDependencyError, match=r"PyOpenGL.*smplmocap\[viewer\]"):
+        require("OpenGL.GL", "viewer", package="PyOpenGL")
+    assert optional("pygltflib") is None
+    assert optional("json") is sys.modules["json"]
+    assert require("json", "none") is sys.modules["json"]

@@ -152,7 +152,7 @@ def assert_no_flips(pose):
 
 
 def test_fidelity_report_is_documented_and_short():
-    motion, smpl = retargeted("09_06")
+    motion, smpl = retargeted("07_05")
     rep = fidelity(motion.skeleton, motion, smpl, body())
     assert fidelity.__doc__ and "degrees" in fidelity.__doc__ and "mm" in fidelity.__doc__
     assert len(repr(rep)) < 300 and "limb direction" in repr(rep)
@@ -177,8 +177,8 @@ def test_fidelity_detects_a_bad_retarget():
 
 
 def test_smpl_joints_match_model_forward():
-    motion, smpl = retargeted("131_04")
-    frames = np.arange(0, motion.num_frames, 97)
+    motion, smpl = retargeted("07_05")
+    frames = np.arange(0, motion.num_frames, 37)
     ref = body().forward(smpl.pose[frames], smpl.betas, smpl.trans[frames]).joints
     got = smpl_joints(body(), smpl.pose[frames], smpl.betas, smpl.trans[frames])
     np.testing.assert_allclose(got, ref, atol=2e-5)
@@ -186,7 +186,7 @@ def test_smpl_joints_match_model_forward():
 
 def test_world_rotations_are_transferred_without_drift():
     """Every mapped SMPL joint's global rotation is W_bone @ align_R, in every frame."""
-    motion, smpl = retargeted("135_06")
+    motion, smpl = retargeted("07_05")
     model = body()
     im = Imitator(motion.skeleton, model)
     A = im.align_rotmats(smpl.betas)
@@ -203,25 +203,25 @@ def test_world_rotations_are_transferred_without_drift():
     for name, bone in CMU_JOINT_MAP.items():
         k = NAMES.index(name)
         expect = W[:, motion.skeleton.bone_index(bone)] @ A[k]
-        assert np.abs(glob[:, k] - expect).max() < 2e-4, name  # float32 pose, 3261 frames
+        assert np.abs(glob[:, k] - expect).max() < 2e-4, name  # float32 pose
 
 
-def test_feet_reach_the_captured_floor():
+@pytest.mark.parametrize("name", ["07_05", "02_01", "09_06"])
+def test_feet_reach_the_captured_floor(name):
     """CMU floors are at y ~ 0: the lowest foot vertex sits there when a foot is planted."""
     model = body()
     feet = np.isin(
         np.argmax(model.weights, axis=1),
         [NAMES.index(n) for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")],
     )
-    for name in ("07_05", "02_01", "09_06"):
-        motion, smpl = retargeted(name)
-        frames = np.arange(0, motion.num_frames, 3)
-        v = model.forward(smpl.pose[frames], smpl.betas, smpl.trans[frames]).vertices
-        lowest = v[:, feet, 1].min(axis=1)  # (F,) metres
-        assert abs(np.median(lowest)) < 0.03, name
-        # the pelvis follows the root: a constant offset in the root's frame
-        off = smpl.extra["root_offset"]
-        assert np.linalg.norm(off) < 0.1
+    motion, smpl = retargeted(name)
+    frames = np.arange(0, motion.num_frames, 3)
+    v = model.forward(smpl.pose[frames], smpl.betas, smpl.trans[frames]).vertices
+    lowest = v[:, feet, 1].min(axis=1)  # (F,) metres
+    assert abs(np.median(lowest)) < 0.03, name
+    # the pelvis follows the root: a constant offset in the root's frame
+    off = smpl.extra["root_offset"]
+    assert np.linalg.norm(off) < 0.1
 
 
 # --------------------------------------------------------------------------------------------
@@ -375,7 +375,7 @@ def test_fit_betas_stays_bounded_for_absurd_targets():
 
 
 def test_shape_fit_brings_segment_lengths_closer():
-    asf, amc, _ = trial_paths("09_06")
+    asf, amc, _ = trial_paths("07_05")
     motion = smplmocap.load(asf, amc)
     im = Imitator(motion.skeleton, body())
     segs, L = im.segments()
@@ -463,7 +463,7 @@ def test_retarget_with_more_betas_and_a_model_file(tmp_path):
     d.pop("is_standin", None)
     big = SMPLModel.from_dict(d, num_betas=16)
     path = big.save_npz(tmp_path / "sixteen.npz")
-    asf, amc, _ = trial_paths("09_06")
+    asf, amc, _ = trial_paths("07_05")
     motion = smplmocap.load(asf, amc)
     smpl = smplmocap.retarget(motion, path)  # a path works as the model
     assert smpl.betas.shape == (10,)  # load() keeps 10 by default
