@@ -53,11 +53,16 @@ import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+if TYPE_CHECKING:
+    from .mocap import Capture, Rig
+
 from ._io import atomic_open
+from .kinematics import chain_positions, tree_levels
 from .errors import AcclaimParseError
 from .rotations import euler_to_rotmats
 
@@ -193,6 +198,31 @@ class Skeleton:
         p = rest_positions(self, scale=scale)
         return float(p[:, 1].max() - p[:, 1].min())
 
+    def to_rig(self, *, scale: float | None = None) -> Rig:
+        """The format-neutral tree (:class:`smplmocap.mocap.Rig`), lengths in metres.
+
+        Each bone is a joint at its start (its parent's far end), its segment the bone itself
+        (``length * direction``), its axes ``C``; the root's offset is its rest position.
+        scale : metres per length unit (default :attr:`scale`).
+        """
+        from .mocap import Rig
+
+        s = self.scale if scale is None else float(scale)
+        segments = np.array([b.direction * (b.length * s) for b in self.bones]).reshape(-1, 3)
+        offsets = np.empty_like(segments)
+        offsets[0] = self.root_position * s
+        offsets[1:] = segments[self.parents[1:]]
+        return Rig(
+            names=self.bone_names,
+            parents=self.parents,
+            offsets=offsets,
+            segments=segments,
+            axes=np.array([b.C for b in self.bones]).reshape(-1, 3, 3),
+            channels=tuple(b.dof for b in self.bones),
+            angle_unit=self.units.get("angle", "deg"),
+            length_scale=s,
+        )
+
     def __repr__(self) -> str:
         return (
             f"Skeleton({self.name!r}, bones={len(self.bones)}, channels={self.num_channels}, "
@@ -248,6 +278,15 @@ class Motion:
     def with_fps(self, fps: float | None) -> Motion:
         """The same frames at capture rate ``fps`` (None: unchanged)."""
         return self if fps is None or float(fps) == self.fps else replace(self, fps=float(fps))
+
+    def to_capture(self, *, scale: float | None = None) -> Capture:
+        """The format-neutral motion (:class:`smplmocap.mocap.Capture`): the skeleton's rig, these
+        channels and the capture rate; ``mocap.forward_kinematics`` of it gives what
+        :func:`forward_kinematics` gives (far ends = segment ends)."""
+        from .mocap import Capture
+
+        rig = replace(self.skeleton.to_rig(scale=scale), angle_unit=self.angle_unit)
+        return Capture(rig, self.channels, self.fps)
 
     def __repr__(self) -> str:
         return (
@@ -1203,12 +1242,9 @@ def _bone_dof_columns(bone: Bone, sl: slice, root: bool):
 def rest_positions(skeleton: Skeleton, *, scale: float | None = None) -> NDArray[np.float64]:
     """(B, 3) metres: far ends in the rest pose (all dofs zero): parent's + length * direction."""
     s = skeleton.scale if scale is None else float(scale)
-    out = np.zeros((len(skeleton.bones), 3))
-    out[0] = skeleton.root_position * s
-    for i in range(1, len(skeleton.bones)):
-        b = skeleton.bones[i]
-        out[i] = out[skeleton.parents[i]] + b.direction * (b.length * s)
-    return out
+    vec = np.array([b.direction * (b.length * s) for b in skeleton.bones]).reshape(-1, 3)
+    rest = np.broadcast_to(np.eye(3), (1, len(vec), 3, 3))  # every world rotation is I at rest
+    return chain_positions(rest, vec, skeleton.parents, skeleton.root_position[None] * s)[0]
 
 
 @dataclass(frozen=True)
@@ -1266,18 +1302,11 @@ def _fk_plan(skeleton: Skeleton) -> _FKPlan:
             )
         else:
             groups.append(None)
-    depth = np.zeros(B, dtype=np.int64)
-    for b in range(1, B):
-        depth[b] = depth[skeleton.parents[b]] + 1
-    levels = []
-    for d in range(1, int(depth.max()) + 1 if B > 1 else 1):
-        idx = np.flatnonzero(depth == d)
-        levels.append((idx, skeleton.parents[idx]))
     plan = _FKPlan(
         rot_cols=np.array(rot_cols, dtype=np.intp),
         groups=tuple(groups),
         no_rot=np.array(no_rot, dtype=np.intp),
-        levels=tuple(levels),
+        levels=tree_levels(skeleton.parents),
         vec=np.array([bone.direction * bone.length for bone in skeleton.bones]).reshape(B, 3),
         specials=tuple(specials),
         root_t=tuple(root_t),

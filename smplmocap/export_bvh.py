@@ -42,6 +42,8 @@ from ._export_util import (
 )
 from ._io import atomic_open
 from .errors import LocatedError
+from .kinematics import chain_positions, compose_chain, depth_first
+from .mocap import offsets_from_positions
 from .pipeline import resolve_model
 
 log = logging.getLogger(__name__)
@@ -58,19 +60,11 @@ class BVHParseError(LocatedError):
 
 
 def _depth_first(parents: NDArray[np.int64]) -> list[int]:
-    children: list[list[int]] = [[] for _ in parents]
-    roots: list[int] = []
-    for j, p in enumerate(parents):
-        (children[p] if p >= 0 else roots).append(j)
-    if len(roots) != 1:
-        raise ExportError(f"BVH needs a single root joint, the model has {len(roots)}")
-    order: list[int] = []
-    stack = [roots[0]]
-    while stack:
-        j = stack.pop()
-        order.append(j)
-        stack.extend(reversed(children[j]))
-    return order
+    """Joint order of the BVH nesting (one root: a BVH hierarchy has one ROOT per file here)."""
+    roots = int(np.count_nonzero(np.asarray(parents) < 0))
+    if roots != 1:
+        raise ExportError(f"BVH needs a single root joint, the model has {roots}")
+    return depth_first(parents)
 
 
 def _end_sites(body: RestBody) -> NDArray[np.float64]:
@@ -120,9 +114,8 @@ def bvh_text(
     parents = body.parents
     nj = parents.shape[0]
     order = _depth_first(parents)
-    offsets = np.zeros((nj, 3))  # (J, 3) metres, library frame
-    nonroot = parents >= 0
-    offsets[nonroot] = body.joints[nonroot] - body.joints[parents[nonroot]]
+    offsets = offsets_from_positions(body.joints, parents)  # (J, 3) metres, library frame
+    offsets[parents < 0] = 0.0  # the root's place is in its position channels
     ends = _end_sites(body)
     offsets = offsets @ U.T * scale  # (J, 3) file units, file frame
     ends = ends @ U.T * scale
@@ -405,26 +398,22 @@ def bvh_joint_positions(bvh: BVH) -> NDArray[np.float64]:
     """
     nf = bvh.num_frames
     nj = len(bvh.names)
-    world_R = np.zeros((nf, nj, 3, 3))
-    world_p = np.zeros((nf, nj, 3))
+    local_R = np.broadcast_to(np.eye(3), (nf, nj, 3, 3)).copy()  # (F, J, 3, 3)
+    local_t = np.broadcast_to(bvh.offsets, (nf, nj, 3)).copy()  # (F, J, 3)
     col = 0
-    for j in range(nj):  # parents precede children in file order
-        R = np.broadcast_to(np.eye(3), (nf, 3, 3)).copy()  # (F, 3, 3)
-        t = np.broadcast_to(bvh.offsets[j], (nf, 3)).copy()  # (F, 3)
+    for j in range(nj):
         rot_axes, rot_cols = "", []
         for c in bvh.channels[j]:
             if c.endswith("position"):
-                t[:, "XYZ".index(c[0])] += bvh.values[:, col]
+                local_t[:, j, "XYZ".index(c[0])] += bvh.values[:, col]
             else:
                 rot_axes += c[0]
                 rot_cols.append(col)
             col += 1
         if rot_axes:
-            R = Rotation.from_euler(rot_axes, bvh.values[:, rot_cols], degrees=True).as_matrix()
-        p = bvh.parents[j]
-        if p < 0:
-            world_R[:, j], world_p[:, j] = R, t
-        else:
-            world_R[:, j] = world_R[:, p] @ R
-            world_p[:, j] = world_p[:, p] + np.einsum("fab,fb->fa", world_R[:, p], t)
-    return world_p
+            local_R[:, j] = Rotation.from_euler(
+                rot_axes, bvh.values[:, rot_cols], degrees=True
+            ).as_matrix()
+    world_R = compose_chain(local_R, bvh.parents)  # parents precede children in file order
+    roots = np.flatnonzero(np.asarray(bvh.parents) < 0)
+    return chain_positions(world_R, local_t, bvh.parents, local_t[:, roots])

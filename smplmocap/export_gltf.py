@@ -52,6 +52,8 @@ from ._export_util import (
 )
 from ._io import atomic_path
 from ._optional import require
+from .kinematics import compose_chain
+from .mocap import offsets_from_positions
 from .pipeline import resolve_model
 
 log = logging.getLogger(__name__)
@@ -263,9 +265,7 @@ def build_gltf(
     g.meshes.append(mesh)
 
     # --- skeleton: joint nodes 0..J-1 in SMPL order at the rest joints ------------------------
-    rest_local = body.joints.copy()  # (J, 3) node translations
-    for j in range(1, nj):
-        rest_local[j] = body.joints[j] - body.joints[body.parents[j]]
+    rest_local = offsets_from_positions(body.joints, body.parents)  # (J, 3) node translations
     children: list[list[int]] = [[] for _ in range(nj)]
     for j in range(nj):
         if body.parents[j] >= 0:
@@ -398,6 +398,22 @@ def _trs_matrices(t: NDArray[Any], q: NDArray[Any], s: NDArray[Any]) -> NDArray[
     return m
 
 
+def _parents_first(parent: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Node indices ordered so that every parent precedes its children (breadth first)."""
+    order = [int(i) for i in np.flatnonzero(parent < 0)]
+    children: list[list[int]] = [[] for _ in parent]
+    for i, p in enumerate(parent.tolist()):
+        if p >= 0:
+            children[p].append(i)
+    k = 0
+    while k < len(order):
+        order.extend(children[order[k]])
+        k += 1
+    if len(order) != len(parent):
+        raise ExportError("glTF node hierarchy has a cycle")
+    return np.asarray(order, dtype=np.int64)
+
+
 def gltf_skinned_vertices(
     path: str | os.PathLike[str], keys: Any = None, *, animation: int = 0
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -448,21 +464,13 @@ def gltf_skinned_vertices(
     for i, node in enumerate(g.nodes):
         for c in node.children or []:
             parent[c] = i
-    world = np.empty_like(local)
-    done = np.zeros(nn, bool)
-
-    def visit(i: int) -> None:
-        if done[i]:
-            return
-        if parent[i] >= 0:
-            visit(int(parent[i]))
-            world[i] = world[parent[i]] @ local[i]
-        else:
-            world[i] = local[i]
-        done[i] = True
-
-    for i in range(nn):
-        visit(i)
+    # glTF lists nodes in any order: walk them parents first, then put them back
+    order = _parents_first(parent)
+    rank = np.empty(nn, dtype=np.int64)
+    rank[order] = np.arange(nn)
+    sorted_parents = np.where(parent[order] >= 0, rank[np.maximum(parent[order], 0)], -1)
+    world = np.empty_like(local)  # (nodes, K, 4, 4)
+    world[order] = compose_chain(local[order].swapaxes(0, 1), sorted_parents).swapaxes(0, 1)
     mesh_node = next(i for i, n in enumerate(g.nodes) if n.mesh is not None and n.skin is not None)
     skin = g.skins[g.nodes[mesh_node].skin]
     prim = g.meshes[g.nodes[mesh_node].mesh].primitives[0]

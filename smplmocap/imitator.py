@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
 from .kinematics import chain_positions, compose_chain, relative_from_global
+from .mocap import offsets_from_positions
 from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
 from .smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 from .smpl_motion import SMPLMotion
@@ -276,16 +277,6 @@ def _kabsch(src: NDArray[np.float64], dst: NDArray[np.float64]) -> NDArray[np.fl
     return Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
 
 
-def _joint_offsets(
-    rest_joints: NDArray[np.float64], parents: NDArray[np.int64]
-) -> NDArray[np.float64]:
-    """(J, 3) rest offset of each joint from its parent (the root keeps its rest position)."""
-    J = np.asarray(rest_joints, np.float64)
-    off = J.copy()
-    off[1:] = J[1:] - J[np.asarray(parents)[1:]]
-    return off
-
-
 def smpl_joints(
     model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
 ) -> NDArray[np.float64]:
@@ -300,7 +291,7 @@ def smpl_joints(
     parents = np.asarray(model.parents)
     J = np.asarray(model.rest_joints(None if betas is None else np.asarray(betas)), np.float64)
     glob = compose_chain(rotvecs_to_rotmats(pose), parents)  # (F, 24, 3, 3)
-    pos = chain_positions(glob, _joint_offsets(J, parents), parents)  # (F, 24, 3)
+    pos = chain_positions(glob, offsets_from_positions(J, parents), parents)  # (F, 24, 3)
     if trans is not None:
         pos = pos + np.asarray(trans, np.float64)[:, None, :]
     return pos
@@ -573,7 +564,7 @@ class Imitator:
         # capture rest pose: every W_b = I, so G_k = A_k; SMPL rest-posed joints X (24, 3)
         J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
         P = self.points(self._rest_ends)  # (24, 3) capture points
-        offsets = _joint_offsets(J, self.parents)  # (24, 3)
+        offsets = offsets_from_positions(J, self.parents)  # (24, 3)
         X = chain_positions(A[None], offsets, self.parents)[0]  # (24, 3), pelvis at J_0
         legs = [
             names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in self.bone_of
@@ -673,7 +664,7 @@ class Imitator:
         rotvecs = continuous_rotvecs_from_rotmats(rel)  # (F, 24, 3)
 
         J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
-        offsets = _joint_offsets(J, self.parents)  # (24, 3)
+        offsets = offsets_from_positions(J, self.parents)  # (24, 3)
         rel_joints = chain_positions(glob, offsets, self.parents) - J[0]  # (F, 24, 3) pelvis at 0
         root_pos = np.asarray(fk.positions, np.float64)[:, 0]  # (F, 3)
         offset = self._root_offset(fk, glob[:, 0], rel_joints)  # (3,) in the root's frame

@@ -1020,3 +1020,69 @@ def test_motion_carries_its_capture_rate():
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="fps"):
             Motion(skel, None, motion.frame_numbers, motion.channels, fps=bad)
+
+
+# --------------------------------------------------------------------------------------------
+# the format-neutral model: asf_amc's fast FK against mocap.forward_kinematics
+# --------------------------------------------------------------------------------------------
+
+_UNUSUAL_ASF = (
+    ":units\n  length 2\n  angle deg\n:root\n  order RY TX RZ TY RX TZ\n  axis ZXY\n"
+    "  position 1 2 3\n  orientation 10 -20 30\n:bonedata\n"
+    "  begin\n id 1\n name p\n direction 0.6 0.8 0\n length 3\n axis 15 25 -35 YZX\n dof rz ry rx l\n  end\n"
+    "  begin\n id 2\n name q\n direction 0 0 1\n length 2\n axis -40 5 70 ZYX\n dof tz rz rx ty\n  end\n"
+    "  begin\n id 3\n name r\n direction 1 0 0\n length 1\n axis 0 90 0 XZY\n dof ry tx\n  end\n"
+    "  begin\n id 4\n name s\n direction 0 -1 0\n length 1.5\n axis 5 5 5 XYZ\n  end\n"
+    ":hierarchy\n  begin\n    root p s\n    p q\n    q r\n  end\n"
+)
+
+
+def test_motion_converts_into_the_neutral_capture_model():
+    """asf_amc's quaternion FK is a fast path of the format-neutral model's forward kinematics
+    (compose_chain / chain_positions): same world rotations, far ends = segment ends."""
+    from smplmocap import mocap
+
+    asf, amc, n = trial_paths("07_05")
+    skel = read_asf(asf)
+    motion = read_amc(amc, skel, fps=60)
+    cap = motion.to_capture()
+    assert cap.fps == 60.0 and cap.num_frames == n and cap.rig.names == skel.bone_names
+    np.testing.assert_array_equal(cap.channels, motion.channels)
+    fk = forward_kinematics(skel, motion)
+    glob, starts, ends = mocap.forward_kinematics(cap)
+    np.testing.assert_allclose(glob, fk.glob_rotmats, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(ends, fk.positions, atol=1e-12, rtol=0)
+    # a bone starts where its parent ends; the rest pose is rest_positions
+    np.testing.assert_allclose(starts[:, 1:], fk.positions[:, skel.parents[1:]], atol=1e-12)
+    rest = mocap.forward_kinematics(mocap.Capture(cap.rig, np.zeros((1, skel.num_channels)), 120))
+    np.testing.assert_allclose(rest[2][0], rest_positions(skel), atol=1e-15)
+    # translation and length dofs, odd axis orders, a rotated root, radians, another scale
+    odd = read_asf(_UNUSUAL_ASF)
+    channels = np.random.default_rng(3).uniform(-2, 2, size=(9, odd.num_channels))
+    fk = forward_kinematics(odd, channels, angle_unit="rad", scale=0.5)
+    m = Motion(odd, None, np.arange(1, 10), channels, angle_unit="rad")
+    glob, _, ends = mocap.forward_kinematics(m.to_capture(scale=0.5))
+    np.testing.assert_allclose(glob, fk.glob_rotmats, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(ends, fk.positions, atol=1e-12, rtol=0)
+
+
+def test_rig_rejects_inconsistent_layouts():
+    from smplmocap.mocap import Capture, Rig, offsets_from_positions
+
+    eye = np.broadcast_to(np.eye(3), (2, 3, 3))
+    ok = dict(names=("a", "b"), parents=[-1, 0], offsets=np.zeros((2, 3)),
+              segments=np.zeros((2, 3)), axes=eye, channels=(("tx", "rx"), ("rz",)))  # fmt: skip
+    rig = Rig(**ok)
+    assert rig.num_channels == 3 and "joints=2" in repr(rig)
+    with pytest.raises(ValueError, match="parent"):
+        Rig(**dict(ok, parents=[-1, 1]))
+    with pytest.raises(ValueError, match="channels"):
+        Rig(**dict(ok, channels=(("rx", "rx"), ())))
+    with pytest.raises(ValueError, match="offsets"):
+        Rig(**dict(ok, offsets=np.zeros((3, 3))))
+    with pytest.raises(ValueError, match=r"\(F, 3\)"):
+        Capture(rig, np.zeros((4, 2)), 120)
+    with pytest.raises(ValueError, match="fps"):
+        Capture(rig, np.zeros((4, 3)), 0)
+    pos = np.array([[1.0, 2, 3], [1, 5, 3], [0, 5, 3]])
+    np.testing.assert_array_equal(offsets_from_positions(pos, [-1, 0, 1]), [[1, 2, 3], [0, 3, 0], [-1, 0, 0]])
