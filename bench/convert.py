@@ -5,8 +5,8 @@
 
 1. End-to-end convert of CMU 135_06 (3261 frames: parse, forward kinematics, retarget, shape
    fit, save an .npz), median of several runs, body model loaded once (as a batch worker does).
-   Peer: the same work with the retarget done frame by frame (what the earlier seed imitator
-   did: per-frame kinematics, per-frame world->relative rotations and axis-angle, continuity
+   Peer: the same work with the retarget done frame by frame (what a straightforward imitator
+   does: per-frame kinematics, per-frame world->relative rotations and axis-angle, continuity
    against the previous frame). Target: <= 0.5 s.
 2. Fidelity of every shared trial (stand-in body, shape fitted): limb bone direction error
    (femur, tibia, foot, humerus, radius), joint position error, flips, NaN, and where the feet
@@ -138,7 +138,7 @@ def bench_convert(runs: int, skip_peer: bool) -> None:
     print(
         "## 1. End-to-end convert of 135_06 (3261 frames: parse, FK, retarget, shape fit, save)\n"
     )
-    print("| work | smplmocap (vectorised) | per-frame loop (seed-style) | ratio |")
+    print("| work | smplmocap (vectorised) | per-frame loop | ratio |")
     print("|---|---|---|---|")
     if skip_peer:
         print(f"| convert 135_06, median of {runs} | {t_ours:.3f} s | (skipped) | |")

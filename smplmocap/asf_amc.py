@@ -1,6 +1,6 @@
 """Acclaim ASF skeletons and AMC motions: reading, writing and forward kinematics.
 
-File format (see ``DESIGN.md``): an ASF holds ``:units``, ``:root``, ``:bonedata`` and
+File format: an ASF holds ``:units``, ``:root``, ``:bonedata`` and
 ``:hierarchy``; an AMC holds frames, each a frame-number line followed by one ``name v1 v2 ...``
 line per bone that has dofs, values in that bone's ``dof`` order, bones in any order.
 
@@ -62,8 +62,8 @@ if TYPE_CHECKING:
     from .mocap import Capture, Rig
 
 from ._io import atomic_open
-from .kinematics import chain_positions, tree_levels
 from .errors import AcclaimParseError
+from .kinematics import chain_positions, tree_levels
 from .rotations import euler_to_rotmats
 
 __all__ = [

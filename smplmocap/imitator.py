@@ -1,6 +1,6 @@
 """The imitator: an Acclaim skeleton and motion as SMPL pose, translation and body shape.
 
-Approach (see ``DESIGN.md``, "Imitator"):
+Approach:
 
 1. **Joint map.** Every SMPL joint ``k`` turns as one ASF bone ``b = joint_map[k]`` turns.
    ``CMU_JOINT_MAP`` is the map for CMU skeletons; ``bench/convert.py`` measures the choices for
@@ -86,8 +86,8 @@ SMPL_PARENTS_DEFAULT = SMPL_PARENTS  # (24,) int64, read-only; for models withou
 #: lfingers (thumbs and the lwrist forearm-twist bone are not separate SMPL joints; the forearm
 #: twist shows at the SMPL wrist). Measured in bench/convert.py section 3 over the five shared
 #: trials: of the candidates this map puts the head nearest its capture point (85 mm; with
-#: neck <- upperneck 92 mm) with the head facing where the captured head faces (the seed's
-#: head <- upperneck: 5.6 degrees off), and keeps the shoulders on the capture (17 mm; a
+#: neck <- upperneck 92 mm) with the head facing where the captured head faces (head <-
+#: upperneck: 5.6 degrees off), and keeps the shoulders on the capture (17 mm; a
 #: shifted spine map: 33 mm); wrist <- lwrist instead would put the palm 22.7 degrees off
 #: (4.3 here).
 CMU_JOINT_MAP: dict[str, str] = {

@@ -1,5 +1,5 @@
 """Helpers shared by the export tests: a tiny synthetic SMPL-layout model with a reference forward
-pass written from the formulas (DESIGN.md, SMPL section), and the real-trial motion.
+pass written from the SMPL formulas (Loper et al. 2015), and the real-trial motion.
 
 Not a test module itself (pytest collects it but it holds no tests).
 """

@@ -16,6 +16,7 @@ from smplmocap.errors import AcclaimParseError, OutputExistsError, SmplmocapErro
 
 # ---------------------------------------------------------------- rotations
 
+
 @pytest.mark.parametrize("order", ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"])
 def test_euler_matches_transforms3d_static_frame(order):
     rng = np.random.default_rng(0)
@@ -82,6 +83,7 @@ def test_rotation_between_including_antiparallel():
 
 # ---------------------------------------------------------------- atomic output
 
+
 def test_atomic_open_writes_and_refuses_overwrite(tmp_path):
     out = tmp_path / "a.txt"
     with atomic_open(out, "w") as fh:
@@ -106,6 +108,7 @@ def test_atomic_path_failure_leaves_nothing(tmp_path):
 
 
 # ---------------------------------------------------------------- errors and CLI
+
 
 def test_acclaim_parse_error_names_file_and_line():
     err = AcclaimParseError("expected a number", path="x.amc", line=12)
@@ -192,7 +195,9 @@ def test_a_refused_value_is_one_line_on_stderr_and_exit_1(
     assert main([command, *_sample_args(), *extra, option, "0"]) == 1
     out, err = capsys.readouterr()
     assert out == ""
-    assert err.splitlines() == [f"smplmocap {command}: error: {option} must be a positive number, got 0"]
+    assert err.splitlines() == [
+        f"smplmocap {command}: error: {option} must be a positive number, got 0"
+    ]
     assert list(tmp_path.iterdir()) == []
 
 
