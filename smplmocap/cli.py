@@ -67,6 +67,22 @@ def add_out_fps_argument(parser: argparse.ArgumentParser, *, default: float | No
     )  # fmt: skip
 
 
+def add_scale_argument(parser: argparse.ArgumentParser) -> None:
+    """``--scale``: metres per ASF length unit (default: the CMU convention)."""
+    parser.add_argument(
+        "--scale", type=float, default=None, metavar="M",
+        help="metres per ASF length unit (default: CMU's convention, 0.0254 / units.length)",
+    )  # fmt: skip
+
+
+def add_model_argument(parser: argparse.ArgumentParser) -> None:
+    """``-m/--model``: the body model file (default: the bundled stand-in body)."""
+    parser.add_argument(
+        "-m", "--model", default=None,
+        help="SMPL model file (.pkl/.npz); default: the bundled stand-in body",
+    )  # fmt: skip
+
+
 def check_positive(args: argparse.Namespace, *names: str) -> None:
     """Raise UsageError unless each option in ``names`` (dest names) is None or a finite positive number."""
     import math

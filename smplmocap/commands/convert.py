@@ -30,7 +30,7 @@ from pathlib import Path
 
 from .._optional import optional
 from ..asf_amc import CMU_FPS
-from ..cli import add_fps_argument, check_positive
+from ..cli import add_fps_argument, add_model_argument, add_scale_argument, check_positive
 from ..errors import RetargetError, UsageError
 
 log = logging.getLogger(__name__)
@@ -44,12 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-o", "--output", required=True, help="output .npz (with --batch: output folder)"
     )
-    parser.add_argument(
-        "-m",
-        "--model",
-        default=None,
-        help="SMPL model file (.pkl/.npz); default: bundled stand-in body",
-    )
+    add_model_argument(parser)
     parser.add_argument(
         "--batch", metavar="IN_DIR", default=None, help="convert every AMC under IN_DIR"
     )
@@ -63,12 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-fit-shape", dest="fit_shape", action="store_false", help="keep betas at zero"
     )
-    parser.add_argument(
-        "--scale",
-        type=float,
-        default=None,
-        help="metres per ASF length unit (default: CMU 0.0254/length)",
-    )
+    add_scale_argument(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument(
         "--no-progress", dest="progress", action="store_false", help="no progress bar"

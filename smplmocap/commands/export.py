@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .._optional import require
-from ..cli import add_fps_argument, add_out_fps_argument, check_positive
+from ..cli import add_fps_argument, add_model_argument, add_out_fps_argument, check_positive
 
 log = logging.getLogger(__name__)
 
@@ -29,9 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "asf", help="subject skeleton (.asf), or an SMPL motion .npz from `convert`"
     )
     parser.add_argument("amc", nargs="?", help="motion (.amc); not used with an .npz input")
-    parser.add_argument(
-        "-m", "--model", help="SMPL model file (.pkl/.npz); default: the bundled stand-in body"
-    )
+    add_model_argument(parser)
     parser.add_argument(
         "-o", "--output", required=True,
         help="OUT.glb, OUT.bvh, OUT.npz, or a folder OUT_DIR/ for one mesh file per frame",

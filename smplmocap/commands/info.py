@@ -6,19 +6,14 @@ import argparse
 import json
 from typing import Any
 
-from ..cli import add_fps_argument, check_positive
+from ..cli import add_fps_argument, add_scale_argument, check_positive
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("asf", help="ASF skeleton file")
     parser.add_argument("amc", nargs="?", help="AMC motion file (optional)")
     add_fps_argument(parser)
-    parser.add_argument(
-        "--scale",
-        type=float,
-        default=None,
-        help="metres per ASF length unit (default: CMU convention 0.0254 / units.length)",
-    )
+    add_scale_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
