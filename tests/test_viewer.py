@@ -297,7 +297,8 @@ def test_screenshots_body_centred_walk_moves_skeleton_coloured(viewer, tmp_path)
 
 def test_hud_and_help_overlay(viewer, tmp_path):
     lines = viewer.hud_lines()
-    assert lines[0].startswith("07_05-walk.amc") and "stand-in body" in lines[0]
+    amc_name = trial_paths("07_05")[1].name  # 07_05-walk.amc, or the bundled 07_05.amc
+    assert lines[0].startswith(amc_name) and "stand-in body" in lines[0]
     assert "frame 1/517" in lines[1] and "speed x1" in lines[1] and "fps" in lines[1]
     assert "stand-in body" in viewer.title
     plain = _shot(viewer, tmp_path, "hud.png", hud=True)
