@@ -5,8 +5,8 @@
 
 1. End-to-end convert of CMU 135_06 (3261 frames: parse, forward kinematics, retarget, shape
    fit, save an .npz), median of several runs, body model loaded once (as a batch worker does).
-   Peer: the same work with the retarget done frame by frame (what the earlier seed imitator
-   did: per-frame kinematics, per-frame world->relative rotations and axis-angle, continuity
+   Peer: the same work with the retarget done frame by frame (what a straightforward imitator
+   does: per-frame kinematics, per-frame world->relative rotations and axis-angle, continuity
    against the previous frame). Target: <= 0.5 s.
 2. Fidelity of every shared trial (stand-in body, shape fitted): limb bone direction error
    (femur, tibia, foot, humerus, radius), joint position error, flips, NaN, and where the feet
@@ -44,9 +44,9 @@ from smplmocap.imitator import (
     SPINE_CANDIDATES,
     Imitator,
     fidelity,
-    glob_from_rel,
     smpl_joints,
 )
+from smplmocap.kinematics import compose_chain
 from smplmocap.smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 from smplmocap.smpl_motion import SMPLMotion
 
@@ -138,7 +138,7 @@ def bench_convert(runs: int, skip_peer: bool) -> None:
     print(
         "## 1. End-to-end convert of 135_06 (3261 frames: parse, FK, retarget, shape fit, save)\n"
     )
-    print("| work | smplmocap (vectorised) | per-frame loop (seed-style) | ratio |")
+    print("| work | smplmocap (vectorised) | per-frame loop | ratio |")
     print("|---|---|---|---|")
     if skip_peer:
         print(f"| convert 135_06, median of {runs} | {t_ours:.3f} s | (skipped) | |")
@@ -203,7 +203,7 @@ def _head_facing_deg(smpl, fk, sk) -> np.ndarray:
         .as_matrix()
         .reshape(-1, 24, 3, 3)
     )
-    glob = glob_from_rel(rel, np.asarray(SMPL_PARENTS))
+    glob = compose_chain(rel, np.asarray(SMPL_PARENTS))
     a = glob[:, NAMES.index("head"), :, 2]
     b = fk.glob_rotmats[:, sk.bone_index("head"), :, 2]
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
@@ -215,7 +215,7 @@ def _palm_deg(smpl, fk, sk, side) -> tuple[float, float]:
         .as_matrix()
         .reshape(-1, 24, 3, 3)
     )
-    glob = glob_from_rel(rel, np.asarray(SMPL_PARENTS))
+    glob = compose_chain(rel, np.asarray(SMPL_PARENTS))
     s = side[0]
     # palm normal: SMPL hands are palm-down (-y) in the rest pose, so are CMU's (W = I)
     a = glob[:, NAMES.index(f"{side}_wrist")] @ np.array([0.0, -1.0, 0.0])

@@ -1,6 +1,6 @@
 """Acclaim ASF skeletons and AMC motions: reading, writing and forward kinematics.
 
-File format (see ``DESIGN.md``): an ASF holds ``:units``, ``:root``, ``:bonedata`` and
+File format: an ASF holds ``:units``, ``:root``, ``:bonedata`` and
 ``:hierarchy``; an AMC holds frames, each a frame-number line followed by one ``name v1 v2 ...``
 line per bone that has dofs, values in that bone's ``dof`` order, bones in any order.
 
@@ -53,15 +53,21 @@ import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+if TYPE_CHECKING:
+    from .mocap import Capture, Rig
+
 from ._io import atomic_open
 from .errors import AcclaimParseError
+from .kinematics import chain_positions, tree_levels
 from .rotations import euler_to_rotmats
 
 __all__ = [
+    "CMU_FPS",
     "HUMAN_HEIGHT_RANGE",
     "Bone",
     "FKResult",
@@ -75,6 +81,10 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: CMU's capture rate, frames per second. An AMC file stores no rate, so a motion read from one
+#: has this rate unless the caller gives another.
+CMU_FPS = 120.0
 
 #: rest heights (metres) outside this range get a logged warning
 HUMAN_HEIGHT_RANGE = (1.0, 2.3)
@@ -174,11 +184,6 @@ class Skeleton:
     def num_channels(self) -> int:
         return self._slices[-1].stop if self._slices else 0  # type: ignore[attr-defined]
 
-    @property
-    def num_dofs(self) -> int:
-        """Number of AMC channels (the root's six included)."""
-        return self.num_channels
-
     def bone_index(self, name: str) -> int:
         try:
             return self._index[name]
@@ -193,9 +198,30 @@ class Skeleton:
         p = rest_positions(self, scale=scale)
         return float(p[:, 1].max() - p[:, 1].min())
 
-    def with_scale(self, scale: float | None) -> Skeleton:
-        """A copy with ``length_scale`` overridden (None restores the CMU convention)."""
-        return replace(self, length_scale=scale, _index={})
+    def to_rig(self, *, scale: float | None = None) -> Rig:
+        """The format-neutral tree (:class:`smplmocap.mocap.Rig`), lengths in metres.
+
+        Each bone is a joint at its start (its parent's far end), its segment the bone itself
+        (``length * direction``), its axes ``C``; the root's offset is its rest position.
+        scale : metres per length unit (default :attr:`scale`).
+        """
+        from .mocap import Rig
+
+        s = self.scale if scale is None else float(scale)
+        segments = np.array([b.direction * (b.length * s) for b in self.bones]).reshape(-1, 3)
+        offsets = np.empty_like(segments)
+        offsets[0] = self.root_position * s
+        offsets[1:] = segments[self.parents[1:]]
+        return Rig(
+            names=self.bone_names,
+            parents=self.parents,
+            offsets=offsets,
+            segments=segments,
+            axes=np.array([b.C for b in self.bones]).reshape(-1, 3, 3),
+            channels=tuple(b.dof for b in self.bones),
+            angle_unit=self.units.get("angle", "deg"),
+            length_scale=s,
+        )
 
     def __repr__(self) -> str:
         return (
@@ -212,6 +238,7 @@ class Motion:
     channels : (F, C) float64, the values as in the file (degrees unless ``angle_unit == "rad"``;
         lengths in ASF units); columns ``skeleton.channel_slices[b]`` belong to bone ``b``.
     angle_unit : ``"deg"`` or ``"rad"``.
+    fps : capture rate, frames per second (the file stores none: :data:`CMU_FPS` by default).
     """
 
     skeleton: Skeleton
@@ -219,6 +246,12 @@ class Motion:
     frame_numbers: NDArray[np.int64]
     channels: NDArray[np.float64]
     angle_unit: str = "deg"
+    fps: float = CMU_FPS
+
+    def __post_init__(self) -> None:
+        if not (self.fps > 0 and math.isfinite(self.fps)):
+            raise ValueError(f"fps must be a positive number, got {self.fps}")
+        object.__setattr__(self, "fps", float(self.fps))
 
     @property
     def num_frames(self) -> int:
@@ -238,14 +271,27 @@ class Motion:
             self, frame_numbers=self.frame_numbers[sl].copy(), channels=self.channels[sl].copy()
         )
 
-    def duration(self, fps: float = 120.0) -> float:
-        """Seconds at ``fps`` frames per second."""
-        return self.num_frames / float(fps)
+    def duration(self, fps: float | None = None) -> float:
+        """Seconds covered at ``fps`` frames per second (default: the motion's own rate)."""
+        return self.num_frames / float(self.fps if fps is None else fps)
+
+    def with_fps(self, fps: float | None) -> Motion:
+        """The same frames at capture rate ``fps`` (None: unchanged)."""
+        return self if fps is None or float(fps) == self.fps else replace(self, fps=float(fps))
+
+    def to_capture(self, *, scale: float | None = None) -> Capture:
+        """The format-neutral motion (:class:`smplmocap.mocap.Capture`): the skeleton's rig, these
+        channels and the capture rate; ``mocap.forward_kinematics`` of it gives what
+        :func:`forward_kinematics` gives (far ends = segment ends)."""
+        from .mocap import Capture
+
+        rig = replace(self.skeleton.to_rig(scale=scale), angle_unit=self.angle_unit)
+        return Capture(rig, self.channels, self.fps)
 
     def __repr__(self) -> str:
         return (
             f"Motion({self.skeleton.name!r}, frames={self.num_frames}, channels={self.channels.shape[1]}, "
-            f"angle_unit={self.angle_unit!r}, path={self.path!r})"
+            f"fps={self.fps:g}, angle_unit={self.angle_unit!r}, path={self.path!r})"
         )
 
 
@@ -256,6 +302,7 @@ class FKResult:
     glob_rotmats : (F, B, 3, 3) float64, bone world rotations W_b.
     positions : (F, B, 3) float64 metres, far end of each bone (root: the root position).
     root_position : (F, 3) float64 metres.
+    fps : the motion's capture rate.
     """
 
     glob_rotmats: NDArray[np.float64]
@@ -264,6 +311,7 @@ class FKResult:
     bone_names: tuple[str, ...] = ()
     parents: NDArray[np.int64] | None = None
     scale: float = 1.0
+    fps: float = CMU_FPS
 
     def __repr__(self) -> str:
         f, b = self.positions.shape[:2]
@@ -770,8 +818,11 @@ def read_amc(
     skeleton: Skeleton,
     *,
     allow_truncated: bool = False,
+    fps: float = CMU_FPS,
 ) -> Motion:
     """Read an AMC motion for ``skeleton`` from a path, or from the file's text.
+
+    fps : the capture rate (AMC files do not store one; CMU captured at 120).
 
     Every frame must list each bone that has dofs exactly once (any order), with as many values
     as the bone has dofs; bones without dofs may be left out (or listed with no values).
@@ -839,6 +890,7 @@ def read_amc(
         frame_numbers=frame_numbers,
         channels=channels,
         angle_unit=angle_unit,
+        fps=fps,
     )
 
 
@@ -1190,12 +1242,9 @@ def _bone_dof_columns(bone: Bone, sl: slice, root: bool):
 def rest_positions(skeleton: Skeleton, *, scale: float | None = None) -> NDArray[np.float64]:
     """(B, 3) metres: far ends in the rest pose (all dofs zero): parent's + length * direction."""
     s = skeleton.scale if scale is None else float(scale)
-    out = np.zeros((len(skeleton.bones), 3))
-    out[0] = skeleton.root_position * s
-    for i in range(1, len(skeleton.bones)):
-        b = skeleton.bones[i]
-        out[i] = out[skeleton.parents[i]] + b.direction * (b.length * s)
-    return out
+    vec = np.array([b.direction * (b.length * s) for b in skeleton.bones]).reshape(-1, 3)
+    rest = np.broadcast_to(np.eye(3), (1, len(vec), 3, 3))  # every world rotation is I at rest
+    return chain_positions(rest, vec, skeleton.parents, skeleton.root_position[None] * s)[0]
 
 
 @dataclass(frozen=True)
@@ -1253,18 +1302,11 @@ def _fk_plan(skeleton: Skeleton) -> _FKPlan:
             )
         else:
             groups.append(None)
-    depth = np.zeros(B, dtype=np.int64)
-    for b in range(1, B):
-        depth[b] = depth[skeleton.parents[b]] + 1
-    levels = []
-    for d in range(1, int(depth.max()) + 1 if B > 1 else 1):
-        idx = np.flatnonzero(depth == d)
-        levels.append((idx, skeleton.parents[idx]))
     plan = _FKPlan(
         rot_cols=np.array(rot_cols, dtype=np.intp),
         groups=tuple(groups),
         no_rot=np.array(no_rot, dtype=np.intp),
-        levels=tuple(levels),
+        levels=tree_levels(skeleton.parents),
         vec=np.array([bone.direction * bone.length for bone in skeleton.bones]).reshape(B, 3),
         specials=tuple(specials),
         root_t=tuple(root_t),
@@ -1417,7 +1459,7 @@ def forward_kinematics(
     """World rotations and far-end positions of every bone in every frame (no loop over frames).
 
     motion : a :class:`Motion`, or a (F, C) channel matrix (then ``angle_unit`` defaults to the
-        skeleton's unit).
+        skeleton's unit and the rate to :data:`CMU_FPS`).
     scale : metres per length unit; default ``skeleton.scale`` (CMU: 0.0254 / units.length).
     Returns :class:`FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3) m,
     root_position (F, 3) m.
@@ -1430,9 +1472,11 @@ def forward_kinematics(
     if isinstance(motion, Motion):
         channels = motion.channels
         unit = motion.angle_unit if angle_unit is None else angle_unit
+        fps = motion.fps
     else:
         channels = np.asarray(motion, dtype=np.float64)
         unit = angle_unit or skeleton.units.get("angle", "deg")
+        fps = CMU_FPS
     if channels.ndim != 2 or channels.shape[1] != skeleton.num_channels:
         raise ValueError(
             f"channels have shape {channels.shape}, expected (F, {skeleton.num_channels})"
@@ -1470,4 +1514,5 @@ def forward_kinematics(
         bone_names=skeleton.bone_names,
         parents=skeleton.parents.copy(),
         scale=s,
+        fps=fps,
     )
