@@ -13,6 +13,7 @@ from smplmocap.smpl_model import (
     SMPL_JOINT_NAMES,
     SMPL_PARENTS,
     SMPLModel,
+    StatefulSMPL,
     batch_rodrigues,
     vertex_normals,
 )
@@ -258,7 +259,7 @@ def test_rest_joints_and_joint_shapedirs_are_linear_in_betas():
 
 
 def test_seed_stateful_layer():
-    model = synthetic_model()
+    model = StatefulSMPL(synthetic_model())
     pose = RNG.normal(scale=0.5, size=(24, 3))
     beta = RNG.normal(size=10)
     trans = np.array([0.5, -0.1, 2.0])
@@ -357,13 +358,13 @@ def test_matches_smplx_on_the_same_file(tmp_path):
 
 
 def test_threaded_batches_match_serial_and_restore_blas_threads(monkeypatch):
-    from smplmocap import smpl_model
+    from smplmocap import _parallel, smpl_model
 
     model = synthetic_model(n=80, dtype=np.float32)
     frames = 3 * max(smpl_model._PIPELINE_MIN_FRAMES.values()) + 5  # enough frames for three pipelines
     pose = RNG.normal(scale=0.5, size=(frames, 72))
     betas = RNG.normal(size=10)
-    fns = smpl_model._numpy_openblas()
+    fns = _parallel.numpy_openblas()
     before = fns[0]() if fns else None
     monkeypatch.setenv("SMPLMOCAP_THREADS", "1")
     serial = model.forward(pose, betas, chunk=16)
@@ -428,16 +429,14 @@ def test_pointer_doubling_chain_matches_parent_by_parent_products():
         assert len(steps) == int(np.ceil(np.log2(depth.max() + 1)))
 
 
-def test_small_rodrigues_matches_transforms3d_and_exact_identity():
+def test_rodrigues_of_one_frame_matches_transforms3d_and_exact_identity():
     """The single-frame path's Rodrigues: an independent oracle (transforms3d), tiny angles, zero."""
     import transforms3d.axangles as t3d
-
-    from smplmocap.smpl_model import _rodrigues_small
 
     rv = RNG.normal(scale=1.5, size=(24, 3))
     rv[3] = 0.0
     rv[4] = [1e-9, -2e-9, 3e-9]
-    got = _rodrigues_small(rv)
+    got = batch_rodrigues(rv)
     for k in range(24):
         angle = np.linalg.norm(rv[k])
         want = np.eye(3) if angle == 0 else t3d.axangle2mat(rv[k] / angle, angle)
