@@ -53,6 +53,7 @@ from ._export_util import (
 )
 from ._io import atomic_path
 from .errors import MissingDependencyError
+from .lbs import batch_rodrigues, pose_feature
 
 log = logging.getLogger(__name__)
 
@@ -323,10 +324,7 @@ def build_gltf(
         )
     )
     if morph:
-        rotmats = (
-            Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(pose.shape[0], nj, 3, 3)
-        )
-        feat = (rotmats[:, 1:] - np.eye(3)).reshape(pose.shape[0], -1)  # (F, 207) flatten(R_k - I)
+        feat = pose_feature(batch_rodrigues(pose))  # (F, 207) flatten(R_k - I), the model's input
         i_w = b.add(feat.reshape(-1), "SCALAR", _FLOAT)  # F * 207 weights, frame-major
         samplers.append(gl.AnimationSampler(input=i_time, output=i_w, interpolation=interpolation))
         channels.append(

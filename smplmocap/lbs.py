@@ -30,7 +30,6 @@ from .kinematics import compose_chain
 
 __all__ = [
     "batch_rodrigues",
-    "kinematic_chain",
     "lbs",
     "pose_blend",
     "pose_feature",
@@ -144,9 +143,6 @@ def rigid_chain(
     glob[..., :3, 3] += (gp[..., :3, :3] @ jb[..., None])[..., 0]
     return glob, np.ascontiguousarray(gp[..., :3, :])
 
-
-#: the name :mod:`smplmocap.smpl_model` exported before this module existed
-kinematic_chain = rigid_chain
 
 
 def skin_vertex_last(

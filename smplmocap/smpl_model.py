@@ -41,7 +41,7 @@ from ._parallel import (
     single_threaded_blas,
 )
 from .errors import ModelFormatError
-from .lbs import batch_rodrigues, kinematic_chain, lbs, pose_feature, rigid_chain, shape_blend
+from .lbs import batch_rodrigues, lbs, pose_feature, rigid_chain, shape_blend
 from .model_files import ROOT_PARENT_U32, model_arrays, read_model_dict, safe_load_pickle
 
 __all__ = [
@@ -55,7 +55,6 @@ __all__ = [
     "backend_for",
     "batch_rodrigues",
     "face_vertex_matrix",
-    "kinematic_chain",
     "lbs",
     "pose_feature",
     "rigid_chain",

@@ -8,6 +8,7 @@ import tracemalloc
 import numpy as np
 import pytest
 import transforms3d
+from conftest import require_module
 
 from smplmocap.smpl_model import (
     SMPL_JOINT_NAMES,
@@ -329,9 +330,9 @@ def test_long_sequence_memory_is_bounded():
 
 
 def test_matches_smplx_on_the_same_file(tmp_path):
-    """An independent implementation: smplx (PyTorch) on the bundled body, where installed."""
-    torch = pytest.importorskip("torch")
-    smplx = pytest.importorskip("smplx")
+    """An independent implementation: smplx (PyTorch) on the bundled body (required under CI)."""
+    torch = require_module("torch", "pip install 'smplmocap[bench]'")
+    smplx = require_module("smplx", "pip install 'smplmocap[bench]'")
     model = SMPLModel.load(dtype=np.float64)
     # posedirs of the stand-in are zero: give it random ones so the pose blend shapes count too
     rng = np.random.default_rng(7)
