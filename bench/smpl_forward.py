@@ -4,7 +4,9 @@ Builds a synthetic model the size of SMPL (6890 vertices, 13776 faces, random de
 <= 4 skin weights per vertex, sparse J_regressor), writes it in the official .pkl layout, and
 times both libraries loading that same file, at batch sizes 1, 32, 256 and 4096, float32:
 
-- smplmocap with its default backend (the optional Numba kernels when Numba is installed);
+- smplmocap with its default backend (``"auto"``: the optional Numba kernels when Numba is
+  installed, at the batch sizes where they are faster; ``backend_for`` in the header says which);
+- smplmocap with the Numba kernels forced (``set_backend("numba")``), with ``--all-backends``;
 - smplmocap with NumPy alone (``set_backend("numpy")``), what a user without Numba gets;
 - smplx (PyTorch, CPU, 2 threads), where torch and smplx are installed
   (``pip install 'smplmocap[bench]'``).
@@ -17,7 +19,7 @@ calls run measurably slower on this VM, for every library), then times single ca
 figure is the median over all calls of all rounds.
 Before timing, the parent checks that the three give the same vertices.
 
-Run: ``python bench/smpl_forward.py [--quick] [--batches 1 32 256 4096]``.
+Run: ``python bench/smpl_forward.py [--quick] [--all-backends] [--batches 1 32 256 4096]``.
 """
 
 from __future__ import annotations
@@ -76,7 +78,7 @@ def inputs(batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _make_runner(lib: str, model_file: str, batch: int, torch_threads: int):
     """A zero-argument callable doing one forward pass of ``batch`` frames, and its vertices."""
     pose, betas, trans = inputs(batch)
-    if lib in ("numba", "numpy"):
+    if lib in ("auto", "numba", "numpy"):
         from smplmocap import smpl_model
 
         smpl_model.set_backend(lib)
@@ -115,7 +117,7 @@ def _worker(conn, lib: str, model_file: str, torch_threads: int) -> None:
             if msg[0] == "setup":
                 run, verts = _make_runner(lib, model_file, msg[1], torch_threads)
                 run()  # warm up (Numba loads its cache or compiles here)
-                conn.send(("ok", _describe(lib)))
+                conn.send(("ok", _describe(lib, msg[1])))
             elif msg[0] == "verts":
                 conn.send(("ok", verts()))
             elif msg[0] == "time":
@@ -131,13 +133,14 @@ def _worker(conn, lib: str, model_file: str, torch_threads: int) -> None:
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
 
 
-def _describe(lib: str) -> str:
-    if lib in ("numba", "numpy"):
-        from smplmocap.smpl_model import _numpy_openblas, backend
+def _describe(lib: str, batch: int) -> str:
+    if lib in ("auto", "numba", "numpy"):
+        from smplmocap._parallel import backend_for, numpy_openblas
 
-        fns = _numpy_openblas()
+        fns = numpy_openblas()
         threads = fns[0]() if fns else "?"
-        return f"smplmocap backend={backend()}, numpy {np.__version__}, OpenBLAS threads {threads}"
+        return (f"smplmocap set_backend({lib!r}): batch {batch} runs on {backend_for(batch)}, "
+                f"numpy {np.__version__}, OpenBLAS threads {threads}")  # fmt: skip
     import torch
 
     return f"smplx, torch {torch.__version__} ({torch.get_num_threads()} threads)"
@@ -202,12 +205,27 @@ def main(argv: list[str] | None = None) -> int:
         "--torch-threads", type=int, default=2, help="torch.set_num_threads (default 2)"
     )
     ap.add_argument("--pause", type=float, default=0.3, help="seconds between turns (default 0.3)")
+    ap.add_argument("--all-backends", action="store_true", help="also time the Numba kernels forced")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="smpl_bench_"))
     try:
         return _run(args, tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def cpu_name() -> str:
+    """The processor's model name (Linux /proc/cpuinfo, else platform.processor())."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown CPU"
 
 
 def _have(module: str) -> bool:
@@ -227,7 +245,7 @@ def _run(args: argparse.Namespace, tmp: Path) -> int:
         same.weights, ours.weights
     )
 
-    libs = (["numba"] if _have("numba") else []) + ["numpy"]
+    libs = ["auto"] + (["numba"] if args.all_backends and _have("numba") else []) + ["numpy"]
     if _have("smplx") and _have("torch"):
         libs.append("smplx")
     ctx = mp.get_context("spawn")
@@ -235,13 +253,14 @@ def _run(args: argparse.Namespace, tmp: Path) -> int:
     print(
         f"model: {model_file.name} ({N_VERTS} vertices, {N_FACES} faces, 207 dense posedirs), float32"
     )
-    print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}; one process per library")
+    print(f"CPU: {cpu_name()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}; "
+          "one process per library")  # fmt: skip
     times: dict[tuple[str, int], list[float]] = {}
     try:
         for b in args.batches:
             for lib, w in workers.items():
                 desc = w.ask("setup", b)
-                if b == args.batches[0]:
+                if b == args.batches[0] or lib == "auto":
                     print(f"  {lib}: {desc}")
             ref = None
             for lib, w in workers.items():  # the same answer first (float32 noise), then the time
@@ -263,7 +282,7 @@ def _run(args: argparse.Namespace, tmp: Path) -> int:
             w.stop()
 
     med = {key: statistics.median(v) for key, v in times.items()}
-    names = {"numba": "smplmocap", "numpy": "smplmocap NumPy-only", "smplx": "smplx"}
+    names = {"auto": "smplmocap", "numba": "smplmocap Numba", "numpy": "smplmocap NumPy-only", "smplx": "smplx"}
     print()
     print(f"median seconds per call over all rounds; load average now {os.getloadavg()[0]:.2f}")
     head = "| batch | " + " | ".join(f"{names[lib]} fps (ms/call)" for lib in libs)
@@ -291,7 +310,7 @@ def _run(args: argparse.Namespace, tmp: Path) -> int:
     )
     print()
     main_lib = libs[0]
-    print(f"targets ({names[main_lib]}, backend {main_lib}; medians above):")
+    print(f"targets ({names[main_lib]}, set_backend({main_lib!r}); medians above):")
     verdicts = []
     if 1 in args.batches:
         t1 = med[main_lib, 1] * 1e3

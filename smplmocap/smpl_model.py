@@ -223,13 +223,11 @@ class SMPLModel:
         self._shapedirs_t = np.ascontiguousarray(self.shapedirs.transpose(1, 0, 2))  # (3, N, B)
         self._v_template_t = np.ascontiguousarray(self.v_template.T)  # (3, N)
         self._weights_t = np.ascontiguousarray(self.weights.T)  # (24, N)
-        self._j_regressor_t = np.ascontiguousarray(self.J_regressor.T)  # (N, 24)
         self._j_template = self.J_regressor @ self.v_template  # (24, 3)
         self._joint_shapedirs = np.einsum("kn,nib->kib", self.J_regressor, self.shapedirs)
         # constants of the single-frame path (pose_frame)
         self._chain_steps = _doubling_steps(self.parents)
         self._eye4 = np.eye(4, dtype=self.dtype)
-        self._eye9 = np.eye(3, dtype=self.dtype).reshape(9)
         self._unit_row = np.array([0.0, 0.0, 0.0, 1.0], dtype=self.dtype)
         self._eye34 = np.zeros((NUM_JOINTS, 3, 4), dtype=self.dtype)  # [I | 0] per joint
         self._eye34[:, [0, 1, 2], [0, 1, 2]] = 1.0
@@ -246,7 +244,7 @@ class SMPLModel:
         self._aug_cache: tuple[NDArray, NDArray] | None = None
         for arr in (self.v_template, self.shapedirs, self.posedirs, self.J_regressor,
                     self.weights, self.parents, self.faces, self._posedirs_t, self._shapedirs_t,
-                    self._v_template_t, self._weights_t, self._j_regressor_t, self._j_template,
+                    self._v_template_t, self._weights_t, self._j_template,
                     self._joint_shapedirs, self._ell_idx, self._ell_val):  # fmt: skip
             arr.setflags(write=False)
 
@@ -621,8 +619,7 @@ class SMPLModel:
             v_posed_t = v_shaped_t
         else:
             feat1 = np.empty(NUM_POSE_FEATURES + 1, dtype=dt)  # (208,)
-            np.subtract(rot[1:].reshape(NUM_JOINTS - 1, 9), self._eye9,
-                        out=feat1[:NUM_POSE_FEATURES].reshape(NUM_JOINTS - 1, 9))  # fmt: skip
+            feat1[:NUM_POSE_FEATURES] = pose_feature(rot)  # flatten(R_k - I), k = 1..23
             feat1[NUM_POSE_FEATURES] = 1.0
             v_posed_t = (feat1 @ self._augmented_posedirs(v_shaped_t)).reshape(3, n)  # (3, N)
         # v' = v + (T - [I|0]) [v; 1]: rotation part in one einsum, then translation and v

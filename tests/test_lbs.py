@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from conftest import require_module
 from scipy.spatial.transform import Rotation
+from test_smpl_model import ref_rodrigues
 
 from smplmocap import lbs as L
 from smplmocap.smpl_model import SMPL_PARENTS, SMPLModel, StatefulSMPL
@@ -44,16 +45,6 @@ def random_body(j: int, parents, n: int = 40, nb: int = 6, seed: int = 0) -> dic
 
 
 # ---- the slow reference: per vertex, per joint, straight from the paper's equations ------------
-
-
-def ref_rodrigues(w) -> np.ndarray:
-    """exp(omega) = I + sin(t) K + (1 - cos t) K^2, K the cross matrix of the unit axis."""
-    t = math.sqrt(sum(float(c) ** 2 for c in w))
-    if t == 0.0:
-        return np.eye(3)
-    kx, ky, kz = (float(c) / t for c in w)
-    K = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-    return np.eye(3) + math.sin(t) * K + (1.0 - math.cos(t)) * (K @ K)
 
 
 def ref_lbs(body: dict, rotmats: np.ndarray, betas: np.ndarray):
