@@ -1,8 +1,9 @@
 """Optional compiled kernels for the SMPL forward pass (Numba; ``pip install 'smplmocap[fast]'``).
 
-:mod:`smplmocap.smpl_model` imports this module lazily and uses it when Numba is installed; without
-Numba (or with ``SMPLMOCAP_BACKEND=numpy``, or :func:`smplmocap.smpl_model.set_backend`) the same math runs as NumPy code. The kernels do the steps
-that NumPy can only do in many small calls or with large temporaries:
+:mod:`smplmocap._parallel` imports this module lazily; the model uses it when Numba is installed. Without
+Numba (or with ``SMPLMOCAP_BACKEND=numpy``, or :func:`smplmocap.smpl_model.set_backend`) the same
+math runs as NumPy code (:mod:`smplmocap.lbs`), and the tests check the two against each other.
+The kernels do the steps that NumPy can only do in many small calls or with large temporaries:
 
 - :func:`frame_prep_rotvecs` / :func:`frame_prep_rotmats`: one frame's Rodrigues formula, the
   pose-blend feature and the kinematic chain, for 24 joints in one call instead of about 60
@@ -15,7 +16,7 @@ bandwidth, and OpenBLAS already streams it on every core.
 
 All kernels release the GIL (``nogil``) so that :meth:`SMPLModel.forward` can run one pipeline
 per core. Compiled code is cached next to this file (Numba's ``cache=True``), so only the first
-run on a machine pays the compile time (about a second per dtype).
+run on a machine pays the compile time (once per dtype).
 """
 
 from __future__ import annotations

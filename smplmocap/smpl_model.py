@@ -568,9 +568,10 @@ class SMPLModel:
         Returns vertices (N, 3) and joints (24, 3), metres.
 
         For a 6890-vertex SMPL with dense pose blend shapes most of the time is the (208,) @
-        (208, 3N) GEMV over 17 MB of float32 posedirs, which is memory-bound (about 0.3 ms on 2
-        cores with OpenBLAS's two threads). With the Numba backend the rest is two compiled
-        calls (about 0.1 ms); with NumPy alone it is about 40 NumPy calls (about 0.25 ms).
+        (208, 3N) GEMV over 17 MB of float32 posedirs, which is bound by memory bandwidth. With
+        the Numba backend the rest is two compiled calls; with NumPy alone about 40 NumPy calls,
+        with the chain composed by pointer doubling (4 batched products for SMPL's 9 levels).
+        Tested against :func:`smplmocap.lbs.lbs` on the same inputs, both backends.
         """
         p = np.asarray(pose)
         dt = self.dtype
