@@ -44,14 +44,16 @@ __all__ = [
 
 BACKENDS = ("auto", "numba", "numpy")
 
-#: Under "auto", batches of at most this many frames (and single frames) use the Numba kernels
-#: and larger batches use them too; in between, NumPy alone. Why: a single frame and small batches
-#: are dominated by many small NumPy calls, which the compiled prep and skinning replace; large
-#: batches are bound by the skinning pass, where one sparse compiled pass beats the dense GEMM.
-#: In the middle range, where the NumPy path runs one pipeline with BLAS's own threads, the two
-#: were measured within noise of each other or NumPy ahead (bench/smpl_forward.py), so the
-#: dependency-free path is taken. Set from measurements of bench/smpl_forward.py.
-_AUTO_NUMBA_FRAMES: tuple[tuple[int, int], ...] = ((1, 1 << 62),)
+#: Batch sizes (inclusive frame ranges) that "auto" runs on the Numba kernels; the others run on
+#: NumPy alone. Why, from bench/smpl_forward.py and per-call alternating sweeps on 2 cores:
+#: - one frame (SMPLModel.pose_frame): the compiled prep replaces about 40 small NumPy calls, a
+#:   clear win;
+#: - 2 to 63 frames: both backends run one pipeline whose cost is the threaded pose-blend GEMM, and
+#:   the compiled skinning saves nothing measurable; NumPy alone was as fast or faster (on a 2-core
+#:   EPYC clearly faster at 32 frames), so the plain path is taken;
+#: - 64 frames and more: one pipeline per core with the compiled sparse skinning beats the dense
+#:   NumPy skinning at every size measured.
+_AUTO_NUMBA_FRAMES: tuple[tuple[int, int], ...] = ((1, 1), (64, 1 << 62))
 
 _STATE: dict[str, Any] = {"choice": None, "kernels": None, "resolved": False}
 

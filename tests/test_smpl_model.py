@@ -532,3 +532,25 @@ def test_backend_choice_env_and_missing_numba(monkeypatch):
         smpl_model.set_backend("numba")
     assert smpl_model.backend() == "numpy"  # the failed choice changed nothing
     assert smpl_model.set_backend("auto") == "numpy"
+
+
+def test_auto_backend_runs_each_batch_size_on_the_chosen_backend():
+    """Under "auto" every batch size runs exactly the code of the backend backend_for names."""
+    from smplmocap import _parallel, smpl_model
+
+    model = synthetic_model(n=50, dtype=np.float32)
+    sizes = sorted({1, 2, 8, 32, 33, 64, 300} | {lo for lo, _ in _parallel._AUTO_NUMBA_FRAMES})
+    chosen = set()
+    for f in sizes:
+        pose = RNG.normal(scale=0.6, size=(f, 72))
+        forced = {}
+        for name in ("numba", "numpy"):
+            smpl_model.set_backend(name)
+            assert smpl_model.backend_for(f) == name
+            forced[name] = model.forward(pose).vertices
+        smpl_model.set_backend("auto")
+        name = smpl_model.backend_for(f)
+        chosen.add(name)
+        np.testing.assert_array_equal(model.forward(pose).vertices, forced[name])
+    assert smpl_model.backend() == "numba"  # Numba is installed: "auto" uses it where it is faster
+    assert "numba" in chosen
