@@ -45,15 +45,16 @@ __all__ = [
 BACKENDS = ("auto", "numba", "numpy")
 
 #: Batch sizes (inclusive frame ranges) that "auto" runs on the Numba kernels; the others run on
-#: NumPy alone. Why, from bench/smpl_forward.py and per-call alternating sweeps on 2 cores:
-#: - one frame (SMPLModel.pose_frame): the compiled prep replaces about 40 small NumPy calls, a
-#:   clear win;
-#: - 2 to 63 frames: both backends run one pipeline whose cost is the threaded pose-blend GEMM, and
-#:   the compiled skinning saves nothing measurable; NumPy alone was as fast or faster (on a 2-core
-#:   EPYC clearly faster at 32 frames), so the plain path is taken;
-#: - 64 frames and more: one pipeline per core with the compiled sparse skinning beats the dense
-#:   NumPy skinning at every size measured.
-_AUTO_NUMBA_FRAMES: tuple[tuple[int, int], ...] = ((1, 1), (64, 1 << 62))
+#: NumPy alone. Set from bench/smpl_forward.py (each backend in its own process, so that one's
+#: spinning BLAS threads never slow the other) over batches of 1 to 4096 frames on 2 cores:
+#: - one frame (SMPLModel.pose_frame): the compiled prep replaces about 40 small NumPy calls;
+#: - 2 to 31 frames: both run one pipeline around the threaded pose-blend GEMM; the compiled
+#:   skinning, split over the cores, was as fast or faster, and steadier under load;
+#: - 32 frames: the closest case (one pipeline per core against one threaded pipeline); on a
+#:   2-core EPYC NumPy was ahead, on the machine this table was set on the two tied or Numba led;
+#: - 64 frames and more: one pipeline per core with the compiled sparse skinning leads clearly.
+#: So every size runs on Numba. A range measured faster on NumPy is left out of these ranges.
+_AUTO_NUMBA_FRAMES: tuple[tuple[int, int], ...] = ((1, 1 << 62),)
 
 _STATE: dict[str, Any] = {"choice": None, "kernels": None, "resolved": False}
 
@@ -99,7 +100,7 @@ def backend() -> str:
 
     ``"numba"`` when Numba is installed (``pip install 'smplmocap[fast]'``), unless
     ``SMPLMOCAP_BACKEND=numpy`` is set or :func:`set_backend` chose otherwise. Under ``"auto"``
-    some batch sizes still run on NumPy, where it is as fast; :func:`backend_for` tells which.
+    the batch sizes left out of ``_AUTO_NUMBA_FRAMES`` run on NumPy; :func:`backend_for` tells.
     Both give the same results to float rounding.
     """
     return "numpy" if _kernels() is None else "numba"

@@ -86,10 +86,9 @@ NUM_POSE_FEATURES = 9 * (NUM_JOINTS - 1)  # 207
 #: a 6890-vertex body; larger chunks keep the single-threaded pose-blend GEMMs efficient)
 DEFAULT_CHUNK = 256
 #: batches of at least this many frames per core run as one single-threaded pipeline per core;
-#: smaller ones as one pipeline with BLAS's own threads, which reads the pose blend shapes once
-#: instead of once per core (NumPy: below this the threaded GEMMs win; Numba: the compiled skinning
-#: is then split over the cores; 16 frames per core was slower than one pipeline at 32 frames)
-_PIPELINE_MIN_FRAMES = {"numpy": 512, "numba": 32}
+#: smaller ones as one pipeline with BLAS's own threads (NumPy: below this the threaded GEMMs
+#: win; Numba: the compiled skinning is then split over the cores)
+_PIPELINE_MIN_FRAMES = {"numpy": 512, "numba": 16}
 _ZERO3 = np.zeros(3)
 _ZERO3.setflags(write=False)
 
@@ -456,7 +455,7 @@ class SMPLModel:
         chunk : frames per chunk (bounds the temporaries; the result arrays hold all frames).
         Returns :class:`SMPLOutput` (vertices (F, N, 3), joints (F, 24, 3), glob_transforms (F, 24, 4, 4)).
 
-        Batches of ``_PIPELINE_MIN_FRAMES`` frames per core or more (NumPy backend 512, Numba 32)
+        Batches of ``_PIPELINE_MIN_FRAMES`` frames per core or more (NumPy backend 512, Numba 16)
         run as one pipeline per core (2 by default; ``SMPLMOCAP_THREADS=1`` turns it off), with
         NumPy's OpenBLAS switched to one thread for the call and restored afterwards. Smaller
         batches run in this thread with BLAS's own threads (and, with Numba, the skinning split
