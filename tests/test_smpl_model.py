@@ -8,11 +8,13 @@ import tracemalloc
 import numpy as np
 import pytest
 import transforms3d
+from conftest import require_module
 
 from smplmocap.smpl_model import (
     SMPL_JOINT_NAMES,
     SMPL_PARENTS,
     SMPLModel,
+    StatefulSMPL,
     batch_rodrigues,
     vertex_normals,
 )
@@ -258,7 +260,7 @@ def test_rest_joints_and_joint_shapedirs_are_linear_in_betas():
 
 
 def test_seed_stateful_layer():
-    model = synthetic_model()
+    model = StatefulSMPL(synthetic_model())
     pose = RNG.normal(scale=0.5, size=(24, 3))
     beta = RNG.normal(size=10)
     trans = np.array([0.5, -0.1, 2.0])
@@ -328,9 +330,9 @@ def test_long_sequence_memory_is_bounded():
 
 
 def test_matches_smplx_on_the_same_file(tmp_path):
-    """An independent implementation: smplx (PyTorch) on the bundled body, where installed."""
-    torch = pytest.importorskip("torch")
-    smplx = pytest.importorskip("smplx")
+    """An independent implementation: smplx (PyTorch) on the bundled body (required under CI)."""
+    torch = require_module("torch", "pip install 'smplmocap[bench]'")
+    smplx = require_module("smplx", "pip install 'smplmocap[bench]'")
     model = SMPLModel.load(dtype=np.float64)
     # posedirs of the stand-in are zero: give it random ones so the pose blend shapes count too
     rng = np.random.default_rng(7)
@@ -357,13 +359,13 @@ def test_matches_smplx_on_the_same_file(tmp_path):
 
 
 def test_threaded_batches_match_serial_and_restore_blas_threads(monkeypatch):
-    from smplmocap import smpl_model
+    from smplmocap import _parallel, smpl_model
 
     model = synthetic_model(n=80, dtype=np.float32)
     frames = 3 * max(smpl_model._PIPELINE_MIN_FRAMES.values()) + 5  # enough frames for three pipelines
     pose = RNG.normal(scale=0.5, size=(frames, 72))
     betas = RNG.normal(size=10)
-    fns = smpl_model._numpy_openblas()
+    fns = _parallel.numpy_openblas()
     before = fns[0]() if fns else None
     monkeypatch.setenv("SMPLMOCAP_THREADS", "1")
     serial = model.forward(pose, betas, chunk=16)
@@ -428,16 +430,14 @@ def test_pointer_doubling_chain_matches_parent_by_parent_products():
         assert len(steps) == int(np.ceil(np.log2(depth.max() + 1)))
 
 
-def test_small_rodrigues_matches_transforms3d_and_exact_identity():
+def test_rodrigues_of_one_frame_matches_transforms3d_and_exact_identity():
     """The single-frame path's Rodrigues: an independent oracle (transforms3d), tiny angles, zero."""
     import transforms3d.axangles as t3d
-
-    from smplmocap.smpl_model import _rodrigues_small
 
     rv = RNG.normal(scale=1.5, size=(24, 3))
     rv[3] = 0.0
     rv[4] = [1e-9, -2e-9, 3e-9]
-    got = _rodrigues_small(rv)
+    got = batch_rodrigues(rv)
     for k in range(24):
         angle = np.linalg.norm(rv[k])
         want = np.eye(3) if angle == 0 else t3d.axangle2mat(rv[k] / angle, angle)
@@ -532,3 +532,25 @@ def test_backend_choice_env_and_missing_numba(monkeypatch):
         smpl_model.set_backend("numba")
     assert smpl_model.backend() == "numpy"  # the failed choice changed nothing
     assert smpl_model.set_backend("auto") == "numpy"
+
+
+def test_auto_backend_runs_each_batch_size_on_the_chosen_backend():
+    """Under "auto" every batch size runs exactly the code of the backend backend_for names."""
+    from smplmocap import _parallel, smpl_model
+
+    model = synthetic_model(n=50, dtype=np.float32)
+    sizes = sorted({1, 2, 8, 32, 33, 64, 300} | {lo for lo, _ in _parallel._AUTO_NUMBA_FRAMES})
+    chosen = set()
+    for f in sizes:
+        pose = RNG.normal(scale=0.6, size=(f, 72))
+        forced = {}
+        for name in ("numba", "numpy"):
+            smpl_model.set_backend(name)
+            assert smpl_model.backend_for(f) == name
+            forced[name] = model.forward(pose).vertices
+        smpl_model.set_backend("auto")
+        name = smpl_model.backend_for(f)
+        chosen.add(name)
+        np.testing.assert_array_equal(model.forward(pose).vertices, forced[name])
+    assert smpl_model.backend() == "numba"  # Numba is installed: "auto" uses it where it is faster
+    assert "numba" in chosen
