@@ -66,7 +66,7 @@ def missing_tool(why: str) -> None:
     """Skip (locally) or fail (under ``CI=true``) a test whose tool is not here."""
     if IN_CI:
         pytest.fail(f"CI=true and a tool the test needs is missing: {why}", pytrace=False)
-    pytest.skip(why)
+    pytest.skip(why, allow_module_level=True)
 
 
 def require_module(name: str, hint: str = "") -> ModuleType:

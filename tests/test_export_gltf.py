@@ -11,13 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import missing_tool, require_module
 from test_export_support import REF_NAMES, REF_PARENTS, TinyModel, real_motion, tiny_motion
 
 from smplmocap.errors import OutputExistsError, SmplmocapError
 from smplmocap.export import ExportError, export_glb, gltf_skinned_vertices
 from smplmocap.export_gltf import top_weights, vertex_normals
 
-pygltflib = pytest.importorskip("pygltflib")
+pygltflib = require_module("pygltflib", "pip install 'smplmocap[export]'")
 ROOT = Path(__file__).resolve().parents[1]
 
 _VALIDATE_JS = r"""
@@ -46,7 +47,7 @@ def validator_module() -> Path | None:
 def validate(path: Path) -> dict:
     mod = validator_module()
     if mod is None or shutil.which("node") is None:
-        pytest.skip(
+        missing_tool(
             "Khronos glTF validator not found: run `npm install --prefix .ci/node gltf-validator` and set "
             "SMPLMOCAP_GLTF_VALIDATOR_DIR=<repo>/.ci/node (needs node on PATH)"
         )

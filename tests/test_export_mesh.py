@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import require_module
 from test_export_support import TinyModel, real_motion, tiny_motion
 
 from smplmocap.errors import OutputExistsError
 from smplmocap.export import ExportError, export_mesh_sequence, obj_bytes, ply_bytes
 
-trimesh = pytest.importorskip("trimesh")
+trimesh = require_module("trimesh")
 
 
 @pytest.fixture(scope="module")
@@ -159,7 +160,7 @@ def test_real_trial_frames_against_smpl_forward(tmp_path):
 
 
 def test_progress_bar_is_shown(tmp_path, tiny, capsys):
-    pytest.importorskip("tqdm")
+    require_module("tqdm")
     model, motion = tiny
     export_mesh_sequence(motion, model, tmp_path / "bar", format="ply", progress=True)
     err = capsys.readouterr().err
