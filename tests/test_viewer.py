@@ -19,7 +19,7 @@ from conftest import ROOT, require_program
 from smplmocap import scene
 from smplmocap.controls import SPEEDS
 from smplmocap.pipeline import load_trial
-from smplmocap.samples import sample_asf
+from smplmocap.samples import sample_amc, sample_asf
 from smplmocap.viewer import Viewer, main
 
 pytestmark = pytest.mark.display
@@ -370,6 +370,30 @@ def test_no_arguments_plays_bundled_sample(xvfb, tmp_path):
     r = subprocess.run([sys.executable, "-m", "smplmocap", "view", "--max-frames", "2"], check=False,
                        capture_output=True, text=True, cwd=ROOT, timeout=120)  # fmt: skip
     assert r.returncode == 0, r.stderr
+
+
+def test_model_option_is_the_model_positional(xvfb, tmp_path):
+    """``view ASF AMC -m MODEL`` (as convert/render/export take it) shows the same window as the
+    MODEL positional, and not the stand-in body; two different models are a one-line error."""
+    import imageio.v3 as iio
+
+    model = ROOT / "tests" / "data" / "official_pickles" / "py2_smpl10.pkl"
+    asf, amc = sample_asf(), sample_amc()
+    shots = {}
+    for name, extra in {"positional": [model], "option": ["-m", model], "long": ["--model", model],
+                        "both": [model, "-m", model], "standin": []}.items():  # fmt: skip
+        png = tmp_path / f"{name}.png"
+        r = _viewer_cli(asf, amc, *extra, "--frame", "120", "--size", "320x240", "--screenshot", png)
+        assert r.returncode == 0, r.stderr
+        shots[name] = iio.imread(png)[..., :3]
+    for name in ("option", "long", "both"):
+        np.testing.assert_array_equal(shots[name], shots["positional"], err_msg=name)
+    assert np.abs(shots["option"].astype(int) - shots["standin"]).sum() > 1000  # not the stand-in
+    other = ROOT / "tests" / "data" / "official_pickles" / "py3_smpl11.pkl"
+    r = _viewer_cli(asf, amc, model, "-m", other, "--screenshot", tmp_path / "x.png")
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 1 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "two different models" in lines[0] and not (tmp_path / "x.png").exists()
 
 
 def test_no_display_is_a_clear_error():

@@ -1,4 +1,7 @@
-"""`smplmocap view [ASF [AMC [MODEL]]]`: play a trial in a window (default: the bundled sample).
+"""`smplmocap view [ASF [AMC [MODEL]]] [-m MODEL]`: play a trial in a window (default: the bundled sample).
+
+The model may be given as the third positional or, like ``convert``/``render``/``export``, as
+``-m/--model``; both at once must name the same file.
 
 ``python -m smplmocap.viewer ...`` is the same command. Keys and mouse: see :mod:`smplmocap.viewer`.
 """
@@ -40,6 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("asf", nargs="?", help="ASF skeleton (default: bundled CMU 07)")
     parser.add_argument("amc", nargs="?", help="AMC motion (default: bundled 07_05; omit: rest pose)")
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
+    parser.add_argument("-m", "--model", dest="model_option", metavar="MODEL",
+                        help="SMPL model .pkl/.npz, as in convert/render/export (same as the MODEL positional)")  # fmt: skip
     parser.add_argument("--fps", type=float, default=None, help="capture frame rate (default 120)")
     parser.add_argument("--speed", type=_speed, default=1.0,
                         help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
@@ -57,15 +62,25 @@ def _status(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
+def _model(positional: str | None, option: str | None) -> str | None:
+    """The model named by the MODEL positional and/or ``-m``; both must name the same file."""
+    if positional is None or option is None:
+        return option if positional is None else positional
+    if positional != option and Path(positional).resolve() != Path(option).resolve():
+        raise SmplmocapError(f"two different models given: {positional} (MODEL) and {option} (-m); give one")
+    return option
+
+
 def run(args: argparse.Namespace) -> int:
     from ..pipeline import load_trial
     from ..scene import MotionSequence
     from ..viewer import Viewer, require_pygame
 
+    model = _model(args.model, args.model_option)
     require_pygame()  # say what to install before spending time loading the trial
     if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
         raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
-    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps)
+    trial = load_trial(args.asf, args.amc, model, fps=args.fps)
     if trial.message:
         _status(f"smplmocap view: {trial.message}")
     seq = MotionSequence.from_trial(trial)
