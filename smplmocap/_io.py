@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
@@ -61,3 +63,57 @@ def atomic_open(
         yield fh
         fh.flush()
         os.fsync(fh.fileno())
+
+
+def fsync_path(path: str | os.PathLike[str]) -> None:
+    """Flush a finished file to the disk, so that a full disk shows now, as an OSError, and not
+    after it was renamed into place (file systems with delayed allocation report it on sync)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread by :func:`unwind_on_signals`.
+
+    A ``KeyboardInterrupt`` so that it unwinds like Ctrl-C: ``finally`` blocks and the atomic
+    writers' clean-up run, and no ``except Exception`` swallows it. ``signum`` is the signal.
+    """
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(f"terminated by {signal.Signals(signum).name}")
+
+
+#: the signals that ask a process to end (SIGHUP: its terminal closed; Windows has no SIGHUP)
+TERMINATING_SIGNALS = tuple(
+    s for s in (signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None
+)
+
+
+@contextlib.contextmanager
+def unwind_on_signals(signums: tuple[int, ...] = TERMINATING_SIGNALS) -> Iterator[None]:
+    """Within the block, the first of ``signums`` raises :class:`Terminated` in the main thread.
+
+    By default these signals end the process at once and leave the hidden temporary files of
+    :func:`atomic_path` behind; raised as an exception, the clean-up runs instead. Repeats are
+    ignored while it runs. The previous handlers are restored on exit. Outside the main thread
+    (where Python cannot handle signals) it does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, _frame: object) -> None:
+        for s in signums:
+            signal.signal(s, signal.SIG_IGN)
+        raise Terminated(signum)
+
+    previous = {s: signal.signal(s, handler) for s in signums}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)

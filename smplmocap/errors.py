@@ -57,3 +57,9 @@ class DisplayUnavailableError(SmplmocapError, RuntimeError):
 
 class MissingDependencyError(SmplmocapError, ImportError):
     """An optional dependency is needed for this feature; the message says what to install."""
+
+
+class RenderError(SmplmocapError, ValueError):
+    """Something that cannot be drawn or written as a video/images: non-finite motion values, a
+    frame rate that is not finite and positive, too many output frames, an output that could not
+    be written completely (full disk, the encoder failed)."""

@@ -23,12 +23,26 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import MissingDependencyError
-from .scene import STANDIN_CAPTION, DrawOptions, MotionSequence, render_cameras
+from .errors import MissingDependencyError, RenderError
+from .scene import STANDIN_CAPTION, DrawOptions, MotionSequence, check_rate, render_cameras
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FrameStream", "iter_frames", "output_frame_indices", "parse_frames", "render_frames"]
+__all__ = [
+    "MAX_OUTPUT_FRAMES",
+    "FrameStream",
+    "RenderError",
+    "iter_frames",
+    "output_frame_indices",
+    "parse_frames",
+    "render_frames",
+]
+
+#: Most frames one render may make: 100,000 is 55 minutes at 30 fps, far beyond a capture trial
+#: (CMU's run to a few minutes), yet its frame index is under a megabyte. A larger count comes from
+#: a mistaken rate (``--out-fps 1e9``, a capture rate of ``1e-9``) and is refused before anything
+#: is drawn or allocated.
+MAX_OUTPUT_FRAMES = 100_000
 
 
 def parse_frames(spec: str | None) -> slice:
@@ -50,17 +64,35 @@ def output_frame_indices(
     Without a STEP in ``frames``, capture time is resampled to ``out_fps``: output frame k shows
     time t_k = t_start + k / out_fps, i.e. capture frame start + round(k * capture_fps / out_fps),
     for every t_k before the stop frame. With a STEP, every STEP-th capture frame is taken.
+
+    Rates must be finite and above 0, and at most :data:`MAX_OUTPUT_FRAMES` may come out;
+    otherwise :class:`~smplmocap.errors.RenderError`, before anything is allocated.
     """
+    capture_fps = check_rate(capture_fps, "capture frame rate")
+    if out_fps is not None:
+        out_fps = check_rate(out_fps, "output frame rate")
     sl = frames if frames is not None else slice(None)
     start, stop, step = sl.indices(num_frames)
     if sl.step is not None or out_fps is None:
+        _check_count(len(range(start, stop, step)), "the selected capture frames")
         return np.arange(start, stop, step, dtype=np.int64)
     if stop <= start:
         return np.zeros(0, np.int64)
-    ratio = capture_fps / float(out_fps)
+    exact = (stop - start) * out_fps / capture_fps  # a float, maybe huge or inf; never allocated
+    how = f"{stop - start} capture frames at {capture_fps:g} Hz resampled to {out_fps:g} fps"
+    _check_count(exact, how)
+    ratio = capture_fps / out_fps
     count = math.ceil((stop - start) / ratio - 1e-9)
     idx = start + np.round(np.arange(count) * ratio).astype(np.int64)
     return idx[idx < stop]
+
+
+def _check_count(count: float, how: str) -> None:
+    if count > MAX_OUTPUT_FRAMES:
+        raise RenderError(
+            f"{how} would make {count:.4g} output frames, more than the limit "
+            f"of {MAX_OUTPUT_FRAMES:,}; lower the output rate, check the capture rate, or select fewer frames"
+        )
 
 
 def _caption(images: NDArray[np.uint8], text: str) -> NDArray[np.uint8]:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import RenderError
 from .smpl_model import batch_rodrigues, face_vertex_matrix, single_threaded_blas, vertex_normals
 
 log = logging.getLogger(__name__)
@@ -41,6 +42,7 @@ __all__ = [
     "DrawOptions",
     "FrameData",
     "MotionSequence",
+    "check_rate",
     "default_yaw",
     "fit_camera",
     "floor_layout",
@@ -55,6 +57,7 @@ __all__ = [
 ]
 
 STANDIN_CAPTION = "stand-in body (not SMPL)"
+
 
 #: colours, linear 0..1 RGB. The overlays are drawn unlit so their pixels have exactly this colour.
 BODY_COLOR = (0.80, 0.56, 0.42)
@@ -196,6 +199,31 @@ class FrameData:
         return f"FrameData(index={self.index}, vertices={n})"
 
 
+def check_rate(value: Any, name: str = "fps") -> float:
+    """``value`` as a float frame rate, or :class:`RenderError` unless it is finite and above 0."""
+    try:
+        rate = float(value)
+    except (TypeError, ValueError):
+        raise RenderError(f"{name} {value!r}: expected a frame rate (a number above 0)") from None
+    if not (math.isfinite(rate) and rate > 0):
+        raise RenderError(f"{name} {value!r}: a frame rate must be finite and above 0")
+    return rate
+
+
+def _check_finite(values: NDArray[Any], what: str) -> None:
+    """:class:`RenderError` naming the first frame (axis 0) of ``values`` that holds NaN or inf.
+
+    Drawing a non-finite pose would fail deep inside the posing (or draw garbage); it is refused
+    when the sequence is made, before any window, context or output file exists.
+    """
+    bad = ~np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1)
+    if bad.any():
+        raise RenderError(
+            f"{what} holds NaN or infinite values ({int(bad.sum())} frames, the first is frame "
+            f"{int(np.argmax(bad))})"
+        )
+
+
 class MotionSequence:
     """A trial to draw: SMPL parameters and/or ASF joint positions, frames made on demand.
 
@@ -227,14 +255,21 @@ class MotionSequence:
 
                 model = resolve_model(None)  # the bundled stand-in body
             self.model = model
-            self.poser = BodyPoser(model, smpl_motion.betas)
             self.pose = np.asarray(smpl_motion.pose, np.float32).reshape(
                 smpl_motion.pose.shape[0], -1, 3
             )  # (F, 24, 3)
             self.trans = np.asarray(smpl_motion.trans, np.float32)  # (F, 3)
+            _check_finite(self.pose, "SMPL motion: pose")
+            _check_finite(self.trans, "SMPL motion: trans")
+            betas = np.asarray(smpl_motion.betas, np.float64)
+            if not np.isfinite(betas).all():
+                raise RenderError("SMPL motion: betas hold NaN or infinite values")
+            self.poser = BodyPoser(model, smpl_motion.betas)
         self.skeleton_positions = (
             None if skeleton_positions is None else np.asarray(skeleton_positions, np.float32)
         )
+        if self.skeleton_positions is not None:
+            _check_finite(self.skeleton_positions, "skeleton positions")
         self.skeleton_parents = (
             None if skeleton_parents is None else np.asarray(skeleton_parents, np.int64)
         )
@@ -247,8 +282,8 @@ class MotionSequence:
             counts.append(self.skeleton_positions.shape[0])
         self.num_frames = int(min(counts))
         if fps is None:
-            fps = float(getattr(smpl_motion, "fps", 120.0) or 120.0)
-        self.fps = float(fps)
+            fps = getattr(smpl_motion, "fps", None)
+        self.fps = check_rate(120.0 if fps is None else fps, "frame rate")
         self.cache_size = max(1, int(cache_size))
         self._cache: OrderedDict[int, FrameData] = OrderedDict()
         self._bounds: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None

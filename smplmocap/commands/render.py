@@ -1,8 +1,15 @@
 """`smplmocap render ASF AMC -o OUT.mp4|OUT.gif|OUT_DIR/`: draw a trial offscreen (EGL, no display).
 
-Capture time (at ``--fps``, the capture rate) is resampled to ``--out-fps``; the video is written with imageio-ffmpeg to a temporary
-file beside the target and renamed when complete. The default camera keeps the whole motion in
-view. Videos of the bundled stand-in body carry the caption "stand-in body (not SMPL)".
+Capture time (at ``--fps``, the capture rate) is resampled to ``--out-fps``. The default camera
+keeps the whole motion in view. Videos of the bundled stand-in body carry the caption
+"stand-in body (not SMPL)".
+
+Limits and failures: both rates must be finite and above 0, and one render makes at most
+:data:`smplmocap.render.MAX_OUTPUT_FRAMES` frames (checked before drawing). The output is written
+to a hidden temporary beside the target, checked complete, and only then renamed into place
+(:mod:`smplmocap._media`): a full disk or a failing encoder is a one-line error and leaves the
+target as it was. SIGTERM and SIGHUP unwind like Ctrl-C: the temporary is removed, the exit code
+is 128 + the signal number (130 for Ctrl-C).
 """
 
 from __future__ import annotations
@@ -11,10 +18,13 @@ import argparse
 import itertools
 import logging
 import os
+import re
 import sys
 from pathlib import Path
 
-from ..errors import MissingDependencyError, OutputExistsError, SmplmocapError
+from .._io import Terminated, unwind_on_signals
+from ..errors import MissingDependencyError, OutputExistsError, RenderError, SmplmocapError
+from ..scene import check_rate
 
 log = logging.getLogger(__name__)
 
@@ -29,6 +39,19 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
+def frame_rate(text: str) -> float:
+    """argparse type of ``--fps`` / ``--out-fps``: a decimal number (ASCII), finite and above 0."""
+    if not _DECIMAL.fullmatch(text.strip()):
+        raise argparse.ArgumentTypeError(f"expected a frame rate in frames per second (such as 30), got {text!r}")
+    try:
+        return check_rate(float(text), repr(text))
+    except RenderError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("asf", help="ASF skeleton file")
     parser.add_argument("amc", help="AMC motion file")
@@ -36,9 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip
     parser.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
-    parser.add_argument("--out-fps", type=float, default=30.0, help="output frames per second (default 30)")
-    parser.add_argument("--fps", type=float, default=None, help="capture frame rate (default 120, CMU)")
-    parser.add_argument("--capture-fps", dest="fps", type=float, help=argparse.SUPPRESS)  # old name
+    parser.add_argument("--out-fps", type=frame_rate, default=30.0, help="output frames per second (default 30)")
+    parser.add_argument("--fps", type=frame_rate, default=None, help="capture frame rate (default 120, CMU)")
+    parser.add_argument("--capture-fps", dest="fps", type=frame_rate, help=argparse.SUPPRESS)  # old name
     parser.add_argument("--frames", default=None, metavar="START:STOP[:STEP]",
                         help="capture frames to render (0-based, end excluded); with STEP every "
                         "STEP-th capture frame is taken instead of resampling to --out-fps")  # fmt: skip
@@ -60,6 +83,17 @@ def _kind(output: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        with unwind_on_signals():
+            return _render(args)
+    except Terminated as exc:
+        # the temporary output is gone by now (the writers' clean-up ran while this unwound)
+        print(f"smplmocap render: {exc}; nothing written", file=sys.stderr)
+        return 128 + exc.signum
+
+
+def _render(args: argparse.Namespace) -> int:
+    from .. import _media
     from ..pipeline import load_trial
     from ..render import output_frame_indices, parse_frames, render_frames
     from ..scene import MotionSequence
@@ -70,14 +104,14 @@ def run(args: argparse.Namespace) -> int:
     out_fps = args.out_fps
     if kind == "mp4" and (w % 2 or h % 2):
         raise SmplmocapError(f"--size {w}x{h}: MP4 (H.264) needs an even width and height")
-    if kind != "dir" and out.exists() and not args.overwrite:
+    if kind != "dir" and (out.exists() or out.is_symlink()) and not args.overwrite:
         raise OutputExistsError(f"{out}: already exists (pass --overwrite to replace it)")
     try:
         frames = parse_frames(args.frames)
     except ValueError as exc:
         raise SmplmocapError(str(exc)) from None
     try:
-        import imageio.v2 as imageio
+        import imageio.v2  # noqa: F401
         if kind == "mp4":
             import imageio_ffmpeg  # noqa: F401
     except ImportError as exc:
@@ -106,34 +140,19 @@ def run(args: argparse.Namespace) -> int:
     with stream:
         # the first frame creates the EGL context: fail with its message before any progress bar
         images = itertools.chain([next(stream)], stream)
+        bar = None
         if tqdm is not None and not args.no_progress:
-            images = tqdm(images, total=int(idx.size), unit="frame", desc=out.name or "render")
-        _write(kind, out, images, idx.size, out_fps, args.overwrite, imageio)
+            bar = tqdm(images, total=int(idx.size), unit="frame", desc=out.name or "render")
+            images = bar
+        try:
+            if kind == "dir":
+                _media.write_png_frames(out, images, int(idx.size), overwrite=args.overwrite)
+            elif kind == "mp4":
+                _media.write_mp4(out, images, (w, h), out_fps, overwrite=args.overwrite)
+            else:
+                _media.write_gif(out, images, out_fps, overwrite=args.overwrite)
+        finally:
+            if bar is not None:
+                bar.close()  # ends the bar's line, so that an error starts on its own
     print(f"wrote {out} ({idx.size} frames, {w}x{h}, {out_fps:g} fps)", file=sys.stderr)
     return 0
-
-
-def _write(kind: str, out: Path, images, count: int, out_fps: float, overwrite: bool, imageio) -> None:
-    from .._io import atomic_path
-
-    if kind == "dir":
-        out.mkdir(parents=True, exist_ok=True)
-        names = [out / f"frame_{k:05d}.png" for k in range(count)]
-        clash = [p for p in names if p.exists()]
-        if clash and not overwrite:
-            raise OutputExistsError(f"{clash[0]}: already exists (pass --overwrite to replace it)")
-        for p, img in zip(names, images):
-            with atomic_path(p, overwrite=overwrite) as tmp:
-                imageio.imwrite(tmp, img, format="png")
-        return
-    with atomic_path(out, overwrite=overwrite) as tmp:
-        if kind == "mp4":
-            writer = imageio.get_writer(tmp, format="FFMPEG", fps=out_fps, codec="libx264",
-                                        quality=8, macro_block_size=2, pixelformat="yuv420p")  # fmt: skip
-        else:  # gif
-            writer = imageio.get_writer(tmp, format="GIF", mode="I", duration=1000.0 / out_fps, loop=0)
-        try:
-            for img in images:
-                writer.append_data(img)
-        finally:
-            writer.close()
