@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import io
+import math
 import os
 import re
 import shutil
@@ -36,12 +37,25 @@ from numpy.typing import NDArray
 from ._io import atomic_path, fsync_path
 from .errors import OutputExistsError, RenderError
 
-__all__ = ["check_mp4", "write_gif", "write_mp4", "write_png_frames"]
+__all__ = ["MIN_FPS", "check_fps", "check_mp4", "write_gif", "write_mp4", "write_png_frames"]
+
+#: Slowest output rate: one frame per 100 s. A GIF frame's delay is a 16-bit count of hundredths
+#: of a second (at most 655 s) and ffmpeg takes the MP4 rate as a fraction with a denominator of at
+#: most 10^6; 0.01 fps is well inside both. (Fast rates are bounded by the number of frames.)
+MIN_FPS = 0.01
 
 Images = Iterable[NDArray[np.uint8]]
 
 #: libx264 constant rate factor: imageio's quality 8 of 10 (int((1 - 8 / 10) * 51)), as before
 _CRF = 10
+
+
+def check_fps(fps: float) -> float:
+    """``fps`` if a video can be written at that rate (finite, at least :data:`MIN_FPS`), else
+    :class:`RenderError`."""
+    if not (math.isfinite(fps) and fps >= MIN_FPS):
+        raise RenderError(f"output frame rate {fps:g}: a video needs at least {MIN_FPS:g} frames per second")
+    return fps
 
 
 def _failed(out: Path, exc: OSError) -> RenderError:
@@ -66,6 +80,7 @@ def write_mp4(out: Path, images: Images, size: tuple[int, int], fps: float, *, o
     import imageio_ffmpeg
 
     w, h = size
+    fps = check_fps(fps)
     with _written(out, overwrite) as tmp:
         cmd = [
             imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-hide_banner",
@@ -165,6 +180,7 @@ def write_gif(out: Path, images: Images, fps: float, *, overwrite: bool = False)
     """Looping GIF of (H, W, 3) uint8 ``images`` at ``fps`` (imageio)."""
     import imageio.v2 as imageio
 
+    fps = check_fps(fps)
     # encoded in memory (imageio's GIF writer holds every frame until it closes anyway), so that
     # a disk error is ours to report, not one in imageio's writer that it retries at exit
     buf = io.BytesIO()

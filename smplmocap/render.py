@@ -39,9 +39,9 @@ __all__ = [
 ]
 
 #: Most frames one render may make: 100,000 is 55 minutes at 30 fps, far beyond a capture trial
-#: (CMU's run to a few minutes), yet its frame index is under a megabyte. A larger count comes from
-#: a mistaken rate (``--out-fps 1e9``, a capture rate of ``1e-9``) and is refused before anything
-#: is drawn or allocated.
+#: (CMU's last a few minutes), and exactly what the PNG frames' five-digit names can number. A
+#: larger count comes from a mistaken rate (``--out-fps 1e9``, a capture rate of ``1e-9``) and is
+#: refused before anything is drawn or allocated.
 MAX_OUTPUT_FRAMES = 100_000
 
 
@@ -82,7 +82,7 @@ def output_frame_indices(
     how = f"{stop - start} capture frames at {capture_fps:g} Hz resampled to {out_fps:g} fps"
     _check_count(exact, how)
     ratio = capture_fps / out_fps
-    count = math.ceil((stop - start) / ratio - 1e-9)
+    count = max(1, math.ceil((stop - start) / ratio - 1e-9))  # t_0 = t_start is always shown
     idx = start + np.round(np.arange(count) * ratio).astype(np.int64)
     return idx[idx < stop]
 

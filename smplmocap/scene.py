@@ -206,7 +206,7 @@ def check_rate(value: Any, name: str = "fps") -> float:
     except (TypeError, ValueError):
         raise RenderError(f"{name} {value!r}: expected a frame rate (a number above 0)") from None
     if not (math.isfinite(rate) and rate > 0):
-        raise RenderError(f"{name} {value!r}: a frame rate must be finite and above 0")
+        raise RenderError(f"{name}: a frame rate must be finite and above 0, not {rate:g}")
     return rate
 
 

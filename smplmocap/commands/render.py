@@ -18,11 +18,11 @@ import argparse
 import itertools
 import logging
 import os
-import re
 import sys
 from pathlib import Path
 
 from .._io import Terminated, unwind_on_signals
+from .._media import MIN_FPS
 from ..errors import MissingDependencyError, OutputExistsError, RenderError, SmplmocapError
 from ..scene import check_rate
 
@@ -39,17 +39,25 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
-
-
 def frame_rate(text: str) -> float:
-    """argparse type of ``--fps`` / ``--out-fps``: a decimal number (ASCII), finite and above 0."""
-    if not _DECIMAL.fullmatch(text.strip()):
-        raise argparse.ArgumentTypeError(f"expected a frame rate in frames per second (such as 30), got {text!r}")
+    """argparse type of ``--fps`` / ``--out-fps``: a number in ASCII digits, finite and above 0."""
     try:
-        return check_rate(float(text), repr(text))
+        if not text.isascii() or "_" in text:  # float() also takes "1_000" and other scripts' digits
+            raise ValueError(text)
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a frame rate in frames per second (such as 30), got {text!r}") from None
+    try:
+        return check_rate(value, repr(text))
     except RenderError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _output_rate(text: str) -> float:
+    value = frame_rate(text)
+    if value < MIN_FPS:
+        raise argparse.ArgumentTypeError(f"{text!r}: the slowest video is {MIN_FPS:g} frames per second")
+    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,7 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip
     parser.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
-    parser.add_argument("--out-fps", type=frame_rate, default=30.0, help="output frames per second (default 30)")
+    parser.add_argument("--out-fps", type=_output_rate, default=30.0, help="output frames per second (default 30)")
     parser.add_argument("--fps", type=frame_rate, default=None, help="capture frame rate (default 120, CMU)")
     parser.add_argument("--capture-fps", dest="fps", type=frame_rate, help=argparse.SUPPRESS)  # old name
     parser.add_argument("--frames", default=None, metavar="START:STOP[:STEP]",

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..controls import HELP_LINES, SPEEDS
 from ..errors import SmplmocapError
+from .render import frame_rate
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -45,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-m", "--model", dest="model_option", metavar="MODEL",
                         help="SMPL model .pkl/.npz, as in convert/render/export (same as the MODEL positional)")  # fmt: skip
-    parser.add_argument("--fps", type=float, default=None, help="capture frame rate (default 120)")
+    parser.add_argument("--fps", type=frame_rate, default=None, help="capture frame rate (default 120)")
     parser.add_argument("--speed", type=_speed, default=1.0,
                         help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
     parser.add_argument("--no-loop", action="store_true", help="stop at the last frame")
