@@ -199,14 +199,14 @@ class FrameData:
         return f"FrameData(index={self.index}, vertices={n})"
 
 
-def check_rate(value: Any, name: str = "fps") -> float:
+def check_rate(value: Any, name: str = "frame rate") -> float:
     """``value`` as a float frame rate, or :class:`RenderError` unless it is finite and above 0."""
     try:
         rate = float(value)
     except (TypeError, ValueError):
-        raise RenderError(f"{name} {value!r}: expected a frame rate (a number above 0)") from None
+        rate = math.nan
     if not (math.isfinite(rate) and rate > 0):
-        raise RenderError(f"{name}: a frame rate must be finite and above 0, not {rate:g}")
+        raise RenderError(f"{name} must be finite and above 0 (got {value!r})")
     return rate
 
 

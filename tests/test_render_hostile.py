@@ -216,6 +216,15 @@ def test_render_refuses_bad_rates_when_parsing(tmp_path, capsys, flag, value):
     assert not out.exists() and _leftovers(tmp_path) == []
 
 
+def test_a_dangling_symlink_at_the_output_is_not_replaced(tmp_path, capsys):
+    out = tmp_path / "x.mp4"
+    out.symlink_to(tmp_path / "nowhere.mp4")
+    assert cli.main(["render", ASF, AMC, "-o", str(out), "--frames", "0:8", "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.splitlines() == [f"smplmocap render: error: {out}: already exists (pass --overwrite to replace it)"]
+    assert out.is_symlink() and os.readlink(out) == str(tmp_path / "nowhere.mp4")
+
+
 @pytest.mark.parametrize("value", ["nan", "0", "inf", "-1", "1_000"])
 def test_view_refuses_bad_rates_when_parsing(capsys, value):
     assert cli.main(["view", "--fps", value]) == 2  # before any window or trial

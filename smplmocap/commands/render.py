@@ -48,15 +48,15 @@ def frame_rate(text: str) -> float:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a frame rate in frames per second (such as 30), got {text!r}") from None
     try:
-        return check_rate(value, repr(text))
-    except RenderError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        return check_rate(value, "the frame rate")
+    except RenderError:  # its message, with the text as typed
+        raise argparse.ArgumentTypeError(f"the frame rate must be finite and above 0 (got {text!r})") from None
 
 
 def _output_rate(text: str) -> float:
     value = frame_rate(text)
     if value < MIN_FPS:
-        raise argparse.ArgumentTypeError(f"{text!r}: the slowest video is {MIN_FPS:g} frames per second")
+        raise argparse.ArgumentTypeError(f"the slowest video is {MIN_FPS:g} frames per second (got {text!r})")
     return value
 
 
