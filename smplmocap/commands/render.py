@@ -49,7 +49,7 @@ def frame_rate(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a frame rate in frames per second (such as 30), got {text!r}") from None
     try:
         return check_rate(value, "the frame rate")
-    except RenderError:  # its message, with the text as typed
+    except RenderError:  # the same rule, named as typed
         raise argparse.ArgumentTypeError(f"the frame rate must be finite and above 0 (got {text!r})") from None
 
 
