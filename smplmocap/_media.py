@@ -37,12 +37,27 @@ from numpy.typing import NDArray
 from ._io import atomic_path, fsync_path
 from .errors import OutputExistsError, RenderError
 
-__all__ = ["MIN_FPS", "check_fps", "check_mp4", "write_gif", "write_mp4", "write_png_frames"]
+__all__ = [
+    "MAX_GIF_BYTES",
+    "MIN_FPS",
+    "check_fps",
+    "check_gif_size",
+    "check_mp4",
+    "write_gif",
+    "write_mp4",
+    "write_png_frames",
+]
 
 #: Slowest output rate: one frame per 100 s. A GIF frame's delay is a 16-bit count of hundredths
 #: of a second (at most 655 s) and ffmpeg takes the MP4 rate as a fraction with a denominator of at
 #: most 10^6; 0.01 fps is well inside both. (Fast rates are bounded by the number of frames.)
 MIN_FPS = 0.01
+
+#: Most frame pixels a GIF may hold: imageio keeps every frame (3 bytes a pixel) until the file is
+#: written, so a GIF's memory is its frames x width x height x 3. 1 GiB is a 20 s 1280x720 clip at
+#: 30 fps or several minutes at 320x240; longer or larger videos belong in an MP4 or PNG frames,
+#: which are written one frame at a time.
+MAX_GIF_BYTES = 1 << 30
 
 Images = Iterable[NDArray[np.uint8]]
 
@@ -56,6 +71,18 @@ def check_fps(fps: float) -> float:
     if not (math.isfinite(fps) and fps >= MIN_FPS):
         raise RenderError(f"output frame rate {fps:g}: a video needs at least {MIN_FPS:g} frames per second")
     return fps
+
+
+def check_gif_size(count: int, size: tuple[int, int]) -> None:
+    """:class:`RenderError` if ``count`` frames of ``size`` = (W, H) exceed :data:`MAX_GIF_BYTES`."""
+    w, h = size
+    need = int(count) * int(w) * int(h) * 3
+    if need > MAX_GIF_BYTES:
+        raise RenderError(
+            f"a GIF of {count} frames at {w}x{h} would hold {need / 2**30:.1f} GiB in memory (the "
+            f"limit is {MAX_GIF_BYTES / 2**30:g} GiB); write an MP4 or PNG frames, or lower --size, "
+            "--out-fps or --frames"
+        )
 
 
 def _failed(out: Path, exc: OSError) -> RenderError:

@@ -242,6 +242,20 @@ def test_unbounded_output_is_refused_before_drawing(tmp_path, flag, value):
     assert f"{float(value):g}" in line and not out.exists() and _leftovers(tmp_path) == []
 
 
+def test_a_gif_too_big_for_memory_is_refused_before_drawing(tmp_path, capsys):
+    out = tmp_path / "walk.gif"
+    # the whole trial at 120 fps and 1280x720: 517 frames x 2.76 MB = 1.43 GB held by the GIF writer
+    assert cli.main(["render", ASF, AMC, "-o", str(out), "--out-fps", "120", "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("smplmocap render: error: a GIF of 517 frames at 1280x720"), err
+    assert not out.exists() and _leftovers(tmp_path) == []
+    # by hand: the limit is frames x width x height x 3 bytes
+    n = _media.MAX_GIF_BYTES // (64 * 48 * 3)
+    _media.check_gif_size(n, (64, 48))
+    with pytest.raises(RenderError, match="GiB"):
+        _media.check_gif_size(n + 1, (64, 48))
+
+
 def test_output_frame_indices_checks_rates_and_the_limit():
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(RenderError, match="finite and above 0"):

@@ -5,7 +5,8 @@ keeps the whole motion in view. Videos of the bundled stand-in body carry the ca
 "stand-in body (not SMPL)".
 
 Limits and failures: both rates must be finite and above 0, and one render makes at most
-:data:`smplmocap.render.MAX_OUTPUT_FRAMES` frames (checked before drawing). The output is written
+:data:`smplmocap.render.MAX_OUTPUT_FRAMES` frames, a GIF at most
+:data:`smplmocap._media.MAX_GIF_BYTES` of frame pixels (both checked before drawing). The output is written
 to a hidden temporary beside the target, checked complete, and only then renamed into place
 (:mod:`smplmocap._media`): a full disk or a failing encoder is a one-line error and leaves the
 target as it was. SIGTERM and SIGHUP unwind like Ctrl-C: the temporary is removed, the exit code
@@ -141,6 +142,8 @@ def _render(args: argparse.Namespace) -> int:
     idx = output_frame_indices(seq.num_frames, seq.fps, out_fps, frames)
     if idx.size == 0:
         raise SmplmocapError(f"--frames {args.frames}: no frames selected (the trial has {seq.num_frames})")
+    if kind == "gif":
+        _media.check_gif_size(int(idx.size), (w, h))
     stream = render_frames(
         sequence=seq, lazy=True, size=(w, h), fps=out_fps, frames=frames, camera=args.camera,
         skeleton=skeleton, joints=bool(args.joints),
