@@ -61,3 +61,9 @@ class MissingDependencyError(SmplmocapError, ImportError):
 
 class UsageError(SmplmocapError, ValueError):
     """A command-line value or combination of options that is refused (``--fps 0``, ``-o x.txt``)."""
+
+
+class RenderError(SmplmocapError, ValueError):
+    """Something that cannot be drawn or written as a video/images: non-finite motion values, a
+    frame rate that is not finite and positive, too many output frames, an output that could not
+    be written completely (full disk, the encoder failed)."""
