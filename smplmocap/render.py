@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import MissingDependencyError, RenderError
+from ._optional import require
+from .errors import RenderError
 from .scene import STANDIN_CAPTION, DrawOptions, MotionSequence, check_rate, render_cameras
 
 log = logging.getLogger(__name__)
@@ -97,12 +98,8 @@ def _check_count(count: float, how: str) -> None:
 
 def _caption(images: NDArray[np.uint8], text: str) -> NDArray[np.uint8]:
     """Burn ``text`` into the bottom-left corner of an (H, W, 3) image (PIL, comes with imageio)."""
-    try:
-        from PIL import Image, ImageDraw, ImageFont  # comes with imageio, which [render] installs
-    except ImportError as exc:
-        raise MissingDependencyError(
-            f"captions need Pillow ({exc}); install it with pip install 'smplmocap[render]'"
-        ) from exc
+    require("PIL.ImageDraw", "render", why="captions", package="Pillow")  # comes with imageio
+    from PIL import Image, ImageDraw, ImageFont
     h = images.shape[0]
     size = max(12, h // 30)
     try:

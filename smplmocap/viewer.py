@@ -28,8 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from ._optional import require
 from .controls import HELP_LINES, SCREENSHOT, SPEEDS, Controls, Playback, ViewerState, hud_lines
-from .errors import DisplayUnavailableError, MissingDependencyError
+from .errors import DisplayUnavailableError
 from .gl import gl_errors, read_pixels
 from .gl.drawables import View
 from .gl.hud import Hud
@@ -43,20 +44,9 @@ __all__ = ["SPEEDS", "Playback", "Viewer", "ViewerState", "main", "require_pygam
 
 def require_pygame() -> Any:
     """The pygame module (PyOpenGL checked too), or MissingDependencyError naming the extra."""
-    try:
-        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-        import pygame
-    except ImportError as exc:
-        raise MissingDependencyError(
-            f"the viewer needs pygame and PyOpenGL ({exc}); install them with "
-            "pip install 'smplmocap[viewer]'"
-        ) from exc
-    try:
-        import OpenGL.GL  # noqa: F401
-    except ImportError as exc:
-        raise MissingDependencyError(
-            f"the viewer needs PyOpenGL ({exc}); install it with pip install 'smplmocap[viewer]'"
-        ) from exc
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    pygame = require("pygame", "viewer", why="the viewer")
+    require("OpenGL.GL", "viewer", why="the viewer", package="PyOpenGL")
     return pygame
 
 

@@ -291,3 +291,19 @@ def test_require_names_the_extra_to_install(monkeypatch):
     assert optional("pygltflib") is None
     assert optional("json") is sys.modules["json"]
     assert require("json", "none") is sys.modules["json"]
+
+
+@pytest.mark.parametrize("blocked, output, extra", [("imageio", "walk.mp4", "render"),
+                                                    ("imageio_ffmpeg", "walk.mp4", "render")])  # fmt: skip
+def test_render_without_its_extra_says_what_to_install(monkeypatch, capsys, tmp_path, blocked, output, extra):
+    from smplmocap.cli import main
+
+    monkeypatch.setitem(sys.modules, blocked, None)
+    if blocked == "imageio":
+        monkeypatch.setitem(sys.modules, "imageio.v2", None)
+    from smplmocap.samples import sample_amc, sample_asf
+
+    rc = main(["render", str(sample_asf()), str(sample_amc()), "-o", str(tmp_path / output)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and f"pip install 'smplmocap[{extra}]'" in err and "\n" not in err, err
+    assert not any(tmp_path.iterdir())

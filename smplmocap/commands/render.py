@@ -24,7 +24,8 @@ from pathlib import Path
 
 from .._io import Terminated, unwind_on_signals
 from .._media import MIN_FPS
-from ..errors import MissingDependencyError, OutputExistsError, RenderError, SmplmocapError
+from .._optional import optional, require
+from ..errors import OutputExistsError, RenderError, SmplmocapError
 from ..scene import check_rate
 
 log = logging.getLogger(__name__)
@@ -119,19 +120,11 @@ def _render(args: argparse.Namespace) -> int:
         frames = parse_frames(args.frames)
     except ValueError as exc:
         raise SmplmocapError(str(exc)) from None
-    try:
-        import imageio.v2  # noqa: F401
-        if kind == "mp4":
-            import imageio_ffmpeg  # noqa: F401
-    except ImportError as exc:
-        raise MissingDependencyError(
-            f"rendering needs imageio and imageio-ffmpeg ({exc}); install them with "
-            "pip install 'smplmocap[render]'"
-        ) from exc
-    try:
-        from tqdm import tqdm
-    except ImportError:  # progress bar is optional
-        tqdm = None
+    require("imageio.v2", "render", why="rendering", package="imageio")
+    if kind == "mp4":
+        require("imageio_ffmpeg", "render", why="MP4 output", package="imageio-ffmpeg")
+    tqdm_module = optional("tqdm")  # the progress bar is a nicety
+    tqdm = tqdm_module.tqdm if tqdm_module is not None else None
 
     trial = load_trial(args.asf, args.amc, args.model, fps=args.fps)
     seq = MotionSequence.from_trial(trial)

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import MissingDependencyError
+from .._optional import require
 
 __all__ = ["gl_errors", "import_gl", "read_pixels"]
 
@@ -32,14 +32,8 @@ _GL_ERRORS: tuple[type[BaseException], ...] = (ctypes.ArgumentError, RuntimeErro
 def import_gl() -> Any:
     """PyOpenGL's GL module, or MissingDependencyError saying what to install."""
     global _GL_ERRORS
-    try:
-        from OpenGL import GL
-        from OpenGL import error as gl_error
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError(
-            f"PyOpenGL is needed for drawing ({exc}); install it with pip install 'smplmocap[viewer]'"
-            " or 'smplmocap[render]'"
-        ) from exc
+    GL = require("OpenGL.GL", "viewer", why="drawing", package="PyOpenGL")  # [render] has it too
+    gl_error = require("OpenGL.error", "viewer", why="drawing", package="PyOpenGL")
     # resolved here, while imports work, so that clean-up late in interpreter shutdown never imports
     _GL_ERRORS = (gl_error.Error, ctypes.ArgumentError, RuntimeError, ValueError, TypeError)
     return GL
