@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib
 import os
 import shutil
+import subprocess
 from pathlib import Path
 from types import ModuleType
 
@@ -84,3 +85,35 @@ def require_program(name: str, hint: str = "") -> str:
     if path is None:
         missing_tool(f"program {name!r} not on PATH{'; ' + hint if hint else ''}")
     return str(path)
+
+
+@pytest.fixture(scope="module")
+def xvfb():
+    """A virtual X display for this module's tests (DISPLAY and SDL_VIDEODRIVER set meanwhile)."""
+    exe = require_program("Xvfb", "apt install xvfb; the window tests need it")
+    # -displayfd: the server picks a free display number itself and writes it to the pipe, so
+    # that test runs started at the same time never share (and then lose) one server
+    read_fd, write_fd = os.pipe()
+    # -noreset: by default the server resets when its last client disconnects, and a window
+    # opened during that reset fails with "x11 not available" (each test opens its own window)
+    proc = subprocess.Popen([exe, "-displayfd", str(write_fd), "-screen", "0", "1280x1024x24",
+                             "-nolisten", "tcp", "-noreset"], pass_fds=(write_fd,),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    os.close(write_fd)
+    with os.fdopen(read_fd) as f:
+        number = f.readline().strip()  # empty when the server exits without starting
+    if not number.isdigit():
+        proc.kill()
+        pytest.fail("Xvfb did not start")
+    n = int(number)
+    old = {k: os.environ.get(k) for k in ("DISPLAY", "SDL_VIDEODRIVER")}
+    os.environ["DISPLAY"] = f":{n}"
+    os.environ["SDL_VIDEODRIVER"] = "x11"
+    yield f":{n}"
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+    proc.terminate()
+    proc.wait(timeout=10)

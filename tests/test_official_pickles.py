@@ -14,12 +14,11 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, require_module, require_program
+from conftest import ROOT, require_module
 
 from smplmocap.errors import ModelFormatError
 from smplmocap.samples import sample_amc, sample_asf
@@ -228,30 +227,11 @@ def test_render_with_a_chumpy_pickle(tmp_path, name):
     assert img.shape[:2] == (120, 160) and img.std() > 5  # something drawn, not a blank frame
 
 
-@pytest.fixture(scope="module")
-def xvfb_display():
-    exe = require_program("Xvfb", "apt install xvfb")
-    for n in range(400, 700):
-        if not Path(f"/tmp/.X{n}-lock").exists() and not Path(f"/tmp/.X11-unix/X{n}").exists():
-            break
-    proc = subprocess.Popen([exe, f":{n}", "-screen", "0", "800x600x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    sock = Path(f"/tmp/.X11-unix/X{n}")
-    for _ in range(200):
-        if sock.exists() or proc.poll() is not None:
-            break
-        time.sleep(0.05)
-    assert sock.exists(), f"Xvfb :{n} did not start"
-    yield f":{n}"
-    proc.terminate()
-    proc.wait(timeout=10)
-
-
 @pytest.mark.display
 @pytest.mark.parametrize("name", ["py2_smpl10", "py3_smpl11"])
-def test_viewer_window_with_a_chumpy_pickle(tmp_path, xvfb_display, name):
+def test_viewer_window_with_a_chumpy_pickle(tmp_path, xvfb, name):
     shot = tmp_path / "shot.png"
-    env = dict(_env(), DISPLAY=xvfb_display, SDL_VIDEODRIVER="x11", SDL_AUDIODRIVER="dummy")
+    env = dict(_env(), DISPLAY=xvfb, SDL_VIDEODRIVER="x11", SDL_AUDIODRIVER="dummy")
     r = subprocess.run([sys.executable, "-m", "smplmocap.viewer", str(sample_asf()), str(sample_amc()),
                         str(pkl(name)), "--frame", "120", "--size", "320x240", "--screenshot", str(shot)],
                        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300, check=False)  # fmt: skip

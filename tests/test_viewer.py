@@ -29,35 +29,6 @@ pytestmark = pytest.mark.display
 
 
 @pytest.fixture(scope="module")
-def xvfb():
-    exe = require_program("Xvfb", "apt install xvfb; the window tests need it")
-    # -displayfd: the server picks a free display number itself and writes it to the pipe, so
-    # that test runs started at the same time never share (and then lose) one server
-    read_fd, write_fd = os.pipe()
-    proc = subprocess.Popen([exe, "-displayfd", str(write_fd), "-screen", "0", "1280x1024x24",
-                             "-nolisten", "tcp"], pass_fds=(write_fd,),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    os.close(write_fd)
-    with os.fdopen(read_fd) as f:
-        number = f.readline().strip()  # empty when the server exits without starting
-    if not number.isdigit():
-        proc.kill()
-        pytest.fail("Xvfb did not start")
-    n = int(number)
-    old = {k: os.environ.get(k) for k in ("DISPLAY", "SDL_VIDEODRIVER")}
-    os.environ["DISPLAY"] = f":{n}"
-    os.environ["SDL_VIDEODRIVER"] = "x11"
-    yield f":{n}"
-    for k, v in old.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
-    proc.terminate()
-    proc.wait(timeout=10)
-
-
-@pytest.fixture(scope="module")
 def walk():
     """The bundled 07_05 trial and its sequence (data only: no window state in it)."""
     trial = load_trial()
