@@ -15,8 +15,8 @@ Written layout (stated here and in the file's joint blocks, where BVH readers lo
 - Y-up (the BVH convention); ``up="z"`` expresses everything in a Z-up frame instead (offsets,
   positions and rotations conjugated by the +90 degree X rotation).
 
-The reader (:func:`read_bvh`, :func:`bvh_joint_positions`) handles any channel order and
-position channels on any joint, so it reads other programs' files too.
+The reader lives in :mod:`smplmocap.bvh` (``read_bvh``, ``bvh_joint_positions`` are re-exported
+here); it reads any channel order and position channels on any joint, other programs' files too.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from __future__ import annotations
 import logging
 import os
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +40,8 @@ from ._export_util import (
     up_rotation,
 )
 from ._io import atomic_open
-from .errors import LocatedError
-from .kinematics import chain_positions, compose_chain, depth_first
+from .bvh import BVH, BVHParseError, bvh_joint_positions, read_bvh  # the reader, re-exported
+from .kinematics import depth_first
 from .mocap import offsets_from_positions
 from .pipeline import resolve_model
 
@@ -53,10 +52,6 @@ __all__ = ["BVH", "BVHParseError", "bvh_joint_positions", "bvh_text", "export_bv
 ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
 JOINT_CHANNELS = ("Zrotation", "Xrotation", "Yrotation")
 _UNITS = {"m": 1.0, "cm": 100.0}
-
-
-class BVHParseError(LocatedError):
-    """A BVH file that does not follow the format; the message names the file and line."""
 
 
 def _depth_first(parents: NDArray[np.int64]) -> list[int]:
@@ -197,223 +192,3 @@ def export_bvh(
         fh.write(text)
     log.info("wrote %s", p)
     return p
-
-
-# ---- reader ---------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, repr=False)
-class BVH:
-    """A parsed BVH file. Joints in file (depth-first) order; values in the file's units.
-
-    names : J joint names; parents : (J,) int, -1 for the root
-    offsets : (J, 3) float64; end_sites : (J, 3) float64, NaN where a joint has no End Site
-    channels : per joint, its channel names in file order
-    values : (F, C) float64 motion matrix, columns in channel order
-    frame_time : seconds per frame
-    """
-
-    names: tuple[str, ...]
-    parents: NDArray[np.int64]
-    offsets: NDArray[np.float64]
-    end_sites: NDArray[np.float64]
-    channels: tuple[tuple[str, ...], ...]
-    values: NDArray[np.float64]
-    frame_time: float
-    path: str | None = None
-
-    @property
-    def num_frames(self) -> int:
-        return int(self.values.shape[0])
-
-    @property
-    def fps(self) -> float:
-        return 1.0 / self.frame_time if self.frame_time > 0 else float("nan")
-
-    def index(self, name: str) -> int:
-        return self.names.index(name)
-
-    def __repr__(self) -> str:
-        return f"BVH({len(self.names)} joints, {self.num_frames} frames @ {self.fps:g} Hz, path={self.path})"
-
-
-_VALID_CHANNELS = {"Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"}
-
-
-def read_bvh(source: str | os.PathLike[str]) -> BVH:
-    """Parse a BVH file (path, or the text itself if it starts with ``HIERARCHY``)."""
-    path: str | None
-    if isinstance(source, str) and source.lstrip().upper().startswith("HIERARCHY"):
-        text, path = source, None
-    else:
-        path = str(source)
-        text = Path(source).read_text(encoding="utf-8", errors="replace")
-    lines = text.splitlines()
-    names: list[str] = []
-    parents: list[int] = []
-    offsets: list[list[float]] = []
-    channels: list[tuple[str, ...]] = []
-    ends: dict[int, list[float]] = {}
-    stack: list[int] = []  # open joints; -2 marks an End Site block
-    pending: int | None = None  # joint (or -2) whose "{" is expected next
-    i = 0
-
-    def err(msg: str, ln: int) -> BVHParseError:
-        return BVHParseError(msg, path=path, line=ln + 1)
-
-    def floats(tokens: list[str], n: int, ln: int) -> list[float]:
-        if len(tokens) != n:
-            raise err(f"expected {n} numbers, got {len(tokens)}", ln)
-        try:
-            return [float(t) for t in tokens]
-        except ValueError:
-            raise err(f"expected numbers, got {' '.join(tokens)!r}", ln) from None
-
-    while i < len(lines) and not lines[i].strip():
-        i += 1
-    if i >= len(lines) or lines[i].strip().upper() != "HIERARCHY":
-        raise err("expected 'HIERARCHY' as the first line", min(i, max(len(lines) - 1, 0)))
-    i += 1
-    while i < len(lines):
-        tok = lines[i].split()
-        if not tok:
-            i += 1
-            continue
-        key = tok[0].upper()
-        if key in ("ROOT", "JOINT"):
-            if key == "ROOT" and (stack or names):
-                raise err("only one ROOT is supported", i)
-            if key == "JOINT" and (not stack or stack[-1] == -2):
-                raise err("JOINT outside a joint block", i)
-            if len(tok) < 2:
-                raise err(f"{tok[0]} needs a name", i)
-            names.append(" ".join(tok[1:]))
-            parents.append(stack[-1] if stack else -1)
-            offsets.append([np.nan] * 3)
-            channels.append(())
-            pending = len(names) - 1
-        elif key == "END":
-            if not stack or stack[-1] == -2:
-                raise err("End Site outside a joint block", i)
-            pending = -2
-        elif key == "{":
-            if pending is None:
-                raise err("unexpected '{'", i)
-            stack.append(pending)
-            pending = None
-        elif key == "}":
-            if not stack:
-                raise err("unbalanced '}'", i)
-            stack.pop()
-            if not stack:
-                i += 1
-                break
-        elif key == "OFFSET":
-            if not stack:
-                raise err("OFFSET outside a joint block", i)
-            vals = floats(tok[1:], 3, i)
-            if stack[-1] == -2:
-                ends[stack[-2]] = vals
-            else:
-                offsets[stack[-1]] = vals
-        elif key == "CHANNELS":
-            if not stack or stack[-1] == -2:
-                raise err("CHANNELS outside a joint block", i)
-            try:
-                n = int(tok[1])
-            except (IndexError, ValueError):
-                raise err("CHANNELS needs a count", i) from None
-            chs = tuple(tok[2:])
-            if len(chs) != n:
-                raise err(f"CHANNELS says {n} channels but lists {len(chs)}", i)
-            bad = [c for c in chs if c not in _VALID_CHANNELS]
-            if bad:
-                raise err(f"unknown channel {bad[0]!r} (expected X/Y/Z position/rotation)", i)
-            channels[stack[-1]] = chs
-        else:
-            raise err(f"unexpected {tok[0]!r} in HIERARCHY", i)
-        i += 1
-    else:
-        raise err("file ends inside HIERARCHY (missing '}')", len(lines) - 1)
-    if not names:
-        raise err("no ROOT joint", i)
-    for j, o in enumerate(offsets):
-        if np.isnan(o[0]):
-            raise err(f"joint {names[j]!r} has no OFFSET", i)
-    while i < len(lines) and not lines[i].strip():
-        i += 1
-    if i >= len(lines) or lines[i].strip().upper() != "MOTION":
-        raise err("expected 'MOTION' after the hierarchy", min(i, len(lines) - 1))
-    i += 1
-    header: dict[str, str] = {}
-    for key in ("frames", "frame time"):
-        while i < len(lines) and not lines[i].strip():
-            i += 1
-        if i >= len(lines) or ":" not in lines[i]:
-            raise err(f"expected '{key.title()}:' line", min(i, len(lines) - 1))
-        k, _, v = lines[i].partition(":")
-        if k.strip().lower() != key:
-            raise err(f"expected '{key.title()}:', got {k.strip()!r}", i)
-        header[key] = v.strip()
-        i += 1
-    try:
-        nf = int(header["frames"])
-        frame_time = float(header["frame time"])
-    except ValueError:
-        raise err("bad 'Frames:' or 'Frame Time:' value", i - 1) from None
-    nc = sum(len(c) for c in channels)
-    rows = [ln for ln in lines[i:] if ln.strip()]
-    if len(rows) < nf:
-        raise err(f"'Frames: {nf}' but only {len(rows)} frame lines follow", len(lines) - 1)
-    try:
-        values = np.array(" ".join(rows[:nf]).split(), dtype=np.float64)
-    except ValueError:
-        raise err("non-numeric value in the MOTION section", i) from None
-    if values.size != nf * nc:
-        counts = [len(r.split()) for r in rows[:nf]]
-        bad_row = next((k for k, c in enumerate(counts) if c != nc), 0)
-        raise err(
-            f"frame line has {counts[bad_row]} values, the hierarchy has {nc} channels", i + bad_row
-        )
-    end_sites = np.full((len(names), 3), np.nan)
-    for j, e in ends.items():
-        end_sites[j] = e
-    return BVH(
-        names=tuple(names),
-        parents=np.array(parents, dtype=np.int64),
-        offsets=np.array(offsets, dtype=np.float64),
-        end_sites=end_sites,
-        channels=tuple(channels),
-        values=values.reshape(nf, nc),
-        frame_time=frame_time,
-        path=path,
-    )
-
-
-def bvh_joint_positions(bvh: BVH) -> NDArray[np.float64]:
-    """(F, J, 3) world joint positions, file units and axes, joints in ``bvh.names`` order.
-
-    Each joint's local transform is T(offset) @ T(position channels) @ R(rotation channels in
-    file order, composed left to right); world = parent world @ local.
-    """
-    nf = bvh.num_frames
-    nj = len(bvh.names)
-    local_R = np.broadcast_to(np.eye(3), (nf, nj, 3, 3)).copy()  # (F, J, 3, 3)
-    local_t = np.broadcast_to(bvh.offsets, (nf, nj, 3)).copy()  # (F, J, 3)
-    col = 0
-    for j in range(nj):
-        rot_axes, rot_cols = "", []
-        for c in bvh.channels[j]:
-            if c.endswith("position"):
-                local_t[:, j, "XYZ".index(c[0])] += bvh.values[:, col]
-            else:
-                rot_axes += c[0]
-                rot_cols.append(col)
-            col += 1
-        if rot_axes:
-            local_R[:, j] = Rotation.from_euler(
-                rot_axes, bvh.values[:, rot_cols], degrees=True
-            ).as_matrix()
-    world_R = compose_chain(local_R, bvh.parents)  # parents precede children in file order
-    roots = np.flatnonzero(np.asarray(bvh.parents) < 0)
-    return chain_positions(world_R, local_t, bvh.parents, local_t[:, roots])

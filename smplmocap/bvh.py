@@ -1,0 +1,465 @@
+"""BVH (Biovision hierarchy) reader into the project's motion model.
+
+- :func:`read_bvh`   a file (or its text) -> :class:`BVH`: the hierarchy, End Sites and the
+  motion matrix exactly as in the file, capture rate from ``Frame Time:``
+- :meth:`BVH.to_capture`  the format-neutral :class:`smplmocap.mocap.Capture` (metres)
+- :meth:`BVH.to_acclaim`  the same tree as an ``asf_amc.Skeleton`` + ``Motion``, so the
+  imitator (which retargets Acclaim bones) and its fast batched FK take BVH captures unchanged
+- :func:`bvh_joint_positions`  (F, J, 3) world joint positions in file units
+
+Format as read (the one every BVH tool agrees on): a joint's local transform is
+``T(OFFSET) T(position channels) R``, ``R`` the product of its rotation channels in file order
+left to right (``Zrotation Xrotation Yrotation`` gives ``Rz Rx Ry``, column vectors); world =
+parent world @ local. Any order and subset of the six channels is allowed on any joint. Angles
+are degrees. Names run to the end of the line (spaces and ``:`` kept); a ``{`` may end the name
+line. CRLF, tabs and scientific notation are read as is; NaN and infinity are refused.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import LocatedError
+
+__all__ = ["BVH", "BVHParseError", "bvh_joint_positions", "is_bvh", "read_bvh"]
+
+_VALID_CHANNELS = {"Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"}
+_RIG_CHANNEL = {c: ("t" if c.endswith("position") else "r") + c[0].lower() for c in _VALID_CHANNELS}
+
+
+class BVHParseError(LocatedError):
+    """A BVH file that does not follow the format; the message names the file and line."""
+
+
+def is_bvh(path: str | os.PathLike[str]) -> bool:
+    """True for a ``.bvh`` suffix, or a file whose first word is ``HIERARCHY``."""
+    p = Path(path)
+    if p.suffix.lower() == ".bvh":
+        return True
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(64)
+    except OSError:
+        return False
+    return head.lstrip(b"\xef\xbb\xbf \t\r\n").upper().startswith(b"HIERARCHY")
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class BVH:
+    """A parsed BVH file. Joints in file (depth-first) order; values in the file's units.
+
+    names : J joint names; parents : (J,) int64, -1 for the root
+    offsets : (J, 3) float64; end_sites : (J, 3) float64, NaN where a joint has no End Site
+    channels : per joint, its channel names in file order (``Xposition`` ... ``Zrotation``)
+    values : (F, C) float64 motion matrix, columns in channel order, angles in degrees
+    frame_time : seconds per frame
+    """
+
+    names: tuple[str, ...]
+    parents: NDArray[np.int64]
+    offsets: NDArray[np.float64]
+    end_sites: NDArray[np.float64]
+    channels: tuple[tuple[str, ...], ...]
+    values: NDArray[np.float64]
+    frame_time: float
+    path: str | None = None
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.values.shape[0])
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time if self.frame_time > 0 else float("nan")
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def children(self) -> list[list[int]]:
+        out: list[list[int]] = [[] for _ in self.names]
+        for j, p in enumerate(self.parents.tolist()):
+            if p >= 0:
+                out[p].append(j)
+        return out
+
+    def rest_positions(self, scale: float = 1.0) -> NDArray[np.float64]:
+        """(J, 3) joint positions in the rest pose (every channel zero), ``scale`` x file units."""
+        pos = np.zeros((len(self.names), 3))
+        for j, p in enumerate(self.parents.tolist()):
+            pos[j] = self.offsets[j] * scale + (pos[p] if p >= 0 else 0.0)
+        return pos
+
+    # ------------------------------------------------------------------ into the motion model
+    def _rig_layout(self) -> tuple[tuple[tuple[str, ...], ...], NDArray[np.intp]]:
+        """Per joint the rig channel names, and the file columns in rig order.
+
+        A rig applies rotation channels in column order (``rx rz``: ``Rz Rx``) while BVH
+        composes them left to right (``Xrotation Zrotation``: ``Rx Rz``), so each joint's
+        rotation columns are reversed; position channels keep their order, first.
+        """
+        chans, cols = [], []
+        col = 0
+        for ch in self.channels:
+            idx = list(range(col, col + len(ch)))
+            col += len(ch)
+            pos = [(c, i) for c, i in zip(ch, idx) if c.endswith("position")]
+            rot = [(c, i) for c, i in zip(ch, idx) if c.endswith("rotation")][::-1]
+            chans.append(tuple(_RIG_CHANNEL[c] for c, _ in pos + rot))
+            cols += [i for _, i in pos + rot]
+        return tuple(chans), np.asarray(cols, dtype=np.intp)
+
+    def to_capture(self, scale: float = 1.0) -> Any:
+        """The capture as :class:`smplmocap.mocap.Capture`; ``scale`` metres per file unit.
+
+        Rig axes are the identity (BVH channels turn about the parent's axes), offsets the
+        OFFSETs, segments the End Sites (zero elsewhere: a BVH joint is a point). The channel
+        columns are those of the file, each joint's rotation columns reversed (see
+        ``_rig_layout``).
+        """
+        from .mocap import Capture, Rig
+
+        chans, cols = self._rig_layout()
+        j = len(self.names)
+        rig = Rig(
+            names=self.names,
+            parents=self.parents,
+            offsets=self.offsets * scale,
+            segments=np.nan_to_num(self.end_sites) * scale,
+            axes=np.broadcast_to(np.eye(3), (j, 3, 3)),
+            channels=chans,
+            angle_unit="deg",
+            length_scale=float(scale),
+        )
+        return Capture(rig, self.values[:, cols], self.fps)
+
+    def primary_children(self) -> list[int]:
+        """Per joint the child that continues its chain (-1 for leaves and for the root).
+
+        Of several children, the one whose offset points most along the joint's incoming
+        direction (the spine continues into the neck rather than the shoulders; the hand into
+        the middle of the fingers). An incoming direction of zero length (a joint placed on its
+        parent) looks further up the chain.
+        """
+        kids = self.children()
+        rest = self.rest_positions()
+        out = [-1] * len(self.names)
+        for j, ks in enumerate(kids):
+            if self.parents[j] < 0 or not ks:
+                continue
+            if len(ks) == 1:
+                out[j] = ks[0]
+                continue
+            incoming = np.zeros(3)
+            a = j
+            while a >= 0 and np.linalg.norm(incoming) < 1e-9:
+                p = int(self.parents[a])
+                incoming = rest[j] - rest[p] if p >= 0 else np.zeros(3)
+                a = p
+            offs = self.offsets[ks]
+            n = np.linalg.norm(offs, axis=1)
+            if np.linalg.norm(incoming) < 1e-9:
+                out[j] = ks[int(np.argmax(n))]
+                continue
+            cos = offs @ incoming / np.where(n > 1e-12, n, 1.0) / np.linalg.norm(incoming)
+            cos[n < 1e-12] = -2.0
+            out[j] = ks[int(np.argmax(cos))]
+        return out
+
+    def to_acclaim(self, scale: float = 1.0) -> tuple[Any, Any]:
+        """The capture as an Acclaim ``(Skeleton, Motion)`` with the same world motion.
+
+        Every BVH joint becomes a bone of its own name that starts at the joint and reaches its
+        primary child (:meth:`primary_children`; a leaf: its End Site; the root: length 0).
+        Its other children hang from zero-dof connector bones ``"<joint>-><child>"`` from the
+        bone's far end to where they start, which turn with the joint. Axes are the identity;
+        dofs are the rig channels (:meth:`to_capture`); lengths ``scale`` metres per file unit.
+        The bones' world rotations are the joints' BVH world rotations and the far end of the
+        bone of joint ``j`` is its primary child's position.
+        """
+        from .asf_amc import Bone, Motion, Skeleton
+
+        chans, cols = self._rig_layout()
+        prim = self.primary_children()
+        kids = self.children()
+        bones: list[Any] = []
+        parents: list[int] = []
+        bone_of: dict[int, int] = {}
+        segment: dict[int, NDArray[np.float64]] = {}
+        order_cols: list[NDArray[np.intp]] = []
+        col_of = np.cumsum([0] + [len(c) for c in chans])
+
+        def add(name: str, vec: NDArray[np.float64], parent: int, dof: tuple[str, ...]) -> int:
+            length = float(np.linalg.norm(vec))
+            direction = vec / length if length > 1e-12 else np.zeros(3)
+            bones.append(Bone(name, len(bones), direction, length, np.zeros(3), "XYZ", dof))
+            parents.append(parent)
+            return len(bones) - 1
+
+        stack = [0]
+        while stack:  # depth-first from the root, parents before children
+            j = stack.pop()
+            p = int(self.parents[j])
+            if p < 0:
+                vec = np.zeros(3)
+            elif prim[j] >= 0:
+                vec = self.offsets[prim[j]]
+            else:
+                vec = np.nan_to_num(self.end_sites[j])
+            if p < 0:
+                parent = -1
+            else:
+                gap = self.offsets[j] - segment[p]
+                parent = bone_of[p]
+                if np.linalg.norm(gap) > 1e-9 * max(1.0, float(np.linalg.norm(self.offsets[j]))):
+                    parent = add(f"{self.names[p]}->{self.names[j]}", gap, parent, ())
+            bone_of[j] = add(self.names[j], vec, parent, chans[j])
+            segment[j] = vec
+            order_cols.append(cols[col_of[j] : col_of[j + 1]])
+            stack.extend(reversed(kids[j]))
+        root = bones[0]
+        skeleton = Skeleton(
+            name=Path(self.path).stem if self.path else "bvh",
+            path=self.path,
+            units={"mass": 1.0, "length": 1.0, "angle": "deg"},
+            root_order=tuple(d.upper() for d in root.dof),
+            root_axis="XYZ",
+            root_position=np.asarray(self.offsets[0], np.float64).copy(),
+            root_orientation=np.zeros(3),
+            bones=tuple(bones),
+            parents=np.asarray(parents, dtype=np.int64),
+            length_scale=float(scale),
+        )
+        values = self.values[:, np.concatenate(order_cols)] if order_cols else self.values
+        motion = Motion(
+            skeleton,
+            self.path,
+            np.arange(1, self.num_frames + 1, dtype=np.int64),
+            values,
+            angle_unit="deg",
+            fps=self.fps,
+        )
+        return skeleton, motion
+
+    def __repr__(self) -> str:
+        return f"BVH({len(self.names)} joints, {self.num_frames} frames @ {self.fps:g} Hz, path={self.path})"
+
+
+def _text(source: str | os.PathLike[str] | bytes) -> tuple[str, str | None]:
+    if isinstance(source, bytes):
+        data, path = source, None
+    elif isinstance(source, str) and source.lstrip().upper().startswith("HIERARCHY"):
+        return source, None
+    else:
+        path = str(source)
+        data = Path(source).read_bytes()
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    try:
+        return data.decode("utf-8"), path
+    except UnicodeDecodeError:  # names in a legacy code page: keep every byte
+        return data.decode("latin-1"), path
+
+
+def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
+    """Parse a BVH file (a path, bytes, or the text itself if it starts with ``HIERARCHY``).
+
+    Raises :class:`BVHParseError` (``path:line: reason``) for a malformed hierarchy, a missing
+    or extra value in a frame line, a short last frame, a row count other than ``Frames:``, or
+    a value that is not a finite number.
+    """
+    text, path = _text(source)
+    lines = text.splitlines()
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[tuple[str, ...]] = []
+    ends: dict[int, list[float]] = {}
+    stack: list[int] = []  # open joints; -2 marks an End Site block
+    pending: int | None = None  # joint (or -2) whose "{" is expected next
+    i = 0
+
+    def err(msg: str, ln: int) -> BVHParseError:
+        return BVHParseError(msg, path=path, line=ln + 1)
+
+    def floats(tokens: list[str], n: int, ln: int) -> list[float]:
+        if len(tokens) != n:
+            raise err(f"expected {n} numbers, got {len(tokens)}", ln)
+        try:
+            vals = [float(t) for t in tokens]
+        except ValueError:
+            raise err(f"expected numbers, got {' '.join(tokens)!r}", ln) from None
+        if not all(math.isfinite(v) for v in vals):
+            raise err(f"non-finite value in {' '.join(tokens)!r}", ln)
+        return vals
+
+    def open_block(ln: int) -> None:
+        nonlocal pending
+        if pending is None:
+            raise err("unexpected '{'", ln)
+        stack.append(pending)
+        pending = None
+
+    while i < len(lines) and not lines[i].strip():
+        i += 1
+    if i >= len(lines) or lines[i].strip().upper() != "HIERARCHY":
+        raise err("expected 'HIERARCHY' as the first line", min(i, max(len(lines) - 1, 0)))
+    i += 1
+    while i < len(lines):
+        tok = lines[i].split()
+        if not tok:
+            i += 1
+            continue
+        brace = len(tok) > 1 and tok[-1] == "{"  # "JOINT name {" on one line
+        if brace:
+            tok = tok[:-1]
+        key = tok[0].upper()
+        if key in ("ROOT", "JOINT"):
+            if pending is not None:
+                raise err("expected '{'", i)
+            if key == "ROOT" and (stack or names):
+                raise err("only one ROOT is supported", i)
+            if key == "JOINT" and (not stack or stack[-1] == -2):
+                raise err("JOINT outside a joint block", i)
+            if len(tok) < 2:
+                raise err(f"{tok[0]} needs a name", i)
+            # the name runs to the end of the line (spaces kept, runs of blanks made one)
+            names.append(" ".join(tok[1:]))
+            parents.append(stack[-1] if stack else -1)
+            offsets.append([math.nan] * 3)
+            channels.append(())
+            pending = len(names) - 1
+        elif key == "END":
+            if not stack or stack[-1] == -2:
+                raise err("End Site outside a joint block", i)
+            pending = -2
+        elif key == "{":
+            open_block(i)
+        elif key == "}":
+            if not stack:
+                raise err("unbalanced '}'", i)
+            stack.pop()
+            if not stack:
+                i += 1
+                break
+        elif key == "OFFSET":
+            if not stack:
+                raise err("OFFSET outside a joint block", i)
+            vals = floats(tok[1:], 3, i)
+            if stack[-1] == -2:
+                ends[stack[-2]] = vals
+            else:
+                offsets[stack[-1]] = vals
+        elif key == "CHANNELS":
+            if not stack or stack[-1] == -2:
+                raise err("CHANNELS outside a joint block", i)
+            try:
+                n = int(tok[1])
+            except (IndexError, ValueError):
+                raise err("CHANNELS needs a count", i) from None
+            chs = tuple(tok[2:])
+            if len(chs) != n:
+                raise err(f"CHANNELS says {n} channels but lists {len(chs)}", i)
+            bad = [c for c in chs if c not in _VALID_CHANNELS]
+            if bad:
+                raise err(f"unknown channel {bad[0]!r} (expected X/Y/Z position/rotation)", i)
+            if len(set(chs)) != len(chs):
+                raise err(f"channel listed twice in {' '.join(chs)}", i)
+            channels[stack[-1]] = chs
+        else:
+            raise err(f"unexpected {tok[0]!r} in HIERARCHY", i)
+        if brace:
+            open_block(i)
+        i += 1
+    else:
+        raise err("file ends inside HIERARCHY (missing '}')", len(lines) - 1)
+    if not names:
+        raise err("no ROOT joint", i)
+    for j, o in enumerate(offsets):
+        if math.isnan(o[0]):
+            raise err(f"joint {names[j]!r} has no OFFSET", i)
+    while i < len(lines) and not lines[i].strip():
+        i += 1
+    if i >= len(lines) or lines[i].strip().upper() != "MOTION":
+        raise err("expected 'MOTION' after the hierarchy", min(i, len(lines) - 1))
+    i += 1
+    header: dict[str, str] = {}
+    header_line: dict[str, int] = {}
+    for key in ("frames", "frame time"):
+        while i < len(lines) and not lines[i].strip():
+            i += 1
+        if i >= len(lines) or ":" not in lines[i]:
+            raise err(f"expected '{key.title()}:' line", min(i, len(lines) - 1))
+        k, _, v = lines[i].partition(":")
+        if " ".join(k.split()).lower() != key:
+            raise err(f"expected '{key.title()}:', got {k.strip()!r}", i)
+        header[key], header_line[key] = v.strip(), i
+        i += 1
+    try:
+        nf = int(header["frames"])
+    except ValueError:
+        raise err(f"bad 'Frames:' value {header['frames']!r}", header_line["frames"]) from None
+    try:
+        frame_time = float(header["frame time"])
+    except ValueError:
+        frame_time = math.nan
+    if not (frame_time > 0 and math.isfinite(frame_time)):
+        raise err(
+            f"'Frame Time:' must be a positive number of seconds, got {header['frame time']!r}",
+            header_line["frame time"],
+        )
+    if nf < 0:
+        raise err(f"'Frames: {nf}' is negative", header_line["frames"])
+    nc = sum(len(c) for c in channels)
+    row_at = [k for k in range(i, len(lines)) if lines[k].strip()]  # frame lines, file order
+    if len(row_at) < nf:
+        last = row_at[-1] if row_at else header_line["frame time"]
+        raise err(f"'Frames: {nf}' but only {len(row_at)} frame lines follow", last)
+    if len(row_at) > nf:
+        raise err(f"'Frames: {nf}' but {len(row_at)} frame lines follow (extra line)", row_at[nf])
+    rows = [lines[k] for k in row_at]
+    counts = [len(r.split()) for r in rows]
+    for k, c in enumerate(counts):
+        if c != nc:
+            kind = "short frame" if k == nf - 1 and c < nc else "frame line"
+            raise err(f"{kind} has {c} values, the hierarchy has {nc} channels", row_at[k])
+    try:
+        values = np.array(" ".join(rows).split(), dtype=np.float64)
+    except ValueError:
+        for k, r in enumerate(rows):  # find the line for the message
+            try:
+                np.array(r.split(), dtype=np.float64)
+            except ValueError:
+                raise err("non-numeric value in the MOTION section", row_at[k]) from None
+        raise  # pragma: no cover - the line loop always finds it
+    values = values.reshape(nf, nc)
+    if not np.isfinite(values).all():
+        k = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
+        raise err("non-finite value (NaN or infinity) in a frame line", row_at[k])
+    end_sites = np.full((len(names), 3), np.nan)
+    for j, e in ends.items():
+        end_sites[j] = e
+    return BVH(
+        names=tuple(names),
+        parents=np.array(parents, dtype=np.int64),
+        offsets=np.array(offsets, dtype=np.float64),
+        end_sites=end_sites,
+        channels=tuple(channels),
+        values=values,
+        frame_time=frame_time,
+        path=path,
+    )
+
+
+def bvh_joint_positions(bvh: BVH) -> NDArray[np.float64]:
+    """(F, J, 3) world joint positions, file units and axes, joints in ``bvh.names`` order."""
+    from .mocap import forward_kinematics
+
+    _, starts, _ = forward_kinematics(bvh.to_capture(1.0))
+    return starts
