@@ -28,7 +28,28 @@ from numpy.typing import NDArray
 
 from .errors import LocatedError
 
-__all__ = ["BVH", "BVHParseError", "bvh_joint_positions", "is_bvh", "read_bvh"]
+__all__ = [
+    "BVH",
+    "UNIT_SCALES",
+    "BVHParseError",
+    "bvh_joint_positions",
+    "detect_scale",
+    "is_bvh",
+    "read_bvh",
+]
+
+#: metres per file unit of the length units BVH files come in (``cmu``: the ASF unit of the
+#: CMU conversions, 1/0.45 inch)
+UNIT_SCALES: dict[str, float] = {
+    "m": 1.0,
+    "cm": 0.01,
+    "mm": 0.001,
+    "in": 0.0254,
+    "cmu": 0.0254 / 0.45,
+}
+
+#: statures (metres) a human capture is expected to have
+HUMAN_HEIGHT_RANGE = (1.0, 2.3)
 
 _VALID_CHANNELS = {"Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"}
 _RIG_CHANNEL = {c: ("t" if c.endswith("position") else "r") + c[0].lower() for c in _VALID_CHANNELS}
@@ -249,6 +270,30 @@ class BVH:
 
     def __repr__(self) -> str:
         return f"BVH({len(self.names)} joints, {self.num_frames} frames @ {self.fps:g} Hz, path={self.path})"
+
+
+def detect_scale(bvh: BVH) -> tuple[float, str]:
+    """(metres per file unit, unit name) that makes the rest pose a plausible human.
+
+    The rest figure's extent (joints and End Sites, along its longest axis) is read in each of
+    :data:`UNIT_SCALES`; the unit putting it inside :data:`HUMAN_HEIGHT_RANGE` nearest 1.7 m
+    (on a log scale) wins, else the one nearest that range.
+    """
+    rest = bvh.rest_positions()
+    tips = [rest[j] + e for j, e in enumerate(bvh.end_sites) if np.isfinite(e[0])]
+    pts = np.concatenate([rest, np.asarray(tips).reshape(-1, 3)])
+    extent = float(np.ptp(pts, axis=0).max())
+    if extent <= 0:
+        return 1.0, "m"
+    lo, hi = HUMAN_HEIGHT_RANGE
+
+    def cost(unit: str) -> tuple[int, float]:
+        h = extent * UNIT_SCALES[unit]
+        inside = lo <= h <= hi
+        return (0 if inside else 1), abs(math.log(h / 1.7))
+
+    unit = min(UNIT_SCALES, key=cost)
+    return UNIT_SCALES[unit], unit
 
 
 def _text(source: str | os.PathLike[str] | bytes) -> tuple[str, str | None]:

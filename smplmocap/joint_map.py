@@ -1,0 +1,407 @@
+"""Automatic joint maps: which bone of any humanoid skeleton drives each SMPL joint.
+
+:func:`auto_joint_map` works on an Acclaim ``Skeleton`` (read from an ASF, or a BVH's
+:meth:`~smplmocap.bvh.BVH.to_acclaim` view, whose bone ``j`` runs from BVH joint ``j`` to its
+primary child). It decides in three steps:
+
+1. **Names.** Every bone name is normalised (prefixes such as ``mixamorig:``, ``mixamorig7:``
+   and ``Character1_`` dropped, case and punctuation ignored) and split into a side (``Left``,
+   ``l``, ``_L`` ...) and a base. Each SMPL limb joint has a list of bases in order of
+   preference (``upleg`` before ``hip``, so CMU BVH's ``LHipJoint`` pelvis bone loses to
+   ``LeftUpLeg``, while NaturalMotion's ``LeftHipJoint`` is taken when nothing better exists).
+   Helper bones (``*_RIGMESH``, ``*_dum``, twist, roll, end and nub bones, the BVH view's
+   ``a->b`` connectors) are never chosen.
+2. **Topology.** The spine is the chain from the root to the head: SMPL spine1 is its first
+   bone, spine3 the bone the arms hang from, spine2 the middle one, neck the first bone above
+   the arms (further neck bones are folded into the head, as :data:`~smplmocap.imitator.CMU_JOINT_MAP`
+   does for CMU's ``upperneck``). A limb joint without a name match is taken from its limb's
+   chain (thigh -> shin -> foot, collar -> upper arm -> forearm -> hand), found from the root
+   and from the spine; sides without names are told apart by which side of the body they are on.
+3. **Check.** A joint chosen by name must lie on its limb's chain (the knee below the hip ...).
+   A skeleton whose legs do not run against its spine (a quadruped), or that lacks a joint of
+   :data:`REQUIRED`, is refused with one :class:`~smplmocap.errors.RetargetError` naming the SMPL
+   joints that found no match.
+
+On a CMU ASF skeleton the result is exactly ``CMU_JOINT_MAP``. ``load_joint_map_file`` reads the
+``--joint-map FILE.json`` overrides (``{"left_hip": "Thigh_L", "left_foot": null}``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import RetargetError
+
+__all__ = [
+    "REQUIRED",
+    "JointMapping",
+    "auto_joint_map",
+    "load_joint_map_file",
+    "normalise_name",
+]
+
+#: SMPL joints every humanoid must provide (the others are mapped when found).
+REQUIRED: tuple[str, ...] = (
+    "pelvis", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+    "spine1", "spine3", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+    "left_wrist", "right_wrist",
+)  # fmt: skip
+
+#: limb joints (without side) -> name bases, most preferred first
+LIMB_BASES: dict[str, tuple[str, ...]] = {
+    "hip": ("upleg", "thigh", "femur", "upperleg", "thighbend", "hip", "hipjoint", "leg"),
+    "knee": ("leg", "shin", "tibia", "knee", "lowerleg", "calf", "shinbend", "kneejoint"),
+    "ankle": ("foot", "ankle", "talus", "anklejoint", "footjoint"),
+    "foot": ("toebase", "toes", "toe", "ball", "toe0", "toejoint", "toesjoint", "forefoot"),
+    "collar": ("collar", "clavicle", "shoulder", "clavicle0", "collarjoint", "claviclejoint"),
+    "shoulder": (
+        "upperarm", "arm", "humerus", "shldr", "shldrbend", "shoulder", "shoulderjoint", "uparm",
+    ),
+    "elbow": ("forearm", "lowerarm", "radius", "elbow", "forearmbend", "elbowjoint", "forearmjoint"),
+    "wrist": ("hand", "wrist", "wristjoint", "handjoint"),
+    "hand": ("fingers", "fingerbase", "handmiddle1", "middle1", "mid1", "hand1", "fingersjoint"),
+}  # fmt: skip
+
+#: limb chains from the body outwards: (SMPL joint without side, ...)
+LEG = ("hip", "knee", "ankle", "foot")
+ARM = ("collar", "shoulder", "elbow", "wrist", "hand")
+
+_HELPER = re.compile(
+    r"(rigmesh|_dum\b|dummy|twist|roll|nub|_end$|end$|site$|helper|^ik|_ik|pole|effector|->)",
+    re.IGNORECASE,
+)
+_SIDES = (("left", "L"), ("right", "R"))
+
+
+def normalise_name(name: str) -> str:
+    """Lower-case letters and digits of the name after any ``prefix:`` and ``Character1_``-style prefix."""
+    n = name.rsplit(":", 1)[-1]
+    n = re.sub(r"^(character|char|bip|biped|skel|rig)\d*[_ ]+", "", n, flags=re.IGNORECASE)
+    n = re.sub(r"^bip\d*\s*", "", n, flags=re.IGNORECASE)
+    return re.sub(r"[^a-z0-9]", "", n.lower())
+
+
+def _known_bases() -> frozenset[str]:
+    return frozenset(b for bases in LIMB_BASES.values() for b in bases)
+
+
+def split_side(name: str) -> tuple[str | None, str]:
+    """(``"L"``/``"R"``/None, base) of a bone name (``LeftUpLeg`` -> L, upleg; ``lfemur`` ->
+    L, femur; ``Thigh_R`` -> R, thigh; ``LHipJoint`` -> L, hipjoint)."""
+    raw = name.rsplit(":", 1)[-1]
+    n = normalise_name(name)
+    known = _known_bases()
+    for word, side in _SIDES:
+        if n.startswith(word):
+            return side, n[len(word) :]
+        if n.endswith(word):
+            return side, n[: -len(word)]
+    if len(n) > 1 and n[0] in "lr" and n[1:] in known:
+        return n[0].upper(), n[1:]
+    m = re.search(r"[_. ]([LRlr])$", raw)
+    if m and n[:-1] in known:
+        return m.group(1).upper(), n[:-1]
+    if len(n) > 1 and n[-1] in "lr" and n[:-1] in known:
+        return n[-1].upper(), n[:-1]
+    return None, n
+
+
+@dataclass(frozen=True, repr=False)
+class JointMapping:
+    """The map chosen for a skeleton.
+
+    joint_map : SMPL joint -> bone name (as :class:`~smplmocap.imitator.Imitator` takes it).
+    confidence : SMPL joint -> 0..1 (1: preferred name on its chain or an override; lower:
+        a less preferred name, or found by topology alone).
+    how : SMPL joint -> ``"name"``, ``"topology"`` or ``"override"``.
+    """
+
+    joint_map: dict[str, str]
+    confidence: dict[str, float] = field(default_factory=dict)
+    how: dict[str, str] = field(default_factory=dict)
+
+    def table(self) -> str:
+        from .smpl_model import SMPL_JOINT_NAMES
+
+        rows = [f"{'SMPL joint':<16}{'bone':<28}{'confidence':>10}  how"]
+        for k in SMPL_JOINT_NAMES:
+            if k in self.joint_map:
+                rows.append(
+                    f"{k:<16}{self.joint_map[k]:<28}{self.confidence.get(k, 1.0):>10.2f}  {self.how.get(k, '')}"
+                )
+            else:
+                rows.append(f"{k:<16}{'-':<28}{'':>10}  unmapped (no relative rotation)")
+        return "\n".join(rows)
+
+    def __repr__(self) -> str:
+        return f"JointMapping({len(self.joint_map)}/24 mapped)"
+
+
+# --------------------------------------------------------------------------------------------
+
+
+class _Tree:
+    """Bone names, parents, children and rest geometry of a skeleton, helpers marked."""
+
+    def __init__(self, skeleton: Any) -> None:
+        from .asf_amc import rest_positions
+
+        self.names = [b.name for b in skeleton.bones]
+        self.parents = np.asarray(skeleton.parents, dtype=np.int64)
+        self.length = np.array([float(b.length) for b in skeleton.bones])
+        self.ends = rest_positions(skeleton, scale=1.0)  # (B, 3) file units
+        self.starts = np.array(
+            [self.ends[p] if p >= 0 else self.ends[i] for i, p in enumerate(self.parents)]
+        )
+        self.children: list[list[int]] = [[] for _ in self.names]
+        for i, p in enumerate(self.parents.tolist()):
+            if p >= 0:
+                self.children[p].append(i)
+        self.helper = [bool(_HELPER.search(n)) for n in self.names]
+        self.sides = [split_side(n) for n in self.names]
+        self.height = float(np.ptp(self.ends, axis=0).max()) or 1.0
+
+    def is_ancestor(self, a: int, b: int) -> bool:
+        """a is b or one of its ancestors."""
+        while b >= 0:
+            if b == a:
+                return True
+            b = int(self.parents[b])
+        return False
+
+    def real_parent(self, b: int) -> int:
+        """Nearest ancestor that is not a helper or a zero-length bone (the root counts)."""
+        p = int(self.parents[b])
+        while p > 0 and (self.helper[p] or self.length[p] <= 0):
+            p = int(self.parents[p])
+        return p
+
+    def subtree(self, b: int) -> list[int]:
+        out, stack = [], [b]
+        while stack:
+            x = stack.pop()
+            out.append(x)
+            stack.extend(self.children[x])
+        return out
+
+    def path(self, a: int, b: int) -> list[int]:
+        """Bones from a (excluded) down to b (included); [] unless a is an ancestor of b."""
+        out = []
+        while b >= 0 and b != a:
+            out.append(b)
+            b = int(self.parents[b])
+        return out[::-1] if b == a else []
+
+    def usable(self, b: int) -> bool:
+        return b > 0 and not self.helper[b]
+
+
+def _by_name(tree: _Tree, joint: str, side: str, taken: set[int]) -> tuple[int, float] | None:
+    """Best bone for limb joint ``joint`` on ``side`` by name: (bone, confidence)."""
+    bases = LIMB_BASES[joint]
+    best: tuple[int, int] | None = None
+    for b, (s, base) in enumerate(tree.sides):
+        if b in taken or not tree.usable(b) or s != side or base not in bases:
+            continue
+        rank = bases.index(base)
+        if best is None or rank < best[1]:
+            best = (b, rank)
+    if best is None:
+        return None
+    return best[0], 1.0 if best[1] == 0 else max(0.6, 0.95 - 0.05 * best[1])
+
+
+def _head(tree: _Tree) -> int | None:
+    cands = [b for b, n in enumerate(tree.names) if tree.usable(b) and normalise_name(n) == "head"]
+    if cands:
+        return cands[0]
+    return None
+
+
+def _chain_bones(tree: _Tree, bones: list[int]) -> list[int]:
+    return [b for b in bones if tree.usable(b) and tree.length[b] > 0]
+
+
+def _limb(
+    tree: _Tree, joints: tuple[str, ...], side: str, top: int, taken: set[int]
+) -> dict[str, tuple[int, float, str]]:
+    """Map one limb: by name, then the chain below the first named joint (topology)."""
+    out: dict[str, tuple[int, float, str]] = {}
+    for j in joints:
+        hit = _by_name(tree, j, side, taken)
+        if hit is not None and tree.is_ancestor(top, hit[0]):
+            out[j] = (hit[0], hit[1], "name")
+            taken.add(hit[0])
+    # keep only joints in chain order (each below the previous one)
+    last = None
+    for j in joints:
+        if j not in out:
+            continue
+        b = out[j][0]
+        if last is not None and not tree.is_ancestor(last, b):
+            taken.discard(b)
+            del out[j]
+            continue
+        last = b
+    return out
+
+
+def _limb_by_topology(
+    tree: _Tree, start: int, joints: tuple[str, ...], taken: set[int]
+) -> dict[str, tuple[int, float, str]]:
+    """Walk the chain from bone ``start`` along primary (longest-subtree) children."""
+    out: dict[str, tuple[int, float, str]] = {}
+    b = start
+    for j in joints:
+        if b is None:
+            break
+        out[j] = (b, 0.6, "topology")
+        taken.add(b)
+        kids = [c for c in tree.children[b] if not tree.helper[c] or "->" in tree.names[c]]
+        nxt = None
+        while kids:
+            k = max(kids, key=lambda c: len(tree.subtree(c)))
+            if tree.usable(k) and tree.length[k] > 0:
+                nxt = k
+                break
+            kids = tree.children[k]
+        b = nxt
+    return out
+
+
+def auto_joint_map(
+    skeleton: Any, overrides: Mapping[str, str | None] | None = None
+) -> JointMapping:
+    """The :class:`JointMapping` for ``skeleton`` (see the module docstring).
+
+    overrides : SMPL joint -> bone name (None: leave the joint unmapped), applied last.
+    Raises :class:`RetargetError` for a skeleton that is not a humanoid, naming the SMPL
+    joints that found no match.
+    """
+    tree = _Tree(skeleton)
+    found: dict[str, tuple[int, float, str]] = {"pelvis": (0, 1.0, "topology")}
+    taken: set[int] = {0}
+    for side, prefix in (("L", "left_"), ("R", "right_")):
+        for joints in (LEG, ARM):
+            got = _limb(tree, joints, side, 0, taken)
+            found.update({prefix + k: v for k, v in got.items()})
+    # sides without names: chains that start off the root (legs) or the spine (arms),
+    # told apart by which side of the body (x) they are on
+    head = _head(tree)
+    for joints, first in ((LEG, "hip"), (ARM, "shoulder")):
+        for prefix in ("left_", "right_"):
+            if prefix + first in found:
+                continue
+            # unnamed: the other side's mirror image decides nothing; look for chains by shape
+            cands = []
+            for b in range(1, len(tree.names)):
+                if b in taken or not tree.usable(b) or tree.length[b] <= 0:
+                    continue
+                rp = tree.real_parent(b)
+                depth = len(_chain_bones(tree, tree.subtree(b)))
+                if depth < 2:
+                    continue
+                x = tree.ends[b][0] - tree.starts[b][0]
+                cands.append((b, rp, x, depth))
+            want = 1.0 if prefix == "left_" else -1.0
+            cands = [c for c in cands if np.sign(c[2]) == want]
+            if first == "hip":
+                cands = [c for c in cands if c[1] == 0]
+            if cands:
+                b = max(cands, key=lambda c: (c[3], abs(c[2])))[0]
+                got = _limb_by_topology(tree, b, joints[joints.index(first) :], taken)
+                found.update({prefix + k: v for k, v in got.items() if prefix + k not in found})
+    # spine: the chain from the root to the head; arms hang from spine3
+    if head is not None:
+        # zero-length bones stay: a BVH joint placed on its child (cgspeed's Spine1) still
+        # turns everything above it
+        chain = [b for b in tree.path(0, head) if tree.usable(b)]
+        arm_tops = [
+            found[p + j][0] for p in ("left_", "right_") for j in ("collar", "shoulder")
+            if p + j in found
+        ]  # fmt: skip
+        branch = [
+            i for i, b in enumerate(chain) if any(tree.is_ancestor(b, a) and a != b for a in arm_tops)
+        ]
+        cut = branch[-1] if branch else len(chain) - 2
+        spine, above = chain[: cut + 1], chain[cut + 1 :]
+        if above and above[-1] == head:
+            above = above[:-1]
+        if spine and spine[-1] == head:
+            spine = spine[:-1]
+        if spine:
+            n = len(spine)
+            found["spine1"] = (spine[0], 1.0, "topology")
+            found["spine2"] = (spine[n // 2] if n >= 3 else spine[0], 0.9, "topology")
+            found["spine3"] = (spine[-1], 1.0, "topology")
+        if above:
+            named = "neck" in normalise_name(tree.names[above[0]])
+            found["neck"] = (above[0], 1.0 if named else 0.8, "topology")
+        found["head"] = (head, 1.0, "name")
+    # humanoid check: the legs run against the spine
+    reasons = []
+    if head is not None:
+        spine_dir = tree.ends[head] - tree.ends[0]
+        for p in ("left_", "right_"):
+            if p + "hip" in found and p + "ankle" in found:
+                leg = tree.ends[found[p + "ankle"][0]] - tree.starts[found[p + "hip"][0]]
+                cos = float(leg @ spine_dir) / (np.linalg.norm(leg) * np.linalg.norm(spine_dir) + 1e-12)
+                if cos > -0.5:
+                    reasons.append(f"its {p}leg does not run against its spine (cos {cos:.2f})")
+                    found.pop(p + "hip", None)
+    joint_map = {k: tree.names[v[0]] for k, v in found.items()}
+    confidence = {k: v[1] for k, v in found.items()}
+    how = {k: v[2] for k, v in found.items()}
+    if overrides:
+        for k, v in overrides.items():
+            if v is None:
+                for d in (joint_map, confidence, how):
+                    d.pop(k, None)
+            else:
+                if v not in tree.names:
+                    raise RetargetError(f"joint map override {k} -> {v!r}: the skeleton has no bone {v!r}")
+                joint_map[k], confidence[k], how[k] = v, 1.0, "override"
+    missing = [k for k in REQUIRED if k not in joint_map]
+    if missing:
+        where = getattr(skeleton, "path", None) or getattr(skeleton, "name", "skeleton")
+        why = f" ({'; '.join(reasons)})" if reasons else ""
+        raise RetargetError(
+            f"{where}: not a humanoid skeleton the joint mapper understands{why}: no bone found "
+            f"for SMPL {', '.join(missing)}. Pass a joint map (--joint-map FILE.json, "
+            f'{{"SMPL joint": "bone name"}}) to map it by hand.'
+        )
+    from .smpl_model import SMPL_JOINT_NAMES
+
+    order = {k: i for i, k in enumerate(SMPL_JOINT_NAMES)}
+    keys = sorted(joint_map, key=lambda k: order.get(k, 99))
+    return JointMapping(
+        {k: joint_map[k] for k in keys},
+        {k: confidence[k] for k in keys},
+        {k: how[k] for k in keys},
+    )
+
+
+def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:
+    """Read a ``--joint-map`` JSON file: an object SMPL joint -> bone name (or null)."""
+    from .smpl_model import SMPL_JOINT_NAMES
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise RetargetError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict) or not all(
+        isinstance(k, str) and (v is None or isinstance(v, str)) for k, v in data.items()
+    ):
+        raise RetargetError(f'{path}: expected a JSON object {{"SMPL joint": "bone name" or null}}')
+    unknown = sorted(set(data) - set(SMPL_JOINT_NAMES))
+    if unknown:
+        raise RetargetError(f"{path}: unknown SMPL joints {', '.join(unknown)}")
+    return data
