@@ -75,6 +75,14 @@ def add_scale_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_joint_map_argument(parser: argparse.ArgumentParser) -> None:
+    """``--joint-map FILE.json``: overrides of the automatic SMPL joint map."""
+    parser.add_argument(
+        "--joint-map", default=None, metavar="FILE.json",
+        help='SMPL joint -> bone name overrides of the automatic map, e.g. {"left_hip": "Thigh_L"}',
+    )  # fmt: skip
+
+
 def add_model_argument(parser: argparse.ArgumentParser) -> None:
     """``-m/--model``: the body model file (default: the bundled stand-in body)."""
     parser.add_argument(

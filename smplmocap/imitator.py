@@ -353,12 +353,13 @@ def fit_betas(
 
 def load(
     asf: str | os.PathLike[str],
-    amc: str | os.PathLike[str],
+    amc: str | os.PathLike[str] | None = None,
     *,
     scale: float | None = None,
     fps: float | None = None,
 ):
-    """Read a skeleton and a motion: ``smplmocap.load("07.asf", "07_05.amc") -> Motion``.
+    """Read a skeleton and a motion: ``smplmocap.load("07.asf", "07_05.amc") -> Motion``, or
+    one BVH file: ``smplmocap.load("walk.bvh")`` (an ASF alone: its rest pose).
 
     The returned :class:`smplmocap.asf_amc.Motion` carries its ``.skeleton`` and capture rate
     ``.fps`` (default CMU's 120). See :func:`smplmocap.pipeline.read_motion`.
@@ -738,7 +739,7 @@ def retarget(
     motion,
     model=None,
     *,
-    joint_map: Mapping[str, str] = CMU_JOINT_MAP,
+    joint_map: Mapping[str, str] | None = None,
     fps: float | None = None,
     fit_shape: bool = True,
     scale: float | None = None,
@@ -746,6 +747,8 @@ def retarget(
     """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
 
     model : an ``SMPLModel``, a path to a model file, or None for the bundled stand-in body.
+    joint_map : SMPL joint -> bone name; None: chosen automatically
+        (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
     See :func:`smplmocap.pipeline.retarget_motion` and :meth:`Imitator.retarget`.
     """

@@ -328,7 +328,9 @@ def auto_joint_map(
             if p + j in found
         ]  # fmt: skip
         branch = [
-            i for i, b in enumerate(chain) if any(tree.is_ancestor(b, a) and a != b for a in arm_tops)
+            i
+            for i, b in enumerate(chain)
+            if any(tree.is_ancestor(b, a) and a != b for a in arm_tops)
         ]
         cut = branch[-1] if branch else len(chain) - 2
         spine, above = chain[: cut + 1], chain[cut + 1 :]
@@ -352,7 +354,9 @@ def auto_joint_map(
         for p in ("left_", "right_"):
             if p + "hip" in found and p + "ankle" in found:
                 leg = tree.ends[found[p + "ankle"][0]] - tree.starts[found[p + "hip"][0]]
-                cos = float(leg @ spine_dir) / (np.linalg.norm(leg) * np.linalg.norm(spine_dir) + 1e-12)
+                cos = float(leg @ spine_dir) / (
+                    np.linalg.norm(leg) * np.linalg.norm(spine_dir) + 1e-12
+                )
                 if cos > -0.5:
                     reasons.append(f"its {p}leg does not run against its spine (cos {cos:.2f})")
                     found.pop(p + "hip", None)
@@ -366,7 +370,9 @@ def auto_joint_map(
                     d.pop(k, None)
             else:
                 if v not in tree.names:
-                    raise RetargetError(f"joint map override {k} -> {v!r}: the skeleton has no bone {v!r}")
+                    raise RetargetError(
+                        f"joint map override {k} -> {v!r}: the skeleton has no bone {v!r}"
+                    )
                 joint_map[k], confidence[k], how[k] = v, 1.0, "override"
     missing = [k for k in REQUIRED if k not in joint_map]
     if missing:

@@ -4,7 +4,9 @@ The window, the offscreen renderer and every command call :func:`load_trial`; th
 ``smplmocap.load`` / ``smplmocap.retarget`` are its two halves. Nothing here draws.
 
 - :func:`resolve_model`  ``None`` / a path / an ``SMPLModel`` -> ``SMPLModel``
-- :func:`read_motion`    skeleton + motion files -> ``Motion`` (with ``.skeleton`` and ``.fps``)
+- :func:`read_motion`    skeleton + motion files, or one BVH file -> ``Motion`` (with
+  ``.skeleton`` and ``.fps``; a BVH comes as its Acclaim view, :meth:`smplmocap.bvh.BVH.to_acclaim`)
+- :func:`choose_joint_map`  the SMPL joint map for a skeleton (automatic, with overrides)
 - :func:`retarget_motion`  ``Motion`` -> ``SMPLMotion`` at the motion's capture rate
 - :func:`load_trial`     files -> :class:`Trial`: source FK, ``SMPLMotion`` (or why there is none)
 """
@@ -25,7 +27,15 @@ from .errors import RetargetError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CMU_FPS", "Trial", "load_trial", "read_motion", "resolve_model", "retarget_motion"]
+__all__ = [
+    "CMU_FPS",
+    "Trial",
+    "choose_joint_map",
+    "load_trial",
+    "read_motion",
+    "resolve_model",
+    "retarget_motion",
+]
 
 PathLike = str | os.PathLike[str]
 
@@ -53,18 +63,68 @@ def read_motion(
 ) -> Any:
     """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
 
+    A BVH file (``.bvh``, or text starting ``HIERARCHY``) in place of ``asf``, with no
+    ``amc``, is read whole: the capture rate comes from its ``Frame Time:`` unless ``fps`` is
+    given, the length unit is detected from the body's height unless ``scale`` is given
+    (:func:`smplmocap.bvh.detect_scale`).
     scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
-    Raises FileNotFoundError for a missing file, AcclaimParseError for a malformed one.
+    Raises FileNotFoundError for a missing file, AcclaimParseError / BVHParseError for a
+    malformed one.
     """
     from . import asf_amc
 
+    if amc is None and asf is not None:
+        from . import bvh
+
+        if bvh.is_bvh(asf):
+            return read_bvh_motion(asf, scale=scale, fps=fps)
     rate = CMU_FPS if fps is None else float(fps)
     skeleton = asf_amc.read_asf(_check_file(asf, "ASF skeleton"), scale=scale)
     if amc is None:  # rest pose: one frame with every channel at zero, root at its rest position
         channels = np.zeros((1, skeleton.num_channels))
         return asf_amc.Motion(skeleton, None, np.array([1]), channels, fps=rate)
     return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton, fps=rate)
+
+
+def read_bvh_motion(path: PathLike, *, scale: float | None = None, fps: float | None = None) -> Any:
+    """A BVH file as an Acclaim ``Motion`` (see :func:`read_motion`); ``motion.bvh`` is the file."""
+    from . import bvh
+
+    data = bvh.read_bvh(_check_file(path, "BVH motion"))
+    if scale is None:
+        scale, unit = bvh.detect_scale(data)
+        log.info("%s: length unit %s (%.5g m per unit), from the body's height", path, unit, scale)
+    _, motion = data.to_acclaim(float(scale))
+    motion = motion.with_fps(fps)
+    object.__setattr__(motion, "bvh", data)  # the file as read, for callers that show it
+    return motion
+
+
+def choose_joint_map(skeleton: Any, overrides: Any = None) -> dict[str, str]:
+    """SMPL joint -> bone name for ``skeleton``: :func:`smplmocap.joint_map.auto_joint_map`
+    with ``overrides`` (a mapping, or a JSON file path) applied.
+
+    Raises RetargetError for a skeleton that cannot be mapped.
+    """
+    from .joint_map import auto_joint_map, load_joint_map_file
+
+    if isinstance(overrides, (str, os.PathLike)):
+        overrides = load_joint_map_file(overrides)
+    return auto_joint_map(skeleton, overrides).joint_map
+
+
+def _default_joint_map(skeleton: Any, overrides: Any) -> dict[str, str] | None:
+    """The automatic map; for an ASF skeleton it cannot map, None (the imitator's CMU map,
+    whose error names the bones it lacks)."""
+    try:
+        return choose_joint_map(skeleton, overrides)
+    except RetargetError:
+        if overrides is None and not str(getattr(skeleton, "path", "") or "").lower().endswith(
+            ".bvh"
+        ):
+            return None
+        raise
 
 
 def retarget_motion(
@@ -79,11 +139,19 @@ def retarget_motion(
     """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
 
     model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
-    imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...).
+    imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
+    without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
+    ``joint_map_overrides`` (mapping or JSON path) applied.
     Raises RetargetError when the skeleton cannot be mapped onto the body.
     """
     from .imitator import Imitator
 
+    overrides = imitator_options.pop("joint_map_overrides", None)
+    if imitator_options.get("joint_map") is None:
+        imitator_options.pop("joint_map", None)
+        jm = _default_joint_map(motion.skeleton, overrides)
+        if jm is not None:
+            imitator_options["joint_map"] = jm
     imitator = Imitator(motion.skeleton, resolve_model(model), scale=scale, **imitator_options)
     return imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
 
@@ -132,12 +200,15 @@ def load_trial(
     fps: float | None = None,
     scale: float | None = None,
     fit_shape: bool = True,
+    joint_map: Any = None,
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
     asf, amc : paths; both None = the bundled CMU 07_05 walk; amc None = the rest pose.
     model : body model path, an SMPLModel, or None for the bundled stand-in body.
-    fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
+    fps : the capture rate (default :data:`CMU_FPS`; AMC files store none; a BVH's own rate).
+    joint_map : overrides of the automatic joint map (mapping or JSON path), see
+    :func:`choose_joint_map`. ``asf`` may be a BVH file (then ``amc`` is None).
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why.
     """
@@ -155,7 +226,9 @@ def load_trial(
     message = None
     smpl = None
     try:
-        smpl = retarget_motion(motion, model, scale=scale, fit_shape=fit_shape, fk=fk)
+        smpl = retarget_motion(
+            motion, model, scale=scale, fit_shape=fit_shape, fk=fk, joint_map_overrides=joint_map
+        )
     except RetargetError as exc:
         message = f"no body: {exc}"
         log.info("%s", message)  # the caller shows it (HUD, command-line warning)

@@ -30,7 +30,13 @@ from pathlib import Path
 
 from .._optional import optional
 from ..asf_amc import CMU_FPS
-from ..cli import add_fps_argument, add_model_argument, add_scale_argument, check_positive
+from ..cli import (
+    add_fps_argument,
+    add_joint_map_argument,
+    add_model_argument,
+    add_scale_argument,
+    check_positive,
+)
 from ..errors import RetargetError, UsageError
 
 log = logging.getLogger(__name__)
@@ -39,14 +45,14 @@ _TMP_PATTERN = re.compile(r"^\..+\.part\.npz$")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", nargs="?", help="subject skeleton (.asf)")
-    parser.add_argument("amc", nargs="?", help="motion (.amc)")
+    parser.add_argument("asf", nargs="?", help="subject skeleton (.asf), or one motion .bvh")
+    parser.add_argument("amc", nargs="?", help="motion (.amc; none for a .bvh)")
     parser.add_argument(
         "-o", "--output", required=True, help="output .npz (with --batch: output folder)"
     )
     add_model_argument(parser)
     parser.add_argument(
-        "--batch", metavar="IN_DIR", default=None, help="convert every AMC under IN_DIR"
+        "--batch", metavar="IN_DIR", default=None, help="convert every AMC and BVH under IN_DIR"
     )
     parser.add_argument(
         "-j", "--jobs", type=int, default=1, help="worker processes for --batch (default 1)"
@@ -59,6 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-fit-shape", dest="fit_shape", action="store_false", help="keep betas at zero"
     )
     add_scale_argument(parser)
+    add_joint_map_argument(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument(
         "--no-progress", dest="progress", action="store_false", help="no progress bar"
@@ -68,16 +75,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 @dataclass(frozen=True)
 class ConvertOptions:
     model: str | None = None
-    fps: float = CMU_FPS
+    fps: float | None = CMU_FPS  # None: the file's own rate (BVH), CMU's for AMC
     up: str = "y"
     fit_shape: bool = True
     scale: float | None = None
     overwrite: bool = False
+    joint_map: str | None = None
 
 
 @dataclass(frozen=True)
 class Trial:
-    """One batch job: ``asf`` may be None when no skeleton was found for the AMC."""
+    """One batch job: ``asf`` may be None when no skeleton was found for the AMC; a BVH job has
+    ``amc`` = ``asf`` = the .bvh file."""
 
     amc: Path
     asf: Path | None
@@ -106,9 +115,10 @@ def _model(path: str | None):
     return resolve_model(path)
 
 
-def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str], out: str | os.PathLike[str],
+def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | None, out: str | os.PathLike[str],
                   options: ConvertOptions = ConvertOptions()) -> int:  # fmt: skip
-    """Convert one trial to ``out`` (atomic); returns the number of frames. Raises on bad input."""
+    """Convert one trial (ASF + AMC, or a BVH with ``amc`` None) to ``out`` (atomic); returns the
+    number of frames. Raises on bad input."""
     from .._io import check_writable
     from ..pipeline import read_motion, retarget_motion
 
@@ -118,7 +128,8 @@ def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str], out:
     check_writable(out_p, overwrite=options.overwrite)
     model = _model(options.model)
     motion = read_motion(asf, amc, scale=options.scale, fps=options.fps)
-    smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape)
+    smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
+                           joint_map_overrides=options.joint_map)  # fmt: skip
     smpl.save(out_p, up=options.up, overwrite=options.overwrite)
     return smpl.num_frames
 
@@ -131,7 +142,8 @@ def _run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
             raise RetargetError(
                 f"{trial.amc}: no ASF skeleton found beside it (expected {_subject(trial.amc)}.asf or a single .asf in that folder)"
             )
-        n = convert_trial(trial.asf, trial.amc, trial.out, options)
+        bvh = trial.amc.suffix.lower() == ".bvh"
+        n = convert_trial(trial.asf, None if bvh else trial.amc, trial.out, options)
         return TrialResult(str(trial.amc), True, n, time.perf_counter() - t0)
     except (KeyboardInterrupt, SystemExit):
         raise
@@ -170,16 +182,18 @@ def find_asf(amc: Path) -> Path | None:
 
 
 def discover(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> list[Trial]:
-    """Every ``.amc`` under ``in_dir`` (sorted), with its ASF and its output path under ``out_dir``
-    (same relative folder, ``.npz`` suffix)."""
+    """Every ``.amc`` (with its ASF) and ``.bvh`` under ``in_dir`` (sorted), with its output path
+    under ``out_dir`` (same relative folder, ``.npz`` suffix)."""
     root = Path(in_dir)
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: batch input folder not found")
     out_root = Path(out_dir)
     trials = []
-    for amc in sorted(p for p in root.rglob("*") if p.suffix.lower() == ".amc" and p.is_file()):
+    kinds = (".amc", ".bvh")
+    for amc in sorted(p for p in root.rglob("*") if p.suffix.lower() in kinds and p.is_file()):
         rel = amc.relative_to(root).with_suffix(".npz")
-        trials.append(Trial(amc=amc, asf=find_asf(amc), out=out_root / rel))
+        asf = amc if amc.suffix.lower() == ".bvh" else find_asf(amc)
+        trials.append(Trial(amc=amc, asf=asf, out=out_root / rel))
     return trials
 
 
@@ -333,8 +347,8 @@ def _tick(bar, res: TrialResult) -> None:
 
 def _options(args: argparse.Namespace) -> ConvertOptions:
     check_positive(args, "scale", "fps")
-    return ConvertOptions(model=args.model, fps=CMU_FPS if args.fps is None else args.fps, up=args.up,
-                          fit_shape=args.fit_shape, scale=args.scale, overwrite=args.overwrite)  # fmt: skip
+    return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
+                          scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map)  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -357,8 +371,11 @@ def run(args: argparse.Namespace) -> int:
         for r in sorted(bad, key=lambda r: r.amc):
             print(f"  FAILED {r.amc}: {r.error}", file=sys.stderr)
         return 1 if bad else 0
-    if not args.asf or not args.amc:
-        raise UsageError("need SUBJECT.asf MOTION.amc (or --batch IN_DIR)")
+    from ..bvh import is_bvh
+
+    single_bvh = bool(args.asf) and not args.amc and is_bvh(args.asf)
+    if not args.asf or not (args.amc or single_bvh):
+        raise UsageError("need SUBJECT.asf MOTION.amc, or MOTION.bvh (or --batch IN_DIR)")
     n = convert_trial(args.asf, args.amc, args.output, options)
     print(f"smplmocap convert: wrote {args.output} ({n} frames, up={options.up})", file=sys.stderr)
     return 0

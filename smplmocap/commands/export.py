@@ -39,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="output format (default: from the -o suffix; a folder gets obj)",
     )  # fmt: skip
     add_fps_argument(parser)
+    from ..cli import add_joint_map_argument
+
+    add_joint_map_argument(parser)
     add_out_fps_argument(parser)
     parser.add_argument(
         "--frames", metavar="START:STOP[:STEP]", help="export only these frames (Python slice)"
@@ -97,7 +100,9 @@ def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
 
         smpl = load_npz(src)
         return smpl if args.fps is None else replace(smpl, fps=float(args.fps))
-    if not args.amc:
+    from smplmocap.bvh import is_bvh
+
+    if not args.amc and not is_bvh(src):
         raise ExportError(
             f"{src}: need the motion file too: smplmocap export SUBJECT.asf MOTION.amc -o ..."
         )
@@ -108,7 +113,7 @@ def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
     motion = read_motion(src, args.amc, fps=args.fps)
     stages.update(1)
     stages.set_description("retarget")
-    smpl = retarget_motion(motion, model)
+    smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map)
     stages.update(1)
     stages.close()
     return smpl

@@ -1,4 +1,5 @@
-"""``smplmocap info FILE.asf [FILE.amc]``: summarise a skeleton and, optionally, a motion."""
+"""``smplmocap info FILE.asf [FILE.amc]`` or ``smplmocap info MOTION.bvh``: summarise a skeleton
+and, optionally, a motion; ``--joint-map`` adds the SMPL joint map chosen for it."""
 
 from __future__ import annotations
 
@@ -10,22 +11,34 @@ from ..cli import add_fps_argument, add_scale_argument, check_positive
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", help="ASF skeleton file")
+    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh")
     parser.add_argument("amc", nargs="?", help="AMC motion file (optional)")
     add_fps_argument(parser)
     add_scale_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument(
+        "--joint-map", nargs="?", const=True, default=None, metavar="FILE.json",
+        help="print the SMPL joint map chosen for the skeleton, with per-joint confidence "
+        "(optionally with the overrides in FILE.json applied)",
+    )  # fmt: skip
 
 
 def summarise(
-    asf: str, amc: str | None = None, *, fps: float | None = None, scale: float | None = None
+    asf: str,
+    amc: str | None = None,
+    *,
+    fps: float | None = None,
+    scale: float | None = None,
+    joint_map: Any = None,
 ) -> dict[str, Any]:
     """The summary as a JSON-ready dict (also used by ``run``); ``fps`` is the capture rate
-    (default CMU's 120), which sets the duration."""
+    (default CMU's 120, a BVH's own), which sets the duration. ``joint_map`` True (or a JSON
+    overrides path) adds ``joint_map``: SMPL joint -> {bone, confidence, how}."""
     from ..pipeline import read_motion
 
     motion = read_motion(asf, amc, scale=scale, fps=fps)  # no AMC: the rest pose
     skel = motion.skeleton
+    bvh = getattr(motion, "bvh", None)
     rot = sum(1 for b in skel.bones for d in b.dof if d.startswith("r"))
     info: dict[str, Any] = {
         "asf": str(asf),
@@ -42,39 +55,71 @@ def summarise(
         "root_axis": skel.root_axis,
         "bone_names": list(skel.bone_names),
     }
-    if amc is not None:
+    if bvh is not None:
+        from ..bvh import UNIT_SCALES
+
+        unit = next((k for k, v in UNIT_SCALES.items() if v == skel.scale), None)
         info.update(
-            amc=str(amc),
+            format="bvh",
+            joints=len(bvh.names),
+            bone_names=list(bvh.names),
+            length_unit=unit or "given by --scale",
+            scale_from="--scale" if scale is not None else "detected from the body's height",
+        )
+    if amc is not None or bvh is not None:
+        info.update(
+            amc=str(amc if amc is not None else asf),
             frames=motion.num_frames,
-            first_frame=int(motion.frame_numbers[0]),
-            last_frame=int(motion.frame_numbers[-1]),
+            first_frame=int(motion.frame_numbers[0]) if motion.num_frames else 0,
+            last_frame=int(motion.frame_numbers[-1]) if motion.num_frames else 0,
             angle_unit=motion.angle_unit,
             fps=motion.fps,
             duration_s=round(motion.duration(), 6),
         )
+    if joint_map is not None and joint_map is not False:
+        from ..joint_map import auto_joint_map, load_joint_map_file
+
+        overrides = None if joint_map is True else load_joint_map_file(joint_map)
+        m = auto_joint_map(skel, overrides)
+        info["joint_map"] = {
+            k: {"bone": v, "confidence": round(m.confidence[k], 2), "how": m.how[k]}
+            for k, v in m.joint_map.items()
+        }
+        info["joint_map_table"] = m.table()
     return info
 
 
 def run(args: argparse.Namespace) -> int:
     check_positive(args, "fps", "scale")
-    info = summarise(args.asf, args.amc, fps=args.fps, scale=args.scale)
+    info = summarise(args.asf, args.amc, fps=args.fps, scale=args.scale, joint_map=args.joint_map)
     if args.json:
+        info.pop("joint_map_table", None)
         print(json.dumps(info, indent=2))
         return 0
     u = info["units"]
-    lines = [
-        f"skeleton      {info['skeleton']}  ({info['asf']})",
-        f"bones         {info['bones']} (root included; {info['bones_with_dof']} bones with dof)",
-        (
-            f"dof           {info['dof']} channels ({info['rotational_dof']} rotational), root order "
-            f"{info['root_order']}, axis {info['root_axis']}"
-        ),
-        (
-            f"units         mass {u.get('mass')}, length {u.get('length')}, angle {u.get('angle')}"
-            f"  ->  {info['scale_m_per_unit']:.6g} m per length unit"
-        ),
-        f"rest height   {info['rest_height_m']:.3f} m",
-    ]
+    if info.get("format") == "bvh":
+        lines = [
+            f"skeleton      {info['skeleton']}  ({info['asf']}, BVH)",
+            f"joints        {info['joints']} ({info['dof']} channels, {info['rotational_dof']} rotational)",
+            (
+                f"units         {info['length_unit']}: {info['scale_m_per_unit']:.6g} m per unit "
+                f"({info['scale_from']}; override with --scale)"
+            ),
+        ]
+    else:
+        lines = [
+            f"skeleton      {info['skeleton']}  ({info['asf']})",
+            f"bones         {info['bones']} (root included; {info['bones_with_dof']} bones with dof)",
+            (
+                f"dof           {info['dof']} channels ({info['rotational_dof']} rotational), root order "
+                f"{info['root_order']}, axis {info['root_axis']}"
+            ),
+            (
+                f"units         mass {u.get('mass')}, length {u.get('length')}, angle {u.get('angle')}"
+                f"  ->  {info['scale_m_per_unit']:.6g} m per length unit"
+            ),
+        ]
+    lines.append(f"rest height   {info['rest_height_m']:.3f} m")
     if "frames" in info:
         lines += [
             f"motion        {info['amc']}",
@@ -84,5 +129,7 @@ def run(args: argparse.Namespace) -> int:
             ),
             f"duration      {info['duration_s']:.3f} s at {info['fps']:g} fps",
         ]
+    if "joint_map_table" in info:
+        lines += ["", "joint map (SMPL joint <- bone)", info["joint_map_table"]]
     print("\n".join(lines))
     return 0

@@ -30,8 +30,8 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", help="ASF skeleton file")
-    parser.add_argument("amc", help="AMC motion file")
+    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh")
+    parser.add_argument("amc", nargs="?", help="AMC motion file (none for a .bvh)")
     parser.add_argument("-m", "--model", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip
@@ -90,7 +90,13 @@ def run(args: argparse.Namespace) -> int:
     except ImportError:  # progress bar is optional
         tqdm = None
 
-    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps)
+    from ..bvh import is_bvh
+    from ..errors import UsageError
+
+    if args.amc is None and not is_bvh(args.asf):
+        raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh file")
+    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps,
+                       joint_map=getattr(args, "joint_map", None))  # fmt: skip
     seq = MotionSequence.from_trial(trial)
     skeleton = bool(args.skeleton)
     if trial.message:

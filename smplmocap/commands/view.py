@@ -65,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
     require_pygame()  # say what to install before spending time loading the trial
     if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
         raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
-    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps)
+    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps,
+                       joint_map=getattr(args, "joint_map", None))  # fmt: skip
     if trial.message:
         _status(f"smplmocap view: {trial.message}")
     seq = MotionSequence.from_trial(trial)
