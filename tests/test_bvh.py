@@ -1,0 +1,396 @@
+"""BVH reader (smplmocap.bvh): an FK written here from the BVH definition, hand-built files with
+CRLF, tabs, exponents and odd names, located errors, the writer round trip, automatic joint
+maps, and every real BVH file in the shared data converted to SMPL."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from smplmocap.asf_amc import forward_kinematics as acclaim_fk
+from smplmocap.bvh import BVHParseError, detect_scale, read_bvh
+from smplmocap.errors import RetargetError
+from smplmocap.mocap import forward_kinematics
+
+TEXT = (
+    "HIERARCHY\r\n"
+    "ROOT mixamorig7:Hips\r\n{\r\n"
+    "\tOFFSET 0 1.0e0 0\r\n"
+    "\tCHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation\r\n"
+    "\tJOINT Left Up Leg\r\n\t{\r\n"
+    "\t\tOFFSET 0.1 -0.05 0\r\n"
+    "\t\tCHANNELS 2 Xrotation Zrotation\r\n"
+    "\t\tJOINT knee {\r\n"
+    "\t\t\tOFFSET 0 -4.5E-1 0\r\n"
+    "\t\t\tCHANNELS 4 Zrotation Yposition Xrotation Yrotation\r\n"
+    "\t\t\tEnd Site\r\n\t\t\t{\r\n\t\t\t\tOFFSET 0 -0.4 0\r\n\t\t\t}\r\n"
+    "\t\t}\r\n"
+    "\t}\r\n"
+    "\tJOINT chest\r\n\t{\r\n"
+    "\t\tOFFSET 0 0.3 0\r\n"
+    "\t\tCHANNELS 0\r\n"
+    "\t\tEnd Site\r\n\t\t{\r\n\t\t\tOFFSET 0 0.2 0\r\n\t\t}\r\n"
+    "\t}\r\n"
+    "}\r\n"
+    "MOTION\r\n"
+    "Frames:\t3\r\n"
+    "Frame Time: 0.04\r\n"
+)
+
+
+def _rows(rng: np.random.Generator, n: int) -> np.ndarray:
+    return np.round(rng.uniform(-90, 90, (n, 12)), 4)
+
+
+def _text(values: np.ndarray) -> str:
+    return TEXT + "".join(" ".join(f"{v:.6e}" for v in row) + "\r\n" for row in values)
+
+
+def reference_positions(values: np.ndarray) -> np.ndarray:
+    """FK straight from the BVH definition for TEXT: local = T(offset) T(pos) R(channels, left
+    to right), world = parent @ local; one frame at a time with 4x4 matrices."""
+    out = []
+    offsets = {0: [0, 1, 0], 1: [0.1, -0.05, 0], 2: [0, -0.45, 0], 3: [0, 0.3, 0]}
+    parent = {0: -1, 1: 0, 2: 1, 3: 0}
+    for row in values:
+        chans = {
+            0: [("Xp", row[0]), ("Yp", row[1]), ("Zp", row[2]), ("Yr", row[3]), ("Xr", row[4]), ("Zr", row[5])],
+            1: [("Xr", row[6]), ("Zr", row[7])],
+            2: [("Zr", row[8]), ("Yp", row[9]), ("Xr", row[10]), ("Yr", row[11])],
+            3: [],
+        }  # fmt: skip
+        world = {}
+        for j in range(4):
+            T = np.eye(4)
+            T[:3, 3] = offsets[j]
+            R = np.eye(3)
+            for name, v in chans[j]:
+                if name[1] == "p":
+                    T[:3, 3] += np.eye(3)["XYZ".index(name[0])] * v
+                else:
+                    R = R @ Rotation.from_euler(name[0].lower(), v, degrees=True).as_matrix()
+            L = T.copy()
+            L[:3, :3] = R
+            world[j] = L if parent[j] < 0 else world[parent[j]] @ L
+        out.append([world[j][:3, 3] for j in range(4)])
+    return np.array(out)
+
+
+def test_reader_layout_names_and_rate():
+    b = read_bvh(_text(np.zeros((3, 12))))
+    assert b.names == ("mixamorig7:Hips", "Left Up Leg", "knee", "chest")
+    assert b.parents.tolist() == [-1, 0, 1, 0]
+    assert b.channels[2] == ("Zrotation", "Yposition", "Xrotation", "Yrotation")
+    assert b.num_frames == 3 and b.fps == pytest.approx(25.0)
+    assert np.allclose(b.end_sites[2], [0, -0.4, 0]) and np.isnan(b.end_sites[1, 0])
+
+
+def test_fk_matches_definition_both_paths():
+    vals = _rows(np.random.default_rng(0), 3)
+    b = read_bvh(_text(vals))
+    ref = reference_positions(vals)
+    _, starts, _ = forward_kinematics(b.to_capture(1.0))
+    assert np.abs(starts - ref).max() < 1e-9
+    skel, motion = b.to_acclaim(1.0)
+    fk = acclaim_fk(skel, motion)
+    glob, _, _ = forward_kinematics(b.to_capture(1.0))
+    # a bone ends at its primary child (the knee moved by its Yposition channel: at its End Site)
+    chest_end = ref[:, 3] + glob[:, 3] @ np.array([0, 0.2, 0])
+    assert np.abs(fk.positions[:, skel.bone_index("chest")] - chest_end).max() < 1e-9
+    knee_end = ref[:, 2] + glob[:, 2] @ np.array([0, -0.4, 0])
+    assert np.abs(fk.positions[:, skel.bone_index("knee")] - knee_end).max() < 1e-9
+    for j, name in enumerate(b.names):
+        assert np.abs(fk.glob_rotmats[:, skel.bone_index(name)] - glob[:, j]).max() < 1e-9
+
+
+@pytest.mark.parametrize(
+    "mutate, line, match",
+    [
+        (lambda r: r[:1] + [r[1].rsplit(" ", 1)[0]] + r[2:], 33, "has 11 values"),
+        (lambda r: r[:1] + [r[1] + " 1"] + r[2:], 33, "has 13 values"),
+        (lambda r: r[:2] + [r[2].rsplit(" ", 3)[0]], 34, "short frame has 9 values"),
+        (lambda r: r[:2], 33, "only 2 frame lines"),
+        (lambda r: r + [r[0]], 35, "extra line"),
+        (lambda r: [r[0].replace(r[0].split()[4], "nan", 1)] + r[1:], 32, "non-finite"),
+        (lambda r: [r[0].replace(r[0].split()[4], "1.2.3", 1)] + r[1:], 32, "non-numeric"),
+    ],
+)  # fmt: skip
+def test_frame_errors_name_file_and_line(tmp_path, mutate, line, match):
+    rows = [" ".join(f"{v:.6e}" for v in row) for row in _rows(np.random.default_rng(1), 3)]
+    p = tmp_path / "bad.bvh"
+    p.write_text(TEXT + "\n".join(mutate(rows)) + "\n", newline="")
+    with pytest.raises(BVHParseError, match=match) as ei:
+        read_bvh(p)
+    assert str(ei.value).startswith(f"{p}:{line}:"), str(ei.value)
+
+
+def test_hierarchy_errors(tmp_path):
+    p = tmp_path / "bad.bvh"
+    p.write_text(_text(np.zeros((3, 12))).replace("OFFSET 0.1 -0.05 0", "OFFSET 0.1 inf 0"))
+    with pytest.raises(BVHParseError, match="non-finite") as ei:
+        read_bvh(p)
+    assert str(ei.value).startswith(f"{p}:8:")
+    p.write_text(_text(np.zeros((3, 12))).replace("Frame Time: 0.04", "Frame Time: 0"))
+    with pytest.raises(BVHParseError, match="Frame Time"):
+        read_bvh(p)
+
+
+def test_writer_round_trip_and_export_reads_back(tmp_path):
+    """read(write(motion)) -> the same SMPL motion: the SMPL BVH's own joints drive SMPL."""
+    from test_export_support import real_motion
+
+    from smplmocap.export import bvh_text
+    from smplmocap.pipeline import read_motion, retarget_motion
+
+    motion, model = real_motion(max_frames=60)
+    text = bvh_text(motion, model, frames="0:60")
+    b = read_bvh(text)
+    # values as written (6 decimals) read back exactly
+    again = read_bvh(text.replace("\n", "\r\n"))
+    assert np.abs(again.values - b.values).max() < 1e-6
+    p = tmp_path / "x.bvh"
+    p.write_text(text)
+    back = retarget_motion(read_motion(p, None, scale=1.0), model, fit_shape=False)
+    ref = Rotation.from_rotvec(np.asarray(motion.pose[:60], float).reshape(-1, 3))
+    got = Rotation.from_rotvec(np.asarray(back.pose, float).reshape(-1, 3))
+    err = np.degrees((ref.inv() * got).magnitude()).reshape(60, 24)
+    # the limbs come back; the torso, collars and hands do not yet (the imitator's aimed and
+    # inherited torso alignment is tuned for CMU's rest pose, not SMPL's own)
+    from smplmocap.imitator import LIMB_JOINTS
+    from smplmocap.smpl_model import SMPL_JOINT_NAMES
+
+    limbs = [list(SMPL_JOINT_NAMES).index(n) for n in LIMB_JOINTS]
+    assert err[:, limbs].mean() < 2.0, err.mean(axis=0)
+
+
+# ---------------------------------------------------------------------------------- joint maps
+
+
+def test_cmu_asf_gets_todays_cmu_map():
+    from smplmocap.asf_amc import read_asf
+    from smplmocap.imitator import CMU_JOINT_MAP
+    from smplmocap.joint_map import auto_joint_map
+    from smplmocap.samples import sample_asf
+
+    assert auto_joint_map(read_asf(sample_asf())).joint_map == CMU_JOINT_MAP
+
+
+def _humanoid_bvh(names: dict[str, str], prefix: str = "") -> str:
+    """A T-pose humanoid (Y-up, facing +z) with the given names for the canonical joints."""
+    tree = [
+        ("hips", None, (0, 1.0, 0)),
+        ("spine", "hips", (0, 0.1, 0)), ("chest", "spine", (0, 0.15, 0)),
+        ("neck", "chest", (0, 0.25, 0)), ("head", "neck", (0, 0.1, 0)),
+        ("lcollar", "chest", (0.03, 0.2, 0)), ("lshoulder", "lcollar", (0.14, 0, 0)),
+        ("lelbow", "lshoulder", (0.28, 0, 0)), ("lwrist", "lelbow", (0.25, 0, 0)),
+        ("rcollar", "chest", (-0.03, 0.2, 0)), ("rshoulder", "rcollar", (-0.14, 0, 0)),
+        ("relbow", "rshoulder", (-0.28, 0, 0)), ("rwrist", "relbow", (-0.25, 0, 0)),
+        ("lhip", "hips", (0.09, -0.05, 0)), ("lknee", "lhip", (0, -0.42, 0)),
+        ("lankle", "lknee", (0, -0.42, 0)), ("ltoe", "lankle", (0, -0.06, 0.12)),
+        ("rhip", "hips", (-0.09, -0.05, 0)), ("rknee", "rhip", (0, -0.42, 0)),
+        ("rankle", "rknee", (0, -0.42, 0)), ("rtoe", "rankle", (0, -0.06, 0.12)),
+    ]  # fmt: skip
+    kids: dict[str | None, list] = {}
+    for n, p, o in tree:
+        kids.setdefault(p, []).append((n, o))
+    lines = ["HIERARCHY"]
+
+    def emit(n, o, depth):
+        ind = "  " * depth
+        kw = "ROOT" if depth == 0 else "JOINT"
+        lines.append(f"{ind}{kw} {prefix}{names.get(n, n)}")
+        lines.append(f"{ind}{{")
+        lines.append(f"{ind}  OFFSET {o[0]} {o[1]} {o[2]}")
+        ch = (
+            "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+            if depth == 0
+            else "3 Zrotation Xrotation Yrotation"
+        )
+        lines.append(f"{ind}  CHANNELS {ch}")
+        if n not in kids:
+            lines.extend(
+                [f"{ind}  End Site", f"{ind}  {{", f"{ind}    OFFSET 0 0.05 0", f"{ind}  }}"]
+            )
+        for c, co in kids.get(n, []):
+            emit(c, co, depth + 1)
+        lines.append(f"{ind}}}")
+
+    emit("hips", (0, 1.0, 0), 0)
+    nch = 6 + 3 * (len(tree) - 1)
+    lines += ["MOTION", "Frames: 2", "Frame Time: 0.0333333"]
+    lines += [" ".join(["0"] * nch)] * 2
+    return "\n".join(lines) + "\n"
+
+
+MIXAMO = {
+    "hips": "Hips", "spine": "Spine", "chest": "Spine1", "neck": "Neck", "head": "Head",
+    "lcollar": "LeftShoulder", "lshoulder": "LeftArm", "lelbow": "LeftForeArm", "lwrist": "LeftHand",
+    "rcollar": "RightShoulder", "rshoulder": "RightArm", "relbow": "RightForeArm", "rwrist": "RightHand",
+    "lhip": "LeftUpLeg", "lknee": "LeftLeg", "lankle": "LeftFoot", "ltoe": "LeftToeBase",
+    "rhip": "RightUpLeg", "rknee": "RightLeg", "rankle": "RightFoot", "rtoe": "RightToeBase",
+}  # fmt: skip
+DAZ = {
+    "hips": "hip", "spine": "abdomen", "chest": "chest", "neck": "neck", "head": "head",
+    "lcollar": "lCollar", "lshoulder": "lShldr", "lelbow": "lForeArm", "lwrist": "lHand",
+    "rcollar": "rCollar", "rshoulder": "rShldr", "relbow": "rForeArm", "rwrist": "rHand",
+    "lhip": "lThigh", "lknee": "lShin", "lankle": "lFoot", "ltoe": "lToe",
+    "rhip": "rThigh", "rknee": "rShin", "rankle": "rFoot", "rtoe": "rToe",
+}  # fmt: skip
+XSENS = {
+    "hips": "Hips", "spine": "Chest", "chest": "Chest2", "neck": "Neck", "head": "Head",
+    "lcollar": "LeftCollar", "lshoulder": "LeftShoulder", "lelbow": "LeftElbow", "lwrist": "LeftWrist",
+    "rcollar": "RightCollar", "rshoulder": "RightShoulder", "relbow": "RightElbow", "rwrist": "RightWrist",
+    "lhip": "LeftHip", "lknee": "LeftKnee", "lankle": "LeftAnkle", "ltoe": "LeftToe",
+    "rhip": "RightHip", "rknee": "RightKnee", "rankle": "RightAnkle", "rtoe": "RightToe",
+}  # fmt: skip
+#: what each canonical joint of _humanoid_bvh should drive
+EXPECTED = {
+    "pelvis": "hips", "spine1": "spine", "spine3": "chest", "neck": "neck", "head": "head",
+    "left_collar": "lcollar", "left_shoulder": "lshoulder", "left_elbow": "lelbow", "left_wrist": "lwrist",
+    "right_collar": "rcollar", "right_shoulder": "rshoulder", "right_elbow": "relbow", "right_wrist": "rwrist",
+    "left_hip": "lhip", "left_knee": "lknee", "left_ankle": "lankle", "left_foot": "ltoe",
+    "right_hip": "rhip", "right_knee": "rknee", "right_ankle": "rankle", "right_foot": "rtoe",
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "names, prefix",
+    [
+        (MIXAMO, "mixamorig:"),
+        (MIXAMO, "mixamorig7:"),
+        (MIXAMO, "Character1_"),
+        (DAZ, ""),
+        (XSENS, ""),
+    ],
+)
+def test_auto_map_naming_schemes(names, prefix):
+    from smplmocap.joint_map import auto_joint_map
+
+    skel, _ = read_bvh(_humanoid_bvh(names, prefix)).to_acclaim(1.0)
+    got = auto_joint_map(skel).joint_map
+    for smpl, canon in EXPECTED.items():
+        assert got[smpl] == prefix + names[canon], smpl
+
+
+def test_overrides():
+    from smplmocap.joint_map import auto_joint_map
+
+    skel, _ = read_bvh(_humanoid_bvh(MIXAMO)).to_acclaim(1.0)
+    m = auto_joint_map(skel, {"left_foot": None, "neck": "Spine1"})
+    assert "left_foot" not in m.joint_map and m.how["neck"] == "override"
+
+
+def test_quadruped_is_refused_naming_the_joints():
+    from smplmocap.joint_map import auto_joint_map
+
+    text = _humanoid_bvh(MIXAMO)
+    # a four-legged body: the spine runs forward (+z), arms become front legs pointing down
+    for a, b in (("OFFSET 0 0.1 0", "OFFSET 0 0 0.1"), ("OFFSET 0 0.15 0", "OFFSET 0 0 0.3"),
+                 ("OFFSET 0 0.25 0", "OFFSET 0 0 0.25"), ("OFFSET 0.14 0 0", "OFFSET 0 -0.3 0"),
+                 ("OFFSET -0.14 0 0", "OFFSET 0 -0.3 0")):  # fmt: skip
+        text = text.replace(a, b)
+    skel, _ = read_bvh(text).to_acclaim(1.0)
+    with pytest.raises(RetargetError, match="not a humanoid.*left_hip"):
+        auto_joint_map(skel)
+
+
+# ---------------------------------------------------------------------------------- real files
+
+REAL = [
+    "cmu_cgspeed_example.bvh",
+    "cmu_jumping_jacks.bvh",
+    "mixamo_test_freebvh.bvh",
+    "motionbuilder_walk.bvh",
+    "mocapbank_test.bvh",
+]
+
+
+@pytest.mark.parametrize("name", REAL)
+def test_real_bvh_converts(shared_data, name):
+    from smplmocap.imitator import fidelity, smpl_joints
+    from smplmocap.pipeline import load_trial
+
+    path = shared_data / "bvh" / name
+    b = read_bvh(path)
+    scale, _ = detect_scale(b)
+    trial = load_trial(path)
+    assert trial.smpl is not None, trial.message
+    smpl, model = trial.smpl, trial.model
+    rep = fidelity(trial.skeleton, trial.motion, smpl, model)
+    assert not rep.any_nan and rep.flips == 0
+    assert rep.limb_direction_mean <= 2.0
+    joints = smpl_joints(model, smpl.pose, smpl.betas, smpl.trans)  # (F, 24, 3)
+    # limb directions against the FK written here from the BVH definition
+    ref = _definition_fk(b) * scale  # (F, J, 3)
+    jm = smpl.extra["joint_map"]
+    prim = b.primary_children()
+    errs = []
+    for smpl_j, child in (("left_hip", "left_knee"), ("right_hip", "right_knee"),
+                          ("left_knee", "left_ankle"), ("right_knee", "right_ankle"),
+                          ("left_shoulder", "left_elbow"), ("right_shoulder", "right_elbow"),
+                          ("left_elbow", "left_wrist"), ("right_elbow", "right_wrist")):  # fmt: skip
+        j = b.index(jm[smpl_j])
+        cap = ref[:, prim[j]] - ref[:, j]
+        ours = joints[:, model_index(child)] - joints[:, model_index(smpl_j)]
+        cos = np.sum(cap * ours, -1) / np.linalg.norm(cap, axis=-1) / np.linalg.norm(ours, axis=-1)
+        errs.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    assert np.mean(errs) <= 2.0
+    # stands up (Y-up), plausible stature, pelvis follows the root
+    rest = model.rest_joints(smpl.betas)
+    stature = float(
+        np.ptp(
+            np.asarray(
+                model.rest_vertices(smpl.betas) if hasattr(model, "rest_vertices") else rest
+            )[:, 1]
+        )
+    )
+    head_up = joints[:, model_index("head"), 1] - joints[:, 0, 1]
+    assert np.median(head_up) > 0.3
+    assert 1.4 <= stature <= 2.1 or 1.4 <= _capture_stature(ref) <= 2.1
+    root = ref[:, 0]
+    pelvis = joints[:, 0]
+    dist = np.linalg.norm(pelvis - root, axis=-1)
+    assert dist.max() < 0.25 and np.ptp(dist) < 0.1
+
+
+def _capture_stature(pos: np.ndarray) -> float:
+    return float(np.ptp(pos[0, :, 1]))
+
+
+def model_index(name: str) -> int:
+    from smplmocap.smpl_model import SMPL_JOINT_NAMES
+
+    return list(SMPL_JOINT_NAMES).index(name)
+
+
+def _definition_fk(b) -> np.ndarray:
+    """(F, J, 3) joint positions by the BVH definition, frame by frame, file units."""
+    F, J = b.num_frames, len(b.names)
+    out = np.zeros((F, J, 3))
+    col = 0
+    cols = []
+    for ch in b.channels:
+        cols.append(list(range(col, col + len(ch))))
+        col += len(ch)
+    R = np.zeros((F, J, 3, 3))
+    for j in range(J):
+        t = np.tile(b.offsets[j], (F, 1))
+        rot = np.tile(np.eye(3), (F, 1, 1))
+        for c, k in zip(b.channels[j], cols[j]):
+            if c.endswith("position"):
+                t[:, "XYZ".index(c[0])] += b.values[:, k]
+            else:
+                rot = (
+                    rot
+                    @ Rotation.from_euler(
+                        c[0].lower(), b.values[:, k, None], degrees=True
+                    ).as_matrix()
+                )
+        p = b.parents[j]
+        if p < 0:
+            R[:, j], out[:, j] = rot, t
+        else:
+            R[:, j] = R[:, p] @ rot
+            out[:, j] = out[:, p] + np.einsum("fij,fj->fi", R[:, p], t)
+    return out
