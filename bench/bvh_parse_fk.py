@@ -1,0 +1,78 @@
+"""BVH parse + forward kinematics: smplmocap against bvhio (PyPI), same files, same run.
+
+Usage: PYTHONPATH=. python bench/bvh_parse_fk.py [FILES...] (default: ../shared/data/bvh/*.bvh)
+Prints the CPU, then per file the median of 7 runs of (parse, parse + world positions of every
+joint in every frame) for both libraries and the ratio.
+"""
+
+from __future__ import annotations
+
+import glob
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def _median(fn, n: int = 7) -> float:
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def ours(path: str, fk: bool) -> None:
+    from smplmocap.asf_amc import forward_kinematics
+    from smplmocap.bvh import read_bvh
+
+    b = read_bvh(path)
+    if fk:
+        skel, motion = b.to_acclaim(1.0)
+        forward_kinematics(skel, motion)
+
+
+def theirs(path: str, fk: bool) -> None:
+    import bvhio
+
+    if not fk:
+        bvhio.readAsBvh(path)
+        return
+    root = bvhio.readAsHierarchy(path)
+    joints = root.layout()
+    for f in range(len(root.Keyframes)):
+        root.loadPose(f)
+        for j, _, _ in joints:
+            _ = j.PositionWorld
+
+
+def main(argv: list[str]) -> int:
+    files = argv or sorted(
+        glob.glob(str(Path(__file__).resolve().parents[2] / "shared/data/bvh/*.bvh"))
+    )
+    print(f"CPU: {_cpu()}; Python {platform.python_version()}")
+    print(
+        f"{'file':<28}{'ours parse':>11}{'bvhio parse':>12}{'ratio':>7}{'ours +FK':>10}{'bvhio +FK':>11}{'ratio':>8}"
+    )
+    for f in files:
+        o_p, t_p = _median(lambda: ours(f, False)), _median(lambda: theirs(f, False))
+        o_f, t_f = _median(lambda: ours(f, True)), _median(lambda: theirs(f, True), 3)
+        print(f"{Path(f).name:<28}{o_p*1e3:9.1f}ms{t_p*1e3:10.1f}ms{t_p/o_p:6.1f}x"
+              f"{o_f*1e3:8.1f}ms{t_f*1e3:9.1f}ms{t_f/o_f:7.1f}x")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
