@@ -67,8 +67,10 @@ def main(argv: list[str]) -> int:
         f"{'file':<28}{'ours parse':>11}{'bvhio parse':>12}{'ratio':>7}{'ours +FK':>10}{'bvhio +FK':>11}{'ratio':>8}"
     )
     for f in files:
-        o_p, t_p = _median(lambda: ours(f, False)), _median(lambda: theirs(f, False))
-        o_f, t_f = _median(lambda: ours(f, True)), _median(lambda: theirs(f, True), 3)
+        o_p = _median(lambda f=f: ours(f, False))
+        t_p = _median(lambda f=f: theirs(f, False))
+        o_f = _median(lambda f=f: ours(f, True))
+        t_f = _median(lambda f=f: theirs(f, True), 3)
         print(f"{Path(f).name:<28}{o_p*1e3:9.1f}ms{t_p*1e3:10.1f}ms{t_p/o_p:6.1f}x"
               f"{o_f*1e3:8.1f}ms{t_f*1e3:9.1f}ms{t_f/o_f:7.1f}x")  # fmt: skip
     return 0
