@@ -381,6 +381,9 @@ class Imitator:
     joint_map : SMPL joint name -> ASF bone name (default :data:`CMU_JOINT_MAP`); SMPL joints
         left out keep a zero relative rotation. hinges : SMPL joint -> SMPL flexion axis
         (default :data:`CMU_HINGES`); scale : metres per ASF length unit (default the skeleton's).
+        hinge_frame : where the capture's flexion axis is: ``"axes"`` its bone's first axis
+        (Acclaim ``C_b[:, 0]``), ``"world"`` the SMPL hinge axis itself (a BVH capture, whose
+        rest pose is in the world frame).
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
 
@@ -397,6 +400,7 @@ class Imitator:
         aim_limit: Mapping[str, float] | None = None,
         inherit: Sequence[str] | None = None,
         scale: float | None = None,
+        hinge_frame: str = "axes",
     ) -> None:
         self.skeleton = skeleton
         self.model = model
@@ -407,6 +411,9 @@ class Imitator:
         self.aim_limit = dict(AIM_LIMIT_DEG if aim_limit is None else aim_limit)
         self.inherit = tuple(INHERIT_JOINTS if inherit is None else inherit)
         self.scale = float(skeleton.scale if scale is None else scale)
+        if hinge_frame not in ("axes", "world"):
+            raise ValueError(f"hinge_frame must be 'axes' or 'world', got {hinge_frame!r}")
+        self.hinge_frame = hinge_frame
         names = _model_joint_names(model)
         self.joint_names = names
         self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
@@ -554,9 +561,11 @@ class Imitator:
                 continue
             hinge = self.hinges.get(names[k])
             if hinge is not None:
-                A[k] = align_frames(
-                    dirs[k], bone.direction, np.asarray(hinge, np.float64), bone.C[:, 0]
-                )
+                h = np.asarray(hinge, np.float64)
+                # Acclaim: the bone's rx axis is its flexion axis; a BVH rest pose shares the
+                # world frame with SMPL's (T-pose facing +z), so the same world axis is
+                ref = bone.C[:, 0] if self.hinge_frame == "axes" else h
+                A[k] = align_frames(dirs[k], bone.direction, h, ref)
             else:
                 A[k] = align_frames(dirs[k], bone.direction)
         aim = [k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of]

@@ -286,6 +286,11 @@ def auto_joint_map(
     joints that found no match.
     """
     tree = _Tree(skeleton)
+    from .smpl_model import SMPL_JOINT_NAMES
+
+    if set(SMPL_JOINT_NAMES) <= set(tree.names):  # SMPL's own skeleton (this package's BVH export)
+        found_smpl = {k: (tree.names.index(k), 1.0, "name") for k in SMPL_JOINT_NAMES}
+        return _finish(skeleton, tree, found_smpl, overrides, [])
     found: dict[str, tuple[int, float, str]] = {"pelvis": (0, 1.0, "topology")}
     taken: set[int] = {0}
     for side, prefix in (("L", "left_"), ("R", "right_")):
@@ -360,6 +365,17 @@ def auto_joint_map(
                 if cos > -0.5:
                     reasons.append(f"its {p}leg does not run against its spine (cos {cos:.2f})")
                     found.pop(p + "hip", None)
+    return _finish(skeleton, tree, found, overrides, reasons)
+
+
+def _finish(
+    skeleton: Any,
+    tree: _Tree,
+    found: dict[str, tuple[int, float, str]],
+    overrides: Mapping[str, str | None] | None,
+    reasons: list[str],
+) -> JointMapping:
+    """Apply the overrides, check the required joints, order by SMPL joint."""
     joint_map = {k: tree.names[v[0]] for k, v in found.items()}
     confidence = {k: v[1] for k, v in found.items()}
     how = {k: v[2] for k, v in found.items()}

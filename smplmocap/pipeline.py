@@ -147,6 +147,8 @@ def retarget_motion(
     from .imitator import Imitator
 
     overrides = imitator_options.pop("joint_map_overrides", None)
+    if getattr(motion, "bvh", None) is not None:
+        imitator_options.setdefault("hinge_frame", "world")
     if imitator_options.get("joint_map") is None:
         imitator_options.pop("joint_map", None)
         jm = _default_joint_map(motion.skeleton, overrides)

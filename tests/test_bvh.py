@@ -141,7 +141,8 @@ def test_writer_round_trip_and_export_reads_back(tmp_path):
     from test_export_support import real_motion
 
     from smplmocap.export import bvh_text
-    from smplmocap.pipeline import read_motion, retarget_motion
+    from smplmocap.imitator import Imitator
+    from smplmocap.pipeline import choose_joint_map, read_motion
 
     motion, model = real_motion(max_frames=60)
     text = bvh_text(motion, model, frames="0:60")
@@ -151,19 +152,15 @@ def test_writer_round_trip_and_export_reads_back(tmp_path):
     assert np.abs(again.values - b.values).max() < 1e-6
     p = tmp_path / "x.bvh"
     p.write_text(text)
-    back = retarget_motion(read_motion(p, None, scale=1.0), model, fit_shape=False)
+    read = read_motion(p, None, scale=1.0)
+    imitator = Imitator(read.skeleton, model, joint_map=choose_joint_map(read.skeleton),
+                        hinge_frame="world")  # fmt: skip
+    back = imitator.retarget(read, betas=motion.betas)
     ref = Rotation.from_rotvec(np.asarray(motion.pose[:60], float).reshape(-1, 3))
     got = Rotation.from_rotvec(np.asarray(back.pose, float).reshape(-1, 3))
     err = np.degrees((ref.inv() * got).magnitude()).reshape(60, 24)
-    # the legs come back; arms, torso, collars and hands are off by up to 14 degrees (twist
-    # references of the arms and the aimed torso alignment are tuned for CMU's rest pose)
-    from smplmocap.smpl_model import SMPL_JOINT_NAMES
-
-    legs = [
-        list(SMPL_JOINT_NAMES).index(n)
-        for n in ("left_hip", "right_hip", "left_knee", "right_knee")
-    ]
-    assert err[:, legs].mean() < 2.0, err.mean(axis=0)
+    assert err.max() < 0.01, err.max(axis=0)
+    assert np.abs(back.trans - motion.trans[:60]).max() < 1e-4
 
 
 # ---------------------------------------------------------------------------------- joint maps
