@@ -382,8 +382,9 @@ class Imitator:
         left out keep a zero relative rotation. hinges : SMPL joint -> SMPL flexion axis
         (default :data:`CMU_HINGES`); scale : metres per ASF length unit (default the skeleton's).
         hinge_frame : where the capture's flexion axis is: ``"axes"`` its bone's first axis
-        (Acclaim ``C_b[:, 0]``), ``"world"`` the SMPL hinge axis itself (a BVH capture, whose
-        rest pose is in the world frame).
+        (Acclaim ``C_b[:, 0]``); ``"world"`` the SMPL hinge axis itself (a rest pose in SMPL's
+        own frame); ``"motion"`` measured from the motion by :func:`capture_hinge_axes` (BVH,
+        whose joints have no axes), the SMPL axis where the motion does not show it.
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
 
@@ -411,9 +412,14 @@ class Imitator:
         self.aim_limit = dict(AIM_LIMIT_DEG if aim_limit is None else aim_limit)
         self.inherit = tuple(INHERIT_JOINTS if inherit is None else inherit)
         self.scale = float(skeleton.scale if scale is None else scale)
-        if hinge_frame not in ("axes", "world"):
-            raise ValueError(f"hinge_frame must be 'axes' or 'world', got {hinge_frame!r}")
+        if hinge_frame not in ("axes", "world", "motion"):
+            raise ValueError(
+                f"hinge_frame must be 'axes', 'world' or 'motion', got {hinge_frame!r}"
+            )
         self.hinge_frame = hinge_frame
+        #: SMPL joint -> the capture's flexion axis (rest frame), set from the motion
+        #: (``hinge_frame="motion"``, in :meth:`retarget_fk`)
+        self.capture_hinges: dict[str, NDArray[np.float64]] = {}
         names = _model_joint_names(model)
         self.joint_names = names
         self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
@@ -564,7 +570,10 @@ class Imitator:
                 h = np.asarray(hinge, np.float64)
                 # Acclaim: the bone's rx axis is its flexion axis; a BVH rest pose shares the
                 # world frame with SMPL's (T-pose facing +z), so the same world axis is
-                ref = bone.C[:, 0] if self.hinge_frame == "axes" else h
+                if self.hinge_frame == "axes":
+                    ref = bone.C[:, 0]
+                else:
+                    ref = self.capture_hinges.get(names[k], h)
                 A[k] = align_frames(dirs[k], bone.direction, h, ref)
             else:
                 A[k] = align_frames(dirs[k], bone.direction)
@@ -661,6 +670,8 @@ class Imitator:
         W = np.asarray(fk.glob_rotmats, np.float64)  # (F, B, 3, 3)
         F = W.shape[0]
         nj = len(self.joint_names)
+        if self.hinge_frame == "motion":
+            self.capture_hinges = capture_hinge_axes(self, W)
         A = self.align_rotmats(beta)  # (24, 3, 3)
         glob = np.empty((F, nj, 3, 3))  # (F, 24, 3, 3) G_k
         for k in range(nj):
@@ -724,6 +735,59 @@ class Imitator:
             f"Imitator(skeleton={getattr(self.skeleton, 'name', '?')}, model={_model_name(self.model)}, "
             f"mapped={len(self.bone_of)}/24)"
         )
+
+
+#: limb hinges measured from the motion: (SMPL joints that take the axis, the upper bone's
+#: joint, the lower bone's joint); the knee's axis serves hip, knee and ankle (in CMU's ASF
+#: femur, tibia and foot share their first axis), the elbow's shoulder and elbow
+HINGE_CHAINS: tuple[tuple[tuple[str, ...], str, str], ...] = (
+    (("left_hip", "left_knee", "left_ankle"), "left_hip", "left_knee"),
+    (("right_hip", "right_knee", "right_ankle"), "right_hip", "right_knee"),
+    (("left_shoulder", "left_elbow"), "left_shoulder", "left_elbow"),
+    (("right_shoulder", "right_elbow"), "right_shoulder", "right_elbow"),
+)
+
+#: least flexion range (degrees, 5th to 95th percentile) for a hinge axis to be measured
+HINGE_MIN_RANGE_DEG = 10.0
+
+
+def capture_hinge_axes(
+    imitator: Imitator, glob_rotmats: ArrayLike
+) -> dict[str, NDArray[np.float64]]:
+    """SMPL joint -> the capture's flexion axis of its limb, in the rest frame, from the motion.
+
+    For knee and elbow the lower bone's direction, seen from the upper bone
+    (``W_upper^T W_lower d_lower`` over frames), sweeps a plane as the joint bends; its normal
+    (the smallest singular vector) is the hinge axis, signed so that bending turns positively
+    about it (SMPL's convention: the knee bends back, the elbow forward). A limb whose joint
+    bends less than :data:`HINGE_MIN_RANGE_DEG` gives no axis.
+    glob_rotmats : (F, B, 3, 3) the capture's bone world rotations.
+    """
+    W = np.asarray(glob_rotmats, np.float64)
+    names = imitator.joint_names
+    bones = imitator.skeleton.bones
+    out: dict[str, NDArray[np.float64]] = {}
+    for joints, upper, lower in HINGE_CHAINS:
+        ku, kl = names.index(upper), names.index(lower)
+        if ku not in imitator.bone_of or kl not in imitator.bone_of:
+            continue
+        bu, bl = imitator.bone_of[ku], imitator.bone_of[kl]
+        du = np.asarray(bones[bu].direction, np.float64)
+        dl = np.asarray(bones[bl].direction, np.float64)
+        if bones[bu].length <= 0 or bones[bl].length <= 0:
+            continue
+        rel = np.swapaxes(W[:, bu], -1, -2) @ W[:, bl]  # (F, 3, 3)
+        d = rel @ dl  # (F, 3) lower bone direction in the upper bone's rest frame
+        bend = _angles_deg(np.broadcast_to(du, d.shape), d)
+        if d.shape[0] < 3 or np.percentile(bend, 95) - np.percentile(bend, 5) < HINGE_MIN_RANGE_DEG:
+            continue
+        axis = np.linalg.svd(d, full_matrices=False)[2][-1]  # normal of the swept plane
+        turn = np.cross(np.broadcast_to(du, d.shape), d) @ axis  # (F,) signed bending
+        if float(np.sum(turn)) < 0:
+            axis = -axis
+        for j in joints:
+            out[j] = axis
+    return out
 
 
 def _model_joint_names(model) -> list[str]:

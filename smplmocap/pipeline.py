@@ -115,16 +115,15 @@ def choose_joint_map(skeleton: Any, overrides: Any = None) -> dict[str, str]:
 
 
 def _default_joint_map(skeleton: Any, overrides: Any) -> dict[str, str] | None:
-    """The automatic map; for an ASF skeleton it cannot map, None (the imitator's CMU map,
-    whose error names the bones it lacks)."""
-    try:
-        return choose_joint_map(skeleton, overrides)
-    except RetargetError:
-        if overrides is None and not str(getattr(skeleton, "path", "") or "").lower().endswith(
-            ".bvh"
-        ):
-            return None
-        raise
+    """The automatic map, except for a CMU skeleton (one with most of ``CMU_JOINT_MAP``'s
+    bones): None, the imitator's CMU map as before, whose error names a bone it lacks."""
+    from .imitator import CMU_JOINT_MAP
+
+    names = {b.name for b in skeleton.bones}
+    cmu = sum(b in names for b in CMU_JOINT_MAP.values()) >= len(CMU_JOINT_MAP) - 4
+    if overrides is None and cmu:
+        return None
+    return choose_joint_map(skeleton, overrides)
 
 
 def retarget_motion(
@@ -147,13 +146,21 @@ def retarget_motion(
     from .imitator import Imitator
 
     overrides = imitator_options.pop("joint_map_overrides", None)
-    if getattr(motion, "bvh", None) is not None:
-        imitator_options.setdefault("hinge_frame", "world")
     if imitator_options.get("joint_map") is None:
         imitator_options.pop("joint_map", None)
         jm = _default_joint_map(motion.skeleton, overrides)
         if jm is not None:
             imitator_options["joint_map"] = jm
+    if getattr(motion, "bvh", None) is not None:
+        # a BVH joint has no axes: its flexion axes are measured from the motion, except on
+        # SMPL's own skeleton (this package's export), whose rest frame is SMPL's
+        jm = imitator_options.get("joint_map") or {}
+        own = bool(jm) and all(k == v for k, v in jm.items())
+        imitator_options.setdefault("hinge_frame", "world" if own else "motion")
+        if own:  # the rotations are SMPL's already: no alignment whatever the fitted shape
+            imitator_options.setdefault("orient", tuple(jm))
+            imitator_options.setdefault("aim", ())
+            imitator_options.setdefault("inherit", ())
     imitator = Imitator(motion.skeleton, resolve_model(model), scale=scale, **imitator_options)
     return imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
 

@@ -393,3 +393,75 @@ def _definition_fk(b) -> np.ndarray:
             R[:, j] = R[:, p] @ rot
             out[:, j] = out[:, p] + np.einsum("fij,fj->fi", R[:, p], t)
     return out
+
+
+# ---------------------------------------------------------------------------------- test pair
+
+
+def _asf_named_bvh(asf, amc, path) -> None:
+    """Write the trial as BVH with the ASF's bone names, independently of the package's writer:
+    a joint per bone at its start, OFFSET = the parent bone's rest vector (metres), the local
+    rotation ``W_parent^T W_bone`` as Z X Y Euler angles (BVH's left-to-right order)."""
+    from smplmocap.asf_amc import read_amc, read_asf
+
+    sk = read_asf(asf)
+    mo = read_amc(amc, sk)
+    fk = acclaim_fk(sk, mo)
+    seg = np.array([b.direction * b.length * sk.scale for b in sk.bones])
+    kids: dict[int, list[int]] = {i: [] for i in range(len(sk.bones))}
+    for i, p in enumerate(sk.parents.tolist()):
+        if p >= 0:
+            kids[p].append(i)
+    lines, order = ["HIERARCHY"], []
+
+    def emit(b: int, depth: int) -> None:
+        ind = "\t" * depth
+        order.append(b)
+        o = np.zeros(3) if depth == 0 else seg[sk.parents[b]]
+        chans = "6 Xposition Yposition Zposition" if depth == 0 else "3"
+        lines.extend([f"{ind}{'ROOT' if depth == 0 else 'JOINT'} {sk.bones[b].name}", ind + "{",
+                      f"{ind}\tOFFSET {o[0]:.9f} {o[1]:.9f} {o[2]:.9f}",
+                      f"{ind}\tCHANNELS {chans} Zrotation Xrotation Yrotation"])  # fmt: skip
+        if not kids[b]:
+            e = seg[b]
+            lines.extend([ind + "\tEnd Site", ind + "\t{", f"{ind}\t\tOFFSET {e[0]:.9f} {e[1]:.9f} {e[2]:.9f}", ind + "\t}"])  # fmt: skip
+        for c in kids[b]:
+            emit(c, depth + 1)
+        lines.append(ind + "}")
+
+    emit(0, 0)
+    W = fk.glob_rotmats
+    cols = [fk.positions[:, 0]]
+    for b in order:
+        p = sk.parents[b]
+        L = W[:, b] if p < 0 else np.swapaxes(W[:, p], -1, -2) @ W[:, b]
+        cols.append(Rotation.from_matrix(L).as_euler("ZXY", degrees=True))
+    vals = np.concatenate(cols, axis=1)
+    lines += ["MOTION", f"Frames: {len(vals)}", f"Frame Time: {1 / 120:.12f}"]
+    rows = [" ".join(f"{v:.9f}" for v in r) for r in vals]
+    path.write_text("\n".join(lines + rows) + "\n")
+
+
+def test_cmu_trial_as_asf_writer_bvh_and_independent_bvh_agree(tmp_path):
+    """The bundled CMU trial three ways: ASF/AMC, BVH from the package's writer (SMPL names),
+    BVH written here with ASF bone names; the three SMPL motions agree to 1 degree per joint."""
+    from smplmocap.cli import main
+    from smplmocap.samples import sample_amc, sample_asf
+    from smplmocap.smpl_motion import load_npz
+
+    asf, amc = sample_asf(), sample_amc()
+    assert main(["convert", str(asf), str(amc), "-o", str(tmp_path / "asf.npz")]) == 0
+    assert main(["export", str(asf), str(amc), "-o", str(tmp_path / "writer.bvh")]) == 0
+    _asf_named_bvh(asf, amc, tmp_path / "names.bvh")
+    for name in ("writer", "names"):
+        bvh = str(tmp_path / f"{name}.bvh")
+        assert main(["convert", bvh, "-o", str(tmp_path / f"{name}.npz")]) == 0
+    ref = load_npz(tmp_path / "asf.npz")
+    r0 = Rotation.from_rotvec(np.asarray(ref.pose, float).reshape(-1, 3))
+    for name in ("writer", "names"):
+        got = load_npz(tmp_path / f"{name}.npz")
+        assert got.num_frames == ref.num_frames and got.fps == pytest.approx(120.0, rel=1e-6)
+        r1 = Rotation.from_rotvec(np.asarray(got.pose, float).reshape(-1, 3))
+        err = np.degrees((r0.inv() * r1).magnitude()).reshape(ref.num_frames, 24)
+        assert err.max() <= 1.0, (name, err.max(axis=0).round(2))
+        assert np.abs(np.asarray(got.trans) - np.asarray(ref.trans)).max() < 0.01, name
