@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import LocatedError
 
@@ -32,10 +32,12 @@ __all__ = [
     "BVH",
     "UNIT_SCALES",
     "BVHParseError",
+    "Orientation",
     "bvh_joint_positions",
     "detect_scale",
     "is_bvh",
     "read_bvh",
+    "standardise",
 ]
 
 #: metres per file unit of the length units BVH files come in (``cmu``: the ASF unit of the
@@ -268,6 +270,105 @@ class BVH:
         )
         return skeleton, motion
 
+    # ------------------------------------------------------------------ frames and rests
+    def local_motion(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(F, J, 3, 3) local rotations and (F, J, 3) position-channel translations (file units)."""
+        from .kinematics import relative_from_global
+        from .mocap import forward_kinematics
+
+        cap = self.to_capture(1.0)
+        glob, _, _ = forward_kinematics(cap)
+        local = relative_from_global(glob, self.parents)
+        t = np.zeros((self.num_frames, len(self.names), 3))
+        col = 0
+        for j, ch in enumerate(self.channels):
+            for c in ch:
+                if c.endswith("position"):
+                    t[:, j, "XYZ".index(c[0])] = self.values[:, col]
+                col += 1
+        return local, t
+
+    def rebased(self, world: ArrayLike, rest: ArrayLike | None = None) -> BVH:
+        """The same motion in the world frame turned by ``world`` (3, 3), with each joint's frame
+        turned by the constant ``rest[j]`` (J, 3, 3; default ``world^T``: rest pose unchanged).
+
+        New world rotations ``G'_j = world G_j rest_j``, so locals ``R'_j = rest_p^T R_j rest_j``
+        (root: ``world R rest``), offsets and translations ``rest_p^T o_j`` (root: ``world o``),
+        End Sites ``rest_j^T e_j``. Channels become ``Zrotation Xrotation Yrotation`` (and
+        ``X/Y/Zposition`` on joints that had any).
+        ``rest = (world G(f))^T`` makes frame ``f``'s pose the rest pose.
+        """
+        from scipy.spatial.transform import Rotation
+
+        U = np.asarray(world, np.float64)
+        J = len(self.names)
+        K = np.broadcast_to(U.T, (J, 3, 3)) if rest is None else np.asarray(rest, np.float64)
+        local, t = self.local_motion()
+        par = self.parents
+        Kp = np.array([U.T if p < 0 else K[p] for p in par.tolist()])  # (J, 3, 3) parent's K
+        # root: K_parent^T = U; others: K_p^T
+        new_local = np.swapaxes(Kp, -1, -2)[None] @ local @ K[None]  # (F, J, 3, 3)
+        offsets = np.einsum("jki,jk->ji", Kp, self.offsets)  # K_p^T o
+        trans = np.einsum("jki,fjk->fji", Kp, t)
+        ends = np.einsum("jki,jk->ji", K, np.nan_to_num(self.end_sites))
+        ends[np.isnan(self.end_sites[:, 0])] = np.nan
+        channels, cols = [], []
+        with np.errstate(all="ignore"):
+            import warnings
+
+            with warnings.catch_warnings():  # gimbal lock: the angles still compose to R
+                warnings.simplefilter("ignore", UserWarning)
+                eul = Rotation.from_matrix(new_local.reshape(-1, 3, 3)).as_euler(
+                    "ZXY", degrees=True
+                )
+        eul = eul.reshape(self.num_frames, J, 3)
+        for j, ch in enumerate(self.channels):
+            has_pos = par[j] < 0 or any(c.endswith("position") for c in ch)
+            names = ("Xposition", "Yposition", "Zposition") if has_pos else ()
+            channels.append(names + ("Zrotation", "Xrotation", "Yrotation"))
+            if has_pos:
+                cols.append(trans[:, j])
+            cols.append(eul[:, j])
+        values = np.concatenate(cols, axis=1) if cols else self.values
+        return BVH(
+            names=self.names,
+            parents=self.parents,
+            offsets=offsets,
+            end_sites=ends,
+            channels=tuple(channels),
+            values=values,
+            frame_time=self.frame_time,
+            path=self.path,
+        )
+
+    def text(self, precision: int = 6) -> str:
+        """The capture as BVH text (tabs, ``precision`` decimals); :func:`read_bvh` reads it back."""
+        kids = self.children()
+        lines = ["HIERARCHY"]
+
+        def emit(j: int, depth: int) -> None:
+            ind = "\t" * depth
+            o = self.offsets[j]
+            lines.extend([
+                f"{ind}{'ROOT' if depth == 0 else 'JOINT'} {self.names[j]}", f"{ind}{{",
+                f"{ind}\tOFFSET {o[0]:.{precision}f} {o[1]:.{precision}f} {o[2]:.{precision}f}",
+                f"{ind}\tCHANNELS {len(self.channels[j])} {' '.join(self.channels[j])}".rstrip(),
+            ])  # fmt: skip
+            for c in kids[j]:
+                emit(c, depth + 1)
+            e = self.end_sites[j]
+            if np.isfinite(e[0]):
+                lines.extend([f"{ind}\tEnd Site", f"{ind}\t{{",
+                              f"{ind}\t\tOFFSET {e[0]:.{precision}f} {e[1]:.{precision}f} {e[2]:.{precision}f}",
+                              f"{ind}\t}}"])  # fmt: skip
+            lines.append(f"{ind}}}")
+
+        emit(0, 0)
+        lines += ["MOTION", f"Frames: {self.num_frames}", f"Frame Time: {self.frame_time:.10g}"]
+        row = " ".join([f"%.{precision}f"] * self.values.shape[1])
+        lines += [row % tuple(r) for r in self.values.tolist()]
+        return "\n".join(lines) + "\n"
+
     def __repr__(self) -> str:
         return f"BVH({len(self.names)} joints, {self.num_frames} frames @ {self.fps:g} Hz, path={self.path})"
 
@@ -294,6 +395,136 @@ def detect_scale(bvh: BVH) -> tuple[float, str]:
 
     unit = min(UNIT_SCALES, key=cost)
     return UNIT_SCALES[unit], unit
+
+
+@dataclass(frozen=True)
+class Orientation:
+    """How :func:`standardise` turned a capture: its up axis (``"+y"``, ``"+z"`` ...), the turn
+    about the up axis that made the body face +z (degrees, a multiple of 90), and the rest pose
+    used (``"file"``, or ``"frame 0"`` when the file's rest is not a T-pose but frame 0 is)."""
+
+    up: str = "+y"
+    yaw_deg: float = 0.0
+    rest: str = "file"
+    detected: bool = True
+
+    def __str__(self) -> str:
+        how = "detected" if self.detected else "given"
+        return (
+            f"up {self.up} ({how}), turned {self.yaw_deg:g} deg to face +z, rest pose: {self.rest}"
+        )
+
+
+def _find(names: tuple[str, ...], base: str, side: str | None) -> int | None:
+    from .joint_map import LIMB_BASES, normalise_name, split_side
+
+    if base == "head":
+        hits = [j for j, n in enumerate(names) if normalise_name(n) == "head"]
+        return hits[0] if hits else None
+    bases = LIMB_BASES[base]
+    best = None
+    for j, n in enumerate(names):
+        sd, b = split_side(n)
+        if sd == side and b in bases and (best is None or bases.index(b) < best[1]):
+            best = (j, bases.index(b))
+    return None if best is None else best[0]
+
+
+_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}  # fmt: skip
+
+
+def _turn_onto(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation taking unit axis ``a`` onto unit axis ``b`` (a quarter or half turn)."""
+    from .rotations import rotation_between
+
+    if float(a @ b) < -0.5:  # half turn about an axis perpendicular to both
+        perp = np.eye(3)[int(np.argmin(np.abs(a)))]
+        perp = perp - (perp @ a) * a
+        perp /= np.linalg.norm(perp)
+        return 2.0 * np.outer(perp, perp) - np.eye(3)
+    return rotation_between(a, b)
+
+
+def _t_pose_score(
+    pos: NDArray[np.float64], names: tuple[str, ...], up: NDArray[np.float64]
+) -> float | None:
+    """Smallest of: legs pointing down, upper arms level (1 = perfect); None without the joints."""
+    scores = []
+    for side in ("L", "R"):
+        hip, knee = _find(names, "hip", side), _find(names, "knee", side)
+        sh, el = _find(names, "shoulder", side), _find(names, "elbow", side)
+        for a, b, want in ((hip, knee, "down"), (sh, el, "level")):
+            if a is None or b is None:
+                return None
+            d = pos[b] - pos[a]
+            n = np.linalg.norm(d)
+            if n < 1e-9:
+                return None
+            c = float(d @ up) / n
+            scores.append(-c if want == "down" else 1.0 - abs(c))
+    return min(scores)
+
+
+def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
+    """The capture in the frame the imitator expects: Y up, the body facing +z at rest.
+
+    up : the file's up axis (``"y"``, ``"z"``, ``"+z"``, ``"-y"`` ...); None: detected from the
+        rest pose, as the axis the spine (root to head) points along.
+    The facing comes from the hips (left minus right, crossed with up), snapped to a quarter
+    turn. A rest pose that is not a T-pose (legs down, upper arms level) while frame 0 is one
+    is replaced by frame 0's pose (files whose rest has each bone along its local axis and
+    reach the T-pose only through the first frame's rotations). Returns the (possibly turned)
+    capture and what was done.
+    """
+    rest = bvh.rest_positions()
+    names = bvh.names
+    detected = up is None
+    if up is None:
+        head = _find(names, "head", None)
+        spine = rest[head] - rest[0] if head is not None else np.zeros(3)
+        if np.linalg.norm(spine) < 1e-9:
+            key = "+y"
+        else:
+            i = int(np.argmax(np.abs(spine)))
+            key = ("+" if spine[i] > 0 else "-") + "xyz"[i]
+    else:
+        key = up if up[:1] in "+-" else "+" + up
+        if key not in _AXES:
+            raise ValueError(f"up axis must be x, y or z (optionally signed), got {up!r}")
+    U = _turn_onto(np.asarray(_AXES[key], float), np.array([0.0, 1.0, 0.0]))
+    yup = np.array([0.0, 1.0, 0.0])
+    pos = rest @ U.T
+    use_frame = None
+    score = _t_pose_score(pos, names, yup)
+    if score is not None and score < 0.7 and bvh.num_frames:
+        from .mocap import forward_kinematics
+
+        _, starts, _ = forward_kinematics(bvh.to_capture(1.0))
+        first = starts[0] @ U.T
+        s0 = _t_pose_score(first, names, yup)
+        if s0 is not None and s0 >= 0.7:
+            use_frame, pos = 0, first
+    yaw = 0.0
+    lh, rh = _find(names, "hip", "L"), _find(names, "hip", "R")
+    if lh is not None and rh is not None:
+        facing = np.cross(pos[lh] - pos[rh], yup)
+        if np.linalg.norm(facing) > 1e-9:
+            yaw = round(math.degrees(math.atan2(facing[0], facing[2])) / 90.0) * 90.0 % 360.0
+    Y = np.eye(3)
+    if yaw:
+        c, s_ = round(math.cos(math.radians(-yaw))), round(math.sin(math.radians(-yaw)))
+        Y = np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]], float)
+    world = Y @ U
+    info = Orientation(key, yaw, "file" if use_frame is None else f"frame {use_frame}", detected)
+    if use_frame is not None:
+        from .mocap import forward_kinematics
+
+        glob, _, _ = forward_kinematics(bvh.to_capture(1.0))
+        K = np.swapaxes(world[None] @ glob[use_frame], -1, -2)  # (J, 3, 3)
+        return bvh.rebased(world, K), info
+    if np.allclose(world, np.eye(3)):
+        return bvh, info
+    return bvh.rebased(world), info
 
 
 def _text(source: str | os.PathLike[str] | bytes) -> tuple[str, str | None]:

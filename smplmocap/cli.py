@@ -83,6 +83,15 @@ def add_joint_map_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_capture_up_argument(parser: argparse.ArgumentParser) -> None:
+    """``--capture-up``: the up axis of a BVH input (default: detected from its spine)."""
+    parser.add_argument(
+        "--capture-up", default=None, metavar="AXIS",
+        choices=("x", "y", "z", "+x", "+y", "+z", "-x", "-y", "-z"),
+        help="up axis of a BVH input: y, z, -z ... (default: detected from the rest pose's spine)",
+    )  # fmt: skip
+
+
 def add_model_argument(parser: argparse.ArgumentParser) -> None:
     """``-m/--model``: the body model file (default: the bundled stand-in body)."""
     parser.add_argument(

@@ -59,14 +59,21 @@ def _check_file(p: PathLike, what: str) -> Path:
 
 
 def read_motion(
-    asf: PathLike, amc: PathLike | None, *, scale: float | None = None, fps: float | None = None
+    asf: PathLike,
+    amc: PathLike | None,
+    *,
+    scale: float | None = None,
+    fps: float | None = None,
+    capture_up: str | None = None,
 ) -> Any:
     """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
 
     A BVH file (``.bvh``, or text starting ``HIERARCHY``) in place of ``asf``, with no
     ``amc``, is read whole: the capture rate comes from its ``Frame Time:`` unless ``fps`` is
     given, the length unit is detected from the body's height unless ``scale`` is given
-    (:func:`smplmocap.bvh.detect_scale`).
+    (:func:`smplmocap.bvh.detect_scale`), and its up axis, facing and rest pose are made the
+    imitator's (Y up, facing +z, a T-pose rest: :func:`smplmocap.bvh.standardise`) unless
+    ``capture_up`` names the up axis.
     scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
     Raises FileNotFoundError for a missing file, AcclaimParseError / BVHParseError for a
@@ -78,7 +85,7 @@ def read_motion(
         from . import bvh
 
         if bvh.is_bvh(asf):
-            return read_bvh_motion(asf, scale=scale, fps=fps)
+            return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up)
     rate = CMU_FPS if fps is None else float(fps)
     skeleton = asf_amc.read_asf(_check_file(asf, "ASF skeleton"), scale=scale)
     if amc is None:  # rest pose: one frame with every channel at zero, root at its rest position
@@ -87,17 +94,40 @@ def read_motion(
     return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton, fps=rate)
 
 
-def read_bvh_motion(path: PathLike, *, scale: float | None = None, fps: float | None = None) -> Any:
-    """A BVH file as an Acclaim ``Motion`` (see :func:`read_motion`); ``motion.bvh`` is the file."""
+def read_bvh_motion(
+    path: PathLike,
+    *,
+    scale: float | None = None,
+    fps: float | None = None,
+    capture_up: str | None = None,
+) -> Any:
+    """A BVH file as an Acclaim ``Motion`` (see :func:`read_motion`).
+
+    ``motion.bvh`` is the capture as retargeted (Y up, facing +z), ``motion.bvh_orientation``
+    what was turned (:class:`smplmocap.bvh.Orientation`), ``motion.bvh_unit`` the length unit.
+    Logs a warning naming ``--scale`` when the body's height is not a human's.
+    """
     from . import bvh
 
     data = bvh.read_bvh(_check_file(path, "BVH motion"))
+    data, orientation = bvh.standardise(data, up=capture_up)
+    unit = "given"
     if scale is None:
         scale, unit = bvh.detect_scale(data)
         log.info("%s: length unit %s (%.5g m per unit), from the body's height", path, unit, scale)
+    rest = data.rest_positions(float(scale))
+    height = float(np.ptp(rest[:, 1])) if len(rest) else 0.0
+    lo, hi = bvh.HUMAN_HEIGHT_RANGE
+    if not lo <= height <= hi:
+        log.warning(
+            "%s: rest height is %.3f m at %.5g m per unit, outside the human range %.1f-%.1f m; "
+            "pass --scale (metres per file unit) if the length unit is not %s",
+            path, height, scale, lo, hi, unit,
+        )  # fmt: skip
     _, motion = data.to_acclaim(float(scale))
     motion = motion.with_fps(fps)
-    object.__setattr__(motion, "bvh", data)  # the file as read, for callers that show it
+    for key, value in (("bvh", data), ("bvh_orientation", orientation), ("bvh_unit", unit)):
+        object.__setattr__(motion, key, value)  # for callers that show how it was read
     return motion
 
 
@@ -210,6 +240,7 @@ def load_trial(
     scale: float | None = None,
     fit_shape: bool = True,
     joint_map: Any = None,
+    capture_up: str | None = None,
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
@@ -229,7 +260,7 @@ def load_trial(
         asf, amc = sample_asf(), sample_amc()
     if asf is None:
         raise ValueError("an AMC motion needs its ASF skeleton")
-    motion = read_motion(asf, amc, scale=scale, fps=fps)
+    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)
     fk = asf_amc.forward_kinematics(motion.skeleton, motion)
     model = resolve_model(model)
     message = None

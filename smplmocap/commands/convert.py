@@ -31,6 +31,7 @@ from pathlib import Path
 from .._optional import optional
 from ..asf_amc import CMU_FPS
 from ..cli import (
+    add_capture_up_argument,
     add_fps_argument,
     add_joint_map_argument,
     add_model_argument,
@@ -66,6 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_scale_argument(parser)
     add_joint_map_argument(parser)
+    add_capture_up_argument(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument(
         "--no-progress", dest="progress", action="store_false", help="no progress bar"
@@ -81,6 +83,7 @@ class ConvertOptions:
     scale: float | None = None
     overwrite: bool = False
     joint_map: str | None = None
+    capture_up: str | None = None
 
 
 @dataclass(frozen=True)
@@ -127,7 +130,8 @@ def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | Non
         raise UsageError(f"{out_p}: the output must be a .npz file")
     check_writable(out_p, overwrite=options.overwrite)
     model = _model(options.model)
-    motion = read_motion(asf, amc, scale=options.scale, fps=options.fps)
+    motion = read_motion(asf, amc, scale=options.scale, fps=options.fps,
+                         capture_up=options.capture_up)  # fmt: skip
     smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
                            joint_map_overrides=options.joint_map)  # fmt: skip
     smpl.save(out_p, up=options.up, overwrite=options.overwrite)
@@ -348,7 +352,8 @@ def _tick(bar, res: TrialResult) -> None:
 def _options(args: argparse.Namespace) -> ConvertOptions:
     check_positive(args, "scale", "fps")
     return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
-                          scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map)  # fmt: skip
+                          scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map,
+                          capture_up=args.capture_up)  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:

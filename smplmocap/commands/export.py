@@ -17,7 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from .._optional import require
-from ..cli import add_fps_argument, add_model_argument, add_out_fps_argument, check_positive
+from ..cli import (
+    add_capture_up_argument,
+    add_fps_argument,
+    add_joint_map_argument,
+    add_model_argument,
+    add_out_fps_argument,
+    check_positive,
+)
 
 log = logging.getLogger(__name__)
 
@@ -39,9 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="output format (default: from the -o suffix; a folder gets obj)",
     )  # fmt: skip
     add_fps_argument(parser)
-    from ..cli import add_joint_map_argument
-
     add_joint_map_argument(parser)
+    add_capture_up_argument(parser)
     add_out_fps_argument(parser)
     parser.add_argument(
         "--frames", metavar="START:STOP[:STEP]", help="export only these frames (Python slice)"
@@ -110,7 +116,7 @@ def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
 
     stages = _stage_bar(progress)
     stages.set_description("parse")
-    motion = read_motion(src, args.amc, fps=args.fps)
+    motion = read_motion(src, args.amc, fps=args.fps, capture_up=args.capture_up)
     stages.update(1)
     stages.set_description("retarget")
     smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map)

@@ -7,7 +7,7 @@ import argparse
 import json
 from typing import Any
 
-from ..cli import add_fps_argument, add_scale_argument, check_positive
+from ..cli import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -15,6 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("amc", nargs="?", help="AMC motion file (optional)")
     add_fps_argument(parser)
     add_scale_argument(parser)
+    add_capture_up_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument(
         "--joint-map", nargs="?", const=True, default=None, metavar="FILE.json",
@@ -30,13 +31,14 @@ def summarise(
     fps: float | None = None,
     scale: float | None = None,
     joint_map: Any = None,
+    capture_up: str | None = None,
 ) -> dict[str, Any]:
     """The summary as a JSON-ready dict (also used by ``run``); ``fps`` is the capture rate
     (default CMU's 120, a BVH's own), which sets the duration. ``joint_map`` True (or a JSON
     overrides path) adds ``joint_map``: SMPL joint -> {bone, confidence, how}."""
     from ..pipeline import read_motion
 
-    motion = read_motion(asf, amc, scale=scale, fps=fps)  # no AMC: the rest pose
+    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)  # no AMC: rest
     skel = motion.skeleton
     bvh = getattr(motion, "bvh", None)
     rot = sum(1 for b in skel.bones for d in b.dof if d.startswith("r"))
@@ -61,6 +63,7 @@ def summarise(
         unit = next((k for k, v in UNIT_SCALES.items() if v == skel.scale), None)
         info.update(
             format="bvh",
+            orientation=str(motion.bvh_orientation),
             joints=len(bvh.names),
             bone_names=list(bvh.names),
             length_unit=unit or "given by --scale",
@@ -91,7 +94,8 @@ def summarise(
 
 def run(args: argparse.Namespace) -> int:
     check_positive(args, "fps", "scale")
-    info = summarise(args.asf, args.amc, fps=args.fps, scale=args.scale, joint_map=args.joint_map)
+    info = summarise(args.asf, args.amc, fps=args.fps, scale=args.scale, joint_map=args.joint_map,
+                     capture_up=args.capture_up)  # fmt: skip
     if args.json:
         info.pop("joint_map_table", None)
         print(json.dumps(info, indent=2))
@@ -105,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
                 f"units         {info['length_unit']}: {info['scale_m_per_unit']:.6g} m per unit "
                 f"({info['scale_from']}; override with --scale)"
             ),
+            f"orientation   {info['orientation']} (override with --capture-up)",
         ]
     else:
         lines = [
