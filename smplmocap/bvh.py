@@ -476,34 +476,41 @@ def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
     reach the T-pose only through the first frame's rotations). Returns the (possibly turned)
     capture and what was done.
     """
-    rest = bvh.rest_positions()
     names = bvh.names
     detected = up is None
-    if up is None:
-        head = _find(names, "head", None)
-        spine = rest[head] - rest[0] if head is not None else np.zeros(3)
-        if np.linalg.norm(spine) < 1e-9:
-            key = "+y"
-        else:
-            i = int(np.argmax(np.abs(spine)))
-            key = ("+" if spine[i] > 0 else "-") + "xyz"[i]
-    else:
+    if up is not None:
         key = up if up[:1] in "+-" else "+" + up
         if key not in _AXES:
             raise ValueError(f"up axis must be x, y or z (optionally signed), got {up!r}")
-    U = _turn_onto(np.asarray(_AXES[key], float), np.array([0.0, 1.0, 0.0]))
+
+    def frame_up(pos: NDArray[np.float64]) -> str:
+        if up is not None:
+            return key
+        head = _find(names, "head", None)
+        spine = pos[head] - pos[0] if head is not None else np.zeros(3)
+        if np.linalg.norm(spine) < 1e-9:
+            return "+y"
+        i = int(np.argmax(np.abs(spine)))
+        return ("+" if spine[i] > 0 else "-") + "xyz"[i]
+
     yup = np.array([0.0, 1.0, 0.0])
+
+    def upright(pos: NDArray[np.float64]) -> tuple[str, NDArray[np.float64], float | None]:
+        k = frame_up(pos)
+        U = _turn_onto(np.asarray(_AXES[k], float), yup)
+        return k, U, _t_pose_score(pos @ U.T, names, yup)
+
+    rest = bvh.rest_positions()
+    key, U, score = upright(rest)
     pos = rest @ U.T
     use_frame = None
-    score = _t_pose_score(pos, names, yup)
     if score is not None and score < 0.7 and bvh.num_frames:
         from .mocap import forward_kinematics
 
         _, starts, _ = forward_kinematics(bvh.to_capture(1.0))
-        first = starts[0] @ U.T
-        s0 = _t_pose_score(first, names, yup)
+        k0, U0, s0 = upright(starts[0])
         if s0 is not None and s0 >= 0.7:
-            use_frame, pos = 0, first
+            use_frame, key, U, pos = 0, k0, U0, starts[0] @ U0.T
     yaw = 0.0
     lh, rh = _find(names, "hip", "L"), _find(names, "hip", "R")
     if lh is not None and rh is not None:

@@ -465,3 +465,85 @@ def test_cmu_trial_as_asf_writer_bvh_and_independent_bvh_agree(tmp_path):
         err = np.degrees((r0.inv() * r1).magnitude()).reshape(ref.num_frames, 24)
         assert err.max() <= 1.0, (name, err.max(axis=0).round(2))
         assert np.abs(np.asarray(got.trans) - np.asarray(ref.trans)).max() < 0.01, name
+
+
+def _variant_pose(path, tmp_path, name, world=None, rest_seed=None):
+    """SMPL pose (F, 24, 3, 3) relative rotations of a variant of the BVH at ``path``:
+    world turned by ``world``; with ``rest_seed``, a T-pose frame 0 prepended and every joint's
+    rest frame turned at random (a rest that is no T-pose; frame 0 reaches it)."""
+    from smplmocap.pipeline import load_trial
+
+    b = read_bvh(path)
+    if rest_seed is not None:
+        t_pose = np.zeros((1, b.values.shape[1]))
+        t_pose[0, :3] = b.values[0, :3]  # root position channels come first
+        b = type(b)(b.names, b.parents, b.offsets, b.end_sites, b.channels,
+                    np.concatenate([t_pose, b.values]), b.frame_time, b.path)  # fmt: skip
+        K = Rotation.random(len(b.names), random_state=rest_seed).as_matrix()
+        b = b.rebased(np.eye(3) if world is None else world, K)
+    elif world is not None:
+        b = b.rebased(world)
+    p = tmp_path / f"{name}.bvh"
+    p.write_text(b.text(9))
+    trial = load_trial(p)
+    assert trial.smpl is not None, trial.message
+    pose = Rotation.from_rotvec(np.asarray(trial.smpl.pose, float).reshape(-1, 3))
+    return pose.as_matrix().reshape(-1, 24, 3, 3), trial.motion.bvh_orientation
+
+
+@pytest.mark.parametrize(
+    "world, up",
+    [
+        (Rotation.from_euler("x", 90, degrees=True).as_matrix(), "+z"),  # Z-up, facing -y
+        (Rotation.from_euler("x", -90, degrees=True).as_matrix(), "-z"),
+        (Rotation.from_euler("y", 180, degrees=True).as_matrix(), "+y"),  # facing -z
+        (Rotation.from_euler("zy", [90, 90], degrees=True).as_matrix(), "+z"),
+    ],
+)
+def test_up_axis_and_facing_are_detected(tmp_path, world, up):
+    """The bundled trial as BVH, turned: the same SMPL body motion (joint rotations exactly,
+    pelvis up to the turn), the up axis named."""
+    from smplmocap.samples import sample_amc, sample_asf
+
+    src = tmp_path / "names.bvh"
+    _asf_named_bvh(sample_asf(), sample_amc(), src)
+    ref, o_ref = _variant_pose(src, tmp_path, "ref")
+    got, o = _variant_pose(src, tmp_path, "turned", world=world)
+    assert o_ref.up == "+y" and o.up == up, o
+    rel = np.swapaxes(ref[:, 1:], -1, -2) @ got[:, 1:]
+    err = np.degrees(
+        np.linalg.norm(Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec(), axis=-1)
+    )
+    # not exactly 0: the imitator's twist reference for bones without a hinge is the world axis
+    # most perpendicular to the bone, and CMU's hand bones point along x with y and z
+    # components of 1e-11 and 1e-26, which a turn of the world can swap (0.6 degrees at the hands)
+    assert err.max() < 1.0
+    # the pelvis turns once by a constant (the world's turn back, then the snap to face +z)
+    pel = got[:, 0] @ np.swapaxes(ref[:, 0], -1, -2)
+    assert np.abs(pel - pel[0]).max() < 1e-4
+    assert np.abs(pel[0] - np.eye(3)).max() < 1e-4  # facing +z again
+
+
+def test_rest_that_is_no_t_pose_is_replaced_by_frame_0(tmp_path):
+    from smplmocap.samples import sample_amc, sample_asf
+
+    src = tmp_path / "names.bvh"
+    _asf_named_bvh(sample_asf(), sample_amc(), src)
+    ref, _ = _variant_pose(src, tmp_path, "ref")
+    got, o = _variant_pose(src, tmp_path, "odd_rest", rest_seed=3)
+    assert o.rest == "frame 0", o
+    got = got[1:]  # the T-pose frame added in front
+    rel = np.swapaxes(ref, -1, -2) @ got
+    err = np.degrees(
+        np.linalg.norm(Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec(), axis=-1)
+    )
+    assert err.reshape(-1, 24).max(axis=0).max() < 1.0, err.reshape(-1, 24).max(axis=0).round(2)
+
+
+def test_generic_writer_round_trip(tmp_path):
+    vals = _rows(np.random.default_rng(2), 3)
+    b = read_bvh(_text(vals))
+    again = read_bvh(b.text(9))
+    assert again.names == b.names and again.channels == b.channels
+    assert np.abs(again.values - b.values).max() < 1e-6
+    assert np.abs(again.offsets - b.offsets).max() < 1e-9
