@@ -843,7 +843,8 @@ class JointFidelity:
 
     direction_* : degrees between the SMPL bone (joint to its primary child; NaN for leaves) and
         its ASF bone, over frames. position_* : mm between the posed SMPL joint and the start of
-        its ASF bone.
+        its ASF bone. twist_mean / twist_max : degrees about the bone between the SMPL limb's
+        flexion axis (:data:`CMU_HINGES`) and the capture's (NaN for joints without a hinge).
     """
 
     joint: str
@@ -854,6 +855,8 @@ class JointFidelity:
     position_mean: float
     position_p95: float
     position_max: float
+    twist_mean: float = float("nan")
+    twist_max: float = float("nan")
 
 
 @dataclass(frozen=True, repr=False)
@@ -882,6 +885,8 @@ class FidelityReport:
     any_nan: bool
     max_rotvec_step: float
     flips: int = 0
+    limb_twist_mean: float = float("nan")
+    limb_twist_max: float = float("nan")
 
     def joint(self, name: str) -> JointFidelity:
         for j in self.joints:
@@ -934,6 +939,11 @@ def fidelity(
       point (CMU_JOINT_POSITIONS: where on the ASF skeleton that joint sits; the root for the
       pelvis).
     Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
+    - twist (limb joints with a hinge): angle (degrees) about the capture bone between the
+      SMPL flexion axis posed (``G_k hinge_k``) and the capture's (``W_b`` times the bone's
+      first axis ``C_b[:, 0]``, or for a skeleton without axes (BVH) the axis measured from
+      the motion, :func:`capture_hinge_axes`), both made perpendicular to the bone.
+    Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
     joint_map : default the one recorded by the imitator, else CMU_JOINT_MAP.
     """
     from .asf_amc import forward_kinematics
@@ -952,6 +962,10 @@ def fidelity(
     joints = smpl_joints(model, pose, beta, smpl_motion.trans)  # (F, 24, 3)
     target = im.asf_joint_positions(fk)  # (F, 24, 3)
     W = np.asarray(fk.glob_rotmats, np.float64)
+    smpl_glob = compose_chain(rotvecs_to_rotmats(pose), im.parents)  # (F, 24, 3, 3)
+    axes_free = all(not np.any(b.axis) for b in skeleton.bones)  # BVH: no bone axes
+    measured = capture_hinge_axes(im, W) if axes_free else {}
+    limb_twists = []
     per: list[JointFidelity] = []
     limb_dirs, all_dirs, all_pos = [], [], []
     for k, b in im.bone_of.items():
@@ -970,6 +984,19 @@ def fidelity(
             all_dirs.append(dir_err)
             if names[k] in LIMB_JOINTS:
                 limb_dirs.append(dir_err)
+        twist = np.full(pose.shape[0], np.nan)
+        hinge = im.hinges.get(names[k])
+        ref = measured.get(names[k]) if axes_free else bone.C[:, 0]
+        if hinge is not None and ref is not None and b != 0 and bone.length > 0:
+            d = _unit(W[:, b] @ np.asarray(bone.direction, np.float64))  # (F, 3)
+            s_ax = smpl_glob[:, k] @ np.asarray(hinge, np.float64)
+            c_ax = W[:, b] @ np.asarray(ref, np.float64)
+            s_ax = s_ax - np.sum(s_ax * d, -1, keepdims=True) * d
+            c_ax = c_ax - np.sum(c_ax * d, -1, keepdims=True) * d
+            twist = _angles_deg(s_ax, c_ax)
+            if names[k] in LIMB_JOINTS:
+                limb_twists.append(twist)
+        has_twist = bool(np.isfinite(twist).any())
         pos_err = np.linalg.norm(joints[:, k] - target[:, k], axis=-1) * 1000.0  # (F,) mm
         all_pos.append(pos_err)
         has_dir = bool(np.isfinite(dir_err).any())
@@ -983,6 +1010,8 @@ def fidelity(
                 position_mean=float(np.mean(pos_err)),
                 position_p95=float(np.percentile(pos_err, 95)),
                 position_max=float(np.max(pos_err)),
+                twist_mean=float(np.mean(twist)) if has_twist else float("nan"),
+                twist_max=float(np.max(twist)) if has_twist else float("nan"),
             )
         )
     per.sort(key=lambda j: names.index(j.joint))
@@ -1008,6 +1037,10 @@ def fidelity(
         any_nan=any_nan,
         max_rotvec_step=float(np.max(steps)) if steps.size else 0.0,
         flips=count_flips(pose),
+        limb_twist_mean=float(np.mean(np.concatenate(limb_twists)))
+        if limb_twists
+        else float("nan"),
+        limb_twist_max=float(np.max(np.concatenate(limb_twists))) if limb_twists else float("nan"),
     )
 
 

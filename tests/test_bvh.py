@@ -347,6 +347,32 @@ def test_real_bvh_converts(shared_data, name):
     head_up = joints[:, model_index("head"), 1] - joints[:, 0, 1]
     assert np.median(head_up) > 0.3
     assert 1.4 <= stature <= 2.1 or 1.4 <= _capture_stature(ref) <= 2.1
+    # knees and elbows hinge the right way: their SMPL rotation is flexion about SMPL's hinge
+    pose = np.asarray(smpl.pose, float)
+    for joint, axis in (("left_knee", (1, 0, 0)), ("right_knee", (1, 0, 0)),
+                        ("left_elbow", (0, -1, 0)), ("right_elbow", (0, 1, 0))):  # fmt: skip
+        rv = pose[:, model_index(joint)]
+        bent = np.linalg.norm(rv, axis=-1) > np.radians(20)
+        if bent.sum() < 5:
+            continue
+        along = rv[bent] @ np.asarray(axis, float) / np.linalg.norm(rv[bent], axis=-1)
+        assert np.degrees(np.arccos(np.clip(np.median(along), -1, 1))) < 25, (
+            joint,
+            np.median(along),
+        )
+    # the pelvis faces where the capture's hips face (within 10 degrees)
+    lh, rh = b.index(jm["left_hip"]), b.index(jm["right_hip"])
+    up = np.array([0.0, 1.0, 0.0])
+    cap_face = np.cross(ref[:, lh] - ref[:, rh], up)
+    ours_face = np.cross(
+        joints[:, model_index("left_hip")] - joints[:, model_index("right_hip")], up
+    )
+    cos = (
+        np.sum(cap_face * ours_face, -1)
+        / np.linalg.norm(cap_face, axis=-1)
+        / np.linalg.norm(ours_face, axis=-1)
+    )
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).mean() < 10
     root = ref[:, 0]
     pelvis = joints[:, 0]
     dist = np.linalg.norm(pelvis - root, axis=-1)
@@ -547,3 +573,22 @@ def test_generic_writer_round_trip(tmp_path):
     assert again.names == b.names and again.channels == b.channels
     assert np.abs(again.values - b.values).max() < 1e-6
     assert np.abs(again.offsets - b.offsets).max() < 1e-9
+
+
+def test_fidelity_reports_limb_twist():
+    """The CMU arm frames are turned 30 degrees about the bone: aligning the arms by SMPL's
+    world hinge instead of the ASF bone axes shows as arm twist, the default as none."""
+    from smplmocap.asf_amc import read_amc, read_asf
+    from smplmocap.imitator import CMU_JOINT_MAP, Imitator, fidelity
+    from smplmocap.pipeline import resolve_model
+    from smplmocap.samples import sample_amc, sample_asf
+
+    model = resolve_model(None)
+    sk = read_asf(sample_asf())
+    mo = read_amc(sample_amc(), sk).crop(0, 60)
+    good = fidelity(sk, mo, Imitator(sk, model).retarget(mo), model)
+    assert good.limb_twist_max < 0.5
+    bad_smpl = Imitator(sk, model, joint_map=CMU_JOINT_MAP, hinge_frame="world").retarget(mo)
+    bad = fidelity(sk, mo, bad_smpl, model)
+    assert abs(bad.joint("left_elbow").twist_mean - 30.0) < 1.0  # the CMU arm axis turn
+    assert bad.joint("left_knee").twist_mean < 0.5  # the leg axes agree with SMPL's
