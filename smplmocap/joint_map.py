@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .errors import RetargetError
 
@@ -253,27 +254,77 @@ def _limb(
     return out
 
 
-def _limb_by_topology(
-    tree: _Tree, start: int, joints: tuple[str, ...], taken: set[int]
-) -> dict[str, tuple[int, float, str]]:
-    """Walk the chain from bone ``start`` along primary (longest-subtree) children."""
-    out: dict[str, tuple[int, float, str]] = {}
-    b = start
-    for j in joints:
-        if b is None:
-            break
-        out[j] = (b, 0.6, "topology")
-        taken.add(b)
-        kids = [c for c in tree.children[b] if not tree.helper[c] or "->" in tree.names[c]]
-        nxt = None
-        while kids:
-            k = max(kids, key=lambda c: len(tree.subtree(c)))
-            if tree.usable(k) and tree.length[k] > 0:
-                nxt = k
-                break
-            kids = tree.children[k]
-        b = nxt
+def _chain_from(tree: _Tree, start: int) -> list[int]:
+    """Usable bones of non-zero length from ``start`` outwards along the largest subtrees."""
+    out: list[int] = []
+    b: int | None = start
+    while b is not None:
+        if tree.usable(b) and tree.length[b] > 0:
+            out.append(b)
+        kids = tree.children[b]
+        b = max(kids, key=lambda c: len(tree.subtree(c))) if kids else None
     return out
+
+
+def _topology_limbs(tree: _Tree, found: dict, taken: set[int], head: int | None) -> None:
+    """Legs and arms the names did not give: legs are the chains off the root with a bone
+    pointing down, arms the longest chains off the spine; the side is the side of the body
+    (+x left, the imitator's rest faces +z). A first arm bone much shorter than the next is
+    the collar."""
+    up = (
+        _unit_vec(tree.ends[head] - tree.ends[0]) if head is not None else np.array([0.0, 1.0, 0.0])
+    )
+    root_x = tree.ends[0][0]
+    spine = set(tree.path(0, head)) | {0} if head is not None else {0}
+    for prefix, want in (("left_", 1.0), ("right_", -1.0)):
+        if prefix + "hip" not in found:
+            best = None
+            for c in range(1, len(tree.names)):
+                if c in taken or c in spine or tree.real_parent(c) != 0 or not tree.usable(c):
+                    continue
+                chain = [b for b in _chain_from(tree, c) if b not in taken]
+                down = [
+                    i
+                    for i, b in enumerate(chain)
+                    if _unit_vec(tree.ends[b] - tree.starts[b]) @ up < -0.7
+                ]
+                if not down or len(chain) - down[0] < 2:
+                    continue
+                legs = chain[down[0] :]
+                if np.sign(tree.starts[legs[0]][0] - root_x) != want:
+                    continue
+                if best is None or len(legs) > len(best):
+                    best = legs
+            if best is not None:
+                for joint, b in zip(LEG, best):
+                    found[prefix + joint] = (b, 0.6, "topology")
+                    taken.add(b)
+        if prefix + "shoulder" not in found and head is not None:
+            best = None
+            for c in range(1, len(tree.names)):
+                if c in taken or c in spine or tree.parents[c] < 0:
+                    continue
+                if int(tree.parents[c]) not in spine or tree.real_parent(c) == 0:
+                    continue
+                chain = [b for b in _chain_from(tree, c) if b not in taken]
+                if len(chain) < 3:
+                    continue
+                if np.sign(tree.ends[chain[-1]][0] - root_x) != want:
+                    continue
+                if best is None or len(chain) > len(best):
+                    best = chain
+            if best is not None:
+                has_collar = len(best) >= 4 and tree.length[best[0]] < 0.75 * tree.length[best[1]]
+                joints = ARM if has_collar else ARM[1:]
+                for joint, b in zip(joints, best):
+                    if prefix + joint not in found:
+                        found[prefix + joint] = (b, 0.6, "topology")
+                        taken.add(b)
+
+
+def _unit_vec(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-12 else v
 
 
 def auto_joint_map(
@@ -297,32 +348,9 @@ def auto_joint_map(
         for joints in (LEG, ARM):
             got = _limb(tree, joints, side, 0, taken)
             found.update({prefix + k: v for k, v in got.items()})
-    # sides without names: chains that start off the root (legs) or the spine (arms),
-    # told apart by which side of the body (x) they are on
+    # limbs without names: by topology and the side of the body
     head = _head(tree)
-    for joints, first in ((LEG, "hip"), (ARM, "shoulder")):
-        for prefix in ("left_", "right_"):
-            if prefix + first in found:
-                continue
-            # unnamed: the other side's mirror image decides nothing; look for chains by shape
-            cands = []
-            for b in range(1, len(tree.names)):
-                if b in taken or not tree.usable(b) or tree.length[b] <= 0:
-                    continue
-                rp = tree.real_parent(b)
-                depth = len(_chain_bones(tree, tree.subtree(b)))
-                if depth < 2:
-                    continue
-                x = tree.ends[b][0] - tree.starts[b][0]
-                cands.append((b, rp, x, depth))
-            want = 1.0 if prefix == "left_" else -1.0
-            cands = [c for c in cands if np.sign(c[2]) == want]
-            if first == "hip":
-                cands = [c for c in cands if c[1] == 0]
-            if cands:
-                b = max(cands, key=lambda c: (c[3], abs(c[2])))[0]
-                got = _limb_by_topology(tree, b, joints[joints.index(first) :], taken)
-                found.update({prefix + k: v for k, v in got.items() if prefix + k not in found})
+    _topology_limbs(tree, found, taken, head)
     # spine: the chain from the root to the head; arms hang from spine3
     if head is not None:
         # zero-length bones stay: a BVH joint placed on its child (cgspeed's Spine1) still

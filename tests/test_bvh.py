@@ -272,6 +272,17 @@ def test_auto_map_naming_schemes(names, prefix):
         assert got[smpl] == prefix + names[canon], smpl
 
 
+def test_sideless_names_by_topology_and_side_of_body():
+    from smplmocap.joint_map import auto_joint_map
+
+    plain = {k: f"bone{i}" for i, k in enumerate(MIXAMO)} | {"head": "Head"}
+    skel, _ = read_bvh(_humanoid_bvh(plain)).to_acclaim(1.0)
+    m = auto_joint_map(skel)
+    for smpl, canon in EXPECTED.items():
+        assert m.joint_map[smpl] == plain[canon], smpl
+    assert m.how["left_knee"] == "topology" and m.confidence["left_knee"] < 1.0
+
+
 def test_overrides():
     from smplmocap.joint_map import auto_joint_map
 
