@@ -951,7 +951,12 @@ def fidelity(
     jm = dict(joint_map or smpl_motion.extra.get("joint_map") or CMU_JOINT_MAP)
     if smpl_motion.up != "y":
         smpl_motion = smpl_motion.to_up("y", model=model)
-    im = Imitator(skeleton, model, joint_map=jm, scale=scale)
+    positions = None
+    if jm != CMU_JOINT_MAP:  # the capture points the automatic map retargeted with
+        from .joint_map import joint_positions
+
+        positions = joint_positions(skeleton, jm)
+    im = Imitator(skeleton, model, joint_map=jm, scale=scale, joint_positions=positions)
     fk = forward_kinematics(skeleton, motion, scale=im.scale)
     names = im.joint_names
     nb = int(model.num_betas)

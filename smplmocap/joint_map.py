@@ -220,7 +220,10 @@ def _by_name(tree: _Tree, joint: str, side: str, taken: set[int]) -> tuple[int, 
 
 
 def _head(tree: _Tree) -> int | None:
-    cands = [b for b, n in enumerate(tree.names) if tree.usable(b) and normalise_name(n) == "head"]
+    cands = [
+        b for b, n in enumerate(tree.names)
+        if tree.usable(b) and normalise_name(n) in ("head", "headjoint")
+    ]  # fmt: skip
     if cands:
         return cands[0]
     return None
@@ -436,6 +439,36 @@ def _finish(
         {k: confidence[k] for k in keys},
         {k: how[k] for k in keys},
     )
+
+
+def joint_positions(skeleton: Any, joint_map: Mapping[str, str]) -> dict[str, tuple[str, float]]:
+    """SMPL joint -> (bone, fraction along it): where on ``skeleton`` each mapped SMPL joint
+    sits, by the rule :data:`~smplmocap.imitator.CMU_JOINT_POSITIONS` follows on CMU bones:
+    spine1 and spine2 at the far ends of their bones, spine3, the collars and the head half way
+    along theirs, the neck half way along the bone above it (the head bone's parent chain),
+    every other joint where its bone starts. On a CMU skeleton with ``CMU_JOINT_MAP`` this is
+    ``CMU_JOINT_POSITIONS`` (as points)."""
+    names = [b.name for b in skeleton.bones]
+    parents = np.asarray(skeleton.parents)
+    out: dict[str, tuple[str, float]] = {k: (v, 0.0) for k, v in joint_map.items()}
+    for k in ("spine1", "spine2"):
+        if k in joint_map:
+            out[k] = (joint_map[k], 1.0)
+    for k in ("spine3", "left_collar", "right_collar", "head"):
+        if k in joint_map:
+            out[k] = (joint_map[k], 0.5)
+    if "neck" in joint_map and "head" in joint_map and joint_map["head"] in names:
+        neck, b = names.index(joint_map["neck"]), names.index(joint_map["head"])
+        above = None
+        while b >= 0 and int(parents[b]) >= 0:  # the bone on the path just above the neck's
+            p = int(parents[b])
+            if p == neck:
+                above = b
+                break
+            b = p
+        if above is not None and above != names.index(joint_map["head"]):
+            out["neck"] = (names[above], 0.5)
+    return out
 
 
 def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:

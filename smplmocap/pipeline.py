@@ -87,11 +87,54 @@ def read_motion(
         if bvh.is_bvh(asf):
             return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up)
     rate = CMU_FPS if fps is None else float(fps)
-    skeleton = asf_amc.read_asf(_check_file(asf, "ASF skeleton"), scale=scale)
+    if scale is None:
+        skeleton = _asf_with_plausible_scale(_check_file(asf, "ASF skeleton"))
+    else:
+        skeleton = asf_amc.read_asf(_check_file(asf, "ASF skeleton"), scale=scale)
     if amc is None:  # rest pose: one frame with every channel at zero, root at its rest position
         channels = np.zeros((1, skeleton.num_channels))
         return asf_amc.Motion(skeleton, None, np.array([1]), channels, fps=rate)
     return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton, fps=rate)
+
+
+#: metres per length unit tried for an ASF whose CMU-convention height is not a human's
+#: (``length 0.01`` exporters writing metres, centimetres, inches, millimetres)
+ASF_SCALES: tuple[float, ...] = (1.0, 0.01, 0.0254, 0.001)
+
+
+def _asf_with_plausible_scale(path: Path) -> Any:
+    """The ASF read at the CMU convention (``0.0254 / units.length``) when that gives a human
+    height; otherwise at the first of :data:`ASF_SCALES` that does (logged), else as read, with
+    the warning naming ``--scale``."""
+    import dataclasses
+
+    from . import asf_amc
+
+    asf_log = logging.getLogger(asf_amc.__name__)
+    level = asf_log.level
+    asf_log.setLevel(logging.ERROR)  # the height warning is decided here
+    try:
+        skeleton = asf_amc.read_asf(path)
+    finally:
+        asf_log.setLevel(level)
+    lo, hi = asf_amc.HUMAN_HEIGHT_RANGE
+    height = skeleton.rest_height()
+    if lo <= height <= hi:
+        return skeleton
+    for s in ASF_SCALES:
+        h = skeleton.rest_height(scale=s)
+        if lo <= h <= hi:
+            log.info(
+                "%s: %.3g m tall at CMU's %.5g m per length unit; reading it at %g m per unit "
+                "(%.3f m tall; --scale overrides)", path, height, skeleton.scale, s, h,
+            )  # fmt: skip
+            return dataclasses.replace(skeleton, length_scale=s, _index={})
+    log.warning(
+        "%s: rest height is %.3f m at %.5g m per length unit, outside the human range "
+        "%.1f-%.1f m; pass --scale if the length unit is not CMU's",
+        path, height, skeleton.scale, lo, hi,
+    )  # fmt: skip
+    return skeleton
 
 
 def read_bvh_motion(
@@ -180,7 +223,10 @@ def retarget_motion(
         imitator_options.pop("joint_map", None)
         jm = _default_joint_map(motion.skeleton, overrides)
         if jm is not None:
+            from .joint_map import joint_positions
+
             imitator_options["joint_map"] = jm
+            imitator_options.setdefault("joint_positions", joint_positions(motion.skeleton, jm))
     if getattr(motion, "bvh", None) is not None:
         # a BVH joint has no axes: its flexion axes are measured from the motion, except on
         # SMPL's own skeleton (this package's export), whose rest frame is SMPL's

@@ -603,3 +603,78 @@ def test_fidelity_reports_limb_twist():
     bad = fidelity(sk, mo, bad_smpl, model)
     assert abs(bad.joint("left_elbow").twist_mean - 30.0) < 1.0  # the CMU arm axis turn
     assert bad.joint("left_knee").twist_mean < 0.5  # the leg axes agree with SMPL's
+
+
+# ---------------------------------------------------------------------------------- other ASF
+
+NATURALMOTION = {
+    "lhipjoint": "LeftHip_dum", "lfemur": "LeftHipJoint", "ltibia": "LeftKneeJoint",
+    "lfoot": "LeftAnkleJoint", "ltoes": "LeftToeJoint", "rhipjoint": "RightHip_dum",
+    "rfemur": "RightHipJoint", "rtibia": "RightKneeJoint", "rfoot": "RightAnkleJoint",
+    "rtoes": "RightToeJoint", "lowerback": "Spine1Joint", "upperback": "Spine2Joint",
+    "thorax": "Spine3Joint", "lowerneck": "NeckJoint", "upperneck": "Neck1Joint",
+    "head": "HeadJoint", "lclavicle": "LeftCollarJoint", "lhumerus": "LeftShoulderJoint",
+    "lradius": "LeftElbowJoint", "lwrist": "LeftWrist_dum", "lhand": "LeftWristJoint",
+    "lfingers": "LeftFingersJoint", "lthumb": "LeftThumbJoint", "rclavicle": "RightCollarJoint",
+    "rhumerus": "RightShoulderJoint", "rradius": "RightElbowJoint", "rwrist": "RightWrist_dum",
+    "rhand": "RightWristJoint", "rfingers": "RightFingersJoint", "rthumb": "RightThumbJoint",
+}  # fmt: skip
+
+
+def test_naturalmotion_style_asf_in_metres_maps_and_matches_cmu(tmp_path):
+    """The bundled CMU trial renamed NaturalMotion-style (``LeftHipJoint``, ``_dum`` helpers) and
+    written in metres under ``length 0.01``: units detected, bones mapped, the same SMPL motion."""
+    import re
+
+    from smplmocap.asf_amc import read_amc, read_asf
+    from smplmocap.pipeline import load_trial
+    from smplmocap.samples import sample_amc, sample_asf
+
+    m_per_unit = 0.0254 / 0.45
+    asf_lines = []
+    for line in sample_asf().read_text().splitlines():
+        words = line.split()
+        if words[:1] == ["length"] and "0.45" in words:
+            line = "  length 0.01"
+        elif words[:1] == ["length"] or words[:1] == ["position"]:
+            line = f"  {words[0]} " + " ".join(f"{float(v) * m_per_unit:.9g}" for v in words[1:4])
+        elif words[:1] == ["name"]:
+            line = f"  name {NATURALMOTION.get(words[1], words[1])}"
+        asf_lines.append(line)
+    text = "\n".join(asf_lines) + "\n"
+    for old, new in NATURALMOTION.items():  # the hierarchy section names bones too
+        text = re.sub(rf"(?m)(?<=[ \t]){old}(?=[ \t]|$)", new, text)
+    asf = tmp_path / "nm.asf"
+    asf.write_text(text)
+    amc_lines = []
+    for line in sample_amc().read_text().splitlines():
+        words = line.split()
+        if words[:1] == ["root"]:
+            vals = [float(v) * m_per_unit for v in words[1:4]] + [float(v) for v in words[4:]]
+            line = "root " + " ".join(f"{v:.9g}" for v in vals)
+        elif words and words[0] in NATURALMOTION:
+            line = " ".join([NATURALMOTION[words[0]]] + words[1:])
+        amc_lines.append(line)
+    amc = tmp_path / "nm.amc"
+    amc.write_text("\n".join(amc_lines) + "\n")
+
+    trial = load_trial(asf, amc)
+    assert trial.smpl is not None, trial.message
+    assert trial.skeleton.scale == 1.0  # not 0.0254 / 0.01
+    jm = trial.smpl.extra["joint_map"]
+    assert jm["left_hip"] == "LeftHipJoint" and jm["left_wrist"] == "LeftWristJoint"
+    assert jm["spine3"] == "Spine3Joint" and jm["head"] == "HeadJoint"
+    assert "LeftHip_dum" not in jm.values() and "LeftWrist_dum" not in jm.values()
+    ref = load_trial(sample_asf(), sample_amc()).smpl
+    r0 = Rotation.from_rotvec(np.asarray(ref.pose, float).reshape(-1, 3))
+    r1 = Rotation.from_rotvec(np.asarray(trial.smpl.pose, float).reshape(-1, 3))
+    err = np.degrees((r0.inv() * r1).magnitude()).reshape(-1, 24)
+    from smplmocap.smpl_model import SMPL_JOINT_NAMES
+
+    limbs = [
+        list(SMPL_JOINT_NAMES).index(n)
+        for n in ("left_knee", "right_knee", "left_elbow", "right_elbow")
+    ]
+    assert err[:, limbs].max() < 1e-3
+    assert err.max() < 0.01, err.max(axis=0).round(3)  # a renamed, rescaled CMU skeleton
+    assert read_asf(asf).scale != 1.0 and read_amc(amc, read_asf(asf)).num_frames == ref.num_frames
