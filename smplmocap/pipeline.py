@@ -234,6 +234,7 @@ def retarget_motion(
         own = bool(jm) and all(k == v for k, v in jm.items())
         imitator_options.setdefault("hinge_frame", "world" if own else "motion")
         if own:  # the rotations are SMPL's already: no alignment whatever the fitted shape
+            imitator_options["joint_positions"] = {k: (v, 0.0) for k, v in jm.items()}
             imitator_options.setdefault("orient", tuple(jm))
             imitator_options.setdefault("aim", ())
             imitator_options.setdefault("inherit", ())
