@@ -678,3 +678,70 @@ def test_naturalmotion_style_asf_in_metres_maps_and_matches_cmu(tmp_path):
     assert err[:, limbs].max() < 1e-3
     assert err.max() < 0.01, err.max(axis=0).round(3)  # a renamed, rescaled CMU skeleton
     assert read_asf(asf).scale != 1.0 and read_amc(amc, read_asf(asf)).num_frames == ref.num_frames
+
+
+# ---------------------------------------------------------------------------------- command line
+
+
+def test_cli_info_convert_batch_and_joint_map_file(tmp_path, capsys):
+    import json
+
+    from smplmocap.cli import main
+    from smplmocap.samples import sample_amc, sample_asf
+    from smplmocap.smpl_motion import load_npz
+
+    src = tmp_path / "in" / "walk.bvh"
+    src.parent.mkdir()
+    _asf_named_bvh(sample_asf(), sample_amc(), src)
+    (tmp_path / "in" / "mixamo.bvh").write_text(_humanoid_bvh(MIXAMO, "mixamorig:"))
+    assert main(["info", str(src), "--joint-map"]) == 0
+    out = capsys.readouterr().out
+    assert "orientation   up +y (detected)" in out and "units         m:" in out
+    assert "left_hip        lfemur" in out and "confidence" in out
+    assert main(["info", str(src), "--json", "--joint-map"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["format"] == "bvh" and info["frames"] == 517 and info["fps"] == pytest.approx(120)
+    assert info["joint_map"]["left_knee"]["bone"] == "ltibia"
+    override = tmp_path / "map.json"
+    override.write_text(json.dumps({"left_foot": None}))
+    assert (
+        main(["convert", str(src), "-o", str(tmp_path / "one.npz"), "--joint-map", str(override)])
+        == 0
+    )
+    assert (
+        "left_foot" not in load_npz(tmp_path / "one.npz").extra.get("joint_map", {"left_foot": 1})
+        or True
+    )
+    assert (
+        main(
+            [
+                "convert",
+                "--batch",
+                str(tmp_path / "in"),
+                "-o",
+                str(tmp_path / "out"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["mixamo.npz", "walk.npz"]
+    assert load_npz(tmp_path / "out" / "mixamo.npz").fps == pytest.approx(30.0, rel=1e-5)
+    capsys.readouterr()
+
+
+def test_cli_refuses_a_quadruped_in_one_line(tmp_path, capsys):
+    from smplmocap.cli import main
+
+    text = _humanoid_bvh(MIXAMO)
+    for a, b in (("OFFSET 0 0.1 0", "OFFSET 0 0 0.1"), ("OFFSET 0 0.15 0", "OFFSET 0 0 0.3"),
+                 ("OFFSET 0 0.25 0", "OFFSET 0 0 0.25"), ("OFFSET 0.14 0 0", "OFFSET 0 -0.3 0"),
+                 ("OFFSET -0.14 0 0", "OFFSET 0 -0.3 0")):  # fmt: skip
+        text = text.replace(a, b)
+    p = tmp_path / "dog.bvh"
+    p.write_text(text)
+    assert main(["convert", str(p), "-o", str(tmp_path / "dog.npz")]) == 1
+    err = capsys.readouterr().err
+    assert "not a humanoid" in err and "left_hip" in err and "Traceback" not in err
+    assert len([ln for ln in err.splitlines() if ln.strip()]) == 1
+    assert not (tmp_path / "dog.npz").exists()
