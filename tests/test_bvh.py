@@ -708,10 +708,7 @@ def test_cli_info_convert_batch_and_joint_map_file(tmp_path, capsys):
         main(["convert", str(src), "-o", str(tmp_path / "one.npz"), "--joint-map", str(override)])
         == 0
     )
-    assert (
-        "left_foot" not in load_npz(tmp_path / "one.npz").extra.get("joint_map", {"left_foot": 1})
-        or True
-    )
+    assert not np.any(load_npz(tmp_path / "one.npz").pose[:, 10])  # left_foot left unmapped
     assert (
         main(
             [
@@ -727,6 +724,7 @@ def test_cli_info_convert_batch_and_joint_map_file(tmp_path, capsys):
     )
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["mixamo.npz", "walk.npz"]
     assert load_npz(tmp_path / "out" / "mixamo.npz").fps == pytest.approx(30.0, rel=1e-5)
+    assert np.any(load_npz(tmp_path / "out" / "walk.npz").pose[:, 10])  # mapped by default
     capsys.readouterr()
 
 
