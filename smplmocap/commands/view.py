@@ -37,7 +37,7 @@ def _speed(text: str) -> float:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = "keys and mouse:\n" + "\n".join(f"  {k:<12} {d}" for k, d in HELP_LINES)
-    parser.add_argument("asf", nargs="?", help="ASF skeleton (default: bundled CMU 07)")
+    parser.add_argument("asf", nargs="?", help="ASF skeleton, or one motion .bvh (default: bundled CMU 07)")
     parser.add_argument("amc", nargs="?", help="AMC motion (default: bundled 07_05; omit: rest pose)")
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("--fps", type=float, default=None, help="capture frame rate (default 120)")
@@ -65,6 +65,10 @@ def run(args: argparse.Namespace) -> int:
     require_pygame()  # say what to install before spending time loading the trial
     if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
         raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
+    from ..bvh import is_bvh
+
+    if args.asf is not None and args.amc is not None and args.model is None and is_bvh(args.asf):
+        args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     trial = load_trial(args.asf, args.amc, args.model, fps=args.fps,
                        joint_map=getattr(args, "joint_map", None))  # fmt: skip
     if trial.message:
