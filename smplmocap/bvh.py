@@ -401,17 +401,22 @@ def detect_scale(bvh: BVH) -> tuple[float, str]:
 class Orientation:
     """How :func:`standardise` turned a capture: its up axis (``"+y"``, ``"+z"`` ...), the turn
     about the up axis that made the body face +z (degrees, a multiple of 90), and the rest pose
-    used (``"file"``, or ``"frame 0"`` when the file's rest is not a T-pose but frame 0 is)."""
+    used (``"file"``, or ``"frame 0"`` when the file's rest is not a T-pose and frame 0 is one,
+    or is at least a standing body while the rest is not); ``t_pose``: whether that rest is a
+    T-pose (else the imitator lets hands, feet and head follow their parent bones)."""
 
     up: str = "+y"
     yaw_deg: float = 0.0
     rest: str = "file"
     detected: bool = True
+    t_pose: bool = True
 
     def __str__(self) -> str:
         how = "detected" if self.detected else "given"
+        kind = "T-pose" if self.t_pose else "not a T-pose"
         return (
-            f"up {self.up} ({how}), turned {self.yaw_deg:g} deg to face +z, rest pose: {self.rest}"
+            f"up {self.up} ({how}), turned {self.yaw_deg:g} deg to face +z, rest pose: "
+            f"{self.rest} ({kind})"
         )
 
 
@@ -446,14 +451,19 @@ def _turn_onto(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.flo
 
 
 def _t_pose_score(
-    pos: NDArray[np.float64], names: tuple[str, ...], up: NDArray[np.float64]
+    pos: NDArray[np.float64],
+    names: tuple[str, ...],
+    up: NDArray[np.float64],
+    *,
+    legs_only: bool = False,
 ) -> float | None:
     """Smallest of: legs pointing down, upper arms level (1 = perfect); None without the joints."""
     scores = []
     for side in ("L", "R"):
         hip, knee = _find(names, "hip", side), _find(names, "knee", side)
         sh, el = _find(names, "shoulder", side), _find(names, "elbow", side)
-        for a, b, want in ((hip, knee, "down"), (sh, el, "level")):
+        pairs = [(hip, knee, "down")] + ([] if legs_only else [(sh, el, "level")])
+        for a, b, want in pairs:
             if a is None or b is None:
                 return None
             d = pos[b] - pos[a]
@@ -504,25 +514,37 @@ def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
     key, U, score = upright(rest)
     pos = rest @ U.T
     use_frame = None
-    if score is not None and score < 0.7 and bvh.num_frames:
+    t_pose = score is None or score >= 0.7
+    if not t_pose and bvh.num_frames:
         from .mocap import forward_kinematics
 
         _, starts, _ = forward_kinematics(bvh.to_capture(1.0))
         k0, U0, s0 = upright(starts[0])
         if s0 is not None and s0 >= 0.7:
-            use_frame, key, U, pos = 0, k0, U0, starts[0] @ U0.T
+            use_frame, key, U, pos, t_pose = 0, k0, U0, starts[0] @ U0.T, True
+        else:  # a rest that is no body at all (bones along their local axes): frame 0 if it is
+            legs0 = _t_pose_score(starts[0] @ U0.T, names, yup, legs_only=True)
+            legs = _t_pose_score(pos, names, yup, legs_only=True)
+            if legs0 is not None and legs0 >= 0.7 and (legs is None or legs < 0.7):
+                use_frame, key, U, pos = 0, k0, U0, starts[0] @ U0.T
     yaw = 0.0
     lh, rh = _find(names, "hip", "L"), _find(names, "hip", "R")
     if lh is not None and rh is not None:
         facing = np.cross(pos[lh] - pos[rh], yup)
         if np.linalg.norm(facing) > 1e-9:
-            yaw = round(math.degrees(math.atan2(facing[0], facing[2])) / 90.0) * 90.0 % 360.0
+            yaw = math.degrees(math.atan2(facing[0], facing[2]))
+            if use_frame is None or t_pose:  # a rest pose faces along an axis
+                yaw = round(yaw / 90.0) * 90.0
+            yaw = round(yaw % 360.0, 6) % 360.0
     Y = np.eye(3)
     if yaw:
-        c, s_ = round(math.cos(math.radians(-yaw))), round(math.sin(math.radians(-yaw)))
+        c, s_ = math.cos(math.radians(-yaw)), math.sin(math.radians(-yaw))
+        if yaw % 90.0 == 0:
+            c, s_ = round(c), round(s_)
         Y = np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]], float)
     world = Y @ U
-    info = Orientation(key, yaw, "file" if use_frame is None else f"frame {use_frame}", detected)
+    rest_name = "file" if use_frame is None else f"frame {use_frame}"
+    info = Orientation(key, yaw, rest_name, detected, t_pose)
     if use_frame is not None:
         from .mocap import forward_kinematics
 

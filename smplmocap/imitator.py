@@ -205,6 +205,9 @@ AIM_LIMIT_DEG: dict[str, float] = {"spine1": 15.0, "spine3": 15.0}
 #: Joints that take their parent's alignment (short SMPL segments: spine2, neck).
 INHERIT_JOINTS: tuple[str, ...] = ("spine2", "neck")
 
+#: Leaves that follow their parent's alignment when the capture's rest is not a T-pose.
+REST_LEAVES: tuple[str, ...] = ("head", "left_foot", "right_foot", "left_hand", "right_hand")
+
 #: Largest |beta| the shape fit may use.
 BETA_LIMIT = 3.0
 
@@ -385,6 +388,10 @@ class Imitator:
         (Acclaim ``C_b[:, 0]``); ``"world"`` the SMPL hinge axis itself (a rest pose in SMPL's
         own frame); ``"motion"`` measured from the motion by :func:`capture_hinge_axes` (BVH,
         whose joints have no axes), the SMPL axis where the motion does not show it.
+        rest_is_t_pose : False for a capture whose rest pose is not SMPL's T-pose (a BVH rebased
+        on a standing frame): the pelvis is aligned by the body's frame (hips and spine), bones
+        without a hinge take their twist from their parent's alignment, and the leaves
+        (:data:`REST_LEAVES`) follow their parents.
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
 
@@ -402,6 +409,7 @@ class Imitator:
         inherit: Sequence[str] | None = None,
         scale: float | None = None,
         hinge_frame: str = "axes",
+        rest_is_t_pose: bool = True,
     ) -> None:
         self.skeleton = skeleton
         self.model = model
@@ -417,6 +425,9 @@ class Imitator:
                 f"hinge_frame must be 'axes', 'world' or 'motion', got {hinge_frame!r}"
             )
         self.hinge_frame = hinge_frame
+        self.rest_is_t_pose = bool(rest_is_t_pose)
+        if not self.rest_is_t_pose:  # hands, feet and head rest at odd angles: follow parents
+            self.inherit = tuple(dict.fromkeys(self.inherit + REST_LEAVES))
         #: SMPL joint -> the capture's flexion axis (rest frame), set from the motion
         #: (``hinge_frame="motion"``, in :meth:`retarget_fk`)
         self.capture_hinges: dict[str, NDArray[np.float64]] = {}
@@ -559,7 +570,9 @@ class Imitator:
         dirs = self.rest_directions(beta)
         A = np.broadcast_to(np.eye(3), (len(names), 3, 3)).copy()
         bones = self.skeleton.bones
-        for k, b in self.bone_of.items():
+        if not self.rest_is_t_pose and 0 in self.bone_of:
+            A[0] = self._body_alignment(beta)
+        for k, b in sorted(self.bone_of.items()):
             bone = bones[b]
             if b == 0 or bone.length <= 0 or not self._children[k] or names[k] in self.orient:
                 # the root, and leaves (toes, head, hands: no SMPL child to point at): both rest
@@ -575,6 +588,9 @@ class Imitator:
                 else:
                     ref = self.capture_hinges.get(names[k], h)
                 A[k] = align_frames(dirs[k], bone.direction, h, ref)
+            elif not self.rest_is_t_pose:  # the twist carries over from the parent's alignment
+                e = _fallback_ref(dirs[k])
+                A[k] = align_frames(dirs[k], bone.direction, e, A[self.parents[k]] @ e)
             else:
                 A[k] = align_frames(dirs[k], bone.direction)
         aim = [k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of]
@@ -613,6 +629,18 @@ class Imitator:
                     R = rotvecs_to_rotmats(rv * (np.radians(limit) / ang))
             A[k] = R
         return A
+
+    def _body_alignment(self, beta: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(3, 3) SMPL's rest body frame (up: pelvis to spine3, left: right hip to left hip)
+        onto the capture's rest one (the same capture points); identity without them."""
+        names = self.joint_names
+        need = ("spine3", "left_hip", "right_hip")
+        if not all(n in names and names.index(n) in self.point_of for n in need):
+            return np.eye(3)
+        J = np.asarray(self.model.rest_joints(beta), np.float64)
+        P = self.points(self._rest_ends)
+        s3, lh, rh = (names.index(n) for n in need)
+        return align_frames(J[s3] - J[0], P[s3] - P[0], J[lh] - J[rh], P[lh] - P[rh])
 
     # ---------------------------------------------------------------------------------- motion
     def retarget(

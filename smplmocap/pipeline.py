@@ -233,6 +233,7 @@ def retarget_motion(
         jm = imitator_options.get("joint_map") or {}
         own = bool(jm) and all(k == v for k, v in jm.items())
         imitator_options.setdefault("hinge_frame", "world" if own else "motion")
+        imitator_options.setdefault("rest_is_t_pose", motion.bvh_orientation.t_pose)
         if own:  # the rotations are SMPL's already: no alignment whatever the fitted shape
             imitator_options["joint_positions"] = {k: (v, 0.0) for k, v in jm.items()}
             imitator_options.setdefault("orient", tuple(jm))

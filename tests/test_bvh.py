@@ -743,3 +743,41 @@ def test_cli_refuses_a_quadruped_in_one_line(tmp_path, capsys):
     assert "not a humanoid" in err and "left_hip" in err and "Traceback" not in err
     assert len([ln for ln in err.splitlines() if ln.strip()]) == 1
     assert not (tmp_path / "dog.npz").exists()
+
+
+def test_rest_that_is_no_body_uses_a_standing_frame(tmp_path):
+    """Every joint's rest frame turned at random (the rest is no body at all) and no T-pose
+    frame: frame 0, a walking pose, becomes the rest. Limbs keep their directions and hinge the
+    right way, the pelvis faces where the hips face, nothing flips."""
+    from smplmocap.imitator import fidelity, smpl_joints
+    from smplmocap.pipeline import load_trial
+    from smplmocap.samples import sample_amc, sample_asf
+
+    src = tmp_path / "names.bvh"
+    _asf_named_bvh(sample_asf(), sample_amc(), src)
+    b = read_bvh(src)
+    odd = b.rebased(np.eye(3), Rotation.random(len(b.names), random_state=5).as_matrix())
+    p = tmp_path / "odd.bvh"
+    p.write_text(odd.text(9))
+    trial = load_trial(p)
+    o = trial.motion.bvh_orientation
+    assert o.rest == "frame 0" and not o.t_pose, o
+    smpl, model = trial.smpl, trial.model
+    rep = fidelity(trial.skeleton, trial.motion, smpl, model)
+    assert rep.limb_direction_mean < 0.1 and rep.flips == 0 and not rep.any_nan
+    joints = smpl_joints(model, smpl.pose, smpl.betas, smpl.trans)
+    ref = _definition_fk(odd)  # file frame: world turned by the small yaw only
+    yaw = Rotation.from_euler("y", -o.yaw_deg, degrees=True).as_matrix()
+    ref = ref @ yaw.T
+    lh, rh = b.index("lfemur"), b.index("rfemur")
+    up = np.array([0.0, 1.0, 0.0])
+    cap = np.cross(ref[:, lh] - ref[:, rh], up)
+    ours = np.cross(joints[:, model_index("left_hip")] - joints[:, model_index("right_hip")], up)
+    cos = np.sum(cap * ours, -1) / np.linalg.norm(cap, axis=-1) / np.linalg.norm(ours, axis=-1)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).mean() < 10
+    pose = np.asarray(smpl.pose, float)
+    for joint, axis in (("left_knee", (1, 0, 0)), ("right_knee", (1, 0, 0))):
+        rv = pose[:, model_index(joint)]
+        bent = np.linalg.norm(rv, axis=-1) > np.radians(20)
+        along = rv[bent] @ np.asarray(axis, float) / np.linalg.norm(rv[bent], axis=-1)
+        assert bent.sum() > 20 and np.median(along) > 0.9, (joint, np.median(along))
