@@ -137,7 +137,8 @@ def test_hierarchy_errors(tmp_path):
 
 
 def test_writer_round_trip_and_export_reads_back(tmp_path):
-    """read(write(motion)) -> the same SMPL motion: the SMPL BVH's own joints drive SMPL."""
+    """The package's BVH of an SMPL motion reads back (values to 1e-6, CRLF too) and retargets
+    to the same motion: SMPL's own joints drive SMPL."""
     from test_export_support import real_motion
 
     from smplmocap.export import bvh_text
@@ -291,16 +292,21 @@ def test_overrides():
     assert "left_foot" not in m.joint_map and m.how["neck"] == "override"
 
 
-def test_quadruped_is_refused_naming_the_joints():
-    from smplmocap.joint_map import auto_joint_map
-
+def _quadruped_bvh() -> str:
+    """A four-legged body with Mixamo names: the spine runs forward (+z), the arms become front
+    legs pointing down."""
     text = _humanoid_bvh(MIXAMO)
-    # a four-legged body: the spine runs forward (+z), arms become front legs pointing down
     for a, b in (("OFFSET 0 0.1 0", "OFFSET 0 0 0.1"), ("OFFSET 0 0.15 0", "OFFSET 0 0 0.3"),
                  ("OFFSET 0 0.25 0", "OFFSET 0 0 0.25"), ("OFFSET 0.14 0 0", "OFFSET 0 -0.3 0"),
                  ("OFFSET -0.14 0 0", "OFFSET 0 -0.3 0")):  # fmt: skip
         text = text.replace(a, b)
-    skel, _ = read_bvh(text).to_acclaim(1.0)
+    return text
+
+
+def test_quadruped_is_refused_naming_the_joints():
+    from smplmocap.joint_map import auto_joint_map
+
+    skel, _ = read_bvh(_quadruped_bvh()).to_acclaim(1.0)
     with pytest.raises(RetargetError, match="not a humanoid.*left_hip"):
         auto_joint_map(skel)
 
@@ -731,13 +737,8 @@ def test_cli_info_convert_batch_and_joint_map_file(tmp_path, capsys):
 def test_cli_refuses_a_quadruped_in_one_line(tmp_path, capsys):
     from smplmocap.cli import main
 
-    text = _humanoid_bvh(MIXAMO)
-    for a, b in (("OFFSET 0 0.1 0", "OFFSET 0 0 0.1"), ("OFFSET 0 0.15 0", "OFFSET 0 0 0.3"),
-                 ("OFFSET 0 0.25 0", "OFFSET 0 0 0.25"), ("OFFSET 0.14 0 0", "OFFSET 0 -0.3 0"),
-                 ("OFFSET -0.14 0 0", "OFFSET 0 -0.3 0")):  # fmt: skip
-        text = text.replace(a, b)
     p = tmp_path / "dog.bvh"
-    p.write_text(text)
+    p.write_text(_quadruped_bvh())
     assert main(["convert", str(p), "-o", str(tmp_path / "dog.npz")]) == 1
     err = capsys.readouterr().err
     assert "not a humanoid" in err and "left_hip" in err and "Traceback" not in err
