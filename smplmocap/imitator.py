@@ -205,6 +205,9 @@ AIM_LIMIT_DEG: dict[str, float] = {"spine1": 15.0, "spine3": 15.0}
 #: Joints that take their parent's alignment (short SMPL segments: spine2, neck).
 INHERIT_JOINTS: tuple[str, ...] = ("spine2", "neck")
 
+#: Leaves that follow their parent's alignment when the capture's rest is not a T-pose.
+REST_LEAVES: tuple[str, ...] = ("head", "left_foot", "right_foot", "left_hand", "right_hand")
+
 #: Largest |beta| the shape fit may use.
 BETA_LIMIT = 3.0
 
@@ -353,12 +356,13 @@ def fit_betas(
 
 def load(
     asf: str | os.PathLike[str],
-    amc: str | os.PathLike[str],
+    amc: str | os.PathLike[str] | None = None,
     *,
     scale: float | None = None,
     fps: float | None = None,
 ):
-    """Read a skeleton and a motion: ``smplmocap.load("07.asf", "07_05.amc") -> Motion``.
+    """Read a skeleton and a motion: ``smplmocap.load("07.asf", "07_05.amc") -> Motion``, or
+    one BVH file: ``smplmocap.load("walk.bvh")`` (an ASF alone: its rest pose).
 
     The returned :class:`smplmocap.asf_amc.Motion` carries its ``.skeleton`` and capture rate
     ``.fps`` (default CMU's 120). See :func:`smplmocap.pipeline.read_motion`.
@@ -380,6 +384,14 @@ class Imitator:
     joint_map : SMPL joint name -> ASF bone name (default :data:`CMU_JOINT_MAP`); SMPL joints
         left out keep a zero relative rotation. hinges : SMPL joint -> SMPL flexion axis
         (default :data:`CMU_HINGES`); scale : metres per ASF length unit (default the skeleton's).
+        hinge_frame : where the capture's flexion axis is: ``"axes"`` its bone's first axis
+        (Acclaim ``C_b[:, 0]``); ``"world"`` the SMPL hinge axis itself (a rest pose in SMPL's
+        own frame); ``"motion"`` measured from the motion by :func:`capture_hinge_axes` (BVH,
+        whose joints have no axes), the SMPL axis where the motion does not show it.
+        rest_is_t_pose : False for a capture whose rest pose is not SMPL's T-pose (a BVH rebased
+        on a standing frame): the pelvis is aligned by the body's frame (hips and spine), bones
+        without a hinge take their twist from their parent's alignment, and the leaves
+        (:data:`REST_LEAVES`) follow their parents.
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
 
@@ -396,6 +408,8 @@ class Imitator:
         aim_limit: Mapping[str, float] | None = None,
         inherit: Sequence[str] | None = None,
         scale: float | None = None,
+        hinge_frame: str = "axes",
+        rest_is_t_pose: bool = True,
     ) -> None:
         self.skeleton = skeleton
         self.model = model
@@ -406,6 +420,17 @@ class Imitator:
         self.aim_limit = dict(AIM_LIMIT_DEG if aim_limit is None else aim_limit)
         self.inherit = tuple(INHERIT_JOINTS if inherit is None else inherit)
         self.scale = float(skeleton.scale if scale is None else scale)
+        if hinge_frame not in ("axes", "world", "motion"):
+            raise ValueError(
+                f"hinge_frame must be 'axes', 'world' or 'motion', got {hinge_frame!r}"
+            )
+        self.hinge_frame = hinge_frame
+        self.rest_is_t_pose = bool(rest_is_t_pose)
+        if not self.rest_is_t_pose:  # hands, feet and head rest at odd angles: follow parents
+            self.inherit = tuple(dict.fromkeys(self.inherit + REST_LEAVES))
+        #: SMPL joint -> the capture's flexion axis (rest frame), set from the motion
+        #: (``hinge_frame="motion"``, in :meth:`retarget_fk`)
+        self.capture_hinges: dict[str, NDArray[np.float64]] = {}
         names = _model_joint_names(model)
         self.joint_names = names
         self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
@@ -545,7 +570,9 @@ class Imitator:
         dirs = self.rest_directions(beta)
         A = np.broadcast_to(np.eye(3), (len(names), 3, 3)).copy()
         bones = self.skeleton.bones
-        for k, b in self.bone_of.items():
+        if not self.rest_is_t_pose and 0 in self.bone_of:
+            A[0] = self._body_alignment(beta)
+        for k, b in sorted(self.bone_of.items()):
             bone = bones[b]
             if b == 0 or bone.length <= 0 or not self._children[k] or names[k] in self.orient:
                 # the root, and leaves (toes, head, hands: no SMPL child to point at): both rest
@@ -553,9 +580,17 @@ class Imitator:
                 continue
             hinge = self.hinges.get(names[k])
             if hinge is not None:
-                A[k] = align_frames(
-                    dirs[k], bone.direction, np.asarray(hinge, np.float64), bone.C[:, 0]
-                )
+                h = np.asarray(hinge, np.float64)
+                # Acclaim: the bone's rx axis is its flexion axis; a BVH rest pose shares the
+                # world frame with SMPL's (T-pose facing +z), so the same world axis is
+                if self.hinge_frame == "axes":
+                    ref = bone.C[:, 0]
+                else:
+                    ref = self.capture_hinges.get(names[k], h)
+                A[k] = align_frames(dirs[k], bone.direction, h, ref)
+            elif not self.rest_is_t_pose:  # the twist carries over from the parent's alignment
+                e = _fallback_ref(dirs[k])
+                A[k] = align_frames(dirs[k], bone.direction, e, A[self.parents[k]] @ e)
             else:
                 A[k] = align_frames(dirs[k], bone.direction)
         aim = [k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of]
@@ -594,6 +629,18 @@ class Imitator:
                     R = rotvecs_to_rotmats(rv * (np.radians(limit) / ang))
             A[k] = R
         return A
+
+    def _body_alignment(self, beta: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(3, 3) SMPL's rest body frame (up: pelvis to spine3, left: right hip to left hip)
+        onto the capture's rest one (the same capture points); identity without them."""
+        names = self.joint_names
+        need = ("spine3", "left_hip", "right_hip")
+        if not all(n in names and names.index(n) in self.point_of for n in need):
+            return np.eye(3)
+        J = np.asarray(self.model.rest_joints(beta), np.float64)
+        P = self.points(self._rest_ends)
+        s3, lh, rh = (names.index(n) for n in need)
+        return align_frames(J[s3] - J[0], P[s3] - P[0], J[lh] - J[rh], P[lh] - P[rh])
 
     # ---------------------------------------------------------------------------------- motion
     def retarget(
@@ -651,6 +698,8 @@ class Imitator:
         W = np.asarray(fk.glob_rotmats, np.float64)  # (F, B, 3, 3)
         F = W.shape[0]
         nj = len(self.joint_names)
+        if self.hinge_frame == "motion":
+            self.capture_hinges = capture_hinge_axes(self, W)
         A = self.align_rotmats(beta)  # (24, 3, 3)
         glob = np.empty((F, nj, 3, 3))  # (F, 24, 3, 3) G_k
         for k in range(nj):
@@ -716,6 +765,59 @@ class Imitator:
         )
 
 
+#: limb hinges measured from the motion: (SMPL joints that take the axis, the upper bone's
+#: joint, the lower bone's joint); the knee's axis serves hip, knee and ankle (in CMU's ASF
+#: femur, tibia and foot share their first axis), the elbow's shoulder and elbow
+HINGE_CHAINS: tuple[tuple[tuple[str, ...], str, str], ...] = (
+    (("left_hip", "left_knee", "left_ankle"), "left_hip", "left_knee"),
+    (("right_hip", "right_knee", "right_ankle"), "right_hip", "right_knee"),
+    (("left_shoulder", "left_elbow"), "left_shoulder", "left_elbow"),
+    (("right_shoulder", "right_elbow"), "right_shoulder", "right_elbow"),
+)
+
+#: least flexion range (degrees, 5th to 95th percentile) for a hinge axis to be measured
+HINGE_MIN_RANGE_DEG = 10.0
+
+
+def capture_hinge_axes(
+    imitator: Imitator, glob_rotmats: ArrayLike
+) -> dict[str, NDArray[np.float64]]:
+    """SMPL joint -> the capture's flexion axis of its limb, in the rest frame, from the motion.
+
+    For knee and elbow the lower bone's direction, seen from the upper bone
+    (``W_upper^T W_lower d_lower`` over frames), sweeps a plane as the joint bends; its normal
+    (the smallest singular vector) is the hinge axis, signed so that bending turns positively
+    about it (SMPL's convention: the knee bends back, the elbow forward). A limb whose joint
+    bends less than :data:`HINGE_MIN_RANGE_DEG` gives no axis.
+    glob_rotmats : (F, B, 3, 3) the capture's bone world rotations.
+    """
+    W = np.asarray(glob_rotmats, np.float64)
+    names = imitator.joint_names
+    bones = imitator.skeleton.bones
+    out: dict[str, NDArray[np.float64]] = {}
+    for joints, upper, lower in HINGE_CHAINS:
+        ku, kl = names.index(upper), names.index(lower)
+        if ku not in imitator.bone_of or kl not in imitator.bone_of:
+            continue
+        bu, bl = imitator.bone_of[ku], imitator.bone_of[kl]
+        du = np.asarray(bones[bu].direction, np.float64)
+        dl = np.asarray(bones[bl].direction, np.float64)
+        if bones[bu].length <= 0 or bones[bl].length <= 0:
+            continue
+        rel = np.swapaxes(W[:, bu], -1, -2) @ W[:, bl]  # (F, 3, 3)
+        d = rel @ dl  # (F, 3) lower bone direction in the upper bone's rest frame
+        bend = _angles_deg(np.broadcast_to(du, d.shape), d)
+        if d.shape[0] < 3 or np.percentile(bend, 95) - np.percentile(bend, 5) < HINGE_MIN_RANGE_DEG:
+            continue
+        axis = np.linalg.svd(d, full_matrices=False)[2][-1]  # normal of the swept plane
+        turn = np.cross(np.broadcast_to(du, d.shape), d) @ axis  # (F,) signed bending
+        if float(np.sum(turn)) < 0:
+            axis = -axis
+        for j in joints:
+            out[j] = axis
+    return out
+
+
 def _model_joint_names(model) -> list[str]:
     n = len(np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT)))
     if n != len(SMPL_NAMES):
@@ -738,7 +840,7 @@ def retarget(
     motion,
     model=None,
     *,
-    joint_map: Mapping[str, str] = CMU_JOINT_MAP,
+    joint_map: Mapping[str, str] | None = None,
     fps: float | None = None,
     fit_shape: bool = True,
     scale: float | None = None,
@@ -746,6 +848,8 @@ def retarget(
     """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
 
     model : an ``SMPLModel``, a path to a model file, or None for the bundled stand-in body.
+    joint_map : SMPL joint -> bone name; None: chosen automatically
+        (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
     See :func:`smplmocap.pipeline.retarget_motion` and :meth:`Imitator.retarget`.
     """
@@ -767,7 +871,8 @@ class JointFidelity:
 
     direction_* : degrees between the SMPL bone (joint to its primary child; NaN for leaves) and
         its ASF bone, over frames. position_* : mm between the posed SMPL joint and the start of
-        its ASF bone.
+        its ASF bone. twist_mean / twist_max : degrees about the bone between the SMPL limb's
+        flexion axis (:data:`CMU_HINGES`) and the capture's (NaN for joints without a hinge).
     """
 
     joint: str
@@ -778,6 +883,8 @@ class JointFidelity:
     position_mean: float
     position_p95: float
     position_max: float
+    twist_mean: float = float("nan")
+    twist_max: float = float("nan")
 
 
 @dataclass(frozen=True, repr=False)
@@ -806,6 +913,8 @@ class FidelityReport:
     any_nan: bool
     max_rotvec_step: float
     flips: int = 0
+    limb_twist_mean: float = float("nan")
+    limb_twist_max: float = float("nan")
 
     def joint(self, name: str) -> JointFidelity:
         for j in self.joints:
@@ -858,6 +967,11 @@ def fidelity(
       point (CMU_JOINT_POSITIONS: where on the ASF skeleton that joint sits; the root for the
       pelvis).
     Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
+    - twist (limb joints with a hinge): angle (degrees) about the capture bone between the
+      SMPL flexion axis posed (``G_k hinge_k``) and the capture's (``W_b`` times the bone's
+      first axis ``C_b[:, 0]``, or for a skeleton without axes (BVH) the axis measured from
+      the motion, :func:`capture_hinge_axes`), both made perpendicular to the bone.
+    Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
     joint_map : default the one recorded by the imitator, else CMU_JOINT_MAP.
     """
     from .asf_amc import forward_kinematics
@@ -865,7 +979,12 @@ def fidelity(
     jm = dict(joint_map or smpl_motion.extra.get("joint_map") or CMU_JOINT_MAP)
     if smpl_motion.up != "y":
         smpl_motion = smpl_motion.to_up("y", model=model)
-    im = Imitator(skeleton, model, joint_map=jm, scale=scale)
+    positions = None
+    if jm != CMU_JOINT_MAP:  # the capture points the automatic map retargeted with
+        from .joint_map import joint_positions
+
+        positions = joint_positions(skeleton, jm)
+    im = Imitator(skeleton, model, joint_map=jm, scale=scale, joint_positions=positions)
     fk = forward_kinematics(skeleton, motion, scale=im.scale)
     names = im.joint_names
     nb = int(model.num_betas)
@@ -876,6 +995,10 @@ def fidelity(
     joints = smpl_joints(model, pose, beta, smpl_motion.trans)  # (F, 24, 3)
     target = im.asf_joint_positions(fk)  # (F, 24, 3)
     W = np.asarray(fk.glob_rotmats, np.float64)
+    smpl_glob = compose_chain(rotvecs_to_rotmats(pose), im.parents)  # (F, 24, 3, 3)
+    axes_free = all(not np.any(b.axis) for b in skeleton.bones)  # BVH: no bone axes
+    measured = capture_hinge_axes(im, W) if axes_free else {}
+    limb_twists = []
     per: list[JointFidelity] = []
     limb_dirs, all_dirs, all_pos = [], [], []
     for k, b in im.bone_of.items():
@@ -894,6 +1017,19 @@ def fidelity(
             all_dirs.append(dir_err)
             if names[k] in LIMB_JOINTS:
                 limb_dirs.append(dir_err)
+        twist = np.full(pose.shape[0], np.nan)
+        hinge = im.hinges.get(names[k])
+        ref = measured.get(names[k]) if axes_free else bone.C[:, 0]
+        if hinge is not None and ref is not None and b != 0 and bone.length > 0:
+            d = _unit(W[:, b] @ np.asarray(bone.direction, np.float64))  # (F, 3)
+            s_ax = smpl_glob[:, k] @ np.asarray(hinge, np.float64)
+            c_ax = W[:, b] @ np.asarray(ref, np.float64)
+            s_ax = s_ax - np.sum(s_ax * d, -1, keepdims=True) * d
+            c_ax = c_ax - np.sum(c_ax * d, -1, keepdims=True) * d
+            twist = _angles_deg(s_ax, c_ax)
+            if names[k] in LIMB_JOINTS:
+                limb_twists.append(twist)
+        has_twist = bool(np.isfinite(twist).any())
         pos_err = np.linalg.norm(joints[:, k] - target[:, k], axis=-1) * 1000.0  # (F,) mm
         all_pos.append(pos_err)
         has_dir = bool(np.isfinite(dir_err).any())
@@ -907,6 +1043,8 @@ def fidelity(
                 position_mean=float(np.mean(pos_err)),
                 position_p95=float(np.percentile(pos_err, 95)),
                 position_max=float(np.max(pos_err)),
+                twist_mean=float(np.mean(twist)) if has_twist else float("nan"),
+                twist_max=float(np.max(twist)) if has_twist else float("nan"),
             )
         )
     per.sort(key=lambda j: names.index(j.joint))
@@ -932,6 +1070,10 @@ def fidelity(
         any_nan=any_nan,
         max_rotvec_step=float(np.max(steps)) if steps.size else 0.0,
         flips=count_flips(pose),
+        limb_twist_mean=float(np.mean(np.concatenate(limb_twists)))
+        if limb_twists
+        else float("nan"),
+        limb_twist_max=float(np.max(np.concatenate(limb_twists))) if limb_twists else float("nan"),
     )
 
 

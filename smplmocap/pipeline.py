@@ -4,7 +4,9 @@ The window, the offscreen renderer and every command call :func:`load_trial`; th
 ``smplmocap.load`` / ``smplmocap.retarget`` are its two halves. Nothing here draws.
 
 - :func:`resolve_model`  ``None`` / a path / an ``SMPLModel`` -> ``SMPLModel``
-- :func:`read_motion`    skeleton + motion files -> ``Motion`` (with ``.skeleton`` and ``.fps``)
+- :func:`read_motion`    skeleton + motion files, or one BVH file -> ``Motion`` (with
+  ``.skeleton`` and ``.fps``; a BVH comes as its Acclaim view, :meth:`smplmocap.bvh.BVH.to_acclaim`)
+- :func:`choose_joint_map`  the SMPL joint map for a skeleton (automatic, with overrides)
 - :func:`retarget_motion`  ``Motion`` -> ``SMPLMotion`` at the motion's capture rate
 - :func:`load_trial`     files -> :class:`Trial`: source FK, ``SMPLMotion`` (or why there is none)
 """
@@ -25,7 +27,15 @@ from .errors import RetargetError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CMU_FPS", "Trial", "load_trial", "read_motion", "resolve_model", "retarget_motion"]
+__all__ = [
+    "CMU_FPS",
+    "Trial",
+    "choose_joint_map",
+    "load_trial",
+    "read_motion",
+    "resolve_model",
+    "retarget_motion",
+]
 
 PathLike = str | os.PathLike[str]
 
@@ -49,22 +59,144 @@ def _check_file(p: PathLike, what: str) -> Path:
 
 
 def read_motion(
-    asf: PathLike, amc: PathLike | None, *, scale: float | None = None, fps: float | None = None
+    asf: PathLike,
+    amc: PathLike | None,
+    *,
+    scale: float | None = None,
+    fps: float | None = None,
+    capture_up: str | None = None,
 ) -> Any:
     """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
 
+    A BVH file (``.bvh``, or text starting ``HIERARCHY``) in place of ``asf``, with no
+    ``amc``, is read whole: the capture rate comes from its ``Frame Time:`` unless ``fps`` is
+    given, the length unit is detected from the body's height unless ``scale`` is given
+    (:func:`smplmocap.bvh.detect_scale`), and its up axis, facing and rest pose are made the
+    imitator's (Y up, facing +z, a T-pose rest: :func:`smplmocap.bvh.standardise`) unless
+    ``capture_up`` names the up axis.
     scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
-    Raises FileNotFoundError for a missing file, AcclaimParseError for a malformed one.
+    Raises FileNotFoundError for a missing file, AcclaimParseError / BVHParseError for a
+    malformed one.
     """
     from . import asf_amc
 
+    if amc is None and asf is not None:
+        from . import bvh
+
+        if bvh.is_bvh(asf):
+            return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up)
     rate = CMU_FPS if fps is None else float(fps)
-    skeleton = asf_amc.read_asf(_check_file(asf, "ASF skeleton"), scale=scale)
+    if scale is None:
+        skeleton = _asf_with_plausible_scale(_check_file(asf, "ASF skeleton"))
+    else:
+        skeleton = asf_amc.read_asf(_check_file(asf, "ASF skeleton"), scale=scale)
     if amc is None:  # rest pose: one frame with every channel at zero, root at its rest position
         channels = np.zeros((1, skeleton.num_channels))
         return asf_amc.Motion(skeleton, None, np.array([1]), channels, fps=rate)
     return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton, fps=rate)
+
+
+#: metres per length unit tried for an ASF whose CMU-convention height is not a human's
+#: (``length 0.01`` exporters writing metres, centimetres, inches, millimetres)
+ASF_SCALES: tuple[float, ...] = (1.0, 0.01, 0.0254, 0.001)
+
+
+def _asf_with_plausible_scale(path: Path) -> Any:
+    """The ASF read at the CMU convention (``0.0254 / units.length``) when that gives a human
+    height; otherwise at the first of :data:`ASF_SCALES` that does (logged), else as read, with
+    the warning naming ``--scale``."""
+    import dataclasses
+
+    from . import asf_amc
+
+    asf_log = logging.getLogger(asf_amc.__name__)
+    level = asf_log.level
+    asf_log.setLevel(logging.ERROR)  # the height warning is decided here
+    try:
+        skeleton = asf_amc.read_asf(path)
+    finally:
+        asf_log.setLevel(level)
+    lo, hi = asf_amc.HUMAN_HEIGHT_RANGE
+    height = skeleton.rest_height()
+    if lo <= height <= hi:
+        return skeleton
+    for s in ASF_SCALES:
+        h = skeleton.rest_height(scale=s)
+        if lo <= h <= hi:
+            log.info(
+                "%s: %.3g m tall at CMU's %.5g m per length unit; reading it at %g m per unit "
+                "(%.3f m tall; --scale overrides)", path, height, skeleton.scale, s, h,
+            )  # fmt: skip
+            return dataclasses.replace(skeleton, length_scale=s, _index={})
+    log.warning(
+        "%s: rest height is %.3f m at %.5g m per length unit, outside the human range "
+        "%.1f-%.1f m; pass --scale if the length unit is not CMU's",
+        path, height, skeleton.scale, lo, hi,
+    )  # fmt: skip
+    return skeleton
+
+
+def read_bvh_motion(
+    path: PathLike,
+    *,
+    scale: float | None = None,
+    fps: float | None = None,
+    capture_up: str | None = None,
+) -> Any:
+    """A BVH file as an Acclaim ``Motion`` (see :func:`read_motion`).
+
+    ``motion.bvh`` is the capture as retargeted (Y up, facing +z), ``motion.bvh_orientation``
+    what was turned (:class:`smplmocap.bvh.Orientation`), ``motion.bvh_unit`` the length unit.
+    Logs a warning naming ``--scale`` when the body's height is not a human's.
+    """
+    from . import bvh
+
+    data = bvh.read_bvh(_check_file(path, "BVH motion"))
+    data, orientation = bvh.standardise(data, up=capture_up)
+    unit = "given"
+    if scale is None:
+        scale, unit = bvh.detect_scale(data)
+        log.info("%s: length unit %s (%.5g m per unit), from the body's height", path, unit, scale)
+    rest = data.rest_positions(float(scale))
+    height = float(np.ptp(rest[:, 1])) if len(rest) else 0.0
+    lo, hi = bvh.HUMAN_HEIGHT_RANGE
+    if not lo <= height <= hi:
+        log.warning(
+            "%s: rest height is %.3f m at %.5g m per unit, outside the human range %.1f-%.1f m; "
+            "pass --scale (metres per file unit) if the length unit is not %s",
+            path, height, scale, lo, hi, unit,
+        )  # fmt: skip
+    _, motion = data.to_acclaim(float(scale))
+    motion = motion.with_fps(fps)
+    for key, value in (("bvh", data), ("bvh_orientation", orientation), ("bvh_unit", unit)):
+        object.__setattr__(motion, key, value)  # for callers that show how it was read
+    return motion
+
+
+def choose_joint_map(skeleton: Any, overrides: Any = None) -> dict[str, str]:
+    """SMPL joint -> bone name for ``skeleton``: :func:`smplmocap.joint_map.auto_joint_map`
+    with ``overrides`` (a mapping, or a JSON file path) applied.
+
+    Raises RetargetError for a skeleton that cannot be mapped.
+    """
+    from .joint_map import auto_joint_map, load_joint_map_file
+
+    if isinstance(overrides, (str, os.PathLike)):
+        overrides = load_joint_map_file(overrides)
+    return auto_joint_map(skeleton, overrides).joint_map
+
+
+def _default_joint_map(skeleton: Any, overrides: Any) -> dict[str, str] | None:
+    """The automatic map, except for a CMU skeleton (one with most of ``CMU_JOINT_MAP``'s
+    bones): None, the imitator's CMU map as before, whose error names a bone it lacks."""
+    from .imitator import CMU_JOINT_MAP
+
+    names = {b.name for b in skeleton.bones}
+    cmu = sum(b in names for b in CMU_JOINT_MAP.values()) >= len(CMU_JOINT_MAP) - 4
+    if overrides is None and cmu:
+        return None
+    return choose_joint_map(skeleton, overrides)
 
 
 def retarget_motion(
@@ -79,11 +211,34 @@ def retarget_motion(
     """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
 
     model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
-    imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...).
+    imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
+    without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
+    ``joint_map_overrides`` (mapping or JSON path) applied.
     Raises RetargetError when the skeleton cannot be mapped onto the body.
     """
     from .imitator import Imitator
 
+    overrides = imitator_options.pop("joint_map_overrides", None)
+    if imitator_options.get("joint_map") is None:
+        imitator_options.pop("joint_map", None)
+        jm = _default_joint_map(motion.skeleton, overrides)
+        if jm is not None:
+            from .joint_map import joint_positions
+
+            imitator_options["joint_map"] = jm
+            imitator_options.setdefault("joint_positions", joint_positions(motion.skeleton, jm))
+    if getattr(motion, "bvh", None) is not None:
+        # a BVH joint has no axes: its flexion axes are measured from the motion, except on
+        # SMPL's own skeleton (this package's export), whose rest frame is SMPL's
+        jm = imitator_options.get("joint_map") or {}
+        own = bool(jm) and all(k == v for k, v in jm.items())
+        imitator_options.setdefault("hinge_frame", "world" if own else "motion")
+        imitator_options.setdefault("rest_is_t_pose", motion.bvh_orientation.t_pose)
+        if own:  # the rotations are SMPL's already: no alignment whatever the fitted shape
+            imitator_options["joint_positions"] = {k: (v, 0.0) for k, v in jm.items()}
+            imitator_options.setdefault("orient", tuple(jm))
+            imitator_options.setdefault("aim", ())
+            imitator_options.setdefault("inherit", ())
     imitator = Imitator(motion.skeleton, resolve_model(model), scale=scale, **imitator_options)
     return imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
 
@@ -132,12 +287,16 @@ def load_trial(
     fps: float | None = None,
     scale: float | None = None,
     fit_shape: bool = True,
+    joint_map: Any = None,
+    capture_up: str | None = None,
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
     asf, amc : paths; both None = the bundled CMU 07_05 walk; amc None = the rest pose.
     model : body model path, an SMPLModel, or None for the bundled stand-in body.
-    fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
+    fps : the capture rate (default :data:`CMU_FPS`; AMC files store none; a BVH's own rate).
+    joint_map : overrides of the automatic joint map (mapping or JSON path), see
+    :func:`choose_joint_map`. ``asf`` may be a BVH file (then ``amc`` is None).
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why.
     """
@@ -149,13 +308,15 @@ def load_trial(
         asf, amc = sample_asf(), sample_amc()
     if asf is None:
         raise ValueError("an AMC motion needs its ASF skeleton")
-    motion = read_motion(asf, amc, scale=scale, fps=fps)
+    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)
     fk = asf_amc.forward_kinematics(motion.skeleton, motion)
     model = resolve_model(model)
     message = None
     smpl = None
     try:
-        smpl = retarget_motion(motion, model, scale=scale, fit_shape=fit_shape, fk=fk)
+        smpl = retarget_motion(
+            motion, model, scale=scale, fit_shape=fit_shape, fk=fk, joint_map_overrides=joint_map
+        )
     except RetargetError as exc:
         message = f"no body: {exc}"
         log.info("%s", message)  # the caller shows it (HUD, command-line warning)

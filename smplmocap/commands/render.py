@@ -63,8 +63,8 @@ def _output_rate(text: str) -> float:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", help="ASF skeleton file")
-    parser.add_argument("amc", help="AMC motion file")
+    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh")
+    parser.add_argument("amc", nargs="?", help="AMC motion file (none for a .bvh)")
     parser.add_argument("-m", "--model", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip
@@ -126,7 +126,13 @@ def _render(args: argparse.Namespace) -> int:
     tqdm_module = optional("tqdm")  # the progress bar is a nicety
     tqdm = tqdm_module.tqdm if tqdm_module is not None else None
 
-    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps)
+    from ..bvh import is_bvh
+    from ..errors import UsageError
+
+    if args.amc is None and not is_bvh(args.asf):
+        raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh file")
+    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps,
+                       joint_map=getattr(args, "joint_map", None))  # fmt: skip
     seq = MotionSequence.from_trial(trial)
     skeleton = bool(args.skeleton)
     if trial.message:

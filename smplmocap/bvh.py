@@ -1,0 +1,770 @@
+"""BVH (Biovision hierarchy) reader into the project's motion model.
+
+- :func:`read_bvh`   a file (or its text) -> :class:`BVH`: the hierarchy, End Sites and the
+  motion matrix exactly as in the file, capture rate from ``Frame Time:``
+- :meth:`BVH.to_capture`  the format-neutral :class:`smplmocap.mocap.Capture` (metres)
+- :meth:`BVH.to_acclaim`  the same tree as an ``asf_amc.Skeleton`` + ``Motion``, so the
+  imitator (which retargets Acclaim bones) and its fast batched FK take BVH captures unchanged
+- :func:`bvh_joint_positions`  (F, J, 3) world joint positions in file units
+
+Format as read (the one every BVH tool agrees on): a joint's local transform is
+``T(OFFSET) T(position channels) R``, ``R`` the product of its rotation channels in file order
+left to right (``Zrotation Xrotation Yrotation`` gives ``Rz Rx Ry``, column vectors); world =
+parent world @ local. Any order and subset of the six channels is allowed on any joint. Angles
+are degrees. Names run to the end of the line (spaces and ``:`` kept); a ``{`` may end the name
+line. CRLF, tabs and scientific notation are read as is; NaN and infinity are refused.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import LocatedError
+
+__all__ = [
+    "BVH",
+    "UNIT_SCALES",
+    "BVHParseError",
+    "Orientation",
+    "bvh_joint_positions",
+    "detect_scale",
+    "is_bvh",
+    "read_bvh",
+    "standardise",
+]
+
+#: metres per file unit of the length units BVH files come in (``cmu``: the ASF unit of the
+#: CMU conversions, 1/0.45 inch)
+UNIT_SCALES: dict[str, float] = {
+    "m": 1.0,
+    "cm": 0.01,
+    "mm": 0.001,
+    "in": 0.0254,
+    "cmu": 0.0254 / 0.45,
+}
+
+#: statures (metres) a human capture is expected to have
+HUMAN_HEIGHT_RANGE = (1.0, 2.3)
+
+_VALID_CHANNELS = {"Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"}
+_RIG_CHANNEL = {c: ("t" if c.endswith("position") else "r") + c[0].lower() for c in _VALID_CHANNELS}
+
+
+class BVHParseError(LocatedError):
+    """A BVH file that does not follow the format; the message names the file and line."""
+
+
+def is_bvh(path: str | os.PathLike[str]) -> bool:
+    """True for a ``.bvh`` suffix, or a file whose first word is ``HIERARCHY``."""
+    p = Path(path)
+    if p.suffix.lower() == ".bvh":
+        return True
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(64)
+    except OSError:
+        return False
+    return head.lstrip(b"\xef\xbb\xbf \t\r\n").upper().startswith(b"HIERARCHY")
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class BVH:
+    """A parsed BVH file. Joints in file (depth-first) order; values in the file's units.
+
+    names : J joint names; parents : (J,) int64, -1 for the root
+    offsets : (J, 3) float64; end_sites : (J, 3) float64, NaN where a joint has no End Site
+    channels : per joint, its channel names in file order (``Xposition`` ... ``Zrotation``)
+    values : (F, C) float64 motion matrix, columns in channel order, angles in degrees
+    frame_time : seconds per frame
+    """
+
+    names: tuple[str, ...]
+    parents: NDArray[np.int64]
+    offsets: NDArray[np.float64]
+    end_sites: NDArray[np.float64]
+    channels: tuple[tuple[str, ...], ...]
+    values: NDArray[np.float64]
+    frame_time: float
+    path: str | None = None
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.values.shape[0])
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time if self.frame_time > 0 else float("nan")
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def children(self) -> list[list[int]]:
+        out: list[list[int]] = [[] for _ in self.names]
+        for j, p in enumerate(self.parents.tolist()):
+            if p >= 0:
+                out[p].append(j)
+        return out
+
+    def rest_positions(self, scale: float = 1.0) -> NDArray[np.float64]:
+        """(J, 3) joint positions in the rest pose (every channel zero), ``scale`` x file units."""
+        pos = np.zeros((len(self.names), 3))
+        for j, p in enumerate(self.parents.tolist()):
+            pos[j] = self.offsets[j] * scale + (pos[p] if p >= 0 else 0.0)
+        return pos
+
+    # ------------------------------------------------------------------ into the motion model
+    def _rig_layout(self) -> tuple[tuple[tuple[str, ...], ...], NDArray[np.intp]]:
+        """Per joint the rig channel names, and the file columns in rig order.
+
+        A rig applies rotation channels in column order (``rx rz``: ``Rz Rx``) while BVH
+        composes them left to right (``Xrotation Zrotation``: ``Rx Rz``), so each joint's
+        rotation columns are reversed; position channels keep their order, first.
+        """
+        chans, cols = [], []
+        col = 0
+        for ch in self.channels:
+            idx = list(range(col, col + len(ch)))
+            col += len(ch)
+            pos = [(c, i) for c, i in zip(ch, idx) if c.endswith("position")]
+            rot = [(c, i) for c, i in zip(ch, idx) if c.endswith("rotation")][::-1]
+            chans.append(tuple(_RIG_CHANNEL[c] for c, _ in pos + rot))
+            cols += [i for _, i in pos + rot]
+        return tuple(chans), np.asarray(cols, dtype=np.intp)
+
+    def to_capture(self, scale: float = 1.0) -> Any:
+        """The capture as :class:`smplmocap.mocap.Capture`; ``scale`` metres per file unit.
+
+        Rig axes are the identity (BVH channels turn about the parent's axes), offsets the
+        OFFSETs, segments the End Sites (zero elsewhere: a BVH joint is a point). The channel
+        columns are those of the file, each joint's rotation columns reversed (see
+        ``_rig_layout``).
+        """
+        from .mocap import Capture, Rig
+
+        chans, cols = self._rig_layout()
+        j = len(self.names)
+        rig = Rig(
+            names=self.names,
+            parents=self.parents,
+            offsets=self.offsets * scale,
+            segments=np.nan_to_num(self.end_sites) * scale,
+            axes=np.broadcast_to(np.eye(3), (j, 3, 3)),
+            channels=chans,
+            angle_unit="deg",
+            length_scale=float(scale),
+        )
+        return Capture(rig, self.values[:, cols], self.fps)
+
+    def primary_children(self) -> list[int]:
+        """Per joint the child that continues its chain (-1 for leaves and for the root).
+
+        Of several children, the one whose offset points most along the joint's incoming
+        direction (the spine continues into the neck rather than the shoulders; the hand into
+        the middle of the fingers). An incoming direction of zero length (a joint placed on its
+        parent) looks further up the chain.
+        """
+        kids = self.children()
+        rest = self.rest_positions()
+        out = [-1] * len(self.names)
+        for j, ks in enumerate(kids):
+            if self.parents[j] < 0 or not ks:
+                continue
+            if len(ks) == 1:
+                out[j] = ks[0]
+                continue
+            incoming = np.zeros(3)
+            a = j
+            while a >= 0 and np.linalg.norm(incoming) < 1e-9:
+                p = int(self.parents[a])
+                incoming = rest[j] - rest[p] if p >= 0 else np.zeros(3)
+                a = p
+            offs = self.offsets[ks]
+            n = np.linalg.norm(offs, axis=1)
+            if np.linalg.norm(incoming) < 1e-9:
+                out[j] = ks[int(np.argmax(n))]
+                continue
+            cos = offs @ incoming / np.where(n > 1e-12, n, 1.0) / np.linalg.norm(incoming)
+            cos[n < 1e-12] = -2.0
+            out[j] = ks[int(np.argmax(cos))]
+        return out
+
+    def to_acclaim(self, scale: float = 1.0) -> tuple[Any, Any]:
+        """The capture as an Acclaim ``(Skeleton, Motion)`` with the same world motion.
+
+        Every BVH joint becomes a bone of its own name that starts at the joint and reaches its
+        primary child (:meth:`primary_children`; a leaf: its End Site; the root: length 0).
+        Its other children hang from zero-dof connector bones ``"<joint>-><child>"`` from the
+        bone's far end to where they start, which turn with the joint. Axes are the identity;
+        dofs are the rig channels (:meth:`to_capture`); lengths ``scale`` metres per file unit.
+        The bones' world rotations are the joints' BVH world rotations and the far end of the
+        bone of joint ``j`` is its primary child's position.
+        """
+        from .asf_amc import Bone, Motion, Skeleton
+
+        chans, cols = self._rig_layout()
+        prim = self.primary_children()
+        kids = self.children()
+        bones: list[Any] = []
+        parents: list[int] = []
+        bone_of: dict[int, int] = {}
+        segment: dict[int, NDArray[np.float64]] = {}
+        order_cols: list[NDArray[np.intp]] = []
+        col_of = np.cumsum([0] + [len(c) for c in chans])
+
+        def add(name: str, vec: NDArray[np.float64], parent: int, dof: tuple[str, ...]) -> int:
+            length = float(np.linalg.norm(vec))
+            direction = vec / length if length > 1e-12 else np.zeros(3)
+            bones.append(Bone(name, len(bones), direction, length, np.zeros(3), "XYZ", dof))
+            parents.append(parent)
+            return len(bones) - 1
+
+        stack = [0]
+        while stack:  # depth-first from the root, parents before children
+            j = stack.pop()
+            p = int(self.parents[j])
+            if p < 0:
+                vec = np.zeros(3)
+            elif prim[j] >= 0:
+                vec = self.offsets[prim[j]]
+            else:
+                vec = np.nan_to_num(self.end_sites[j])
+            if p < 0:
+                parent = -1
+            else:
+                gap = self.offsets[j] - segment[p]
+                parent = bone_of[p]
+                if np.linalg.norm(gap) > 1e-9 * max(1.0, float(np.linalg.norm(self.offsets[j]))):
+                    parent = add(f"{self.names[p]}->{self.names[j]}", gap, parent, ())
+            bone_of[j] = add(self.names[j], vec, parent, chans[j])
+            segment[j] = vec
+            order_cols.append(cols[col_of[j] : col_of[j + 1]])
+            stack.extend(reversed(kids[j]))
+        root = bones[0]
+        skeleton = Skeleton(
+            name=Path(self.path).stem if self.path else "bvh",
+            path=self.path,
+            units={"mass": 1.0, "length": 1.0, "angle": "deg"},
+            root_order=tuple(d.upper() for d in root.dof),
+            root_axis="XYZ",
+            root_position=np.asarray(self.offsets[0], np.float64).copy(),
+            root_orientation=np.zeros(3),
+            bones=tuple(bones),
+            parents=np.asarray(parents, dtype=np.int64),
+            length_scale=float(scale),
+        )
+        values = self.values[:, np.concatenate(order_cols)] if order_cols else self.values
+        motion = Motion(
+            skeleton,
+            self.path,
+            np.arange(1, self.num_frames + 1, dtype=np.int64),
+            values,
+            angle_unit="deg",
+            fps=self.fps,
+        )
+        return skeleton, motion
+
+    # ------------------------------------------------------------------ frames and rests
+    def local_motion(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(F, J, 3, 3) local rotations and (F, J, 3) position-channel translations (file units)."""
+        from .kinematics import relative_from_global
+        from .mocap import forward_kinematics
+
+        cap = self.to_capture(1.0)
+        glob, _, _ = forward_kinematics(cap)
+        local = relative_from_global(glob, self.parents)
+        t = np.zeros((self.num_frames, len(self.names), 3))
+        col = 0
+        for j, ch in enumerate(self.channels):
+            for c in ch:
+                if c.endswith("position"):
+                    t[:, j, "XYZ".index(c[0])] = self.values[:, col]
+                col += 1
+        return local, t
+
+    def rebased(self, world: ArrayLike, rest: ArrayLike | None = None) -> BVH:
+        """The same motion in the world frame turned by ``world`` (3, 3), with each joint's frame
+        turned by the constant ``rest[j]`` (J, 3, 3; default ``world^T``: rest pose unchanged).
+
+        New world rotations ``G'_j = world G_j rest_j``, so locals ``R'_j = rest_p^T R_j rest_j``
+        (root: ``world R rest``), offsets and translations ``rest_p^T o_j`` (root: ``world o``),
+        End Sites ``rest_j^T e_j``. Channels become ``Zrotation Xrotation Yrotation`` (and
+        ``X/Y/Zposition`` on joints that had any).
+        ``rest = (world G(f))^T`` makes frame ``f``'s pose the rest pose.
+        """
+        from scipy.spatial.transform import Rotation
+
+        U = np.asarray(world, np.float64)
+        J = len(self.names)
+        K = np.broadcast_to(U.T, (J, 3, 3)) if rest is None else np.asarray(rest, np.float64)
+        local, t = self.local_motion()
+        par = self.parents
+        Kp = np.array([U.T if p < 0 else K[p] for p in par.tolist()])  # (J, 3, 3) parent's K
+        # root: K_parent^T = U; others: K_p^T
+        new_local = np.swapaxes(Kp, -1, -2)[None] @ local @ K[None]  # (F, J, 3, 3)
+        offsets = np.einsum("jki,jk->ji", Kp, self.offsets)  # K_p^T o
+        trans = np.einsum("jki,fjk->fji", Kp, t)
+        ends = np.einsum("jki,jk->ji", K, np.nan_to_num(self.end_sites))
+        ends[np.isnan(self.end_sites[:, 0])] = np.nan
+        channels, cols = [], []
+        with np.errstate(all="ignore"):
+            import warnings
+
+            with warnings.catch_warnings():  # gimbal lock: the angles still compose to R
+                warnings.simplefilter("ignore", UserWarning)
+                eul = Rotation.from_matrix(new_local.reshape(-1, 3, 3)).as_euler(
+                    "ZXY", degrees=True
+                )
+        eul = eul.reshape(self.num_frames, J, 3)
+        for j, ch in enumerate(self.channels):
+            has_pos = par[j] < 0 or any(c.endswith("position") for c in ch)
+            names = ("Xposition", "Yposition", "Zposition") if has_pos else ()
+            channels.append(names + ("Zrotation", "Xrotation", "Yrotation"))
+            if has_pos:
+                cols.append(trans[:, j])
+            cols.append(eul[:, j])
+        values = np.concatenate(cols, axis=1) if cols else self.values
+        return BVH(
+            names=self.names,
+            parents=self.parents,
+            offsets=offsets,
+            end_sites=ends,
+            channels=tuple(channels),
+            values=values,
+            frame_time=self.frame_time,
+            path=self.path,
+        )
+
+    def text(self, precision: int = 6) -> str:
+        """The capture as BVH text (tabs, ``precision`` decimals); :func:`read_bvh` reads it back."""
+        kids = self.children()
+        lines = ["HIERARCHY"]
+
+        def emit(j: int, depth: int) -> None:
+            ind = "\t" * depth
+            o = self.offsets[j]
+            lines.extend([
+                f"{ind}{'ROOT' if depth == 0 else 'JOINT'} {self.names[j]}", f"{ind}{{",
+                f"{ind}\tOFFSET {o[0]:.{precision}f} {o[1]:.{precision}f} {o[2]:.{precision}f}",
+                f"{ind}\tCHANNELS {len(self.channels[j])} {' '.join(self.channels[j])}".rstrip(),
+            ])  # fmt: skip
+            for c in kids[j]:
+                emit(c, depth + 1)
+            e = self.end_sites[j]
+            if np.isfinite(e[0]):
+                lines.extend([f"{ind}\tEnd Site", f"{ind}\t{{",
+                              f"{ind}\t\tOFFSET {e[0]:.{precision}f} {e[1]:.{precision}f} {e[2]:.{precision}f}",
+                              f"{ind}\t}}"])  # fmt: skip
+            lines.append(f"{ind}}}")
+
+        emit(0, 0)
+        lines += ["MOTION", f"Frames: {self.num_frames}", f"Frame Time: {self.frame_time:.10g}"]
+        row = " ".join([f"%.{precision}f"] * self.values.shape[1])
+        lines += [row % tuple(r) for r in self.values.tolist()]
+        return "\n".join(lines) + "\n"
+
+    def __repr__(self) -> str:
+        return f"BVH({len(self.names)} joints, {self.num_frames} frames @ {self.fps:g} Hz, path={self.path})"
+
+
+def detect_scale(bvh: BVH) -> tuple[float, str]:
+    """(metres per file unit, unit name) that makes the rest pose a plausible human.
+
+    The rest figure's extent (joints and End Sites, along its longest axis) is read in each of
+    :data:`UNIT_SCALES`; the unit putting it inside :data:`HUMAN_HEIGHT_RANGE` nearest 1.7 m
+    (on a log scale) wins, else the one nearest that range.
+    """
+    rest = bvh.rest_positions()
+    tips = [rest[j] + e for j, e in enumerate(bvh.end_sites) if np.isfinite(e[0])]
+    pts = np.concatenate([rest, np.asarray(tips).reshape(-1, 3)])
+    extent = float(np.ptp(pts, axis=0).max())
+    if extent <= 0:
+        return 1.0, "m"
+    lo, hi = HUMAN_HEIGHT_RANGE
+
+    def cost(unit: str) -> tuple[int, float]:
+        h = extent * UNIT_SCALES[unit]
+        inside = lo <= h <= hi
+        return (0 if inside else 1), abs(math.log(h / 1.7))
+
+    unit = min(UNIT_SCALES, key=cost)
+    return UNIT_SCALES[unit], unit
+
+
+@dataclass(frozen=True)
+class Orientation:
+    """How :func:`standardise` turned a capture: its up axis (``"+y"``, ``"+z"`` ...), the turn
+    about the up axis that made the body face +z (degrees, a multiple of 90), and the rest pose
+    used (``"file"``, or ``"frame 0"`` when the file's rest is not a T-pose and frame 0 is one,
+    or is at least a standing body while the rest is not); ``t_pose``: whether that rest is a
+    T-pose (else the imitator lets hands, feet and head follow their parent bones)."""
+
+    up: str = "+y"
+    yaw_deg: float = 0.0
+    rest: str = "file"
+    detected: bool = True
+    t_pose: bool = True
+
+    def __str__(self) -> str:
+        how = "detected" if self.detected else "given"
+        kind = "T-pose" if self.t_pose else "not a T-pose"
+        return (
+            f"up {self.up} ({how}), turned {self.yaw_deg:g} deg to face +z, rest pose: "
+            f"{self.rest} ({kind})"
+        )
+
+
+def _find(names: tuple[str, ...], base: str, side: str | None) -> int | None:
+    from .joint_map import LIMB_BASES, normalise_name, split_side
+
+    if base == "head":
+        hits = [j for j, n in enumerate(names) if normalise_name(n) == "head"]
+        return hits[0] if hits else None
+    bases = LIMB_BASES[base]
+    best = None
+    for j, n in enumerate(names):
+        sd, b = split_side(n)
+        if sd == side and b in bases and (best is None or bases.index(b) < best[1]):
+            best = (j, bases.index(b))
+    return None if best is None else best[0]
+
+
+_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}  # fmt: skip
+
+
+def _turn_onto(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation taking unit axis ``a`` onto unit axis ``b`` (a quarter or half turn)."""
+    from .rotations import rotation_between
+
+    if float(a @ b) < -0.5:  # half turn about an axis perpendicular to both
+        perp = np.eye(3)[int(np.argmin(np.abs(a)))]
+        perp = perp - (perp @ a) * a
+        perp /= np.linalg.norm(perp)
+        return 2.0 * np.outer(perp, perp) - np.eye(3)
+    return rotation_between(a, b)
+
+
+def _t_pose_score(
+    pos: NDArray[np.float64],
+    names: tuple[str, ...],
+    up: NDArray[np.float64],
+    *,
+    legs_only: bool = False,
+) -> float | None:
+    """Smallest of: legs pointing down, upper arms level (1 = perfect); None without the joints."""
+    scores = []
+    for side in ("L", "R"):
+        hip, knee = _find(names, "hip", side), _find(names, "knee", side)
+        sh, el = _find(names, "shoulder", side), _find(names, "elbow", side)
+        pairs = [(hip, knee, "down")] + ([] if legs_only else [(sh, el, "level")])
+        for a, b, want in pairs:
+            if a is None or b is None:
+                return None
+            d = pos[b] - pos[a]
+            n = np.linalg.norm(d)
+            if n < 1e-9:
+                return None
+            c = float(d @ up) / n
+            scores.append(-c if want == "down" else 1.0 - abs(c))
+    return min(scores)
+
+
+def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
+    """The capture in the frame the imitator expects: Y up, the body facing +z at rest.
+
+    up : the file's up axis (``"y"``, ``"z"``, ``"+z"``, ``"-y"`` ...); None: detected from the
+        rest pose, as the axis the spine (root to head) points along.
+    The facing comes from the hips (left minus right, crossed with up), snapped to a quarter
+    turn. A rest pose that is not a T-pose (legs down, upper arms level) while frame 0 is one
+    is replaced by frame 0's pose (files whose rest has each bone along its local axis and
+    reach the T-pose only through the first frame's rotations). Returns the (possibly turned)
+    capture and what was done.
+    """
+    names = bvh.names
+    detected = up is None
+    if up is not None:
+        key = up if up[:1] in "+-" else "+" + up
+        if key not in _AXES:
+            raise ValueError(f"up axis must be x, y or z (optionally signed), got {up!r}")
+
+    def frame_up(pos: NDArray[np.float64]) -> str:
+        if up is not None:
+            return key
+        head = _find(names, "head", None)
+        spine = pos[head] - pos[0] if head is not None else np.zeros(3)
+        if np.linalg.norm(spine) < 1e-9:
+            return "+y"
+        i = int(np.argmax(np.abs(spine)))
+        return ("+" if spine[i] > 0 else "-") + "xyz"[i]
+
+    yup = np.array([0.0, 1.0, 0.0])
+
+    def upright(pos: NDArray[np.float64]) -> tuple[str, NDArray[np.float64], float | None]:
+        k = frame_up(pos)
+        U = _turn_onto(np.asarray(_AXES[k], float), yup)
+        return k, U, _t_pose_score(pos @ U.T, names, yup)
+
+    rest = bvh.rest_positions()
+    key, U, score = upright(rest)
+    pos = rest @ U.T
+    use_frame = None
+    t_pose = score is None or score >= 0.7
+    if not t_pose and bvh.num_frames:
+        from .mocap import forward_kinematics
+
+        _, starts, _ = forward_kinematics(bvh.to_capture(1.0))
+        k0, U0, s0 = upright(starts[0])
+        if s0 is not None and s0 >= 0.7:
+            use_frame, key, U, pos, t_pose = 0, k0, U0, starts[0] @ U0.T, True
+        else:  # a rest that is no body at all (bones along their local axes): frame 0 if it is
+            legs0 = _t_pose_score(starts[0] @ U0.T, names, yup, legs_only=True)
+            legs = _t_pose_score(pos, names, yup, legs_only=True)
+            if legs0 is not None and legs0 >= 0.7 and (legs is None or legs < 0.7):
+                use_frame, key, U, pos = 0, k0, U0, starts[0] @ U0.T
+    yaw = 0.0
+    lh, rh = _find(names, "hip", "L"), _find(names, "hip", "R")
+    if lh is not None and rh is not None:
+        facing = np.cross(pos[lh] - pos[rh], yup)
+        if np.linalg.norm(facing) > 1e-9:
+            yaw = math.degrees(math.atan2(facing[0], facing[2]))
+            if use_frame is None or t_pose:  # a rest pose faces along an axis
+                yaw = round(yaw / 90.0) * 90.0
+            yaw = round(yaw % 360.0, 6) % 360.0
+    Y = np.eye(3)
+    if yaw:
+        c, s_ = math.cos(math.radians(-yaw)), math.sin(math.radians(-yaw))
+        if yaw % 90.0 == 0:
+            c, s_ = round(c), round(s_)
+        Y = np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]], float)
+    world = Y @ U
+    rest_name = "file" if use_frame is None else f"frame {use_frame}"
+    info = Orientation(key, yaw, rest_name, detected, t_pose)
+    if use_frame is not None:
+        from .mocap import forward_kinematics
+
+        glob, _, _ = forward_kinematics(bvh.to_capture(1.0))
+        K = np.swapaxes(world[None] @ glob[use_frame], -1, -2)  # (J, 3, 3)
+        return bvh.rebased(world, K), info
+    if np.allclose(world, np.eye(3)):
+        return bvh, info
+    return bvh.rebased(world), info
+
+
+def _text(source: str | os.PathLike[str] | bytes) -> tuple[str, str | None]:
+    if isinstance(source, bytes):
+        data, path = source, None
+    elif isinstance(source, str) and source.lstrip().upper().startswith("HIERARCHY"):
+        return source, None
+    else:
+        path = str(source)
+        data = Path(source).read_bytes()
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    try:
+        return data.decode("utf-8"), path
+    except UnicodeDecodeError:  # names in a legacy code page: keep every byte
+        return data.decode("latin-1"), path
+
+
+def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
+    """Parse a BVH file (a path, bytes, or the text itself if it starts with ``HIERARCHY``).
+
+    Raises :class:`BVHParseError` (``path:line: reason``) for a malformed hierarchy, a missing
+    or extra value in a frame line, a short last frame, a row count other than ``Frames:``, or
+    a value that is not a finite number.
+    """
+    text, path = _text(source)
+    lines = text.splitlines()
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[tuple[str, ...]] = []
+    ends: dict[int, list[float]] = {}
+    stack: list[int] = []  # open joints; -2 marks an End Site block
+    pending: int | None = None  # joint (or -2) whose "{" is expected next
+    i = 0
+
+    def err(msg: str, ln: int) -> BVHParseError:
+        return BVHParseError(msg, path=path, line=ln + 1)
+
+    def floats(tokens: list[str], n: int, ln: int) -> list[float]:
+        if len(tokens) != n:
+            raise err(f"expected {n} numbers, got {len(tokens)}", ln)
+        try:
+            vals = [float(t) for t in tokens]
+        except ValueError:
+            raise err(f"expected numbers, got {' '.join(tokens)!r}", ln) from None
+        if not all(math.isfinite(v) for v in vals):
+            raise err(f"non-finite value in {' '.join(tokens)!r}", ln)
+        return vals
+
+    def open_block(ln: int) -> None:
+        nonlocal pending
+        if pending is None:
+            raise err("unexpected '{'", ln)
+        stack.append(pending)
+        pending = None
+
+    while i < len(lines) and not lines[i].strip():
+        i += 1
+    if i >= len(lines) or lines[i].strip().upper() != "HIERARCHY":
+        raise err("expected 'HIERARCHY' as the first line", min(i, max(len(lines) - 1, 0)))
+    i += 1
+    while i < len(lines):
+        tok = lines[i].split()
+        if not tok:
+            i += 1
+            continue
+        brace = len(tok) > 1 and tok[-1] == "{"  # "JOINT name {" on one line
+        if brace:
+            tok = tok[:-1]
+        key = tok[0].upper()
+        if key in ("ROOT", "JOINT"):
+            if pending is not None:
+                raise err("expected '{'", i)
+            if key == "ROOT" and (stack or names):
+                raise err("only one ROOT is supported", i)
+            if key == "JOINT" and (not stack or stack[-1] == -2):
+                raise err("JOINT outside a joint block", i)
+            if len(tok) < 2:
+                raise err(f"{tok[0]} needs a name", i)
+            # the name runs to the end of the line (spaces kept, runs of blanks made one)
+            names.append(" ".join(tok[1:]))
+            parents.append(stack[-1] if stack else -1)
+            offsets.append([math.nan] * 3)
+            channels.append(())
+            pending = len(names) - 1
+        elif key == "END":
+            if not stack or stack[-1] == -2:
+                raise err("End Site outside a joint block", i)
+            pending = -2
+        elif key == "{":
+            open_block(i)
+        elif key == "}":
+            if not stack:
+                raise err("unbalanced '}'", i)
+            stack.pop()
+            if not stack:
+                i += 1
+                break
+        elif key == "OFFSET":
+            if not stack:
+                raise err("OFFSET outside a joint block", i)
+            vals = floats(tok[1:], 3, i)
+            if stack[-1] == -2:
+                ends[stack[-2]] = vals
+            else:
+                offsets[stack[-1]] = vals
+        elif key == "CHANNELS":
+            if not stack or stack[-1] == -2:
+                raise err("CHANNELS outside a joint block", i)
+            try:
+                n = int(tok[1])
+            except (IndexError, ValueError):
+                raise err("CHANNELS needs a count", i) from None
+            chs = tuple(tok[2:])
+            if len(chs) != n:
+                raise err(f"CHANNELS says {n} channels but lists {len(chs)}", i)
+            bad = [c for c in chs if c not in _VALID_CHANNELS]
+            if bad:
+                raise err(f"unknown channel {bad[0]!r} (expected X/Y/Z position/rotation)", i)
+            if len(set(chs)) != len(chs):
+                raise err(f"channel listed twice in {' '.join(chs)}", i)
+            channels[stack[-1]] = chs
+        else:
+            raise err(f"unexpected {tok[0]!r} in HIERARCHY", i)
+        if brace:
+            open_block(i)
+        i += 1
+    else:
+        raise err("file ends inside HIERARCHY (missing '}')", len(lines) - 1)
+    if not names:
+        raise err("no ROOT joint", i)
+    for j, o in enumerate(offsets):
+        if math.isnan(o[0]):
+            raise err(f"joint {names[j]!r} has no OFFSET", i)
+    while i < len(lines) and not lines[i].strip():
+        i += 1
+    if i >= len(lines) or lines[i].strip().upper() != "MOTION":
+        raise err("expected 'MOTION' after the hierarchy", min(i, len(lines) - 1))
+    i += 1
+    header: dict[str, str] = {}
+    header_line: dict[str, int] = {}
+    for key in ("frames", "frame time"):
+        while i < len(lines) and not lines[i].strip():
+            i += 1
+        if i >= len(lines) or ":" not in lines[i]:
+            raise err(f"expected '{key.title()}:' line", min(i, len(lines) - 1))
+        k, _, v = lines[i].partition(":")
+        if " ".join(k.split()).lower() != key:
+            raise err(f"expected '{key.title()}:', got {k.strip()!r}", i)
+        header[key], header_line[key] = v.strip(), i
+        i += 1
+    try:
+        nf = int(header["frames"])
+    except ValueError:
+        raise err(f"bad 'Frames:' value {header['frames']!r}", header_line["frames"]) from None
+    try:
+        frame_time = float(header["frame time"])
+    except ValueError:
+        frame_time = math.nan
+    if not (frame_time > 0 and math.isfinite(frame_time)):
+        raise err(
+            f"'Frame Time:' must be a positive number of seconds, got {header['frame time']!r}",
+            header_line["frame time"],
+        )
+    if nf < 0:
+        raise err(f"'Frames: {nf}' is negative", header_line["frames"])
+    nc = sum(len(c) for c in channels)
+    row_at = [k for k in range(i, len(lines)) if lines[k].strip()]  # frame lines, file order
+    if len(row_at) < nf:
+        last = row_at[-1] if row_at else header_line["frame time"]
+        raise err(f"'Frames: {nf}' but only {len(row_at)} frame lines follow", last)
+    if len(row_at) > nf:
+        raise err(f"'Frames: {nf}' but {len(row_at)} frame lines follow (extra line)", row_at[nf])
+    rows = [lines[k] for k in row_at]
+    counts = [len(r.split()) for r in rows]
+    for k, c in enumerate(counts):
+        if c != nc:
+            kind = "short frame" if k == nf - 1 and c < nc else "frame line"
+            raise err(f"{kind} has {c} values, the hierarchy has {nc} channels", row_at[k])
+    try:
+        values = np.array(" ".join(rows).split(), dtype=np.float64)
+    except ValueError:
+        for k, r in enumerate(rows):  # find the line for the message
+            try:
+                np.array(r.split(), dtype=np.float64)
+            except ValueError:
+                raise err("non-numeric value in the MOTION section", row_at[k]) from None
+        raise  # pragma: no cover - the line loop always finds it
+    values = values.reshape(nf, nc)
+    if not np.isfinite(values).all():
+        k = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
+        raise err("non-finite value (NaN or infinity) in a frame line", row_at[k])
+    end_sites = np.full((len(names), 3), np.nan)
+    for j, e in ends.items():
+        end_sites[j] = e
+    return BVH(
+        names=tuple(names),
+        parents=np.array(parents, dtype=np.int64),
+        offsets=np.array(offsets, dtype=np.float64),
+        end_sites=end_sites,
+        channels=tuple(channels),
+        values=values,
+        frame_time=frame_time,
+        path=path,
+    )
+
+
+def bvh_joint_positions(bvh: BVH) -> NDArray[np.float64]:
+    """(F, J, 3) world joint positions, file units and axes, joints in ``bvh.names`` order."""
+    from .mocap import forward_kinematics
+
+    _, starts, _ = forward_kinematics(bvh.to_capture(1.0))
+    return starts

@@ -1,0 +1,490 @@
+"""Automatic joint maps: which bone of any humanoid skeleton drives each SMPL joint.
+
+:func:`auto_joint_map` works on an Acclaim ``Skeleton`` (read from an ASF, or a BVH's
+:meth:`~smplmocap.bvh.BVH.to_acclaim` view, whose bone ``j`` runs from BVH joint ``j`` to its
+primary child). It decides in three steps:
+
+1. **Names.** Every bone name is normalised (prefixes such as ``mixamorig:``, ``mixamorig7:``
+   and ``Character1_`` dropped, case and punctuation ignored) and split into a side (``Left``,
+   ``l``, ``_L`` ...) and a base. Each SMPL limb joint has a list of bases in order of
+   preference (``upleg`` before ``hip``, so CMU BVH's ``LHipJoint`` pelvis bone loses to
+   ``LeftUpLeg``, while NaturalMotion's ``LeftHipJoint`` is taken when nothing better exists).
+   Helper bones (``*_RIGMESH``, ``*_dum``, twist, roll, end and nub bones, the BVH view's
+   ``a->b`` connectors) are never chosen.
+2. **Topology.** The spine is the chain from the root to the head: SMPL spine1 is its first
+   bone, spine3 the bone the arms hang from, spine2 the middle one, neck the first bone above
+   the arms (further neck bones are folded into the head, as :data:`~smplmocap.imitator.CMU_JOINT_MAP`
+   does for CMU's ``upperneck``). A limb joint without a name match is taken from its limb's
+   chain (thigh -> shin -> foot, collar -> upper arm -> forearm -> hand), found from the root
+   and from the spine; sides without names are told apart by which side of the body they are on.
+3. **Check.** A joint chosen by name must lie on its limb's chain (the knee below the hip ...).
+   A skeleton whose legs do not run against its spine (a quadruped), or that lacks a joint of
+   :data:`REQUIRED`, is refused with one :class:`~smplmocap.errors.RetargetError` naming the SMPL
+   joints that found no match.
+
+On a CMU ASF skeleton the result is exactly ``CMU_JOINT_MAP``. ``load_joint_map_file`` reads the
+``--joint-map FILE.json`` overrides (``{"left_hip": "Thigh_L", "left_foot": null}``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import RetargetError
+
+__all__ = [
+    "REQUIRED",
+    "JointMapping",
+    "auto_joint_map",
+    "load_joint_map_file",
+    "normalise_name",
+]
+
+#: SMPL joints every humanoid must provide (the others are mapped when found).
+REQUIRED: tuple[str, ...] = (
+    "pelvis", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+    "spine1", "spine3", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+    "left_wrist", "right_wrist",
+)  # fmt: skip
+
+#: limb joints (without side) -> name bases, most preferred first
+LIMB_BASES: dict[str, tuple[str, ...]] = {
+    "hip": ("upleg", "thigh", "femur", "upperleg", "thighbend", "hip", "hipjoint", "leg"),
+    "knee": ("leg", "shin", "tibia", "knee", "lowerleg", "calf", "shinbend", "kneejoint"),
+    "ankle": ("foot", "ankle", "talus", "anklejoint", "footjoint"),
+    "foot": ("toebase", "toes", "toe", "ball", "toe0", "toejoint", "toesjoint", "forefoot"),
+    "collar": ("collar", "clavicle", "shoulder", "clavicle0", "collarjoint", "claviclejoint"),
+    "shoulder": (
+        "upperarm", "arm", "humerus", "shldr", "shldrbend", "shoulder", "shoulderjoint", "uparm",
+    ),
+    "elbow": ("forearm", "lowerarm", "radius", "elbow", "forearmbend", "elbowjoint", "forearmjoint"),
+    "wrist": ("hand", "wrist", "wristjoint", "handjoint"),
+    "hand": ("fingers", "fingerbase", "handmiddle1", "middle1", "mid1", "hand1", "fingersjoint"),
+}  # fmt: skip
+
+#: limb chains from the body outwards: (SMPL joint without side, ...)
+LEG = ("hip", "knee", "ankle", "foot")
+ARM = ("collar", "shoulder", "elbow", "wrist", "hand")
+
+_HELPER = re.compile(
+    r"(rigmesh|_dum\b|dummy|twist|roll|nub|_end$|end$|site$|helper|^ik|_ik|pole|effector|->)",
+    re.IGNORECASE,
+)
+_SIDES = (("left", "L"), ("right", "R"))
+
+
+def normalise_name(name: str) -> str:
+    """Lower-case letters and digits of the name after any ``prefix:`` and ``Character1_``-style prefix."""
+    n = name.rsplit(":", 1)[-1]
+    n = re.sub(r"^(character|char|bip|biped|skel|rig)\d*[_ ]+", "", n, flags=re.IGNORECASE)
+    n = re.sub(r"^bip\d*\s*", "", n, flags=re.IGNORECASE)
+    return re.sub(r"[^a-z0-9]", "", n.lower())
+
+
+def _known_bases() -> frozenset[str]:
+    return frozenset(b for bases in LIMB_BASES.values() for b in bases)
+
+
+def split_side(name: str) -> tuple[str | None, str]:
+    """(``"L"``/``"R"``/None, base) of a bone name (``LeftUpLeg`` -> L, upleg; ``lfemur`` ->
+    L, femur; ``Thigh_R`` -> R, thigh; ``LHipJoint`` -> L, hipjoint)."""
+    raw = name.rsplit(":", 1)[-1]
+    n = normalise_name(name)
+    known = _known_bases()
+    for word, side in _SIDES:
+        if n.startswith(word):
+            return side, n[len(word) :]
+        if n.endswith(word):
+            return side, n[: -len(word)]
+    if len(n) > 1 and n[0] in "lr" and n[1:] in known:
+        return n[0].upper(), n[1:]
+    m = re.search(r"[_. ]([LRlr])$", raw)
+    if m and n[:-1] in known:
+        return m.group(1).upper(), n[:-1]
+    if len(n) > 1 and n[-1] in "lr" and n[:-1] in known:
+        return n[-1].upper(), n[:-1]
+    return None, n
+
+
+@dataclass(frozen=True, repr=False)
+class JointMapping:
+    """The map chosen for a skeleton.
+
+    joint_map : SMPL joint -> bone name (as :class:`~smplmocap.imitator.Imitator` takes it).
+    confidence : SMPL joint -> 0..1 (1: preferred name on its chain or an override; lower:
+        a less preferred name, or found by topology alone).
+    how : SMPL joint -> ``"name"``, ``"topology"`` or ``"override"``.
+    """
+
+    joint_map: dict[str, str]
+    confidence: dict[str, float] = field(default_factory=dict)
+    how: dict[str, str] = field(default_factory=dict)
+
+    def table(self) -> str:
+        from .smpl_model import SMPL_JOINT_NAMES
+
+        rows = [f"{'SMPL joint':<16}{'bone':<28}{'confidence':>10}  how"]
+        for k in SMPL_JOINT_NAMES:
+            if k in self.joint_map:
+                rows.append(
+                    f"{k:<16}{self.joint_map[k]:<28}{self.confidence.get(k, 1.0):>10.2f}  {self.how.get(k, '')}"
+                )
+            else:
+                rows.append(f"{k:<16}{'-':<28}{'':>10}  unmapped (no relative rotation)")
+        return "\n".join(rows)
+
+    def __repr__(self) -> str:
+        return f"JointMapping({len(self.joint_map)}/24 mapped)"
+
+
+# --------------------------------------------------------------------------------------------
+
+
+class _Tree:
+    """Bone names, parents, children and rest geometry of a skeleton, helpers marked."""
+
+    def __init__(self, skeleton: Any) -> None:
+        from .asf_amc import rest_positions
+
+        self.names = [b.name for b in skeleton.bones]
+        self.parents = np.asarray(skeleton.parents, dtype=np.int64)
+        self.length = np.array([float(b.length) for b in skeleton.bones])
+        self.ends = rest_positions(skeleton, scale=1.0)  # (B, 3) file units
+        self.starts = np.array(
+            [self.ends[p] if p >= 0 else self.ends[i] for i, p in enumerate(self.parents)]
+        )
+        self.children: list[list[int]] = [[] for _ in self.names]
+        for i, p in enumerate(self.parents.tolist()):
+            if p >= 0:
+                self.children[p].append(i)
+        self.helper = [bool(_HELPER.search(n)) for n in self.names]
+        self.sides = [split_side(n) for n in self.names]
+        self.height = float(np.ptp(self.ends, axis=0).max()) or 1.0
+
+    def is_ancestor(self, a: int, b: int) -> bool:
+        """a is b or one of its ancestors."""
+        while b >= 0:
+            if b == a:
+                return True
+            b = int(self.parents[b])
+        return False
+
+    def real_parent(self, b: int) -> int:
+        """Nearest ancestor that is not a helper or a zero-length bone (the root counts)."""
+        p = int(self.parents[b])
+        while p > 0 and (self.helper[p] or self.length[p] <= 0):
+            p = int(self.parents[p])
+        return p
+
+    def subtree(self, b: int) -> list[int]:
+        out, stack = [], [b]
+        while stack:
+            x = stack.pop()
+            out.append(x)
+            stack.extend(self.children[x])
+        return out
+
+    def path(self, a: int, b: int) -> list[int]:
+        """Bones from a (excluded) down to b (included); [] unless a is an ancestor of b."""
+        out = []
+        while b >= 0 and b != a:
+            out.append(b)
+            b = int(self.parents[b])
+        return out[::-1] if b == a else []
+
+    def usable(self, b: int) -> bool:
+        return b > 0 and not self.helper[b]
+
+
+def _by_name(tree: _Tree, joint: str, side: str, taken: set[int]) -> tuple[int, float] | None:
+    """Best bone for limb joint ``joint`` on ``side`` by name: (bone, confidence)."""
+    bases = LIMB_BASES[joint]
+    best: tuple[int, int] | None = None
+    for b, (s, base) in enumerate(tree.sides):
+        if b in taken or not tree.usable(b) or s != side or base not in bases:
+            continue
+        rank = bases.index(base)
+        if best is None or rank < best[1]:
+            best = (b, rank)
+    if best is None:
+        return None
+    return best[0], 1.0 if best[1] == 0 else max(0.6, 0.95 - 0.05 * best[1])
+
+
+def _head(tree: _Tree) -> int | None:
+    cands = [
+        b for b, n in enumerate(tree.names)
+        if tree.usable(b) and normalise_name(n) in ("head", "headjoint")
+    ]  # fmt: skip
+    if cands:
+        return cands[0]
+    return None
+
+
+def _chain_bones(tree: _Tree, bones: list[int]) -> list[int]:
+    return [b for b in bones if tree.usable(b) and tree.length[b] > 0]
+
+
+def _limb(
+    tree: _Tree, joints: tuple[str, ...], side: str, top: int, taken: set[int]
+) -> dict[str, tuple[int, float, str]]:
+    """Map one limb: by name, then the chain below the first named joint (topology)."""
+    out: dict[str, tuple[int, float, str]] = {}
+    for j in joints:
+        hit = _by_name(tree, j, side, taken)
+        if hit is not None and tree.is_ancestor(top, hit[0]):
+            out[j] = (hit[0], hit[1], "name")
+            taken.add(hit[0])
+    # keep only joints in chain order (each below the previous one)
+    last = None
+    for j in joints:
+        if j not in out:
+            continue
+        b = out[j][0]
+        if last is not None and not tree.is_ancestor(last, b):
+            taken.discard(b)
+            del out[j]
+            continue
+        last = b
+    return out
+
+
+def _chain_from(tree: _Tree, start: int) -> list[int]:
+    """Usable bones of non-zero length from ``start`` outwards along the largest subtrees."""
+    out: list[int] = []
+    b: int | None = start
+    while b is not None:
+        if tree.usable(b) and tree.length[b] > 0:
+            out.append(b)
+        kids = tree.children[b]
+        b = max(kids, key=lambda c: len(tree.subtree(c))) if kids else None
+    return out
+
+
+def _topology_limbs(tree: _Tree, found: dict, taken: set[int], head: int | None) -> None:
+    """Legs and arms the names did not give: legs are the chains off the root with a bone
+    pointing down, arms the longest chains off the spine; the side is the side of the body
+    (+x left, the imitator's rest faces +z). A first arm bone much shorter than the next is
+    the collar."""
+    up = (
+        _unit_vec(tree.ends[head] - tree.ends[0]) if head is not None else np.array([0.0, 1.0, 0.0])
+    )
+    root_x = tree.ends[0][0]
+    spine = set(tree.path(0, head)) | {0} if head is not None else {0}
+    for prefix, want in (("left_", 1.0), ("right_", -1.0)):
+        if prefix + "hip" not in found:
+            best = None
+            for c in range(1, len(tree.names)):
+                if c in taken or c in spine or tree.real_parent(c) != 0 or not tree.usable(c):
+                    continue
+                chain = [b for b in _chain_from(tree, c) if b not in taken]
+                down = [
+                    i
+                    for i, b in enumerate(chain)
+                    if _unit_vec(tree.ends[b] - tree.starts[b]) @ up < -0.7
+                ]
+                if not down or len(chain) - down[0] < 2:
+                    continue
+                legs = chain[down[0] :]
+                if np.sign(tree.starts[legs[0]][0] - root_x) != want:
+                    continue
+                if best is None or len(legs) > len(best):
+                    best = legs
+            if best is not None:
+                for joint, b in zip(LEG, best):
+                    found[prefix + joint] = (b, 0.6, "topology")
+                    taken.add(b)
+        if prefix + "shoulder" not in found and head is not None:
+            best = None
+            for c in range(1, len(tree.names)):
+                if c in taken or c in spine or tree.parents[c] < 0:
+                    continue
+                if int(tree.parents[c]) not in spine or tree.real_parent(c) == 0:
+                    continue
+                chain = [b for b in _chain_from(tree, c) if b not in taken]
+                if len(chain) < 3:
+                    continue
+                if np.sign(tree.ends[chain[-1]][0] - root_x) != want:
+                    continue
+                if best is None or len(chain) > len(best):
+                    best = chain
+            if best is not None:
+                has_collar = len(best) >= 4 and tree.length[best[0]] < 0.75 * tree.length[best[1]]
+                joints = ARM if has_collar else ARM[1:]
+                for joint, b in zip(joints, best):
+                    if prefix + joint not in found:
+                        found[prefix + joint] = (b, 0.6, "topology")
+                        taken.add(b)
+
+
+def _unit_vec(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-12 else v
+
+
+def auto_joint_map(
+    skeleton: Any, overrides: Mapping[str, str | None] | None = None
+) -> JointMapping:
+    """The :class:`JointMapping` for ``skeleton`` (see the module docstring).
+
+    overrides : SMPL joint -> bone name (None: leave the joint unmapped), applied last.
+    Raises :class:`RetargetError` for a skeleton that is not a humanoid, naming the SMPL
+    joints that found no match.
+    """
+    tree = _Tree(skeleton)
+    from .smpl_model import SMPL_JOINT_NAMES
+
+    if set(SMPL_JOINT_NAMES) <= set(tree.names):  # SMPL's own skeleton (this package's BVH export)
+        found_smpl = {k: (tree.names.index(k), 1.0, "name") for k in SMPL_JOINT_NAMES}
+        return _finish(skeleton, tree, found_smpl, overrides, [])
+    found: dict[str, tuple[int, float, str]] = {"pelvis": (0, 1.0, "topology")}
+    taken: set[int] = {0}
+    for side, prefix in (("L", "left_"), ("R", "right_")):
+        for joints in (LEG, ARM):
+            got = _limb(tree, joints, side, 0, taken)
+            found.update({prefix + k: v for k, v in got.items()})
+    # limbs without names: by topology and the side of the body
+    head = _head(tree)
+    _topology_limbs(tree, found, taken, head)
+    # spine: the chain from the root to the head; arms hang from spine3
+    if head is not None:
+        # zero-length bones stay: a BVH joint placed on its child (cgspeed's Spine1) still
+        # turns everything above it
+        chain = [b for b in tree.path(0, head) if tree.usable(b)]
+        arm_tops = [
+            found[p + j][0] for p in ("left_", "right_") for j in ("collar", "shoulder")
+            if p + j in found
+        ]  # fmt: skip
+        branch = [
+            i
+            for i, b in enumerate(chain)
+            if any(tree.is_ancestor(b, a) and a != b for a in arm_tops)
+        ]
+        cut = branch[-1] if branch else len(chain) - 2
+        spine, above = chain[: cut + 1], chain[cut + 1 :]
+        if above and above[-1] == head:
+            above = above[:-1]
+        if spine and spine[-1] == head:
+            spine = spine[:-1]
+        if spine:
+            n = len(spine)
+            found["spine1"] = (spine[0], 1.0, "topology")
+            found["spine2"] = (spine[n // 2] if n >= 3 else spine[0], 0.9, "topology")
+            found["spine3"] = (spine[-1], 1.0, "topology")
+        if above:
+            named = "neck" in normalise_name(tree.names[above[0]])
+            found["neck"] = (above[0], 1.0 if named else 0.8, "topology")
+        found["head"] = (head, 1.0, "name")
+    # humanoid check: the legs run against the spine
+    reasons = []
+    if head is not None:
+        spine_dir = tree.ends[head] - tree.ends[0]
+        for p in ("left_", "right_"):
+            if p + "hip" in found and p + "ankle" in found:
+                leg = tree.ends[found[p + "ankle"][0]] - tree.starts[found[p + "hip"][0]]
+                cos = float(leg @ spine_dir) / (
+                    np.linalg.norm(leg) * np.linalg.norm(spine_dir) + 1e-12
+                )
+                if cos > -0.5:
+                    reasons.append(f"its {p}leg does not run against its spine (cos {cos:.2f})")
+                    found.pop(p + "hip", None)
+    return _finish(skeleton, tree, found, overrides, reasons)
+
+
+def _finish(
+    skeleton: Any,
+    tree: _Tree,
+    found: dict[str, tuple[int, float, str]],
+    overrides: Mapping[str, str | None] | None,
+    reasons: list[str],
+) -> JointMapping:
+    """Apply the overrides, check the required joints, order by SMPL joint."""
+    joint_map = {k: tree.names[v[0]] for k, v in found.items()}
+    confidence = {k: v[1] for k, v in found.items()}
+    how = {k: v[2] for k, v in found.items()}
+    if overrides:
+        for k, v in overrides.items():
+            if v is None:
+                for d in (joint_map, confidence, how):
+                    d.pop(k, None)
+            else:
+                if v not in tree.names:
+                    raise RetargetError(
+                        f"joint map override {k} -> {v!r}: the skeleton has no bone {v!r}"
+                    )
+                joint_map[k], confidence[k], how[k] = v, 1.0, "override"
+    missing = [k for k in REQUIRED if k not in joint_map]
+    if missing:
+        where = getattr(skeleton, "path", None) or getattr(skeleton, "name", "skeleton")
+        why = f" ({'; '.join(reasons)})" if reasons else ""
+        raise RetargetError(
+            f"{where}: not a humanoid skeleton the joint mapper understands{why}: no bone found "
+            f"for SMPL {', '.join(missing)}. Pass a joint map (--joint-map FILE.json, "
+            f'{{"SMPL joint": "bone name"}}) to map it by hand.'
+        )
+    from .smpl_model import SMPL_JOINT_NAMES
+
+    order = {k: i for i, k in enumerate(SMPL_JOINT_NAMES)}
+    keys = sorted(joint_map, key=lambda k: order.get(k, 99))
+    return JointMapping(
+        {k: joint_map[k] for k in keys},
+        {k: confidence[k] for k in keys},
+        {k: how[k] for k in keys},
+    )
+
+
+def joint_positions(skeleton: Any, joint_map: Mapping[str, str]) -> dict[str, tuple[str, float]]:
+    """SMPL joint -> (bone, fraction along it): where on ``skeleton`` each mapped SMPL joint
+    sits, by the rule :data:`~smplmocap.imitator.CMU_JOINT_POSITIONS` follows on CMU bones:
+    spine1 and spine2 at the far ends of their bones, spine3, the collars and the head half way
+    along theirs, the neck half way along the bone above it (the head bone's parent chain),
+    every other joint where its bone starts. On a CMU skeleton with ``CMU_JOINT_MAP`` this is
+    ``CMU_JOINT_POSITIONS`` (as points)."""
+    names = [b.name for b in skeleton.bones]
+    parents = np.asarray(skeleton.parents)
+    out: dict[str, tuple[str, float]] = {k: (v, 0.0) for k, v in joint_map.items()}
+    for k in ("spine1", "spine2"):
+        if k in joint_map:
+            out[k] = (joint_map[k], 1.0)
+    for k in ("spine3", "left_collar", "right_collar", "head"):
+        if k in joint_map:
+            out[k] = (joint_map[k], 0.5)
+    if "neck" in joint_map and "head" in joint_map and joint_map["head"] in names:
+        neck, b = names.index(joint_map["neck"]), names.index(joint_map["head"])
+        above = None
+        while b >= 0 and int(parents[b]) >= 0:  # the bone on the path just above the neck's
+            p = int(parents[b])
+            if p == neck:
+                above = b
+                break
+            b = p
+        if above is not None and above != names.index(joint_map["head"]):
+            out["neck"] = (names[above], 0.5)
+    return out
+
+
+def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:
+    """Read a ``--joint-map`` JSON file: an object SMPL joint -> bone name (or null)."""
+    from .smpl_model import SMPL_JOINT_NAMES
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise RetargetError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict) or not all(
+        isinstance(k, str) and (v is None or isinstance(v, str)) for k, v in data.items()
+    ):
+        raise RetargetError(f'{path}: expected a JSON object {{"SMPL joint": "bone name" or null}}')
+    unknown = sorted(set(data) - set(SMPL_JOINT_NAMES))
+    if unknown:
+        raise RetargetError(f"{path}: unknown SMPL joints {', '.join(unknown)}")
+    return data
