@@ -35,8 +35,12 @@ def _parents(family) -> list[int]:
     return par
 
 
-def family_dict(family, n: int = 60, shape_cols: int = 16, seed: int = 0) -> dict:
-    """The arrays every file of ``family`` holds (float64, SMPL-style keys)."""
+def family_dict(family, n: int = 60, shape_cols: int = 16, seed: int = 0, dtype=np.float64) -> dict:
+    """The arrays every file of ``family`` holds (SMPL-style keys; float64 unless ``dtype``).
+
+    Every vertex has one to a dozen skinning weights; n = 10,475 gives a body the size of SMPL-X (smplx
+    picks extra joints and face landmarks at SMPL-X's own vertex ids, so it needs that many).
+    """
     rng = np.random.default_rng(seed)
     nj = family.num_joints
     par = _parents(family)
@@ -49,7 +53,7 @@ def family_dict(family, n: int = 60, shape_cols: int = 16, seed: int = 0) -> dic
     jr /= jr.sum(1, keepdims=True)
     kt = np.array([par, list(range(nj))], dtype=np.int64)
     kt[0, 0] = 4294967295
-    return {
+    d = {
         "v_template": v,
         "shapedirs": rng.normal(scale=0.01, size=(n, 3, shape_cols)),
         "posedirs": rng.normal(scale=0.005, size=(n, 3, 9 * (nj - 1))),
@@ -65,6 +69,7 @@ def family_dict(family, n: int = 60, shape_cols: int = 16, seed: int = 0) -> dic
         "hands_coeffsl": rng.normal(size=(10, 45)),
         "hands_coeffsr": rng.normal(size=(10, 45)),
     }
+    return {k: (v.astype(dtype) if k not in ("kintree_table", "f") else v) for k, v in d.items()}
 
 
 def write_smplh_amass_npz(path: Path, n: int = 60, seed: int = 0) -> dict:
@@ -76,8 +81,8 @@ def write_smplh_amass_npz(path: Path, n: int = 60, seed: int = 0) -> dict:
     return d
 
 
-def smplx_dict(n: int = 60, shape_cols: int = 20, seed: int = 0) -> dict:
-    d = family_dict(SMPLX, n, shape_cols, seed)
+def smplx_dict(n: int = 60, shape_cols: int = 20, seed: int = 0, dtype=np.float64) -> dict:
+    d = family_dict(SMPLX, n, shape_cols, seed, dtype)
     rng = np.random.default_rng(seed + 1)
     d.update(
         lmk_faces_idx=rng.integers(0, 2 * n, size=51), lmk_bary_coords=rng.dirichlet([1, 1, 1], size=51),
@@ -90,14 +95,14 @@ def smplx_dict(n: int = 60, shape_cols: int = 20, seed: int = 0) -> dict:
     return d
 
 
-def write_smplx_npz(path: Path, n: int = 60, shape_cols: int = 20, seed: int = 0) -> dict:
-    d = smplx_dict(n, shape_cols, seed)
+def write_smplx_npz(path: Path, n: int = 60, shape_cols: int = 20, seed: int = 0, dtype=np.float64) -> dict:
+    d = smplx_dict(n, shape_cols, seed, dtype)
     np.savez(path, **d)
     return d
 
 
-def write_smplx_pkl(path: Path, n: int = 60, shape_cols: int = 20, seed: int = 0) -> dict:
-    d = smplx_dict(n, shape_cols, seed)
+def write_smplx_pkl(path: Path, n: int = 60, shape_cols: int = 20, seed: int = 0, dtype=np.float64) -> dict:
+    d = smplx_dict(n, shape_cols, seed, dtype)
     d = {k: (v.item() if isinstance(v, np.ndarray) and v.dtype == object else v) for k, v in d.items()}
     d["J_regressor"] = sp.csc_matrix(d["J_regressor"])
     path.write_bytes(pickle.dumps(d, protocol=2))

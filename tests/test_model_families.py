@@ -116,4 +116,4 @@ def test_the_smpl_reader_names_other_families(tmp_path, writer, what):
     p = tmp_path / "model.npz"
     writer(p)
     with pytest.raises(ModelFormatError, match=f"this is {what}.*drives SMPL bodies"):
-        SMPLModel.load(p)
+        SMPLModel.load(p, families=("smpl",))

@@ -276,7 +276,7 @@ def test_a_chumpy_expression_where_values_belong_is_named():
                                         ("py2_mano_right", "a MANO hand model")])  # fmt: skip
 def test_chumpy_smplh_and_mano_files_get_their_own_message(name, what):
     with pytest.raises(ModelFormatError, match=f"this is {what}") as info:
-        SMPLModel.load(pkl(name))
+        SMPLModel.load(pkl(name), families=("smpl",))
     assert str(pkl(name)) in str(info.value)
 
 

@@ -352,12 +352,16 @@ def _with_joints(nj: int, nv: int = 40, npose: int | None = None) -> dict:
 
 @pytest.mark.parametrize("nj, nv, what", [(52, 40, "SMPL-H"), (55, 10475, "SMPL-X"), (30, 40, "30 joints")])
 def test_models_with_more_joints_are_refused_by_name(tmp_path, nj, nv, what):
+    """A caller that drives SMPL only (families=("smpl",)) hears which body the file holds."""
     p = tmp_path / "SMPLH_male.pkl"
     d = _with_joints(nj, nv)
     write_pkl(p, d)
-    with pytest.raises(ModelFormatError, match=what) as info:
-        SMPLModel.load(p)
+    with pytest.raises(ModelFormatError, match=f"{what}.*drives SMPL bodies") as info:
+        SMPLModel.load(p, families=("smpl",))
     assert str(p) in str(info.value)
+    if nj == 30:  # not a member of the family at all
+        with pytest.raises(ModelFormatError, match="30 joints"):
+            SMPLModel.load(p)
 
 
 def test_float64_option(tmp_path):
