@@ -1,8 +1,12 @@
-"""Benchmark: SMPL forward pass (with pose blend shapes), smplmocap vs smplx (PyTorch CPU).
+"""Benchmark: SMPL and SMPL-X forward passes (with pose blend shapes), smplmocap vs smplx (PyTorch CPU).
 
-Builds a synthetic model the size of SMPL (6890 vertices, 13776 faces, random dense posedirs,
-<= 4 skin weights per vertex, sparse J_regressor), writes it in the official .pkl layout, and
-times both libraries loading that same file, at batch sizes 1, 32, 256 and 4096, float32:
+Builds synthetic models the size of SMPL (6890 vertices, 13776 faces, 24 joints) and of SMPL-X
+(10,475 vertices, 20,908 faces, 55 joints, 10 shape + 10 expression components), with random
+dense posedirs, <= 4 skin weights per vertex and a sparse J_regressor, writes them in the
+official layouts (SMPL .pkl, SMPL-X .npz), and times both libraries loading the same file, at
+batch sizes 1, 32, 256 and 4096, float32. The SMPL-X rows pose all 55 joints (axis-angle hands,
+smplx with ``use_pca=False, flat_hand_mean=True``) with shared betas and a per-frame expression;
+smplx's SMPL-X forward also computes its face landmarks, which are part of what it costs a user:
 
 - smplmocap with its default backend (``"auto"``: the optional Numba kernels when Numba is
   installed, at the batch sizes where they are faster; ``backend_for`` in the header says which);
@@ -19,7 +23,8 @@ calls run measurably slower on this VM, for every library), then times single ca
 figure is the median over all calls of all rounds.
 Before timing, the parent checks that the three give the same vertices.
 
-Run: ``python bench/smpl_forward.py [--quick] [--all-backends] [--batches 1 32 256 4096]``.
+Run: ``python bench/smpl_forward.py [--quick] [--all-backends] [--batches 1 32 256 4096]
+[--models smpl smplx]``.
 """
 
 from __future__ import annotations
@@ -39,37 +44,74 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from smplmocap.families import SMPLX
 from smplmocap.smpl_model import SMPL_PARENTS, SMPLModel
 
-N_VERTS = 6890
-N_FACES = 13776
+#: family -> (vertices, faces, joints)
+SIZES = {"smpl": (6890, 13776, 24), "smplx": (10475, 20908, 55)}
+N_VERTS, N_FACES = SIZES["smpl"][:2]
 
 
-def synthetic_smpl(seed: int = 0) -> SMPLModel:
-    """A random model with SMPL's sizes (not a body: only the array sizes and sparsity matter)."""
+def smplx_parents() -> np.ndarray:
+    """SMPL-X's tree: SMPL's 22 body joints, jaw and eyes under the head, each finger a chain of
+    three from its wrist (left hand, then right)."""
+    par = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 15, 15, 15]
+    for wrist in (20, 21):
+        for _ in range(5):
+            par += [wrist, len(par), len(par) + 1]
+    return np.array(par)
+
+
+def synthetic_model(family: str = "smpl", seed: int = 0) -> SMPLModel:
+    """A random model with SMPL's or SMPL-X's sizes (not a body: only the array sizes and
+    sparsity matter)."""
     rng = np.random.default_rng(seed)
-    v = rng.normal(scale=0.3, size=(N_VERTS, 3))
-    w = np.zeros((N_VERTS, 24))
+    n, m, nj = SIZES[family]
+    v = rng.normal(scale=0.3, size=(n, 3))
+    w = np.zeros((n, nj))
     for k in range(4):
-        w[np.arange(N_VERTS), rng.integers(0, 24, N_VERTS)] += rng.random(N_VERTS)
+        w[np.arange(n), rng.integers(0, nj, n)] += rng.random(n)
     w /= w.sum(1, keepdims=True)
-    jr = rng.random((24, N_VERTS)) * (rng.random((24, N_VERTS)) < 0.02)
+    jr = rng.random((nj, n)) * (rng.random((nj, n)) < 0.02)
     jr /= jr.sum(1, keepdims=True)
-    faces = rng.integers(0, N_VERTS, size=(N_FACES, 3)).astype(np.int32)
+    faces = rng.integers(0, n, size=(m, 3)).astype(np.int32)
+    extra = {}
+    if family == "smplx":
+        extra = {"expr_dirs": rng.normal(scale=0.01, size=(n, 3, 10)),
+                 "hand_components": tuple(rng.normal(size=(45, 45)) for _ in range(2)),
+                 "hand_mean": tuple(rng.normal(scale=0.2, size=45) for _ in range(2))}  # fmt: skip
     return SMPLModel(
-        v_template=v, shapedirs=rng.normal(scale=0.01, size=(N_VERTS, 3, 10)),
-        posedirs=rng.normal(scale=0.01, size=(N_VERTS, 3, 207)), J_regressor=jr, weights=w,
-        parents=SMPL_PARENTS, faces=faces, gender="neutral", dtype=np.float64,
+        v_template=v, shapedirs=rng.normal(scale=0.01, size=(n, 3, 10)),
+        posedirs=rng.normal(scale=0.01, size=(n, 3, 9 * (nj - 1))), J_regressor=jr, weights=w,
+        parents=SMPL_PARENTS if family == "smpl" else smplx_parents(), faces=faces, gender="neutral",
+        dtype=np.float64, **extra,
     )  # fmt: skip
 
 
-def inputs(batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The same pose (B, 72), betas (10,) and trans (B, 3), float32, in every worker."""
+def synthetic_smpl(seed: int = 0) -> SMPLModel:
+    """A random model with SMPL's sizes."""
+    return synthetic_model("smpl", seed)
+
+
+def write_smplx_npz(model: SMPLModel, path: Path) -> None:
+    """The SMPLX_*.npz layout: the model's keys plus the face landmark tables smplx reads."""
+    rng = np.random.default_rng(5)
+    d = model.to_dict()
+    d.update(gender=np.array(model.gender), lmk_faces_idx=rng.integers(0, len(model.faces), 51),
+             lmk_bary_coords=rng.dirichlet([1, 1, 1], size=51))  # fmt: skip
+    np.savez(path, **d)
+
+
+def inputs(batch: int, family: str = "smpl") -> tuple[np.ndarray, ...]:
+    """The same pose (B, 3J), betas (10,), trans (B, 3) and, for SMPL-X, expression (B, 10),
+    float32, in every worker."""
     rng = np.random.default_rng(1000 + batch)
-    pose = rng.normal(scale=0.4, size=(batch, 72)).astype(np.float32)
+    nj = SIZES[family][2]
+    pose = rng.normal(scale=0.4, size=(batch, 3 * nj)).astype(np.float32)
     betas = rng.normal(size=10).astype(np.float32)
     trans = rng.normal(size=(batch, 3)).astype(np.float32)
-    return pose, betas, trans
+    expression = rng.normal(size=(batch, 10)).astype(np.float32) if family == "smplx" else None
+    return pose, betas, trans, expression
 
 
 # ---- workers ----------------------------------------------------------------------------------
@@ -77,31 +119,45 @@ def inputs(batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _make_runner(lib: str, model_file: str, batch: int, torch_threads: int):
     """A zero-argument callable doing one forward pass of ``batch`` frames, and its vertices."""
-    pose, betas, trans = inputs(batch)
+    family = "smplx" if "SMPLX" in Path(model_file).name else "smpl"
+    pose, betas, trans, expr = inputs(batch, family)
     if lib in ("auto", "numba", "numpy"):
         from smplmocap import smpl_model
 
         smpl_model.set_backend(lib)
         model = SMPLModel.load(model_file, dtype=np.float32)
+        assert model.family == family
         if batch == 1:  # the viewer's per-frame path
-            run = lambda: model.pose_frame(pose[0], betas, trans[0])
+            e0 = None if expr is None else expr[0]
+            run = lambda: model.pose_frame(pose[0], betas, trans[0], expression=e0)
             verts = lambda: run()[0][None]
         else:
-            run = lambda: model.forward(pose, betas, trans)
+            run = lambda: model.forward(pose, betas, trans, expression=expr)
             verts = lambda: run().vertices
         return run, verts
     import smplx
     import torch
 
     torch.set_num_threads(torch_threads)
-    sm = smplx.SMPL(model_path=model_file, batch_size=batch, num_betas=10)
-    sm.eval()
     tp, tt = torch.from_numpy(pose), torch.from_numpy(trans)
     tb = torch.from_numpy(np.tile(betas, (batch, 1)))
+    if family == "smpl":
+        sm = smplx.SMPL(model_path=model_file, batch_size=batch, num_betas=10)
+        kw = {"global_orient": tp[:, :3], "body_pose": tp[:, 3:]}
+    else:
+        sm = smplx.SMPLX(model_path=model_file, ext="npz", batch_size=batch, num_betas=10,
+                         num_expression_coeffs=10, use_pca=False, flat_hand_mean=True)  # fmt: skip
+        part = {name: tp[:, 3 * s.start : 3 * s.stop] for name, s in
+                ((n, SMPLX.segment(n)) for n, _, _ in SMPLX.segments)}  # fmt: skip
+        kw = {"global_orient": part["global_orient"], "body_pose": part["body"], "jaw_pose": part["jaw"],
+              "leye_pose": part["left_eye"], "reye_pose": part["right_eye"],
+              "left_hand_pose": part["left_hand"], "right_hand_pose": part["right_hand"],
+              "expression": torch.from_numpy(expr)}  # fmt: skip
+    sm.eval()
 
     def run():
         with torch.no_grad():
-            return sm(betas=tb, global_orient=tp[:, :3], body_pose=tp[:, 3:], transl=tt)
+            return sm(betas=tb, transl=tt, **kw)
 
     return run, lambda: run().vertices.numpy()
 
@@ -206,6 +262,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--pause", type=float, default=0.3, help="seconds between turns (default 0.3)")
     ap.add_argument("--all-backends", action="store_true", help="also time the Numba kernels forced")
+    ap.add_argument("--models", nargs="*", choices=sorted(SIZES), default=["smpl", "smplx"],
+                    help="body models to time (default: smpl smplx)")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="smpl_bench_"))
     try:
@@ -235,24 +293,40 @@ def _have(module: str) -> bool:
 
 
 def _run(args: argparse.Namespace, tmp: Path) -> int:
+    for family in args.models:
+        _run_family(args, tmp, family)
+        print()
+    return 0
+
+
+def _model_file(tmp: Path, family: str) -> tuple[Path, SMPLModel]:
+    """Write the synthetic model of ``family`` in its official layout; the file and the model
+    smplmocap loads from it (float32)."""
+    if family == "smplx":
+        model_file = tmp / "SMPLX_SYNTH_NEUTRAL.npz"
+        write_smplx_npz(synthetic_model("smplx"), model_file)
+        return model_file, SMPLModel.load(model_file, dtype=np.float32)
     model_file = tmp / "SMPL_SYNTH_NEUTRAL.pkl"
     synth = synthetic_smpl()
     synth.save_pkl(model_file)  # the official layout (J_regressor sparse, kintree root 2**32-1)
     synth.save_npz(model_file.with_suffix(".npz"))  # the smplx .npz layout
     ours = SMPLModel.load(model_file, dtype=np.float32)
     same = SMPLModel.load(model_file.with_suffix(".npz"), dtype=np.float32)
-    assert np.array_equal(same.posedirs, ours.posedirs) and np.array_equal(
-        same.weights, ours.weights
-    )
+    assert np.array_equal(same.posedirs, ours.posedirs) and np.array_equal(same.weights, ours.weights)
+    return model_file, ours
 
+
+def _run_family(args: argparse.Namespace, tmp: Path, family: str) -> None:
+    model_file, ours = _model_file(tmp, family)
     libs = ["auto"] + (["numba"] if args.all_backends and _have("numba") else []) + ["numpy"]
     if _have("smplx") and _have("torch"):
         libs.append("smplx")
     ctx = mp.get_context("spawn")
     workers = {lib: Worker(ctx, lib, model_file, args.torch_threads) for lib in libs}
-    print(
-        f"model: {model_file.name} ({N_VERTS} vertices, {N_FACES} faces, 207 dense posedirs), float32"
-    )
+    nv, nf, nj = SIZES[family]
+    extra = ", 10 shape + 10 expression components (expression per frame)" if family == "smplx" else ""
+    print(f"model: {model_file.name} ({ours.name}: {nv} vertices, {nf} faces, {nj} joints, "
+          f"{9 * (nj - 1)} dense posedirs{extra}), float32")  # fmt: skip
     print(f"CPU: {cpu_name()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}; "
           "one process per library")  # fmt: skip
     times: dict[tuple[str, int], list[float]] = {}
@@ -282,12 +356,14 @@ def _run(args: argparse.Namespace, tmp: Path) -> int:
             w.stop()
 
     med = {key: statistics.median(v) for key, v in times.items()}
-    names = {"auto": "smplmocap", "numba": "smplmocap Numba", "numpy": "smplmocap NumPy-only", "smplx": "smplx"}
+    smplx_name = "smplx.SMPLX" if family == "smplx" else "smplx"
+    names = {"auto": "smplmocap", "numba": "smplmocap Numba", "numpy": "smplmocap NumPy-only", "smplx": smplx_name}
     print()
-    print(f"median seconds per call over all rounds; load average now {os.getloadavg()[0]:.2f}")
+    print(f"{ours.name}: median seconds per call over all rounds; load average now "
+          f"{os.getloadavg()[0]:.2f}")  # fmt: skip
     head = "| batch | " + " | ".join(f"{names[lib]} fps (ms/call)" for lib in libs)
     ratios = [lib for lib in libs if lib != "smplx"] if "smplx" in libs else []
-    head += "".join(f" | {names[lib]} / smplx" for lib in ratios) + " |"
+    head += "".join(f" | {names[lib]} / {smplx_name}" for lib in ratios) + " |"
     print(head)
     print("|---:" * (1 + len(libs) + len(ratios)) + "|")
     for b in args.batches:
@@ -300,35 +376,35 @@ def _run(args: argparse.Namespace, tmp: Path) -> int:
     print("spread (10th / 90th percentile ms per call): " + "; ".join(
         f"{names[lib]} b{b}: {np.percentile(times[lib, b], 10) * 1e3:.3f} / {np.percentile(times[lib, b], 90) * 1e3:.3f}"
         for b in args.batches for lib in libs if lib != "smplx"))  # fmt: skip
-    peak, size = memory_10k(ours)
-    print()
-    print(
-        f"10,000 frames in one forward call: peak {peak:,.0f} MB traced (the result itself is {size:,.0f} MB)"
-    )
-    print(
-        "batch 1 uses SMPLModel.pose_frame (the viewer's per-frame path); others SMPLModel.forward."
-    )
+    peak = None
+    if family == "smpl":
+        peak, size = memory_10k(ours)
+        print()
+        print(f"10,000 frames in one forward call: peak {peak:,.0f} MB traced (the result itself is "
+              f"{size:,.0f} MB)")  # fmt: skip
+    print("batch 1 uses SMPLModel.pose_frame (the viewer's per-frame path); others SMPLModel.forward.")
     print()
     main_lib = libs[0]
-    print(f"targets ({names[main_lib]}, set_backend({main_lib!r}); medians above):")
+    print(f"{ours.name} targets ({names[main_lib]}, set_backend({main_lib!r}); medians above):")
     verdicts = []
-    if 1 in args.batches:
-        t1 = med[main_lib, 1] * 1e3
-        verdicts.append((t1 <= 0.5, f"single frame <= 0.5 ms: {t1:.3f} ms"))
-    for b in args.batches:
-        if b >= 256:
-            fps = b / med[main_lib, b]
-            verdicts.append((fps >= 8000, f">= 8,000 frames/s at batch {b}: {fps:,.0f}"))
+    if family == "smpl":
+        if 1 in args.batches:
+            t1 = med[main_lib, 1] * 1e3
+            verdicts.append((t1 <= 0.5, f"single frame <= 0.5 ms: {t1:.3f} ms"))
+        for b in args.batches:
+            if b >= 256:
+                fps = b / med[main_lib, b]
+                verdicts.append((fps >= 8000, f">= 8,000 frames/s at batch {b}: {fps:,.0f}"))
     if "smplx" in libs:
         for b in args.batches:
             r = med["smplx", b] / med[main_lib, b]
-            verdicts.append((r >= 2.0, f">= 2x smplx at batch {b}: {r:.2f}x"))
+            verdicts.append((r >= 2.0, f">= 2x {smplx_name} at batch {b}: {r:.2f}x"))
     else:
         print("  (smplx not installed: the ratio targets were not measured)")
-    verdicts.append((peak < 2000, f"10,000 frames in well under 2 GB: {peak:,.0f} MB"))
+    if peak is not None:
+        verdicts.append((peak < 2000, f"10,000 frames in well under 2 GB: {peak:,.0f} MB"))
     for ok, text in verdicts:
         print(f"  {'PASS' if ok else 'FAIL'}  {text}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -6,8 +6,8 @@ math runs as NumPy code (:mod:`smplmocap.lbs`), and the tests check the two agai
 The kernels do the steps that NumPy can only do in many small calls or with large temporaries:
 
 - :func:`frame_prep_rotvecs` / :func:`frame_prep_rotmats`: one frame's Rodrigues formula, the
-  pose-blend feature and the kinematic chain, for 24 joints in one call instead of about 60
-  NumPy calls;
+  pose-blend feature and the kinematic chain, for any joint count and tree (SMPL's 24, SMPL+H's
+  52, SMPL-X's 55) in one call instead of about 60 NumPy calls;
 - :func:`skin_ell`: linear blend skinning from sparse weights, one pass over the vertices, with
   no ``(12, N)`` per-vertex transform array written and read back.
 
@@ -35,11 +35,12 @@ _jit = numba.njit(nogil=True, boundscheck=False, fastmath={"contract"}, cache=Tr
 def _chain_into(rot, rest_j, parents, trans, feat, d, joints):  # type: ignore[no-untyped-def]
     """Shared body of the frame_prep kernels.
 
-    rot : (24, 3, 3) float64 rotations relative to the parent; rest_j : (24, 3) rest joints;
-    parents : (24,) int64, -1 for the root, every parent before its children; trans : (3,) float64.
-    Writes feat (208,) = [flatten(R_k - I) for k = 1..23, 1.0]; d (24, 12) = top three rows of
-    G'_k - [I | 0] with trans added to the last column (row-major 3 x 4); joints (24, 3) =
-    G'_k [J_k; 1] + trans. G'_k = G'_parent S_k with S_k = [R_k | J_k - R_k J_k], in float64.
+    rot : (J, 3, 3) float64 rotations relative to the parent; rest_j : (J, 3) rest joints;
+    parents : (J,) int64, -1 for the root, every parent before its children; trans : (3,) float64.
+    Writes feat (9 (J - 1) + 1,) = [flatten(R_k - I) for k = 1..J-1, 1.0] (208 for SMPL);
+    d (J, 12) = top three rows of G'_k - [I | 0] with trans added to the last column (row-major
+    3 x 4); joints (J, 3) = G'_k [J_k; 1] + trans. G'_k = G'_parent S_k with
+    S_k = [R_k | J_k - R_k J_k], in float64.
     """
     gp = np.empty((rot.shape[0], 3, 4))  # G'_k, top three rows
     for k in range(rot.shape[0]):
@@ -82,7 +83,7 @@ def _chain_into(rot, rest_j, parents, trans, feat, d, joints):  # type: ignore[n
 
 @_jit
 def frame_prep_rotvecs(rotvecs, rest_j, parents, trans, feat, d, joints):  # type: ignore[no-untyped-def]
-    """One frame from axis-angle: rotvecs (24, 3) float64, radians; see :func:`_chain_into`.
+    """One frame from axis-angle: rotvecs (J, 3) float64, radians; see :func:`_chain_into`.
 
     Rodrigues' formula ``R = (1 - b t^2) I + a [w]_x + b w w^T`` with ``a = sin t / t`` and
     ``b = (1 - cos t) / t^2``, Taylor terms below t^2 = 1e-12 (as ``batch_rodrigues``).
@@ -116,7 +117,7 @@ def frame_prep_rotvecs(rotvecs, rest_j, parents, trans, feat, d, joints):  # typ
 
 @_jit
 def frame_prep_rotmats(rotmats, rest_j, parents, trans, feat, d, joints):  # type: ignore[no-untyped-def]
-    """One frame from rotation matrices: rotmats (24, 3, 3) float64; see :func:`_chain_into`."""
+    """One frame from rotation matrices: rotmats (J, 3, 3) float64; see :func:`_chain_into`."""
     _chain_into(rotmats, rest_j, parents, trans, feat, d, joints)
 
 
@@ -124,7 +125,7 @@ def frame_prep_rotmats(rotmats, rest_j, parents, trans, feat, d, joints):  # typ
 def skin_ell(d, idx, val, v_posed_t, out, zero):  # type: ignore[no-untyped-def]
     """Linear blend skinning, ``v' = v + sum_s w_s (G'_k(s) - [I | 0]) [v; 1]``, sparse weights.
 
-    d : (F, 24, 12) per-joint G'_k - [I | 0] (row-major 3 x 4, translation included);
+    d : (F, J, 12) per-joint G'_k - [I | 0] (row-major 3 x 4, translation included);
     idx : (N, S) uint8 joint of each of a vertex's S weight slots; val : (N, S) the weights
     (0 in unused slots, which then add exactly 0); v_posed_t : (F, 3, N) or (1, 3, N) shared
     by all frames; out : (F, N, 3) written; zero : 0 in the accumulation dtype.
