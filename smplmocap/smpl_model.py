@@ -280,6 +280,7 @@ class SMPLModel:
         self._incidence: sp.csr_matrix | None = None
         self._shape_cache: tuple[bytes, NDArray, NDArray] | None = None
         self._aug_cache: tuple[NDArray, NDArray] | None = None
+        self._blend_cache: NDArray | None = None
         for arr in (self.v_template, self.shapedirs, self.posedirs, self.J_regressor,
                     self.weights, self.parents, self.faces, self._posedirs_t, self._shapedirs_t,
                     self._v_template_t, self._weights_t, self._j_template, self._joint_coeffdirs,
@@ -541,6 +542,17 @@ class SMPLModel:
         self._aug_cache = (v_shaped_t, aug)
         return aug
 
+    def _blend_rows(self) -> NDArray:
+        """(P + C + 1, 3N): posedirs, shape (and expression) blend shapes and the template,
+        vertex-last, as rows; built on the first forward pass with per-frame coefficients."""
+        if self._blend_cache is None:
+            n3 = self._posedirs_t.shape[1]
+            rows = np.concatenate([self._posedirs_t, self._shapedirs_t.transpose(2, 0, 1).reshape(-1, n3),
+                                   self._v_template_t.reshape(1, n3)])  # fmt: skip
+            rows.setflags(write=False)
+            self._blend_cache = rows
+        return self._blend_cache
+
     def _rotmats(self, pose: ArrayLike) -> tuple[NDArray, bool]:
         p = np.asarray(pose)
         if p.dtype.kind not in "iuf":
@@ -706,18 +718,22 @@ class SMPLModel:
             for s in _chunks(lo, hi, chunk):
                 if shared:
                     vs, rj = v_shaped_t, rest_j
-                else:
-                    vs = shape_blend(self._v_template_t, self._shapedirs_t, b[s])  # (Fc, 3, N)
-                    rj = _lbs.regress_joints(self.J_regressor, vs.transpose(0, 2, 1))  # (Fc, J, 3)
+                else:  # the shape is folded into the pose-blend GEMM (_lbs_chunk's coeffs)
+                    vs = shape_blend(self._v_template_t, self._shapedirs_t, b[s]) if self._posedirs_zero else None
+                    # J_regressor (T + S c) = J(T) + (J_regressor S) c: one small GEMM, not one
+                    # (J, N) @ (N, 3) product per frame
+                    rj = shape_blend(self._j_template, self._joint_coeffdirs, b[s])  # (Fc, J, 3)
                 glob[s] = self._lbs_chunk(rotmats[s], vs, rj, t[s], verts[s], kernels=kernels,
-                                          skin_workers=skin_workers)  # fmt: skip
+                                          skin_workers=skin_workers, coeffs=None if shared else b[s])  # fmt: skip
 
         kernels = kernels_for(f)  # the faster backend at this batch size, under "auto"
         workers = default_workers()
         min_frames = _PIPELINE_MIN_FRAMES["numpy" if kernels is None else "numba"]
         if workers > 1 and f >= min_frames * workers:  # smaller: threaded GEMMs
-            if shared and not self._posedirs_zero:
-                self._augmented_posedirs(v_shaped_t)  # build the shared cache before the threads
+            if not self._posedirs_zero and shared:  # build the shared caches before the threads
+                self._augmented_posedirs(v_shaped_t)
+            elif not self._posedirs_zero:
+                self._blend_rows()
             with single_threaded_blas() as ok:
                 if ok:  # one single-threaded pipeline per core over contiguous frame ranges
                     run_in_parts(run, f, workers)
@@ -731,14 +747,16 @@ class SMPLModel:
     __call__ = forward
 
     def _lbs_chunk(
-        self, rotmats: NDArray, v_shaped_t: NDArray, rest_j: NDArray, trans: NDArray, out: NDArray,
-        *, kernels: Any, skin_workers: int = 1,
+        self, rotmats: NDArray, v_shaped_t: NDArray | None, rest_j: NDArray, trans: NDArray,
+        out: NDArray, *, kernels: Any, skin_workers: int = 1, coeffs: NDArray | None = None,
     ) -> NDArray:
-        """One chunk: rotmats (F, J, 3, 3), v_shaped_t (3, N) or (F, 3, N), rest_j (J, 3) or
-        (F, J, 3), trans (F, 3); writes vertices into out (F, N, 3); returns G (F, J, 4, 4).
+        """One chunk: rotmats (F, J, 3, 3), v_shaped_t (3, N) shared or (F, 3, N), rest_j (J, 3)
+        or (F, J, 3), trans (F, 3); writes vertices into out (F, N, 3); returns G (F, J, 4, 4).
 
         The steps of :func:`smplmocap.lbs.lbs` in the vertex-last layout; with a shared shape the
-        pose blend GEMM also adds the template (as a last pose feature equal to 1). ``kernels`` (the
+        pose blend GEMM also adds the template (as a last pose feature equal to 1). With per-frame
+        shape coefficients ``coeffs`` (F, B + E) (and pose blend shapes) v_shaped_t is None: one
+        GEMM gives ``T + S c + P feat`` from the features ``[feat, c, 1]``. ``kernels`` (the
         Numba module, or None) replaces the skinning step; skin_workers > 1 splits the compiled
         skinning (it releases the GIL) over that many threads."""
         f = rotmats.shape[0]
@@ -747,17 +765,18 @@ class SMPLModel:
         if self._posedirs_zero:
             v_posed_t = v_shaped_t
         else:
-            feat = pose_feature(rotmats)  # (F, P)
-            if v_shaped_t.ndim == 2:  # shared shape: one GEMM with the template as a last row
+            pf = self._num_pose_features
+            if coeffs is None:  # shared shape: one GEMM with the template as a last row
                 aug = self._augmented_posedirs(v_shaped_t)  # (P + 1, 3N)
-                pf = self._num_pose_features
                 feat1 = np.empty((f, pf + 1), dtype=self.dtype)  # (F, P + 1)
-                feat1[:, :pf] = feat
                 feat1[:, pf] = 1.0
-                v_posed_t = (feat1 @ aug).reshape(f, 3, n)  # (F, 3, N) = v_shaped + P . feat
-            else:
-                v_posed_t = (feat @ self._posedirs_t).reshape(f, 3, n)  # (F, 3, N)
-                v_posed_t += v_shaped_t
+            else:  # per-frame shape: [feat, c, 1] @ [P; S; T]
+                aug = self._blend_rows()  # (P + C + 1, 3N)
+                feat1 = np.empty((f, aug.shape[0]), dtype=self.dtype)  # (F, P + C + 1)
+                feat1[:, pf:-1] = coeffs
+                feat1[:, -1] = 1.0
+            feat1[:, :pf] = pose_feature(rotmats)  # (F, P)
+            v_posed_t = (feat1 @ aug).reshape(f, 3, n)  # (F, 3, N) = v_shaped + P . feat
         glob, rel = rigid_chain(rotmats, rest_j, self.parents)  # (F, J, 4, 4), (F, J, 3, 4)
         # translation folded into every skinning transform (the weights sum to 1)
         glob[..., :3, 3] += trans[:, None, :]
