@@ -264,6 +264,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--all-backends", action="store_true", help="also time the Numba kernels forced")
     ap.add_argument("--models", nargs="*", choices=sorted(SIZES), default=["smpl", "smplx"],
                     help="body models to time (default: smpl smplx)")
+    ap.add_argument("--smplx-max-batch", type=int, default=1024,
+                    help="largest SMPL-X batch (default 1024: smplx.SMPLX holds (B, N, 4, 4) "
+                         "transforms, 2.7 GB at 4096 frames)")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="smpl_bench_"))
     try:
@@ -317,6 +320,10 @@ def _model_file(tmp: Path, family: str) -> tuple[Path, SMPLModel]:
 
 
 def _run_family(args: argparse.Namespace, tmp: Path, family: str) -> None:
+    batches = [b for b in args.batches if family == "smpl" or b <= args.smplx_max_batch]
+    if family == "smplx" and len(batches) < len(args.batches):
+        batches.append(args.smplx_max_batch)
+    args = argparse.Namespace(**{**vars(args), "batches": sorted(set(batches))})
     model_file, ours = _model_file(tmp, family)
     libs = ["auto"] + (["numba"] if args.all_backends and _have("numba") else []) + ["numpy"]
     if _have("smplx") and _have("torch"):

@@ -5,7 +5,7 @@ classes that body-model files contain (NumPy arrays and dtypes, a stand-in for `
 stand-in for ``scipy.sparse`` matrices) and refuses everything else, naming the refused class,
 before anything runs. ``chumpy`` is never imported.
 
-:func:`read_model_dict` gives ``{key: array or str}``; :func:`model_arrays` checks the SMPL layout
+:func:`read_model_dict` gives ``{key: array or str}``; :func:`model_arrays` checks the SMPL, SMPL+H or SMPL-X layout
 and returns the keyword arguments of :class:`smplmocap.smpl_model.SMPLModel`.
 """
 
@@ -502,10 +502,9 @@ def _family(d: dict[str, Any], source: str, accept: tuple[str, ...]) -> BodyFami
     else:
         what = f"a model with {nj} joints"
     wanted = " / ".join(FAMILIES[a].label for a in accept)
-    raise ModelFormatError(
-        f"{source}: this is {what}; smplmocap drives {wanted} bodies here. "
-        "Use the SMPL file (basicModel_*.pkl / SMPL_*.pkl) of the same release."
-    )
+    hint = (" Use the SMPL file (basicModel_*.pkl / SMPL_*.pkl) of the same release." if accept == ("smpl",)
+            else "")  # fmt: skip
+    raise ModelFormatError(f"{source}: this is {what}; smplmocap drives {wanted} bodies here.{hint}")
 
 
 def _parents_from_kintree(kt: NDArray, source: str, num_joints: int = NUM_JOINTS) -> NDArray[np.int64]:

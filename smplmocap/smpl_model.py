@@ -837,10 +837,16 @@ class SMPLModel:
             raise ValueError(f"betas have shape {np.shape(betas)}, expected ({self.num_betas},)"
                              if np.ndim(betas) != 1 else
                              f"expression has shape {np.shape(expression)}, expected ({self.num_expression},)")  # fmt: skip
+        # the same shape as the last call (a viewer playing one body): posedirs with that template
+        # folded in are worth building; a shape that changes every frame (SMPL-X expression)
+        # takes the constant [feat, c, 1] @ [P; S; T] rows instead of a new copy per frame
+        steady = self._shape_cache is not None and self._shape_cache[0] == b.tobytes()
         v_shaped_t, rest_j = self._shaped(b)  # (3, N), (J, 3): cached per betas
+        steady = steady or self._aug_cache is None or self._aug_cache[0] is v_shaped_t
         kernels = kernels_for(1)
         if kernels is not None:
-            return self._pose_frame_compiled(kernels, p, is_rotvecs, v_shaped_t, rest_j, trans)
+            return self._pose_frame_compiled(kernels, p, is_rotvecs, v_shaped_t, rest_j, trans,
+                                             b if not steady else None)  # fmt: skip
         if is_rotvecs:
             rot = batch_rodrigues(p.reshape(nj, 3), dtype=dt)  # (J, 3, 3)
         else:
@@ -872,7 +878,7 @@ class SMPLModel:
             feat1 = np.empty(pf + 1, dtype=dt)  # (P + 1,)
             feat1[:pf] = pose_feature(rot)  # flatten(R_k - I), k = 1..J-1
             feat1[pf] = 1.0
-            v_posed_t = (feat1 @ self._augmented_posedirs(v_shaped_t)).reshape(3, n)  # (3, N)
+            v_posed_t = self._frame_pose_blend(feat1, v_shaped_t, None if steady else b).reshape(3, n)  # (3, N)
         # v' = v + (T - [I|0]) [v; 1]: rotation part in one einsum, then translation and v
         acc = np.einsum("jrn,jn->rn", tb[:3], v_posed_t)  # (3, N)
         acc += tb[3]
@@ -882,8 +888,23 @@ class SMPLModel:
             verts[:, r] = acc[r]
         return verts, joints
 
+    def _frame_pose_blend(self, feat1: NDArray, v_shaped_t: NDArray, coeffs: NDArray | None) -> NDArray:
+        """One frame's v_shaped + P . feat, (3N,) vertex-last, from feat1 (P + 1,) = [feat, 1]: with
+        the template folded into posedirs (coeffs None), or from [feat, coeffs, 1] and the
+        constant blend rows (coeffs (B + E,), a shape that is not worth caching)."""
+        if coeffs is None:
+            return feat1 @ self._augmented_posedirs(v_shaped_t)
+        rows = self._blend_rows()  # (P + C + 1, 3N)
+        pf = self._num_pose_features
+        full = np.empty(rows.shape[0], dtype=self.dtype)  # (P + C + 1,)
+        full[:pf] = feat1[:pf]
+        full[pf:-1] = coeffs
+        full[-1] = 1.0
+        return full @ rows
+
     def _pose_frame_compiled(self, kernels: Any, p: NDArray, is_rotvecs: bool, v_shaped_t: NDArray,
-                             rest_j: NDArray, trans: ArrayLike | None) -> tuple[NDArray, NDArray]:  # fmt: skip
+                             rest_j: NDArray, trans: ArrayLike | None,
+                             coeffs: NDArray | None = None) -> tuple[NDArray, NDArray]:  # fmt: skip
         """pose_frame with the Numba kernels: prep (Rodrigues, chain, feature), one GEMV, skinning."""
         dt = self.dtype
         n = self.num_vertices
@@ -901,7 +922,7 @@ class SMPLModel:
         if self._posedirs_zero:
             v_posed_t = v_shaped_t  # (3, N)
         else:  # pose blend shapes with the template folded in as the last row: (P + 1,) @ (P + 1, 3N)
-            v_posed_t = feat1 @ self._augmented_posedirs(v_shaped_t)  # (3N,) = (3, N) vertex-last
+            v_posed_t = self._frame_pose_blend(feat1, v_shaped_t, coeffs)  # (3N,) = (3, N) vertex-last
         verts = np.empty((1, n, 3), dtype=dt)
         kernels.skin_ell(d, self._ell_idx, self._ell_val, v_posed_t.reshape(1, 3, n), verts, self._zero)
         return verts[0], joints

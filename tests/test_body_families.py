@@ -213,6 +213,19 @@ def test_forward_pose_frame_and_stateful_match_lbs(tmp_path, backend, family, fr
         body["j_regressor"], L.shape_blend(body["v_template"], body["shapedirs"], coeffs[0])), atol=1e-12)  # fmt: skip
 
 
+def test_pose_frame_with_a_new_shape_every_frame_matches_lbs(tmp_path, backend):
+    """A viewer playing an SMPL-X expression (or betas) that changes every frame."""
+    model, body = _small(SMPLX, tmp_path)
+    for k in range(4):
+        pose, coeffs, trans = RNG.normal(scale=0.6, size=(55, 3)), RNG.normal(size=20), RNG.normal(size=3)
+        want_v, want_j, _ = L.lbs(L.batch_rodrigues(pose)[None], coeffs, **body)
+        rep = 2 if k == 2 else 1  # the same shape twice in a row as well
+        for _ in range(rep):
+            v, j = model.pose_frame(pose, coeffs[:10], trans, expression=coeffs[10:])
+            np.testing.assert_allclose(v, want_v[0] + trans, atol=1e-10)
+            np.testing.assert_allclose(j, want_j[0] + trans, atol=1e-10)
+
+
 def test_float32_families_close_to_lbs(tmp_path, backend):
     for family in (SMPLH, SMPLX):
         model, body = _small(family, tmp_path, np.float32)
