@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ._optional import optional, require
 from .errors import MissingDependencyError
 
 log = logging.getLogger(__name__)
@@ -73,16 +74,12 @@ def _kernels() -> Any:
         return _STATE["kernels"]
     choice = _choice()
     kernels: Any = None
-    if choice != "numpy":
-        try:
-            from . import _kernels as kernels
-        except ImportError as exc:
-            if choice == "numba":
-                raise MissingDependencyError(
-                    "the numba backend needs Numba: pip install 'smplmocap[fast]'"
-                ) from exc
-            log.debug("Numba is not installed; the SMPL forward pass uses NumPy only (%s)", exc)
-            kernels = None
+    if choice == "numba":
+        require("numba", "fast", why="the numba backend")
+    if choice != "numpy" and optional("numba") is not None:
+        from . import _kernels as kernels
+    elif choice == "auto":
+        log.debug("Numba is not installed; the SMPL forward pass uses NumPy only")
     _STATE.update(kernels=kernels, resolved=True, auto=choice == "auto")
     return kernels
 
