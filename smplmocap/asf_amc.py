@@ -50,6 +50,7 @@ import logging
 import math
 import os
 import re
+import stat
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -326,15 +327,38 @@ class FKResult:
 def _load_bytes(path_or_text: str | os.PathLike[str] | bytes) -> tuple[bytes, str | None]:
     """(raw bytes, path or None). A str containing a newline is text; otherwise a path."""
     if isinstance(path_or_text, bytes):
-        return path_or_text, None
+        return _strip_bom(path_or_text), None
     if isinstance(path_or_text, str) and ("\n" in path_or_text or "\r" in path_or_text):
-        return path_or_text.encode("utf-8"), None
+        return _strip_bom(path_or_text.lstrip("\ufeff").encode("utf-8")), None
     p = Path(path_or_text)
     if p.is_dir():
         raise IsADirectoryError(f"{p}: is a directory, expected an ASF/AMC file")
+    data = _read_regular(p)
+    return _strip_bom(data), str(p)
+
+
+#: the largest ASF or AMC file read (the longest CMU trial is about 8 MB of text)
+MAX_FILE_BYTES = 1 << 30
+
+
+def _read_regular(p: Path) -> bytes:
+    """The bytes of a regular file of at most :data:`MAX_FILE_BYTES` (a device such as
+    ``/dev/zero`` or a FIFO would be read without end)."""
     with open(p, "rb") as fh:  # FileNotFoundError propagates with the path in it
-        data = fh.read()
-    return data, str(p)
+        st = os.fstat(fh.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            raise AcclaimParseError("not a regular file (a device, FIFO or socket)", path=str(p))
+        if st.st_size > MAX_FILE_BYTES:
+            raise AcclaimParseError(
+                f"file holds {st.st_size:,} bytes, more than the {MAX_FILE_BYTES:,} read",
+                path=str(p),
+            )
+        return fh.read(MAX_FILE_BYTES + 1)
+
+
+def _strip_bom(data: bytes) -> bytes:
+    """Drop a UTF-8 byte order mark (some Windows editors write one)."""
+    return data[3:] if data.startswith(b"\xef\xbb\xbf") else data
 
 
 def _check_bytes(data: bytes, path: str | None, kind: str) -> str:
@@ -368,11 +392,34 @@ def _strip_comment(line: str) -> str:
     return line.strip()
 
 
-def _float(tok: str, path: str | None, line: int, what: str) -> float:
+#: the largest magnitude a number in an ASF or AMC file may have (lengths, positions, angles,
+#: channel values). Real captures stay below 1e4; the bound keeps every product and sum of the
+#: kinematics finite (``1e308`` would overflow to inf) while leaving room for any unit.
+MAX_ABS_VALUE = 1e9
+
+#: the most digits a frame number may have (frame numbers are stored as int64)
+_MAX_FRAME_DIGITS = 15
+
+
+def _float(
+    tok: str, path: str | None, line: int, what: str, *, allow_inf: bool = False
+) -> float:
+    """A number as written in an Acclaim file: ASCII digits only (``float`` would also take
+    ``1_000`` and non-ASCII digits), finite and at most :data:`MAX_ABS_VALUE` in magnitude
+    (``allow_inf``: any number but NaN, as in ``limits``, which may be +-inf)."""
     try:
-        return float(tok)
+        if not tok.isascii() or "_" in tok:
+            raise ValueError(tok)
+        v = float(tok)
     except ValueError:
         raise AcclaimParseError(f"{what}: {tok!r} is not a number", path=path, line=line) from None
+    if not abs(v) <= MAX_ABS_VALUE and not (allow_inf and not math.isnan(v)):
+        raise AcclaimParseError(
+            f"{what}: {tok!r} is not a finite number of magnitude at most {MAX_ABS_VALUE:g}",
+            path=path,
+            line=line,
+        )
+    return v
 
 
 def _floats(
@@ -570,10 +617,23 @@ def read_asf(
             "bone block not closed: expected 'end'", path=path, line=block[-1][0]
         )
 
-    # hierarchy
+    # hierarchy. Linear in the number of bones (a chain of 100,000 bones is read at once): each
+    # bone's tree is tracked with a union-find whose representative knows the tree's top, so a
+    # link "par child" closes a cycle exactly when `child` (which has no parent yet) is the top
+    # of the tree `par` is in.
     by_name = {b.name: b for b in bones}
     parent_of: dict[str, str] = {}
-    children: dict[str, list[str]] = {b.name: [] for b in bones}
+    group: dict[str, str] = {b.name: b.name for b in bones}  # union-find parent
+    top: dict[str, str] = {b.name: b.name for b in bones}  # representative -> top of its tree
+
+    def find(x: str) -> str:
+        r = x
+        while group[r] != r:
+            r = group[r]
+        while group[x] != r:  # path compression
+            group[x], x = r, group[x]
+        return r
+
     state = "before"
     for ln, s in sections["hierarchy"]:
         toks = s.split()
@@ -599,46 +659,44 @@ def read_asf(
                 raise AcclaimParseError(
                     f"bone {child!r} already has parent {parent_of[child]!r}", path=path, line=ln
                 )
-            # cycle: is `child` an ancestor of `par`?
-            a = par
-            while a in parent_of:
-                a = parent_of[a]
-                if a == child:
-                    raise AcclaimParseError(
-                        f"hierarchy has a cycle through {child!r} and {par!r}", path=path, line=ln
-                    )
-            if a == child:  # par == child
+            if child == par:
                 raise AcclaimParseError(
                     f"bone {child!r} is its own parent (cycle)", path=path, line=ln
                 )
+            rp = find(par)
+            if top[rp] == child:  # child is an ancestor of par
+                raise AcclaimParseError(
+                    f"hierarchy has a cycle through {child!r} and {par!r}", path=path, line=ln
+                )
             parent_of[child] = par
-            children[par].append(child)
+            group[find(child)] = rp  # child's tree hangs below par: its top is par's top
     for b in bones[1:]:
-        a = b.name
-        seen = 0
-        while a in parent_of and seen <= len(bones):
-            a = parent_of[a]
-            seen += 1
-        if a != "root":
+        if top[find(b.name)] != "root":
             raise AcclaimParseError(
                 f"bone {b.name!r} is not connected to the root in :hierarchy",
                 path=path,
                 line=bone_line[b.name],
             )
 
-    # parent-first order, keeping file order where possible (stable topological sort)
-    placed: dict[str, int] = {"root": 0}
-    ordered: list[Bone] = [root]
-    pending = [b for b in bones[1:]]
-    while pending:  # terminates: every bone was checked above to reach the root
-        later: list[Bone] = []
-        for b in pending:
-            if parent_of[b.name] in placed:
-                placed[b.name] = len(ordered)
-                ordered.append(b)
-            else:
-                later.append(b)
-        pending = later
+    # parent-first order, keeping file order where possible. This is the order of repeated
+    # passes over the bones in file order, each placing the bones whose parent is placed: a bone
+    # is placed in its parent's pass when it comes later in the file than its parent, else in the
+    # next pass (children of the root: pass 1). Sorting by (pass, file position) gives it in
+    # linear time (passes are computed parents first, walking the tree from the root).
+    file_pos = {b.name: i for i, b in enumerate(bones)}
+    children: dict[str, list[str]] = {b.name: [] for b in bones}
+    for b in bones[1:]:
+        children[parent_of[b.name]].append(b.name)
+    passes: dict[str, int] = {"root": 0}
+    stack = ["root"]
+    while stack:
+        par = stack.pop()
+        for child in children[par]:
+            same = par != "root" and file_pos[par] < file_pos[child]
+            passes[child] = passes[par] if same else passes[par] + 1
+            stack.append(child)
+    ordered = [root, *sorted(bones[1:], key=lambda b: (passes[b.name], file_pos[b.name]))]
+    placed = {b.name: i for i, b in enumerate(ordered)}
     parents = np.array([-1] + [placed[parent_of[b.name]] for b in ordered[1:]], dtype=np.int64)
 
     skel = Skeleton(
@@ -697,10 +755,10 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
     bone_id = 0
     if "id" in fields:
         ln, t = one("id")
-        try:
-            bone_id = int(float(t))
-        except ValueError:
-            raise AcclaimParseError(f"bone id {t!r} is not a number", path=path, line=ln) from None
+        v = _float(t, path, ln, "bone id")
+        if v != int(v):
+            raise AcclaimParseError(f"bone id {t!r} is not an integer", path=path, line=ln)
+        bone_id = int(v)
     ln = key_line["direction"]
     direction = _floats(
         [t for _, t in fields["direction"]], 3, path, ln, f"bone {name!r} direction"
@@ -764,7 +822,7 @@ def _parse_bone(block: list[tuple[int, str]], path: str | None, to_rad: float) -
                 path=path,
                 line=ln,
             )
-        vals = [_float(t, path, ln, f"bone {name!r} limits") for t in raw]
+        vals = [_float(t, path, ln, f"bone {name!r} limits", allow_inf=True) for t in raw]
         lim = []
         for j, d in enumerate(dof):
             f = to_rad if d in _ROT_DOFS else 1.0
@@ -837,6 +895,7 @@ def read_amc(
         data = data.replace(b"\r", b"\n")
     # header: ':' keywords, '#' comments, blank lines, up to the first frame number
     angle_unit = skeleton.units.get("angle", "deg")
+    all_3dof = False  # :FORCE-ALL-JOINTS-BE-3DOF: every bone line holds rx ry rz
     pos = 0
     lineno = 0
     n = len(data)
@@ -854,6 +913,8 @@ def read_amc(
                     angle_unit = "rad"
                 elif kw.startswith("deg"):
                     angle_unit = "deg"
+                elif kw.startswith("force-all-joints-be-3dof"):
+                    all_3dof = True
                 # :FULLY-SPECIFIED and others carry no information we need
             elif s.isdigit():
                 body_start = pos
@@ -870,8 +931,8 @@ def read_amc(
         raise AcclaimParseError(
             "no frames found (expected a frame number line)", path=path, line=max(lineno, 1)
         )
-    result = _amc_fast(data, body_start, skeleton, encoding)
-    if result is None and (
+    result = None if all_3dof else _amc_fast(data, body_start, skeleton, encoding)
+    if result is None and not all_3dof and (
         data.find(b"#", body_start) >= 0 or _BLANK_LINES.search(data, body_start)
     ):
         # comments or blank lines in the body: try again without them (line numbers are only
@@ -881,7 +942,9 @@ def read_amc(
         result = _amc_fast(body.lstrip(), 0, skeleton, encoding)
     if result is None:
         text = data.decode(encoding)
-        frame_numbers, channels = _amc_slow(text, skeleton, path, allow_truncated=allow_truncated)
+        frame_numbers, channels = _amc_slow(
+            text, skeleton, path, allow_truncated=allow_truncated, all_3dof=all_3dof
+        )
     else:
         frame_numbers, channels = result
     return Motion(
@@ -1040,7 +1103,13 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         if vals.shape != (nf, len(usecols)):
             return None
         fn = vals[:, 0]
-        if not (fn == np.floor(fn)).all() or (fn > 2**53).any():
+        if not (fn == np.floor(fn)).all() or (fn >= 10.0**_MAX_FRAME_DIGITS).any():
+            return None
+        if not (np.abs(vals[:, 1:]) <= MAX_ABS_VALUE).all():  # NaN, inf, huge: the slow path says where
+            return None
+        if len(fn) > 1 and not (fn[1:] > fn[:-1]).all():
+            return None
+        if fnums and not fn[0] > fnums[-1][-1]:
             return None
         ch = np.ascontiguousarray(vals[:, 1:])  # (F, C) in skeleton channel order
         fnums.append(fn.astype(np.int64))
@@ -1071,8 +1140,16 @@ def _iter_lines(text: str) -> Iterator[tuple[int, str]]:
         pos = end + 1
 
 
-def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncated: bool):
-    """Line-by-line parse of any valid AMC; exact line numbers in errors."""
+def _amc_slow(
+    text: str, skeleton: Skeleton, path: str | None, *, allow_truncated: bool, all_3dof: bool = False
+):
+    """Line-by-line parse of any valid AMC; exact line numbers in errors.
+
+    all_3dof : the file has ``:FORCE-ALL-JOINTS-BE-3DOF``: a bone line other than the root's may
+    carry three values, the angles about X, Y and Z whatever the bone's ``dof`` (the values of
+    the bone's rotational dofs are taken from them; a bone with translation or length dofs must
+    then list its dofs as usual).
+    """
     bones = skeleton.bones
     slices = skeleton.channel_slices
     index = {b.name: i for i, b in enumerate(bones)}
@@ -1125,7 +1202,23 @@ def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncate
         if len(toks) == 1 and toks[0].isascii() and toks[0].isdigit():
             if row is not None:
                 finish(False)
-            fnums.append(int(toks[0]))
+            digits = toks[0].lstrip("0")
+            if len(digits) > _MAX_FRAME_DIGITS:
+                raise AcclaimParseError(
+                    f"frame number {toks[0][:20]}{'...' if len(toks[0]) > 20 else ''} has more "
+                    f"than {_MAX_FRAME_DIGITS} digits",
+                    path=path,
+                    line=ln,
+                )
+            fnum = int(digits or "0")
+            if fnums and fnum <= fnums[-1]:
+                raise AcclaimParseError(
+                    f"frame {fnum} follows frame {fnums[-1]}: frame numbers must increase "
+                    "(a frame is repeated or out of order)",
+                    path=path,
+                    line=ln,
+                )
+            fnums.append(fnum)
             row = np.zeros(nch, dtype=np.float64)
             seen = set()
             frame_line = ln
@@ -1154,6 +1247,8 @@ def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncate
                 f"bone {name!r} appears twice in frame {fnums[-1]}", path=path, line=ln
             )
         vals = toks[1:]
+        if all_3dof and b != 0 and len(vals) == 3 and set(bones[b].dof) <= set(_ROT_DOFS):
+            vals = [vals["xyz".index(d[1])] for d in bones[b].dof]
         if len(vals) != ndof[b]:
             dof = " ".join(bones[b].dof) or "none"
             raise AcclaimParseError(
@@ -1163,12 +1258,7 @@ def _amc_slow(text: str, skeleton: Skeleton, path: str | None, *, allow_truncate
             )
         sl = slices[b]
         for k, t in enumerate(vals):
-            try:
-                row[sl.start + k] = float(t)
-            except ValueError:
-                raise AcclaimParseError(
-                    f"bone {name!r}: value {t!r} is not a number", path=path, line=ln
-                ) from None
+            row[sl.start + k] = _float(t, path, ln, f"bone {name!r} value")
         seen.add(b)
     if row is None:
         raise AcclaimParseError(

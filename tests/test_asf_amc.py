@@ -660,9 +660,10 @@ def test_write_amc_round_trip(tmp_path):
 
 
 def test_write_amc_radians_and_awkward_values(tmp_path):
+    # (values up to asf_amc.MAX_ABS_VALUE: larger ones are refused on reading)
     skel = tiny()
     ch = np.array(
-        [[0.1, -2.5e-300, 1e300, np.pi, -np.e, 1 / 3, 7e-17, -0.0, 12345.678901234567, 2.0]]
+        [[0.1, -2.5e-300, 9.87654321e8, np.pi, -np.e, 1 / 3, 7e-17, -0.0, 12345.678901234567, 2.0]]
     )
     motion = Motion(
         skeleton=skel, path=None, frame_numbers=np.array([5]), channels=ch, angle_unit="rad"
