@@ -44,6 +44,8 @@ def _check_file(p: PathLike, what: str) -> Path:
     if not path.is_file():
         if path.is_dir():
             raise IsADirectoryError(f"{p}: is a folder, expected the {what} file")
+        if path.exists():  # a device such as /dev/zero, a FIFO: would be read without end
+            raise FileNotFoundError(f"{p}: not a regular file, expected the {what} file")
         raise FileNotFoundError(f"{p}: {what} file not found")
     return path
 
