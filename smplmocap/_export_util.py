@@ -6,6 +6,7 @@ Only NumPy and SciPy are imported here (core rule); the glTF writer imports pygl
 from __future__ import annotations
 
 import logging
+import math
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -15,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import SmplmocapError
+from .limits import MAX_FRAMES
 
 log = logging.getLogger(__name__)
 
@@ -109,8 +111,15 @@ def check_motion(motion: Any, model: Any) -> None:
         raise ExportError(f"motion trans has shape {trans.shape}, expected ({pose.shape[0]}, 3)")
     if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(trans))):
         raise ExportError("motion pose/trans contain NaN or infinite values")
-    if not float(motion.fps) > 0:
-        raise ExportError(f"motion fps must be positive, got {motion.fps!r}")
+    if not (float(motion.fps) > 0 and math.isfinite(float(motion.fps))):
+        raise ExportError(f"motion fps must be positive and finite, got {motion.fps!r}")
+    betas = getattr(motion, "betas", None)
+    nb = getattr(model, "num_betas", None)
+    if betas is not None and nb is not None and np.asarray(betas).size > nb:
+        raise ExportError(
+            f"motion has {np.asarray(betas).size} betas, the body model {nb}: export with the "
+            "model the motion was made for (-m MODEL)"
+        )
 
 
 def prepare_motion(
@@ -145,8 +154,8 @@ def resample_motion(motion: Any, fps: float) -> Any:
     from scipy.spatial.transform import Rotation, Slerp
 
     fps = float(fps)
-    if not fps > 0:
-        raise ExportError(f"fps must be positive, got {fps!r}")
+    if not (fps > 0 and math.isfinite(fps)):
+        raise ExportError(f"fps must be positive and finite, got {fps!r}")
     src_fps = float(motion.fps)
     if abs(fps - src_fps) < 1e-9:
         return motion
@@ -154,7 +163,13 @@ def resample_motion(motion: Any, fps: float) -> Any:
     trans = np.asarray(motion.trans, dtype=np.float64)  # (F, 3)
     f_in = pose.shape[0]
     t_in = np.arange(f_in) / src_fps  # (F,)
-    n_out = int(np.floor(t_in[-1] * fps + 1e-9)) + 1
+    n_out_f = np.floor(t_in[-1] * fps + 1e-9) + 1
+    if not n_out_f <= MAX_FRAMES:  # before allocating (23 GB for --out-fps 1e7)
+        raise ExportError(
+            f"resampling {f_in} frames at {src_fps:g} Hz to {fps:g} Hz gives {n_out_f:,.0f} "
+            f"frames, more than the {MAX_FRAMES:,} allowed"
+        )
+    n_out = int(n_out_f)
     t_out = np.minimum(np.arange(n_out) / fps, t_in[-1])  # (F',)
     if f_in == 1:
         return replace(motion, fps=fps)

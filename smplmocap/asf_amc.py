@@ -65,6 +65,7 @@ if TYPE_CHECKING:
 from ._io import atomic_open
 from .errors import AcclaimParseError
 from .kinematics import chain_positions, tree_levels
+from .limits import MAX_FRAMES
 from .rotations import euler_to_rotmats
 
 __all__ = [
@@ -931,7 +932,7 @@ def read_amc(
         raise AcclaimParseError(
             "no frames found (expected a frame number line)", path=path, line=max(lineno, 1)
         )
-    result = None if all_3dof else _amc_fast(data, body_start, skeleton, encoding)
+    result = None if all_3dof else _amc_fast(data, body_start, skeleton, encoding, path)
     if result is None and not all_3dof and (
         data.find(b"#", body_start) >= 0 or _BLANK_LINES.search(data, body_start)
     ):
@@ -939,7 +940,7 @@ def read_amc(
         # needed for errors, and those come from the line-by-line reader below)
         body = _COMMENT.sub(b"", data[body_start:])
         body = _BLANK_LINES.sub(b"\n", body)
-        result = _amc_fast(body.lstrip(), 0, skeleton, encoding)
+        result = _amc_fast(body.lstrip(), 0, skeleton, encoding, path)
     if result is None:
         text = data.decode(encoding)
         frame_numbers, channels = _amc_slow(
@@ -957,7 +958,7 @@ def read_amc(
     )
 
 
-def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
+def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str, path: str | None = None):
     """Vectorised parse when every frame has the first frame's layout; None to use the slow path.
 
     Learns the layout (bone lines in order, values per line) from the first frame. For each chunk
@@ -1039,6 +1040,7 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
 
     fnums: list[NDArray[np.int64]] = []
     chans: list[NDArray[np.float64]] = []
+    total = 0
     a = start
     while a < n:
         b_ = min(a + _CHUNK_BYTES, n)
@@ -1114,6 +1116,9 @@ def _amc_fast(data: bytes, start: int, skeleton: Skeleton, encoding: str):
         ch = np.ascontiguousarray(vals[:, 1:])  # (F, C) in skeleton channel order
         fnums.append(fn.astype(np.int64))
         chans.append(ch)
+        total += nf
+        if total > MAX_FRAMES:
+            raise AcclaimParseError(f"more than the {MAX_FRAMES:,} frames allowed", path=path)
     if not chans:
         return None
     if len(chans) == 1:
@@ -1217,6 +1222,10 @@ def _amc_slow(
                     "(a frame is repeated or out of order)",
                     path=path,
                     line=ln,
+                )
+            if len(fnums) >= MAX_FRAMES:
+                raise AcclaimParseError(
+                    f"more than the {MAX_FRAMES:,} frames allowed", path=path, line=ln
                 )
             fnums.append(fnum)
             row = np.zeros(nch, dtype=np.float64)

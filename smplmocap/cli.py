@@ -84,14 +84,20 @@ def add_model_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def check_positive(args: argparse.Namespace, *names: str) -> None:
-    """Raise UsageError unless each option in ``names`` (dest names) is None or a finite positive number."""
+    """Raise UsageError unless each option in ``names`` (dest names) is None or a finite positive
+    number; the frame rates ``fps`` and ``out_fps`` must also be at most
+    :data:`~smplmocap.limits.MAX_FPS` (a higher rate only multiplies frames)."""
     import math
+
+    from .limits import MAX_FPS
 
     for name in names:
         value: Any = getattr(args, name, None)
+        flag = "--" + name.replace("_", "-")
         if value is not None and not (value > 0 and math.isfinite(value)):
-            flag = "--" + name.replace("_", "-")
             raise UsageError(f"{flag} must be a positive number, got {value:g}")
+        if value is not None and name in ("fps", "out_fps") and value > MAX_FPS:
+            raise UsageError(f"{flag} {value:g} is above the {MAX_FPS:g} frames/s accepted")
 
 
 def build_parser() -> argparse.ArgumentParser:

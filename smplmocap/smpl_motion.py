@@ -215,14 +215,51 @@ class SMPLMotion:
         return p
 
 
-def _str(data, key: str, default: str | None = None) -> str | None:
-    if key not in data.files:
+_MOTION_KEYS = ("poses", "trans", "betas", "mocap_framerate", "mocap_frame_rate", "up", "gender",
+                "source_asf", "source_amc", "model_name", "rest_pelvis")  # fmt: skip
+
+
+def _str(data: dict, key: str, default: str | None = None) -> str | None:
+    if key not in data:
         return default
     v = data[key]
+    if v.dtype.kind not in "SU" or v.size > 1:
+        raise ModelFormatError(f"{key!r} is {v.dtype} {v.shape}, expected one text value")
     v = v.item() if v.shape == () else (v.tolist()[0] if v.size else "")
     if isinstance(v, bytes):
         v = v.decode("utf-8", "replace")
     return str(v)
+
+
+def _numbers(data: dict, key: str, shape: str) -> NDArray[np.float32]:
+    """``data[key]`` as float32, refused (naming the key) unless it holds finite numbers."""
+    v = data[key]
+    if v.dtype.kind not in "biuf":
+        raise ModelFormatError(f"{key!r} holds {v.dtype} values, expected numbers {shape}")
+    with np.errstate(over="ignore"):
+        out = v.astype(np.float32)
+    if not np.isfinite(out).all():
+        raise ModelFormatError(f"{key!r} holds NaN, infinite or (for float32) too large values")
+    return out
+
+
+def _framerate(data: dict) -> float:
+    from .limits import MAX_FPS
+
+    for key in ("mocap_framerate", "mocap_frame_rate"):
+        if key in data:
+            v = data[key]
+            if v.dtype.kind not in "biuf" or v.size != 1:
+                raise ModelFormatError(
+                    f"{key!r} is {v.dtype} {v.shape}, expected one number (frames per second)"
+                )
+            fps = float(v.reshape(-1)[0])
+            if not (0 < fps <= MAX_FPS):
+                raise ModelFormatError(
+                    f"{key!r} is {fps:g}, expected a frame rate above 0 and at most {MAX_FPS:g}"
+                )
+            return fps
+    return CMU_FPS  # no rate stored: the capture convention
 
 
 def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMotion:
@@ -232,67 +269,82 @@ def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMoti
     or (F, 156) / (F, 165) (SMPL-H / SMPL-X: the 22 body joints are kept, the SMPL hand joints
     set to zero). Files without an ``up`` key are taken as AMASS, Z-up.
     up : convert to this up axis on load ("y" or "z"); needs ``rest_pelvis`` in the file.
-    Raises FileNotFoundError, or ModelFormatError naming the file for a wrong layout.
+    Raises FileNotFoundError, or ModelFormatError naming the file and the key for a wrong layout,
+    non-finite numbers, or more than :data:`~smplmocap.limits.MAX_FRAMES` frames. Only the keys
+    above are read, each header checked before anything is allocated.
     """
+    from ._npz import read_npz
+    from .limits import MAX_FRAMES, MAX_MOTION_FILE_BYTES
+
     p = Path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"{p}: no such file")
+        raise FileNotFoundError(f"{p}: no such file" if not p.exists() else f"{p}: not a regular file")
+    data = read_npz(p, _MOTION_KEYS, error=ModelFormatError, max_bytes=MAX_MOTION_FILE_BYTES)
     try:
-        data = np.load(p, allow_pickle=False)
-    except Exception as exc:  # zipfile / format errors
-        raise ModelFormatError(f"{p}: not a readable .npz file ({exc})") from exc
-    with data:
-        for key in ("poses", "trans"):
-            if key not in data.files:
-                raise ModelFormatError(
-                    f"{p}: missing array {key!r} (expected AMASS-style keys poses, trans, betas)"
-                )
-        poses = np.asarray(data["poses"], dtype=np.float32)
-        if poses.ndim != 2 or poses.shape[1] % 3:
-            raise ModelFormatError(f"{p}: poses has shape {poses.shape}, expected (F, 72)")
-        if poses.shape[1] == 72:
-            pose = poses.reshape(-1, 24, 3)
-        elif poses.shape[1] > 72:
-            log.warning(
-                "%s: poses has %d columns (SMPL-H/X); keeping the 22 body joints", p, poses.shape[1]
-            )
-            pose = np.zeros((poses.shape[0], 24, 3), np.float32)
-            pose[:, :22] = poses[:, :66].reshape(-1, 22, 3)
-        else:
-            raise ModelFormatError(f"{p}: poses has shape {poses.shape}, expected (F, 72)")
-        trans = np.asarray(data["trans"], dtype=np.float32)
-        if trans.shape != (pose.shape[0], 3):
+        return _motion_from_arrays(data, p, up, MAX_FRAMES)
+    except ModelFormatError as exc:
+        if str(exc).startswith(str(p)):
+            raise
+        raise ModelFormatError(f"{p}: {exc}") from None
+
+
+def _motion_from_arrays(data: dict, p: Path, up: str | None, max_frames: int) -> SMPLMotion:
+    for key in ("poses", "trans"):
+        if key not in data:
             raise ModelFormatError(
-                f"{p}: trans has shape {trans.shape}, expected ({pose.shape[0]}, 3)"
+                f"missing array {key!r} (expected AMASS-style keys poses, trans, betas)"
             )
-        betas = (
-            np.asarray(data["betas"], dtype=np.float32).reshape(-1)
-            if "betas" in data.files
-            else np.zeros(10, np.float32)
+    raw = data["poses"]
+    if raw.ndim != 2 or raw.shape[1] % 3 or raw.shape[1] < 72 or raw.shape[0] < 1:
+        raise ModelFormatError(f"'poses' has shape {raw.shape}, expected (F, 72)")
+    if raw.shape[0] > max_frames:
+        raise ModelFormatError(
+            f"'poses' has {raw.shape[0]:,} frames, more than the {max_frames:,} allowed"
         )
-        fps = CMU_FPS  # no rate stored: the capture convention
-        for key in ("mocap_framerate", "mocap_frame_rate"):
-            if key in data.files:
-                fps = float(data[key])
-                break
-        file_up = _str(data, "up", "z") or "z"
-        if file_up not in _UPS:
-            raise ModelFormatError(f"{p}: up is {file_up!r}, expected 'y' or 'z'")
-        rest_pelvis = (
-            np.asarray(data["rest_pelvis"], np.float32) if "rest_pelvis" in data.files else None
+    poses = _numbers(data, "poses", "(F, 72)")
+    if poses.shape[1] == 72:
+        pose = poses.reshape(-1, 24, 3)
+    else:
+        log.warning(
+            "%s: poses has %d columns (SMPL-H/X); keeping the 22 body joints", p, poses.shape[1]
         )
-        motion = SMPLMotion(
-            pose=pose,
-            trans=trans,
-            betas=betas,
-            fps=fps,
-            gender=_str(data, "gender", "neutral") or "neutral",
-            up=file_up,
-            source_asf=_str(data, "source_asf") or None,
-            source_amc=_str(data, "source_amc") or None,
-            model_name=_str(data, "model_name") or None,
-            rest_pelvis=rest_pelvis,
-        )
+        pose = np.zeros((poses.shape[0], 24, 3), np.float32)
+        pose[:, :22] = poses[:, :66].reshape(-1, 22, 3)
+    trans = _numbers(data, "trans", f"({pose.shape[0]}, 3)")
+    if trans.shape != (pose.shape[0], 3):
+        raise ModelFormatError(f"'trans' has shape {trans.shape}, expected ({pose.shape[0]}, 3)")
+    betas = np.zeros(10, np.float32)
+    if "betas" in data:
+        betas = _numbers(data, "betas", "(B,)")
+        if not (betas.ndim == 1 or (betas.ndim == 2 and betas.shape[0] == 1)) or betas.size > 400:
+            raise ModelFormatError(
+                f"'betas' has shape {betas.shape}, expected (B,) with B at most 400 "
+                "(one shape for the whole motion)"
+            )
+        betas = betas.reshape(-1)
+    fps = _framerate(data)
+    file_up = _str(data, "up", "z") or "z"
+    if file_up not in _UPS:
+        raise ModelFormatError(f"'up' is {file_up!r}, expected 'y' or 'z'")
+    rest_pelvis = None
+    if "rest_pelvis" in data:
+        rest_pelvis = _numbers(data, "rest_pelvis", "(3,)")
+        if rest_pelvis.size != 3:
+            raise ModelFormatError(
+                f"'rest_pelvis' has shape {rest_pelvis.shape}, expected 3 numbers (metres)"
+            )
+    motion = SMPLMotion(
+        pose=pose,
+        trans=trans,
+        betas=betas,
+        fps=fps,
+        gender=_str(data, "gender", "neutral") or "neutral",
+        up=file_up,
+        source_asf=_str(data, "source_asf") or None,
+        source_amc=_str(data, "source_amc") or None,
+        model_name=_str(data, "model_name") or None,
+        rest_pelvis=rest_pelvis,
+    )
     if up is not None:
         motion = motion.to_up(up)
     return motion

@@ -183,8 +183,12 @@ def test_asf_bone_id_overflow(tmp_path, capsys, value):
 
 def _chain_asf(n: int) -> str:
     head = ":units\n length 0.45\n:root\n order TX TY TZ RX RY RZ\n axis XYZ\n position 0 0 0\n orientation 0 0 0\n:bonedata\n"
-    bones = "".join(f"begin\nname b{i}\ndirection 0 1 0\nlength 0.001\nend\n" for i in range(1, n + 1))
-    hier = ":hierarchy\nbegin\nroot b1\n" + "".join(f"b{i} b{i + 1}\n" for i in range(1, n)) + "end\n"
+    bones = "".join(
+        f"begin\nname b{i}\ndirection 0 1 0\nlength 0.001\nend\n" for i in range(1, n + 1)
+    )
+    hier = (
+        ":hierarchy\nbegin\nroot b1\n" + "".join(f"b{i} b{i + 1}\n" for i in range(1, n)) + "end\n"
+    )
     return head + bones + hier
 
 
@@ -202,7 +206,11 @@ def test_reversed_hierarchy_keeps_parent_first_order():
     n = 2000
     text = _chain_asf(n)
     head, _, _ = text.partition(":hierarchy")
-    hier = ":hierarchy\nbegin\n" + "".join(f"b{i} b{i + 1}\n" for i in range(n - 1, 0, -1)) + "root b1\nend\n"
+    hier = (
+        ":hierarchy\nbegin\n"
+        + "".join(f"b{i} b{i + 1}\n" for i in range(n - 1, 0, -1))
+        + "root b1\nend\n"
+    )
     skel = read_asf(head + hier)
     assert skel.bone_names[1:4] == ("b1", "b2", "b3")
     assert (skel.parents[1:] < np.arange(1, n + 1)).all()
@@ -211,7 +219,9 @@ def test_reversed_hierarchy_keeps_parent_first_order():
 def test_long_cycle_found(tmp_path):
     n = 5000
     head, _, _ = _chain_asf(n).partition(":hierarchy")
-    hier = ":hierarchy\nbegin\n" + "".join(f"b{i} b{i + 1}\n" for i in range(1, n)) + f"b{n} b1\nend\n"
+    hier = (
+        ":hierarchy\nbegin\n" + "".join(f"b{i} b{i + 1}\n" for i in range(1, n)) + f"b{n} b1\nend\n"
+    )
     with pytest.raises(AcclaimParseError, match="cycle") as ei:
         read_asf(head + hier)
     assert ei.value.line == (head + hier).count("\n") - 1
@@ -294,7 +304,9 @@ def test_force_all_joints_be_3dof(tmp_path):
     np.testing.assert_array_equal(got.channels, ref.channels)
     # and files with the header but the usual per-dof lines still read
     plain = [":FORCE-ALL-JOINTS-BE-3DOF", *_lines(M)]
-    np.testing.assert_array_equal(read_amc(_write(tmp_path, "p.amc", plain), skel).channels, ref.channels)
+    np.testing.assert_array_equal(
+        read_amc(_write(tmp_path, "p.amc", plain), skel).channels, ref.channels
+    )
 
 
 TRANSLATING_ASF = """\
@@ -342,3 +354,177 @@ def test_translation_and_length_dofs_on_a_bone():
     np.testing.assert_allclose(fk.positions[0, 1], [-0.25, 3.5, 0.0], atol=1e-12)
     # b: far end = a's far end + Rz(90) (0, 1, 0) = + (-1, 0, 0)
     np.testing.assert_allclose(fk.positions[0, 2], [-1.25, 3.5, 0.0], atol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# 5 and 7. motion .npz files
+# --------------------------------------------------------------------------------------------
+
+
+def _good_motion_arrays(frames: int = 4) -> dict:
+    rng = np.random.default_rng(0)
+    return {
+        "poses": (rng.normal(size=(frames, 72)) * 0.1).astype(np.float32),
+        "trans": rng.normal(size=(frames, 3)).astype(np.float32),
+        "betas": np.zeros(10, np.float32),
+        "gender": np.array("neutral"),
+        "mocap_framerate": np.array(120.0),
+        "up": np.array("y"),
+        "rest_pelvis": np.zeros(3, np.float32),
+    }
+
+
+def _npz(tmp_path: Path, **changes) -> Path:
+    d = _good_motion_arrays()
+    for k, v in changes.items():
+        if v is None:
+            d.pop(k)
+        else:
+            d[k] = v
+    p = tmp_path / "m.npz"
+    np.savez(p, **d)
+    return p
+
+
+def _forge_header(path: Path, member: str, shape: tuple) -> None:
+    """Rewrite the shape in one member's .npy header (same length), leaving its data alone."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:
+        members = {i.filename: zf.read(i) for i in zf.infolist()}
+    raw = members[member]
+    hlen = int.from_bytes(raw[8:10], "little")  # format 1.0: the header's length after 10 bytes
+    header = raw[10 : 10 + hlen].decode("latin-1")
+    a = header.index("'shape': (") + len("'shape': (")
+    b = header.index(")", a)
+    new = header[:a] + ", ".join(map(str, shape)) + "," + header[b:]
+    new = new.rstrip() + " " * (hlen - len(new.rstrip()) - 1) + "\n"
+    assert len(new) == hlen
+    members[member] = raw[:10] + new.encode("latin-1") + raw[10 + hlen :]
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+
+
+def test_motion_npz_forged_poses_header(tmp_path, capsys):
+    from smplmocap.errors import ModelFormatError
+    from smplmocap.smpl_motion import load_npz
+
+    p = _npz(tmp_path)
+    _forge_header(p, "poses.npy", (10**11, 72))
+    with pytest.raises(ModelFormatError, match="'poses'"):
+        load_npz(p)
+    msg = cli_error(capsys, ["export", p, "-o", tmp_path / "o.bvh"])
+    assert "poses" in msg and str(p) in msg
+
+
+@pytest.mark.parametrize(
+    "key, value, words",
+    [
+        ("betas", np.zeros(300, np.float32), "300 betas"),  # a 300-beta motion, a 10-beta body
+        ("betas", np.zeros((4, 10), np.float32), "'betas' has shape"),
+        ("betas", np.full(10, np.nan, np.float32), "'betas' holds NaN"),
+        ("mocap_framerate", np.array("fast"), "'mocap_framerate'"),
+        ("mocap_framerate", np.array([120.0, 60.0]), "'mocap_framerate'"),
+        ("mocap_framerate", np.array(np.inf), "'mocap_framerate'"),
+        ("mocap_framerate", np.array(0.0), "'mocap_framerate'"),
+        ("poses", np.array([["a"] * 72] * 4), "'poses' holds"),
+        ("poses", np.array([[1e39] * 72] * 4), "'poses' holds"),
+        ("trans", np.full((4, 3), np.nan), "'trans' holds NaN"),
+        ("trans", np.zeros((5, 3)), "'trans' has shape"),
+        ("rest_pelvis", np.zeros(5, np.float32), "'rest_pelvis'"),
+        ("gender", np.array([1, 2]), "'gender'"),
+        ("up", np.array("x"), "'up'"),
+    ],
+)
+def test_bad_motion_npz_export(tmp_path, capsys, key, value, words):
+    p = _npz(tmp_path, **{key: value})
+    msg = cli_error(capsys, ["export", p, "-o", tmp_path / "o.bvh"])
+    assert words in msg
+    assert not (tmp_path / "o.bvh").exists()
+
+
+def test_object_poses_refused_without_unpickling(tmp_path, capsys):
+    p = tmp_path / "m.npz"
+    d = _good_motion_arrays()
+    d["poses"] = np.array([object()] * 4, dtype=object)
+    np.savez(p, **d)  # allow_pickle is the writer's default
+    msg = cli_error(capsys, ["export", p, "-o", tmp_path / "o.bvh"])
+    assert "'poses'" in msg and "pickled" in msg
+
+
+def test_amass_layouts_still_load(tmp_path):
+    from smplmocap.smpl_motion import load_npz
+
+    d = _good_motion_arrays()
+    d.pop("up")
+    d.pop("rest_pelvis")
+    d["mocap_frame_rate"] = np.array(60.0)
+    d.pop("mocap_framerate")
+    d["gender"] = np.array(b"female")
+    d["betas"] = np.zeros(16, np.float64)
+    d["poses"] = np.zeros((4, 156), np.float64)
+    d["dmpls"] = np.zeros((4, 8))  # not read
+    p = tmp_path / "amass.npz"
+    np.savez(p, **d)
+    m = load_npz(p)
+    assert m.fps == 60.0 and m.gender == "female" and m.up == "z" and m.betas.shape == (16,)
+
+
+def test_too_many_frames_refused(tmp_path, monkeypatch, capsys):
+    """A motion longer than limits.MAX_FRAMES (a 2 M-frame motion made an 0.8 GB GLB)."""
+    from smplmocap import limits
+
+    monkeypatch.setattr(limits, "MAX_FRAMES", 3)
+    p = _npz(tmp_path)
+    msg = cli_error(capsys, ["export", p, "-o", tmp_path / "o.glb"])
+    assert "4 frames, more than the 3 allowed" in msg
+
+
+def test_large_export_warns(tmp_path, monkeypatch, caplog):
+    from smplmocap import limits
+
+    monkeypatch.setattr(limits, "WARN_OUTPUT_BYTES", 1000)
+    rc = main(["export", str(_npz(tmp_path)), "-o", str(tmp_path / "o.bvh")])
+    assert rc == 0
+    assert "4 frames make an output of about" in caplog.text
+
+
+# --------------------------------------------------------------------------------------------
+# 8. frame-rate options
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "option, value, words",
+    [
+        ("--out-fps", "inf", "must be a positive number"),
+        ("--out-fps", "1e7", "above the 10000 frames/s"),
+        ("--out-fps", "nan", "must be a positive number"),
+        ("--fps", "inf", "must be a positive number"),
+        ("--fps", "1e7", "above the 10000 frames/s"),
+        ("--capture-fps", "inf", "--fps must be a positive number"),
+        ("--fps", "0", "must be a positive number, got 0"),
+        ("--capture-fps", "0", "must be a positive number, got 0"),
+        ("--fps", "-1", "must be a positive number, got -1"),
+    ],
+)
+def test_export_rate_options(tmp_path, capsys, option, value, words):
+    msg = cli_error(capsys, ["export", A, M, "-o", tmp_path / "o.bvh", option, value])
+    assert words in msg
+
+
+@pytest.mark.parametrize("cmd", ["convert", "info"])
+@pytest.mark.parametrize("value", ["inf", "nan", "0", "-1", "1e7"])
+def test_capture_rate_options(tmp_path, capsys, cmd, value):
+    argv = [cmd, A, M, "--fps", value] + (["-o", tmp_path / "o.npz"] if cmd == "convert" else [])
+    msg = cli_error(capsys, argv)
+    assert "--fps" in msg and "no frames" not in msg
+
+
+def test_resample_output_frames_bounded(tmp_path, capsys):
+    # 517 frames at 1 Hz capture, written at 10,000 Hz: 5 M frames
+    msg = cli_error(
+        capsys, ["export", A, M, "-o", tmp_path / "o.bvh", "--fps", "1", "--out-fps", "10000"]
+    )
+    assert "more than the 1,000,000 allowed" in msg

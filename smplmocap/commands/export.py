@@ -132,6 +132,22 @@ def _stage_bar(progress: bool) -> Any:
     return tqdm(total=2, unit="step", leave=False, bar_format="{desc}: {n}/{total} {bar} {elapsed}")
 
 
+def _bytes_per_frame(fmt: str, model: Any) -> int:
+    """About how many bytes one output frame takes (glTF: a rotation per joint and the root
+    translation; BVH: the channels as text; meshes: every vertex)."""
+    joints = len(model.parents)
+    verts = int(getattr(model, "num_vertices", 6890))
+    return {"glb": 16 * joints + 16, "bvh": 10 * 3 * (joints + 1)}.get(fmt, 12 * verts + 64)
+
+
+def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
+    from smplmocap.limits import WARN_OUTPUT_BYTES
+
+    size = frames * _bytes_per_frame(fmt, model)
+    if size > WARN_OUTPUT_BYTES:
+        log.warning("%s: %d frames make an output of about %.0f MB", out, frames, size / 1e6)
+
+
 def run(args: argparse.Namespace) -> int:
     from smplmocap import export as ex
     from smplmocap._export_util import resample_motion
@@ -153,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
     smpl = _motion(args, model, progress)
     if args.out_fps is not None:
         smpl = resample_motion(smpl, args.out_fps)
+    _warn_size(fmt, ex.frame_indices(args.frames, smpl.num_frames).size, model, out)
     if fmt == "glb":
         path = ex.export_glb(
             smpl, model, out, up=args.up, frames=args.frames, interpolation=args.interpolation,

@@ -1,0 +1,28 @@
+"""Resource limits on what the readers accept and the commands produce.
+
+Each limit is far above any real capture and far below what would exhaust a machine, so that a
+small hostile or broken file fails with a one-line error instead of taking all the memory or
+time. The README's "Resource limits" section lists these with the readers' own limits
+(:data:`smplmocap.asf_amc.MAX_FILE_BYTES`, :data:`smplmocap.asf_amc.MAX_ABS_VALUE`,
+:data:`smplmocap.model_files.MAX_VERTICES`, :data:`smplmocap.model_files.MAX_MODEL_FILE_BYTES`).
+"""
+
+from __future__ import annotations
+
+__all__ = ["MAX_FPS", "MAX_FRAMES", "MAX_MOTION_FILE_BYTES", "WARN_OUTPUT_BYTES"]
+
+#: the most frames a motion may have, read or produced by resampling: 2.3 hours at 120 Hz
+#: (the longest CMU trial has about 20,000 frames). Per frame the pipeline keeps every bone's
+#: rotation matrix and position, so this bounds memory at a few GB for a CMU skeleton.
+MAX_FRAMES = 1_000_000
+
+#: the highest frame rate (capture or output) accepted, frames per second: above any motion
+#: capture system; a higher output rate only multiplies frames.
+MAX_FPS = 10_000.0
+
+#: the largest motion ``.npz`` whose arrays are read (uncompressed; a MAX_FRAMES SMPL-X motion
+#: holds about 700 MB)
+MAX_MOTION_FILE_BYTES = 1 << 30
+
+#: exports expected to be larger than this get a warning before they are written
+WARN_OUTPUT_BYTES = 256 << 20
