@@ -9,7 +9,7 @@ The convention every command follows:
 - exit codes: 0 done; 1 a user mistake the command refused (a bad option value, a missing or
   malformed input file, an existing output, a missing optional dependency): one line
   ``smplmocap COMMAND: error: ...`` on stderr; 2 a command line argparse cannot parse;
-  130 interrupted. A command that processes many items (``convert --batch``) returns 1 when
+  130 interrupted (Ctrl-C), 143 terminated (SIGTERM); either way no partial output is left. A command that processes many items (``convert --batch``) returns 1 when
   any item failed.
 - stdout carries data only (``info`` and its ``--json``); status ("wrote ...", warnings,
   progress bars) goes to stderr.
@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import signal
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -41,7 +42,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "export": ("export", "export a trial as .glb, .bvh or a mesh sequence"),
 }
 
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 
 def add_fps_argument(parser: argparse.ArgumentParser) -> None:
@@ -130,14 +131,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return EXIT_USAGE
+    previous = _exit_on_sigterm()
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print("smplmocap: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Terminated:
+        print("smplmocap: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except (SmplmocapError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         print(f"smplmocap {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Terminated(SystemExit):
+    """Raised in the main thread on SIGTERM, so that every ``finally`` runs (atomic writers remove
+    their temporary files) before the command exits with 143."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated(EXIT_TERMINATED)
+
+
+def _exit_on_sigterm() -> Any:
+    """Install the SIGTERM handler for the command's run; the previous handler, or None when
+    signals cannot be set here (not the main thread)."""
+    try:
+        return signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:
+        return None
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -61,3 +61,11 @@ class MissingDependencyError(SmplmocapError, ImportError):
 
 class UsageError(SmplmocapError, ValueError):
     """A command-line value or combination of options that is refused (``--fps 0``, ``-o x.txt``)."""
+
+
+class OutputWriteError(SmplmocapError, OSError):
+    """An output could not be written (disk full, read-only or forbidden folder, short write).
+
+    The message names the output the user asked for, not the hidden temporary file; nothing is
+    left behind and an existing file at that path is untouched.
+    """

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._export_util import ExportError, prepare_motion, up_rotation
-from ._io import atomic_open, atomic_path, check_writable
+from ._io import atomic_open, atomic_path, check_writable, fsync_complete, write_errors
 from ._optional import require
 from .errors import OutputExistsError
 from .pipeline import resolve_model
@@ -109,10 +109,12 @@ def _output_dir(out: Path, names: list[str], overwrite: bool) -> Iterator[tuple[
             )
         yield out, True
         return
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".part", dir=out.parent))
+    with write_errors(out):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".part", dir=out.parent))
     try:
-        yield tmp, False
+        with write_errors(out):
+            yield tmp, False
         os.replace(tmp, out)
     finally:
         if tmp.exists():
@@ -217,6 +219,7 @@ def _export_npz(
             fps=np.float64(sel.fps),
             up=np.str_(up),
         )
+        fsync_complete(fh, out_p)
     log.info("wrote %s", out_p)
     return out_p
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._io import atomic_path
+from ._io import atomic_path, fsync_complete
 from .asf_amc import CMU_FPS
 from .errors import ModelFormatError
 from .rotations import continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
@@ -209,8 +209,7 @@ class SMPLMotion:
         arrays = motion.to_npz_dict()
         with atomic_path(p, overwrite=overwrite) as tmp, open(tmp, "wb") as fh:
             np.savez(fh, **arrays)  # type: ignore[arg-type]
-            fh.flush()
-            os.fsync(fh.fileno())
+            fsync_complete(fh, p)
         log.info("wrote %s (%d frames, up=%s)", p, motion.num_frames, motion.up)
         return p
 
@@ -278,7 +277,9 @@ def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMoti
 
     p = Path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"{p}: no such file" if not p.exists() else f"{p}: not a regular file")
+        raise FileNotFoundError(
+            f"{p}: no such file" if not p.exists() else f"{p}: not a regular file"
+        )
     data = read_npz(p, _MOTION_KEYS, error=ModelFormatError, max_bytes=MAX_MOTION_FILE_BYTES)
     try:
         return _motion_from_arrays(data, p, up, MAX_FRAMES)

@@ -109,13 +109,13 @@ def _model(path: str | None):
 def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str], out: str | os.PathLike[str],
                   options: ConvertOptions = ConvertOptions()) -> int:  # fmt: skip
     """Convert one trial to ``out`` (atomic); returns the number of frames. Raises on bad input."""
-    from .._io import check_writable
+    from .._io import check_can_write
     from ..pipeline import read_motion, retarget_motion
 
     out_p = Path(out)
     if out_p.suffix != ".npz":
         raise UsageError(f"{out_p}: the output must be a .npz file")
-    check_writable(out_p, overwrite=options.overwrite)
+    check_can_write(out_p, overwrite=options.overwrite)  # before the slow work
     model = _model(options.model)
     motion = read_motion(asf, amc, scale=options.scale, fps=options.fps)
     smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape)
@@ -184,11 +184,14 @@ def discover(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]) ->
 
 
 def _clean_stale_temps(out_dir: Path) -> int:
-    """Remove hidden temporary files left by a killed earlier run; returns how many."""
+    """Remove hidden temporary files left by killed runs (their writer's pid is dead); those of
+    a run still writing into the same folder stay. Returns how many were removed."""
+    from .._io import is_stale_temp
+
     n = 0
     if out_dir.is_dir():
         for p in out_dir.rglob(".*.part.npz"):
-            if _TMP_PATTERN.match(p.name):
+            if _TMP_PATTERN.match(p.name) and is_stale_temp(p):
                 try:
                     p.unlink()
                     n += 1
@@ -197,10 +200,31 @@ def _clean_stale_temps(out_dir: Path) -> int:
     return n
 
 
-def _worker_init(model: str | None) -> None:  # pragma: no cover - runs in the workers
+def _die_with_parent(parent: int) -> None:  # pragma: no cover - runs in the workers
+    """Have the kernel send this worker SIGTERM when the batch parent dies (Linux), so that a
+    ``kill -9`` of the parent leaves no orphans; exit at once if the parent is already gone."""
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the pool's own shutdown is all there is
+        log.debug("prctl(PR_SET_PDEATHSIG) not available")
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _worker_init(model: str | None, parent: int | None = None) -> None:  # pragma: no cover
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and cancels
+    # SIGTERM (from the parent, or the kernel when the parent dies) ends a worker at once; the
+    # temporary file it leaves is removed by the parent or the next batch (its pid is dead)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if parent is not None:
+        _die_with_parent(parent)
     try:
         _model(model)
     except Exception as exc:  # noqa: BLE001 - reported per trial instead
@@ -251,7 +275,7 @@ def _run_pool(
     pending = sorted(todo, key=lambda t: -_size(t.amc))
     while pending:
         pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
-                                      initargs=(options.model,))  # fmt: skip
+                                      initargs=(options.model, os.getpid()))  # fmt: skip
         queue, pending = list(reversed(pending)), []
         running: dict[cf.Future, Trial] = {}
         broken = False
@@ -292,6 +316,10 @@ def _run_pool(
         except KeyboardInterrupt:
             for fut in running:
                 fut.cancel()
+            raise
+        except BaseException:  # SIGTERM (cli.Terminated, a SystemExit) or a bug: stop the workers now
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()  # each removes its temporary file as it exits
             raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
@@ -337,6 +365,24 @@ def _options(args: argparse.Namespace) -> ConvertOptions:
                           fit_shape=args.fit_shape, scale=args.scale, overwrite=args.overwrite)  # fmt: skip
 
 
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _jobs(requested: int) -> int:
+    """``-j`` capped at the cores this process may use (more workers only add memory), with a
+    note on stderr when capped."""
+    cores = _cores()
+    if requested > cores:
+        print(f"smplmocap convert: note: -j {requested} capped at {cores} (the cores available)",
+              file=sys.stderr)  # fmt: skip
+        return cores
+    return max(1, requested)
+
+
 def run(args: argparse.Namespace) -> int:
     options = _options(args)
     if args.batch is not None:
@@ -346,7 +392,7 @@ def run(args: argparse.Namespace) -> int:
             _model(args.model)  # a bad model is one error, not one per trial
         t0 = time.perf_counter()
         results, skipped = run_batch(
-            args.batch, args.output, options, jobs=max(1, args.jobs), progress=args.progress
+            args.batch, args.output, options, jobs=_jobs(args.jobs), progress=args.progress
         )
         dt = time.perf_counter() - t0
         ok = [r for r in results if r.ok]

@@ -151,7 +151,7 @@ def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     from smplmocap import export as ex
     from smplmocap._export_util import resample_motion
-    from smplmocap._io import check_writable
+    from smplmocap._io import check_can_write
     from smplmocap.pipeline import resolve_model
 
     check_positive(args, "fps", "out_fps")
@@ -159,9 +159,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     # fail before the (slow) retargeting if the output is refused anyway
     if fmt in ("glb", "bvh") or (fmt == "npz" and out.suffix.lower() == ".npz"):
-        check_writable(out, overwrite=args.overwrite)
         if out.is_dir():
             raise ex.ExportError(f"{out}: is a directory, expected a .{fmt} file name")
+        check_can_write(out, overwrite=args.overwrite)
     if args.frames is not None:
         ex.parse_frames(args.frames)
     progress = not args.no_progress and sys.stderr.isatty()
