@@ -528,3 +528,24 @@ def test_resample_output_frames_bounded(tmp_path, capsys):
         capsys, ["export", A, M, "-o", tmp_path / "o.bvh", "--fps", "1", "--out-fps", "10000"]
     )
     assert "more than the 1,000,000 allowed" in msg
+
+
+def test_info_json_is_always_valid_json(tmp_path, capsys, monkeypatch):
+    import json
+
+    from smplmocap.commands import info
+
+    real = info.summarise
+
+    def with_non_finite(*a, **k):
+        d = real(*a, **k)
+        d.update(
+            rest_height_m=float("nan"), scale_m_per_unit=float("inf"), units={"mass": -float("inf")}
+        )
+        return d
+
+    monkeypatch.setattr(info, "summarise", with_non_finite)
+    assert main(["info", str(A), str(M), "--json"]) == 0
+    out = capsys.readouterr().out
+    d = json.loads(out, parse_constant=lambda c: pytest.fail(f"invalid JSON constant {c}"))
+    assert d["rest_height_m"] is None and d["units"]["mass"] is None and d["frames"] == 517

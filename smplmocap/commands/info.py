@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from typing import Any
 
 from ..cli import add_fps_argument, add_scale_argument, check_positive
@@ -55,11 +56,23 @@ def summarise(
     return info
 
 
+def _json_safe(value: Any) -> Any:
+    """``value`` with every NaN or infinite float as None: JSON has no such numbers, and
+    ``json.dumps`` would print ``NaN``/``Infinity``, which JSON readers refuse."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
 def run(args: argparse.Namespace) -> int:
     check_positive(args, "fps", "scale")
     info = summarise(args.asf, args.amc, fps=args.fps, scale=args.scale)
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(json.dumps(_json_safe(info), indent=2, allow_nan=False))
         return 0
     u = info["units"]
     lines = [
