@@ -63,6 +63,7 @@ if TYPE_CHECKING:
     from .mocap import Capture, Rig
 
 from ._io import atomic_open
+from ._numbers import MAX_ABS_VALUE, parse_number
 from .errors import AcclaimParseError
 from .kinematics import chain_positions, tree_levels
 from .limits import MAX_FRAMES
@@ -354,7 +355,7 @@ def _read_regular(p: Path) -> bytes:
                 f"file holds {st.st_size:,} bytes, more than the {MAX_FILE_BYTES:,} read",
                 path=str(p),
             )
-        return fh.read(MAX_FILE_BYTES + 1)
+        return fh.read()  # (read(n) would allocate n bytes at once)
 
 
 def _strip_bom(data: bytes) -> bytes:
@@ -393,11 +394,6 @@ def _strip_comment(line: str) -> str:
     return line.strip()
 
 
-#: the largest magnitude a number in an ASF or AMC file may have (lengths, positions, angles,
-#: channel values). Real captures stay below 1e4; the bound keeps every product and sum of the
-#: kinematics finite (``1e308`` would overflow to inf) while leaving room for any unit.
-MAX_ABS_VALUE = 1e9
-
 #: the most digits a frame number may have (frame numbers are stored as int64)
 _MAX_FRAME_DIGITS = 15
 
@@ -405,22 +401,12 @@ _MAX_FRAME_DIGITS = 15
 def _float(
     tok: str, path: str | None, line: int, what: str, *, allow_inf: bool = False
 ) -> float:
-    """A number as written in an Acclaim file: ASCII digits only (``float`` would also take
-    ``1_000`` and non-ASCII digits), finite and at most :data:`MAX_ABS_VALUE` in magnitude
-    (``allow_inf``: any number but NaN, as in ``limits``, which may be +-inf)."""
+    """A number as written in an Acclaim file (:func:`~smplmocap._numbers.parse_number`: ASCII,
+    finite, at most :data:`MAX_ABS_VALUE`; ``allow_inf``: +-inf too, as ``limits`` may be)."""
     try:
-        if not tok.isascii() or "_" in tok:
-            raise ValueError(tok)
-        v = float(tok)
-    except ValueError:
-        raise AcclaimParseError(f"{what}: {tok!r} is not a number", path=path, line=line) from None
-    if not abs(v) <= MAX_ABS_VALUE and not (allow_inf and not math.isnan(v)):
-        raise AcclaimParseError(
-            f"{what}: {tok!r} is not a finite number of magnitude at most {MAX_ABS_VALUE:g}",
-            path=path,
-            line=line,
-        )
-    return v
+        return parse_number(tok, allow_inf=allow_inf)
+    except ValueError as exc:
+        raise AcclaimParseError(f"{what}: {exc}", path=path, line=line) from None
 
 
 def _floats(

@@ -41,8 +41,10 @@ from ._export_util import (
     up_rotation,
 )
 from ._io import atomic_open
+from ._numbers import MAX_ABS_VALUE, parse_number
 from .errors import LocatedError
 from .kinematics import chain_positions, compose_chain, depth_first
+from .limits import MAX_FRAMES
 from .mocap import offsets_from_positions
 from .pipeline import resolve_model
 
@@ -265,9 +267,9 @@ def read_bvh(source: str | os.PathLike[str]) -> BVH:
         if len(tokens) != n:
             raise err(f"expected {n} numbers, got {len(tokens)}", ln)
         try:
-            return [float(t) for t in tokens]
-        except ValueError:
-            raise err(f"expected numbers, got {' '.join(tokens)!r}", ln) from None
+            return [parse_number(t) for t in tokens]
+        except ValueError as exc:
+            raise err(f"expected numbers, got {' '.join(tokens)!r} ({exc})", ln) from None
 
     while i < len(lines) and not lines[i].strip():
         i += 1
@@ -357,17 +359,38 @@ def read_bvh(source: str | os.PathLike[str]) -> BVH:
         header[key] = v.strip()
         i += 1
     try:
-        nf = int(header["frames"])
-        frame_time = float(header["frame time"])
+        if not (header["frames"].isascii() and header["frames"].isdigit()):
+            raise ValueError(header["frames"])
+        nf = int(header["frames"]) if len(header["frames"]) <= 10 else MAX_FRAMES + 1
+        frame_time = parse_number(header["frame time"])
     except ValueError:
         raise err("bad 'Frames:' or 'Frame Time:' value", i - 1) from None
+    if nf > MAX_FRAMES:
+        raise err(
+            f"'Frames: {header['frames'][:20]}' is more than the {MAX_FRAMES:,} allowed", i - 2
+        )
+    if not frame_time > 0:
+        raise err(f"'Frame Time: {header['frame time']}' must be positive", i - 1)
     nc = sum(len(c) for c in channels)
     rows = [ln for ln in lines[i:] if ln.strip()]
     if len(rows) < nf:
         raise err(f"'Frames: {nf}' but only {len(rows)} frame lines follow", len(lines) - 1)
+    joined = " ".join(rows[:nf])
     try:
-        values = np.array(" ".join(rows[:nf]).split(), dtype=np.float64)
+        if not joined.isascii() or "_" in joined:  # float() would take 1_000 and other digits
+            raise ValueError(joined)
+        values = np.array(joined.split(), dtype=np.float64)
+        if not (np.abs(values) <= MAX_ABS_VALUE).all():
+            raise ValueError("not finite")
     except ValueError:
+        for k, r in enumerate(rows[:nf]):  # the first bad value, for its line
+            for t in r.split():
+                try:
+                    parse_number(t)
+                except ValueError as exc:
+                    raise err(
+                        f"non-numeric value in the MOTION section: {exc}", lines.index(r, i)
+                    ) from None
         raise err("non-numeric value in the MOTION section", i) from None
     if values.size != nf * nc:
         counts = [len(r.split()) for r in rows[:nf]]
