@@ -66,7 +66,7 @@ from ._io import atomic_open
 from ._numbers import MAX_ABS_VALUE, parse_number
 from .errors import AcclaimParseError
 from .kinematics import chain_positions, tree_levels
-from .limits import MAX_FRAMES
+from .limits import MAX_FRAMES, check_scale
 from .rotations import euler_to_rotmats
 
 __all__ = [
@@ -442,6 +442,8 @@ def read_asf(
     Logs a warning when the rest height falls outside :data:`HUMAN_HEIGHT_RANGE`.
     Raises :class:`AcclaimParseError` naming the file and line on malformed input.
     """
+    if scale is not None:
+        check_scale(float(scale))  # ValueError: a library caller's mistake
     data, path = _load_bytes(path_or_text)
     text = _decode(data, path, "ASF")
     lines = [line for _, line in _iter_lines(text)]
@@ -521,6 +523,13 @@ def read_asf(
                 raise AcclaimParseError(
                     f"units: length {toks[1]} must be positive", path=path, line=ln
                 )
+            if key == "length" and scale is None:
+                try:
+                    check_scale(0.0254 / units[key])
+                except ValueError as exc:
+                    raise AcclaimParseError(
+                        f"units: length {toks[1]} gives {exc}", path=path, line=ln
+                    ) from None
         else:
             units[key] = " ".join(toks[1:])
     to_rad = (math.pi / 180.0) if units["angle"] == "deg" else 1.0

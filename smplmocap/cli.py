@@ -90,7 +90,7 @@ def check_positive(args: argparse.Namespace, *names: str) -> None:
     :data:`~smplmocap.limits.MAX_FPS` (a higher rate only multiplies frames)."""
     import math
 
-    from .limits import MAX_FPS
+    from .limits import MAX_FPS, check_scale
 
     for name in names:
         value: Any = getattr(args, name, None)
@@ -99,6 +99,11 @@ def check_positive(args: argparse.Namespace, *names: str) -> None:
             raise UsageError(f"{flag} must be a positive number, got {value:g}")
         if value is not None and name in ("fps", "out_fps") and value > MAX_FPS:
             raise UsageError(f"{flag} {value:g} is above the {MAX_FPS:g} frames/s accepted")
+        if value is not None and name == "scale":
+            try:
+                check_scale(value)
+            except ValueError as exc:
+                raise UsageError(f"{flag}: {exc}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,40 +136,57 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return EXIT_USAGE
-    previous = _exit_on_sigterm()
+    previous = _exit_on_signals()
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print("smplmocap: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except Terminated:
+    except Terminated as exc:
         print("smplmocap: terminated", file=sys.stderr)
-        return EXIT_TERMINATED
+        return int(exc.code or EXIT_TERMINATED)
     except (SmplmocapError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         print(f"smplmocap {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    except MemoryError:
+        print(f"smplmocap {args.command}: error: out of memory (is the input far larger than a "
+              "real capture?)", file=sys.stderr)  # fmt: skip
+        return EXIT_ERROR
+    except (OverflowError, FloatingPointError, _linalg_error()) as exc:
+        # input values that pass every check but break the numerics: one line, not a traceback
+        print(f"smplmocap {args.command}: error: the numbers overflowed or did not converge "
+              f"({type(exc).__name__}: {exc}); are the input's values out of range?", file=sys.stderr)  # fmt: skip
+        return EXIT_ERROR
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _linalg_error() -> type[Exception]:
+    import numpy as np
+
+    return np.linalg.LinAlgError
 
 
 class Terminated(SystemExit):
-    """Raised in the main thread on SIGTERM, so that every ``finally`` runs (atomic writers remove
-    their temporary files) before the command exits with 143."""
+    """Raised in the main thread on SIGTERM or SIGHUP, so that every ``finally`` runs (atomic
+    writers remove their temporary files) before the command exits with 128 + the signal."""
 
 
 def _raise_terminated(signum: int, frame: Any) -> None:
-    raise Terminated(EXIT_TERMINATED)
+    raise Terminated(128 + signum)
 
 
-def _exit_on_sigterm() -> Any:
-    """Install the SIGTERM handler for the command's run; the previous handler, or None when
-    signals cannot be set here (not the main thread)."""
-    try:
-        return signal.signal(signal.SIGTERM, _raise_terminated)
-    except ValueError:
-        return None
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+def _exit_on_signals() -> dict[int, Any]:
+    """Install the SIGTERM/SIGHUP handler for the command's run; the previous handlers (none
+    when signals cannot be set here: not the main thread)."""
+    previous: dict[int, Any] = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        signum = getattr(signal, name, None)
+        if signum is None:  # no SIGHUP on Windows
+            continue
+        try:
+            previous[signum] = signal.signal(signum, _raise_terminated)
+        except ValueError:
+            break
+    return previous

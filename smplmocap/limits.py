@@ -9,7 +9,14 @@ time. The README's "Resource limits" section lists these with the readers' own l
 
 from __future__ import annotations
 
-__all__ = ["MAX_FPS", "MAX_FRAMES", "MAX_MOTION_FILE_BYTES", "WARN_OUTPUT_BYTES"]
+__all__ = [
+    "MAX_FPS",
+    "MAX_FRAMES",
+    "MAX_MOTION_FILE_BYTES",
+    "SCALE_RANGE",
+    "WARN_OUTPUT_BYTES",
+    "check_scale",
+]
 
 #: the most frames a motion may have, read or produced by resampling: 2.3 hours at 120 Hz
 #: (the longest CMU trial has about 20,000 frames). Per frame the pipeline keeps every bone's
@@ -26,3 +33,18 @@ MAX_MOTION_FILE_BYTES = 1 << 30
 
 #: exports expected to be larger than this get a warning before they are written
 WARN_OUTPUT_BYTES = 256 << 20
+
+#: metres per ASF length unit accepted (``--scale``, or CMU's 0.0254 / ``units length``): from
+#: micrometres to kilometres. Outside it a body is either a point or so large that the
+#: kinematics overflow.
+SCALE_RANGE = (1e-6, 1e3)
+
+
+def check_scale(scale: float) -> float:
+    """``scale`` if it lies in :data:`SCALE_RANGE`, else ValueError saying so."""
+    lo, hi = SCALE_RANGE
+    if not lo <= scale <= hi:
+        raise ValueError(
+            f"{scale:g} metres per length unit is outside the {lo:g} to {hi:g} accepted"
+        )
+    return scale

@@ -549,3 +549,45 @@ def test_info_json_is_always_valid_json(tmp_path, capsys, monkeypatch):
     out = capsys.readouterr().out
     d = json.loads(out, parse_constant=lambda c: pytest.fail(f"invalid JSON constant {c}"))
     assert d["rest_height_m"] is None and d["units"]["mass"] is None and d["frames"] == 517
+
+
+# --------------------------------------------------------------------------------------------
+# non-finite results from finite input: the scale
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", ["1e300", "1e-300", "inf", "0", "5000"])
+def test_scale_option_bounded(tmp_path, capsys, value):
+    # --scale 1e300 made the body's positions overflow: "SVD did not converge" traceback
+    for argv in (["convert", A, M, "-o", tmp_path / "o.npz"], ["info", A, M]):
+        msg = cli_error(capsys, [*argv, "--scale", value])
+        assert "--scale" in msg
+    with pytest.raises(ValueError, match="metres per length unit"):
+        read_asf(A, scale=float(value))
+
+
+@pytest.mark.parametrize("length", ["1e-9", "1e9"])
+def test_units_length_bounded(tmp_path, capsys, length):
+    text = A.read_text()
+    p = tmp_path / "u.asf"
+    p.write_text(text.replace("length 0.45", f"length {length}"))
+    line = text[: text.index("length 0.45")].count("\n") + 1
+    assert f"{p}:{line}: units: length {length} gives" in cli_error(capsys, ["info", p])
+    read_asf(p, scale=0.01)  # with an explicit scale the unit does not matter
+
+
+def test_numerical_failures_are_one_line(tmp_path, capsys, monkeypatch):
+    import smplmocap.pipeline
+
+    def broken(*a, **k):
+        raise np.linalg.LinAlgError("SVD did not converge")
+
+    monkeypatch.setattr(smplmocap.pipeline, "retarget_motion", broken)
+    msg = cli_error(capsys, ["convert", A, M, "-o", tmp_path / "o.npz"])
+    assert "did not converge" in msg
+
+    def no_memory(*a, **k):
+        raise MemoryError()
+
+    monkeypatch.setattr(smplmocap.pipeline, "retarget_motion", no_memory)
+    assert "out of memory" in cli_error(capsys, ["convert", A, M, "-o", tmp_path / "o.npz"])

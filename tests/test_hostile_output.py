@@ -151,7 +151,8 @@ sys.exit(main(sys.argv[2:]))
 """
 
 
-def test_sigterm_removes_the_temporary_file(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_removes_the_temporary_file(tmp_path, sig):
     out = tmp_path / "o.npz"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-c", _SLOW_WRITER, str(tmp_path / "w"), "convert", str(A), str(M),
@@ -164,11 +165,11 @@ def test_sigterm_removes_the_temporary_file(tmp_path):
             )
             time.sleep(0.05)
         assert _leftovers(tmp_path)  # the temporary file is there while writing
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         rc = proc.wait(timeout=30)
     finally:
         proc.kill()
-    assert rc == 143
+    assert rc == 128 + sig
     assert "terminated" in proc.stderr.read()
     assert not out.exists() and _leftovers(tmp_path) == []
 

@@ -223,6 +223,8 @@ def _worker_init(model: str | None, parent: int | None = None) -> None:  # pragm
     # SIGTERM (from the parent, or the kernel when the parent dies) ends a worker at once; the
     # temporary file it leaves is removed by the parent or the next batch (its pid is dead)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
     if parent is not None:
         _die_with_parent(parent)
     try:
