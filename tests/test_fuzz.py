@@ -25,6 +25,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import ROOT, SHARED_DATA, require_module
 
 hypothesis = require_module("hypothesis", "pip install -e '.[test]'")
@@ -411,26 +412,17 @@ def _check_model(model) -> None:
     assert len(model.parents) == model.weights.shape[1]
 
 
+@pytest.mark.parametrize("suffix", [".pkl", ".npz"])
 @settings(parent=settings.default)
 @given(data=st.data())
-def test_fuzz_model_pickle(data, tmp_path_factory):
+def test_fuzz_model(data, tmp_path_factory, suffix):
     from smplmocap.smpl_model import SMPLModel
 
-    raw = data.draw(mutated_binary(data.draw(st.sampled_from(pickle_seeds()))))
-    p = tmp_path_factory.mktemp("pkl") / "model.pkl"
-    p.write_bytes(raw)
-    model = expect_typed(SMPLModel.load, p)
-    if model is not None:
-        _check_model(model)
-
-
-@settings(parent=settings.default)
-@given(data=st.data())
-def test_fuzz_model_npz(data, tmp_path_factory):
-    from smplmocap.smpl_model import SMPLModel
-
-    raw = data.draw(mutated_arrays(data.draw(st.sampled_from(model_npz_seeds()))))
-    p = tmp_path_factory.mktemp("npz") / "model.npz"
+    if suffix == ".pkl":
+        raw = data.draw(mutated_binary(data.draw(st.sampled_from(pickle_seeds()))))
+    else:
+        raw = data.draw(mutated_arrays(data.draw(st.sampled_from(model_npz_seeds()))))
+    p = tmp_path_factory.mktemp("model") / f"model{suffix}"
     p.write_bytes(raw)
     model = expect_typed(SMPLModel.load, p)
     if model is not None:

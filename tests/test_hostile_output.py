@@ -5,6 +5,7 @@ is never replaced."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -26,24 +27,27 @@ def _leftovers(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.rglob(".*") if ".part" in p.name)
 
 
-@pytest.fixture
-def full_disk(tmp_path):
-    """A 100 kB tmpfs (the reproduction); needs root and mount(8)."""
-    d = tmp_path / "small"
+@contextlib.contextmanager
+def _tmpfs(d: Path, options: str):
+    """``d`` as a 100 kB tmpfs mounted with ``options`` (needs root and mount(8))."""
     d.mkdir()
     if shutil.which("mount") is None or os.geteuid() != 0:
-        missing_tool("mounting a 100 kB tmpfs needs root and mount(8)")
-    r = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=100k", "tmpfs", str(d)],
-        capture_output=True,
-        check=False,
-    )
+        missing_tool("mounting a tmpfs needs root and mount(8)")
+    cmd = ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(d)]
+    r = subprocess.run(cmd, capture_output=True, check=False)
     if r.returncode:
         missing_tool(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
     try:
         yield d
     finally:
         subprocess.run(["umount", str(d)], check=False)
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 100 kB tmpfs (the reproduction)."""
+    with _tmpfs(tmp_path / "small", "size=100k") as d:
+        yield d
 
 
 @pytest.mark.parametrize(
@@ -119,22 +123,9 @@ def test_forbidden_folder_named_before_the_work(tmp_path, capsys, monkeypatch):
 
 
 def test_readonly_folder(tmp_path, capsys):
-    d = tmp_path / "ro"
-    d.mkdir()
-    if os.geteuid() != 0:
-        missing_tool("mounting needs root")
-    r = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "ro,size=100k", "tmpfs", str(d)],
-        capture_output=True,
-        check=False,
-    )
-    if r.returncode:
-        missing_tool(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
-    try:
+    with _tmpfs(tmp_path / "ro", "ro,size=100k") as d:
         msg = cli_error(capsys, ["convert", A, M, "-o", d / "o.npz"])
         assert f"{d / 'o.npz'}: cannot write: Read-only file system" in msg
-    finally:
-        subprocess.run(["umount", str(d)], check=False)
 
 
 _SLOW_WRITER = """
