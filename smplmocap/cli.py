@@ -9,7 +9,8 @@ The convention every command follows:
 - exit codes: 0 done; 1 a user mistake the command refused (a bad option value, a missing or
   malformed input file, an existing output, a missing optional dependency): one line
   ``smplmocap COMMAND: error: ...`` on stderr; 2 a command line argparse cannot parse;
-  130 interrupted (Ctrl-C), 143 terminated (SIGTERM); either way no partial output is left. A command that processes many items (``convert --batch``) returns 1 when
+  130 interrupted (Ctrl-C), 143 terminated (SIGTERM; 129 SIGHUP); either way no partial
+  output is left. A command that processes many items (``convert --batch``) returns 1 when
   any item failed.
 - stdout carries data only (``info`` and its ``--json``); status ("wrote ...", warnings,
   progress bars) goes to stderr.
@@ -87,7 +88,8 @@ def add_model_argument(parser: argparse.ArgumentParser) -> None:
 def check_positive(args: argparse.Namespace, *names: str) -> None:
     """Raise UsageError unless each option in ``names`` (dest names) is None or a finite positive
     number; the frame rates ``fps`` and ``out_fps`` must also be at most
-    :data:`~smplmocap.limits.MAX_FPS` (a higher rate only multiplies frames)."""
+    :data:`~smplmocap.limits.MAX_FPS` (a higher rate only multiplies frames), and ``scale``
+    within :data:`~smplmocap.limits.SCALE_RANGE`."""
     import math
 
     from .limits import MAX_FPS, check_scale
@@ -190,3 +192,7 @@ def _exit_on_signals() -> dict[int, Any]:
         except ValueError:
             break
     return previous
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -321,7 +321,7 @@ def _run_pool(
             raise
         except BaseException:  # SIGTERM (cli.Terminated, a SystemExit) or a bug: stop the workers now
             for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()  # each removes its temporary file as it exits
+                proc.terminate()  # their temporaries go in run_batch once they are dead
             raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
