@@ -280,8 +280,10 @@ def safe_load_pickle(data: bytes, *, source: str = "<bytes>") -> Any:
             "file never needs (model files are untrusted; only NumPy arrays, chumpy.ch.Ch, "
             "scipy.sparse matrices and plain containers are allowed)"
         ) from None
+    # SystemError and RuntimeError: what NumPy's dtype and array __setstate__ raise on damaged state
     except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError,
-            KeyError, MemoryError, OverflowError, UnicodeDecodeError) as exc:  # fmt: skip
+            KeyError, MemoryError, OverflowError, UnicodeDecodeError,
+            SystemError, RuntimeError) as exc:  # fmt: skip
         raise ModelFormatError(f"{source}: not a readable model pickle ({type(exc).__name__}: {exc})") from None
 
 

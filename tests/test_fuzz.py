@@ -504,3 +504,21 @@ def test_mutations_change_the_seed():
 
     bad = find(mutated_text(asf_seeds()[0]), lambda t: expect_typed(read_asf, t) is None)
     assert bad != asf_seeds()[0]
+
+
+REGRESSIONS = ROOT / "tests" / "data" / "fuzz_regressions"
+
+
+@pytest.mark.parametrize("path", sorted(REGRESSIONS.iterdir()), ids=lambda p: p.name)
+def test_inputs_the_long_fuzz_run_found(path):
+    """Inputs a long run found (kept as files): each now gives a typed error or a valid object.
+
+    ``dtype_setstate_systemerror.pkl``: a flipped byte in a NumPy dtype's pickled state made
+    ``dtype.__setstate__`` raise SystemError, which escaped the model reader.
+    """
+    from smplmocap.smpl_model import SMPLModel
+
+    if path.suffix in (".pkl", ".npz"):
+        model = expect_typed(SMPLModel.load, path)
+        if model is not None:
+            _check_model(model)
