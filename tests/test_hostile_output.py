@@ -191,7 +191,7 @@ def _children(pid: int) -> list[int]:
 def test_killing_the_batch_parent_ends_its_workers(tmp_path, sig):
     if not Path("/proc/self/stat").exists():
         missing_tool("needs /proc (Linux)")
-    src = _batch_tree(tmp_path, 6)
+    src = _batch_tree(tmp_path, 60)  # long enough to be killed while converting
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "smplmocap", "convert", "--batch", str(src), "-o", str(out),
@@ -204,6 +204,7 @@ def test_killing_the_batch_parent_ends_its_workers(tmp_path, sig):
             time.sleep(0.1)
             workers = _children(proc.pid)
         time.sleep(1.0)  # the workers are converting
+        assert proc.poll() is None, "the batch ended before it could be killed"
         os.kill(proc.pid, sig)
         proc.wait(timeout=60)
         deadline = time.time() + 10
