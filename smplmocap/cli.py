@@ -9,7 +9,8 @@ The convention every command follows:
 - exit codes: 0 done; 1 a user mistake the command refused (a bad option value, a missing or
   malformed input file, an existing output, a missing optional dependency): one line
   ``smplmocap COMMAND: error: ...`` on stderr; 2 a command line argparse cannot parse;
-  130 interrupted. A command that processes many items (``convert --batch``) returns 1 when
+  130 interrupted (Ctrl-C), 143 terminated (SIGTERM; 129 SIGHUP); either way no partial
+  output is left. A command that processes many items (``convert --batch``) returns 1 when
   any item failed.
 - stdout carries data only (``info`` and its ``--json``); status ("wrote ...", warnings,
   progress bars) goes to stderr.
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import signal
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -41,7 +43,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "export": ("export", "export a trial as .glb, .bvh or a mesh sequence"),
 }
 
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 
 def add_fps_argument(parser: argparse.ArgumentParser) -> None:
@@ -101,14 +103,26 @@ def add_model_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def check_positive(args: argparse.Namespace, *names: str) -> None:
-    """Raise UsageError unless each option in ``names`` (dest names) is None or a finite positive number."""
+    """Raise UsageError unless each option in ``names`` (dest names) is None or a finite positive
+    number; the frame rates ``fps`` and ``out_fps`` must also be at most
+    :data:`~smplmocap.limits.MAX_FPS` (a higher rate only multiplies frames), and ``scale``
+    within :data:`~smplmocap.limits.SCALE_RANGE`."""
     import math
+
+    from .limits import MAX_FPS, check_scale
 
     for name in names:
         value: Any = getattr(args, name, None)
+        flag = "--" + name.replace("_", "-")
         if value is not None and not (value > 0 and math.isfinite(value)):
-            flag = "--" + name.replace("_", "-")
             raise UsageError(f"{flag} must be a positive number, got {value:g}")
+        if value is not None and name in ("fps", "out_fps") and value > MAX_FPS:
+            raise UsageError(f"{flag} {value:g} is above the {MAX_FPS:g} frames/s accepted")
+        if value is not None and name == "scale":
+            try:
+                check_scale(value)
+            except ValueError as exc:
+                raise UsageError(f"{flag}: {exc}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -141,14 +155,60 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return EXIT_USAGE
+    previous = _exit_on_signals()
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print("smplmocap: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Terminated as exc:
+        print("smplmocap: terminated", file=sys.stderr)
+        return int(exc.code or EXIT_TERMINATED)
     except (SmplmocapError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         print(f"smplmocap {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    except MemoryError:
+        print(f"smplmocap {args.command}: error: out of memory (is the input far larger than a "
+              "real capture?)", file=sys.stderr)  # fmt: skip
+        return EXIT_ERROR
+    except (OverflowError, FloatingPointError, _linalg_error()) as exc:
+        # input values that pass every check but break the numerics: one line, not a traceback
+        print(f"smplmocap {args.command}: error: the numbers overflowed or did not converge "
+              f"({type(exc).__name__}: {exc}); are the input's values out of range?", file=sys.stderr)  # fmt: skip
+        return EXIT_ERROR
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _linalg_error() -> type[Exception]:
+    import numpy as np
+
+    return np.linalg.LinAlgError
+
+
+class Terminated(SystemExit):
+    """Raised in the main thread on SIGTERM or SIGHUP, so that every ``finally`` runs (atomic
+    writers remove their temporary files) before the command exits with 128 + the signal."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated(128 + signum)
+
+
+def _exit_on_signals() -> dict[int, Any]:
+    """Install the SIGTERM/SIGHUP handler for the command's run; the previous handlers (none
+    when signals cannot be set here: not the main thread)."""
+    previous: dict[int, Any] = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        signum = getattr(signal, name, None)
+        if signum is None:  # no SIGHUP on Windows
+            continue
+        try:
+            previous[signum] = signal.signal(signum, _raise_terminated)
+        except ValueError:
+            break
+    return previous
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -67,3 +67,11 @@ class RenderError(SmplmocapError, ValueError):
     """Something that cannot be drawn or written as a video/images: non-finite motion values, a
     frame rate that is not finite and positive, too many output frames, an output that could not
     be written completely (full disk, the encoder failed)."""
+
+
+class OutputWriteError(SmplmocapError, OSError):
+    """An output could not be written (disk full, read-only or forbidden folder, short write).
+
+    The message names the output the user asked for, not the hidden temporary file; nothing is
+    left behind and an existing file at that path is untouched.
+    """

@@ -143,10 +143,26 @@ def _stage_bar(progress: bool) -> Any:
     return tqdm(total=2, unit="step", leave=False, bar_format="{desc}: {n}/{total} {bar} {elapsed}")
 
 
+def _bytes_per_frame(fmt: str, model: Any) -> int:
+    """About how many bytes one output frame takes (glTF: a rotation per joint and the root
+    translation; BVH: the channels as text; meshes: every vertex)."""
+    joints = len(model.parents)
+    verts = int(getattr(model, "num_vertices", 6890))
+    return {"glb": 16 * joints + 16, "bvh": 10 * 3 * (joints + 1)}.get(fmt, 12 * verts + 64)
+
+
+def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
+    from smplmocap.limits import WARN_OUTPUT_BYTES
+
+    size = frames * _bytes_per_frame(fmt, model)
+    if size > WARN_OUTPUT_BYTES:
+        log.warning("%s: %d frames make an output of about %.0f MB", out, frames, size / 1e6)
+
+
 def run(args: argparse.Namespace) -> int:
     from smplmocap import export as ex
     from smplmocap._export_util import resample_motion
-    from smplmocap._io import check_writable
+    from smplmocap._io import check_can_write
     from smplmocap.pipeline import resolve_model
 
     check_positive(args, "fps", "out_fps")
@@ -154,9 +170,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     # fail before the (slow) retargeting if the output is refused anyway
     if fmt in ("glb", "bvh") or (fmt == "npz" and out.suffix.lower() == ".npz"):
-        check_writable(out, overwrite=args.overwrite)
         if out.is_dir():
             raise ex.ExportError(f"{out}: is a directory, expected a .{fmt} file name")
+        check_can_write(out, overwrite=args.overwrite)
     if args.frames is not None:
         ex.parse_frames(args.frames)
     progress = not args.no_progress and sys.stderr.isatty()
@@ -164,6 +180,7 @@ def run(args: argparse.Namespace) -> int:
     smpl = _motion(args, model, progress)
     if args.out_fps is not None:
         smpl = resample_motion(smpl, args.out_fps)
+    _warn_size(fmt, ex.frame_indices(args.frames, smpl.num_frames).size, model, out)
     if fmt == "glb":
         path = ex.export_glb(
             smpl, model, out, up=args.up, frames=args.frames, interpolation=args.interpolation,
