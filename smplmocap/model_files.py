@@ -511,6 +511,9 @@ def _family(d: dict[str, Any], source: str, accept: tuple[str, ...]) -> BodyFami
 
 def _parents_from_kintree(kt: NDArray, source: str, num_joints: int = NUM_JOINTS) -> NDArray[np.int64]:
     _check_shape(kt, (2, num_joints), "kintree_table", source)
+    if kt.dtype.kind == "f" and not (np.all(np.isfinite(kt)) and np.all(kt == np.round(kt))
+                                     and np.all(np.abs(kt) <= ROOT_PARENT_U32)):  # fmt: skip
+        raise ModelFormatError(f"{source}: 'kintree_table' holds non-integer values, expected joint indices")
     par = kt[0].astype(np.int64)
     par[(par == ROOT_PARENT_U32) | (par == -1)] = -1
     if par[0] != -1 or np.any(par[1:] < 0) or np.any(par[1:] >= np.arange(1, num_joints)):
@@ -550,9 +553,10 @@ def _check_values(a: NDArray, key: str, src: str) -> None:
     if not np.all(np.isfinite(a)):
         raise ModelFormatError(f"{src}: {key!r} holds NaN or infinite values")
     # the model computes in float32 by default: a value past its range would become inf
-    if a.size and np.abs(a).max() > _FLOAT32_MAX:
+    peak = float(np.abs(a.astype(np.float64, copy=False)).max()) if a.size else 0.0
+    if peak > _FLOAT32_MAX:
         raise ModelFormatError(f"{src}: {key!r} holds values beyond float32's range "
-                               f"({float(np.abs(a).max()):.3g}), expected a body model in metres")  # fmt: skip
+                               f"({peak:.3g}), expected a body model in metres")  # fmt: skip
 
 
 def model_arrays(
