@@ -29,7 +29,7 @@ import logging
 import signal
 import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 from . import __version__
 from .errors import SmplmocapError, UsageError
@@ -125,10 +125,18 @@ def check_positive(args: argparse.Namespace, *names: str) -> None:
                 raise UsageError(f"{flag}: {exc}") from None
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's one-line errors: a refused or missing argument prints
+    ``PROG: error: ...`` and a pointer to ``--help``, not the whole usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="smplmocap",
-        description="CMU motion capture (ASF/AMC) as animated SMPL bodies.",
+        description="Motion capture (ASF/AMC, BVH) as animated SMPL bodies.",
     )
     parser.add_argument("--version", action="version", version=f"smplmocap {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
