@@ -65,7 +65,14 @@ def pid_alive(pid: int) -> bool:
         return False
     except PermissionError:  # another user's process
         return True
-    return True
+    # a killed process stays a zombie until its parent reaps it, and in a container whose first
+    # process reaps nothing that can be forever: a zombie writes nothing, so it counts as gone
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            state = fh.read().rsplit(b")", 1)[1].split()[0]
+        return state not in (b"Z", b"X")
+    except (OSError, IndexError):
+        return True
 
 
 def is_stale_temp(path: str | os.PathLike[str]) -> bool:

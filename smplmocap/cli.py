@@ -46,6 +46,19 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 
+def number(text: str) -> float:
+    """argparse type of the numeric options: a plain ASCII decimal such as ``30``, ``0.5`` or
+    ``1e-3`` (``float`` alone would also take ``1_000`` and other scripts' digits). Whether the
+    value is allowed is :func:`check_positive`'s business: not a number = the command line does
+    not parse (exit 2); a number out of range = a refused value (exit 1)."""
+    try:
+        if not text.isascii() or "_" in text:
+            raise ValueError(text)
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number such as 30 or 0.5, got {text!r}") from None
+
+
 def add_fps_argument(parser: argparse.ArgumentParser) -> None:
     """``--fps``: the capture rate of the input (default: the motion's own, CMU 120 for AMC).
 
@@ -54,17 +67,17 @@ def add_fps_argument(parser: argparse.ArgumentParser) -> None:
     from .asf_amc import CMU_FPS
 
     parser.add_argument(
-        "--fps", type=float, default=None, metavar="HZ",
+        "--fps", type=number, default=None, metavar="HZ",
         help=f"capture rate of the motion in frames/s (AMC stores none; default {CMU_FPS:g}, CMU's)",
     )  # fmt: skip
-    parser.add_argument("--capture-fps", dest="fps", type=float, help=argparse.SUPPRESS)
+    parser.add_argument("--capture-fps", dest="fps", type=number, help=argparse.SUPPRESS)
 
 
 def add_out_fps_argument(parser: argparse.ArgumentParser, *, default: float | None = None) -> None:
     """``--out-fps``: the frame rate written (resampled by slerp from the capture rate)."""
     what = f"default {default:g}" if default is not None else "default: the capture rate"
     parser.add_argument(
-        "--out-fps", type=float, default=default, metavar="HZ",
+        "--out-fps", type=number, default=default, metavar="HZ",
         help=f"frame rate of the output in frames/s, resampled by slerp ({what})",
     )  # fmt: skip
 
@@ -72,7 +85,7 @@ def add_out_fps_argument(parser: argparse.ArgumentParser, *, default: float | No
 def add_scale_argument(parser: argparse.ArgumentParser) -> None:
     """``--scale``: metres per ASF length unit (default: the CMU convention)."""
     parser.add_argument(
-        "--scale", type=float, default=None, metavar="M",
+        "--scale", type=number, default=None, metavar="M",
         help="metres per ASF length unit (default: CMU's convention, 0.0254 / units.length)",
     )  # fmt: skip
 

@@ -201,13 +201,15 @@ def test_a_refused_value_is_one_line_on_stderr_and_exit_1(
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("command", ["info", "convert", "export"])
-def test_an_unparsable_command_line_exits_2(command, capsys):
+@pytest.mark.parametrize("command", ["info", "convert", "export", "render", "view"])
+@pytest.mark.parametrize("value", ["fast", "1_000", "\u0661\u0662\u0660"])  # not plain ASCII numbers
+def test_an_unparsable_command_line_exits_2(command, value, capsys):
     from smplmocap.cli import main
 
-    assert main([command, *_sample_args(), "-o", "x", "--fps", "fast"]) == 2
+    assert main([command, *_sample_args(), "-o", "x", "--fps", value]) == 2
     out, err = capsys.readouterr()
-    assert out == "" and "--fps" in err and "invalid float value" in err
+    assert out == "" and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"smplmocap {command}: error: argument --fps: expected a number") and repr(value) in err
 
 
 def test_convert_usage_mistakes_take_the_same_path(tmp_path, capsys):

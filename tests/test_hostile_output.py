@@ -264,3 +264,25 @@ def convert_args(src: Path, out: Path, jobs: int):
     return build_parser().parse_args(
         ["convert", "--batch", str(src), "-o", str(out), "-j", str(jobs), "--no-progress"]
     )
+
+
+def test_a_killed_writer_not_yet_reaped_counts_as_gone():
+    """A zombie (killed, not reaped: in a container nothing may ever reap it) writes nothing, so
+    its temporaries are stale; before this, a batch rerun kept them forever."""
+    import subprocess as sp
+    import time as _time
+
+    from smplmocap._io import pid_alive
+
+    child = sp.Popen(["sleep", "30"])
+    try:
+        assert pid_alive(child.pid)
+        child.kill()
+        for _ in range(100):  # until the kernel has made it a zombie
+            if not pid_alive(child.pid):
+                break
+            _time.sleep(0.01)
+        assert not pid_alive(child.pid)
+    finally:
+        child.kill()
+        child.wait()

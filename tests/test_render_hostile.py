@@ -206,13 +206,18 @@ def test_mp4_needs_the_encoders_exit_code_and_a_moov(good_mp4, tmp_path, monkeyp
     ("--out-fps", "1e-9"), ("--fps", "nan"), ("--fps", "0"), ("--fps", "inf"), ("--fps", "-1"),
     ("--capture-fps", "nan"), ("--fps", "1_000"), ("--fps", "\u0661\u0662\u0660"),
 ])  # fmt: skip
-def test_render_refuses_bad_rates_when_parsing(tmp_path, capsys, flag, value):
+def test_render_refuses_bad_rates_before_any_work(tmp_path, capsys, flag, value):
+    # not a number: the command line does not parse (2); a number out of range: refused (1)
     out = tmp_path / "x.mp4"
-    assert cli.main(["render", ASF, AMC, "-o", str(out), flag, value]) == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    assert err.strip().splitlines()[-1].startswith(f"smplmocap render: error: argument {flag}")
-    assert repr(value) in err
+    number = value.isascii() and "_" not in value
+    assert cli.main(["render", ASF, AMC, "-o", str(out), flag, value]) == (1 if number else 2)
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    if number:
+        name = "--fps" if flag == "--capture-fps" else flag
+        assert err.startswith(f"smplmocap render: error: {name}"), err
+    else:
+        assert err.startswith(f"smplmocap render: error: argument {flag}") and repr(value) in err
     assert not out.exists() and _leftovers(tmp_path) == []
 
 
@@ -226,18 +231,25 @@ def test_a_dangling_symlink_at_the_output_is_not_replaced(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("value", ["nan", "0", "inf", "-1", "1_000"])
-def test_view_refuses_bad_rates_when_parsing(capsys, value):
-    assert cli.main(["view", "--fps", value]) == 2  # before any window or trial
-    err = capsys.readouterr().err
-    assert err.strip().splitlines()[-1].startswith("smplmocap view: error: argument --fps") and repr(value) in err
+def test_view_refuses_bad_rates_before_any_window(capsys, value):
+    number = "_" not in value
+    assert cli.main(["view", "--fps", value]) == (1 if number else 2)  # before any window or trial
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("smplmocap view: error: " + ("--fps" if number else "argument --fps")), err
 
 
-@pytest.mark.parametrize(("flag", "value"), [("--out-fps", "1e9"), ("--fps", "1e-9")])
-def test_unbounded_output_is_refused_before_drawing(tmp_path, flag, value):
+@pytest.mark.parametrize(("flag", "value", "why"), [
+    ("--out-fps", "1e9", ("above the 10000 frames/s",)),  # every command's rate limit
+    ("--out-fps", "9000", ("output frames", f"{render.MAX_OUTPUT_FRAMES:,}")),  # 4.3 s x 9000 x 3
+    ("--fps", "1e-9", ("output frames", f"{render.MAX_OUTPUT_FRAMES:,}")),
+])  # fmt: skip
+def test_unbounded_output_is_refused_before_drawing(tmp_path, flag, value, why):
     out = tmp_path / "x.mp4"
     t0 = time.perf_counter()
-    r = _cli("render", ASF, AMC, "-o", out, flag, value)
-    line = _one_line_error(r, "output frames", f"{render.MAX_OUTPUT_FRAMES:,}")
+    args = ("--fps", "40") if value == "9000" else ()  # 517 frames at 40 Hz: 12.9 s of video
+    r = _cli("render", ASF, AMC, "-o", out, flag, value, *args)
+    line = _one_line_error(r, *why)
     assert time.perf_counter() - t0 < 120  # refused, not grown
     assert f"{float(value):g}" in line and not out.exists() and _leftovers(tmp_path) == []
 

@@ -25,8 +25,8 @@ from pathlib import Path
 from .._io import Terminated, unwind_on_signals
 from .._media import MIN_FPS
 from .._optional import optional, require
-from ..errors import OutputExistsError, RenderError, SmplmocapError
-from ..scene import check_rate
+from ..cli import add_fps_argument, add_out_fps_argument, check_positive
+from ..errors import OutputExistsError, SmplmocapError, UsageError
 
 log = logging.getLogger(__name__)
 
@@ -41,27 +41,6 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def frame_rate(text: str) -> float:
-    """argparse type of ``--fps`` / ``--out-fps``: a number in ASCII digits, finite and above 0."""
-    try:
-        if not text.isascii() or "_" in text:  # float() also takes "1_000" and other scripts' digits
-            raise ValueError(text)
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a frame rate in frames per second (such as 30), got {text!r}") from None
-    try:
-        return check_rate(value, "the frame rate")
-    except RenderError:  # the same rule, named as typed
-        raise argparse.ArgumentTypeError(f"the frame rate must be finite and above 0 (got {text!r})") from None
-
-
-def _output_rate(text: str) -> float:
-    value = frame_rate(text)
-    if value < MIN_FPS:
-        raise argparse.ArgumentTypeError(f"the slowest video is {MIN_FPS:g} frames per second (got {text!r})")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh")
     parser.add_argument("amc", nargs="?", help="AMC motion file (none for a .bvh)")
@@ -69,9 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip
     parser.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
-    parser.add_argument("--out-fps", type=_output_rate, default=30.0, help="output frames per second (default 30)")
-    parser.add_argument("--fps", type=frame_rate, default=None, help="capture frame rate (default 120, CMU)")
-    parser.add_argument("--capture-fps", dest="fps", type=frame_rate, help=argparse.SUPPRESS)  # old name
+    add_out_fps_argument(parser, default=30.0)
+    add_fps_argument(parser)
     parser.add_argument("--frames", default=None, metavar="START:STOP[:STEP]",
                         help="capture frames to render (0-based, end excluded); with STEP every "
                         "STEP-th capture frame is taken instead of resampling to --out-fps")  # fmt: skip
@@ -108,6 +86,9 @@ def _render(args: argparse.Namespace) -> int:
     from ..render import output_frame_indices, parse_frames, render_frames
     from ..scene import MotionSequence
 
+    check_positive(args, "fps", "out_fps")
+    if args.out_fps < MIN_FPS:
+        raise UsageError(f"--out-fps {args.out_fps:g}: the slowest video is {MIN_FPS:g} frames per second")
     kind = _kind(args.output)
     out = Path(args.output)
     w, h = args.size
@@ -127,7 +108,6 @@ def _render(args: argparse.Namespace) -> int:
     tqdm = tqdm_module.tqdm if tqdm_module is not None else None
 
     from ..bvh import is_bvh
-    from ..errors import UsageError
 
     if args.amc is None and not is_bvh(args.asf):
         raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh file")

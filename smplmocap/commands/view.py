@@ -13,9 +13,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..cli import add_fps_argument, check_positive
 from ..controls import HELP_LINES, SPEEDS
 from ..errors import SmplmocapError
-from .render import frame_rate
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -46,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-m", "--model", dest="model_option", metavar="MODEL",
                         help="SMPL model .pkl/.npz, as in convert/render/export (same as the MODEL positional)")  # fmt: skip
-    parser.add_argument("--fps", type=frame_rate, default=None, help="capture frame rate (default 120)")
+    add_fps_argument(parser)
     parser.add_argument("--speed", type=_speed, default=1.0,
                         help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
     parser.add_argument("--no-loop", action="store_true", help="stop at the last frame")
@@ -76,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
     from ..pipeline import load_trial
     from ..scene import MotionSequence
     from ..viewer import Viewer, require_pygame
+
+    check_positive(args, "fps")
 
     require_pygame()  # say what to install before spending time loading the trial
     if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
