@@ -188,16 +188,21 @@ def fsync_path(path: str | os.PathLike[str]) -> None:
         os.close(fd)
 
 
-class Terminated(KeyboardInterrupt):
+class Terminated(SystemExit):
     """SIGTERM or SIGHUP, raised in the main thread by :func:`unwind_on_signals`.
 
-    A ``KeyboardInterrupt`` so that it unwinds like Ctrl-C: ``finally`` blocks and the atomic
-    writers' clean-up run, and no ``except Exception`` swallows it. ``signum`` is the signal.
+    A ``SystemExit`` (code 128 + the signal) so that it unwinds: ``finally`` blocks and the
+    atomic writers' clean-up run, no ``except Exception`` swallows it, and, unlike Ctrl-C's
+    ``KeyboardInterrupt``, a batch stops its workers at once instead of letting them finish.
+    ``signum`` is the signal.
     """
 
     def __init__(self, signum: int) -> None:
         self.signum = signum
-        super().__init__(f"terminated by {signal.Signals(signum).name}")
+        super().__init__(128 + signum)
+
+    def __str__(self) -> str:
+        return f"terminated by {signal.Signals(self.signum).name}"
 
 
 #: the signals that ask a process to end (SIGHUP: its terminal closed; Windows has no SIGHUP)

@@ -26,12 +26,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
-import signal
 import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from . import __version__
+from ._io import Terminated, unwind_on_signals
 from .errors import SmplmocapError, UsageError
 
 #: subcommand name -> (module under smplmocap.commands, one-line help)
@@ -176,14 +176,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return EXIT_USAGE
-    previous = _exit_on_signals()
     try:
-        return int(args._run(args) or 0)
+        with unwind_on_signals():
+            return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print("smplmocap: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except Terminated as exc:
-        print("smplmocap: terminated", file=sys.stderr)
+    except Terminated as exc:  # SIGTERM / SIGHUP, after every clean-up ran
+        print(f"smplmocap {args.command}: {exc}", file=sys.stderr)
         return int(exc.code or EXIT_TERMINATED)
     except (SmplmocapError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         print(f"smplmocap {args.command}: error: {exc}", file=sys.stderr)
@@ -197,39 +197,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"smplmocap {args.command}: error: the numbers overflowed or did not converge "
               f"({type(exc).__name__}: {exc}); are the input's values out of range?", file=sys.stderr)  # fmt: skip
         return EXIT_ERROR
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
 
 
 def _linalg_error() -> type[Exception]:
     import numpy as np
 
     return np.linalg.LinAlgError
-
-
-class Terminated(SystemExit):
-    """Raised in the main thread on SIGTERM or SIGHUP, so that every ``finally`` runs (atomic
-    writers remove their temporary files) before the command exits with 128 + the signal."""
-
-
-def _raise_terminated(signum: int, frame: Any) -> None:
-    raise Terminated(128 + signum)
-
-
-def _exit_on_signals() -> dict[int, Any]:
-    """Install the SIGTERM/SIGHUP handler for the command's run; the previous handlers (none
-    when signals cannot be set here: not the main thread)."""
-    previous: dict[int, Any] = {}
-    for name in ("SIGTERM", "SIGHUP"):
-        signum = getattr(signal, name, None)
-        if signum is None:  # no SIGHUP on Windows
-            continue
-        try:
-            previous[signum] = signal.signal(signum, _raise_terminated)
-        except ValueError:
-            break
-    return previous
 
 
 if __name__ == "__main__":  # pragma: no cover

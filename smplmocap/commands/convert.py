@@ -337,7 +337,7 @@ def _run_pool(
             for fut in running:
                 fut.cancel()
             raise
-        except BaseException:  # SIGTERM (cli.Terminated, a SystemExit) or a bug: stop the workers now
+        except BaseException:  # SIGTERM (_io.Terminated, a SystemExit) or a bug: stop the workers now
             for proc in list(getattr(pool, "_processes", {}).values()):
                 proc.terminate()  # their temporaries go in run_batch once they are dead
             raise

@@ -22,7 +22,6 @@ import os
 import sys
 from pathlib import Path
 
-from .._io import Terminated, unwind_on_signals
 from .._media import MIN_FPS
 from .._optional import optional, require
 from ..cli import add_fps_argument, add_out_fps_argument, check_positive
@@ -71,16 +70,6 @@ def _kind(output: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        with unwind_on_signals():
-            return _render(args)
-    except Terminated as exc:
-        # the temporary output is gone by now (the writers' clean-up ran while this unwound)
-        print(f"smplmocap render: {exc}; nothing written", file=sys.stderr)
-        return 128 + exc.signum
-
-
-def _render(args: argparse.Namespace) -> int:
     from .. import _media
     from ..pipeline import load_trial
     from ..render import output_frame_indices, parse_frames, render_frames
