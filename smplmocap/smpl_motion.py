@@ -73,8 +73,9 @@ def rotate_params(
 class SMPLMotion:
     """SMPL parameters for F frames.
 
-    pose : (F, 24, 3) float32, radians, parent-relative axis-angle in SMPL joint order
-        (joint 0 is the global root orientation), continuous over frames.
+    pose : (F, J, 3) float32, radians, parent-relative axis-angle in the family's joint order
+        (joint 0 is the global root orientation), continuous over frames. J is 24 (SMPL), 52
+        (SMPL+H) or 55 (SMPL-X); see :attr:`family`.
     trans : (F, 3) float32, metres, added to every vertex after skinning (SMPL/smplx ``transl``).
     betas : (B,) float32 shape coefficients (B = model.num_betas).
     fps : frames per second of the capture (default :data:`~smplmocap.asf_amc.CMU_FPS`).
@@ -83,6 +84,7 @@ class SMPLMotion:
     source_asf, source_amc : file names the motion came from, if any.
     model_name : what body model produced the betas (path, or "standin").
     extra : free-form metadata (not saved).
+    expression : (F, E) float32 SMPL-X expression coefficients, or None (neutral face).
     rest_pelvis : (3,) float32 metres or None: the pelvis rest joint J_0(betas) of the body the
         betas were fitted with. Needed (only) to change the up axis, see :meth:`to_up`.
     """
@@ -98,13 +100,19 @@ class SMPLMotion:
     model_name: str | None = None
     extra: dict = field(default_factory=dict)
     rest_pelvis: NDArray[np.float32] | None = None
+    expression: NDArray[np.float32] | None = None
 
     def __post_init__(self) -> None:
+        from .families import family_by_joints
+
         pose = np.asarray(self.pose, dtype=np.float32)
-        if pose.ndim == 2 and pose.shape[1] == 72:
-            pose = pose.reshape(-1, 24, 3)
-        if pose.ndim != 3 or pose.shape[1:] != (24, 3):
-            raise ValueError(f"pose has shape {pose.shape}, expected (F, 24, 3) or (F, 72)")
+        if pose.ndim == 2 and pose.shape[1] % 3 == 0 and family_by_joints(pose.shape[1] // 3):
+            pose = pose.reshape(pose.shape[0], -1, 3)
+        if pose.ndim != 3 or pose.shape[2] != 3 or family_by_joints(pose.shape[1]) is None:
+            raise ValueError(
+                f"pose has shape {pose.shape}, expected (F, J, 3) or (F, 3J) with J = 24 (SMPL), "
+                "52 (SMPL+H) or 55 (SMPL-X)"
+            )
         trans = np.asarray(self.trans, dtype=np.float32)
         if trans.shape != (pose.shape[0], 3):
             raise ValueError(f"trans has shape {trans.shape}, expected ({pose.shape[0]}, 3)")
@@ -117,6 +125,15 @@ class SMPLMotion:
             object.__setattr__(
                 self, "rest_pelvis", np.asarray(self.rest_pelvis, dtype=np.float32).reshape(3)
             )
+        if self.expression is not None:
+            expr = np.asarray(self.expression, dtype=np.float32)
+            if expr.ndim != 2 or expr.shape[0] != pose.shape[0]:
+                raise ValueError(
+                    f"expression has shape {expr.shape}, expected ({pose.shape[0]}, E)"
+                )
+            if pose.shape[1] != 55:
+                raise ValueError("expression is for SMPL-X motions (55 joints)")
+            object.__setattr__(self, "expression", expr)
 
     @property
     def num_frames(self) -> int:
@@ -128,14 +145,26 @@ class SMPLMotion:
         return self.num_frames / float(self.fps)
 
     @property
+    def num_joints(self) -> int:
+        """J: 24 (SMPL), 52 (SMPL+H) or 55 (SMPL-X)."""
+        return int(self.pose.shape[1])
+
+    @property
+    def family(self):
+        """The :class:`~smplmocap.families.BodyFamily` the pose is laid out for."""
+        from .families import family_by_joints
+
+        return family_by_joints(self.num_joints)
+
+    @property
     def poses(self) -> NDArray[np.float32]:
-        """(F, 72) float32: the pose flattened, as AMASS stores it."""
-        return self.pose.reshape(self.num_frames, 72)
+        """(F, 3J) float32: the pose flattened, as AMASS stores it ((F, 72) for SMPL)."""
+        return self.pose.reshape(self.num_frames, 3 * self.num_joints)
 
     def __repr__(self) -> str:
         src = self.source_amc or "?"
         return (
-            f"SMPLMotion({self.num_frames} frames @ {self.fps:g} Hz, {self.duration:.2f} s, "
+            f"SMPLMotion({self.family.label}, {self.num_frames} frames @ {self.fps:g} Hz, {self.duration:.2f} s, "
             f"betas={self.betas.shape[0]}, gender={self.gender}, up={self.up}, source={src})"
         )
 

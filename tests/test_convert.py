@@ -114,6 +114,27 @@ def test_smpl_motion_to_up_needs_the_pelvis():
     assert z.up == "z" and z.to_up("y").up == "y"
 
 
+@pytest.mark.parametrize("joints,family", [(24, "smpl"), (52, "smplh"), (55, "smplx")])
+def test_smpl_motion_holds_every_family(joints, family):
+    rng = np.random.default_rng(joints)
+    pose = rng.normal(size=(3, joints, 3))
+    m = SMPLMotion(pose=pose.reshape(3, -1), trans=np.zeros((3, 3)), betas=np.zeros(16))
+    assert m.family.name == family and m.num_joints == joints
+    np.testing.assert_array_equal(m.poses, pose.reshape(3, 3 * joints).astype(np.float32))
+    assert repr(m).startswith(f"SMPLMotion({m.family.label}, 3 frames")
+
+
+def test_smpl_motion_refuses_other_joint_counts_and_stray_expression():
+    with pytest.raises(ValueError, match="J = 24"):
+        SMPLMotion(pose=np.zeros((2, 23, 3)), trans=np.zeros((2, 3)), betas=np.zeros(10))
+    with pytest.raises(ValueError, match="SMPL-X"):
+        SMPLMotion(pose=np.zeros((2, 24, 3)), trans=np.zeros((2, 3)), betas=np.zeros(10),
+                   expression=np.zeros((2, 10)))
+    with pytest.raises(ValueError, match=r"\(2, E\)"):
+        SMPLMotion(pose=np.zeros((2, 55, 3)), trans=np.zeros((2, 3)), betas=np.zeros(10),
+                   expression=np.zeros((3, 10)))
+
+
 def test_convert_refuses_to_overwrite_and_options(tmp_path, capsys):
     asf, amc, _n = trial_paths("07_05")
     out = tmp_path / "o.npz"

@@ -410,7 +410,7 @@ def test_notebook_three_lines(tmp_path):
     assert back.num_frames == n and back.source_amc == amc.name and back.source_asf == asf.name
     np.testing.assert_array_equal(back.pose, smpl.pose)
     assert "standin" in (smpl.model_name or "")
-    assert "SMPLMotion(517 frames" in repr(smpl)
+    assert "SMPLMotion(SMPL, 517 frames" in repr(smpl)
 
 
 def _renamed_asf(old: str, new: str) -> str:
