@@ -87,6 +87,9 @@ class SMPLMotion:
     expression : (F, E) float32 SMPL-X expression coefficients, or None (neutral face).
     rest_pelvis : (3,) float32 metres or None: the pelvis rest joint J_0(betas) of the body the
         betas were fitted with. Needed (only) to change the up axis, see :meth:`to_up`.
+    layout : the file layout the motion was read from ("smpl", "smplh" = AMASS SMPL+H G,
+        "smplx" = AMASS SMPL-X G), or None when it was not read from a file.
+    capture_fps : frames per second of the capture when ``fps`` is a resampled rate, else None.
     """
 
     pose: NDArray[np.float32]
@@ -101,6 +104,8 @@ class SMPLMotion:
     extra: dict = field(default_factory=dict)
     rest_pelvis: NDArray[np.float32] | None = None
     expression: NDArray[np.float32] | None = None
+    layout: str | None = None
+    capture_fps: float | None = None
 
     def __post_init__(self) -> None:
         from .families import family_by_joints
@@ -167,6 +172,30 @@ class SMPLMotion:
             f"SMPLMotion({self.family.label}, {self.num_frames} frames @ {self.fps:g} Hz, {self.duration:.2f} s, "
             f"betas={self.betas.shape[0]}, gender={self.gender}, up={self.up}, source={src})"
         )
+
+    def as_family(self, family: str) -> SMPLMotion:
+        """The same motion laid out for another family: "smpl", "smplh" or "smplx".
+
+        The 22 body joints are common to all three and copied; SMPL+H and SMPL-X share the 30
+        hand joints (SMPL+H joints 22..51, SMPL-X 25..54), copied too. Joints the source lacks
+        (fingers from SMPL, jaw and eyes from SMPL+H) get the zero (flat, neutral) pose; joints
+        the target lacks are dropped, and so is the expression unless the target is SMPL-X.
+        """
+        from .families import FAMILIES, NUM_BODY_JOINTS
+
+        if family not in FAMILIES:
+            raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
+        src, dst = self.family, FAMILIES[family]
+        if dst is src:
+            return self
+        pose = np.zeros((self.num_frames, dst.num_joints, 3), np.float32)
+        pose[:, :NUM_BODY_JOINTS] = self.pose[:, :NUM_BODY_JOINTS]
+        if src.name != "smpl" and dst.name != "smpl":
+            a, b = src.segment("left_hand").start, dst.segment("left_hand").start
+            n = src.segment("right_hand").stop - a  # both hands, left then right
+            pose[:, b : b + n] = self.pose[:, a : a + n]
+        expression = self.expression if dst.name == "smplx" else None
+        return replace(self, pose=pose, expression=expression)
 
     # ------------------------------------------------------------------ up axis
     def to_up(self, up: str, *, model=None) -> SMPLMotion:
@@ -243,8 +272,22 @@ class SMPLMotion:
         return p
 
 
-_MOTION_KEYS = ("poses", "trans", "betas", "mocap_framerate", "mocap_frame_rate", "up", "gender",
-                "source_asf", "source_amc", "model_name", "rest_pelvis")  # fmt: skip
+#: what load_npz reads: our own keys and those of AMASS's SMPL, SMPL+H G and SMPL-X G files
+_MOTION_KEYS = ("poses", "trans", "betas", "num_betas", "mocap_framerate", "mocap_frame_rate",
+                "capture_framerate", "up", "gender", "surface_model_type", "root_orient",
+                "pose_body", "pose_hand", "pose_jaw", "pose_eye", "expression", "source_asf",
+                "source_amc", "model_name", "rest_pelvis")  # fmt: skip
+#: poses columns -> layout: SMPL (24 joints), AMASS SMPL+H G (52), AMASS SMPL-X G (55)
+_LAYOUT_BY_COLUMNS = {72: "smpl", 156: "smplh", 165: "smplx"}
+#: AMASS SMPL-X G's per-part pose arrays -> the family segments they fill, in order
+_POSE_PART_SEGMENTS = {
+    "root_orient": ("global_orient",),
+    "pose_body": ("body",),
+    "pose_jaw": ("jaw",),
+    "pose_eye": ("left_eye", "right_eye"),
+    "pose_hand": ("left_hand", "right_hand"),
+}
+_MAX_COEFFS = 400  # betas or expression components: SMPL-X has at most 300 + 100
 
 
 def _str(data: dict, key: str, default: str | None = None) -> str | None:
@@ -271,10 +314,11 @@ def _numbers(data: dict, key: str, shape: str) -> NDArray[np.float32]:
     return out
 
 
-def _framerate(data: dict) -> float:
+def _framerate(data: dict, keys: tuple[str, ...]) -> float | None:
+    """The first of ``keys`` in the file as a frame rate, or None when none is there."""
     from .limits import MAX_FPS
 
-    for key in ("mocap_framerate", "mocap_frame_rate"):
+    for key in keys:
         if key in data:
             v = data[key]
             if v.dtype.kind not in "biuf" or v.size != 1:
@@ -287,19 +331,28 @@ def _framerate(data: dict) -> float:
                     f"{key!r} is {fps:g}, expected a frame rate above 0 and at most {MAX_FPS:g}"
                 )
             return fps
-    return CMU_FPS  # no rate stored: the capture convention
+    return None  # no rate stored
 
 
 def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMotion:
     """Read an AMASS-style ``.npz`` (ours or AMASS's own) into an :class:`SMPLMotion`.
 
-    Accepts ``mocap_framerate`` and the newer ``mocap_frame_rate``; ``poses`` of (F, 72) (SMPL)
-    or (F, 156) / (F, 165) (SMPL-H / SMPL-X: the 22 body joints are kept, the SMPL hand joints
-    set to zero). Files without an ``up`` key are taken as AMASS, Z-up.
+    Layouts (the detected one is :attr:`SMPLMotion.layout`):
+
+    - ``smpl``: ``poses`` (F, 72), 24 joints (what ``convert --layout smpl`` writes);
+    - ``smplh``: AMASS SMPL+H G, ``poses`` (F, 156), 52 joints (``dmpls`` is not read);
+    - ``smplx``: AMASS SMPL-X G, ``poses`` (F, 165) and/or ``root_orient`` (F, 3), ``pose_body``
+      (F, 63), ``pose_hand`` (F, 90), ``pose_jaw`` (F, 3), ``pose_eye`` (F, 6); 55 joints, with
+      ``expression`` (F, E) when the file has one. ``poses`` wins when both are present.
+
+    ``surface_model_type`` names the layout when the file has one (it must then agree with
+    ``poses``); ``num_betas`` cuts ``betas``. Accepts ``mocap_framerate`` and the newer
+    ``mocap_frame_rate``, ``gender`` as text or bytes (0-d arrays, as AMASS stores them). Files
+    without an ``up`` key are taken as AMASS, Z-up. Other keys are ignored (never decompressed).
     up : convert to this up axis on load ("y" or "z"); needs ``rest_pelvis`` in the file.
     Raises FileNotFoundError, or ModelFormatError naming the file and the key for a wrong layout,
-    non-finite numbers, or more than :data:`~smplmocap.limits.MAX_FRAMES` frames. Only the keys
-    above are read, each header checked before anything is allocated.
+    non-finite numbers, or more than :data:`~smplmocap.limits.MAX_FRAMES` frames. Each header is
+    checked before anything is allocated.
     """
     from ._npz import read_npz
     from .limits import MAX_FRAMES, MAX_MOTION_FILE_BYTES
@@ -311,48 +364,126 @@ def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMoti
         )
     data = read_npz(p, _MOTION_KEYS, error=ModelFormatError, max_bytes=MAX_MOTION_FILE_BYTES)
     try:
-        return _motion_from_arrays(data, p, up, MAX_FRAMES)
+        return _motion_from_arrays(data, up, MAX_FRAMES)
     except ModelFormatError as exc:
         if str(exc).startswith(str(p)):
             raise
         raise ModelFormatError(f"{p}: {exc}") from None
 
 
-def _motion_from_arrays(data: dict, p: Path, up: str | None, max_frames: int) -> SMPLMotion:
-    for key in ("poses", "trans"):
-        if key not in data:
-            raise ModelFormatError(
-                f"missing array {key!r} (expected AMASS-style keys poses, trans, betas)"
-            )
-    raw = data["poses"]
-    if raw.ndim != 2 or raw.shape[1] % 3 or raw.shape[1] < 72 or raw.shape[0] < 1:
-        raise ModelFormatError(f"'poses' has shape {raw.shape}, expected (F, 72)")
-    if raw.shape[0] > max_frames:
+def _frames(key: str, arr: np.ndarray, max_frames: int, cols: str) -> int:
+    """F of a frames-first (F, C) array, refused (naming the key) when empty or too long."""
+    if arr.ndim != 2 or arr.shape[0] < 1:
+        raise ModelFormatError(f"{key!r} has shape {arr.shape}, expected (F, {cols})")
+    if arr.shape[0] > max_frames:
         raise ModelFormatError(
-            f"'poses' has {raw.shape[0]:,} frames, more than the {max_frames:,} allowed"
+            f"{key!r} has {arr.shape[0]:,} frames, more than the {max_frames:,} allowed"
         )
-    poses = _numbers(data, "poses", "(F, 72)")
-    if poses.shape[1] == 72:
-        pose = poses.reshape(-1, 24, 3)
-    else:
-        log.warning(
-            "%s: poses has %d columns (SMPL-H/X); keeping the 22 body joints", p, poses.shape[1]
+    return int(arr.shape[0])
+
+
+def _surface_model_type(data: dict) -> str | None:
+    from .families import FAMILIES
+
+    smt = _str(data, "surface_model_type")
+    if smt is None or not smt.strip():
+        return None
+    name = smt.strip().lower()
+    if name not in FAMILIES:
+        raise ModelFormatError(
+            f"'surface_model_type' is {smt!r}, expected one of {', '.join(FAMILIES)}"
         )
-        pose = np.zeros((poses.shape[0], 24, 3), np.float32)
-        pose[:, :22] = poses[:, :66].reshape(-1, 22, 3)
-    trans = _numbers(data, "trans", f"({pose.shape[0]}, 3)")
-    if trans.shape != (pose.shape[0], 3):
-        raise ModelFormatError(f"'trans' has shape {trans.shape}, expected ({pose.shape[0]}, 3)")
-    betas = np.zeros(10, np.float32)
-    if "betas" in data:
-        betas = _numbers(data, "betas", "(B,)")
-        if not (betas.ndim == 1 or (betas.ndim == 2 and betas.shape[0] == 1)) or betas.size > 400:
+    return name
+
+
+def _pose_and_layout(data: dict, max_frames: int) -> tuple[NDArray[np.float32], str]:
+    """(F, J, 3) pose and the layout name, from ``poses`` or AMASS SMPL-X G's per-part arrays."""
+    from .families import FAMILIES
+
+    declared = _surface_model_type(data)
+    if "poses" in data:
+        raw = data["poses"]
+        expected = "72) (SMPL), (F, 156) (SMPL+H) or (F, 165) (SMPL-X"
+        f = _frames("poses", raw, max_frames, expected)
+        layout = _LAYOUT_BY_COLUMNS.get(raw.shape[1])
+        if layout is None:
+            raise ModelFormatError(f"'poses' has shape {raw.shape}, expected (F, {expected})")
+        if declared is not None and declared != layout:
             raise ModelFormatError(
-                f"'betas' has shape {betas.shape}, expected (B,) with B at most 400 "
-                "(one shape for the whole motion)"
+                f"'surface_model_type' is {declared!r} but 'poses' has {raw.shape[1]} columns "
+                f"({FAMILIES[layout].label})"
             )
-        betas = betas.reshape(-1)
-    fps = _framerate(data)
+        return _numbers(data, "poses", f"(F, {raw.shape[1]})").reshape(f, -1, 3), layout
+    if "root_orient" not in data or "pose_body" not in data:
+        raise ModelFormatError(
+            "missing array 'poses' (expected AMASS-style keys poses, trans, betas; or "
+            "root_orient, pose_body, trans, betas)"
+        )
+    layout = declared or ("smplx" if "pose_jaw" in data or "pose_eye" in data
+                          or "pose_hand" not in data else "smplh")  # fmt: skip
+    family = FAMILIES[layout]
+    f = _frames("root_orient", data["root_orient"], max_frames, "3")
+    pose = np.zeros((f, family.num_joints, 3), np.float32)
+    for key, segments in _POSE_PART_SEGMENTS.items():
+        if key not in data:
+            continue
+        try:
+            first, last = family.segment(segments[0]), family.segment(segments[-1])
+        except KeyError:  # e.g. pose_jaw in an SMPL+H file: that body has no jaw
+            log.debug("%s: ignoring %r", family.label, key)
+            continue
+        cols = 3 * (last.stop - first.start)
+        arr = data[key]
+        if arr.shape != (f, cols):
+            raise ModelFormatError(f"{key!r} has shape {arr.shape}, expected ({f}, {cols})")
+        pose[:, first.start : last.stop] = _numbers(data, key, f"({f}, {cols})").reshape(f, -1, 3)
+    return pose, layout
+
+
+def _betas(data: dict) -> NDArray[np.float32]:
+    if "betas" not in data:
+        return np.zeros(10, np.float32)
+    betas = _numbers(data, "betas", "(B,)")
+    if not (betas.ndim == 1 or (betas.ndim == 2 and betas.shape[0] == 1)) or betas.size > _MAX_COEFFS:
+        raise ModelFormatError(
+            f"'betas' has shape {betas.shape}, expected (B,) with B at most {_MAX_COEFFS} "
+            "(one shape for the whole motion)"
+        )
+    betas = betas.reshape(-1)
+    if "num_betas" in data:
+        v = data["num_betas"]
+        n = float(v.reshape(-1)[0]) if v.dtype.kind in "biuf" and v.size == 1 else -1.0
+        if not (n == int(n) and 0 <= n <= betas.size):
+            raise ModelFormatError(
+                f"'num_betas' is {v.dtype} {v.shape}, expected one whole number at most the "
+                f"{betas.size} betas stored"
+            )
+        betas = betas[: int(n)]
+    return betas
+
+
+def _expression(data: dict, frames: int, layout: str) -> NDArray[np.float32] | None:
+    if "expression" not in data:
+        return None
+    if layout != "smplx":
+        log.debug("ignoring 'expression' of a %s motion", layout)
+        return None
+    expr = _numbers(data, "expression", f"({frames}, E)")
+    if expr.ndim != 2 or expr.shape[0] != frames or not 1 <= expr.shape[1] <= _MAX_COEFFS:
+        raise ModelFormatError(
+            f"'expression' has shape {expr.shape}, expected ({frames}, E) with E at most {_MAX_COEFFS}"
+        )
+    return expr
+
+
+def _motion_from_arrays(data: dict, up: str | None, max_frames: int) -> SMPLMotion:
+    if "trans" not in data:
+        raise ModelFormatError("missing array 'trans' (expected AMASS-style keys poses, trans, betas)")
+    pose, layout = _pose_and_layout(data, max_frames)
+    f = pose.shape[0]
+    trans = _numbers(data, "trans", f"({f}, 3)")
+    if trans.shape != (f, 3):
+        raise ModelFormatError(f"'trans' has shape {trans.shape}, expected ({f}, 3)")
     file_up = _str(data, "up", "z") or "z"
     if file_up not in _UPS:
         raise ModelFormatError(f"'up' is {file_up!r}, expected 'y' or 'z'")
@@ -366,14 +497,18 @@ def _motion_from_arrays(data: dict, p: Path, up: str | None, max_frames: int) ->
     motion = SMPLMotion(
         pose=pose,
         trans=trans,
-        betas=betas,
-        fps=fps,
-        gender=_str(data, "gender", "neutral") or "neutral",
+        betas=_betas(data),
+        # no rate stored: the CMU capture convention
+        fps=_framerate(data, ("mocap_framerate", "mocap_frame_rate")) or CMU_FPS,
+        gender=(_str(data, "gender", "neutral") or "neutral").strip().lower(),
         up=file_up,
         source_asf=_str(data, "source_asf") or None,
         source_amc=_str(data, "source_amc") or None,
         model_name=_str(data, "model_name") or None,
         rest_pelvis=rest_pelvis,
+        expression=_expression(data, f, layout),
+        layout=layout,
+        capture_fps=_framerate(data, ("capture_framerate",)),
     )
     if up is not None:
         motion = motion.to_up(up)

@@ -94,7 +94,9 @@ def test_frame_rate_key_variants_and_smplh_poses(tmp_path):
              betas=np.zeros(16), gender=np.array("female"), mocap_frame_rate=np.array(60.0))  # fmt: skip
     m = load_npz(p)
     assert m.fps == 60.0 and m.gender == "female" and m.up == "z"  # AMASS files are Z-up
-    assert m.pose.shape == (F, 24, 3) and not m.pose[:, 22:].any()
+    # the whole SMPL+H pose is kept (52 joints), as AMASS stores it
+    assert m.layout == "smplh" and m.family.name == "smplh" and m.pose.shape == (F, 52, 3)
+    np.testing.assert_array_equal(m.poses, np.load(p)["poses"])
     p2 = tmp_path / "old.npz"
     np.savez(p2, poses=np.zeros((F, 72)), trans=np.zeros((F, 3)), mocap_framerate=np.array(30.0))
     assert load_npz(p2).fps == 30.0

@@ -105,6 +105,10 @@ def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
         from smplmocap.smpl_motion import load_npz
 
         smpl = load_npz(src)
+        if smpl.family.name != model.family:
+            log.warning("%s: a %s motion on a %s body: only the joints both have are played",
+                        src, smpl.family.label, model.family)  # fmt: skip
+            smpl = smpl.as_family(model.family)
         return smpl if args.fps is None else replace(smpl, fps=float(args.fps))
     from smplmocap.bvh import is_bvh
 
