@@ -16,7 +16,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import SmplmocapError
-from .limits import MAX_FRAMES
 
 log = logging.getLogger(__name__)
 
@@ -143,49 +142,6 @@ def select_motion(motion: Any, spec: str | slice | None) -> tuple[Any, NDArray[n
     return replace(
         motion, pose=np.asarray(motion.pose)[idx], trans=np.asarray(motion.trans)[idx]
     ), idx
-
-
-def resample_motion(motion: Any, fps: float) -> Any:
-    """The motion resampled to ``fps`` (slerp of every joint rotation, linear root translation).
-
-    Output frame k is at time k / fps, k = 0 .. floor(duration_between_first_and_last * fps).
-    Returns the same motion when ``fps`` equals ``motion.fps``.
-    """
-    from scipy.spatial.transform import Rotation, Slerp
-
-    fps = float(fps)
-    if not (fps > 0 and math.isfinite(fps)):
-        raise ExportError(f"fps must be positive and finite, got {fps!r}")
-    src_fps = float(motion.fps)
-    if abs(fps - src_fps) < 1e-9:
-        return motion
-    pose = np.asarray(motion.pose, dtype=np.float64)  # (F, J, 3)
-    trans = np.asarray(motion.trans, dtype=np.float64)  # (F, 3)
-    f_in = pose.shape[0]
-    t_in = np.arange(f_in) / src_fps  # (F,)
-    n_out_f = np.floor(t_in[-1] * fps + 1e-9) + 1
-    if not n_out_f <= MAX_FRAMES:  # before allocating (23 GB for --out-fps 1e7)
-        raise ExportError(
-            f"resampling {f_in} frames at {src_fps:g} Hz to {fps:g} Hz gives {n_out_f:,.0f} "
-            f"frames, more than the {MAX_FRAMES:,} allowed"
-        )
-    n_out = int(n_out_f)
-    t_out = np.minimum(np.arange(n_out) / fps, t_in[-1])  # (F',)
-    if f_in == 1:
-        return replace(motion, fps=fps)
-    out = np.empty((n_out, pose.shape[1], 3))
-    for j in range(pose.shape[1]):  # loop over joints, batched over frames
-        out[:, j] = Slerp(t_in, Rotation.from_rotvec(pose[:, j]))(t_out).as_rotvec()
-    from .rotations import continuous_rotvecs
-
-    out = continuous_rotvecs(out)
-    trans_out = np.stack([np.interp(t_out, t_in, trans[:, c]) for c in range(3)], axis=-1)
-    return replace(
-        motion,
-        pose=out.astype(np.float32),
-        trans=trans_out.astype(np.float32),
-        fps=fps,
-    )
 
 
 @dataclass(frozen=True, repr=False)

@@ -224,24 +224,58 @@ class SMPLMotion:
         )
 
     # ------------------------------------------------------------------ files
-    def to_npz_dict(self) -> dict[str, np.ndarray]:
-        """The AMASS-style arrays written by :meth:`save` (in this motion's own up axis)."""
+    def to_npz_dict(self, layout: str | None = None) -> dict[str, np.ndarray]:
+        """The arrays :meth:`save` writes (in this motion's own up axis).
+
+        layout : "smpl", "smplh" (AMASS SMPL+H G) or "smplx" (AMASS SMPL-X G); default: this
+            motion's family. The pose is laid out for that family first (:meth:`as_family`).
+
+        - smpl: ``poses`` (F, 72) float32, ``trans`` (F, 3) float32, ``betas`` (B,) float32,
+          ``gender``, ``mocap_framerate``;
+        - smplh: ``poses`` (F, 156) float64, ``trans`` (F, 3) float64, ``betas`` (16,) float64,
+          ``dmpls`` (F, 8) zeros, ``gender``, ``mocap_framerate``;
+        - smplx: ``poses`` (F, 165) float64 and its parts ``root_orient`` (F, 3), ``pose_body``
+          (F, 63), ``pose_jaw`` (F, 3), ``pose_eye`` (F, 6), ``pose_hand`` (F, 90); ``trans``,
+          ``betas`` (B,), ``num_betas``, ``gender``, ``surface_model_type`` "smplx",
+          ``mocap_frame_rate``, ``mocap_time_length`` (seconds) and ``expression`` (F, E) when
+          the motion has one.
+
+        Every layout also keeps the provenance: ``up``, ``source_asf``, ``source_amc``,
+        ``model_name``, ``smplmocap_version``, ``rest_pelvis`` (3,) when known, and
+        ``capture_framerate`` when ``fps`` is a resampled rate (:attr:`capture_fps`).
+        Raises UsageError when the SMPL+H layout cannot hold the betas (more than 16 in use).
+        """
         from . import __version__
 
-        d: dict[str, np.ndarray] = {
-            "poses": self.poses.astype(np.float32),
-            "trans": self.trans.astype(np.float32),
-            "betas": self.betas.astype(np.float32),
-            "gender": np.array(self.gender),
-            "mocap_framerate": np.array(float(self.fps)),
-            "up": np.array(self.up),
-            "source_asf": np.array(self.source_asf or ""),
-            "source_amc": np.array(self.source_amc or ""),
-            "model_name": np.array(self.model_name or ""),
-            "smplmocap_version": np.array(__version__),
-        }
-        if self.rest_pelvis is not None:
-            d["rest_pelvis"] = self.rest_pelvis.astype(np.float32)
+        layout = self.family.name if layout is None else layout
+        m = self.as_family(layout)
+        if layout == "smpl":
+            d = {"poses": m.poses.astype(np.float32), "trans": m.trans.astype(np.float32),
+                 "betas": m.betas.astype(np.float32), "gender": np.array(m.gender),
+                 "mocap_framerate": np.array(float(m.fps))}  # fmt: skip
+        elif layout == "smplh":
+            f = m.num_frames
+            d = {"poses": m.poses.astype(np.float64), "trans": m.trans.astype(np.float64),
+                 "betas": _amass_betas(m.betas), "dmpls": np.zeros((f, 8)),
+                 "gender": np.array(m.gender), "mocap_framerate": np.array(float(m.fps))}  # fmt: skip
+        else:
+            d = {"poses": m.poses.astype(np.float64)}
+            for key, segments in _POSE_PART_SEGMENTS.items():
+                first, last = m.family.segment(segments[0]), m.family.segment(segments[-1])
+                d[key] = m.pose[:, first.start : last.stop].reshape(m.num_frames, -1).astype(np.float64)
+            d.update(trans=m.trans.astype(np.float64), betas=m.betas.astype(np.float64),
+                     num_betas=np.array(m.betas.size), gender=np.array(m.gender),
+                     surface_model_type=np.array("smplx"), mocap_frame_rate=np.array(float(m.fps)),
+                     mocap_time_length=np.array(m.duration))  # fmt: skip
+            if m.expression is not None:
+                d["expression"] = m.expression.astype(np.float64)
+        d.update(up=np.array(m.up), source_asf=np.array(m.source_asf or ""),
+                 source_amc=np.array(m.source_amc or ""), model_name=np.array(m.model_name or ""),
+                 smplmocap_version=np.array(__version__))  # fmt: skip
+        if m.rest_pelvis is not None:
+            d["rest_pelvis"] = m.rest_pelvis.astype(np.float32)
+        if m.capture_fps is not None:
+            d["capture_framerate"] = np.array(float(m.capture_fps))
         return d
 
     def save(
@@ -251,25 +285,46 @@ class SMPLMotion:
         up: str | None = None,
         overwrite: bool = False,
         model=None,
+        layout: str | None = None,
     ) -> Path:
         """Write an AMASS-style ``.npz`` atomically; returns the path.
 
-        Keys: ``poses`` (F, 72) float32, ``trans`` (F, 3) float32 metres, ``betas`` (B,),
-        ``gender``, ``mocap_framerate``, ``up``, ``source_asf``, ``source_amc``, ``model_name``,
-        ``smplmocap_version`` and ``rest_pelvis`` (3,) when known.
-        up : "y" (default: this motion's own axis) or "z" (AMASS), converted on the way out.
+        layout : "smpl", "smplh" or "smplx" (default: this motion's family); the keys of each
+            are listed in :meth:`to_npz_dict`.
+        up : "y" (default: this motion's own axis) or "z" (AMASS), converted on the way out
+            (``model`` gives the pelvis rest joint when ``rest_pelvis`` is unknown).
         Refuses to replace an existing file unless ``overwrite`` (:class:`OutputExistsError`).
         """
         motion = self.to_up(up, model=model) if up is not None else self
         p = Path(path)
         if p.suffix != ".npz":
             raise ValueError(f"{p}: SMPL motion files are .npz")
-        arrays = motion.to_npz_dict()
+        arrays = motion.to_npz_dict(layout)
         with atomic_path(p, overwrite=overwrite) as tmp, open(tmp, "wb") as fh:
             np.savez(fh, **arrays)  # type: ignore[arg-type]
             fsync_complete(fh, p)
-        log.info("wrote %s (%d frames, up=%s)", p, motion.num_frames, motion.up)
+        log.info("wrote %s (%d frames, up=%s, layout %s)", p, motion.num_frames, motion.up,
+                 layout or motion.family.name)  # fmt: skip
         return p
+
+
+_AMASS_NUM_BETAS = 16  # what AMASS's SMPL+H G files store
+
+
+def _amass_betas(betas: NDArray[np.float32]) -> NDArray[np.float64]:
+    """(16,) float64: ``betas`` padded with zeros (shape components not used) or cut, when the
+    ones cut are zero."""
+    from .errors import UsageError
+
+    n = _AMASS_NUM_BETAS
+    if betas[n:].any():
+        raise UsageError(
+            f"the motion uses {betas.size} shape components and the SMPL+H layout stores "
+            f"{n}: write it as smplx (which keeps them all), or fit the shape with {n} or fewer"
+        )
+    out = np.zeros(n)
+    out[: min(n, betas.size)] = betas[:n]
+    return out
 
 
 #: what load_npz reads: our own keys and those of AMASS's SMPL, SMPL+H G and SMPL-X G files

@@ -39,8 +39,16 @@ def _angle_between(a, b):
     )
 
 
+def _smpl_motion(frames):
+    """tiny_motion as the SMPLMotion resample_motion takes."""
+    from smplmocap.smpl_motion import SMPLMotion
+
+    m = tiny_motion(frames)
+    return SMPLMotion(pose=m.pose, trans=m.trans, betas=m.betas, fps=m.fps)
+
+
 def test_resample_down_hits_the_original_keys():
-    m = tiny_motion(13)
+    m = _smpl_motion(13)
     r = resample_motion(m, 60.0)
     assert r.fps == 60.0 and r.pose.shape == (7, 24, 3)
     assert _angle_between(r.pose, m.pose[::2]).max() < 1e-5
@@ -49,7 +57,7 @@ def test_resample_down_hits_the_original_keys():
 
 
 def test_resample_up_puts_midpoints_halfway():
-    m = tiny_motion(5)
+    m = _smpl_motion(5)
     r = resample_motion(m, 240.0)
     assert r.pose.shape[0] == 9
     mid, a, b = r.pose[1::2], m.pose[:-1], m.pose[1:]
@@ -61,4 +69,4 @@ def test_resample_up_puts_midpoints_halfway():
 
 def test_resample_rejects_bad_fps():
     with pytest.raises(ExportError, match="fps must be positive"):
-        resample_motion(tiny_motion(3), 0)
+        resample_motion(_smpl_motion(3), 0)

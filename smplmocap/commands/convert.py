@@ -3,7 +3,12 @@
 Single trial::
 
     smplmocap convert 07.asf 07_05.amc -o 07_05.npz [-m MODEL] [--fps HZ] [--up y|z]
-                      [--no-fit-shape] [--scale S] [--overwrite]
+                      [--layout smpl|smplh|smplx] [--out-fps HZ] [--no-fit-shape] [--scale S]
+                      [--overwrite]
+
+``--layout`` picks the file layout (default: the model's family): ``smpl`` (poses (F, 72)),
+``smplh`` (AMASS SMPL+H G) or ``smplx`` (AMASS SMPL-X G); the AMASS layouts are Z-up unless
+``--up y``. ``--out-fps`` resamples (slerp) before writing.
 
 Batch (CMU layout ``SS/SS.asf`` + ``SS/SS_TT.amc``, or any folder where one ASF sits beside its
 AMCs)::
@@ -35,6 +40,7 @@ from ..cli import (
     add_fps_argument,
     add_joint_map_argument,
     add_model_argument,
+    add_out_fps_argument,
     add_scale_argument,
     check_positive,
 )
@@ -43,6 +49,8 @@ from ..errors import RetargetError, UsageError
 log = logging.getLogger(__name__)
 
 _TMP_PATTERN = re.compile(r"^\..+\.part\.npz$")
+
+LAYOUTS = ("smpl", "smplh", "smplx")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,9 +67,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "-j", "--jobs", type=int, default=1, help="worker processes for --batch (default 1)"
     )
     add_fps_argument(parser)
+    add_out_fps_argument(parser)
     parser.add_argument(
-        "--up", choices=("y", "z"), default="y", help="up axis of the output (z = AMASS convention)"
-    )
+        "--up", choices=("y", "z"), default=None,
+        help="up axis of the output (default: y for --layout smpl, z for the AMASS layouts)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--layout", choices=LAYOUTS, default=None,
+        help="file layout: smpl = poses (F, 72); smplh = AMASS SMPL+H G; smplx = AMASS SMPL-X G "
+        "(default: the model's family)",
+    )  # fmt: skip
     parser.add_argument(
         "--no-fit-shape", dest="fit_shape", action="store_false", help="keep betas at zero"
     )
@@ -78,7 +93,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 class ConvertOptions:
     model: str | None = None
     fps: float | None = CMU_FPS  # None: the file's own rate (BVH), CMU's for AMC
-    up: str = "y"
+    up: str | None = None  # None: the layout's own (y for smpl, z for AMASS's smplh / smplx)
+    layout: str | None = None  # None: the model's family
+    out_fps: float | None = None  # None: the capture rate
     fit_shape: bool = True
     scale: float | None = None
     overwrite: bool = False
@@ -134,8 +151,32 @@ def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | Non
                          capture_up=options.capture_up)  # fmt: skip
     smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
                            joint_map_overrides=options.joint_map)  # fmt: skip
-    smpl.save(out_p, up=options.up, overwrite=options.overwrite)
+    if options.out_fps is not None:
+        from ..resample import resample_motion
+
+        smpl = resample_motion(smpl, options.out_fps)
+    layout, up = output_layout(options, model)
+    smpl.save(out_p, up=up, layout=layout, overwrite=options.overwrite)
     return smpl.num_frames
+
+
+def output_layout(options: ConvertOptions, model) -> tuple[str, str]:
+    """(layout, up axis) written: ``--layout`` or the model's family; ``--up`` or the layout's
+    convention (AMASS files are Z-up, smplmocap's SMPL files Y-up like SMPL itself)."""
+    layout = options.layout or model.family
+    return layout, options.up or ("y" if layout == "smpl" else "z")
+
+
+def _note_layout(options: ConvertOptions) -> None:
+    """Warn once when the layout is not the model's family: the betas belong to the model's
+    shape space, and joints the model lacks are written in the flat pose."""
+    model = _model(options.model)
+    layout, _ = output_layout(options, model)
+    if layout != model.family:
+        log.warning("writing the motion of a %s body as --layout %s: joints only one of them has "
+                    "are dropped or written flat (zero), and the betas are the %s body's (pose "
+                    "the file with that model, or convert with -m a %s model)", model.family,
+                    layout, model.family, layout)  # fmt: skip
 
 
 def _run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
@@ -380,10 +421,11 @@ def _tick(bar, res: TrialResult) -> None:
 
 
 def _options(args: argparse.Namespace) -> ConvertOptions:
-    check_positive(args, "scale", "fps")
+    check_positive(args, "scale", "fps", "out_fps")
     return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
                           scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map,
-                          capture_up=args.capture_up)  # fmt: skip
+                          capture_up=args.capture_up, layout=args.layout,
+                          out_fps=args.out_fps)  # fmt: skip
 
 
 def _cores() -> int:
@@ -409,8 +451,7 @@ def run(args: argparse.Namespace) -> int:
     if args.batch is not None:
         if args.asf or args.amc:
             raise UsageError("give either ASF AMC or --batch IN_DIR, not both")
-        if args.model is not None:
-            _model(args.model)  # a bad model is one error, not one per trial
+        _note_layout(options)  # and a bad model is one error, not one per trial
         t0 = time.perf_counter()
         results, skipped = run_batch(
             args.batch, args.output, options, jobs=_jobs(args.jobs), progress=args.progress
@@ -429,6 +470,9 @@ def run(args: argparse.Namespace) -> int:
     single_bvh = bool(args.asf) and not args.amc and is_bvh(args.asf)
     if not args.asf or not (args.amc or single_bvh):
         raise UsageError("need SUBJECT.asf MOTION.amc, or MOTION.bvh (or --batch IN_DIR)")
+    _note_layout(options)
     n = convert_trial(args.asf, args.amc, args.output, options)
-    print(f"smplmocap convert: wrote {args.output} ({n} frames, up={options.up})", file=sys.stderr)
+    layout, up = output_layout(options, _model(options.model))
+    print(f"smplmocap convert: wrote {args.output} ({n} frames, layout {layout}, up={up})",
+          file=sys.stderr)  # fmt: skip
     return 0

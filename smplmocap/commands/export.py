@@ -165,9 +165,9 @@ def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from smplmocap import export as ex
-    from smplmocap._export_util import resample_motion
     from smplmocap._io import check_can_write
     from smplmocap.pipeline import resolve_model
+    from smplmocap.resample import resample_motion
 
     check_positive(args, "fps", "out_fps")
     fmt = _infer_format(args)
