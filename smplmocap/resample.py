@@ -22,7 +22,9 @@ from .smpl_motion import SMPLMotion
 __all__ = ["resample_motion", "resample_times"]
 
 
-def resample_times(num_frames: int, src_fps: float, fps: float) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+def resample_times(
+    num_frames: int, src_fps: float, fps: float
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Where each output frame falls in the capture: (index, weight), both (F',).
 
     Output frame k is at time k / fps; it lies between capture frames ``index[k]`` and

@@ -86,7 +86,8 @@ class SMPLMotion:
     extra : free-form metadata (not saved).
     expression : (F, E) float32 SMPL-X expression coefficients, or None (neutral face).
     rest_pelvis : (3,) float32 metres or None: the pelvis rest joint J_0(betas) of the body the
-        betas were fitted with. Needed (only) to change the up axis, see :meth:`to_up`.
+        betas were fitted with. Needed (only) to change the up axis, see :meth:`to_up`. One for
+        the whole motion: SMPL-X's expressions move only the face, never the pelvis.
     layout : the file layout the motion was read from ("smpl", "smplh" = AMASS SMPL+H G,
         "smplx" = AMASS SMPL-X G), or None when it was not read from a file.
     capture_fps : frames per second of the capture when ``fps`` is a resampled rate, else None.
