@@ -14,6 +14,7 @@ pelvis rest joint of the body that the betas describe; :class:`SMPLMotion` carri
 from __future__ import annotations
 
 import logging
+import math
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -247,8 +248,11 @@ class SMPLMotion:
         Raises UsageError when the SMPL+H layout cannot hold the betas (more than 16 in use).
         """
         from . import __version__
+        from .families import FAMILIES
 
         layout = self.family.name if layout is None else layout
+        if layout not in FAMILIES:
+            raise ValueError(f"layout must be one of {', '.join(FAMILIES)}, got {layout!r}")
         m = self.as_family(layout)
         if layout == "smpl":
             d = {"poses": m.poses.astype(np.float32), "trans": m.trans.astype(np.float32),
@@ -508,11 +512,12 @@ def _betas(data: dict) -> NDArray[np.float32]:
     betas = betas.reshape(-1)
     if "num_betas" in data:
         v = data["num_betas"]
-        n = float(v.reshape(-1)[0]) if v.dtype.kind in "biuf" and v.size == 1 else -1.0
-        if not (n == int(n) and 0 <= n <= betas.size):
+        n = float(v.reshape(-1)[0]) if v.dtype.kind in "biuf" and v.size == 1 else math.nan
+        if not (0 <= n <= betas.size and n == int(n)):  # NaN fails the first test
+            what = f"{n:g}" if v.size == 1 and v.dtype.kind in "biuf" else f"{v.dtype} {v.shape}"
             raise ModelFormatError(
-                f"'num_betas' is {v.dtype} {v.shape}, expected one whole number at most the "
-                f"{betas.size} betas stored"
+                f"'num_betas' is {what}, expected one whole number at most the {betas.size} "
+                "betas stored"
             )
         betas = betas[: int(n)]
     return betas

@@ -291,6 +291,9 @@ def _forge(path, member, shape):
         ({"trans": np.zeros((6, 3))}, "'trans' has shape (6, 3), expected (5, 3)"),
         ({"num_betas": np.array(20)}, "'num_betas'"),
         ({"num_betas": np.array(2.5)}, "'num_betas'"),
+        ({"num_betas": np.array(np.nan)}, "'num_betas' is nan"),
+        ({"num_betas": np.array(np.inf)}, "'num_betas' is inf"),
+        ({"num_betas": np.array("16")}, "'num_betas' is <U2 ()"),
         ({"expression": np.zeros((6, 10))}, "'expression' has shape (6, 10)"),
         ({"expression": np.zeros((5, 10), dtype="U1")}, "'expression' holds"),
         ({"mocap_frame_rate": np.array(b"120")}, "'mocap_frame_rate'"),
@@ -384,12 +387,25 @@ def test_resampled_file_keeps_the_capture_rate(tmp_path):
         assert (back.fps, back.capture_fps, back.num_frames) == (30.0, 120.0, 4)
 
 
-def test_convert_out_fps_and_layout_on_the_bundled_trial(tmp_path, capsys):
+@pytest.mark.parametrize("family", ["smpl", "smplh", "smplx"])
+def test_convert_layout_follows_the_model_and_the_up_axis_the_layout(family):
+    from types import SimpleNamespace
+
+    from smplmocap.commands.convert import ConvertOptions, output_layout
+
+    model = SimpleNamespace(family=family)
+    assert output_layout(ConvertOptions(), model) == (family, "y" if family == "smpl" else "z")
+    assert output_layout(ConvertOptions(layout="smplh", up="y"), model) == ("smplh", "y")
+    assert output_layout(ConvertOptions(layout="smpl", up="z"), model) == ("smpl", "z")
+
+
+def test_convert_out_fps_and_layout_on_the_bundled_trial(tmp_path, capsys, caplog):
     asf, amc, n = trial_paths("07_05")
     full, low = tmp_path / "full.npz", tmp_path / "low.npz"
     assert main(["convert", str(asf), str(amc), "-o", str(full), "--layout", "smplx", "--up", "y"]) == 0
     assert main(["convert", str(asf), str(amc), "-o", str(low), "--layout", "smplx", "--out-fps", "30"]) == 0
     assert "layout smplx, up=z" in capsys.readouterr().err  # the AMASS layouts are Z-up by default
+    assert "the betas are the smpl body's" in caplog.text  # the stand-in is an SMPL body
     a, b = load_npz(full), load_npz(low, up="y")
     # 120 -> 30 Hz: every fourth capture frame exactly
     assert (b.num_frames, b.fps, b.capture_fps, a.capture_fps) == ((n - 1) // 4 + 1, 30.0, 120.0, None)
