@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
+from .families import BodyFamily, family_by_joints
 from .kinematics import chain_positions, compose_chain, relative_from_global
 from .mocap import offsets_from_positions
 from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
@@ -211,8 +212,17 @@ REST_LEAVES: tuple[str, ...] = ("head", "left_foot", "right_foot", "left_hand", 
 #: Largest |beta| the shape fit may use.
 BETA_LIMIT = 3.0
 
-#: Joints with several SMPL children: the child whose segment is "the" bone of the joint.
-_PRIMARY_CHILD = {"pelvis": "spine1", "spine3": "neck"}
+#: Joints with several children: the child whose segment is "the" bone of the joint (the
+#: SMPL+H / SMPL-X wrist: the middle finger's base, where SMPL's hand joint points).
+_PRIMARY_CHILD = {
+    "pelvis": "spine1",
+    "spine3": "neck",
+    "left_wrist": "left_middle1",
+    "right_wrist": "right_middle1",
+}
+
+#: how the imitator poses the fingers of SMPL+H and SMPL-X: the model's mean hand or flat
+HAND_POSES: tuple[str, ...] = ("mean", "flat")
 
 
 # --------------------------------------------------------------------------------------------
@@ -410,9 +420,14 @@ class Imitator:
         scale: float | None = None,
         hinge_frame: str = "axes",
         rest_is_t_pose: bool = True,
+        hands: str = "mean",
     ) -> None:
         self.skeleton = skeleton
         self.model = model
+        if hands not in HAND_POSES:
+            raise ValueError(f"hands must be 'mean' or 'flat', got {hands!r}")
+        self.hands = hands
+        #: the map as given (SMPL joint names), recorded in the result
         self.joint_map = dict(joint_map)
         self.hinges = dict(CMU_HINGES if hinges is None else hinges)
         self.aim = tuple(AIM_JOINTS if aim is None else aim)
@@ -431,19 +446,20 @@ class Imitator:
         #: SMPL joint -> the capture's flexion axis (rest frame), set from the motion
         #: (``hinge_frame="motion"``, in :meth:`retarget_fk`)
         self.capture_hinges: dict[str, NDArray[np.float64]] = {}
-        names = _model_joint_names(model)
+        #: the body's member of the SMPL family (its joints: 24, 52 or 55)
+        self.family = _model_family(model)
+        names = list(self.family.joint_names)
         self.joint_names = names
         self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
-        unknown = sorted(set(self.joint_map) - set(names))
-        if unknown:
-            raise RetargetError(
-                f"joint_map names SMPL joints that do not exist: {', '.join(unknown)}"
-            )
+        from .joint_map import for_family
+
+        #: the map onto this body's joints (SMPL+H / SMPL-X: without SMPL's two hand joints)
+        self.body_joint_map = for_family(self.joint_map, names)
         bone_names = [b.name for b in skeleton.bones]
-        missing = sorted({b for b in self.joint_map.values() if b not in bone_names})
+        missing = sorted({b for b in self.body_joint_map.values() if b not in bone_names})
         if missing:
             where = getattr(skeleton, "path", None) or getattr(skeleton, "name", "skeleton")
-            needed = ", ".join(f"{k}<-{v}" for k, v in self.joint_map.items() if v in missing)
+            needed = ", ".join(f"{k}<-{v}" for k, v in self.body_joint_map.items() if v in missing)
             raise RetargetError(
                 f"{where}: skeleton lacks bones the joint map needs: {', '.join(missing)} "
                 f"(for SMPL {needed}); its bones are {', '.join(bone_names[1:])}. Pass "
@@ -451,7 +467,7 @@ class Imitator:
                 f"this skeleton."
             )
         #: SMPL joint index -> ASF bone index, for mapped joints
-        self.bone_of = {names.index(k): bone_names.index(v) for k, v in self.joint_map.items()}
+        self.bone_of = {names.index(k): bone_names.index(v) for k, v in self.body_joint_map.items()}
         from .asf_amc import rest_positions
 
         # where each mapped SMPL joint sits on the capture: (bone index, fraction along it)
@@ -467,6 +483,9 @@ class Imitator:
         self._children = {
             k: [c for c in range(len(names)) if self.parents[c] == k] for k in range(len(names))
         }
+        #: joint -> the child its bone points at, or None for a leaf of the body (the SMPL-X
+        #: head is one: its jaw and eyes are no bone of the capture's)
+        self._bone_child = {k: _bone_child(names, self._children[k], k) for k in range(len(names))}
 
     def points(self, ends: NDArray[np.float64]) -> NDArray[np.float64]:
         """(..., 24, 3) capture position of every mapped SMPL joint from bone far ends (..., B, 3).
@@ -538,16 +557,8 @@ class Imitator:
         J = np.asarray(self.model.rest_joints(b), np.float64)
         dirs = np.zeros((len(names), 3))
         for k in range(len(names)):
-            kids = self._children[k]
-            if kids:
-                c = (
-                    names.index(_PRIMARY_CHILD[names[k]])
-                    if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names
-                    else kids[0]
-                )
-                dirs[k] = J[c] - J[k]
-            else:
-                dirs[k] = J[k] - J[self.parents[k]]
+            c = self._bone_child[k]
+            dirs[k] = J[c] - J[k] if c is not None else J[k] - J[self.parents[k]]
         return dirs
 
     def align_rotmats(self, betas: ArrayLike | None = None) -> NDArray[np.float64]:
@@ -574,7 +585,7 @@ class Imitator:
             A[0] = self._body_alignment(beta)
         for k, b in sorted(self.bone_of.items()):
             bone = bones[b]
-            if b == 0 or bone.length <= 0 or not self._children[k] or names[k] in self.orient:
+            if b == 0 or bone.length <= 0 or self._bone_child[k] is None or names[k] in self.orient:
                 # the root, and leaves (toes, head, hands: no SMPL child to point at): both rest
                 # poses share the world frame (facing +z, palms down), so orientation carries over
                 continue
@@ -709,8 +720,9 @@ class Imitator:
                 glob[:, 0] = np.eye(3)
             else:
                 glob[:, k] = glob[:, self.parents[k]]  # unmapped: no relative rotation
-        rel = relative_from_global(glob, self.parents)  # (F, 24, 3, 3) R_k = G_parent^T G_k
-        rotvecs = continuous_rotvecs_from_rotmats(rel)  # (F, 24, 3)
+        rel = relative_from_global(glob, self.parents)  # (F, J, 3, 3) R_k = G_parent^T G_k
+        rotvecs = continuous_rotvecs_from_rotmats(rel)  # (F, J, 3)
+        self._pose_hands(rotvecs)
 
         J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
         offsets = offsets_from_positions(J, self.parents)  # (24, 3)
@@ -731,8 +743,32 @@ class Imitator:
             source_amc=source_amc,
             model_name=_model_name(m),
             rest_pelvis=J[0].astype(np.float32),
-            extra={"root_offset": offset, "joint_map": dict(self.joint_map)},
+            extra={"root_offset": offset, "joint_map": dict(self.joint_map), "hands": self.hands},
         )
+
+    def hand_pose(self) -> NDArray[np.float64] | None:
+        """(30, 3) the finger joints' axis-angle (left hand's 15, then the right's) as
+        :attr:`hands` asks: the model's mean hand (``"mean"``, as AMASS SMPL+H stores hands:
+        full axis-angle with the mean added) or zeros (``"flat"``); None for SMPL (no fingers).
+        A model file without a mean hand gets the flat hand, with a warning."""
+        if self.family.name == "smpl":
+            return None
+        out = np.zeros((30, 3))
+        mean = getattr(self.model, "hand_mean", None)
+        if self.hands == "mean" and mean is None:
+            log.warning("%s holds no mean hand pose (hands_meanl/r): the hands are flat",
+                        _model_name(self.model))  # fmt: skip
+        elif self.hands == "mean":
+            out[:] = np.concatenate([np.reshape(m, (15, 3)) for m in mean])
+        return out
+
+    def _pose_hands(self, rotvecs: NDArray[np.float64]) -> None:
+        """Write :meth:`hand_pose` into the finger joints of ``rotvecs`` (F, J, 3), in place."""
+        hands = self.hand_pose()
+        if hands is None:
+            return
+        for side, part in zip(("left_hand", "right_hand"), (hands[:15], hands[15:]), strict=True):
+            rotvecs[:, self.family.segment(side)] = part
 
     def _root_offset(
         self, fk, glob_root: NDArray[np.float64], rel_joints: NDArray[np.float64]
@@ -761,7 +797,7 @@ class Imitator:
     def __repr__(self) -> str:
         return (
             f"Imitator(skeleton={getattr(self.skeleton, 'name', '?')}, model={_model_name(self.model)}, "
-            f"mapped={len(self.bone_of)}/24)"
+            f"mapped={len(self.bone_of)}/{len(self.joint_names)})"
         )
 
 
@@ -818,11 +854,26 @@ def capture_hinge_axes(
     return out
 
 
-def _model_joint_names(model) -> list[str]:
+def _model_family(model) -> BodyFamily:
+    """The body's :class:`~smplmocap.families.BodyFamily`, from its joint count."""
     n = len(np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT)))
-    if n != len(SMPL_NAMES):
-        raise RetargetError(f"the body model has {n} joints; the imitator needs SMPL's 24")
-    return list(SMPL_NAMES)
+    family = family_by_joints(n)
+    if family is None:
+        raise RetargetError(
+            f"the body model has {n} joints; the imitator drives SMPL (24), SMPL+H (52) or "
+            "SMPL-X (55)"
+        )
+    return family
+
+
+def _bone_child(names: Sequence[str], kids: Sequence[int], k: int) -> int | None:
+    """The child joint ``k``'s bone points at (:data:`_PRIMARY_CHILD`, else its first child of
+    SMPL's body tree), or None: a leaf of the body (toes, SMPL's hands, the SMPL-X head)."""
+    primary = _PRIMARY_CHILD.get(names[k])
+    if primary is not None and primary in names:
+        return names.index(primary)
+    body = [c for c in kids if names[c] in SMPL_NAMES]
+    return body[0] if body else None
 
 
 def _model_name(model) -> str:
@@ -1003,14 +1054,9 @@ def fidelity(
     limb_dirs, all_dirs, all_pos = [], [], []
     for k, b in im.bone_of.items():
         bone = skeleton.bones[b]
-        kids = im._children[k]
+        c = im._bone_child[k]
         dir_err = np.full(pose.shape[0], np.nan)
-        if kids and b != 0 and bone.length > 0:
-            c = (
-                names.index(_PRIMARY_CHILD[names[k]])
-                if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names
-                else kids[0]
-            )
+        if c is not None and b != 0 and bone.length > 0:
             smpl_dir = joints[:, c] - joints[:, k]  # (F, 3)
             asf_dir = W[:, b] @ np.asarray(bone.direction, np.float64)  # (F, 3)
             dir_err = _angles_deg(smpl_dir, asf_dir)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import json
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,6 +44,7 @@ __all__ = [
     "REQUIRED",
     "JointMapping",
     "auto_joint_map",
+    "for_family",
     "load_joint_map_file",
     "normalise_name",
 ]
@@ -488,3 +489,20 @@ def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:
     if unknown:
         raise RetargetError(f"{path}: unknown SMPL joints {', '.join(unknown)}")
     return data
+
+
+def for_family(joint_map: Mapping[str, str], joint_names: Sequence[str]) -> dict[str, str]:
+    """``joint_map`` (SMPL joint names) onto a body of the SMPL family with ``joint_names``.
+
+    The 22 body joints have the same names in SMPL, SMPL+H and SMPL-X, so they carry over by
+    name; SMPL's ``left_hand`` / ``right_hand`` drop on SMPL+H and SMPL-X, whose hands are
+    finger chains the imitator poses itself. Raises :class:`RetargetError` for a name that is
+    no joint of SMPL's nor of the body's.
+    """
+    from .smpl_model import SMPL_JOINT_NAMES
+
+    names = set(joint_names)
+    unknown = sorted(set(joint_map) - names - set(SMPL_JOINT_NAMES))
+    if unknown:
+        raise RetargetError(f"joint_map names SMPL joints that do not exist: {', '.join(unknown)}")
+    return {k: v for k, v in joint_map.items() if k in names}

@@ -563,7 +563,7 @@ def model_arrays(
     d: dict[str, Any],
     *,
     path: str | None = None,
-    num_betas: int = 10,
+    num_betas: int | None = 10,
     num_expression: int = 10,
     accept: tuple[str, ...] = ("smpl",),
 ) -> dict[str, Any]:
@@ -603,6 +603,8 @@ def model_arrays(
             raise ModelFormatError(f"{src}: asked for {num_expression} expression components but "
                                    f"the file has {expr.shape[2]}")  # fmt: skip
         expr = expr[:, :, :num_expression]
+    if num_betas is None:  # the file's own shape space (SMPL: the customary first 10)
+        num_betas = min(10, sd.shape[2]) if family.name == "smpl" else sd.shape[2]
     if num_betas < 0 or sd.shape[2] < num_betas:
         raise ModelFormatError(
             f"{src}: asked for num_betas={num_betas} but the file has {sd.shape[2]} shape components"

@@ -41,11 +41,13 @@ PathLike = str | os.PathLike[str]
 
 
 def resolve_model(model: Any = None) -> Any:
-    """``None`` -> the bundled stand-in body; a path -> ``SMPLModel.load(path)``; a model -> itself."""
+    """``None`` -> the bundled stand-in body; a path -> the model in it (SMPL, SMPL+H or SMPL-X)
+    with the file's own shape space (every shape component of an SMPL+H or SMPL-X file: AMASS's
+    16, SMPL-X's 10 or 300; SMPL's first 10); a model -> itself."""
     if model is None or isinstance(model, (str, os.PathLike)):
         from .smpl_model import SMPLModel
 
-        return SMPLModel.load(model)
+        return SMPLModel.load(model, num_betas=None)
     return model
 
 
@@ -208,10 +210,14 @@ def retarget_motion(
     scale: float | None = None,
     fit_shape: bool = True,
     fk: Any = None,
+    hands: str = "mean",
     **imitator_options: Any,
 ) -> Any:
     """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
 
+    The pose has the body's joints: 24 (SMPL), 52 (SMPL+H) or 55 (SMPL-X); the 22 body joints
+    follow the capture, the fingers of SMPL+H and SMPL-X take ``hands`` (``"mean"``: the
+    model's mean hand, ``"flat"``: zero), jaw and eyes stay neutral.
     model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
     imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
@@ -241,7 +247,9 @@ def retarget_motion(
             imitator_options.setdefault("orient", tuple(jm))
             imitator_options.setdefault("aim", ())
             imitator_options.setdefault("inherit", ())
-    imitator = Imitator(motion.skeleton, resolve_model(model), scale=scale, **imitator_options)
+    imitator = Imitator(
+        motion.skeleton, resolve_model(model), scale=scale, hands=hands, **imitator_options
+    )
     return imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
 
 
@@ -291,6 +299,7 @@ def load_trial(
     fit_shape: bool = True,
     joint_map: Any = None,
     capture_up: str | None = None,
+    hands: str = "mean",
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
@@ -299,6 +308,8 @@ def load_trial(
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none; a BVH's own rate).
     joint_map : overrides of the automatic joint map (mapping or JSON path), see
     :func:`choose_joint_map`. ``asf`` may be a BVH file (then ``amc`` is None).
+    hands : the fingers of an SMPL+H or SMPL-X body, ``"mean"`` or ``"flat"`` (see
+    :func:`retarget_motion`).
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why.
     """
@@ -316,9 +327,8 @@ def load_trial(
     message = None
     smpl = None
     try:
-        smpl = retarget_motion(
-            motion, model, scale=scale, fit_shape=fit_shape, fk=fk, joint_map_overrides=joint_map
-        )
+        smpl = retarget_motion(motion, model, scale=scale, fit_shape=fit_shape, fk=fk,
+                               joint_map_overrides=joint_map, hands=hands)  # fmt: skip
     except RetargetError as exc:
         message = f"no body: {exc}"
         log.info("%s", message)  # the caller shows it (HUD, command-line warning)

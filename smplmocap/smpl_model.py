@@ -348,7 +348,7 @@ class SMPLModel:
         cls,
         path: str | os.PathLike[str] | None = None,
         *,
-        num_betas: int = 10,
+        num_betas: int | None = 10,
         num_expression: int = 10,
         dtype: Any = np.float32,
         families: tuple[str, ...] = ALL_FAMILIES,
@@ -363,6 +363,8 @@ class SMPLModel:
 
         path : None for the bundled stand-in body (not SMPL).
         num_betas : how many shape components to keep (the first ones; files hold 10, 300 or 16).
+            None: the file's own shape space (every component of an SMPL+H or SMPL-X file;
+            SMPL's first 10).
         num_expression : SMPL-X expression components to keep (the first ones; ignored otherwise).
         dtype : float32 (default) or float64 arrays.
         families : the members the caller drives, of "smpl", "smplh", "smplx" (default all); a
@@ -392,7 +394,7 @@ class SMPLModel:
         d: dict[str, Any],
         *,
         path: str | None = None,
-        num_betas: int = 10,
+        num_betas: int | None = 10,
         num_expression: int = 10,
         dtype: Any = np.float32,
         standin_default: bool = False,
