@@ -115,6 +115,14 @@ def add_model_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_hands_argument(parser: argparse.ArgumentParser) -> None:
+    """``--hands mean|flat``: the fingers of an SMPL+H or SMPL-X body (SMPL has none to pose)."""
+    parser.add_argument(
+        "--hands", choices=("mean", "flat"), default="mean",
+        help="fingers of an SMPL+H / SMPL-X body: the model's mean hand pose (default) or flat",
+    )  # fmt: skip
+
+
 def check_positive(args: argparse.Namespace, *names: str) -> None:
     """Raise UsageError unless each option in ``names`` (dest names) is None or a finite positive
     number; the frame rates ``fps`` and ``out_fps`` must also be at most

@@ -235,21 +235,24 @@ def retarget_motion(
 
             imitator_options["joint_map"] = jm
             imitator_options.setdefault("joint_positions", joint_positions(motion.skeleton, jm))
+    body = resolve_model(model)
     if getattr(motion, "bvh", None) is not None:
-        # a BVH joint has no axes: its flexion axes are measured from the motion, except on
-        # SMPL's own skeleton (this package's export), whose rest frame is SMPL's
+        # a BVH joint has no axes: its flexion axes are measured from the motion, except on a
+        # skeleton of the SMPL family (this package's export), whose rest frame is SMPL's
         jm = imitator_options.get("joint_map") or {}
-        own = bool(jm) and all(k == v for k, v in jm.items())
-        imitator_options.setdefault("hinge_frame", "world" if own else "motion")
+        smpl_named = bool(jm) and all(k == v for k, v in jm.items())
+        imitator_options.setdefault("hinge_frame", "world" if smpl_named else "motion")
         imitator_options.setdefault("rest_is_t_pose", motion.bvh_orientation.t_pose)
-        if own:  # the rotations are SMPL's already: no alignment whatever the fitted shape
+        if smpl_named:  # each joint sits where its BVH joint is
             imitator_options["joint_positions"] = {k: (v, 0.0) for k, v in jm.items()}
+        bones = {b.name for b in motion.skeleton.bones}
+        if smpl_named and set(getattr(body, "joint_names", jm)) <= bones:
+            # this body's own skeleton: the rotations are the body's already, no alignment
+            # whatever the fitted shape (another member's rest differs: aligned as usual)
             imitator_options.setdefault("orient", tuple(jm))
             imitator_options.setdefault("aim", ())
             imitator_options.setdefault("inherit", ())
-    imitator = Imitator(
-        motion.skeleton, resolve_model(model), scale=scale, hands=hands, **imitator_options
-    )
+    imitator = Imitator(motion.skeleton, body, scale=scale, hands=hands, **imitator_options)
     return imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
 
 

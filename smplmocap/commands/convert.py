@@ -33,6 +33,7 @@ from ..asf_amc import CMU_FPS
 from ..cli import (
     add_capture_up_argument,
     add_fps_argument,
+    add_hands_argument,
     add_joint_map_argument,
     add_model_argument,
     add_scale_argument,
@@ -52,6 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "-o", "--output", required=True, help="output .npz (with --batch: output folder)"
     )
     add_model_argument(parser)
+    add_hands_argument(parser)
     parser.add_argument(
         "--batch", metavar="IN_DIR", default=None, help="convert every AMC and BVH under IN_DIR"
     )
@@ -84,6 +86,7 @@ class ConvertOptions:
     overwrite: bool = False
     joint_map: str | None = None
     capture_up: str | None = None
+    hands: str = "mean"
 
 
 @dataclass(frozen=True)
@@ -133,7 +136,7 @@ def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | Non
     motion = read_motion(asf, amc, scale=options.scale, fps=options.fps,
                          capture_up=options.capture_up)  # fmt: skip
     smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
-                           joint_map_overrides=options.joint_map)  # fmt: skip
+                           joint_map_overrides=options.joint_map, hands=options.hands)  # fmt: skip
     smpl.save(out_p, up=options.up, overwrite=options.overwrite)
     return smpl.num_frames
 
@@ -383,7 +386,7 @@ def _options(args: argparse.Namespace) -> ConvertOptions:
     check_positive(args, "scale", "fps")
     return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
                           scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map,
-                          capture_up=args.capture_up)  # fmt: skip
+                          capture_up=args.capture_up, hands=args.hands)  # fmt: skip
 
 
 def _cores() -> int:

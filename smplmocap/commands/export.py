@@ -20,6 +20,7 @@ from .._optional import require
 from ..cli import (
     add_capture_up_argument,
     add_fps_argument,
+    add_hands_argument,
     add_joint_map_argument,
     add_model_argument,
     add_out_fps_argument,
@@ -37,6 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("amc", nargs="?", help="motion (.amc); not used with an .npz input")
     add_model_argument(parser)
+    add_hands_argument(parser)
     parser.add_argument(
         "-o", "--output", required=True,
         help="OUT.glb, OUT.bvh, OUT.npz, or a folder OUT_DIR/ for one mesh file per frame",
@@ -119,7 +121,7 @@ def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
     motion = read_motion(src, args.amc, fps=args.fps, capture_up=args.capture_up)
     stages.update(1)
     stages.set_description("retarget")
-    smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map)
+    smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map, hands=args.hands)
     stages.update(1)
     stages.close()
     return smpl

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from .._media import MIN_FPS
 from .._optional import optional, require
-from ..cli import add_fps_argument, add_out_fps_argument, check_positive
+from ..cli import add_fps_argument, add_hands_argument, add_out_fps_argument, check_positive
 from ..errors import OutputExistsError, SmplmocapError, UsageError
 
 log = logging.getLogger(__name__)
@@ -44,6 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh")
     parser.add_argument("amc", nargs="?", help="AMC motion file (none for a .bvh)")
     parser.add_argument("-m", "--model", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
+    add_hands_argument(parser)
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip
     parser.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
@@ -101,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     if args.amc is None and not is_bvh(args.asf):
         raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh file")
     trial = load_trial(args.asf, args.amc, args.model, fps=args.fps,
-                       joint_map=getattr(args, "joint_map", None))  # fmt: skip
+                       joint_map=getattr(args, "joint_map", None), hands=args.hands)  # fmt: skip
     seq = MotionSequence.from_trial(trial)
     skeleton = bool(args.skeleton)
     if trial.message:

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..cli import add_fps_argument, check_positive
+from ..cli import add_fps_argument, add_hands_argument, check_positive
 from ..controls import HELP_LINES, SPEEDS
 from ..errors import SmplmocapError
 
@@ -46,6 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-m", "--model", dest="model_option", metavar="MODEL",
                         help="SMPL model .pkl/.npz, as in convert/render/export (same as the MODEL positional)")  # fmt: skip
+    add_hands_argument(parser)
     add_fps_argument(parser)
     parser.add_argument("--speed", type=_speed, default=1.0,
                         help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     model = _model(args.model, args.model_option)
     trial = load_trial(args.asf, args.amc, model, fps=args.fps,
-                       joint_map=getattr(args, "joint_map", None))  # fmt: skip
+                       joint_map=getattr(args, "joint_map", None), hands=args.hands)  # fmt: skip
     if trial.message:
         _status(f"smplmocap view: {trial.message}")
     seq = MotionSequence.from_trial(trial)
