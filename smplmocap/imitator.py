@@ -52,7 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
-from .families import BodyFamily, family_by_joints
+from .families import NUM_BODY_JOINTS, BodyFamily, family_by_joints
 from .kinematics import chain_positions, compose_chain, relative_from_global
 from .mocap import offsets_from_positions
 from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
@@ -327,7 +327,8 @@ def fit_betas(
     segments : (i, j) joint index pairs; targets : (S,) metres; weights : (S,) or None.
     Minimises sum_s w_s (|J_i(b) - J_j(b)| - L_s)^2 + reg |b|^2 subject to |b_m| <= limit, by
     Gauss-Newton on the lengths (each step a ridge least squares; if a bound is hit, the exact
-    bounded solution by scipy lsq_linear, method "bvls").
+    bounded solution by scipy lsq_linear, method "bvls"; with more betas than segments, as
+    SMPL-X's 300, both in the segments' space: :func:`bounded_ridge`).
     Returns (B,) float64.
     """
     from scipy.optimize import lsq_linear  # type: ignore[import-untyped]
@@ -348,15 +349,76 @@ def fit_betas(
         # |d(b)| ~ u . (dJ0 + dS b): linear in b
         A = np.einsum("si,sib->sb", u, dS) * w[:, None]  # (S, B)
         y = (L - np.einsum("si,si->s", u, dJ0)) * w  # (S,)
-        M, rhs = np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)])
-        x = np.linalg.lstsq(M, rhs, rcond=None)[0]  # unconstrained ridge solution
-        if np.abs(x).max() > limit:  # bounds active: exact bounded least squares
-            x = lsq_linear(M, rhs, bounds=(-limit, limit), method="bvls").x
+        if B > len(L):  # wide (SMPL-X's 300 betas): solved in the segments' space
+            x = bounded_ridge(A, y, reg, limit, x0=beta)  # from the last step's bounds
+        else:
+            M, rhs = np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)])
+            x = np.linalg.lstsq(M, rhs, rcond=None)[0]  # unconstrained ridge solution
+            if np.abs(x).max() > limit:  # bounds active: exact bounded least squares
+                x = lsq_linear(M, rhs, bounds=(-limit, limit), method="bvls").x
         step = x - beta
         beta = x
         if np.max(np.abs(step)) < 1e-6:
             break
     return beta
+
+
+def _ridge(A: NDArray[np.float64], y: NDArray[np.float64], reg: float) -> NDArray[np.float64]:
+    """argmin |A x - y|^2 + reg |x|^2 for a wide A (S, B), S <= B: ``A^T (A A^T + reg I)^-1 y``."""
+    return A.T @ np.linalg.solve(A @ A.T + reg * np.eye(A.shape[0]), y)
+
+
+def bounded_ridge(
+    A: ArrayLike,
+    y: ArrayLike,
+    reg: float,
+    limit: float,
+    *,
+    x0: ArrayLike | None = None,
+    max_steps: int | None = None,
+) -> NDArray[np.float64]:
+    """argmin |A x - y|^2 + reg |x|^2 subject to |x_m| <= limit, exactly, for a wide A (S, B).
+
+    An active-set method (the bounded variant of Lawson and Hanson's, as BVLS): from x = 0
+    (or ``x0``, clipped, its entries at a bound fixed there: a warm start), solve for the free variables with the bound ones fixed, step towards that solution as far
+    as the bounds allow and fix the variable that reaches one; when the free solution is
+    feasible, free the bound variable whose gradient points most inwards, until none does
+    (the KKT conditions). Each solve works in the S-dimensional space of the rows
+    (:func:`_ridge`), so 300 betas and 20 segments cost 20 x 20 systems, not 320 x 300 ones.
+    Falls back to scipy's ``lsq_linear(method="bvls")`` after ``max_steps`` (default 4 B)
+    steps. Returns (B,) float64.
+    """
+    A = np.asarray(A, np.float64)
+    y = np.asarray(y, np.float64)
+    B = A.shape[1]
+    x = np.zeros(B) if x0 is None else np.clip(np.asarray(x0, np.float64), -limit, limit)
+    free = np.abs(x) < limit
+    tol = 1e-12 * max(1.0, float(np.abs(A).max()) ** 2 * limit)
+    for _ in range(max_steps or 4 * B):
+        z = x.copy()
+        if free.any():
+            z[free] = _ridge(A[:, free], y - A[:, ~free] @ x[~free], reg)
+        over = free & (np.abs(z) > limit)
+        if over.any():  # step towards z as far as the bounds allow, fix who gets there first
+            idx = np.flatnonzero(over)
+            bound = np.sign(z[idx]) * limit
+            t = (bound - x[idx]) / (z[idx] - x[idx])
+            k = int(np.argmin(t))
+            x[free] += t[k] * (z[free] - x[free])
+            x[idx[k]] = bound[k]
+            free[idx[k]] = False
+            continue
+        x = z
+        grad = A.T @ (A @ x - y) + reg * x  # half the gradient
+        push = np.where(free, 0.0, grad * np.sign(x))  # > 0: the bound holds x away from inside
+        k = int(np.argmax(push))
+        if push[k] <= tol:
+            return x
+        free[k] = True
+    from scipy.optimize import lsq_linear  # type: ignore[import-untyped]
+
+    M = np.vstack([A, np.sqrt(reg) * np.eye(B)])
+    return lsq_linear(M, np.concatenate([y, np.zeros(B)]), bounds=(-limit, limit), method="bvls").x
 
 
 # --------------------------------------------------------------------------------------------
@@ -711,22 +773,27 @@ class Imitator:
         nj = len(self.joint_names)
         if self.hinge_frame == "motion":
             self.capture_hinges = capture_hinge_axes(self, W)
-        A = self.align_rotmats(beta)  # (24, 3, 3)
-        glob = np.empty((F, nj, 3, 3))  # (F, 24, 3, 3) G_k
-        for k in range(nj):
+        A = self.align_rotmats(beta)  # (J, 3, 3)
+        # the capture drives SMPL's 24 joints, or the 22 body joints of SMPL+H / SMPL-X (their
+        # 0..21 are a tree of their own): fingers, jaw and eyes turn only as posed below
+        nd = nj if self.family.name == "smpl" else NUM_BODY_JOINTS
+        parents = self.parents[:nd]
+        glob = np.empty((F, nd, 3, 3))  # (F, nd, 3, 3) G_k
+        for k in range(nd):
             if k in self.bone_of:
                 glob[:, k] = W[:, self.bone_of[k]] @ A[k]  # (F, 3, 3)  W_b align_R
             elif k == 0:
                 glob[:, 0] = np.eye(3)
             else:
                 glob[:, k] = glob[:, self.parents[k]]  # unmapped: no relative rotation
-        rel = relative_from_global(glob, self.parents)  # (F, J, 3, 3) R_k = G_parent^T G_k
-        rotvecs = continuous_rotvecs_from_rotmats(rel)  # (F, J, 3)
+        rel = relative_from_global(glob, parents)  # (F, nd, 3, 3) R_k = G_parent^T G_k
+        rotvecs = np.zeros((F, nj, 3))  # (F, J, 3): jaw and eyes neutral
+        rotvecs[:, :nd] = continuous_rotvecs_from_rotmats(rel)
         self._pose_hands(rotvecs)
 
-        J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
-        offsets = offsets_from_positions(J, self.parents)  # (24, 3)
-        rel_joints = chain_positions(glob, offsets, self.parents) - J[0]  # (F, 24, 3) pelvis at 0
+        J = np.asarray(self.model.rest_joints(beta), np.float64)[:nd]  # (nd, 3)
+        offsets = offsets_from_positions(J, parents)  # (nd, 3)
+        rel_joints = chain_positions(glob, offsets, parents) - J[0]  # (F, nd, 3) pelvis at 0
         root_pos = np.asarray(fk.positions, np.float64)[:, 0]  # (F, 3)
         offset = self._root_offset(fk, glob[:, 0], rel_joints)  # (3,) in the root's frame
         pelvis = root_pos + glob[:, 0] @ offset  # (F, 3)

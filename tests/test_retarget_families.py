@@ -545,3 +545,31 @@ def test_family_files_retarget_without_chumpy(tmp_path):
         got = info[path]
         assert (got["family"], got["shape"][1:], got["betas"]) == (family, [joints, 3], betas), path
         assert got["limb"] <= 2.0 and got["flips"] == 0 and got["hands"] < 1e-6, path
+
+
+def test_bounded_ridge_equals_scipys_bvls():
+    """The wide-problem solver of the SMPL-X shape fit against scipy's own bounded least squares,
+    with no bound, some and nearly all of them active, cold and warm started."""
+    from scipy.optimize import lsq_linear
+
+    from smplmocap.imitator import bounded_ridge
+
+    rng = np.random.default_rng(1313)
+    active = set()
+    for case in range(40):
+        S, B = int(rng.integers(3, 24)), int(rng.integers(25, 301))
+        A = rng.normal(size=(S, B)) * 10.0 ** rng.uniform(-5, 0)
+        y = rng.normal(size=S) * 10.0 ** rng.uniform(-3, 0)
+        reg, limit = 10.0 ** rng.uniform(-7, -2), 3.0
+        M, rhs = np.vstack([A, np.sqrt(reg) * np.eye(B)]), np.concatenate([y, np.zeros(B)])
+        ref = lsq_linear(M, rhs, bounds=(-limit, limit), method="bvls").x
+        x0 = rng.uniform(-2 * limit, 2 * limit, B) if case % 2 else None
+        x = bounded_ridge(A, y, reg, limit, x0=x0)
+
+        assert np.abs(x).max() <= limit
+        cost = [float(np.sum((A @ v - y) ** 2) + reg * np.sum(v * v)) for v in (x, ref)]
+        assert cost[0] <= cost[1] * (1 + 1e-9), case
+        np.testing.assert_allclose(x, ref, atol=1e-6 * limit)
+        n = int(np.sum(np.abs(ref) >= limit - 1e-9))
+        active.add("none" if n == 0 else "most" if n > B // 2 else "some")
+    assert active == {"none", "some", "most"}
