@@ -75,24 +75,25 @@ def median_time(fn, runs: int) -> float:
 # --------------------------------------------------------------------------------------------
 
 
-def retarget_per_frame(im: Imitator, motion, betas, root_offset) -> SMPLMotion:
+def retarget_per_frame(im: Imitator, motion, betas, root_offset, rest_joints=None) -> SMPLMotion:
     """The retarget one frame at a time: FK of that frame, G_k = W_b A_k per joint, relative
-    rotations and axis-angle per frame, the 2 pi k equivalent nearest the previous frame."""
+    rotations and axis-angle per frame, the 2 pi k equivalent nearest the previous frame.
+    rest_joints : (J, 3) the body's rest joints for ``betas`` (default: the imitator's model's)."""
     sk = im.skeleton
     A = im.align_rotmats(betas)
-    J = np.asarray(im.model.rest_joints(betas), np.float64)
-    F = motion.num_frames
-    pose = np.zeros((F, 24, 3))
+    J = np.asarray(im.model.rest_joints(betas) if rest_joints is None else rest_joints, np.float64)
+    F, nj = motion.num_frames, len(im.joint_names)
+    pose = np.zeros((F, nj, 3))
     trans = np.zeros((F, 3))
     prev = None
     for f in range(F):
         fk = forward_kinematics(sk, motion.channels[f : f + 1])
         W = fk.glob_rotmats[0]
-        G = np.empty((24, 3, 3))
-        for k in range(24):
+        G = np.empty((nj, 3, 3))
+        for k in range(nj):
             G[k] = W[im.bone_of[k]] @ A[k] if k in im.bone_of else G[im.parents[k]]
-        rv = np.empty((24, 3))
-        for k in range(24):
+        rv = np.empty((nj, 3))
+        for k in range(nj):
             rel = G[k] if k == 0 else G[im.parents[k]].T @ G[k]
             r = Rotation.from_matrix(rel).as_rotvec()
             if prev is not None:
