@@ -29,15 +29,15 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bvh_parse_fk import _cpu  # noqa: E402
-from convert import SHARED, TRIALS, median_time, retarget_per_frame  # noqa: E402
-from family_models import write_smplx_npz  # noqa: E402
+from bvh_parse_fk import _cpu
+from convert import SHARED, TRIALS, median_time, retarget_per_frame
+from family_models import write_smplx_npz
 
-import smplmocap  # noqa: E402
-from smplmocap.asf_amc import read_amc, read_asf  # noqa: E402
-from smplmocap.commands.convert import ConvertOptions, _model, convert_trial  # noqa: E402
-from smplmocap.imitator import Imitator  # noqa: E402
-from smplmocap.pipeline import resolve_model  # noqa: E402
+import smplmocap
+from smplmocap.asf_amc import read_amc, read_asf
+from smplmocap.commands.convert import ConvertOptions, _model, convert_trial
+from smplmocap.imitator import Imitator
+from smplmocap.pipeline import resolve_model
 
 #: layout -> (shapedirs columns, betas fitted)
 LAYOUTS = {"SMPL-X 1.0 (10 betas)": (20, 10), "SMPL-X 1.1 (300 betas)": (400, 300)}
@@ -45,8 +45,8 @@ LAYOUTS = {"SMPL-X 1.0 (10 betas)": (20, 10), "SMPL-X 1.1 (300 betas)": (400, 30
 
 def peer_body(path: Path, num_betas: int):
     """smplx's SMPL-X body and what the peer takes from it: (J0 (55, 3), joint shape dirs (55, 3, B))."""
-    import torch
     import smplx
+    import torch
 
     body = smplx.SMPLX(model_path=str(path), ext="npz", num_betas=num_betas, use_pca=False,
                        flat_hand_mean=True, use_face_contour=False, dtype=torch.float64)  # fmt: skip
@@ -118,13 +118,15 @@ def bench(runs: int, peer_runs: int, skip_peer: bool) -> None:
             hands = np.concatenate([m.reshape(15, 3) for m in model.hand_mean])  # (30, 3)
             off = ref.extra["root_offset"]  # a per-trial constant, not what is timed
 
-            def peer(body=body, dirs=dirs, hands=hands, off=off):
+            def peer(body=body, dirs=dirs, hands=hands, off=off, model=model):
                 sk = read_asf(asf)
                 mo = read_amc(amc, sk)
                 im = Imitator(sk, model)  # the mapping rules only (joints, bones, alignment)
                 pairs, L = im.segments()
                 betas = peer_fit(peer_rest_joints(body, np.zeros(dirs.shape[-1])), dirs, pairs, L)
-                smpl = retarget_per_frame(im, mo, betas, off, rest_joints=peer_rest_joints(body, betas))
+                smpl = retarget_per_frame(
+                    im, mo, betas, off, rest_joints=peer_rest_joints(body, betas)
+                )
                 pose = smpl.pose.copy()
                 pose[:, 25:] = hands
                 np.savez(tmp / f"p{next(counter)}.npz", poses=pose.reshape(len(pose), -1),
