@@ -341,10 +341,14 @@ def auto_joint_map(
     joints that found no match.
     """
     tree = _Tree(skeleton)
+    from .families import BODY_JOINT_NAMES
     from .smpl_model import SMPL_JOINT_NAMES
 
-    if set(SMPL_JOINT_NAMES) <= set(tree.names):  # SMPL's own skeleton (this package's BVH export)
-        found_smpl = {k: (tree.names.index(k), 1.0, "name") for k in SMPL_JOINT_NAMES}
+    if set(BODY_JOINT_NAMES) <= set(tree.names):
+        # a skeleton of the SMPL family (this package's BVH export of SMPL, SMPL+H or SMPL-X)
+        found_smpl = {
+            k: (tree.names.index(k), 1.0, "name") for k in SMPL_JOINT_NAMES if k in tree.names
+        }
         return _finish(skeleton, tree, found_smpl, overrides, [])
     found: dict[str, tuple[int, float, str]] = {"pelvis": (0, 1.0, "topology")}
     taken: set[int] = {0}

@@ -573,3 +573,21 @@ def test_bounded_ridge_equals_scipys_bvls():
         n = int(np.sum(np.abs(ref) >= limit - 1e-9))
         active.add("none" if n == 0 else "most" if n > B // 2 else "some")
     assert active == {"none", "some", "most"}
+
+
+def test_smplx_bvh_export_reads_back_onto_its_body(bodies, tmp_path):
+    """A SMPL-X motion written as BVH (55 joints) is the body's own skeleton when read back: the
+    joint map is the identity on the 22 body joints and the rotations come back unchanged."""
+    from smplmocap.export import export_bvh
+
+    model = resolve_model(bodies["smplx"])
+    smpl = smplmocap.retarget(_bundled(), model)
+    path = export_bvh(smpl, model, tmp_path / "smplx.bvh")
+    # this synthetic mesh's random vertices put the finger End Sites far out: give the unit
+    motion = smplmocap.load(path, scale=1.0)
+    back = smplmocap.retarget(motion, model)
+    assert back.extra["joint_map"] == {n: n for n in SMPLX.joint_names[:22]}
+    r0 = Rotation.from_rotvec(smpl.pose.reshape(-1, 3).astype(np.float64))
+    r1 = Rotation.from_rotvec(back.pose.reshape(-1, 3).astype(np.float64))
+    assert np.degrees((r0.inv() * r1).magnitude()).max() < 1e-3
+    assert np.abs(back.trans - smpl.trans).max() < 5e-3  # the shape is refitted to the BVH's bones
