@@ -36,6 +36,13 @@ Approach:
    captured ones over the whole trial, so the feet reach the captured floor. Then
    ``trans_t = pelvis_t - J_0(beta)``.
 
+6. **Families.** On SMPL+H (52 joints) and SMPL-X (55) the same happens to the 22 body joints,
+   which carry SMPL's names (the map's ``left_hand`` / ``right_hand`` have no joint there:
+   :func:`smplmocap.joint_map.for_family`); the wrist's bone points at the middle finger's
+   base, where SMPL's hand joint sits, so the capture's hand bone still turns it. The fingers
+   take the model's mean hand or a flat one (``hands=``), written as full axis-angle (AMASS's
+   convention); jaw and eyes stay neutral; the betas are all the model's own.
+
 Public: :class:`Imitator`, :func:`load`, :func:`retarget`, :func:`fidelity`,
 :class:`FidelityReport`, :data:`CMU_JOINT_MAP`, :func:`smpl_joints`.
 """
@@ -293,11 +300,11 @@ def _kabsch(src: NDArray[np.float64], dst: NDArray[np.float64]) -> NDArray[np.fl
 def smpl_joints(
     model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
 ) -> NDArray[np.float64]:
-    """(F, 24, 3) posed SMPL joint positions (metres), without skinning any vertex.
+    """(F, J, 3) posed joint positions (metres) of any family's body, without skinning any vertex.
 
     Same joints as ``model.forward(pose, betas, trans).joints`` (the kinematic chain of the rest
     joints ``model.rest_joints(betas)``), but cheap enough for long trials.
-    pose : (F, 24, 3) rotvecs or (F, 72); trans : (F, 3) or None.
+    pose : (F, J, 3) rotvecs or (F, 3J); trans : (F, 3) or None.
     """
     pose = np.asarray(pose, np.float64)
     pose = pose.reshape(pose.shape[0], -1, 3)
@@ -452,7 +459,8 @@ def load(
 class Imitator:
     """Retargets motions of one Acclaim skeleton onto one SMPL body model.
 
-    skeleton : ``asf_amc.Skeleton``; model : ``smpl_model.SMPLModel``;
+    skeleton : ``asf_amc.Skeleton``; model : ``smpl_model.SMPLModel`` of any family (SMPL,
+        SMPL+H, SMPL-X: see the module docstring, step 6);
     joint_map : SMPL joint name -> ASF bone name (default :data:`CMU_JOINT_MAP`); SMPL joints
         left out keep a zero relative rotation. hinges : SMPL joint -> SMPL flexion axis
         (default :data:`CMU_HINGES`); scale : metres per ASF length unit (default the skeleton's).
@@ -464,6 +472,7 @@ class Imitator:
         on a standing frame): the pelvis is aligned by the body's frame (hips and spine), bones
         without a hinge take their twist from their parent's alignment, and the leaves
         (:data:`REST_LEAVES`) follow their parents.
+        hands : the fingers of SMPL+H / SMPL-X, ``"mean"`` (the model's mean hand) or ``"flat"``.
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
 
@@ -731,7 +740,7 @@ class Imitator:
         fps : the capture rate recorded in the result (default: ``motion.fps``).
         fk : the motion's ``FKResult`` at this imitator's scale, if already computed.
         fit_shape : fit betas to the skeleton's segment lengths (else zeros, or ``betas``).
-        Returns :class:`SMPLMotion` with pose (F, 24, 3) float32 continuous axis-angle,
+        Returns :class:`SMPLMotion` with pose (F, J, 3) float32 continuous axis-angle,
         trans (F, 3) float32 metres (Y-up), betas (num_betas,), fps, gender, source names.
         """
         from .asf_amc import forward_kinematics
@@ -962,10 +971,12 @@ def retarget(
     fps: float | None = None,
     fit_shape: bool = True,
     scale: float | None = None,
+    hands: str = "mean",
 ) -> SMPLMotion:
     """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
 
-    model : an ``SMPLModel``, a path to a model file, or None for the bundled stand-in body.
+    model : an ``SMPLModel`` (SMPL, SMPL+H or SMPL-X), a path to a model file, or None for the
+        bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"mean"`` or ``"flat"``.
     joint_map : SMPL joint -> bone name; None: chosen automatically
         (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
@@ -975,7 +986,9 @@ def retarget(
 
     if fps is not None:
         motion = motion.with_fps(fps)
-    return retarget_motion(motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape)
+    return retarget_motion(
+        motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape, hands=hands
+    )
 
 
 # --------------------------------------------------------------------------------------------

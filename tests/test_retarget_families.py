@@ -8,7 +8,7 @@ jaw and eyes added) so that shape fit and joint positions mean something. Indepe
 - smplx (``smplx.SMPLH`` / ``smplx.SMPLX``) poses the retargeted parameters itself, reading the
   model file itself; its joints give the limb directions and the vertices must equal smplmocap's;
 - the capture's joints come from forward kinematics written here, straight from the Acclaim
-  definition (``W_b = W_parent C_b M_b C_b^T``) and the BVH definition, per bone;
+  definition (``W_b = W_parent C_b M_b C_b^T``), and for BVH the definition FK of tests/test_bvh.py;
 - the finger poses are compared with the ``hands_mean{l,r}`` arrays read from the file.
 """
 
@@ -28,6 +28,7 @@ import pytest
 from conftest import ROOT, SHARED_DATA, require_module
 from family_models import write_smplh_amass_npz, write_smplx_npz, write_smplx_pkl
 from scipy.spatial.transform import Rotation
+from test_bvh import _definition_fk as definition_fk  # the BVH definition, per joint
 
 import smplmocap
 from smplmocap.families import SMPLH, SMPLX
@@ -297,7 +298,7 @@ def test_flat_hands_and_smpl_left_alone(bodies):
     motion = _bundled()
     model = resolve_model(bodies["smplx"])
     mean = smplmocap.retarget(motion, model)
-    flat = smplmocap.pipeline.retarget_motion(motion, model, hands="flat")
+    flat = smplmocap.retarget(motion, model, hands="flat")
     assert flat.extra["hands"] == "flat" and not flat.pose[:, 25:].any()
     np.testing.assert_array_equal(flat.pose[:, :25], mean.pose[:, :25])  # only the fingers change
     np.testing.assert_array_equal(flat.trans, mean.trans)
@@ -308,33 +309,6 @@ def test_flat_hands_and_smpl_left_alone(bodies):
 
 
 # ---- BVH and other skeletons ----------------------------------------------------------------------
-
-
-def _bvh_definition_fk(b) -> np.ndarray:
-    """(F, J, 3) joint positions by the BVH definition (file units): channels in their listed
-    order, ``R_j = R_parent L_j``, ``p_j = p_parent + R_parent (offset_j + translation_j)``."""
-    F, J = b.num_frames, len(b.names)
-    R, out = np.zeros((F, J, 3, 3)), np.zeros((F, J, 3))
-    col = 0
-    for j in range(J):
-        t, rot = np.tile(b.offsets[j], (F, 1)), np.tile(np.eye(3), (F, 1, 1))
-        for c in b.channels[j]:
-            if c.endswith("position"):
-                t[:, "XYZ".index(c[0])] += b.values[:, col]
-            else:
-                rot = (
-                    rot
-                    @ Rotation.from_euler(
-                        c[0].lower(), b.values[:, col, None], degrees=True
-                    ).as_matrix()
-                )
-            col += 1
-        p = b.parents[j]
-        if p < 0:
-            R[:, j], out[:, j] = rot, t
-        else:
-            R[:, j], out[:, j] = R[:, p] @ rot, out[:, p] + np.einsum("fij,fj->fi", R[:, p], t)
-    return out
 
 
 def _bvh_cases(tmp: Path) -> dict[str, Path]:
@@ -365,7 +339,7 @@ def test_bvh_onto_the_family(bodies, tmp_path, family):
         pose, trans = smpl.pose[frames].astype(np.float64), smpl.trans[frames].astype(np.float64)
         _, joints = smplx_forward(path, family, pose, smpl.betas.astype(np.float64), trans)
         b = read_bvh(bvh)
-        ref = _bvh_definition_fk(b)[frames] * detect_scale(b)[0]
+        ref = definition_fk(b)[frames] * detect_scale(b)[0]
         jm, prim, names = smpl.extra["joint_map"], b.primary_children(), family.joint_names
         errs = []
         for joint, child in LIMBS.items():
