@@ -387,10 +387,10 @@ def bounded_ridge(
     """argmin |A x - y|^2 + reg |x|^2 subject to |x_m| <= limit, exactly, for a wide A (S, B).
 
     An active-set method (the bounded variant of Lawson and Hanson's, as BVLS): from x = 0
-    (or ``x0``, clipped, its entries at a bound fixed there: a warm start), solve for the free variables with the bound ones fixed, step towards that solution as far
-    as the bounds allow and fix the variable that reaches one; when the free solution is
-    feasible, free the bound variable whose gradient points most inwards, until none does
-    (the KKT conditions). Each solve works in the S-dimensional space of the rows
+    (or ``x0``, clipped, its entries at a bound fixed there: a warm start), solve for the free
+    variables with the bound ones fixed, step towards that solution as far as the bounds allow
+    and fix the variable that reaches one; when the free solution is feasible, free the bound
+    variable whose gradient points most inwards, until none does (the KKT conditions). Each solve works in the S-dimensional space of the rows
     (:func:`_ridge`), so 300 betas and 20 segments cost 20 x 20 systems, not 320 x 300 ones.
     Falls back to scipy's ``lsq_linear(method="bvls")`` after ``max_steps`` (default 4 B)
     steps. Returns (B,) float64.
@@ -417,7 +417,7 @@ def bounded_ridge(
             continue
         x = z
         grad = A.T @ (A @ x - y) + reg * x  # half the gradient
-        push = np.where(free, 0.0, grad * np.sign(x))  # > 0: the bound holds x away from inside
+        push = np.where(free, 0.0, grad * np.sign(x))  # > 0: moving inwards lowers the cost
         k = int(np.argmax(push))
         if push[k] <= tol:
             return x
