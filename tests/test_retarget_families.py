@@ -565,3 +565,15 @@ def test_smplx_bvh_export_reads_back_onto_its_body(bodies, tmp_path):
     r1 = Rotation.from_rotvec(back.pose.reshape(-1, 3).astype(np.float64))
     assert np.degrees((r0.inv() * r1).magnitude()).max() < 1e-3
     assert np.abs(back.trans - smpl.trans).max() < 5e-3  # the shape is refitted to the BVH's bones
+
+
+def test_a_body_without_a_mean_hand_gets_flat_hands_and_says_so(tmp_path, caplog):
+    path = tmp_path / "model.npz"
+    d = write_smplh_amass_npz(path, n=80, seed=41)
+    np.savez(path, **{k: v for k, v in d.items() if not k.startswith("hands_")})
+    model = resolve_model(path)
+    assert model.hand_mean is None
+    with caplog.at_level("WARNING", logger="smplmocap.imitator"):
+        smpl = smplmocap.retarget(_bundled(), model)
+    assert not smpl.pose[:, 22:].any() and smpl.pose[:, 1:22].any()
+    assert "no mean hand pose" in caplog.text and "flat" in caplog.text
