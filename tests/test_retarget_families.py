@@ -29,6 +29,7 @@ from conftest import ROOT, SHARED_DATA, require_module
 from family_models import write_smplh_amass_npz, write_smplx_npz, write_smplx_pkl
 from scipy.spatial.transform import Rotation
 from test_bvh import _definition_fk as definition_fk  # the BVH definition, per joint
+from test_official_pickles import NO_CHUMPY_LOADER
 
 import smplmocap
 from smplmocap.families import SMPLH, SMPLX
@@ -425,25 +426,9 @@ def test_convert_and_export_with_a_smplx_model(bodies, tmp_path, hands):
     errs = _limb_errors(joints, SMPLX.joint_names, ends, motion.skeleton, CMU_JOINT_MAP)
     assert errs.mean() <= 2.0
 
+    common = ["-m", str(path), "--hands", hands, "--no-progress"]
     for fmt in ("glb", "bvh"):
-        dst = tmp_path / f"walk.{fmt}"
-        assert (
-            main(
-                [
-                    "export",
-                    asf,
-                    amc,
-                    "-o",
-                    str(dst),
-                    "-m",
-                    str(path),
-                    "--hands",
-                    hands,
-                    "--no-progress",
-                ]
-            )
-            == 0
-        )
+        assert main(["export", asf, amc, "-o", str(tmp_path / f"walk.{fmt}"), *common]) == 0
     b = read_bvh(tmp_path / "walk.bvh")
     model = resolve_model(path)
     parent = {n: (b.names[q] if q >= 0 else None) for n, q in zip(b.names, b.parents)}
@@ -469,15 +454,14 @@ def test_hands_option_is_on_every_command_that_takes_a_model(command, capsys):
 
 # ---- without chumpy ---------------------------------------------------------------------------------
 
-NO_CHUMPY_RETARGET = r"""
+#: the lines of test_official_pickles' loader that make chumpy and chumpy_fork unimportable
+BLOCK_CHUMPY = NO_CHUMPY_LOADER[: NO_CHUMPY_LOADER.index("from pathlib import Path")]
+assert "chumpy_fork" in BLOCK_CHUMPY and "chumpy importable" in BLOCK_CHUMPY
+
+NO_CHUMPY_RETARGET = (
+    BLOCK_CHUMPY
+    + r"""
 import json, sys
-for name in ("chumpy", "chumpy.ch", "chumpy_fork", "chumpy_fork.ch"):
-    sys.modules[name] = None  # import -> ImportError
-try:
-    import chumpy  # noqa: F401
-    raise SystemExit("chumpy importable")
-except ImportError:
-    pass
 import numpy as np
 import smplmocap
 from smplmocap.imitator import fidelity
@@ -497,6 +481,7 @@ for path in sys.argv[1:]:
 info["chumpy_loaded"] = sorted(k for k, v in sys.modules.items() if "chumpy" in k and v is not None)
 print(json.dumps(info))
 """
+)
 
 
 def test_family_files_retarget_without_chumpy(tmp_path):
