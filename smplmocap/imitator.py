@@ -36,6 +36,13 @@ Approach:
    captured ones over the whole trial, so the feet reach the captured floor. Then
    ``trans_t = pelvis_t - J_0(beta)``.
 
+6. **Families.** On SMPL+H (52 joints) and SMPL-X (55) the same happens to the 22 body joints,
+   which carry SMPL's names (the map's ``left_hand`` / ``right_hand`` have no joint there:
+   :func:`smplmocap.joint_map.for_family`); the wrist's bone points at the middle finger's
+   base, where SMPL's hand joint sits, so the capture's hand bone still turns it. The fingers
+   take the model's mean hand or a flat one (``hands=``), written as full axis-angle (AMASS's
+   convention); jaw and eyes stay neutral; the betas are all the model's own.
+
 Public: :class:`Imitator`, :func:`load`, :func:`retarget`, :func:`fidelity`,
 :class:`FidelityReport`, :data:`CMU_JOINT_MAP`, :func:`smpl_joints`.
 """
@@ -52,6 +59,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
+from .families import NUM_BODY_JOINTS, BodyFamily, family_by_joints
 from .kinematics import chain_positions, compose_chain, relative_from_global
 from .mocap import offsets_from_positions
 from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
@@ -211,8 +219,17 @@ REST_LEAVES: tuple[str, ...] = ("head", "left_foot", "right_foot", "left_hand", 
 #: Largest |beta| the shape fit may use.
 BETA_LIMIT = 3.0
 
-#: Joints with several SMPL children: the child whose segment is "the" bone of the joint.
-_PRIMARY_CHILD = {"pelvis": "spine1", "spine3": "neck"}
+#: Joints with several children: the child whose segment is "the" bone of the joint (the
+#: SMPL+H / SMPL-X wrist: the middle finger's base, where SMPL's hand joint points).
+_PRIMARY_CHILD = {
+    "pelvis": "spine1",
+    "spine3": "neck",
+    "left_wrist": "left_middle1",
+    "right_wrist": "right_middle1",
+}
+
+#: how the imitator poses the fingers of SMPL+H and SMPL-X: the model's mean hand or flat
+HAND_POSES: tuple[str, ...] = ("mean", "flat")
 
 
 # --------------------------------------------------------------------------------------------
@@ -283,11 +300,11 @@ def _kabsch(src: NDArray[np.float64], dst: NDArray[np.float64]) -> NDArray[np.fl
 def smpl_joints(
     model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
 ) -> NDArray[np.float64]:
-    """(F, 24, 3) posed SMPL joint positions (metres), without skinning any vertex.
+    """(F, J, 3) posed joint positions (metres) of any family's body, without skinning any vertex.
 
     Same joints as ``model.forward(pose, betas, trans).joints`` (the kinematic chain of the rest
     joints ``model.rest_joints(betas)``), but cheap enough for long trials.
-    pose : (F, 24, 3) rotvecs or (F, 72); trans : (F, 3) or None.
+    pose : (F, J, 3) rotvecs or (F, 3J); trans : (F, 3) or None.
     """
     pose = np.asarray(pose, np.float64)
     pose = pose.reshape(pose.shape[0], -1, 3)
@@ -317,7 +334,8 @@ def fit_betas(
     segments : (i, j) joint index pairs; targets : (S,) metres; weights : (S,) or None.
     Minimises sum_s w_s (|J_i(b) - J_j(b)| - L_s)^2 + reg |b|^2 subject to |b_m| <= limit, by
     Gauss-Newton on the lengths (each step a ridge least squares; if a bound is hit, the exact
-    bounded solution by scipy lsq_linear, method "bvls").
+    bounded solution by scipy lsq_linear, method "bvls"; with more betas than segments, as
+    SMPL-X's 300, both in the segments' space: :func:`bounded_ridge`).
     Returns (B,) float64.
     """
     from scipy.optimize import lsq_linear  # type: ignore[import-untyped]
@@ -338,15 +356,76 @@ def fit_betas(
         # |d(b)| ~ u . (dJ0 + dS b): linear in b
         A = np.einsum("si,sib->sb", u, dS) * w[:, None]  # (S, B)
         y = (L - np.einsum("si,si->s", u, dJ0)) * w  # (S,)
-        M, rhs = np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)])
-        x = np.linalg.lstsq(M, rhs, rcond=None)[0]  # unconstrained ridge solution
-        if np.abs(x).max() > limit:  # bounds active: exact bounded least squares
-            x = lsq_linear(M, rhs, bounds=(-limit, limit), method="bvls").x
+        if B > len(L):  # wide (SMPL-X's 300 betas): solved in the segments' space
+            x = bounded_ridge(A, y, reg, limit, x0=beta)  # from the last step's bounds
+        else:
+            M, rhs = np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)])
+            x = np.linalg.lstsq(M, rhs, rcond=None)[0]  # unconstrained ridge solution
+            if np.abs(x).max() > limit:  # bounds active: exact bounded least squares
+                x = lsq_linear(M, rhs, bounds=(-limit, limit), method="bvls").x
         step = x - beta
         beta = x
         if np.max(np.abs(step)) < 1e-6:
             break
     return beta
+
+
+def _ridge(A: NDArray[np.float64], y: NDArray[np.float64], reg: float) -> NDArray[np.float64]:
+    """argmin |A x - y|^2 + reg |x|^2 for a wide A (S, B), S <= B: ``A^T (A A^T + reg I)^-1 y``."""
+    return A.T @ np.linalg.solve(A @ A.T + reg * np.eye(A.shape[0]), y)
+
+
+def bounded_ridge(
+    A: ArrayLike,
+    y: ArrayLike,
+    reg: float,
+    limit: float,
+    *,
+    x0: ArrayLike | None = None,
+    max_steps: int | None = None,
+) -> NDArray[np.float64]:
+    """argmin |A x - y|^2 + reg |x|^2 subject to |x_m| <= limit, exactly, for a wide A (S, B).
+
+    An active-set method (the bounded variant of Lawson and Hanson's, as BVLS): from x = 0
+    (or ``x0``, clipped, its entries at a bound fixed there: a warm start), solve for the free
+    variables with the bound ones fixed, step towards that solution as far as the bounds allow
+    and fix the variable that reaches one; when the free solution is feasible, free the bound
+    variable whose gradient points most inwards, until none does (the KKT conditions). Each solve works in the S-dimensional space of the rows
+    (:func:`_ridge`), so 300 betas and 20 segments cost 20 x 20 systems, not 320 x 300 ones.
+    Falls back to scipy's ``lsq_linear(method="bvls")`` after ``max_steps`` (default 4 B)
+    steps. Returns (B,) float64.
+    """
+    A = np.asarray(A, np.float64)
+    y = np.asarray(y, np.float64)
+    B = A.shape[1]
+    x = np.zeros(B) if x0 is None else np.clip(np.asarray(x0, np.float64), -limit, limit)
+    free = np.abs(x) < limit
+    tol = 1e-12 * max(1.0, float(np.abs(A).max()) ** 2 * limit)
+    for _ in range(max_steps or 4 * B):
+        z = x.copy()
+        if free.any():
+            z[free] = _ridge(A[:, free], y - A[:, ~free] @ x[~free], reg)
+        over = free & (np.abs(z) > limit)
+        if over.any():  # step towards z as far as the bounds allow, fix who gets there first
+            idx = np.flatnonzero(over)
+            bound = np.sign(z[idx]) * limit
+            t = (bound - x[idx]) / (z[idx] - x[idx])
+            k = int(np.argmin(t))
+            x[free] += t[k] * (z[free] - x[free])
+            x[idx[k]] = bound[k]
+            free[idx[k]] = False
+            continue
+        x = z
+        grad = A.T @ (A @ x - y) + reg * x  # half the gradient
+        push = np.where(free, 0.0, grad * np.sign(x))  # > 0: moving inwards lowers the cost
+        k = int(np.argmax(push))
+        if push[k] <= tol:
+            return x
+        free[k] = True
+    from scipy.optimize import lsq_linear  # type: ignore[import-untyped]
+
+    M = np.vstack([A, np.sqrt(reg) * np.eye(B)])
+    return lsq_linear(M, np.concatenate([y, np.zeros(B)]), bounds=(-limit, limit), method="bvls").x
 
 
 # --------------------------------------------------------------------------------------------
@@ -380,7 +459,8 @@ def load(
 class Imitator:
     """Retargets motions of one Acclaim skeleton onto one SMPL body model.
 
-    skeleton : ``asf_amc.Skeleton``; model : ``smpl_model.SMPLModel``;
+    skeleton : ``asf_amc.Skeleton``; model : ``smpl_model.SMPLModel`` of any family (SMPL,
+        SMPL+H, SMPL-X: see the module docstring, step 6);
     joint_map : SMPL joint name -> ASF bone name (default :data:`CMU_JOINT_MAP`); SMPL joints
         left out keep a zero relative rotation. hinges : SMPL joint -> SMPL flexion axis
         (default :data:`CMU_HINGES`); scale : metres per ASF length unit (default the skeleton's).
@@ -392,6 +472,7 @@ class Imitator:
         on a standing frame): the pelvis is aligned by the body's frame (hips and spine), bones
         without a hinge take their twist from their parent's alignment, and the leaves
         (:data:`REST_LEAVES`) follow their parents.
+        hands : the fingers of SMPL+H / SMPL-X, ``"mean"`` (the model's mean hand) or ``"flat"``.
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
 
@@ -410,9 +491,14 @@ class Imitator:
         scale: float | None = None,
         hinge_frame: str = "axes",
         rest_is_t_pose: bool = True,
+        hands: str = "mean",
     ) -> None:
         self.skeleton = skeleton
         self.model = model
+        if hands not in HAND_POSES:
+            raise ValueError(f"hands must be 'mean' or 'flat', got {hands!r}")
+        self.hands = hands
+        #: the map as given (SMPL joint names), recorded in the result
         self.joint_map = dict(joint_map)
         self.hinges = dict(CMU_HINGES if hinges is None else hinges)
         self.aim = tuple(AIM_JOINTS if aim is None else aim)
@@ -431,19 +517,20 @@ class Imitator:
         #: SMPL joint -> the capture's flexion axis (rest frame), set from the motion
         #: (``hinge_frame="motion"``, in :meth:`retarget_fk`)
         self.capture_hinges: dict[str, NDArray[np.float64]] = {}
-        names = _model_joint_names(model)
+        #: the body's member of the SMPL family (its joints: 24, 52 or 55)
+        self.family = _model_family(model)
+        names = list(self.family.joint_names)
         self.joint_names = names
         self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
-        unknown = sorted(set(self.joint_map) - set(names))
-        if unknown:
-            raise RetargetError(
-                f"joint_map names SMPL joints that do not exist: {', '.join(unknown)}"
-            )
+        from .joint_map import for_family
+
+        #: the map onto this body's joints (SMPL+H / SMPL-X: without SMPL's two hand joints)
+        self.body_joint_map = for_family(self.joint_map, names)
         bone_names = [b.name for b in skeleton.bones]
-        missing = sorted({b for b in self.joint_map.values() if b not in bone_names})
+        missing = sorted({b for b in self.body_joint_map.values() if b not in bone_names})
         if missing:
             where = getattr(skeleton, "path", None) or getattr(skeleton, "name", "skeleton")
-            needed = ", ".join(f"{k}<-{v}" for k, v in self.joint_map.items() if v in missing)
+            needed = ", ".join(f"{k}<-{v}" for k, v in self.body_joint_map.items() if v in missing)
             raise RetargetError(
                 f"{where}: skeleton lacks bones the joint map needs: {', '.join(missing)} "
                 f"(for SMPL {needed}); its bones are {', '.join(bone_names[1:])}. Pass "
@@ -451,7 +538,7 @@ class Imitator:
                 f"this skeleton."
             )
         #: SMPL joint index -> ASF bone index, for mapped joints
-        self.bone_of = {names.index(k): bone_names.index(v) for k, v in self.joint_map.items()}
+        self.bone_of = {names.index(k): bone_names.index(v) for k, v in self.body_joint_map.items()}
         from .asf_amc import rest_positions
 
         # where each mapped SMPL joint sits on the capture: (bone index, fraction along it)
@@ -467,6 +554,9 @@ class Imitator:
         self._children = {
             k: [c for c in range(len(names)) if self.parents[c] == k] for k in range(len(names))
         }
+        #: joint -> the child its bone points at, or None for a leaf of the body (the SMPL-X
+        #: head is one: its jaw and eyes are no bone of the capture's)
+        self._bone_child = {k: _bone_child(names, self._children[k], k) for k in range(len(names))}
 
     def points(self, ends: NDArray[np.float64]) -> NDArray[np.float64]:
         """(..., 24, 3) capture position of every mapped SMPL joint from bone far ends (..., B, 3).
@@ -538,16 +628,8 @@ class Imitator:
         J = np.asarray(self.model.rest_joints(b), np.float64)
         dirs = np.zeros((len(names), 3))
         for k in range(len(names)):
-            kids = self._children[k]
-            if kids:
-                c = (
-                    names.index(_PRIMARY_CHILD[names[k]])
-                    if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names
-                    else kids[0]
-                )
-                dirs[k] = J[c] - J[k]
-            else:
-                dirs[k] = J[k] - J[self.parents[k]]
+            c = self._bone_child[k]
+            dirs[k] = J[c] - J[k] if c is not None else J[k] - J[self.parents[k]]
         return dirs
 
     def align_rotmats(self, betas: ArrayLike | None = None) -> NDArray[np.float64]:
@@ -574,7 +656,7 @@ class Imitator:
             A[0] = self._body_alignment(beta)
         for k, b in sorted(self.bone_of.items()):
             bone = bones[b]
-            if b == 0 or bone.length <= 0 or not self._children[k] or names[k] in self.orient:
+            if b == 0 or bone.length <= 0 or self._bone_child[k] is None or names[k] in self.orient:
                 # the root, and leaves (toes, head, hands: no SMPL child to point at): both rest
                 # poses share the world frame (facing +z, palms down), so orientation carries over
                 continue
@@ -658,7 +740,7 @@ class Imitator:
         fps : the capture rate recorded in the result (default: ``motion.fps``).
         fk : the motion's ``FKResult`` at this imitator's scale, if already computed.
         fit_shape : fit betas to the skeleton's segment lengths (else zeros, or ``betas``).
-        Returns :class:`SMPLMotion` with pose (F, 24, 3) float32 continuous axis-angle,
+        Returns :class:`SMPLMotion` with pose (F, J, 3) float32 continuous axis-angle,
         trans (F, 3) float32 metres (Y-up), betas (num_betas,), fps, gender, source names.
         """
         from .asf_amc import forward_kinematics
@@ -700,21 +782,27 @@ class Imitator:
         nj = len(self.joint_names)
         if self.hinge_frame == "motion":
             self.capture_hinges = capture_hinge_axes(self, W)
-        A = self.align_rotmats(beta)  # (24, 3, 3)
-        glob = np.empty((F, nj, 3, 3))  # (F, 24, 3, 3) G_k
-        for k in range(nj):
+        A = self.align_rotmats(beta)  # (J, 3, 3)
+        # the capture drives SMPL's 24 joints, or the 22 body joints of SMPL+H / SMPL-X (their
+        # 0..21 are a tree of their own): fingers, jaw and eyes turn only as posed below
+        nd = nj if self.family.name == "smpl" else NUM_BODY_JOINTS
+        parents = self.parents[:nd]
+        glob = np.empty((F, nd, 3, 3))  # (F, nd, 3, 3) G_k
+        for k in range(nd):
             if k in self.bone_of:
                 glob[:, k] = W[:, self.bone_of[k]] @ A[k]  # (F, 3, 3)  W_b align_R
             elif k == 0:
                 glob[:, 0] = np.eye(3)
             else:
                 glob[:, k] = glob[:, self.parents[k]]  # unmapped: no relative rotation
-        rel = relative_from_global(glob, self.parents)  # (F, 24, 3, 3) R_k = G_parent^T G_k
-        rotvecs = continuous_rotvecs_from_rotmats(rel)  # (F, 24, 3)
+        rel = relative_from_global(glob, parents)  # (F, nd, 3, 3) R_k = G_parent^T G_k
+        rotvecs = np.zeros((F, nj, 3))  # (F, J, 3): jaw and eyes neutral
+        rotvecs[:, :nd] = continuous_rotvecs_from_rotmats(rel)
+        self._pose_hands(rotvecs)
 
-        J = np.asarray(self.model.rest_joints(beta), np.float64)  # (24, 3)
-        offsets = offsets_from_positions(J, self.parents)  # (24, 3)
-        rel_joints = chain_positions(glob, offsets, self.parents) - J[0]  # (F, 24, 3) pelvis at 0
+        J = np.asarray(self.model.rest_joints(beta), np.float64)[:nd]  # (nd, 3)
+        offsets = offsets_from_positions(J, parents)  # (nd, 3)
+        rel_joints = chain_positions(glob, offsets, parents) - J[0]  # (F, nd, 3) pelvis at 0
         root_pos = np.asarray(fk.positions, np.float64)[:, 0]  # (F, 3)
         offset = self._root_offset(fk, glob[:, 0], rel_joints)  # (3,) in the root's frame
         pelvis = root_pos + glob[:, 0] @ offset  # (F, 3)
@@ -731,8 +819,32 @@ class Imitator:
             source_amc=source_amc,
             model_name=_model_name(m),
             rest_pelvis=J[0].astype(np.float32),
-            extra={"root_offset": offset, "joint_map": dict(self.joint_map)},
+            extra={"root_offset": offset, "joint_map": dict(self.joint_map), "hands": self.hands},
         )
+
+    def hand_pose(self) -> NDArray[np.float64] | None:
+        """(30, 3) the finger joints' axis-angle (left hand's 15, then the right's) as
+        :attr:`hands` asks: the model's mean hand (``"mean"``, as AMASS SMPL+H stores hands:
+        full axis-angle with the mean added) or zeros (``"flat"``); None for SMPL (no fingers).
+        A model file without a mean hand gets the flat hand, with a warning."""
+        if self.family.name == "smpl":
+            return None
+        out = np.zeros((30, 3))
+        mean = getattr(self.model, "hand_mean", None)
+        if self.hands == "mean" and mean is None:
+            log.warning("%s holds no mean hand pose (hands_meanl/r): the hands are flat",
+                        _model_name(self.model))  # fmt: skip
+        elif self.hands == "mean":
+            out[:] = np.concatenate([np.reshape(m, (15, 3)) for m in mean])
+        return out
+
+    def _pose_hands(self, rotvecs: NDArray[np.float64]) -> None:
+        """Write :meth:`hand_pose` into the finger joints of ``rotvecs`` (F, J, 3), in place."""
+        hands = self.hand_pose()
+        if hands is None:
+            return
+        for side, part in zip(("left_hand", "right_hand"), (hands[:15], hands[15:]), strict=True):
+            rotvecs[:, self.family.segment(side)] = part
 
     def _root_offset(
         self, fk, glob_root: NDArray[np.float64], rel_joints: NDArray[np.float64]
@@ -761,7 +873,7 @@ class Imitator:
     def __repr__(self) -> str:
         return (
             f"Imitator(skeleton={getattr(self.skeleton, 'name', '?')}, model={_model_name(self.model)}, "
-            f"mapped={len(self.bone_of)}/24)"
+            f"mapped={len(self.bone_of)}/{len(self.joint_names)})"
         )
 
 
@@ -818,11 +930,26 @@ def capture_hinge_axes(
     return out
 
 
-def _model_joint_names(model) -> list[str]:
+def _model_family(model) -> BodyFamily:
+    """The body's :class:`~smplmocap.families.BodyFamily`, from its joint count."""
     n = len(np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT)))
-    if n != len(SMPL_NAMES):
-        raise RetargetError(f"the body model has {n} joints; the imitator needs SMPL's 24")
-    return list(SMPL_NAMES)
+    family = family_by_joints(n)
+    if family is None:
+        raise RetargetError(
+            f"the body model has {n} joints; the imitator drives SMPL (24), SMPL+H (52) or "
+            "SMPL-X (55)"
+        )
+    return family
+
+
+def _bone_child(names: Sequence[str], kids: Sequence[int], k: int) -> int | None:
+    """The child joint ``k``'s bone points at (:data:`_PRIMARY_CHILD`, else its first child of
+    SMPL's body tree), or None: a leaf of the body (toes, SMPL's hands, the SMPL-X head)."""
+    primary = _PRIMARY_CHILD.get(names[k])
+    if primary is not None and primary in names:
+        return names.index(primary)
+    body = [c for c in kids if names[c] in SMPL_NAMES]
+    return body[0] if body else None
 
 
 def _model_name(model) -> str:
@@ -844,10 +971,12 @@ def retarget(
     fps: float | None = None,
     fit_shape: bool = True,
     scale: float | None = None,
+    hands: str = "mean",
 ) -> SMPLMotion:
     """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
 
-    model : an ``SMPLModel``, a path to a model file, or None for the bundled stand-in body.
+    model : an ``SMPLModel`` (SMPL, SMPL+H or SMPL-X), a path to a model file, or None for the
+        bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"mean"`` or ``"flat"``.
     joint_map : SMPL joint -> bone name; None: chosen automatically
         (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
@@ -857,7 +986,9 @@ def retarget(
 
     if fps is not None:
         motion = motion.with_fps(fps)
-    return retarget_motion(motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape)
+    return retarget_motion(
+        motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape, hands=hands
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -1003,14 +1134,9 @@ def fidelity(
     limb_dirs, all_dirs, all_pos = [], [], []
     for k, b in im.bone_of.items():
         bone = skeleton.bones[b]
-        kids = im._children[k]
+        c = im._bone_child[k]
         dir_err = np.full(pose.shape[0], np.nan)
-        if kids and b != 0 and bone.length > 0:
-            c = (
-                names.index(_PRIMARY_CHILD[names[k]])
-                if names[k] in _PRIMARY_CHILD and _PRIMARY_CHILD[names[k]] in names
-                else kids[0]
-            )
+        if c is not None and b != 0 and bone.length > 0:
             smpl_dir = joints[:, c] - joints[:, k]  # (F, 3)
             asf_dir = W[:, b] @ np.asarray(bone.direction, np.float64)  # (F, 3)
             dir_err = _angles_deg(smpl_dir, asf_dir)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import json
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,6 +44,7 @@ __all__ = [
     "REQUIRED",
     "JointMapping",
     "auto_joint_map",
+    "for_family",
     "load_joint_map_file",
     "normalise_name",
 ]
@@ -340,10 +341,14 @@ def auto_joint_map(
     joints that found no match.
     """
     tree = _Tree(skeleton)
+    from .families import BODY_JOINT_NAMES
     from .smpl_model import SMPL_JOINT_NAMES
 
-    if set(SMPL_JOINT_NAMES) <= set(tree.names):  # SMPL's own skeleton (this package's BVH export)
-        found_smpl = {k: (tree.names.index(k), 1.0, "name") for k in SMPL_JOINT_NAMES}
+    if set(BODY_JOINT_NAMES) <= set(tree.names):
+        # a skeleton of the SMPL family (this package's BVH export of SMPL, SMPL+H or SMPL-X)
+        found_smpl = {
+            k: (tree.names.index(k), 1.0, "name") for k in SMPL_JOINT_NAMES if k in tree.names
+        }
         return _finish(skeleton, tree, found_smpl, overrides, [])
     found: dict[str, tuple[int, float, str]] = {"pelvis": (0, 1.0, "topology")}
     taken: set[int] = {0}
@@ -488,3 +493,20 @@ def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:
     if unknown:
         raise RetargetError(f"{path}: unknown SMPL joints {', '.join(unknown)}")
     return data
+
+
+def for_family(joint_map: Mapping[str, str], joint_names: Sequence[str]) -> dict[str, str]:
+    """``joint_map`` (SMPL joint names) onto a body of the SMPL family with ``joint_names``.
+
+    The 22 body joints have the same names in SMPL, SMPL+H and SMPL-X, so they carry over by
+    name; SMPL's ``left_hand`` / ``right_hand`` drop on SMPL+H and SMPL-X, whose hands are
+    finger chains the imitator poses itself. Raises :class:`RetargetError` for a name that is
+    no joint of SMPL's nor of the body's.
+    """
+    from .smpl_model import SMPL_JOINT_NAMES
+
+    names = set(joint_names)
+    unknown = sorted(set(joint_map) - names - set(SMPL_JOINT_NAMES))
+    if unknown:
+        raise RetargetError(f"joint_map names SMPL joints that do not exist: {', '.join(unknown)}")
+    return {k: v for k, v in joint_map.items() if k in names}
