@@ -54,7 +54,12 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import RetargetError
 from .kinematics import chain_positions, compose_chain, relative_from_global
 from .mocap import offsets_from_positions
-from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
+from .rotations import (
+    continuous_rotvecs_from_rotmats,
+    rotation_between,
+    rotmats_to_rotvecs,
+    rotvecs_to_rotmats,
+)
 from .smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 from .smpl_motion import SMPLMotion
 
@@ -205,8 +210,21 @@ AIM_LIMIT_DEG: dict[str, float] = {"spine1": 15.0, "spine3": 15.0}
 #: Joints that take their parent's alignment (short SMPL segments: spine2, neck).
 INHERIT_JOINTS: tuple[str, ...] = ("spine2", "neck")
 
-#: Leaves that follow their parent's alignment when the capture's rest is not a T-pose.
-REST_LEAVES: tuple[str, ...] = ("head", "left_foot", "right_foot", "left_hand", "right_hand")
+#: Largest angle (degrees) between a bone's rest direction and its T-pose direction carried by
+#: its parent's rest frame for a rest that is no T-pose to count as the T-pose's at that bone
+#: (an A-pose's legs, spine and hands; not its arms). CMU's thighs stand 14 degrees off SMPL's.
+REST_CARRY_DEG = 30.0
+
+#: Bone directions of the ideal T-pose (SMPL's frame: +y up, +x the body's left, +z forward),
+#: where a rest that is no T-pose is turned onto its bones: legs down, torso and head up, toes
+#: forward, collars and arms sideways; other joints: SMPL's own rest directions.
+T_POSE_DIRS: dict[str, tuple[float, float, float]] = {
+    **dict.fromkeys(("left_hip", "right_hip", "left_knee", "right_knee"), (0.0, -1.0, 0.0)),
+    **dict.fromkeys(("spine1", "spine2", "spine3", "neck", "head"), (0.0, 1.0, 0.0)),
+    **dict.fromkeys(("left_foot", "right_foot"), (0.0, 0.0, 1.0)),
+    **{f"{side}_{j}": (sign, 0.0, 0.0) for side, sign in (("left", 1.0), ("right", -1.0))
+       for j in ("collar", "shoulder", "elbow", "wrist", "hand")},
+}  # fmt: skip
 
 #: Largest |beta| the shape fit may use.
 BETA_LIMIT = 3.0
@@ -237,7 +255,7 @@ def _frame(direction: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[
 
 
 def _fallback_ref(direction: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The world axis most perpendicular to ``direction`` (twist reference when none is given)."""
+    """The world axis most perpendicular to ``direction``."""
     return np.eye(3)[int(np.argmin(np.abs(_unit(direction))))]
 
 
@@ -251,8 +269,10 @@ def align_frames(
 
     The twist about the bone is fixed by taking ``smpl_ref`` (made perpendicular to the SMPL
     direction) onto ``asf_ref`` (made perpendicular to the ASF direction). Without references
-    (or when one is nearly parallel to its bone) the same world axis is used on both sides,
-    which, for nearly equal directions, is the smallest rotation between them.
+    (or when one is nearly parallel to its bone) A is the smallest rotation between the two
+    directions, which depends on nothing but them (a world axis chosen by the directions'
+    smallest components would be chosen by float noise on bones along an axis); directions
+    more than a quarter turn apart share the world axis most perpendicular to them instead.
     """
     ds = np.asarray(smpl_dir, np.float64)
     da = np.asarray(asf_dir, np.float64)
@@ -261,13 +281,15 @@ def align_frames(
     Fs = _frame(ds, np.asarray(smpl_ref, np.float64)) if smpl_ref is not None else None
     Fa = _frame(da, np.asarray(asf_ref, np.float64)) if asf_ref is not None else None
     if Fs is None or Fa is None:
+        if np.dot(ds, da) >= 0.0:
+            return rotation_between(ds, da)
+        # more than a quarter turn apart (a bone the rig points elsewhere): the smallest
+        # rotation turns about an axis the two directions barely fix; keep a world axis instead
         ref = _fallback_ref(da)
         if abs(np.dot(_unit(ds), ref)) > 0.95:
             ref = _fallback_ref(ds)
         Fs, Fa = _frame(ds, ref), _frame(da, ref)
         if Fs is None or Fa is None:  # pragma: no cover - needs a pathological pair
-            from .rotations import rotation_between
-
             return rotation_between(ds, da)
     return Fa @ Fs.T
 
@@ -426,11 +448,13 @@ class Imitator:
             )
         self.hinge_frame = hinge_frame
         self.rest_is_t_pose = bool(rest_is_t_pose)
-        if not self.rest_is_t_pose:  # hands, feet and head rest at odd angles: follow parents
-            self.inherit = tuple(dict.fromkeys(self.inherit + REST_LEAVES))
         #: SMPL joint -> the capture's flexion axis (rest frame), set from the motion
         #: (``hinge_frame="motion"``, in :meth:`retarget_fk`)
         self.capture_hinges: dict[str, NDArray[np.float64]] = {}
+        #: what a rest that is no T-pose needs from the motion (set in :meth:`retarget_fk`):
+        #: ``"up"`` the world's up seen from the root, ``"rel"`` SMPL joint -> its bone's mean
+        #: rotation from its parent's frame (see :func:`capture_rest_statistics`)
+        self.capture_motion: dict = {}
         names = _model_joint_names(model)
         self.joint_names = names
         self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
@@ -563,37 +587,49 @@ class Imitator:
         at most ``self.aim_limit[name]`` degrees. This puts the shoulders where the capture has
         them instead of carrying the offset down the arms. Joints in ``self.inherit`` (spine2,
         neck) take their parent's alignment; joints in ``self.orient`` keep the identity.
+
+        A rest that is no T-pose (``rest_is_t_pose=False``): every "identity" and "world axis"
+        above is replaced by the bone's T-pose frame as seen in that rest
+        (:meth:`rest_frames`): the root's from its hips and the up axis, every other bone's
+        carried from its parent's and turned onto the bone where the rest differs from the
+        T-pose; hinges keep the measured axis, or the carried SMPL axis when the limb never
+        bends. A rest that is no standing body is not aimed at.
         """
         names = self.joint_names
         nb = int(self.model.num_betas)
         beta = np.zeros(nb) if betas is None else np.asarray(betas, np.float64)
         dirs = self.rest_directions(beta)
         A = np.broadcast_to(np.eye(3), (len(names), 3, 3)).copy()
+        Q = A.copy() if self.rest_is_t_pose else self.rest_frames(dirs)
+        if not self.rest_is_t_pose:
+            A[0] = Q[0]
         bones = self.skeleton.bones
-        if not self.rest_is_t_pose and 0 in self.bone_of:
-            A[0] = self._body_alignment(beta)
         for k, b in sorted(self.bone_of.items()):
             bone = bones[b]
-            if b == 0 or bone.length <= 0 or not self._children[k] or names[k] in self.orient:
-                # the root, and leaves (toes, head, hands: no SMPL child to point at): both rest
-                # poses share the world frame (facing +z, palms down), so orientation carries over
+            if b == 0 or bone.length <= 0 or names[k] in self.orient:
+                continue
+            if not self._children[k]:
+                # leaves (toes, head, hands: no SMPL child to point at): both T-poses share the
+                # world frame (facing +z, palms down), so the orientation carries over
+                A[k] = Q[k]
                 continue
             hinge = self.hinges.get(names[k])
             if hinge is not None:
                 h = np.asarray(hinge, np.float64)
-                # Acclaim: the bone's rx axis is its flexion axis; a BVH rest pose shares the
-                # world frame with SMPL's (T-pose facing +z), so the same world axis is
+                # Acclaim: the bone's rx axis is its flexion axis; a BVH joint's is measured
+                # from the motion (a limb that never bends: SMPL's axis carried into the rest)
                 if self.hinge_frame == "axes":
                     ref = bone.C[:, 0]
                 else:
-                    ref = self.capture_hinges.get(names[k], h)
+                    ref = self.capture_hinges.get(names[k], Q[k] @ h)
                 A[k] = align_frames(dirs[k], bone.direction, h, ref)
-            elif not self.rest_is_t_pose:  # the twist carries over from the parent's alignment
-                e = _fallback_ref(dirs[k])
-                A[k] = align_frames(dirs[k], bone.direction, e, A[self.parents[k]] @ e)
             else:
-                A[k] = align_frames(dirs[k], bone.direction)
-        aim = [k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of]
+                # the smallest turn in the bone's T-pose frame (for a T-pose rest, in the world)
+                A[k] = Q[k] @ align_frames(dirs[k], Q[k].T @ np.asarray(bone.direction, np.float64))
+        standing = self.rest_is_t_pose or self._rest_stands()
+        aim = [
+            k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of and standing
+        ]
         if not aim and not self.inherit:
             return A
         # capture rest pose: every W_b = I, so G_k = A_k; SMPL rest-posed joints X (24, 3)
@@ -622,25 +658,64 @@ class Imitator:
             dst = np.stack([P[c] - X[k] for c in kids])  # (K, 3) towards the capture points
             R = align_frames(src[0], dst[0]) if len(kids) == 1 else _kabsch(src, dst)
             limit = self.aim_limit.get(names[k])
-            if limit is not None:  # at most `limit` away from the SMPL joint's own rest orientation
-                rv = rotmats_to_rotvecs(R)
+            if limit is not None:  # at most `limit` away from the joint's own T-pose orientation
+                rv = rotmats_to_rotvecs(Q[k].T @ R)
                 ang = float(np.linalg.norm(rv))
                 if ang > np.radians(limit):
-                    R = rotvecs_to_rotmats(rv * (np.radians(limit) / ang))
+                    R = Q[k] @ rotvecs_to_rotmats(rv * (np.radians(limit) / ang))
             A[k] = R
         return A
 
-    def _body_alignment(self, beta: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(3, 3) SMPL's rest body frame (up: pelvis to spine3, left: right hip to left hip)
-        onto the capture's rest one (the same capture points); identity without them."""
+    def rest_frames(self, dirs: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """(24, 3, 3) ``Q_k``: the T-pose frame of SMPL joint k's capture bone, in the rest frame.
+
+        For a T-pose rest every ``Q_k`` is the identity; an A-pose's arms turn theirs.
+        The root's: its left (the rest hips, right to left) and its up (the world's up when the
+        rest is a standing body, else the world's up seen from the root, averaged over the
+        motion). Every other mapped joint, parents first, takes its parent's ``Q``; where its
+        bone's rest direction is more than :data:`REST_CARRY_DEG` from its T-pose direction
+        (:data:`T_POSE_DIRS`, else SMPL's ``dirs``) carried by that ``Q``, ``Q`` is turned onto the
+        bone, the twist carried from the parent (at rest; in a rest that is no standing body,
+        through the bone's mean rotation from its parent over the motion).
+        """
         names = self.joint_names
-        need = ("spine3", "left_hip", "right_hip")
-        if not all(n in names and names.index(n) in self.point_of for n in need):
-            return np.eye(3)
-        J = np.asarray(self.model.rest_joints(beta), np.float64)
+        n = len(names)
+        dirs = self.rest_directions() if dirs is None else dirs
+        Q = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+        standing = self._rest_stands()
+        rel = {} if standing else self.capture_motion.get("rel", {})
         P = self.points(self._rest_ends)
-        s3, lh, rh = (names.index(n) for n in need)
-        return align_frames(J[s3] - J[0], P[s3] - P[0], J[lh] - J[rh], P[lh] - P[rh])
+        lh, rh = (names.index(s) if s in names else -1 for s in ("left_hip", "right_hip"))
+        if lh in self.point_of and rh in self.point_of:
+            up = np.array([0.0, 1.0, 0.0]) if standing else self.capture_motion.get("up")
+            if up is not None:
+                Q[0] = align_frames([1.0, 0.0, 0.0], P[lh] - P[rh], [0.0, 1.0, 0.0], up)
+        bones = self.skeleton.bones
+        for k in range(1, n):  # parents first (SMPL order)
+            p = int(self.parents[k])
+            Q[k] = Q[p]
+            b = self.bone_of.get(k)
+            if b is None or bones[b].length <= 0:
+                continue
+            t = np.asarray(T_POSE_DIRS.get(names[k], dirs[k]), np.float64)
+            d = np.asarray(bones[b].direction, np.float64)
+            B = rel[k] @ Q[p] if k in rel else Q[p]  # the parent's T-pose frame, carried
+            if standing and _angles_deg(B @ t, d) <= REST_CARRY_DEG:
+                Q[k] = B  # the rest is the T-pose's at this bone
+            else:  # turned onto the bone by the smallest turn: the twist carries over
+                Q[k] = rotation_between(B @ t, d) @ B
+        return Q
+
+    def _rest_stands(self) -> bool:
+        """Whether the capture's rest is a standing body: thighs and shins point down."""
+        names = self.joint_names
+        legs = [names.index(n) for n in ("left_hip", "right_hip", "left_knee", "right_knee")]
+        down = [
+            -float(self.skeleton.bones[self.bone_of[k]].direction[1])
+            for k in legs
+            if k in self.bone_of
+        ]
+        return bool(down) and min(down) > 0.7
 
     # ---------------------------------------------------------------------------------- motion
     def retarget(
@@ -700,6 +775,8 @@ class Imitator:
         nj = len(self.joint_names)
         if self.hinge_frame == "motion":
             self.capture_hinges = capture_hinge_axes(self, W)
+        if not self.rest_is_t_pose:
+            self.capture_motion = capture_rest_statistics(self, W)
         A = self.align_rotmats(beta)  # (24, 3, 3)
         glob = np.empty((F, nj, 3, 3))  # (F, 24, 3, 3) G_k
         for k in range(nj):
@@ -816,6 +893,27 @@ def capture_hinge_axes(
         for j in joints:
             out[j] = axis
     return out
+
+
+def capture_rest_statistics(imitator: Imitator, glob_rotmats: ArrayLike) -> dict:
+    """What the motion says about the rest frames where a rest pose says nothing.
+
+    ``"up"``: (3,) the world's up axis seen from the root's rest frame, averaged over frames
+    (a body stands upright on average); ``"rel"``: SMPL joint index -> (3, 3) the rotation
+    nearest the mean of ``W_b^T W_parent`` (from its SMPL parent's bone frame to its own).
+    glob_rotmats : (F, B, 3, 3) the capture's bone world rotations.
+    """
+    W = np.asarray(glob_rotmats, np.float64)
+    up = np.einsum("fji,j->fi", W[:, 0], np.array([0.0, 1.0, 0.0])).mean(axis=0)
+    rel: dict[int, NDArray[np.float64]] = {}
+    for k, b in imitator.bone_of.items():
+        p = int(imitator.parents[k])
+        if p < 0 or p not in imitator.bone_of:
+            continue
+        M = np.mean(np.swapaxes(W[:, b], -1, -2) @ W[:, imitator.bone_of[p]], axis=0)
+        U, _, Vt = np.linalg.svd(M)
+        rel[k] = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0]) @ Vt
+    return {"up": _unit(up), "rel": rel}
 
 
 def _model_joint_names(model) -> list[str]:

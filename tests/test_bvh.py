@@ -557,10 +557,9 @@ def test_up_axis_and_facing_are_detected(tmp_path, world, up):
     err = np.degrees(
         np.linalg.norm(Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec(), axis=-1)
     )
-    # not exactly 0: the imitator's twist reference for bones without a hinge is the world axis
-    # most perpendicular to the bone, and CMU's hand bones point along x with y and z
-    # components of 1e-11 and 1e-26, which a turn of the world can swap (0.6 degrees at the hands)
-    assert err.max() < 1.0
+    # exactly, the hands too: a bone without a hinge takes the smallest turn onto its capture
+    # bone, not a world axis chosen by CMU's 1e-11 and 1e-26 components (0.6 degrees once)
+    assert err.max() < 0.01, err.max()
     # the pelvis turns once by a constant (the world's turn back, then the snap to face +z)
     pel = got[:, 0] @ np.swapaxes(ref[:, 0], -1, -2)
     assert np.abs(pel - pel[0]).max() < 1e-4
