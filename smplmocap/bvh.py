@@ -168,9 +168,12 @@ class BVH:
         Of several children, the one whose offset points most along the joint's incoming
         direction (the spine continues into the neck rather than the shoulders; the hand into
         the middle of the fingers). An incoming direction of zero length (a joint placed on its
-        parent) looks further up the chain.
+        parent) looks further up the chain. Helper joints (``*_RIGMESH``, ``*_dum`` ...) continue
+        no chain while another child is there (a foot's talus mesh joint is not its toes).
         """
-        kids = self.children()
+        from .joint_map import _HELPER
+
+        kids = [[c for c in ks if not _HELPER.search(self.names[c])] or ks for ks in self.children()]
         rest = self.rest_positions()
         out = [-1] * len(self.names)
         for j, ks in enumerate(kids):

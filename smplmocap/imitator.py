@@ -862,9 +862,10 @@ def capture_hinge_axes(
     """SMPL joint -> the capture's flexion axis of its limb, in the rest frame, from the motion.
 
     For knee and elbow the lower bone's direction, seen from the upper bone
-    (``W_upper^T W_lower d_lower`` over frames), sweeps a plane as the joint bends; its normal
-    (the smallest singular vector) is the hinge axis, signed so that bending turns positively
-    about it (SMPL's convention: the knee bends back, the elbow forward). A limb whose joint
+    (``d = W_upper^T W_lower d_lower`` over frames), bends in the plane normal to
+    ``d_upper x d``; the hinge axis is the axis nearest these normals (weighted by the bend:
+    the top eigenvector of their scatter), signed so that bending turns positively about it
+    (SMPL's convention: the knee bends back, the elbow forward). A limb whose joint
     bends less than :data:`HINGE_MIN_RANGE_DEG` gives no axis.
     glob_rotmats : (F, B, 3, 3) the capture's bone world rotations.
     """
@@ -886,9 +887,12 @@ def capture_hinge_axes(
         bend = _angles_deg(np.broadcast_to(du, d.shape), d)
         if d.shape[0] < 3 or np.percentile(bend, 95) - np.percentile(bend, 5) < HINGE_MIN_RANGE_DEG:
             continue
-        axis = np.linalg.svd(d, full_matrices=False)[2][-1]  # normal of the swept plane
-        turn = np.cross(np.broadcast_to(du, d.shape), d) @ axis  # (F,) signed bending
-        if float(np.sum(turn)) < 0:
+        # the axis nearest every frame's bending-plane normal du x d (weighted by the bend), which
+        # for a hinge is the normal of the plane d sweeps; a joint that also turns sideways (a
+        # carrying angle, three-channel elbows) keeps the plane it bends in, not a cone's axis
+        normals = np.cross(np.broadcast_to(du, d.shape), d)  # (F, 3)
+        axis = np.linalg.eigh(normals.T @ normals)[1][:, -1]
+        if float(np.sum(normals @ axis)) < 0:
             axis = -axis
         for j in joints:
             out[j] = axis
@@ -970,7 +974,10 @@ class JointFidelity:
     direction_* : degrees between the SMPL bone (joint to its primary child; NaN for leaves) and
         its ASF bone, over frames. position_* : mm between the posed SMPL joint and the start of
         its ASF bone. twist_mean / twist_max : degrees about the bone between the SMPL limb's
-        flexion axis (:data:`CMU_HINGES`) and the capture's (NaN for joints without a hinge).
+        flexion axis (:data:`CMU_HINGES`) and the normal of the capture limb's bending plane
+        (hips, knees, shoulders, elbows, over frames where the limb bends), or for an ankle
+        between the feet's directions about the shin (NaN elsewhere, or for a limb that never
+        bends); see :func:`limb_twists_from_positions`.
     """
 
     joint: str
@@ -997,6 +1004,9 @@ class FidelityReport:
         any joint's axis-angle between neighbouring frames (radians; large where the capture
         itself jumps); flips : (frame, joint) steps whose axis-angle is not the 2 pi k
         equivalent nearest the previous frame's (0 = continuous).
+    limb_twist_mean / _max : degrees, the joints' twists over LIMB_JOINTS (see JointFidelity).
+    pelvis_facing_mean / _max : degrees about the up axis between the SMPL hips' line and the
+        capture's, over frames.
     """
 
     joints: tuple[JointFidelity, ...]
@@ -1013,6 +1023,8 @@ class FidelityReport:
     flips: int = 0
     limb_twist_mean: float = float("nan")
     limb_twist_max: float = float("nan")
+    pelvis_facing_mean: float = float("nan")
+    pelvis_facing_max: float = float("nan")
 
     def joint(self, name: str) -> JointFidelity:
         for j in self.joints:
@@ -1065,11 +1077,9 @@ def fidelity(
       point (CMU_JOINT_POSITIONS: where on the ASF skeleton that joint sits; the root for the
       pelvis).
     Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
-    - twist (limb joints with a hinge): angle (degrees) about the capture bone between the
-      SMPL flexion axis posed (``G_k hinge_k``) and the capture's (``W_b`` times the bone's
-      first axis ``C_b[:, 0]``, or for a skeleton without axes (BVH) the axis measured from
-      the motion, :func:`capture_hinge_axes`), both made perpendicular to the bone.
-    Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
+    - twist (hips, knees, shoulders, elbows, ankles), from the capture's positions only,
+      independent of the axes the alignment used: :func:`limb_twists_from_positions`;
+    - pelvis facing: :func:`pelvis_facing_errors`.
     joint_map : default the one recorded by the imitator, else CMU_JOINT_MAP.
     """
     from .asf_amc import forward_kinematics
@@ -1094,8 +1104,7 @@ def fidelity(
     target = im.asf_joint_positions(fk)  # (F, 24, 3)
     W = np.asarray(fk.glob_rotmats, np.float64)
     smpl_glob = compose_chain(rotvecs_to_rotmats(pose), im.parents)  # (F, 24, 3, 3)
-    axes_free = all(not np.any(b.axis) for b in skeleton.bones)  # BVH: no bone axes
-    measured = capture_hinge_axes(im, W) if axes_free else {}
+    twists = limb_twists_from_positions(names, joints, smpl_glob, target, im.hinges)
     limb_twists = []
     per: list[JointFidelity] = []
     limb_dirs, all_dirs, all_pos = [], [], []
@@ -1115,18 +1124,9 @@ def fidelity(
             all_dirs.append(dir_err)
             if names[k] in LIMB_JOINTS:
                 limb_dirs.append(dir_err)
-        twist = np.full(pose.shape[0], np.nan)
-        hinge = im.hinges.get(names[k])
-        ref = measured.get(names[k]) if axes_free else bone.C[:, 0]
-        if hinge is not None and ref is not None and b != 0 and bone.length > 0:
-            d = _unit(W[:, b] @ np.asarray(bone.direction, np.float64))  # (F, 3)
-            s_ax = smpl_glob[:, k] @ np.asarray(hinge, np.float64)
-            c_ax = W[:, b] @ np.asarray(ref, np.float64)
-            s_ax = s_ax - np.sum(s_ax * d, -1, keepdims=True) * d
-            c_ax = c_ax - np.sum(c_ax * d, -1, keepdims=True) * d
-            twist = _angles_deg(s_ax, c_ax)
-            if names[k] in LIMB_JOINTS:
-                limb_twists.append(twist)
+        twist = twists.get(names[k], np.full(pose.shape[0], np.nan))
+        if names[k] in LIMB_JOINTS and np.isfinite(twist).any():
+            limb_twists.append(twist[np.isfinite(twist)])
         has_twist = bool(np.isfinite(twist).any())
         pos_err = np.linalg.norm(joints[:, k] - target[:, k], axis=-1) * 1000.0  # (F,) mm
         all_pos.append(pos_err)
@@ -1141,8 +1141,8 @@ def fidelity(
                 position_mean=float(np.mean(pos_err)),
                 position_p95=float(np.percentile(pos_err, 95)),
                 position_max=float(np.max(pos_err)),
-                twist_mean=float(np.mean(twist)) if has_twist else float("nan"),
-                twist_max=float(np.max(twist)) if has_twist else float("nan"),
+                twist_mean=float(np.nanmean(twist)) if has_twist else float("nan"),
+                twist_max=float(np.nanmax(twist)) if has_twist else float("nan"),
             )
         )
     per.sort(key=lambda j: names.index(j.joint))
@@ -1150,6 +1150,7 @@ def fidelity(
     alld = np.concatenate(all_dirs) if all_dirs else np.array([np.nan])
     allp = np.concatenate(all_pos)
     steps = np.linalg.norm(np.diff(pose, axis=0), axis=-1) if pose.shape[0] > 1 else np.zeros(1)
+    facing = pelvis_facing_errors(names, joints, target)
     any_nan = bool(
         np.isnan(smpl_motion.pose).any()
         or np.isnan(smpl_motion.trans).any()
@@ -1172,7 +1173,88 @@ def fidelity(
         if limb_twists
         else float("nan"),
         limb_twist_max=float(np.max(np.concatenate(limb_twists))) if limb_twists else float("nan"),
+        pelvis_facing_mean=float(np.mean(facing)) if facing is not None else float("nan"),
+        pelvis_facing_max=float(np.max(facing)) if facing is not None else float("nan"),
     )
+
+
+#: limbs whose twist :func:`limb_twists_from_positions` measures: (upper, middle, lower) joints;
+#: the upper and middle joints take the twist of the plane the three positions span
+TWIST_LIMBS: tuple[tuple[str, str, str], ...] = (
+    ("left_hip", "left_knee", "left_ankle"),
+    ("right_hip", "right_knee", "right_ankle"),
+    ("left_shoulder", "left_elbow", "left_wrist"),
+    ("right_shoulder", "right_elbow", "right_wrist"),
+)
+
+#: least bend (degrees) for a frame's limb plane to say where the capture's hinge is
+TWIST_MIN_BEND_DEG = 20.0
+
+
+def _about(v: NDArray[np.float64], axis: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(F, 3) ``v`` made perpendicular to unit ``axis`` (F, 3)."""
+    return v - np.sum(v * axis, -1, keepdims=True) * axis
+
+
+def limb_twists_from_positions(
+    names: Sequence[str],
+    smpl_joints: NDArray[np.float64],
+    smpl_glob: NDArray[np.float64],
+    capture_points: NDArray[np.float64],
+    hinges: Mapping[str, Sequence[float]],
+) -> dict[str, NDArray[np.float64]]:
+    """SMPL joint -> (F,) twist in degrees, NaN where unmeasured, from positions only.
+
+    Hips, knees, shoulders, elbows: the capture's hinge is the normal of the plane its
+    upper, middle and lower points span, ``(middle - upper) x (lower - middle)`` (the SMPL
+    convention: a bending knee turns positively about it), in frames bending at least
+    :data:`TWIST_MIN_BEND_DEG`; the twist is the angle about the capture bone between it and
+    SMPL's posed flexion axis ``G_k hinge_k``. Ankles: the angle about the capture shin
+    between the SMPL foot (ankle to foot joint) and the capture's (ankle to toe point).
+    smpl_joints, capture_points : (F, J, 3); smpl_glob : (F, J, 3, 3) SMPL world rotations.
+    """
+    out: dict[str, NDArray[np.float64]] = {}
+    for upper, middle, lower in TWIST_LIMBS:
+        if not all(n in names for n in (upper, middle, lower)):
+            continue
+        u, m, w = (names.index(n) for n in (upper, middle, lower))
+        a = capture_points[:, m] - capture_points[:, u]  # (F, 3) upper segment
+        b = capture_points[:, w] - capture_points[:, m]  # (F, 3) lower segment
+        normal = np.cross(a, b)
+        bent = _angles_deg(a, b) >= TWIST_MIN_BEND_DEG
+        for k, bone in ((u, a), (m, b)):
+            hinge = hinges.get(names[k])
+            if hinge is None:
+                continue
+            axis = _unit(bone)
+            s_ax = _about(smpl_glob[:, k] @ np.asarray(hinge, np.float64), axis)
+            tw = _angles_deg(s_ax, _about(normal, axis))
+            out[names[k]] = np.where(bent & np.isfinite(tw), tw, np.nan)
+    for side in ("left", "right"):
+        knee, ankle, foot = (f"{side}_{j}" for j in ("knee", "ankle", "foot"))
+        if not all(n in names for n in (knee, ankle, foot)):
+            continue
+        kn, an, ft = (names.index(n) for n in (knee, ankle, foot))
+        shin = _unit(capture_points[:, an] - capture_points[:, kn])
+        cap = _about(capture_points[:, ft] - capture_points[:, an], shin)
+        ours = _about(smpl_joints[:, ft] - smpl_joints[:, an], shin)
+        out[ankle] = _angles_deg(ours, cap)
+    return out
+
+
+def pelvis_facing_errors(
+    names: Sequence[str], smpl_joints: NDArray[np.float64], capture_points: NDArray[np.float64]
+) -> NDArray[np.float64] | None:
+    """(F,) degrees about the up axis (+y) between the SMPL hips' line (right to left) and the
+    capture's; None without both hips."""
+    if "left_hip" not in names or "right_hip" not in names:
+        return None
+    lh, rh = names.index("left_hip"), names.index("right_hip")
+    flat = np.array([1.0, 0.0, 1.0])
+    ours = (smpl_joints[:, lh] - smpl_joints[:, rh]) * flat
+    cap = (capture_points[:, lh] - capture_points[:, rh]) * flat
+    err = _angles_deg(ours, cap)
+    return err if np.isfinite(err).all() else None
 
 
 def count_flips(rotvecs: ArrayLike, *, tol: float = 1e-3) -> int:

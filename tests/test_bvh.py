@@ -593,7 +593,8 @@ def test_generic_writer_round_trip(tmp_path):
 
 def test_fidelity_reports_limb_twist():
     """The CMU arm frames are turned 30 degrees about the bone: aligning the arms by SMPL's
-    world hinge instead of the ASF bone axes shows as arm twist, the default as none."""
+    world hinge instead of the ASF bone axes shows as arm twist, the default as none. The
+    twist is measured against the limbs' bending planes from the capture's positions only."""
     from smplmocap.asf_amc import read_amc, read_asf
     from smplmocap.imitator import CMU_JOINT_MAP, Imitator, fidelity
     from smplmocap.pipeline import resolve_model
