@@ -173,7 +173,9 @@ class BVH:
         """
         from .joint_map import _HELPER
 
-        kids = [[c for c in ks if not _HELPER.search(self.names[c])] or ks for ks in self.children()]
+        kids = [
+            [c for c in ks if not _HELPER.search(self.names[c])] or ks for ks in self.children()
+        ]
         rest = self.rest_positions()
         out = [-1] * len(self.names)
         for j, ks in enumerate(kids):
