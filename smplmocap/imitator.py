@@ -215,6 +215,11 @@ INHERIT_JOINTS: tuple[str, ...] = ("spine2", "neck")
 #: (an A-pose's legs, spine and hands; not its arms). CMU's thighs stand 14 degrees off SMPL's.
 REST_CARRY_DEG = 30.0
 
+#: Joints whose T-pose frame is always turned onto their bone in a rest that is no T-pose,
+#: unrolled (its up in the plane of the bone and the body's up): a rest taken from a motion
+#: frame has the feet at any pitch, and the toes of a T-pose point forward whatever the rig
+REST_AIMED: tuple[str, ...] = ("left_foot", "right_foot")
+
 #: Bone directions of the ideal T-pose (SMPL's frame: +y up, +x the body's left, +z forward),
 #: where a rest that is no T-pose is turned onto its bones: legs down, torso and head up, toes
 #: forward, collars and arms sideways; other joints: SMPL's own rest directions.
@@ -647,7 +652,8 @@ class Imitator:
             if p >= 0:
                 X[k] = X[p] + A[p] @ (J[k] - J[p])
             if names[k] in self.inherit and p >= 0:
-                A[k] = A[p]  # a short SMPL segment moves with its parent's alignment
+                # a short SMPL segment moves with its parent's alignment (in T-pose frames)
+                A[k] = Q[k] @ Q[p].T @ A[p]
                 continue
             if k not in aim:
                 continue
@@ -670,11 +676,12 @@ class Imitator:
         """(24, 3, 3) ``Q_k``: the T-pose frame of SMPL joint k's capture bone, in the rest frame.
 
         For a T-pose rest every ``Q_k`` is the identity; an A-pose's arms turn theirs.
-        The root's: its left (the rest hips, right to left) and its up (the world's up when the
-        rest is a standing body, else the world's up seen from the root, averaged over the
-        motion). Every other mapped joint, parents first, takes its parent's ``Q``; where its
+        The root's: its left (the hips, right to left) and its up (the world's): at rest when the
+        rest is a standing body, else seen from the root averaged over the motion
+        (:func:`capture_rest_statistics`). Every other mapped joint, parents first, takes its parent's ``Q``; where its
         bone's rest direction is more than :data:`REST_CARRY_DEG` from its T-pose direction
-        (:data:`T_POSE_DIRS`, else SMPL's ``dirs``) carried by that ``Q``, ``Q`` is turned onto the
+        (:data:`T_POSE_DIRS`, else SMPL's ``dirs``) carried by that ``Q`` (always for
+        :data:`REST_AIMED`), ``Q`` is turned onto the
         bone, the twist carried from the parent (at rest; in a rest that is no standing body,
         through the bone's mean rotation from its parent over the motion).
         """
@@ -687,10 +694,14 @@ class Imitator:
         P = self.points(self._rest_ends)
         lh, rh = (names.index(s) if s in names else -1 for s in ("left_hip", "right_hip"))
         if lh in self.point_of and rh in self.point_of:
-            up = np.array([0.0, 1.0, 0.0]) if standing else self.capture_motion.get("up")
-            if up is not None:
-                Q[0] = align_frames([1.0, 0.0, 0.0], P[lh] - P[rh], [0.0, 1.0, 0.0], up)
+            if standing:
+                left, up = P[lh] - P[rh], np.array([0.0, 1.0, 0.0])
+            else:
+                left, up = self.capture_motion.get("left"), self.capture_motion.get("up")
+            if up is not None and left is not None:
+                Q[0] = align_frames([1.0, 0.0, 0.0], left, [0.0, 1.0, 0.0], up)
         bones = self.skeleton.bones
+        aimed = {names.index(j) for j in REST_AIMED if j in names}
         for k in range(1, n):  # parents first (SMPL order)
             p = int(self.parents[k])
             Q[k] = Q[p]
@@ -700,7 +711,9 @@ class Imitator:
             t = np.asarray(T_POSE_DIRS.get(names[k], dirs[k]), np.float64)
             d = np.asarray(bones[b].direction, np.float64)
             B = rel[k] @ Q[p] if k in rel else Q[p]  # the parent's T-pose frame, carried
-            if standing and _angles_deg(B @ t, d) <= REST_CARRY_DEG:
+            if k in aimed:  # onto the bone, not rolled about it: its up stays the body's
+                Q[k] = align_frames(t, d, [0.0, 1.0, 0.0], (Q[0] if standing else B)[:, 1])
+            elif standing and _angles_deg(B @ t, d) <= REST_CARRY_DEG:
                 Q[k] = B  # the rest is the T-pose's at this bone
             else:  # turned onto the bone by the smallest turn: the twist carries over
                 Q[k] = rotation_between(B @ t, d) @ B
@@ -776,7 +789,7 @@ class Imitator:
         if self.hinge_frame == "motion":
             self.capture_hinges = capture_hinge_axes(self, W)
         if not self.rest_is_t_pose:
-            self.capture_motion = capture_rest_statistics(self, W)
+            self.capture_motion = capture_rest_statistics(self, W, fk.positions)
         A = self.align_rotmats(beta)  # (24, 3, 3)
         glob = np.empty((F, nj, 3, 3))  # (F, 24, 3, 3) G_k
         for k in range(nj):
@@ -866,13 +879,16 @@ def capture_hinge_axes(
     ``d_upper x d``; the hinge axis is the axis nearest these normals (weighted by the bend:
     the top eigenvector of their scatter), signed so that bending turns positively about it
     (SMPL's convention: the knee bends back, the elbow forward). A limb whose joint
-    bends less than :data:`HINGE_MIN_RANGE_DEG` gives no axis.
+    bends less than :data:`HINGE_MIN_RANGE_DEG` gives no axis. The axis is the upper bone's; in
+    a rest that is no standing body the others' are that axis seen from their own bone,
+    averaged over frames.
     glob_rotmats : (F, B, 3, 3) the capture's bone world rotations.
     """
     W = np.asarray(glob_rotmats, np.float64)
     names = imitator.joint_names
     bones = imitator.skeleton.bones
     out: dict[str, NDArray[np.float64]] = {}
+    stands = imitator.rest_is_t_pose or imitator._rest_stands()
     for joints, upper, lower in HINGE_CHAINS:
         ku, kl = names.index(upper), names.index(lower)
         if ku not in imitator.bone_of or kl not in imitator.bone_of:
@@ -894,21 +910,39 @@ def capture_hinge_axes(
         axis = np.linalg.eigh(normals.T @ normals)[1][:, -1]
         if float(np.sum(normals @ axis)) < 0:
             axis = -axis
+        world = W[:, bu] @ axis  # (F, 3) the hinge in the world
         for j in joints:
-            out[j] = axis
+            kj = names.index(j)
+            if kj == ku or kj not in imitator.bone_of or stands:
+                out[j] = axis  # a standing rest bends the limb about the hinge: the same axis
+            else:  # a rest that is no body: the hinge seen from the bone itself, on average
+                own = np.einsum("fji,fj->i", W[:, imitator.bone_of[kj]], world)
+                out[j] = _unit(own)
     return out
 
 
-def capture_rest_statistics(imitator: Imitator, glob_rotmats: ArrayLike) -> dict:
+def capture_rest_statistics(
+    imitator: Imitator, glob_rotmats: ArrayLike, positions: ArrayLike | None = None
+) -> dict:
     """What the motion says about the rest frames where a rest pose says nothing.
 
     ``"up"``: (3,) the world's up axis seen from the root's rest frame, averaged over frames
-    (a body stands upright on average); ``"rel"``: SMPL joint index -> (3, 3) the rotation
+    (a body stands upright on average); ``"left"``: (3,) the hips' line (right to left) seen
+    from the root's rest frame, averaged (None without hips or ``positions``, (F, B, 3) the
+    bones' far ends); ``"rel"``: SMPL joint index -> (3, 3) the rotation
     nearest the mean of ``W_b^T W_parent`` (from its SMPL parent's bone frame to its own).
     glob_rotmats : (F, B, 3, 3) the capture's bone world rotations.
     """
     W = np.asarray(glob_rotmats, np.float64)
     up = np.einsum("fji,j->fi", W[:, 0], np.array([0.0, 1.0, 0.0])).mean(axis=0)
+    names = imitator.joint_names
+    left = None
+    if positions is not None and all(
+        n in names and names.index(n) in imitator.point_of for n in ("left_hip", "right_hip")
+    ):
+        P = imitator.points(np.asarray(positions, np.float64))  # (F, 24, 3)
+        hips = P[:, names.index("left_hip")] - P[:, names.index("right_hip")]
+        left = _unit(np.einsum("fji,fj->i", W[:, 0], hips))
     rel: dict[int, NDArray[np.float64]] = {}
     for k, b in imitator.bone_of.items():
         p = int(imitator.parents[k])
@@ -917,7 +951,7 @@ def capture_rest_statistics(imitator: Imitator, glob_rotmats: ArrayLike) -> dict
         M = np.mean(np.swapaxes(W[:, b], -1, -2) @ W[:, imitator.bone_of[p]], axis=0)
         U, _, Vt = np.linalg.svd(M)
         rel[k] = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0]) @ Vt
-    return {"up": _unit(up), "rel": rel}
+    return {"up": _unit(up), "left": left, "rel": rel}
 
 
 def _model_joint_names(model) -> list[str]:
