@@ -408,7 +408,7 @@ class Orientation:
     about the up axis that made the body face +z (degrees, a multiple of 90), and the rest pose
     used (``"file"``, or ``"frame 0"`` when the file's rest is not a T-pose and frame 0 is one,
     or is at least a standing body while the rest is not); ``t_pose``: whether that rest is a
-    T-pose (else the imitator lets hands, feet and head follow their parent bones)."""
+    T-pose (else the imitator aligns each bone through its T-pose frame in that rest)."""
 
     up: str = "+y"
     yaw_deg: float = 0.0

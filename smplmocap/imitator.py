@@ -20,7 +20,9 @@ Approach:
    where the capture has them; the short SMPL segments spine2 and neck take their parent's
    alignment (``INHERIT_JOINTS``), so the SMPL neck bends as much as the captured neck, not
    the 50-60 degrees that matching its odd rest direction would cost. Leaves (toes, head,
-   hands) and the root keep ``align_R = I`` (both rest poses face +z with palms down).
+   hands) and the root keep ``align_R = I`` (both rest poses face +z with palms down). A rest
+   that is no T-pose replaces each identity by the bone's T-pose frame in that rest
+   (:meth:`Imitator.rest_frames`).
 3. **World rotations.** ``G_k = W_b @ align_R[k]`` for every frame (W_b from
    ``asf_amc.forward_kinematics``), then parent-relative ``R_k = G_parent(k)^T G_k`` and
    axis-angle, made continuous over frames (:func:`continuous_rotvecs_from_rotmats`). Nothing
@@ -415,10 +417,11 @@ class Imitator:
         (Acclaim ``C_b[:, 0]``); ``"world"`` the SMPL hinge axis itself (a rest pose in SMPL's
         own frame); ``"motion"`` measured from the motion by :func:`capture_hinge_axes` (BVH,
         whose joints have no axes), the SMPL axis where the motion does not show it.
-        rest_is_t_pose : False for a capture whose rest pose is not SMPL's T-pose (a BVH rebased
-        on a standing frame): the pelvis is aligned by the body's frame (hips and spine), bones
-        without a hinge take their twist from their parent's alignment, and the leaves
-        (:data:`REST_LEAVES`) follow their parents.
+        rest_is_t_pose : False for a capture whose rest pose is not SMPL's T-pose (an A-pose,
+        arms down, a BVH rebased on a standing frame, bones along their local axes): every
+        bone is aligned through its T-pose frame as seen in that rest (:meth:`rest_frames`),
+        with what the rest cannot tell taken from the motion (:func:`capture_hinge_axes`,
+        :func:`capture_rest_statistics`).
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
 
@@ -722,7 +725,11 @@ class Imitator:
     def _rest_stands(self) -> bool:
         """Whether the capture's rest is a standing body: thighs and shins point down."""
         names = self.joint_names
-        legs = [names.index(n) for n in ("left_hip", "right_hip", "left_knee", "right_knee")]
+        legs = [
+            names.index(n)
+            for n in ("left_hip", "right_hip", "left_knee", "right_knee")
+            if n in names
+        ]
         down = [
             -float(self.skeleton.bones[self.bone_of[k]].direction[1])
             for k in legs
