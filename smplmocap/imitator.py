@@ -684,7 +684,7 @@ class Imitator:
         (:func:`capture_rest_statistics`). Every other mapped joint, parents first, takes its parent's ``Q``; where its
         bone's rest direction is more than :data:`REST_CARRY_DEG` from its T-pose direction
         (:data:`T_POSE_DIRS`, else SMPL's ``dirs``) carried by that ``Q`` (always for
-        :data:`REST_AIMED`), ``Q`` is turned onto the
+        :data:`REST_AIMED`, unless the bone only continues its parent's), ``Q`` is turned onto the
         bone, the twist carried from the parent (at rest; in a rest that is no standing body,
         through the bone's mean rotation from its parent over the motion).
         """
@@ -714,13 +714,23 @@ class Imitator:
             t = np.asarray(T_POSE_DIRS.get(names[k], dirs[k]), np.float64)
             d = np.asarray(bones[b].direction, np.float64)
             B = rel[k] @ Q[p] if k in rel else Q[p]  # the parent's T-pose frame, carried
-            if k in aimed:  # onto the bone, not rolled about it: its up stays the body's
+            if k in aimed and not self._stub(k):  # onto the bone, unrolled: up stays the body's
                 Q[k] = align_frames(t, d, [0.0, 1.0, 0.0], (Q[0] if standing else B)[:, 1])
             elif standing and _angles_deg(B @ t, d) <= REST_CARRY_DEG:
                 Q[k] = B  # the rest is the T-pose's at this bone
             else:  # turned onto the bone by the smallest turn: the twist carries over
                 Q[k] = rotation_between(B @ t, d) @ B
         return Q
+
+    def _stub(self, k: int) -> bool:
+        """Whether joint k's bone only continues its parent's (a BVH End Site some writers put
+        along the incoming bone, bvhio's among them): its direction says nothing."""
+        p = int(self.parents[k])
+        if k not in self.bone_of or p not in self.bone_of:
+            return False
+        bones = self.skeleton.bones
+        d, dp = bones[self.bone_of[k]].direction, bones[self.bone_of[p]].direction
+        return bool(np.linalg.norm(dp) > 0 and _angles_deg(np.asarray(d), np.asarray(dp)) < 1.0)
 
     def _rest_stands(self) -> bool:
         """Whether the capture's rest is a standing body: thighs and shins point down."""

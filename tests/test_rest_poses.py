@@ -22,8 +22,6 @@ from smplmocap.smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 NAMES = list(SMPL_JOINT_NAMES)
 LIMBS = ("left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
          "left_shoulder", "right_shoulder", "left_elbow", "right_elbow")  # fmt: skip
-#: the 22 body joints (SMPL's 24 less the two hand joints)
-BODY = [n for n in NAMES if n not in ("left_hand", "right_hand")]
 
 
 @pytest.fixture(scope="module")
@@ -201,11 +199,12 @@ def test_rests_give_the_asf_motion(tmp_path, cmu, reference, kind):
     _check_fidelity(trial)
 
 
+@pytest.mark.filterwarnings("ignore:Importing PyGLM:PendingDeprecationWarning")
 def test_bvhio_a_pose(tmp_path, cmu, reference):
     """An A-pose written by bvhio (the T-pose file read, its arms' rest turned down 45 degrees
-    in the world, the keyframes kept in world space): body joints within 2 degrees of the
-    ASF/AMC motion. The feet are left out: bvhio writes End Sites of its own (0.3 of the
-    joint's offset along its rest +Y), so in its file the toes, a leaf, point elsewhere."""
+    in the world, the keyframes kept in world space): every joint within 2 degrees of the
+    ASF/AMC motion. bvhio writes End Sites of its own, along the incoming bone, so its toes
+    and head say nothing about where they point: they keep their parents' frames."""
     bvhio = require_module("bvhio", "pip install bvhio (in the [test] extra)")
     glm = require_module("glm", "installed with bvhio")
     from smplmocap.bvh import bvh_joint_positions, read_bvh
@@ -230,9 +229,10 @@ def test_bvhio_a_pose(tmp_path, cmu, reference):
     assert fore[1] / np.linalg.norm(fore) == pytest.approx(-np.sqrt(0.5), abs=0.02)  # arms down
     trial = load_trial(out)
     assert not trial.motion.bvh_orientation.t_pose
-    err = dict(zip(NAMES, _per_joint_errors(reference, _smpl(trial))))
-    body = {k: v for k, v in err.items() if k in BODY and not k.endswith("_foot")}
-    assert max(body.values()) <= 2.0, {k: round(v, 2) for k, v in body.items()}
+    ends = b.end_sites[b.index("ltoes")], b.offsets[b.index("ltoes")]
+    assert np.degrees(np.arccos(ends[0] @ ends[1] / np.prod(np.linalg.norm(ends, axis=1)))) < 1
+    err = _per_joint_errors(reference, _smpl(trial))
+    assert err.max() <= 2.0, dict(zip(NAMES, err.round(2)))
     _knees_hinge_forward(trial.smpl)
     _check_fidelity(trial)
 
