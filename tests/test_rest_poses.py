@@ -112,13 +112,16 @@ def _along_y(cmu, seed=4) -> np.ndarray:
     return np.array(K)
 
 
-def _a_pose(cmu, degrees=45.0) -> np.ndarray:
-    """(B, 3, 3) rest turns lowering both arms by ``degrees`` about the forward axis."""
+def _a_pose(cmu, degrees=45.0, forward=0.0) -> np.ndarray:
+    """(B, 3, 3) rest turns swinging both arms ``degrees`` down and ``forward`` degrees to the
+    front, by the smallest turn from the T-pose (no twist about the arm)."""
     sk, _ = cmu
     K = np.tile(np.eye(3), (len(sk.bones), 1, 1))
     names = [b.name for b in sk.bones]
     for side, sign in (("l", -1.0), ("r", 1.0)):
-        R = Rotation.from_euler("z", sign * degrees, degrees=True).as_matrix()
+        to = Rotation.from_euler("zy", [sign * degrees, sign * forward], degrees=True)
+        arm = np.array([-sign, 0.0, 0.0])  # the T-pose arm: +x on the left
+        R = Rotation.align_vectors([to.apply(arm)], [arm])[0].as_matrix()
         todo = [names.index(side + "humerus")]
         while todo:
             b = todo.pop()
@@ -316,3 +319,40 @@ def test_fidelity_twist_sees_a_twisted_arm_on_bvh(tmp_path, cmu):
     assert bad.joint("left_shoulder").twist_mean == pytest.approx(20.0, abs=1.0)
     for j in ("left_hip", "right_hip", "left_knee", "right_knee"):
         assert bad.joint(j).twist_mean < 0.5
+
+
+def test_arms_that_never_bend_twist_alike_in_any_rest(tmp_path, cmu):
+    """Elbows held straight over the whole trial give no hinge to measure: the arms then take
+    SMPL's hinge carried into the rest, so a rest with the arms swung down and forward gives
+    the T-pose's motion (without twist to measure, a rest's arms are taken as swung)."""
+    from smplmocap.pipeline import load_trial
+
+    sk, fk = cmu
+    names = [b.name for b in sk.bones]
+    W = np.asarray(fk.glob_rotmats, float).copy()
+    for side in "lr":  # the forearm turns with the upper arm; the hand keeps its local rotation
+        up, fore = names.index(side + "humerus"), names.index(side + "radius")
+        below = [fore]
+        for i, p in enumerate(sk.parents.tolist()):
+            if p in below:
+                below.append(i)
+        turn = W[:, up] @ np.swapaxes(W[:, fore], -1, -2)  # (F, 3, 3) new W_fore W_fore^T
+        W[:, below] = turn[:, None] @ W[:, below]
+    straight = (sk, dataclasses.replace(fk, glob_rotmats=W))
+    got = {}
+    for kind, rest in (("t_pose", None), ("down_forward", _a_pose(straight, 60.0, 40.0))):
+        p = tmp_path / f"{kind}.bvh"
+        _write_bvh(p, straight, rest=rest)
+        trial = load_trial(p)
+        got[kind] = _smpl(trial)
+        assert "left_elbow" not in _hinges(trial)
+    err = _per_joint_errors(got["t_pose"], got["down_forward"])
+    assert err.max() <= 2.0, dict(zip(NAMES, err.round(2)))
+
+
+def _hinges(trial) -> dict:
+    """The hinge axes measured from the trial's motion (SMPL joint -> axis)."""
+    from smplmocap.imitator import Imitator, capture_hinge_axes
+
+    im = Imitator(trial.skeleton, trial.model, joint_map=trial.smpl.extra["joint_map"])
+    return capture_hinge_axes(im, forward_kinematics(trial.skeleton, trial.motion).glob_rotmats)
