@@ -460,8 +460,9 @@ class Imitator:
         #: (``hinge_frame="motion"``, in :meth:`retarget_fk`)
         self.capture_hinges: dict[str, NDArray[np.float64]] = {}
         #: what a rest that is no T-pose needs from the motion (set in :meth:`retarget_fk`):
-        #: ``"up"`` the world's up seen from the root, ``"rel"`` SMPL joint -> its bone's mean
-        #: rotation from its parent's frame (see :func:`capture_rest_statistics`)
+        #: ``"up"`` and ``"left"`` the world's up and the hips' line seen from the root,
+        #: ``"rel"`` SMPL joint -> its bone's mean rotation from its parent's frame (see
+        #: :func:`capture_rest_statistics`)
         self.capture_motion: dict = {}
         names = _model_joint_names(model)
         self.joint_names = names
@@ -679,14 +680,15 @@ class Imitator:
         """(24, 3, 3) ``Q_k``: the T-pose frame of SMPL joint k's capture bone, in the rest frame.
 
         For a T-pose rest every ``Q_k`` is the identity; an A-pose's arms turn theirs.
-        The root's: its left (the hips, right to left) and its up (the world's): at rest when the
-        rest is a standing body, else seen from the root averaged over the motion
-        (:func:`capture_rest_statistics`). Every other mapped joint, parents first, takes its parent's ``Q``; where its
-        bone's rest direction is more than :data:`REST_CARRY_DEG` from its T-pose direction
-        (:data:`T_POSE_DIRS`, else SMPL's ``dirs``) carried by that ``Q`` (always for
-        :data:`REST_AIMED`, unless the bone only continues its parent's), ``Q`` is turned onto the
-        bone, the twist carried from the parent (at rest; in a rest that is no standing body,
-        through the bone's mean rotation from its parent over the motion).
+        The root's: its left (the hips, right to left) and its up (the world's): at rest when
+        the rest is a standing body, else seen from the root averaged over the motion
+        (:func:`capture_rest_statistics`). Every other mapped joint, parents first, takes its
+        parent's ``Q``; where its bone's rest direction is more than :data:`REST_CARRY_DEG`
+        from its T-pose direction (:data:`T_POSE_DIRS`, else SMPL's ``dirs``) carried by that
+        ``Q``, ``Q`` is turned onto the bone by the smallest turn, so the twist carries over
+        from the parent (at rest; in a rest that is no standing body, through the bone's mean
+        rotation from its parent over the motion). :data:`REST_AIMED` joints are always turned
+        onto their bone, unrolled, unless the bone only continues its parent's.
         """
         names = self.joint_names
         n = len(names)
