@@ -214,8 +214,14 @@ INHERIT_JOINTS: tuple[str, ...] = ("spine2", "neck")
 
 #: Largest angle (degrees) between a bone's rest direction and its T-pose direction carried by
 #: its parent's rest frame for a rest that is no T-pose to count as the T-pose's at that bone
-#: (an A-pose's legs, spine and hands; not its arms). CMU's thighs stand 14 degrees off SMPL's.
+#: (an A-pose's legs, spine and head; not its arms). Rigs' T-poses differ from the ideal by
+#: this much (CMU's thighs splay 20 degrees, its neck leans 12); their arms are level, so an
+#: arm bone more than :data:`REST_CARRY_ARM_DEG` off is lowered (a 20-degree A-pose).
 REST_CARRY_DEG = 30.0
+REST_CARRY_ARM_DEG = 10.0
+_ARM_JOINTS = tuple(
+    f"{side}_{j}" for side in ("left", "right") for j in ("shoulder", "elbow", "wrist", "hand")
+)
 
 #: Joints whose T-pose frame is always turned onto their bone in a rest that is no T-pose,
 #: unrolled (its up in the plane of the bone and the body's up): a rest taken from a motion
@@ -684,7 +690,7 @@ class Imitator:
         the rest is a standing body, else seen from the root averaged over the motion
         (:func:`capture_rest_statistics`). Every other mapped joint, parents first, takes its
         parent's ``Q``; where its bone's rest direction is more than :data:`REST_CARRY_DEG`
-        from its T-pose direction (:data:`T_POSE_DIRS`, else SMPL's ``dirs``) carried by that
+        (arms: :data:`REST_CARRY_ARM_DEG`) from its T-pose direction (:data:`T_POSE_DIRS`, else SMPL's ``dirs``) carried by that
         ``Q``, ``Q`` is turned onto the bone by the smallest turn, so the twist carries over
         from the parent (at rest; in a rest that is no standing body, through the bone's mean
         rotation from its parent over the motion). :data:`REST_AIMED` joints are always turned
@@ -718,7 +724,9 @@ class Imitator:
             B = rel[k] @ Q[p] if k in rel else Q[p]  # the parent's T-pose frame, carried
             if k in aimed and not self._stub(k):  # onto the bone, unrolled: up stays the body's
                 Q[k] = align_frames(t, d, [0.0, 1.0, 0.0], (Q[0] if standing else B)[:, 1])
-            elif standing and _angles_deg(B @ t, d) <= REST_CARRY_DEG:
+            elif standing and _angles_deg(B @ t, d) <= (
+                REST_CARRY_ARM_DEG if names[k] in _ARM_JOINTS else REST_CARRY_DEG
+            ):
                 Q[k] = B  # the rest is the T-pose's at this bone
             else:  # turned onto the bone by the smallest turn: the twist carries over
                 Q[k] = rotation_between(B @ t, d) @ B

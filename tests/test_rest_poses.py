@@ -112,21 +112,24 @@ def _along_y(cmu, seed=4) -> np.ndarray:
     return np.array(K)
 
 
-def _a_pose(cmu, degrees=45.0, forward=0.0) -> np.ndarray:
+def _a_pose(cmu, degrees=45.0, forward=0.0, elbows=0.0) -> np.ndarray:
     """(B, 3, 3) rest turns swinging both arms ``degrees`` down and ``forward`` degrees to the
-    front, by the smallest turn from the T-pose (no twist about the arm)."""
+    front, by the smallest turn from the T-pose (no twist about the arm), the forearms bent
+    ``elbows`` degrees forward about SMPL's elbow axis."""
     sk, _ = cmu
     K = np.tile(np.eye(3), (len(sk.bones), 1, 1))
     names = [b.name for b in sk.bones]
     for side, sign in (("l", -1.0), ("r", 1.0)):
         to = Rotation.from_euler("zy", [sign * degrees, sign * forward], degrees=True)
         arm = np.array([-sign, 0.0, 0.0])  # the T-pose arm: +x on the left
-        R = Rotation.align_vectors([to.apply(arm)], [arm])[0].as_matrix()
-        todo = [names.index(side + "humerus")]
-        while todo:
-            b = todo.pop()
-            K[b] = R.T
-            todo += [i for i, p in enumerate(sk.parents.tolist()) if p == b]
+        R = Rotation.align_vectors([to.apply(arm)], [arm])[0]
+        bend = Rotation.from_rotvec(np.radians(elbows) * np.array([0.0, sign, 0.0]))
+        for bone, turn in ((side + "humerus", R), (side + "radius", R * bend)):
+            todo = [names.index(bone)]
+            while todo:
+                b = todo.pop()
+                K[b] = turn.as_matrix().T
+                todo += [i for i, p in enumerate(sk.parents.tolist()) if p == b]
     return K
 
 
@@ -171,10 +174,14 @@ def _check_fidelity(trial) -> None:
     assert rep.pelvis_facing_mean <= 10.0
 
 
-@pytest.mark.parametrize("kind", ["t_pose", "a_pose", "along_y_t_pose_frame", "z_up"])
+@pytest.mark.parametrize(
+    "kind", ["t_pose", "a_pose", "a_pose_20", "relaxed", "along_y_t_pose_frame", "z_up"]
+)
 def test_rests_give_the_asf_motion(tmp_path, cmu, reference, kind):
-    """A T-pose, an A-pose, bones along their own +Y reaching the T-pose in a first frame, a
-    Z-up world: the SMPL motion is the ASF/AMC one to 2 degrees at every joint."""
+    """A T-pose, A-poses (arms 45 and 20 degrees down), a relaxed rest (arms 80 degrees down
+    and a little forward, elbows bent 20), bones along their own +Y reaching the T-pose in a
+    first frame, a Z-up world: the SMPL motion is the ASF/AMC one to 2 degrees at every
+    joint."""
     from smplmocap.pipeline import load_trial
 
     p = tmp_path / f"{kind}.bvh"
@@ -182,6 +189,10 @@ def test_rests_give_the_asf_motion(tmp_path, cmu, reference, kind):
         _write_bvh(p, cmu)
     elif kind == "a_pose":
         _write_bvh(p, cmu, rest=_a_pose(cmu))
+    elif kind == "a_pose_20":
+        _write_bvh(p, cmu, rest=_a_pose(cmu, 20.0))
+    elif kind == "relaxed":
+        _write_bvh(p, cmu, rest=_a_pose(cmu, 80.0, 10.0, elbows=20.0))
     elif kind == "along_y_t_pose_frame":
         _write_bvh(p, cmu, rest=_along_y(cmu), t_pose_frame=True)
     else:  # the rest and the motion turned: y up becomes z up
@@ -191,7 +202,7 @@ def test_rests_give_the_asf_motion(tmp_path, cmu, reference, kind):
     assert trial.smpl is not None, trial.message
     o = trial.motion.bvh_orientation
     assert o.up == ("+z" if kind == "z_up" else "+y"), o
-    assert o.t_pose == (kind != "a_pose"), o
+    assert o.t_pose == (kind in ("t_pose", "along_y_t_pose_frame", "z_up")), o
     got = _smpl(trial)
     if kind == "along_y_t_pose_frame":  # the T-pose frame in front
         got = (got[0][1:], got[1][1:])
