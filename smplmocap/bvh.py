@@ -168,9 +168,14 @@ class BVH:
         Of several children, the one whose offset points most along the joint's incoming
         direction (the spine continues into the neck rather than the shoulders; the hand into
         the middle of the fingers). An incoming direction of zero length (a joint placed on its
-        parent) looks further up the chain.
+        parent) looks further up the chain. Helper joints (``*_RIGMESH``, ``*_dum`` ...) continue
+        no chain while another child is there (a foot's talus mesh joint is not its toes).
         """
-        kids = self.children()
+        from .joint_map import _HELPER
+
+        kids = [
+            [c for c in ks if not _HELPER.search(self.names[c])] or ks for ks in self.children()
+        ]
         rest = self.rest_positions()
         out = [-1] * len(self.names)
         for j, ks in enumerate(kids):
@@ -403,7 +408,7 @@ class Orientation:
     about the up axis that made the body face +z (degrees, a multiple of 90), and the rest pose
     used (``"file"``, or ``"frame 0"`` when the file's rest is not a T-pose and frame 0 is one,
     or is at least a standing body while the rest is not); ``t_pose``: whether that rest is a
-    T-pose (else the imitator lets hands, feet and head follow their parent bones)."""
+    T-pose (else the imitator aligns each bone through its T-pose frame in that rest)."""
 
     up: str = "+y"
     yaw_deg: float = 0.0

@@ -20,7 +20,9 @@ Approach:
    where the capture has them; the short SMPL segments spine2 and neck take their parent's
    alignment (``INHERIT_JOINTS``), so the SMPL neck bends as much as the captured neck, not
    the 50-60 degrees that matching its odd rest direction would cost. Leaves (toes, head,
-   hands) and the root keep ``align_R = I`` (both rest poses face +z with palms down).
+   hands) and the root keep ``align_R = I`` (both rest poses face +z with palms down). A rest
+   that is no T-pose replaces each identity by the bone's T-pose frame in that rest
+   (:meth:`Imitator.rest_frames`).
 3. **World rotations.** ``G_k = W_b @ align_R[k]`` for every frame (W_b from
    ``asf_amc.forward_kinematics``), then parent-relative ``R_k = G_parent(k)^T G_k`` and
    axis-angle, made continuous over frames (:func:`continuous_rotvecs_from_rotmats`). Nothing
@@ -62,7 +64,12 @@ from .errors import RetargetError
 from .families import NUM_BODY_JOINTS, BodyFamily, family_by_joints
 from .kinematics import chain_positions, compose_chain, relative_from_global
 from .mocap import offsets_from_positions
-from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
+from .rotations import (
+    continuous_rotvecs_from_rotmats,
+    rotation_between,
+    rotmats_to_rotvecs,
+    rotvecs_to_rotmats,
+)
 from .smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 from .smpl_motion import SMPLMotion
 
@@ -213,8 +220,32 @@ AIM_LIMIT_DEG: dict[str, float] = {"spine1": 15.0, "spine3": 15.0}
 #: Joints that take their parent's alignment (short SMPL segments: spine2, neck).
 INHERIT_JOINTS: tuple[str, ...] = ("spine2", "neck")
 
-#: Leaves that follow their parent's alignment when the capture's rest is not a T-pose.
-REST_LEAVES: tuple[str, ...] = ("head", "left_foot", "right_foot", "left_hand", "right_hand")
+#: Largest angle (degrees) between a bone's rest direction and its T-pose direction carried by
+#: its parent's rest frame for a rest that is no T-pose to count as the T-pose's at that bone
+#: (an A-pose's legs, spine and head; not its arms). Rigs' T-poses differ from the ideal by
+#: this much (CMU's thighs splay 20 degrees, its neck leans 12); their arms are level, so an
+#: arm bone more than :data:`REST_CARRY_ARM_DEG` off is lowered (a 20-degree A-pose).
+REST_CARRY_DEG = 30.0
+REST_CARRY_ARM_DEG = 10.0
+_ARM_JOINTS = tuple(
+    f"{side}_{j}" for side in ("left", "right") for j in ("shoulder", "elbow", "wrist", "hand")
+)
+
+#: Joints whose T-pose frame is always turned onto their bone in a rest that is no T-pose,
+#: unrolled (its up in the plane of the bone and the body's up): a rest taken from a motion
+#: frame has the feet at any pitch, and the toes of a T-pose point forward whatever the rig
+REST_AIMED: tuple[str, ...] = ("left_foot", "right_foot")
+
+#: Bone directions of the ideal T-pose (SMPL's frame: +y up, +x the body's left, +z forward),
+#: where a rest that is no T-pose is turned onto its bones: legs down, torso and head up, toes
+#: forward, collars and arms sideways; other joints: SMPL's own rest directions.
+T_POSE_DIRS: dict[str, tuple[float, float, float]] = {
+    **dict.fromkeys(("left_hip", "right_hip", "left_knee", "right_knee"), (0.0, -1.0, 0.0)),
+    **dict.fromkeys(("spine1", "spine2", "spine3", "neck", "head"), (0.0, 1.0, 0.0)),
+    **dict.fromkeys(("left_foot", "right_foot"), (0.0, 0.0, 1.0)),
+    **{f"{side}_{j}": (sign, 0.0, 0.0) for side, sign in (("left", 1.0), ("right", -1.0))
+       for j in ("collar", "shoulder", "elbow", "wrist", "hand")},
+}  # fmt: skip
 
 #: Largest |beta| the shape fit may use.
 BETA_LIMIT = 3.0
@@ -254,7 +285,7 @@ def _frame(direction: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[
 
 
 def _fallback_ref(direction: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The world axis most perpendicular to ``direction`` (twist reference when none is given)."""
+    """The world axis most perpendicular to ``direction``."""
     return np.eye(3)[int(np.argmin(np.abs(_unit(direction))))]
 
 
@@ -268,8 +299,10 @@ def align_frames(
 
     The twist about the bone is fixed by taking ``smpl_ref`` (made perpendicular to the SMPL
     direction) onto ``asf_ref`` (made perpendicular to the ASF direction). Without references
-    (or when one is nearly parallel to its bone) the same world axis is used on both sides,
-    which, for nearly equal directions, is the smallest rotation between them.
+    (or when one is nearly parallel to its bone) A is the smallest rotation between the two
+    directions, which depends on nothing but them (a world axis chosen by the directions'
+    smallest components would be chosen by float noise on bones along an axis); directions
+    more than a quarter turn apart share the world axis most perpendicular to them instead.
     """
     ds = np.asarray(smpl_dir, np.float64)
     da = np.asarray(asf_dir, np.float64)
@@ -278,13 +311,15 @@ def align_frames(
     Fs = _frame(ds, np.asarray(smpl_ref, np.float64)) if smpl_ref is not None else None
     Fa = _frame(da, np.asarray(asf_ref, np.float64)) if asf_ref is not None else None
     if Fs is None or Fa is None:
+        if np.dot(ds, da) >= 0.0:
+            return rotation_between(ds, da)
+        # more than a quarter turn apart (a bone the rig points elsewhere): the smallest
+        # rotation turns about an axis the two directions barely fix; keep a world axis instead
         ref = _fallback_ref(da)
         if abs(np.dot(_unit(ds), ref)) > 0.95:
             ref = _fallback_ref(ds)
         Fs, Fa = _frame(ds, ref), _frame(da, ref)
         if Fs is None or Fa is None:  # pragma: no cover - needs a pathological pair
-            from .rotations import rotation_between
-
             return rotation_between(ds, da)
     return Fa @ Fs.T
 
@@ -468,10 +503,11 @@ class Imitator:
         (Acclaim ``C_b[:, 0]``); ``"world"`` the SMPL hinge axis itself (a rest pose in SMPL's
         own frame); ``"motion"`` measured from the motion by :func:`capture_hinge_axes` (BVH,
         whose joints have no axes), the SMPL axis where the motion does not show it.
-        rest_is_t_pose : False for a capture whose rest pose is not SMPL's T-pose (a BVH rebased
-        on a standing frame): the pelvis is aligned by the body's frame (hips and spine), bones
-        without a hinge take their twist from their parent's alignment, and the leaves
-        (:data:`REST_LEAVES`) follow their parents.
+        rest_is_t_pose : False for a capture whose rest pose is not SMPL's T-pose (an A-pose,
+        arms down, a BVH rebased on a standing frame, bones along their local axes): every
+        bone is aligned through its T-pose frame as seen in that rest (:meth:`rest_frames`),
+        with what the rest cannot tell taken from the motion (:func:`capture_hinge_axes`,
+        :func:`capture_rest_statistics`).
         hands : the fingers of SMPL+H / SMPL-X, ``"mean"`` (the model's mean hand) or ``"flat"``.
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
@@ -512,11 +548,14 @@ class Imitator:
             )
         self.hinge_frame = hinge_frame
         self.rest_is_t_pose = bool(rest_is_t_pose)
-        if not self.rest_is_t_pose:  # hands, feet and head rest at odd angles: follow parents
-            self.inherit = tuple(dict.fromkeys(self.inherit + REST_LEAVES))
         #: SMPL joint -> the capture's flexion axis (rest frame), set from the motion
         #: (``hinge_frame="motion"``, in :meth:`retarget_fk`)
         self.capture_hinges: dict[str, NDArray[np.float64]] = {}
+        #: what a rest that is no T-pose needs from the motion (set in :meth:`retarget_fk`):
+        #: ``"up"`` and ``"left"`` the world's up and the hips' line seen from the root,
+        #: ``"rel"`` SMPL joint -> its bone's mean rotation from its parent's frame (see
+        #: :func:`capture_rest_statistics`)
+        self.capture_motion: dict = {}
         #: the body's member of the SMPL family (its joints: 24, 52 or 55)
         self.family = _model_family(model)
         names = list(self.family.joint_names)
@@ -645,37 +684,49 @@ class Imitator:
         at most ``self.aim_limit[name]`` degrees. This puts the shoulders where the capture has
         them instead of carrying the offset down the arms. Joints in ``self.inherit`` (spine2,
         neck) take their parent's alignment; joints in ``self.orient`` keep the identity.
+
+        A rest that is no T-pose (``rest_is_t_pose=False``): every "identity" and "world axis"
+        above is replaced by the bone's T-pose frame as seen in that rest
+        (:meth:`rest_frames`): the root's from its hips and the up axis, every other bone's
+        carried from its parent's and turned onto the bone where the rest differs from the
+        T-pose; hinges keep the measured axis, or the carried SMPL axis when the limb never
+        bends. A rest that is no standing body is not aimed at.
         """
         names = self.joint_names
         nb = int(self.model.num_betas)
         beta = np.zeros(nb) if betas is None else np.asarray(betas, np.float64)
         dirs = self.rest_directions(beta)
         A = np.broadcast_to(np.eye(3), (len(names), 3, 3)).copy()
+        Q = A.copy() if self.rest_is_t_pose else self.rest_frames(dirs)
+        if not self.rest_is_t_pose:
+            A[0] = Q[0]
         bones = self.skeleton.bones
-        if not self.rest_is_t_pose and 0 in self.bone_of:
-            A[0] = self._body_alignment(beta)
         for k, b in sorted(self.bone_of.items()):
             bone = bones[b]
-            if b == 0 or bone.length <= 0 or self._bone_child[k] is None or names[k] in self.orient:
-                # the root, and leaves (toes, head, hands: no SMPL child to point at): both rest
-                # poses share the world frame (facing +z, palms down), so orientation carries over
+            if b == 0 or bone.length <= 0 or names[k] in self.orient:
+                continue
+            if self._bone_child[k] is None:
+                # leaves (toes, head, hands: no SMPL child to point at): both T-poses share the
+                # world frame (facing +z, palms down), so the orientation carries over
+                A[k] = Q[k]
                 continue
             hinge = self.hinges.get(names[k])
             if hinge is not None:
                 h = np.asarray(hinge, np.float64)
-                # Acclaim: the bone's rx axis is its flexion axis; a BVH rest pose shares the
-                # world frame with SMPL's (T-pose facing +z), so the same world axis is
+                # Acclaim: the bone's rx axis is its flexion axis; a BVH joint's is measured
+                # from the motion (a limb that never bends: SMPL's axis carried into the rest)
                 if self.hinge_frame == "axes":
                     ref = bone.C[:, 0]
                 else:
-                    ref = self.capture_hinges.get(names[k], h)
+                    ref = self.capture_hinges.get(names[k], Q[k] @ h)
                 A[k] = align_frames(dirs[k], bone.direction, h, ref)
-            elif not self.rest_is_t_pose:  # the twist carries over from the parent's alignment
-                e = _fallback_ref(dirs[k])
-                A[k] = align_frames(dirs[k], bone.direction, e, A[self.parents[k]] @ e)
             else:
-                A[k] = align_frames(dirs[k], bone.direction)
-        aim = [k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of]
+                # the smallest turn in the bone's T-pose frame (for a T-pose rest, in the world)
+                A[k] = Q[k] @ align_frames(dirs[k], Q[k].T @ np.asarray(bone.direction, np.float64))
+        standing = self.rest_is_t_pose or self._rest_stands()
+        aim = [
+            k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of and standing
+        ]
         if not aim and not self.inherit:
             return A
         # capture rest pose: every W_b = I, so G_k = A_k; SMPL rest-posed joints X (24, 3)
@@ -693,7 +744,8 @@ class Imitator:
             if p >= 0:
                 X[k] = X[p] + A[p] @ (J[k] - J[p])
             if names[k] in self.inherit and p >= 0:
-                A[k] = A[p]  # a short SMPL segment moves with its parent's alignment
+                # a short SMPL segment moves with its parent's alignment (in T-pose frames)
+                A[k] = Q[k] @ Q[p].T @ A[p]
                 continue
             if k not in aim:
                 continue
@@ -704,25 +756,88 @@ class Imitator:
             dst = np.stack([P[c] - X[k] for c in kids])  # (K, 3) towards the capture points
             R = align_frames(src[0], dst[0]) if len(kids) == 1 else _kabsch(src, dst)
             limit = self.aim_limit.get(names[k])
-            if limit is not None:  # at most `limit` away from the SMPL joint's own rest orientation
-                rv = rotmats_to_rotvecs(R)
+            if limit is not None:  # at most `limit` away from the joint's own T-pose orientation
+                rv = rotmats_to_rotvecs(Q[k].T @ R)
                 ang = float(np.linalg.norm(rv))
                 if ang > np.radians(limit):
-                    R = rotvecs_to_rotmats(rv * (np.radians(limit) / ang))
+                    R = Q[k] @ rotvecs_to_rotmats(rv * (np.radians(limit) / ang))
             A[k] = R
         return A
 
-    def _body_alignment(self, beta: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(3, 3) SMPL's rest body frame (up: pelvis to spine3, left: right hip to left hip)
-        onto the capture's rest one (the same capture points); identity without them."""
+    def rest_frames(self, dirs: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """(24, 3, 3) ``Q_k``: the T-pose frame of SMPL joint k's capture bone, in the rest frame.
+
+        For a T-pose rest every ``Q_k`` is the identity; an A-pose's arms turn theirs.
+        The root's: its left (the hips, right to left) and its up (the world's): at rest when
+        the rest is a standing body, else seen from the root averaged over the motion
+        (:func:`capture_rest_statistics`). Every other mapped joint, parents first, takes its
+        parent's ``Q``; where its bone's rest direction is more than :data:`REST_CARRY_DEG`
+        (arms: :data:`REST_CARRY_ARM_DEG`) from its T-pose direction (:data:`T_POSE_DIRS`, else SMPL's ``dirs``) carried by that
+        ``Q``, ``Q`` is turned onto the bone by the smallest turn, so the twist carries over
+        from the parent (at rest; in a rest that is no standing body, through the bone's mean
+        rotation from its parent over the motion). :data:`REST_AIMED` joints are always turned
+        onto their bone, unrolled, unless the bone only continues its parent's.
+        """
         names = self.joint_names
-        need = ("spine3", "left_hip", "right_hip")
-        if not all(n in names and names.index(n) in self.point_of for n in need):
-            return np.eye(3)
-        J = np.asarray(self.model.rest_joints(beta), np.float64)
+        n = len(names)
+        dirs = self.rest_directions() if dirs is None else dirs
+        Q = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+        standing = self._rest_stands()
+        rel = {} if standing else self.capture_motion.get("rel", {})
         P = self.points(self._rest_ends)
-        s3, lh, rh = (names.index(n) for n in need)
-        return align_frames(J[s3] - J[0], P[s3] - P[0], J[lh] - J[rh], P[lh] - P[rh])
+        lh, rh = (names.index(s) if s in names else -1 for s in ("left_hip", "right_hip"))
+        if lh in self.point_of and rh in self.point_of:
+            if standing:
+                left, up = P[lh] - P[rh], np.array([0.0, 1.0, 0.0])
+            else:
+                left, up = self.capture_motion.get("left"), self.capture_motion.get("up")
+            if up is not None and left is not None:
+                Q[0] = align_frames([1.0, 0.0, 0.0], left, [0.0, 1.0, 0.0], up)
+        bones = self.skeleton.bones
+        aimed = {names.index(j) for j in REST_AIMED if j in names}
+        for k in range(1, n):  # parents first (SMPL order)
+            p = int(self.parents[k])
+            Q[k] = Q[p]
+            b = self.bone_of.get(k)
+            if b is None or bones[b].length <= 0:
+                continue
+            t = np.asarray(T_POSE_DIRS.get(names[k], dirs[k]), np.float64)
+            d = np.asarray(bones[b].direction, np.float64)
+            B = rel[k] @ Q[p] if k in rel else Q[p]  # the parent's T-pose frame, carried
+            if k in aimed and not self._stub(k):  # onto the bone, unrolled: up stays the body's
+                Q[k] = align_frames(t, d, [0.0, 1.0, 0.0], (Q[0] if standing else B)[:, 1])
+            elif standing and _angles_deg(B @ t, d) <= (
+                REST_CARRY_ARM_DEG if names[k] in _ARM_JOINTS else REST_CARRY_DEG
+            ):
+                Q[k] = B  # the rest is the T-pose's at this bone
+            else:  # turned onto the bone by the smallest turn: the twist carries over
+                Q[k] = rotation_between(B @ t, d) @ B
+        return Q
+
+    def _stub(self, k: int) -> bool:
+        """Whether joint k's bone only continues its parent's (a BVH End Site some writers put
+        along the incoming bone, bvhio's among them): its direction says nothing."""
+        p = int(self.parents[k])
+        if k not in self.bone_of or p not in self.bone_of:
+            return False
+        bones = self.skeleton.bones
+        d, dp = bones[self.bone_of[k]].direction, bones[self.bone_of[p]].direction
+        return bool(np.linalg.norm(dp) > 0 and _angles_deg(np.asarray(d), np.asarray(dp)) < 1.0)
+
+    def _rest_stands(self) -> bool:
+        """Whether the capture's rest is a standing body: thighs and shins point down."""
+        names = self.joint_names
+        legs = [
+            names.index(n)
+            for n in ("left_hip", "right_hip", "left_knee", "right_knee")
+            if n in names
+        ]
+        down = [
+            -float(self.skeleton.bones[self.bone_of[k]].direction[1])
+            for k in legs
+            if k in self.bone_of
+        ]
+        return bool(down) and min(down) > 0.7
 
     # ---------------------------------------------------------------------------------- motion
     def retarget(
@@ -782,6 +897,8 @@ class Imitator:
         nj = len(self.joint_names)
         if self.hinge_frame == "motion":
             self.capture_hinges = capture_hinge_axes(self, W)
+        if not self.rest_is_t_pose:
+            self.capture_motion = capture_rest_statistics(self, W, fk.positions)
         A = self.align_rotmats(beta)  # (J, 3, 3)
         # the capture drives SMPL's 24 joints, or the 22 body joints of SMPL+H / SMPL-X (their
         # 0..21 are a tree of their own): fingers, jaw and eyes turn only as posed below
@@ -897,16 +1014,20 @@ def capture_hinge_axes(
     """SMPL joint -> the capture's flexion axis of its limb, in the rest frame, from the motion.
 
     For knee and elbow the lower bone's direction, seen from the upper bone
-    (``W_upper^T W_lower d_lower`` over frames), sweeps a plane as the joint bends; its normal
-    (the smallest singular vector) is the hinge axis, signed so that bending turns positively
-    about it (SMPL's convention: the knee bends back, the elbow forward). A limb whose joint
-    bends less than :data:`HINGE_MIN_RANGE_DEG` gives no axis.
+    (``d = W_upper^T W_lower d_lower`` over frames), bends in the plane normal to
+    ``d_upper x d``; the hinge axis is the axis nearest these normals (weighted by the bend:
+    the top eigenvector of their scatter), signed so that bending turns positively about it
+    (SMPL's convention: the knee bends back, the elbow forward). A limb whose joint
+    bends less than :data:`HINGE_MIN_RANGE_DEG` gives no axis. The axis is the upper bone's; in
+    a rest that is no standing body the others' are that axis seen from their own bone,
+    averaged over frames.
     glob_rotmats : (F, B, 3, 3) the capture's bone world rotations.
     """
     W = np.asarray(glob_rotmats, np.float64)
     names = imitator.joint_names
     bones = imitator.skeleton.bones
     out: dict[str, NDArray[np.float64]] = {}
+    stands = imitator.rest_is_t_pose or imitator._rest_stands()
     for joints, upper, lower in HINGE_CHAINS:
         ku, kl = names.index(upper), names.index(lower)
         if ku not in imitator.bone_of or kl not in imitator.bone_of:
@@ -921,13 +1042,55 @@ def capture_hinge_axes(
         bend = _angles_deg(np.broadcast_to(du, d.shape), d)
         if d.shape[0] < 3 or np.percentile(bend, 95) - np.percentile(bend, 5) < HINGE_MIN_RANGE_DEG:
             continue
-        axis = np.linalg.svd(d, full_matrices=False)[2][-1]  # normal of the swept plane
-        turn = np.cross(np.broadcast_to(du, d.shape), d) @ axis  # (F,) signed bending
-        if float(np.sum(turn)) < 0:
+        # the axis nearest every frame's bending-plane normal du x d (weighted by the bend), which
+        # for a hinge is the normal of the plane d sweeps; a joint that also turns sideways (a
+        # carrying angle, three-channel elbows) keeps the plane it bends in, not a cone's axis
+        normals = np.cross(np.broadcast_to(du, d.shape), d)  # (F, 3)
+        axis = np.linalg.eigh(normals.T @ normals)[1][:, -1]
+        if float(np.sum(normals @ axis)) < 0:
             axis = -axis
+        world = W[:, bu] @ axis  # (F, 3) the hinge in the world
         for j in joints:
-            out[j] = axis
+            kj = names.index(j)
+            if kj == ku or kj not in imitator.bone_of or stands:
+                out[j] = axis  # a standing rest bends the limb about the hinge: the same axis
+            else:  # a rest that is no body: the hinge seen from the bone itself, on average
+                own = np.einsum("fji,fj->i", W[:, imitator.bone_of[kj]], world)
+                out[j] = _unit(own)
     return out
+
+
+def capture_rest_statistics(
+    imitator: Imitator, glob_rotmats: ArrayLike, positions: ArrayLike | None = None
+) -> dict:
+    """What the motion says about the rest frames where a rest pose says nothing.
+
+    ``"up"``: (3,) the world's up axis seen from the root's rest frame, averaged over frames
+    (a body stands upright on average); ``"left"``: (3,) the hips' line (right to left) seen
+    from the root's rest frame, averaged (None without hips or ``positions``, (F, B, 3) the
+    bones' far ends); ``"rel"``: SMPL joint index -> (3, 3) the rotation
+    nearest the mean of ``W_b^T W_parent`` (from its SMPL parent's bone frame to its own).
+    glob_rotmats : (F, B, 3, 3) the capture's bone world rotations.
+    """
+    W = np.asarray(glob_rotmats, np.float64)
+    up = np.einsum("fji,j->fi", W[:, 0], np.array([0.0, 1.0, 0.0])).mean(axis=0)
+    names = imitator.joint_names
+    left = None
+    if positions is not None and all(
+        n in names and names.index(n) in imitator.point_of for n in ("left_hip", "right_hip")
+    ):
+        P = imitator.points(np.asarray(positions, np.float64))  # (F, 24, 3)
+        hips = P[:, names.index("left_hip")] - P[:, names.index("right_hip")]
+        left = _unit(np.einsum("fji,fj->i", W[:, 0], hips))
+    rel: dict[int, NDArray[np.float64]] = {}
+    for k, b in imitator.bone_of.items():
+        p = int(imitator.parents[k])
+        if p < 0 or p not in imitator.bone_of:
+            continue
+        M = np.mean(np.swapaxes(W[:, b], -1, -2) @ W[:, imitator.bone_of[p]], axis=0)
+        U, _, Vt = np.linalg.svd(M)
+        rel[k] = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0]) @ Vt
+    return {"up": _unit(up), "left": left, "rel": rel}
 
 
 def _model_family(model) -> BodyFamily:
@@ -1003,7 +1166,10 @@ class JointFidelity:
     direction_* : degrees between the SMPL bone (joint to its primary child; NaN for leaves) and
         its ASF bone, over frames. position_* : mm between the posed SMPL joint and the start of
         its ASF bone. twist_mean / twist_max : degrees about the bone between the SMPL limb's
-        flexion axis (:data:`CMU_HINGES`) and the capture's (NaN for joints without a hinge).
+        flexion axis (:data:`CMU_HINGES`) and the normal of the capture limb's bending plane
+        (hips, knees, shoulders, elbows, over frames where the limb bends), or for an ankle
+        between the feet's directions about the shin (NaN elsewhere, or for a limb that never
+        bends); see :func:`limb_twists_from_positions`.
     """
 
     joint: str
@@ -1030,6 +1196,9 @@ class FidelityReport:
         any joint's axis-angle between neighbouring frames (radians; large where the capture
         itself jumps); flips : (frame, joint) steps whose axis-angle is not the 2 pi k
         equivalent nearest the previous frame's (0 = continuous).
+    limb_twist_mean / _max : degrees, the joints' twists over LIMB_JOINTS (see JointFidelity).
+    pelvis_facing_mean / _max : degrees about the up axis between the SMPL hips' line and the
+        capture's, over frames.
     """
 
     joints: tuple[JointFidelity, ...]
@@ -1046,6 +1215,8 @@ class FidelityReport:
     flips: int = 0
     limb_twist_mean: float = float("nan")
     limb_twist_max: float = float("nan")
+    pelvis_facing_mean: float = float("nan")
+    pelvis_facing_max: float = float("nan")
 
     def joint(self, name: str) -> JointFidelity:
         for j in self.joints:
@@ -1098,11 +1269,9 @@ def fidelity(
       point (CMU_JOINT_POSITIONS: where on the ASF skeleton that joint sits; the root for the
       pelvis).
     Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
-    - twist (limb joints with a hinge): angle (degrees) about the capture bone between the
-      SMPL flexion axis posed (``G_k hinge_k``) and the capture's (``W_b`` times the bone's
-      first axis ``C_b[:, 0]``, or for a skeleton without axes (BVH) the axis measured from
-      the motion, :func:`capture_hinge_axes`), both made perpendicular to the bone.
-    Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
+    - twist (hips, knees, shoulders, elbows, ankles), from the capture's positions only,
+      independent of the axes the alignment used: :func:`limb_twists_from_positions`;
+    - pelvis facing: :func:`pelvis_facing_errors`.
     joint_map : default the one recorded by the imitator, else CMU_JOINT_MAP.
     """
     from .asf_amc import forward_kinematics
@@ -1127,8 +1296,7 @@ def fidelity(
     target = im.asf_joint_positions(fk)  # (F, 24, 3)
     W = np.asarray(fk.glob_rotmats, np.float64)
     smpl_glob = compose_chain(rotvecs_to_rotmats(pose), im.parents)  # (F, 24, 3, 3)
-    axes_free = all(not np.any(b.axis) for b in skeleton.bones)  # BVH: no bone axes
-    measured = capture_hinge_axes(im, W) if axes_free else {}
+    twists = limb_twists_from_positions(names, joints, smpl_glob, target, im.hinges)
     limb_twists = []
     per: list[JointFidelity] = []
     limb_dirs, all_dirs, all_pos = [], [], []
@@ -1143,18 +1311,9 @@ def fidelity(
             all_dirs.append(dir_err)
             if names[k] in LIMB_JOINTS:
                 limb_dirs.append(dir_err)
-        twist = np.full(pose.shape[0], np.nan)
-        hinge = im.hinges.get(names[k])
-        ref = measured.get(names[k]) if axes_free else bone.C[:, 0]
-        if hinge is not None and ref is not None and b != 0 and bone.length > 0:
-            d = _unit(W[:, b] @ np.asarray(bone.direction, np.float64))  # (F, 3)
-            s_ax = smpl_glob[:, k] @ np.asarray(hinge, np.float64)
-            c_ax = W[:, b] @ np.asarray(ref, np.float64)
-            s_ax = s_ax - np.sum(s_ax * d, -1, keepdims=True) * d
-            c_ax = c_ax - np.sum(c_ax * d, -1, keepdims=True) * d
-            twist = _angles_deg(s_ax, c_ax)
-            if names[k] in LIMB_JOINTS:
-                limb_twists.append(twist)
+        twist = twists.get(names[k], np.full(pose.shape[0], np.nan))
+        if names[k] in LIMB_JOINTS and np.isfinite(twist).any():
+            limb_twists.append(twist[np.isfinite(twist)])
         has_twist = bool(np.isfinite(twist).any())
         pos_err = np.linalg.norm(joints[:, k] - target[:, k], axis=-1) * 1000.0  # (F,) mm
         all_pos.append(pos_err)
@@ -1169,8 +1328,8 @@ def fidelity(
                 position_mean=float(np.mean(pos_err)),
                 position_p95=float(np.percentile(pos_err, 95)),
                 position_max=float(np.max(pos_err)),
-                twist_mean=float(np.mean(twist)) if has_twist else float("nan"),
-                twist_max=float(np.max(twist)) if has_twist else float("nan"),
+                twist_mean=float(np.nanmean(twist)) if has_twist else float("nan"),
+                twist_max=float(np.nanmax(twist)) if has_twist else float("nan"),
             )
         )
     per.sort(key=lambda j: names.index(j.joint))
@@ -1178,6 +1337,7 @@ def fidelity(
     alld = np.concatenate(all_dirs) if all_dirs else np.array([np.nan])
     allp = np.concatenate(all_pos)
     steps = np.linalg.norm(np.diff(pose, axis=0), axis=-1) if pose.shape[0] > 1 else np.zeros(1)
+    facing = pelvis_facing_errors(names, joints, target)
     any_nan = bool(
         np.isnan(smpl_motion.pose).any()
         or np.isnan(smpl_motion.trans).any()
@@ -1200,7 +1360,88 @@ def fidelity(
         if limb_twists
         else float("nan"),
         limb_twist_max=float(np.max(np.concatenate(limb_twists))) if limb_twists else float("nan"),
+        pelvis_facing_mean=float(np.mean(facing)) if facing is not None else float("nan"),
+        pelvis_facing_max=float(np.max(facing)) if facing is not None else float("nan"),
     )
+
+
+#: limbs whose twist :func:`limb_twists_from_positions` measures: (upper, middle, lower) joints;
+#: the upper and middle joints take the twist of the plane the three positions span
+TWIST_LIMBS: tuple[tuple[str, str, str], ...] = (
+    ("left_hip", "left_knee", "left_ankle"),
+    ("right_hip", "right_knee", "right_ankle"),
+    ("left_shoulder", "left_elbow", "left_wrist"),
+    ("right_shoulder", "right_elbow", "right_wrist"),
+)
+
+#: least bend (degrees) for a frame's limb plane to say where the capture's hinge is
+TWIST_MIN_BEND_DEG = 20.0
+
+
+def _about(v: NDArray[np.float64], axis: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(F, 3) ``v`` made perpendicular to unit ``axis`` (F, 3)."""
+    return v - np.sum(v * axis, -1, keepdims=True) * axis
+
+
+def limb_twists_from_positions(
+    names: Sequence[str],
+    smpl_joints: NDArray[np.float64],
+    smpl_glob: NDArray[np.float64],
+    capture_points: NDArray[np.float64],
+    hinges: Mapping[str, Sequence[float]],
+) -> dict[str, NDArray[np.float64]]:
+    """SMPL joint -> (F,) twist in degrees, NaN where unmeasured, from positions only.
+
+    Hips, knees, shoulders, elbows: the capture's hinge is the normal of the plane its
+    upper, middle and lower points span, ``(middle - upper) x (lower - middle)`` (the SMPL
+    convention: a bending knee turns positively about it), in frames bending at least
+    :data:`TWIST_MIN_BEND_DEG`; the twist is the angle about the capture bone between it and
+    SMPL's posed flexion axis ``G_k hinge_k``. Ankles: the angle about the capture shin
+    between the SMPL foot (ankle to foot joint) and the capture's (ankle to toe point).
+    smpl_joints, capture_points : (F, J, 3); smpl_glob : (F, J, 3, 3) SMPL world rotations.
+    """
+    out: dict[str, NDArray[np.float64]] = {}
+    for upper, middle, lower in TWIST_LIMBS:
+        if not all(n in names for n in (upper, middle, lower)):
+            continue
+        u, m, w = (names.index(n) for n in (upper, middle, lower))
+        a = capture_points[:, m] - capture_points[:, u]  # (F, 3) upper segment
+        b = capture_points[:, w] - capture_points[:, m]  # (F, 3) lower segment
+        normal = np.cross(a, b)
+        bent = _angles_deg(a, b) >= TWIST_MIN_BEND_DEG
+        for k, bone in ((u, a), (m, b)):
+            hinge = hinges.get(names[k])
+            if hinge is None:
+                continue
+            axis = _unit(bone)
+            s_ax = _about(smpl_glob[:, k] @ np.asarray(hinge, np.float64), axis)
+            tw = _angles_deg(s_ax, _about(normal, axis))
+            out[names[k]] = np.where(bent & np.isfinite(tw), tw, np.nan)
+    for side in ("left", "right"):
+        knee, ankle, foot = (f"{side}_{j}" for j in ("knee", "ankle", "foot"))
+        if not all(n in names for n in (knee, ankle, foot)):
+            continue
+        kn, an, ft = (names.index(n) for n in (knee, ankle, foot))
+        shin = _unit(capture_points[:, an] - capture_points[:, kn])
+        cap = _about(capture_points[:, ft] - capture_points[:, an], shin)
+        ours = _about(smpl_joints[:, ft] - smpl_joints[:, an], shin)
+        out[ankle] = _angles_deg(ours, cap)
+    return out
+
+
+def pelvis_facing_errors(
+    names: Sequence[str], smpl_joints: NDArray[np.float64], capture_points: NDArray[np.float64]
+) -> NDArray[np.float64] | None:
+    """(F,) degrees about the up axis (+y) between the SMPL hips' line (right to left) and the
+    capture's; None without both hips."""
+    if "left_hip" not in names or "right_hip" not in names:
+        return None
+    lh, rh = names.index("left_hip"), names.index("right_hip")
+    flat = np.array([1.0, 0.0, 1.0])
+    ours = (smpl_joints[:, lh] - smpl_joints[:, rh]) * flat
+    cap = (capture_points[:, lh] - capture_points[:, rh]) * flat
+    err = _angles_deg(ours, cap)
+    return err if np.isfinite(err).all() else None
 
 
 def count_flips(rotvecs: ArrayLike, *, tol: float = 1e-3) -> int:
