@@ -3,12 +3,17 @@
 The window, the offscreen renderer and every command call :func:`load_trial`; the Python API's
 ``smplmocap.load`` / ``smplmocap.retarget`` are its two halves. Nothing here draws.
 
+- :func:`input_kind`     which input a file is: ``"asf"`` (ASF skeleton, + AMC), ``"bvh"`` or
+  ``"npz"`` (an SMPL, SMPL+H or SMPL-X motion, ours or AMASS's): the one place that decides
 - :func:`resolve_model`  ``None`` / a path / an ``SMPLModel`` -> ``SMPLModel``
 - :func:`read_motion`    skeleton + motion files, or one BVH file -> ``Motion`` (with
-  ``.skeleton`` and ``.fps``; a BVH comes as its Acclaim view, :meth:`smplmocap.bvh.BVH.to_acclaim`)
+  ``.skeleton`` and ``.fps``; a BVH comes as its Acclaim view, :meth:`smplmocap.bvh.BVH.to_acclaim`);
+  one ``.npz`` -> its ``SMPLMotion`` as stored
 - :func:`choose_joint_map`  the SMPL joint map for a skeleton (automatic, with overrides)
-- :func:`retarget_motion`  ``Motion`` -> ``SMPLMotion`` at the motion's capture rate
-- :func:`load_trial`     files -> :class:`Trial`: source FK, ``SMPLMotion`` (or why there is none)
+- :func:`retarget_motion`  ``Motion`` -> ``SMPLMotion`` at the motion's capture rate (an
+  ``SMPLMotion`` is fitted to the model: :func:`smplmocap.body_match.match_motion`)
+- :func:`load_trial`     files -> :class:`Trial`: source FK, ``SMPLMotion`` (or why there is none);
+  an ``.npz`` -> its motion on the model, with notes of what differs
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
-from .errors import RetargetError
+from .errors import RetargetError, UsageError
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +36,7 @@ __all__ = [
     "CMU_FPS",
     "Trial",
     "choose_joint_map",
+    "input_kind",
     "load_trial",
     "read_motion",
     "resolve_model",
@@ -47,6 +53,38 @@ def resolve_model(model: Any = None) -> Any:
 
         return SMPLModel.load(model)
     return model
+
+
+#: the inputs :func:`input_kind` tells apart, with how the messages name them
+INPUT_KINDS: dict[str, str] = {
+    "asf": "ASF skeleton (+ AMC motion)",
+    "bvh": "BVH motion",
+    "npz": "SMPL-family motion .npz (SMPL, SMPL+H, SMPL-X; smplmocap's or AMASS's)",
+}
+
+_ZIP_MAGIC = b"PK\x03\x04"
+
+
+def input_kind(path: PathLike) -> str:
+    """``"npz"`` for an ``.npz`` name or a zip archive (what ``np.savez`` writes), ``"bvh"`` for a
+    BVH (:func:`smplmocap.bvh.is_bvh`), else ``"asf"`` (the reader then says what is wrong).
+
+    Looks at the name and the first bytes only; a missing file is ``"asf"`` unless its name
+    says ``.npz`` / ``.bvh``, so that the reader's message names the file.
+    """
+    p = Path(path)
+    if p.suffix.lower() == ".npz":
+        return "npz"
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(4) if p.is_file() else b""
+    except OSError:
+        head = b""
+    if head == _ZIP_MAGIC:
+        return "npz"
+    from . import bvh
+
+    return "bvh" if bvh.is_bvh(p) else "asf"
 
 
 def _check_file(p: PathLike, what: str) -> Path:
@@ -70,6 +108,9 @@ def read_motion(
 ) -> Any:
     """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
 
+    One ``.npz`` (:func:`input_kind` ``"npz"``) in place of ``asf``, with no ``amc``, is its
+    :class:`~smplmocap.smpl_motion.SMPLMotion` as stored (``fps`` replaces its rate).
+
     A BVH file (``.bvh``, or text starting ``HIERARCHY``) in place of ``asf``, with no
     ``amc``, is read whole: the capture rate comes from its ``Frame Time:`` unless ``fps`` is
     given, the length unit is detected from the body's height unless ``scale`` is given
@@ -83,11 +124,13 @@ def read_motion(
     """
     from . import asf_amc
 
-    if amc is None and asf is not None:
-        from . import bvh
-
-        if bvh.is_bvh(asf):
-            return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up)
+    kind = input_kind(asf) if asf is not None else "asf"
+    if kind == "npz":
+        if amc is not None:
+            raise UsageError(f"{amc}: {asf} is an SMPL motion .npz already; give no AMC with it")
+        return read_npz_motion(asf, fps=fps)
+    if amc is None and kind == "bvh":
+        return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up)
     rate = CMU_FPS if fps is None else float(fps)
     if scale is None:
         skeleton = _asf_with_plausible_scale(_check_file(asf, "ASF skeleton"))
@@ -176,6 +219,19 @@ def read_bvh_motion(
     return motion
 
 
+def read_npz_motion(path: PathLike, *, fps: float | None = None) -> Any:
+    """An SMPL, SMPL+H or SMPL-X ``.npz`` (ours or AMASS's) as its ``SMPLMotion``, as stored
+    (its own up axis and joints); ``fps`` replaces the file's rate."""
+    from dataclasses import replace
+
+    from .smpl_motion import load_npz
+
+    motion = load_npz(_check_file(path, "SMPL motion .npz"))
+    if motion.source_amc is None:  # names the file in what is shown (HUD, notes, glTF)
+        motion = replace(motion, source_amc=Path(path).name)
+    return motion if fps is None else replace(motion, fps=float(fps))
+
+
 def choose_joint_map(skeleton: Any, overrides: Any = None) -> dict[str, str]:
     """SMPL joint -> bone name for ``skeleton``: :func:`smplmocap.joint_map.auto_joint_map`
     with ``overrides`` (a mapping, or a JSON file path) applied.
@@ -217,8 +273,16 @@ def retarget_motion(
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
     ``joint_map_overrides`` (mapping or JSON path) applied.
     Raises RetargetError when the skeleton cannot be mapped onto the body.
+    An ``SMPLMotion`` (a stored motion) is not retargeted but fitted to the model's joints,
+    betas and the Y-up axis (:func:`smplmocap.body_match.match_motion`, which logs what differs).
     """
     from .imitator import Imitator
+    from .smpl_motion import SMPLMotion
+
+    if isinstance(motion, SMPLMotion):
+        from .body_match import match_motion
+
+        return match_motion(motion, resolve_model(model)).motion
 
     overrides = imitator_options.pop("joint_map_overrides", None)
     if imitator_options.get("joint_map") is None:
@@ -257,6 +321,10 @@ class Trial:
     skeleton_positions : (F, B, 3) float64, metres, Y-up; the far end of each source bone
     smpl : the ``SMPLMotion``, or None when the skeleton could not be retargeted (``message``)
     model : the body model ``smpl`` is for
+    kind : the input, as :func:`input_kind` names it ("asf", "bvh", "npz"); an ``.npz`` has no
+        source skeleton (``motion`` and ``skeleton_positions`` are None)
+    notes : what differs between a stored motion and what is shown (another family's model,
+        betas cut or padded, ...), one line each, for the HUD and the command line
     """
 
     motion: Any
@@ -267,10 +335,12 @@ class Trial:
     asf_name: str | None
     amc_name: str | None
     message: str | None = None
+    kind: str = "asf"
+    notes: tuple[str, ...] = ()
 
     @property
     def skeleton(self) -> Any:
-        return self.motion.skeleton
+        return None if self.motion is None else self.motion.skeleton
 
     @property
     def model_name(self) -> str:
@@ -278,7 +348,8 @@ class Trial:
 
     def __repr__(self) -> str:
         body = "no body" if self.smpl is None else self.model_name
-        return f"Trial({self.asf_name}, {self.amc_name}, frames={len(self.skeleton_positions)}, {body})"
+        frames = len(self.skeleton_positions) if self.skeleton_positions is not None else self.smpl.num_frames
+        return f"Trial({self.asf_name}, {self.amc_name}, frames={frames}, {body})"
 
 
 def load_trial(
@@ -300,7 +371,9 @@ def load_trial(
     joint_map : overrides of the automatic joint map (mapping or JSON path), see
     :func:`choose_joint_map`. ``asf`` may be a BVH file (then ``amc`` is None).
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
-    body whose ``message`` says why.
+    body whose ``message`` says why. ``asf`` may be an SMPL-family ``.npz`` (then ``amc`` is
+    None): its motion on ``model`` (:func:`smplmocap.body_match.match_motion`), ``notes``
+    saying what differs.
     """
     from . import asf_amc
 
@@ -311,6 +384,10 @@ def load_trial(
     if asf is None:
         raise ValueError("an AMC motion needs its ASF skeleton")
     motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)
+    from .smpl_motion import SMPLMotion
+
+    if isinstance(motion, SMPLMotion):
+        return _npz_trial(motion, resolve_model(model), Path(asf).name)
     fk = asf_amc.forward_kinematics(motion.skeleton, motion)
     model = resolve_model(model)
     message = None
@@ -324,3 +401,12 @@ def load_trial(
         log.info("%s", message)  # the caller shows it (HUD, command-line warning)
     asf_name, amc_name = Path(asf).name, _name(amc)
     return Trial(motion, fk.positions, smpl, model, motion.fps, asf_name, amc_name, message)
+
+
+def _npz_trial(motion: Any, model: Any, name: str) -> Trial:
+    """A stored motion's :class:`Trial`: the motion on ``model``, and the notes on what differs."""
+    from .body_match import match_motion
+
+    matched = match_motion(motion, model, label=name)
+    return Trial(None, None, matched.motion, model, matched.motion.fps, None, name, None,
+                 kind="npz", notes=matched.notes)  # fmt: skip

@@ -156,22 +156,23 @@ class BodyPoser:
             src = np.asarray(betas, model.dtype).reshape(-1)[:nb]
             b[: src.shape[0]] = src
         self.betas = b  # (B,)
-        self.rest_joints = np.asarray(model.rest_joints(b), np.float32)  # (24, 3) metres
+        self.rest_joints = np.asarray(model.rest_joints(b), np.float32)  # (J, 3) metres
         self.num_vertices = int(model.num_vertices)
-        self.parents = np.array(model.parents, np.int64)  # (24,)
+        self.parents = np.array(model.parents, np.int64)  # (J,)
         self.num_joints = self.parents.shape[0]
         self.faces = np.ascontiguousarray(np.asarray(model.faces, np.uint32))  # (M, 3)
         self.incidence = face_vertex_matrix(self.faces, self.num_vertices, dtype=np.float32)  # (N, M)
 
     def pose(
-        self, rotvecs: Any, trans: Any = None
+        self, rotvecs: Any, trans: Any = None, expression: Any = None
     ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """One frame. rotvecs : (24, 3) radians; trans : (3,) metres.
+        """One frame. rotvecs : (J, 3) radians, the model's J joints (24, 52 or 55); trans : (3,)
+        metres; expression : (E,) SMPL-X expression coefficients or None.
 
-        Returns vertices (N, 3) float32 and joints (24, 3) float32 (posed, translated).
+        Returns vertices (N, 3) float32 and joints (J, 3) float32 (posed, translated).
         """
         with single_threaded_blas():
-            verts, joints = self.model.pose_frame(rotvecs, self.betas, trans)  # (N, 3), (24, 3)
+            verts, joints = self.model.pose_frame(rotvecs, self.betas, trans, expression=expression)
         return verts.astype(np.float32, copy=False), joints.astype(np.float32, copy=False)
 
     def normals(self, vertices: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -184,8 +185,8 @@ class BodyPoser:
 class FrameData:
     """Everything drawn for one frame (all metres, Y-up).
 
-    vertices, normals : (N, 3) float32 or None (no body); joints : (24, 3) float32 SMPL joints
-    or None; skeleton : (B, 3) float32 ASF bone end points or None.
+    vertices, normals : (N, 3) float32 or None (no body); joints : (J, 3) float32 body-model
+    joints or None; skeleton : (B, 3) float32 ASF bone end points or None.
     """
 
     index: int
@@ -227,9 +228,11 @@ def _check_finite(values: NDArray[Any], what: str) -> None:
 class MotionSequence:
     """A trial to draw: SMPL parameters and/or ASF joint positions, frames made on demand.
 
-    smpl_motion : :class:`smplmocap.smpl_motion.SMPLMotion` (pose (F,24,3), trans (F,3)) or None
-        for a skeleton-only trial.
-    model : the body model the motion was retargeted to (None: the bundled stand-in body).
+    smpl_motion : :class:`smplmocap.smpl_motion.SMPLMotion` (pose (F, J, 3) for the model's J
+        joints, trans (F, 3), Y-up; an SMPL-X expression (F, E) is posed with it) or None for a
+        skeleton-only trial. A stored motion of another family or up axis is first fitted to the
+        model (:func:`smplmocap.body_match.match_motion`; ``notes`` then says what differs).
+    model : the body model the motion is for (None: the bundled stand-in body).
     skeleton_positions : (F, B, 3) metres, ASF bone far ends from ``forward_kinematics``, or None.
     skeleton_parents : (B,) int, parent bone of each, -1 for the root.
     fps : frame rate; default the motion's own (120 Hz for CMU).
@@ -249,18 +252,32 @@ class MotionSequence:
         self.smpl_motion = smpl_motion
         self.poser: BodyPoser | None = None
         self.model = None
+        self.expression: NDArray[np.float32] | None = None  # (F, E) SMPL-X only
+        #: what differs between a stored motion and what is drawn (see match_motion)
+        self.notes: tuple[str, ...] = ()
         if smpl_motion is not None:
             if model is None:
                 from .pipeline import resolve_model
 
                 model = resolve_model(None)  # the bundled stand-in body
             self.model = model
+            shape = np.shape(smpl_motion.pose)
+            if shape[1:] != (model.num_joints, 3) or getattr(smpl_motion, "up", "y") != "y":
+                from .body_match import match_motion  # a stored motion of another layout
+
+                matched = match_motion(smpl_motion, model)
+                smpl_motion, self.notes = matched.motion, matched.notes
+            self.smpl_motion = smpl_motion
             self.pose = np.asarray(smpl_motion.pose, np.float32).reshape(
                 smpl_motion.pose.shape[0], -1, 3
-            )  # (F, 24, 3)
+            )  # (F, J, 3)
             self.trans = np.asarray(smpl_motion.trans, np.float32)  # (F, 3)
             _check_finite(self.pose, "SMPL motion: pose")
             _check_finite(self.trans, "SMPL motion: trans")
+            expr = getattr(smpl_motion, "expression", None)
+            self.expression = None if expr is None or model.expr_dirs is None else np.asarray(expr, np.float32)
+            if self.expression is not None:
+                _check_finite(self.expression, "SMPL motion: expression")
             betas = np.asarray(smpl_motion.betas, np.float64)
             if not np.isfinite(betas).all():
                 raise RenderError("SMPL motion: betas hold NaN or infinite values")
@@ -293,9 +310,11 @@ class MotionSequence:
     def from_trial(cls, trial: Any, *, cache_size: int = 8) -> MotionSequence:
         """The sequence of a :class:`smplmocap.pipeline.Trial`: its body (if it was retargeted),
         its source skeleton's joint positions and its capture rate."""
+        skeleton = trial.skeleton  # None for a stored motion (.npz)
         return cls(
             trial.smpl, trial.model if trial.smpl is not None else None,
-            skeleton_positions=trial.skeleton_positions, skeleton_parents=trial.skeleton.parents,
+            skeleton_positions=trial.skeleton_positions,
+            skeleton_parents=None if skeleton is None else skeleton.parents,
             fps=trial.fps, cache_size=cache_size,
         )  # fmt: skip
 
@@ -333,7 +352,7 @@ class MotionSequence:
             return hit
         verts = nrm = joints = None
         if self.poser is not None:
-            verts, joints = self.poser.pose(self.pose[i], self.trans[i])
+            verts, joints = self._posed(i)
             nrm = self.poser.normals(verts)
         skel = None if self.skeleton_positions is None else self.skeleton_positions[i]
         fd = FrameData(i, verts, nrm, joints, skel)
@@ -341,6 +360,12 @@ class MotionSequence:
         while len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
         return fd
+
+    def _posed(self, i: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Vertices (N, 3) and joints (J, 3) of frame ``i`` (with its expression, if any)."""
+        assert self.poser is not None
+        expr = None if self.expression is None else self.expression[i]
+        return self.poser.pose(self.pose[i], self.trans[i], expr)
 
     def root_positions(self) -> NDArray[np.float32]:
         """(F, 3) metres: the pelvis (body) or ASF root (skeleton) trajectory."""
@@ -358,7 +383,7 @@ class MotionSequence:
             pts = []
             if self.poser is not None:
                 for i in self._sample_indices():
-                    v, _ = self.poser.pose(self.pose[i], self.trans[i])
+                    v, _ = self._posed(i)
                     pts.append(np.stack([v.min(0), v.max(0)]))
                 pts = [np.concatenate(pts)]
                 lo_s, hi_s = pts[0].min(0), pts[0].max(0)
@@ -385,7 +410,7 @@ class MotionSequence:
         if self._floor is None:
             if self.poser is not None:
                 lows = [
-                    float(self.poser.pose(self.pose[i], self.trans[i])[0][:, 1].min())
+                    float(self._posed(i)[0][:, 1].min())
                     for i in self._sample_indices(120)
                 ]
             else:

@@ -1,6 +1,7 @@
 """The interactive window: ``python -m smplmocap.viewer [ASF [AMC [MODEL]]]`` (or ``smplmocap view``).
 
-With no arguments it plays the bundled CMU trial 07_05 on the bundled stand-in body. This module
+With no arguments it plays the bundled CMU trial 07_05 on the bundled stand-in body; one
+``.bvh`` or ``.npz`` (SMPL, SMPL+H, SMPL-X motion) plays that file. This module
 is the pygame window: it opens it, feeds its events to :class:`~smplmocap.controls.Controls`,
 draws each frame with :class:`~smplmocap.gl.renderer.SceneRenderer` and the
 :class:`~smplmocap.gl.hud.Hud`, and keeps the timing (play at the capture rate in real time,
@@ -258,8 +259,10 @@ class Viewer:
     def hud_lines(self) -> list[str]:
         """The HUD text (top left)."""
         t = self.trial
+        notes = [n for n in (t.message, *getattr(t, "notes", ()), *self.seq.notes) if n]
         return hud_lines(self.state, self.seq, asf_name=t.asf_name, amc_name=t.amc_name,
-                         model_name=t.model_name, message=t.message, render_fps=self.render_fps)  # fmt: skip
+                         model_name=t.model_name, message="; ".join(dict.fromkeys(notes)) or None,
+                         render_fps=self.render_fps)  # fmt: skip
 
     # -- output ----------------------------------------------------------------------------
     def _set_multisample(self, on: bool) -> None:

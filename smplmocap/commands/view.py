@@ -1,5 +1,10 @@
 """`smplmocap view [ASF [AMC [MODEL]]] [-m MODEL]`: play a trial in a window (default: the bundled sample).
 
+``view MOTION.bvh [MODEL]`` plays one BVH file, ``view MOTION.npz [-m MODEL]`` a stored SMPL,
+SMPL+H or SMPL-X motion (smplmocap's or AMASS's, Z-up stood up): on the matching model as
+stored, on a model of another family by the joints they share, on no model by the stand-in
+body; what differs from the file is said on stderr and in the window.
+
 The model may be given as the third positional or, like ``convert``/``render``/``export``, as
 ``-m/--model``; both at once must name the same file.
 
@@ -41,7 +46,8 @@ def _speed(text: str) -> float:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = "keys and mouse:\n" + "\n".join(f"  {k:<12} {d}" for k, d in HELP_LINES)
-    parser.add_argument("asf", nargs="?", help="ASF skeleton, or one motion .bvh (default: bundled CMU 07)")
+    parser.add_argument("asf", nargs="?",
+                        help="ASF skeleton, or one motion .bvh or .npz (default: bundled CMU 07)")  # fmt: skip
     parser.add_argument("amc", nargs="?", help="AMC motion (default: bundled 07_05; omit: rest pose)")
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-m", "--model", dest="model_option", metavar="MODEL",
@@ -82,15 +88,17 @@ def run(args: argparse.Namespace) -> int:
     require_pygame()  # say what to install before spending time loading the trial
     if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
         raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
-    from ..bvh import is_bvh
+    from ..pipeline import input_kind
 
-    if args.asf is not None and args.amc is not None and args.model is None and is_bvh(args.asf):
+    one_file = args.asf is not None and input_kind(args.asf) in ("bvh", "npz")
+    if one_file and args.amc is not None and args.model is None:
         args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     model = _model(args.model, args.model_option)
     trial = load_trial(args.asf, args.amc, model, fps=args.fps,
                        joint_map=getattr(args, "joint_map", None))  # fmt: skip
     if trial.message:
         _status(f"smplmocap view: {trial.message}")
+    # trial.notes (a stored motion on another body) were logged as warnings: on stderr already
     seq = MotionSequence.from_trial(trial)
     viewer = Viewer(trial, sequence=seq, size=args.size, speed=args.speed, loop=not args.no_loop,
                     start_frame=args.frame, notify=_status)  # fmt: skip
