@@ -125,8 +125,19 @@ def check_motion(motion: Any, model: Any) -> None:
 def prepare_motion(
     motion: Any, model: Any, spec: str | slice | None
 ) -> tuple[Any, NDArray[np.int64]]:
-    """Check ``motion`` against ``model``, bring it to the library's Y-up frame (an AMASS-style
-    Z-up ``SMPLMotion`` is turned back with ``to_up("y")``) and select the frames."""
+    """Check ``motion`` against ``model``, bring it to the library's Y-up frame and select the
+    frames. A stored ``SMPLMotion`` of another layout (another family's joints, more betas than
+    the model, Z-up as AMASS) is first fitted to the model by
+    :func:`smplmocap.body_match.match_motion`, which logs what differs."""
+    from .smpl_motion import SMPLMotion
+
+    if isinstance(motion, SMPLMotion) and (
+        motion.num_joints != len(model.parents) or motion.up != "y"
+        or motion.betas.size > int(getattr(model, "num_betas", motion.betas.size))
+    ):  # fmt: skip
+        from .body_match import match_motion
+
+        motion = match_motion(motion, model).motion
     check_motion(motion, model)
     if str(getattr(motion, "up", "y")).lower() != "y":
         if not hasattr(motion, "to_up"):
@@ -140,8 +151,11 @@ def select_motion(motion: Any, spec: str | slice | None) -> tuple[Any, NDArray[n
     idx = frame_indices(spec, int(np.asarray(motion.pose).shape[0]))
     if idx.size == np.asarray(motion.pose).shape[0]:
         return motion, idx
+    more = {}
+    if getattr(motion, "expression", None) is not None:  # (F, E) SMPL-X, per frame like the pose
+        more["expression"] = np.asarray(motion.expression)[idx]
     return replace(
-        motion, pose=np.asarray(motion.pose)[idx], trans=np.asarray(motion.trans)[idx]
+        motion, pose=np.asarray(motion.pose)[idx], trans=np.asarray(motion.trans)[idx], **more
     ), idx
 
 
@@ -180,11 +194,19 @@ def resample_motion(motion: Any, fps: float) -> Any:
 
     out = continuous_rotvecs(out)
     trans_out = np.stack([np.interp(t_out, t_in, trans[:, c]) for c in range(3)], axis=-1)
+    more = {}
+    expr = getattr(motion, "expression", None)
+    if expr is not None:  # SMPL-X expression coefficients (F, E): linear, like the translation
+        expr = np.asarray(expr, dtype=np.float64)
+        more["expression"] = np.stack(
+            [np.interp(t_out, t_in, expr[:, c]) for c in range(expr.shape[1])], axis=-1
+        ).reshape(n_out, expr.shape[1]).astype(np.float32)
     return replace(
         motion,
         pose=out.astype(np.float32),
         trans=trans_out.astype(np.float32),
         fps=fps,
+        **more,
     )
 
 

@@ -1,4 +1,4 @@
-"""Animated binary glTF 2.0 (``.glb``): the shaped body skinned to SMPL's 24-joint skeleton.
+"""Animated binary glTF 2.0 (``.glb``): the shaped body skinned to the model's skeleton (SMPL's 24 joints, SMPL+H's 52, SMPL-X's 55).
 
 What the file holds (written with ``pygltflib``; nothing of the binary layout is hand-packed):
 
@@ -17,6 +17,11 @@ skinning cannot express: SMPL's pose blend shapes (pose-dependent correctives, `
 glTF has no pose-driven deformation), and weights beyond the 4 largest per vertex.
 :func:`gltf_skinned_vertices` re-reads a file and skins it the glTF way, which is how the
 difference from ``SMPLModel.forward`` is measured.
+
+An SMPL-X motion's face expression is written as one morph target per expression component
+(``expr_dirs``), its weights animated with the coefficients; the joints stay at the neutral
+face's rest positions (the expression moves SMPL-X's rest joints a little, which a skin cannot
+follow). Any family's skeleton is written: the model's J joints under their own names.
 
 Optionally (``pose_correctives=True``) the pose blend shapes are written as 207 morph targets
 whose weights are animated with flatten(R_k - I); glTF morphs before skinning, like SMPL, so the
@@ -217,7 +222,7 @@ def build_gltf(
         raise ExportError(f"interpolation must be LINEAR or STEP, got {interpolation!r}")
     up_R = up_rotation(up)
     sel, idx = prepare_motion(motion, model, frames)
-    body: RestBody = rest_body(model, motion.betas)
+    body: RestBody = rest_body(model, sel.betas)
     nj = body.joints.shape[0]
     pose = np.asarray(sel.pose, dtype=np.float64)  # (F, J, 3)
     trans = np.asarray(sel.trans, dtype=np.float64)  # (F, 3)
@@ -256,13 +261,19 @@ def build_gltf(
     morph = bool(pose_correctives) and posedirs.size > 0 and bool(np.any(posedirs))
     if pose_correctives and not morph:
         log.info("model has no pose blend shapes; no morph targets written")
+    expression = _expression(sel, model)  # (F, E) or None
+    deltas: list[NDArray[Any]] = []  # (N, 3) per morph target: pose correctives, then expression
     if morph:
+        deltas += [posedirs[:, :, k] for k in range(posedirs.shape[2])]
+    if expression is not None:
+        deltas += [np.asarray(model.expr_dirs)[:, :, k] for k in range(expression.shape[1])]
+    if deltas:
         targets = []
-        for k in range(posedirs.shape[2]):  # one POSITION delta target per pose feature
-            i_k = b.add(posedirs[:, :, k], "VEC3", _FLOAT, target=_ARRAY_BUFFER, minmax=True)
+        for d in deltas:  # one POSITION delta target each
+            i_k = b.add(d, "VEC3", _FLOAT, target=_ARRAY_BUFFER, minmax=True)
             targets.append({"POSITION": i_k})
         prim.targets = targets
-        mesh.weights = [0.0] * posedirs.shape[2]
+        mesh.weights = [0.0] * len(deltas)
     g.meshes.append(mesh)
 
     # --- skeleton: joint nodes 0..J-1 in SMPL order at the rest joints ------------------------
@@ -317,9 +328,14 @@ def build_gltf(
             target=gl.AnimationChannelTarget(node=roots[0], path="translation"),
         )
     )
-    if morph:
-        feat = pose_feature(batch_rodrigues(pose))  # (F, 207) flatten(R_k - I), the model's input
-        i_w = b.add(feat.reshape(-1), "SCALAR", _FLOAT)  # F * 207 weights, frame-major
+    if deltas:
+        columns = []
+        if morph:  # (F, 207) flatten(R_k - I), the model's input
+            columns.append(pose_feature(batch_rodrigues(pose)))
+        if expression is not None:  # (F, E) the expression coefficients themselves
+            columns.append(expression)
+        feat = np.concatenate(columns, axis=1).astype(np.float32)  # (F, T)
+        i_w = b.add(feat.reshape(-1), "SCALAR", _FLOAT)  # F * T weights, frame-major
         samplers.append(gl.AnimationSampler(input=i_time, output=i_w, interpolation=interpolation))
         channels.append(
             gl.AnimationChannel(
@@ -335,8 +351,21 @@ def build_gltf(
         "frames": [int(idx[0]), int(idx[-1]) + 1, int(idx[1] - idx[0]) if idx.size > 1 else 1],
         "model": str(getattr(model, "name", "") or ""),
         "pose_correctives": "morph targets" if morph else "omitted (skinning only)",
+        "expression": "morph targets" if expression is not None else "none",
     }
     return b.finish()
+
+
+def _expression(motion: Any, model: Any) -> NDArray[np.float32] | None:
+    """(F, E) the SMPL-X expression to write as morph targets, or None (no expression, all
+    zero, or a model without expression blend shapes)."""
+    expr = getattr(motion, "expression", None)
+    if expr is None or getattr(model, "expr_dirs", None) is None or not np.any(expr):
+        return None
+    e = np.zeros((np.shape(expr)[0], int(model.num_expression)), np.float32)
+    k = min(e.shape[1], np.shape(expr)[1])
+    e[:, :k] = np.asarray(expr, np.float32)[:, :k]
+    return e
 
 
 def export_glb(

@@ -84,10 +84,14 @@ def posed_vertices(
     U = up_rotation(up).astype(np.float32)
     pose = np.asarray(motion.pose)
     trans = np.asarray(motion.trans)
+    expr = getattr(motion, "expression", None)
+    if getattr(model, "expr_dirs", None) is None:
+        expr = None  # the model has no face expression (prepare_motion's fit dropped it)
     for start in range(0, pose.shape[0], chunk):
         out = model.forward(
-            pose[start : start + chunk], betas=motion.betas, trans=trans[start : start + chunk]
-        )
+            pose[start : start + chunk], betas=motion.betas, trans=trans[start : start + chunk],
+            expression=None if expr is None else expr[start : start + chunk],
+        )  # fmt: skip
         v = np.asarray(out.vertices, dtype=np.float32)  # (K, N, 3)
         j = np.asarray(out.joints, dtype=np.float32)  # (K, J, 3)
         if up != "y":

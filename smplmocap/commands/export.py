@@ -4,7 +4,11 @@ smplmocap export SUBJECT.asf MOTION.amc -o walk.glb [--up z]
 smplmocap export SUBJECT.asf MOTION.amc -o walk.bvh [--bvh-units cm] [--out-fps 30]
 smplmocap export SUBJECT.asf MOTION.amc -o walk_obj/ [--format ply] [--frames 0:240:2]
 smplmocap export SUBJECT.asf MOTION.amc -o walk_vertices.npz
-smplmocap export RETARGETED.npz -o walk.glb          # an SMPLMotion saved by `convert`
+smplmocap export MOTION.npz -o walk.glb [-m MODEL]  # a stored SMPL / SMPL+H / SMPL-X motion
+
+A stored motion (``convert``'s or AMASS's) is fitted to the model first
+(:func:`smplmocap.body_match.match_motion`: the joints they share, betas padded or cut, Y-up);
+what differs from the file is a warning on stderr.
 """
 
 from __future__ import annotations
@@ -12,7 +16,6 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +36,7 @@ FORMATS = ("glb", "bvh", "obj", "ply", "npz")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "asf", help="subject skeleton (.asf), or an SMPL motion .npz from `convert`"
+        "asf", help="subject skeleton (.asf), one motion .bvh, or an SMPL, SMPL+H or SMPL-X motion .npz"
     )
     parser.add_argument("amc", nargs="?", help="motion (.amc); not used with an .npz input")
     add_model_argument(parser)
@@ -96,24 +99,16 @@ def _infer_format(args: argparse.Namespace) -> str:
 
 
 def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
+    """The SMPL motion to export: a capture retargeted, or a stored motion fitted to ``model``
+    (:func:`smplmocap.pipeline.retarget_motion` does either)."""
     from smplmocap._export_util import ExportError
+    from smplmocap.pipeline import input_kind, read_motion, retarget_motion
 
     src = Path(args.asf)
-    if src.suffix.lower() == ".npz":
-        if args.amc:
-            raise ExportError(f"{args.amc}: an .npz input is already an SMPL motion; give no AMC")
-        from smplmocap.smpl_motion import load_npz
-
-        smpl = load_npz(src)
-        return smpl if args.fps is None else replace(smpl, fps=float(args.fps))
-    from smplmocap.bvh import is_bvh
-
-    if not args.amc and not is_bvh(src):
+    if not args.amc and input_kind(src) == "asf":
         raise ExportError(
             f"{src}: need the motion file too: smplmocap export SUBJECT.asf MOTION.amc -o ..."
         )
-    from smplmocap.pipeline import read_motion, retarget_motion
-
     stages = _stage_bar(progress)
     stages.set_description("parse")
     motion = read_motion(src, args.amc, fps=args.fps, capture_up=args.capture_up)

@@ -1,18 +1,22 @@
 """``smplmocap info FILE.asf [FILE.amc]`` or ``smplmocap info MOTION.bvh``: summarise a skeleton
-and, optionally, a motion; ``--joint-map`` adds the SMPL joint map chosen for it."""
+and, optionally, a motion; ``--joint-map`` adds the SMPL joint map chosen for it.
+``smplmocap info MOTION.npz``: a stored SMPL, SMPL+H or SMPL-X motion (smplmocap's or AMASS's):
+its family, frames, rate, betas, gender and up axis."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 from ..cli import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
+from ..errors import UsageError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh")
+    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh or .npz")
     parser.add_argument("amc", nargs="?", help="AMC motion file (optional)")
     add_fps_argument(parser)
     add_scale_argument(parser)
@@ -37,8 +41,12 @@ def summarise(
     """The summary as a JSON-ready dict (also used by ``run``); ``fps`` is the capture rate
     (default CMU's 120, a BVH's own), which sets the duration. ``joint_map`` True (or a JSON
     overrides path) adds ``joint_map``: SMPL joint -> {bone, confidence, how}."""
-    from ..pipeline import read_motion
+    from ..pipeline import input_kind, read_motion
 
+    if input_kind(asf) == "npz":
+        if joint_map is not None and joint_map is not False:
+            raise UsageError(f"{asf}: --joint-map is for captures; a stored SMPL motion has SMPL's joints")
+        return summarise_npz(asf, amc, fps=fps)
     motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)  # no AMC: rest
     skel = motion.skeleton
     bvh = getattr(motion, "bvh", None)
@@ -93,6 +101,48 @@ def summarise(
     return info
 
 
+def summarise_npz(path: str, amc: str | None = None, *, fps: float | None = None) -> dict[str, Any]:
+    """The summary of a stored motion (:func:`smplmocap.pipeline.read_npz_motion`)."""
+    from ..pipeline import read_motion
+
+    m = read_motion(path, amc, fps=fps)  # refuses an AMC beside an .npz
+    info: dict[str, Any] = {
+        "format": "npz",
+        "npz": str(path),
+        "family": m.family.name,
+        "body": m.family.label,
+        "joints": m.num_joints,
+        "frames": m.num_frames,
+        "fps": m.fps,
+        "duration_s": round(m.duration, 6),
+        "betas": int(m.betas.size),
+        "gender": m.gender,
+        "up": m.up,
+        "expression": 0 if m.expression is None else int(m.expression.shape[1]),
+        "model_name": m.model_name,
+        "source_asf": m.source_asf,
+        "source_amc": m.source_amc if m.source_amc != Path(path).name else None,
+    }
+    return info
+
+
+def _npz_lines(info: dict[str, Any]) -> list[str]:
+    src = " + ".join(x for x in (info["source_asf"], info["source_amc"]) if x)
+    expr = f", expression {info['expression']} coefficients" if info["expression"] else ""
+    lines = [
+        f"motion        {info['npz']}  ({info['body']}, {info['joints']} joints{expr})",
+        f"frames        {info['frames']}",
+        f"duration      {info['duration_s']:.3f} s at {info['fps']:g} fps",
+        f"shape         {info['betas']} betas, gender {info['gender']}",
+        f"up axis       {info['up']}",
+    ]
+    if info["model_name"]:
+        lines.append(f"made for      {info['model_name']}")
+    if src:
+        lines.append(f"source        {src}")
+    return lines
+
+
 def _json_safe(value: Any) -> Any:
     """``value`` with every NaN or infinite float as None: JSON has no such numbers, and
     ``json.dumps`` would print ``NaN``/``Infinity``, which JSON readers refuse."""
@@ -112,6 +162,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         info.pop("joint_map_table", None)
         print(json.dumps(_json_safe(info), indent=2, allow_nan=False))
+        return 0
+    if info.get("format") == "npz":
+        print("\n".join(_npz_lines(info)))
         return 0
     u = info["units"]
     if info.get("format") == "bvh":

@@ -1,5 +1,8 @@
 """`smplmocap render ASF AMC -o OUT.mp4|OUT.gif|OUT_DIR/`: draw a trial offscreen (EGL, no display).
 
+``render MOTION.bvh`` draws one BVH file, ``render MOTION.npz [-m MODEL]`` a stored SMPL, SMPL+H
+or SMPL-X motion (as ``view`` plays it; what differs from the file is a warning on stderr).
+
 Capture time (at ``--fps``, the capture rate) is resampled to ``--out-fps``. The default camera
 keeps the whole motion in view. Videos of the bundled stand-in body carry the caption
 "stand-in body (not SMPL)".
@@ -41,8 +44,8 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh")
-    parser.add_argument("amc", nargs="?", help="AMC motion file (none for a .bvh)")
+    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh or .npz")
+    parser.add_argument("amc", nargs="?", help="AMC motion file (none for a .bvh or .npz)")
     parser.add_argument("-m", "--model", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip
@@ -96,10 +99,10 @@ def run(args: argparse.Namespace) -> int:
     tqdm_module = optional("tqdm")  # the progress bar is a nicety
     tqdm = tqdm_module.tqdm if tqdm_module is not None else None
 
-    from ..bvh import is_bvh
+    from ..pipeline import input_kind
 
-    if args.amc is None and not is_bvh(args.asf):
-        raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh file")
+    if args.amc is None and input_kind(args.asf) == "asf":
+        raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh or .npz file")
     trial = load_trial(args.asf, args.amc, args.model, fps=args.fps,
                        joint_map=getattr(args, "joint_map", None))  # fmt: skip
     seq = MotionSequence.from_trial(trial)
