@@ -103,7 +103,7 @@ def _betas(motion: SMPLMotion, model: Any, label: str) -> tuple[NDArray[np.float
     out = np.zeros(nb, np.float32)
     notes: list[str] = []
     if getattr(model, "is_standin", False):
-        made_on_standin = (motion.model_name or "") == model.name
+        made_on_standin = (motion.model_name or "") in ("standin", model.name)  # imitator: "standin"
         if made_on_standin or not np.any(b):
             out[: min(nb, b.size)] = b[:nb]
             return out, notes
