@@ -4,9 +4,9 @@ A motion file (ours or AMASS's: SMPL 24 joints, SMPL+H 52, SMPL-X 55) may be pla
 of its own family or of another one, or on the bundled stand-in body. :func:`match_motion`
 gives the motion the viewer, the renderer and the exporters draw:
 
-- joints: the model's own, each taken by name from the motion's pose (the 22 body joints are
-  common to every family, SMPL+H and SMPL-X also share both hands); joints the motion lacks
-  are zero, except a missing hand, which takes the model's mean hand pose when it has one;
+- joints: the model's own, from :meth:`SMPLMotion.as_family` (the 22 body joints are common
+  to every family, SMPL+H and SMPL-X also share both hands); joints the motion lacks are at
+  rest, except the fingers of an SMPL motion, which take the model's mean hand pose if it has one;
 - betas: padded with zeros or truncated to the model's count; on the stand-in body (whose shape
   directions are its own, not SMPL's) only a file made on the stand-in keeps its betas;
 - expression (SMPL-X): kept for an SMPL-X model (padded or truncated to its count), else dropped;
@@ -48,53 +48,34 @@ class MatchedMotion:
         return f"MatchedMotion({self.motion!r}, {getattr(self.model, 'name', '?')}, notes={len(self.notes)})"
 
 
-def _joint_map(src_names: tuple[str, ...], dst_names: tuple[str, ...]) -> NDArray[np.int64]:
-    """(J_dst,) index into the source joints of each model joint, -1 where the source has none."""
-    where = {n: k for k, n in enumerate(src_names)}
-    return np.array([where.get(n, -1) for n in dst_names], dtype=np.int64)
-
-
-def _parts_missing(model: Any, taken: NDArray[np.int64]) -> list[str]:
-    """Names of the model's pose parts ("left_hand", "jaw", ...) none of whose joints were taken."""
-    out = []
-    for part in model.pose_parts:
-        seg = model.segment(part)
-        if part not in ("global_orient", "body") and np.all(taken[seg] < 0):
-            out.append(part.replace("_", " "))
-    return out
-
-
 def _pose(motion: SMPLMotion, model: Any, label: str) -> tuple[NDArray[np.float32], list[str]]:
-    src = motion.family
-    idx = _joint_map(src.joint_names, model.joint_names)
-    notes: list[str] = []
-    if src.name == model.family:
-        return motion.pose, notes
-    pose = np.zeros((motion.num_frames, model.num_joints, 3), np.float32)
-    have = idx >= 0
-    pose[:, have] = motion.pose[:, idx[have]]
-    hands_mean = getattr(model, "hand_mean", None)
-    filled = []
-    if hands_mean is not None and "left_hand" in model.pose_parts:
-        for side, mean in zip(("left_hand", "right_hand"), hands_mean, strict=True):
-            seg = model.segment(side)
-            if np.all(idx[seg] < 0):
-                pose[:, seg] = np.asarray(mean, np.float32).reshape(-1, 3)
-                filled.append(side.replace("_", " "))
-    shared = int(have.sum())
-    extra = " and both hands" if shared > NUM_BODY_JOINTS else ""
-    dropped = [n for n in src.joint_names if n not in set(model.joint_names)]
-    what = f"{label}: an {src.label} motion ({src.num_joints} joints) on "
-    what += f"the {model.name} ({model.num_joints} joints): playing the {NUM_BODY_JOINTS} body joints{extra}"
+    """The pose on the model's joints (:meth:`SMPLMotion.as_family`), a missing hand at the
+    model's mean hand pose, and the note saying what is played."""
+    src, dst = motion.family, FAMILIES[model.family]
+    if src is dst:
+        return motion.pose, []
+    pose = np.array(motion.as_family(dst.name).pose, np.float32)  # (F, J, 3)
+    filled = False  # SMPL has no fingers: an SMPL+H / SMPL-X body gets its relaxed mean hand
+    if src.name == "smpl" and "left_hand" in model.pose_parts and getattr(model, "hand_mean", None) is not None:
+        for side, mean in zip(("left_hand", "right_hand"), model.hand_mean, strict=True):
+            pose[:, model.segment(side)] = np.asarray(mean, np.float32).reshape(-1, 3)
+        filled = True
+    shared = set(src.joint_names) & set(dst.joint_names)
+    what = (f"{label}: an {src.label} motion ({src.num_joints} joints) on the {model.name} "
+            f"({dst.num_joints} joints): playing the {NUM_BODY_JOINTS} body joints")  # fmt: skip
+    if len(shared) > NUM_BODY_JOINTS:
+        what += " and both hands"
+    dropped = src.num_joints - len(shared)
     if dropped:
-        what += f"; its other {len(dropped)} joints are not shown"
-    missing = [p for p in _parts_missing(model, idx) if p not in filled]
+        what += f"; its other {dropped} joints are not shown"
+    rest = [p.replace("_", " ") for p in model.pose_parts if p not in ("global_orient", "body")
+            and not set(dst.joint_names[model.segment(p)]) & set(src.joint_names)]  # fmt: skip
     if filled:
-        what += f"; the {' and '.join(filled)} take the model's mean hand pose"
-    if missing:
-        what += f"; the {', '.join(missing)} stay at rest"
-    notes.append(what)
-    return pose, notes
+        what += "; the hands take the model's mean hand pose"
+        rest = [p for p in rest if not p.endswith("hand")]
+    if rest:
+        what += f"; the {', '.join(rest)} stay at rest"
+    return pose, [what]
 
 
 def _betas(motion: SMPLMotion, model: Any, label: str) -> tuple[NDArray[np.float32], list[str]]:
@@ -143,7 +124,7 @@ def _expression(motion: SMPLMotion, model: Any, label: str) -> tuple[NDArray[np.
 def _gender(motion: SMPLMotion, model: Any, label: str) -> list[str]:
     g = str(motion.gender or "neutral").lower()
     mg = str(getattr(model, "gender", "neutral") or "neutral").lower()
-    if getattr(model, "is_standin", False) or g in ("", mg):
+    if getattr(model, "is_standin", False) or g in ("", mg) or mg not in ("female", "male", "neutral"):
         return []
     return [f"{label}: the motion is for a {g} body, the model is {mg}"]
 

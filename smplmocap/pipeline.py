@@ -46,11 +46,28 @@ __all__ = [
 PathLike = str | os.PathLike[str]
 
 
-def resolve_model(model: Any = None) -> Any:
-    """``None`` -> the bundled stand-in body; a path -> ``SMPLModel.load(path)``; a model -> itself."""
+def resolve_model(model: Any = None, *, for_motion: Any = None) -> Any:
+    """``None`` -> the bundled stand-in body; a path -> ``SMPLModel.load(path)``; a model -> itself.
+
+    for_motion : a stored ``SMPLMotion`` to be played on the model: a model file is then read
+    with as many shape (and SMPL-X expression) components as the motion has, when the file
+    holds that many (AMASS's SMPL+H files have 16 betas, the loader's default is 10).
+    """
     if model is None or isinstance(model, (str, os.PathLike)):
         from .smpl_model import SMPLModel
 
+        if model is not None and for_motion is not None:
+            from .errors import ModelFormatError
+
+            expr = getattr(for_motion, "expression", None)
+            want = {"num_betas": max(10, int(np.size(for_motion.betas))),
+                    "num_expression": max(10, 0 if expr is None else int(np.shape(expr)[1]))}  # fmt: skip
+            if want != {"num_betas": 10, "num_expression": 10}:
+                try:
+                    return SMPLModel.load(model, **want)
+                except ModelFormatError as exc:  # the file holds fewer: its own count (noted later)
+                    if "asked for" not in str(exc):
+                        raise
         return SMPLModel.load(model)
     return model
 
@@ -387,7 +404,7 @@ def load_trial(
     from .smpl_motion import SMPLMotion
 
     if isinstance(motion, SMPLMotion):
-        return _npz_trial(motion, resolve_model(model), Path(asf).name)
+        return _npz_trial(motion, resolve_model(model, for_motion=motion), Path(asf).name)
     fk = asf_amc.forward_kinematics(motion.skeleton, motion)
     model = resolve_model(model)
     message = None

@@ -98,26 +98,30 @@ def _infer_format(args: argparse.Namespace) -> str:
     return "obj"
 
 
-def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
-    """The SMPL motion to export: a capture retargeted, or a stored motion fitted to ``model``
-    (:func:`smplmocap.pipeline.retarget_motion` does either)."""
+def _motion(args: argparse.Namespace, progress: bool) -> tuple[Any, Any]:
+    """(the SMPL motion to export, its body model): a capture retargeted, or a stored motion
+    fitted to the model (:func:`smplmocap.pipeline.retarget_motion` does either)."""
     from smplmocap._export_util import ExportError
-    from smplmocap.pipeline import input_kind, read_motion, retarget_motion
+    from smplmocap.pipeline import input_kind, read_motion, resolve_model, retarget_motion
 
     src = Path(args.asf)
-    if not args.amc and input_kind(src) == "asf":
+    kind = input_kind(src)
+    if not args.amc and kind == "asf":
         raise ExportError(
             f"{src}: need the motion file too: smplmocap export SUBJECT.asf MOTION.amc -o ..."
         )
+    model = None if kind == "npz" else resolve_model(args.model)
     stages = _stage_bar(progress)
     stages.set_description("parse")
     motion = read_motion(src, args.amc, fps=args.fps, capture_up=args.capture_up)
     stages.update(1)
+    if model is None:  # a stored motion: the model read with as many betas as it has
+        model = resolve_model(args.model, for_motion=motion)
     stages.set_description("retarget")
     smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map)
     stages.update(1)
     stages.close()
-    return smpl
+    return smpl, model
 
 
 class _NoBar:
@@ -158,7 +162,6 @@ def run(args: argparse.Namespace) -> int:
     from smplmocap import export as ex
     from smplmocap._export_util import resample_motion
     from smplmocap._io import check_can_write
-    from smplmocap.pipeline import resolve_model
 
     check_positive(args, "fps", "out_fps")
     fmt = _infer_format(args)
@@ -171,8 +174,7 @@ def run(args: argparse.Namespace) -> int:
     if args.frames is not None:
         ex.parse_frames(args.frames)
     progress = not args.no_progress and sys.stderr.isatty()
-    model = resolve_model(args.model)
-    smpl = _motion(args, model, progress)
+    smpl, model = _motion(args, progress)
     if args.out_fps is not None:
         smpl = resample_motion(smpl, args.out_fps)
     _warn_size(fmt, ex.frame_indices(args.frames, smpl.num_frames).size, model, out)
