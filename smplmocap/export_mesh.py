@@ -88,10 +88,10 @@ def posed_vertices(
     if getattr(model, "expr_dirs", None) is None:
         expr = None  # the model has no face expression (prepare_motion's fit dropped it)
     for start in range(0, pose.shape[0], chunk):
+        face = {} if expr is None else {"expression": expr[start : start + chunk]}
         out = model.forward(
-            pose[start : start + chunk], betas=motion.betas, trans=trans[start : start + chunk],
-            expression=None if expr is None else expr[start : start + chunk],
-        )  # fmt: skip
+            pose[start : start + chunk], betas=motion.betas, trans=trans[start : start + chunk], **face
+        )
         v = np.asarray(out.vertices, dtype=np.float32)  # (K, N, 3)
         j = np.asarray(out.joints, dtype=np.float32)  # (K, J, 3)
         if up != "y":
