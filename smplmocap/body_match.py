@@ -61,8 +61,8 @@ def _pose(motion: SMPLMotion, model: Any, label: str) -> tuple[NDArray[np.float3
             pose[:, model.segment(side)] = np.asarray(mean, np.float32).reshape(-1, 3)
         filled = True
     shared = set(src.joint_names) & set(dst.joint_names)
-    what = (f"{label}: an {src.label} motion ({src.num_joints} joints) on the {model.name} "
-            f"({dst.num_joints} joints): playing the {NUM_BODY_JOINTS} body joints")  # fmt: skip
+    what = (f"{label}: an {src.label} motion ({src.num_joints} joints) on a {dst.num_joints}-joint "
+            f"{model.name}: playing the {NUM_BODY_JOINTS} body joints")  # fmt: skip
     if len(shared) > NUM_BODY_JOINTS:
         what += " and both hands"
     dropped = src.num_joints - len(shared)
