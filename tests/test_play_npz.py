@@ -332,9 +332,9 @@ def test_view_and_python_m_viewer_take_an_npz(files, xvfb, tmp_path):
 @pytest.mark.display
 @pytest.mark.parametrize("motion, model", [("smplh", None), ("smplx", "SMPLX"), ("smplh", "SMPLX")])
 def test_render_png_frames_of_an_npz(files, tmp_path, motion, model):
+    import imageio.v3 as iio
     from test_render import _warm_mask
 
-    import imageio.v3 as iio
     from smplmocap.gl.offscreen import OffscreenContext
 
     try:
