@@ -421,7 +421,6 @@ def test_motion_npz_forged_poses_header(tmp_path, capsys):
 @pytest.mark.parametrize(
     "key, value, words",
     [
-        ("betas", np.zeros(300, np.float32), "300 betas"),  # a 300-beta motion, a 10-beta body
         ("betas", np.zeros((4, 10), np.float32), "'betas' has shape"),
         ("betas", np.full(10, np.nan, np.float32), "'betas' holds NaN"),
         ("mocap_framerate", np.array("fast"), "'mocap_framerate'"),

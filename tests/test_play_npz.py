@@ -233,6 +233,16 @@ def test_betas_counts_that_differ_are_padded_or_cut_with_a_note(files, tmp_path)
     assert load_trial(p, model=files["SMPLH"]).model.num_betas == 16
 
 
+def test_more_betas_than_the_body_export_with_a_note(files, tmp_path, capsys, caplog):
+    """A 300-beta motion on a 10-beta body was refused; it now plays the first 10 and says so."""
+    d = dict(np.load(files["smpl"]))
+    p = tmp_path / "many.npz"
+    np.savez(p, **{**d, "betas": RNG.normal(size=300)})
+    assert main(["export", str(p), "-m", str(files["SMPL"]), "-o", str(tmp_path / "o.bvh")]) == 0
+    assert "300 betas, the model has 10: using the first 10" in caplog.text
+    assert "Traceback" not in capsys.readouterr().err
+
+
 def test_motions_built_in_memory_are_fitted_by_the_sequence(files):
     """A 52- or 55-joint SMPLMotion handed to MotionSequence with a model of another family is
     fitted, with notes (nothing is mis-posed silently)."""
