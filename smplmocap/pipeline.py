@@ -89,18 +89,21 @@ def input_kind(path: PathLike) -> str:
     Looks at the name and the first bytes only; a missing file is ``"asf"`` unless its name
     says ``.npz`` / ``.bvh``, so that the reader's message names the file.
     """
+    from . import bvh
+
     p = Path(path)
-    if p.suffix.lower() == ".npz":
+    suffix = p.suffix.lower()
+    if suffix == ".npz":
         return "npz"
+    if not p.is_file():  # missing, a folder, a device or a FIFO: never opened here
+        return "bvh" if suffix == ".bvh" else "asf"
     try:
         with open(p, "rb") as fh:
-            head = fh.read(4) if p.is_file() else b""
+            head = fh.read(4)
     except OSError:
         head = b""
     if head == _ZIP_MAGIC:
         return "npz"
-    from . import bvh
-
     return "bvh" if bvh.is_bvh(p) else "asf"
 
 
@@ -142,6 +145,7 @@ def read_motion(
     from . import asf_amc
 
     kind = input_kind(asf) if asf is not None else "asf"
+    log.info("%s: read as %s", asf, INPUT_KINDS[kind])
     if kind == "npz":
         if amc is not None:
             raise UsageError(f"{amc}: {asf} is an SMPL motion .npz already; give no AMC with it")

@@ -431,6 +431,14 @@ def test_export_glb_writes_the_smplx_expression_as_morph_targets(files, tmp_path
                    for c in g.animations[0].channels if c.target.path == "weights")  # fmt: skip
     np.testing.assert_allclose(weights.reshape(FRAMES, 10), np.load(files["smplx"])["expression"], atol=1e-6)
     assert validate(glb)["numErrors"] == 0
+    # resampled (--out-fps) and selected (--frames) with the pose: 120 -> 60 Hz keeps frames 0, 2, 4
+    half = tmp_path / "half.glb"
+    assert main(["export", str(files["smplx"]), "-m", str(files["SMPLX"]), "-o", str(half), "--out-fps", "60",
+                 "--frames", "1:"]) == 0  # fmt: skip
+    g = pygltflib.GLTF2.load(str(half))
+    weights = next(_accessor_array(g, g.binary_blob(), g.animations[0].samplers[c.sampler].output)
+                   for c in g.animations[0].channels if c.target.path == "weights")  # fmt: skip
+    np.testing.assert_allclose(weights.reshape(2, 10), np.load(files["smplx"])["expression"][[2, 4]], atol=1e-6)
     # and the mesh export poses the expression: its vertices are smplx's
     out = tmp_path / "v.npz"
     assert main(["export", str(files["smplx"]), "-m", str(files["SMPLX"]), "-o", str(out)]) == 0
