@@ -1,4 +1,5 @@
-"""BVH (Biovision hierarchy) writer and reader for SMPL's 24-joint skeleton.
+"""BVH (Biovision hierarchy) writer and reader for the model's skeleton (SMPL's 24 joints,
+SMPL+H's 52, SMPL-X's 55; the joints are named as the model names them).
 
 Written layout (stated here and in the file's joint blocks, where BVH readers look):
 

@@ -1,10 +1,11 @@
-"""Animated binary glTF 2.0 (``.glb``): the shaped body skinned to the model's skeleton (SMPL's 24 joints, SMPL+H's 52, SMPL-X's 55).
+"""Animated binary glTF 2.0 (``.glb``): the shaped body skinned to the model's skeleton.
 
 What the file holds (written with ``pygltflib``; nothing of the binary layout is hand-packed):
 
 - one mesh: the rest body for the motion's betas (v_template + shapedirs . betas, so the shape
   blend shapes are baked in), POSITION / NORMAL (float32), triangle indices, a grey material;
-- one skin: 24 joint nodes named as SMPL's joints (``pelvis``, ``left_hip``, ...) placed at the
+- one skin: the model's J joint nodes (SMPL 24, SMPL+H 52, SMPL-X 55) named as its joints
+  (``pelvis``, ``left_hip``, ..., ``left_index1``, ``jaw`` ...) placed at the
   rest joint positions (node translation = J_k - J_parent; pelvis: J_0), inverse bind matrices
   translate(-J_k), JOINTS_0 (unsigned byte) / WEIGHTS_0 (float32) with each vertex's 4 largest
   SMPL weights renormalised to sum 1;

@@ -467,7 +467,7 @@ def test_info_summarises_an_npz(files, capsys):
     assert "SMPL+H, 52 joints" in out and f"frames        {FRAMES}" in out and "16 betas, gender female" in out
     assert main(["info", str(files["smplx"]), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
-    assert info["family"] == "smplx" and info["expression"] == 10 and info["up"] == "z"
+    assert info["family"] == info["layout"] == "smplx" and info["expression"] == 10 and info["up"] == "z"
     assert info["fps"] == 120.0 and info["frames"] == FRAMES
 
 
@@ -477,7 +477,8 @@ def test_input_kind_is_decided_in_one_place(files, tmp_path):
     renamed.write_bytes(files["smplh"].read_bytes())
     assert input_kind(renamed) == "npz"  # a zip archive whatever its name
     assert input_kind(sample_asf()) == "asf"
-    assert load_trial(renamed).smpl.num_frames == FRAMES
+    trial = load_trial(renamed, fps=60)
+    assert trial.smpl.num_frames == FRAMES and trial.fps == 60.0  # --fps is the capture rate here too
 
 
 # ------------------------------------------------------------------------------- hostile

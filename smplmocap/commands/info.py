@@ -111,6 +111,7 @@ def summarise_npz(path: str, amc: str | None = None, *, fps: float | None = None
         "npz": str(path),
         "family": m.family.name,
         "body": m.family.label,
+        "layout": m.layout,
         "joints": m.num_joints,
         "frames": m.num_frames,
         "fps": m.fps,
