@@ -96,7 +96,8 @@ def _betas(motion: SMPLMotion, model: Any, label: str) -> tuple[NDArray[np.float
         notes.append(f"{label}: {b.size} betas, the model has {nb}: using the first {nb} (the shape "
                      "is approximate)")  # fmt: skip
     elif b.size < nb:
-        notes.append(f"{label}: {b.size} betas, the model has {nb}: the other {nb - b.size} are zero")
+        notes.append(f"{label}: {b.size} betas, the model has {nb}: the other {nb - b.size} are zero "
+                     "(as the file means them)")  # fmt: skip
     if motion.family.name != model.family and np.any(b):
         notes.append(f"{label}: the betas are {motion.family.label}'s shape space, shown on "
                      f"{FAMILIES[model.family].label}: the shape is approximate")  # fmt: skip
