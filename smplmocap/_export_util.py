@@ -124,8 +124,19 @@ def check_motion(motion: Any, model: Any) -> None:
 def prepare_motion(
     motion: Any, model: Any, spec: str | slice | None
 ) -> tuple[Any, NDArray[np.int64]]:
-    """Check ``motion`` against ``model``, bring it to the library's Y-up frame (an AMASS-style
-    Z-up ``SMPLMotion`` is turned back with ``to_up("y")``) and select the frames."""
+    """Check ``motion`` against ``model``, bring it to the library's Y-up frame and select the
+    frames. A stored ``SMPLMotion`` of another layout (another family's joints, more betas than
+    the model, Z-up as AMASS) is first fitted to the model by
+    :func:`smplmocap.body_match.match_motion`, which logs what differs."""
+    from .smpl_motion import SMPLMotion
+
+    if isinstance(motion, SMPLMotion) and (
+        motion.num_joints != len(model.parents) or motion.up != "y"
+        or motion.betas.size > int(getattr(model, "num_betas", motion.betas.size))
+    ):  # fmt: skip
+        from .body_match import match_motion
+
+        motion = match_motion(motion, model).motion
     check_motion(motion, model)
     if str(getattr(motion, "up", "y")).lower() != "y":
         if not hasattr(motion, "to_up"):
@@ -139,8 +150,11 @@ def select_motion(motion: Any, spec: str | slice | None) -> tuple[Any, NDArray[n
     idx = frame_indices(spec, int(np.asarray(motion.pose).shape[0]))
     if idx.size == np.asarray(motion.pose).shape[0]:
         return motion, idx
+    more = {}
+    if getattr(motion, "expression", None) is not None:  # (F, E) SMPL-X, per frame like the pose
+        more["expression"] = np.asarray(motion.expression)[idx]
     return replace(
-        motion, pose=np.asarray(motion.pose)[idx], trans=np.asarray(motion.trans)[idx]
+        motion, pose=np.asarray(motion.pose)[idx], trans=np.asarray(motion.trans)[idx], **more
     ), idx
 
 

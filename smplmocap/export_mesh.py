@@ -84,9 +84,13 @@ def posed_vertices(
     U = up_rotation(up).astype(np.float32)
     pose = np.asarray(motion.pose)
     trans = np.asarray(motion.trans)
+    expr = getattr(motion, "expression", None)
+    if getattr(model, "expr_dirs", None) is None:
+        expr = None  # the model has no face expression (prepare_motion's fit dropped it)
     for start in range(0, pose.shape[0], chunk):
+        face = {} if expr is None else {"expression": expr[start : start + chunk]}
         out = model.forward(
-            pose[start : start + chunk], betas=motion.betas, trans=trans[start : start + chunk]
+            pose[start : start + chunk], betas=motion.betas, trans=trans[start : start + chunk], **face
         )
         v = np.asarray(out.vertices, dtype=np.float32)  # (K, N, 3)
         j = np.asarray(out.joints, dtype=np.float32)  # (K, J, 3)

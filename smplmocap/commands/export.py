@@ -4,7 +4,11 @@ smplmocap export SUBJECT.asf MOTION.amc -o walk.glb [--up z]
 smplmocap export SUBJECT.asf MOTION.amc -o walk.bvh [--bvh-units cm] [--out-fps 30]
 smplmocap export SUBJECT.asf MOTION.amc -o walk_obj/ [--format ply] [--frames 0:240:2]
 smplmocap export SUBJECT.asf MOTION.amc -o walk_vertices.npz
-smplmocap export RETARGETED.npz -o walk.glb          # an SMPLMotion saved by `convert`
+smplmocap export MOTION.npz -o walk.glb [-m MODEL]  # a stored SMPL / SMPL+H / SMPL-X motion
+
+A stored motion (``convert``'s or AMASS's) is fitted to the model first
+(:func:`smplmocap.body_match.match_motion`: the joints they share, betas padded or cut, Y-up);
+what differs from the file is a warning on stderr.
 """
 
 from __future__ import annotations
@@ -12,7 +16,6 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +37,7 @@ FORMATS = ("glb", "bvh", "obj", "ply", "npz")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "asf", help="subject skeleton (.asf), or an SMPL motion .npz from `convert`"
+        "asf", help="subject skeleton (.asf), one motion .bvh, or an SMPL, SMPL+H or SMPL-X motion .npz"
     )
     parser.add_argument("amc", nargs="?", help="motion (.amc); not used with an .npz input")
     add_model_argument(parser)
@@ -97,38 +100,30 @@ def _infer_format(args: argparse.Namespace) -> str:
     return "obj"
 
 
-def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
+def _motion(args: argparse.Namespace, progress: bool) -> tuple[Any, Any]:
+    """(the SMPL motion to export, its body model): a capture retargeted, or a stored motion
+    fitted to the model (:func:`smplmocap.pipeline.retarget_motion` does either)."""
     from smplmocap._export_util import ExportError
+    from smplmocap.pipeline import input_kind, read_motion, resolve_model, retarget_motion
 
     src = Path(args.asf)
-    if src.suffix.lower() == ".npz":
-        if args.amc:
-            raise ExportError(f"{args.amc}: an .npz input is already an SMPL motion; give no AMC")
-        from smplmocap.smpl_motion import load_npz
-
-        smpl = load_npz(src)
-        if smpl.family.name != model.family:
-            log.warning("%s: a %s motion on a %s body: only the joints both have are played",
-                        src, smpl.family.label, model.family)  # fmt: skip
-            smpl = smpl.as_family(model.family)
-        return smpl if args.fps is None else replace(smpl, fps=float(args.fps))
-    from smplmocap.bvh import is_bvh
-
-    if not args.amc and not is_bvh(src):
+    kind = input_kind(src)
+    if not args.amc and kind == "asf":
         raise ExportError(
             f"{src}: need the motion file too: smplmocap export SUBJECT.asf MOTION.amc -o ..."
         )
-    from smplmocap.pipeline import read_motion, retarget_motion
-
+    model = None if kind == "npz" else resolve_model(args.model)
     stages = _stage_bar(progress)
     stages.set_description("parse")
     motion = read_motion(src, args.amc, fps=args.fps, capture_up=args.capture_up)
     stages.update(1)
+    if model is None:  # a stored motion: the model read with as many betas as it has
+        model = resolve_model(args.model, for_motion=motion)
     stages.set_description("retarget")
     smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map, hands=args.hands)
     stages.update(1)
     stages.close()
-    return smpl
+    return smpl, model
 
 
 class _NoBar:
@@ -168,7 +163,6 @@ def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     from smplmocap import export as ex
     from smplmocap._io import check_can_write
-    from smplmocap.pipeline import resolve_model
     from smplmocap.resample import resample_motion
 
     check_positive(args, "fps", "out_fps")
@@ -182,8 +176,7 @@ def run(args: argparse.Namespace) -> int:
     if args.frames is not None:
         ex.parse_frames(args.frames)
     progress = not args.no_progress and sys.stderr.isatty()
-    model = resolve_model(args.model)
-    smpl = _motion(args, model, progress)
+    smpl, model = _motion(args, progress)
     if args.out_fps is not None:
         smpl = resample_motion(smpl, args.out_fps)
     _warn_size(fmt, ex.frame_indices(args.frames, smpl.num_frames).size, model, out)
