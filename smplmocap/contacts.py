@@ -1,0 +1,354 @@
+"""Foot contacts: when each foot stands on the floor, where the floor is, and how well feet keep it.
+
+- :func:`detect_contacts`  foot points (F, K, 3) per side -> :class:`FootContacts`: contact
+  frames per foot (left, right), the floor height estimated from those contacts, and the lowest
+  foot point's height above it. A foot is in contact in a frame when one of its points is both
+  low (within ``height_tol`` of the lowest that point gets in the trial) and slow (moving at
+  most ``speed_tol``); runs shorter than ``min_frames`` are dropped and gaps shorter than
+  ``max_gap`` filled. The floor is the median height of the lowest foot point over contact
+  frames, so a capture whose floor is not at 0 is measured against its own floor.
+- :func:`skeleton_foot_points`  a capture's foot points (ankle, ball, toe tip per side) from
+  its bone ends (:class:`~smplmocap.asf_amc.FKResult` positions) and the SMPL joint map.
+- :func:`foot_vertex_indices` / :func:`body_foot_points`  a body model's foot vertices (skin
+  weight of ankle + foot joints above one half) and their posed positions.
+- :func:`foot_figures`  penetration and float of the lowest foot point at contact, and skate,
+  against a floor: :class:`FootFigures`.
+- :func:`ground_offset`  the vertical offset putting the lowest foot point at contact on a floor.
+
+Conventions: metres, frames first; ``up`` is the up axis ("y" for the library's frame, "z" for
+AMASS files). NumPy only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "FOOT_JOINTS",
+    "FootContacts",
+    "FootFigures",
+    "body_foot_points",
+    "detect_contacts",
+    "foot_figures",
+    "foot_vertex_indices",
+    "ground_offset",
+    "skeleton_foot_points",
+]
+
+#: SMPL joints of each foot (left, right): ankle, then the ball (SMPL "foot" = toe base)
+FOOT_JOINTS: tuple[tuple[str, str], tuple[str, str]] = (
+    ("left_ankle", "left_foot"),
+    ("right_ankle", "right_foot"),
+)
+
+#: default thresholds of :func:`detect_contacts`: a point is "low" within HEIGHT_TOL metres of
+#: its own lowest level and "slow" at SPEED_TOL m/s or less (a walking stance foot's ball moves
+#: well under that; a swinging foot several m/s)
+HEIGHT_TOL = 0.03
+SPEED_TOL = 0.3
+#: contact runs shorter than this (seconds) are noise; gaps shorter than MAX_GAP_S are filled
+MIN_CONTACT_S = 0.05
+MAX_GAP_S = 0.03
+#: a point's "lowest level" is this percentile of its height (robust to a few glitch frames)
+LEVEL_PERCENTILE = 2.0
+
+
+def _axis(up: str | int) -> int:
+    if isinstance(up, (int, np.integer)):
+        if not 0 <= int(up) <= 2:
+            raise ValueError(f"up axis index must be 0, 1 or 2, got {up}")
+        return int(up)
+    key = str(up).lstrip("+").lower()
+    if key not in ("x", "y", "z"):
+        raise ValueError(f"up axis must be 'x', 'y' or 'z', got {up!r}")
+    return "xyz".index(key)
+
+
+@dataclass(frozen=True, repr=False)
+class FootContacts:
+    """Foot contacts of a trial.
+
+    contact : (F, 2) bool, foot (left, right) on the floor in frame f
+    floor : metres, height of the floor along the up axis, estimated from the contacts
+    heights : (F, 2) float64, metres, lowest point of each foot above the floor
+    fps : frames per second; up : the up axis index (0 x, 1 y, 2 z)
+    """
+
+    contact: NDArray[np.bool_]
+    floor: float
+    heights: NDArray[np.float64]
+    fps: float = 120.0
+    up: int = 1
+
+    @property
+    def frames(self) -> int:
+        return int(self.contact.shape[0])
+
+    def runs(self, side: int) -> list[tuple[int, int]]:
+        """Contact runs of foot ``side`` (0 left, 1 right) as (first, last + 1) frame pairs."""
+        return _runs(self.contact[:, side])
+
+    def __repr__(self) -> str:
+        share = self.contact.mean(axis=0) * 100 if self.frames else np.zeros(2)
+        return (
+            f"FootContacts({self.frames} frames, floor {self.floor * 1000:.1f} mm, "
+            f"left {share[0]:.0f}% / right {share[1]:.0f}% in contact, "
+            f"{len(self.runs(0))}+{len(self.runs(1))} steps)"
+        )
+
+
+@dataclass(frozen=True)
+class FootFigures:
+    """How the lowest foot point keeps the floor during contacts (millimetres).
+
+    penetration_mean / _p95 : depth below the floor (0 where above), over contact frames
+    float_mean / _p95 : height above the floor (0 where below), over contact frames
+    abs_p95 : 95th percentile of |height|, over contact frames
+    skate_mean / _p95 : mm per frame, horizontal motion of the lowest foot point (tracked one
+        frame on) while the foot stays in contact
+    contact_frames : foot-frames in contact (both feet counted)
+    """
+
+    penetration_mean: float
+    penetration_p95: float
+    float_mean: float
+    float_p95: float
+    abs_p95: float
+    skate_mean: float
+    skate_p95: float
+    contact_frames: int
+
+    def line(self) -> str:
+        """One line for a HUD or a log."""
+        return (
+            f"feet: sink {self.penetration_mean:.0f}/{self.penetration_p95:.0f} mm, "
+            f"float {self.float_mean:.0f}/{self.float_p95:.0f} mm (mean/p95), "
+            f"skate {self.skate_mean:.1f} mm/frame"
+        )
+
+
+def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    edges = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _clean(mask: NDArray[np.bool_], min_frames: int, max_gap: int) -> NDArray[np.bool_]:
+    """Fill gaps shorter than ``max_gap`` frames between runs, then drop runs shorter than
+    ``min_frames``."""
+    out = np.asarray(mask, bool).copy()
+    runs = _runs(out)
+    for (_, b), (c, _) in zip(runs[:-1], runs[1:]):
+        if c - b < max_gap:
+            out[b:c] = True
+    for a, b in _runs(out):
+        if b - a < min_frames:
+            out[a:b] = False
+    return out
+
+
+def _stack_sides(left: ArrayLike, right: ArrayLike) -> list[NDArray[np.float64]]:
+    sides = [np.asarray(left, np.float64), np.asarray(right, np.float64)]
+    for name, s in zip(("left", "right"), sides):
+        if s.ndim == 2:
+            raise ValueError(f"{name} foot points must be (F, K, 3), got {s.shape}")
+        if s.ndim != 3 or s.shape[-1] != 3 or s.shape[1] < 1:
+            raise ValueError(f"{name} foot points must be (F, K, 3) with K >= 1, got {s.shape}")
+    if sides[0].shape[0] != sides[1].shape[0]:
+        raise ValueError(f"left and right foot points differ in frames: {sides[0].shape[0]} vs {sides[1].shape[0]}")
+    return sides
+
+
+def _speeds(points: NDArray[np.float64], fps: float) -> NDArray[np.float64]:
+    """(F, K) m/s, central differences (one-sided at the ends); zeros for a single frame."""
+    if points.shape[0] < 2:
+        return np.zeros(points.shape[:2])
+    v = np.gradient(points, axis=0) * fps  # (F, K, 3)
+    return np.linalg.norm(v, axis=-1)
+
+
+def detect_contacts(
+    left: ArrayLike,
+    right: ArrayLike,
+    fps: float,
+    *,
+    up: str | int = "y",
+    height_tol: float = HEIGHT_TOL,
+    speed_tol: float = SPEED_TOL,
+    min_contact_s: float = MIN_CONTACT_S,
+    max_gap_s: float = MAX_GAP_S,
+) -> FootContacts:
+    """Foot contacts from foot points: left, right : (F, K, 3) metres (K points per foot, e.g.
+    ankle, ball, toe tip); fps : frames per second; up : the up axis.
+
+    A point is *planted* in a frame when its height is within ``height_tol`` of its own low
+    level (the :data:`LEVEL_PERCENTILE` percentile of its height over the trial: the ankle rests
+    higher than the toe) and its speed is at most ``speed_tol`` m/s; a foot is in contact when
+    any of its points is planted (heel strike: the ankle; toe-off: the toe), cleaned of runs
+    shorter than ``min_contact_s`` and gaps shorter than ``max_gap_s``. A foot whose low level
+    is more than ``height_tol`` above the other's lowest point never touches (held up all trial).
+    The floor is the median height of the lowest foot point over all contact frames (without
+    any contact: the lowest foot point's low level).
+    """
+    if not (fps > 0 and np.isfinite(fps)):
+        raise ValueError(f"fps must be a positive number, got {fps}")
+    u = _axis(up)
+    sides = _stack_sides(left, right)
+    F = sides[0].shape[0]
+    min_frames = max(1, int(round(min_contact_s * fps)))
+    max_gap = max(0, int(round(max_gap_s * fps)))
+    lows = np.stack([s[..., u].min(axis=1) for s in sides], axis=1)  # (F, 2)
+    contact = np.zeros((F, 2), bool)
+    if F == 0:
+        return FootContacts(contact, 0.0, np.zeros((0, 2)), float(fps), u)
+    low_levels = [float(np.percentile(lows[:, i], LEVEL_PERCENTILE)) for i in range(2)]
+    ground = min(low_levels)
+    for i, pts in enumerate(sides):
+        if low_levels[i] > ground + max(height_tol, 0.0) * 3:
+            continue  # this foot never comes down to the other's level
+        h = pts[..., u]  # (F, K)
+        level = np.percentile(h, LEVEL_PERCENTILE, axis=0)  # (K,)
+        planted = (h <= level + height_tol) & (_speeds(pts, fps) <= speed_tol)  # (F, K)
+        contact[:, i] = _clean(planted.any(axis=1), min_frames, max_gap)
+    floor = float(np.median(lows[contact])) if contact.any() else ground
+    return FootContacts(contact, floor, lows - floor, float(fps), u)
+
+
+def foot_figures(
+    left: ArrayLike,
+    right: ArrayLike,
+    contact: ArrayLike,
+    *,
+    floor: float = 0.0,
+    up: str | int = "y",
+) -> FootFigures:
+    """Penetration, float and skate of foot points (left, right : (F, K, 3) metres) during the
+    ``contact`` (F, 2) frames, against the plane ``up = floor``.
+
+    Heights are those of each foot's lowest point. Skate: for each frame t with the foot in
+    contact at t and t + 1, the horizontal distance that frame t's lowest point travels to t + 1
+    (the same point tracked, so a foot rolling from heel to toe does not count as sliding).
+    """
+    u = _axis(up)
+    sides = _stack_sides(left, right)
+    c = np.asarray(contact, bool)
+    F = sides[0].shape[0]
+    if c.shape != (F, 2):
+        raise ValueError(f"contact must be ({F}, 2), got {c.shape}")
+    horiz = [a for a in range(3) if a != u]
+    heights, skates = [], []
+    for i, pts in enumerate(sides):
+        h = pts[..., u]  # (F, K)
+        k = np.argmin(h, axis=1)  # (F,) lowest point
+        heights.append(h[np.arange(F), k][c[:, i]] - floor)
+        both = c[:-1, i] & c[1:, i]  # (F - 1,)
+        t = np.flatnonzero(both)
+        if t.size:
+            step = pts[t + 1, k[t]][:, horiz] - pts[t, k[t]][:, horiz]  # (T, 2)
+            skates.append(np.linalg.norm(step, axis=-1))
+    d = np.concatenate(heights) * 1000.0 if heights else np.zeros(0)
+    s = np.concatenate(skates) * 1000.0 if skates else np.zeros(0)
+
+    def stat(x: NDArray[np.float64], q: float | None = None) -> float:
+        if x.size == 0:
+            return float("nan")
+        return float(np.mean(x)) if q is None else float(np.percentile(x, q))
+
+    sink, rise = np.maximum(-d, 0.0), np.maximum(d, 0.0)
+    return FootFigures(
+        penetration_mean=stat(sink),
+        penetration_p95=stat(sink, 95),
+        float_mean=stat(rise),
+        float_p95=stat(rise, 95),
+        abs_p95=stat(np.abs(d), 95),
+        skate_mean=stat(s),
+        skate_p95=stat(s, 95),
+        contact_frames=int(d.size),
+    )
+
+
+def ground_offset(
+    left: ArrayLike,
+    right: ArrayLike,
+    contact: ArrayLike,
+    *,
+    floor: float = 0.0,
+    up: str | int = "y",
+) -> float:
+    """Metres to add along the up axis so that the lowest foot point sits on ``floor`` at
+    contact: minus the median height above ``floor`` of the lowest point of each foot in
+    contact, over contact frames (0 without contacts). The median keeps half the contact frames
+    above the floor and half below, whatever glitch frames do."""
+    u = _axis(up)
+    sides = _stack_sides(left, right)
+    c = np.asarray(contact, bool)
+    lows = np.stack([s[..., u].min(axis=1) for s in sides], axis=1)  # (F, 2)
+    if not c.any():
+        return 0.0
+    return float(floor - np.median(lows[c]))
+
+
+# --------------------------------------------------------------------------------------------
+# Where the foot points come from
+# --------------------------------------------------------------------------------------------
+
+
+def skeleton_foot_points(
+    skeleton,
+    positions: ArrayLike,
+    joint_map: Mapping[str, str] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(left, right) capture foot points, each (F, 3, 3) metres: ankle (start of the bone that
+    drives the SMPL ankle), ball (its far end) and toe tip (far end of the bone that drives the
+    SMPL foot; the ball again when the skeleton has no toe bone).
+
+    positions : (F, B, 3) far end of each bone (``FKResult.positions``); joint_map : SMPL joint
+    -> bone name (default :data:`smplmocap.imitator.CMU_JOINT_MAP`).
+    Raises KeyError naming a foot joint the map or skeleton lacks.
+    """
+    from .imitator import CMU_JOINT_MAP
+
+    jm = dict(joint_map or CMU_JOINT_MAP)
+    P = np.asarray(positions, np.float64)
+    names = [b.name for b in skeleton.bones]
+    parents = np.asarray(skeleton.parents)
+    out = []
+    for ankle, foot in FOOT_JOINTS:
+        if ankle not in jm or jm[ankle] not in names:
+            raise KeyError(f"the joint map has no bone for {ankle}")
+        b = names.index(jm[ankle])
+        start = P[:, parents[b]] if parents[b] >= 0 else P[:, b]
+        tip = P[:, names.index(jm[foot])] if jm.get(foot) in names else P[:, b]
+        out.append(np.stack([start, P[:, b], tip], axis=1))
+    return out[0], out[1]
+
+
+def foot_vertex_indices(model, *, threshold: float = 0.5) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """(left, right) indices of the vertices skinned mostly to each foot: summed skin weight of
+    the ankle and foot joints (:data:`FOOT_JOINTS`) above ``threshold``."""
+    from .smpl_model import SMPL_JOINT_NAMES
+
+    names = list(getattr(model, "joint_names", SMPL_JOINT_NAMES))
+    W = np.asarray(model.weights, np.float64)  # (N, J)
+    out = []
+    for side in FOOT_JOINTS:
+        w = W[:, [names.index(j) for j in side]].sum(axis=1)
+        idx = np.flatnonzero(w > threshold)
+        if idx.size == 0:  # a body without a distinct foot: its vertices nearest the ankle joint
+            idx = np.argsort(-w)[:16]
+        out.append(idx)
+    return out[0], out[1]
+
+
+def body_foot_points(
+    model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(left, right) posed foot vertices of ``model``, each (F, K, 3) metres (see
+    :func:`foot_vertex_indices`); pose, betas, trans as :meth:`SMPLModel.forward` takes them."""
+    li, ri = foot_vertex_indices(model)
+    v = model.forward(pose, betas, trans).vertices  # (F, N, 3)
+    return np.asarray(v[:, li], np.float64), np.asarray(v[:, ri], np.float64)
