@@ -22,7 +22,7 @@ AMASS files). NumPy only.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -50,6 +50,14 @@ FOOT_JOINTS: tuple[tuple[str, str], tuple[str, str]] = (
 #: well under that; a swinging foot several m/s)
 HEIGHT_TOL = 0.03
 SPEED_TOL = 0.3
+#: a run of contact frames whose lowest point stays this far above the floor is a foot held up
+LIFT_TOL = 0.06
+#: seconds around a frame in which a point's resting level is its lowest height
+LOCAL_WINDOW_S = 1.0
+#: contacts spanning less than this (metres, horizontally) give a level floor (no slope fit)
+FLAT_EXTENT = 0.5
+#: steepest floor slope fitted (rise per metre): a capture floor is level to a few degrees
+MAX_SLOPE = 0.1
 #: contact runs shorter than this (seconds) are noise; gaps shorter than MAX_GAP_S are filled
 MIN_CONTACT_S = 0.05
 MAX_GAP_S = 0.03
@@ -70,23 +78,40 @@ def _axis(up: str | int) -> int:
 
 @dataclass(frozen=True, repr=False)
 class FootContacts:
-    """Foot contacts of a trial.
+    """Foot contacts of a trial, and the floor they stand on.
 
     contact : (F, 2) bool, foot (left, right) on the floor in frame f
-    floor : metres, height of the floor along the up axis, estimated from the contacts
-    heights : (F, 2) float64, metres, lowest point of each foot above the floor
+    floor : metres, height of the floor (along the up axis) under ``centre``, estimated from the
+        contacts
+    heights : (F, 2) float64, metres, lowest point of each foot above the floor under it
+    slope : (2,) rise of the floor per metre along the two horizontal axes (in axis order: x, z
+        for Y-up); a capture floor is often tilted by a degree, which a single height cannot say
+    centre : (2,) metres, horizontal centre of the contacts (where ``floor`` is measured)
     fps : frames per second; up : the up axis index (0 x, 1 y, 2 z)
     """
 
     contact: NDArray[np.bool_]
     floor: float
     heights: NDArray[np.float64]
+    slope: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
+    centre: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     fps: float = 120.0
     up: int = 1
 
     @property
     def frames(self) -> int:
         return int(self.contact.shape[0])
+
+    @property
+    def tilt_deg(self) -> float:
+        """Degrees between the floor and the horizontal plane."""
+        return float(np.degrees(np.arctan(np.linalg.norm(self.slope))))
+
+    def floor_at(self, points: ArrayLike) -> NDArray[np.float64]:
+        """(...,) metres, the floor's height under points (..., 3)."""
+        p = np.asarray(points, np.float64)
+        horiz = [a for a in range(3) if a != self.up]
+        return self.floor + (p[..., horiz] - self.centre) @ self.slope
 
     def runs(self, side: int) -> list[tuple[int, int]]:
         """Contact runs of foot ``side`` (0 left, 1 right) as (first, last + 1) frame pairs."""
@@ -95,8 +120,8 @@ class FootContacts:
     def __repr__(self) -> str:
         share = self.contact.mean(axis=0) * 100 if self.frames else np.zeros(2)
         return (
-            f"FootContacts({self.frames} frames, floor {self.floor * 1000:.1f} mm, "
-            f"left {share[0]:.0f}% / right {share[1]:.0f}% in contact, "
+            f"FootContacts({self.frames} frames, floor {self.floor * 1000:.1f} mm tilted "
+            f"{self.tilt_deg:.2f} deg, left {share[0]:.0f}% / right {share[1]:.0f}% in contact, "
             f"{len(self.runs(0))}+{len(self.runs(1))} steps)"
         )
 
@@ -171,6 +196,41 @@ def _speeds(points: NDArray[np.float64], fps: float) -> NDArray[np.float64]:
     return np.linalg.norm(v, axis=-1)
 
 
+def _fit_floor(
+    points: NDArray[np.float64], u: int, min_extent: float = FLAT_EXTENT
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """(height at centre, (2,) slope, (2,) centre) of the plane through points (P, 3) by least
+    squares, refitted once without points more than 3 robust deviations off. The slope is
+    fitted only along horizontal directions the points span by ``min_extent`` metres or more
+    (a straight walk says nothing about the floor's sideways tilt): level across the others."""
+    horiz = [a for a in range(3) if a != u]
+    xy, h = points[:, horiz], points[:, u]
+    centre = np.median(xy, axis=0)
+    d = xy - centre
+    axes = np.linalg.svd(d, full_matrices=False)[2] if len(h) >= 2 else np.eye(2)  # (2, 2) rows
+    proj = d @ axes.T  # (P, 2) along the principal directions
+    use = [j for j in range(2) if np.ptp(proj[:, j]) >= min_extent]
+    if not use or len(h) < 6:
+        return float(np.median(h)), np.zeros(2), centre
+    keep = np.ones(len(h), bool)
+    coef = np.zeros(1 + len(use))
+    for _ in range(2):
+        A = np.column_stack([np.ones(keep.sum()), proj[keep][:, use]])
+        coef = np.linalg.lstsq(A, h[keep], rcond=None)[0]
+        res = h - (coef[0] + proj[:, use] @ coef[1:])
+        mad = float(np.median(np.abs(res - np.median(res)))) * 1.4826
+        keep = np.abs(res) <= max(3 * mad, 1e-3)
+        if keep.sum() < 6:
+            break
+    along = np.zeros(2)
+    along[use] = coef[1:]
+    slope = axes.T @ along  # back to the horizontal axes
+    n = float(np.linalg.norm(slope))
+    if n > MAX_SLOPE:
+        slope = slope * (MAX_SLOPE / n)
+    return float(coef[0]), slope, centre
+
+
 def detect_contacts(
     left: ArrayLike,
     right: ArrayLike,
@@ -179,43 +239,70 @@ def detect_contacts(
     up: str | int = "y",
     height_tol: float = HEIGHT_TOL,
     speed_tol: float = SPEED_TOL,
+    lift_tol: float = LIFT_TOL,
     min_contact_s: float = MIN_CONTACT_S,
     max_gap_s: float = MAX_GAP_S,
 ) -> FootContacts:
     """Foot contacts from foot points: left, right : (F, K, 3) metres (K points per foot, e.g.
     ankle, ball, toe tip); fps : frames per second; up : the up axis.
 
-    A point is *planted* in a frame when its height is within ``height_tol`` of its own low
-    level (the :data:`LEVEL_PERCENTILE` percentile of its height over the trial: the ankle rests
-    higher than the toe) and its speed is at most ``speed_tol`` m/s; a foot is in contact when
-    any of its points is planted (heel strike: the ankle; toe-off: the toe), cleaned of runs
-    shorter than ``min_contact_s`` and gaps shorter than ``max_gap_s``. A foot whose low level
-    is more than ``height_tol`` above the other's lowest point never touches (held up all trial).
-    The floor is the median height of the lowest foot point over all contact frames (without
-    any contact: the lowest foot point's low level).
+    1. A point is *planted* in a frame when its speed is at most ``speed_tol`` m/s and its
+       height within ``height_tol`` of the lowest it gets within :data:`LOCAL_WINDOW_S` around
+       that frame (its own resting level: the ankle rests higher than the toe, and a capture
+       floor may be tilted); a foot is in contact when any of its points is planted (heel
+       strike: the ankle; toe-off: the toe), cleaned of runs shorter than ``min_contact_s`` and
+       gaps shorter than ``max_gap_s``.
+    2. The floor: the plane through the lowest foot point of every contact frame (least
+       squares, robust; level when the contacts span less than :data:`FLAT_EXTENT`).
+    3. Contact runs whose lowest point stays (median) more than ``lift_tol`` above that floor
+       are a foot held still in the air, not a contact: dropped, and the floor refitted.
+    Without any contact the floor is level at the lowest foot point's low level.
     """
+    from scipy.ndimage import minimum_filter1d
+
     if not (fps > 0 and np.isfinite(fps)):
         raise ValueError(f"fps must be a positive number, got {fps}")
     u = _axis(up)
     sides = _stack_sides(left, right)
     F = sides[0].shape[0]
-    min_frames = max(1, int(round(min_contact_s * fps)))
-    max_gap = max(0, int(round(max_gap_s * fps)))
     lows = np.stack([s[..., u].min(axis=1) for s in sides], axis=1)  # (F, 2)
     contact = np.zeros((F, 2), bool)
     if F == 0:
-        return FootContacts(contact, 0.0, np.zeros((0, 2)), float(fps), u)
-    low_levels = [float(np.percentile(lows[:, i], LEVEL_PERCENTILE)) for i in range(2)]
-    ground = min(low_levels)
+        return FootContacts(contact, 0.0, np.zeros((0, 2)), fps=float(fps), up=u)
+    min_frames = max(1, int(round(min_contact_s * fps)))
+    max_gap = max(0, int(round(max_gap_s * fps)))
+    window = 2 * max(1, int(round(LOCAL_WINDOW_S * fps / 2))) + 1
     for i, pts in enumerate(sides):
-        if low_levels[i] > ground + max(height_tol, 0.0) * 3:
-            continue  # this foot never comes down to the other's level
         h = pts[..., u]  # (F, K)
-        level = np.percentile(h, LEVEL_PERCENTILE, axis=0)  # (K,)
-        planted = (h <= level + height_tol) & (_speeds(pts, fps) <= speed_tol)  # (F, K)
+        local = minimum_filter1d(h, size=window, axis=0, mode="nearest")  # (F, K)
+        planted = (h <= local + height_tol) & (_speeds(pts, fps) <= speed_tol)  # (F, K)
         contact[:, i] = _clean(planted.any(axis=1), min_frames, max_gap)
-    floor = float(np.median(lows[contact])) if contact.any() else ground
-    return FootContacts(contact, floor, lows - floor, float(fps), u)
+    lowest = _lowest_points(sides, u)  # (F, 2, 3)
+    if not contact.any():
+        level = float(np.percentile(lows, LEVEL_PERCENTILE))
+        return FootContacts(contact, level, lows - level, fps=float(fps), up=u)
+    for _ in range(2):
+        floor, slope, centre = _fit_floor(lowest[contact], u)
+        fc = FootContacts(contact, floor, lows, slope, centre, float(fps), u)
+        heights = lows - fc.floor_at(lowest)  # (F, 2)
+        lifted = np.zeros_like(contact)
+        for i in range(2):
+            for a, b in fc.runs(i):
+                if np.median(heights[a:b, i]) > lift_tol:
+                    lifted[a:b, i] = True
+        if not lifted.any() or lifted.sum() == contact.sum():
+            break
+        contact = contact & ~lifted
+    return FootContacts(contact, floor, heights, slope, centre, float(fps), u)
+
+
+def _lowest_points(sides: list[NDArray[np.float64]], u: int) -> NDArray[np.float64]:
+    """(F, 2, 3) the lowest point of each foot in each frame."""
+    out = []
+    for pts in sides:
+        k = np.argmin(pts[..., u], axis=1)
+        out.append(pts[np.arange(pts.shape[0]), k])
+    return np.stack(out, axis=1)
 
 
 def foot_figures(
@@ -223,11 +310,12 @@ def foot_figures(
     right: ArrayLike,
     contact: ArrayLike,
     *,
-    floor: float = 0.0,
+    floor: float | FootContacts = 0.0,
     up: str | int = "y",
 ) -> FootFigures:
     """Penetration, float and skate of foot points (left, right : (F, K, 3) metres) during the
-    ``contact`` (F, 2) frames, against the plane ``up = floor``.
+    ``contact`` (F, 2) frames, against the level plane ``up = floor`` or, given the
+    :class:`FootContacts` of these points, their own (possibly tilted) floor.
 
     Heights are those of each foot's lowest point. Skate: for each frame t with the foot in
     contact at t and t + 1, the horizontal distance that frame t's lowest point travels to t + 1
@@ -240,11 +328,12 @@ def foot_figures(
     if c.shape != (F, 2):
         raise ValueError(f"contact must be ({F}, 2), got {c.shape}")
     horiz = [a for a in range(3) if a != u]
+    under = _floor_under(_lowest_points(sides, u), floor)  # (F, 2)
     heights, skates = [], []
     for i, pts in enumerate(sides):
         h = pts[..., u]  # (F, K)
         k = np.argmin(h, axis=1)  # (F,) lowest point
-        heights.append(h[np.arange(F), k][c[:, i]] - floor)
+        heights.append((h[np.arange(F), k] - under[:, i])[c[:, i]])
         both = c[:-1, i] & c[1:, i]  # (F - 1,)
         t = np.flatnonzero(both)
         if t.size:
@@ -276,20 +365,27 @@ def ground_offset(
     right: ArrayLike,
     contact: ArrayLike,
     *,
-    floor: float = 0.0,
+    floor: float | FootContacts = 0.0,
     up: str | int = "y",
 ) -> float:
-    """Metres to add along the up axis so that the lowest foot point sits on ``floor`` at
-    contact: minus the median height above ``floor`` of the lowest point of each foot in
+    """Metres to add along the up axis so that the lowest foot point sits on ``floor`` (a level
+    height or a :class:`FootContacts`' plane) at contact: minus the median height above ``floor`` of the lowest point of each foot in
     contact, over contact frames (0 without contacts). The median keeps half the contact frames
     above the floor and half below, whatever glitch frames do."""
     u = _axis(up)
     sides = _stack_sides(left, right)
     c = np.asarray(contact, bool)
-    lows = np.stack([s[..., u].min(axis=1) for s in sides], axis=1)  # (F, 2)
+    lowest = _lowest_points(sides, u)  # (F, 2, 3)
     if not c.any():
         return 0.0
-    return float(floor - np.median(lows[c]))
+    return float(-np.median((lowest[..., u] - _floor_under(lowest, floor))[c]))
+
+
+def _floor_under(points: NDArray[np.float64], floor: float | FootContacts) -> NDArray[np.float64]:
+    """(...,) floor height under points (..., 3): a level height, or a FootContacts' plane."""
+    if isinstance(floor, FootContacts):
+        return floor.floor_at(points)
+    return np.full(points.shape[:-1], float(floor))
 
 
 # --------------------------------------------------------------------------------------------
