@@ -21,6 +21,7 @@ AMASS files). NumPy only.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -167,7 +168,7 @@ def _clean(mask: NDArray[np.bool_], min_frames: int, max_gap: int) -> NDArray[np
     ``min_frames``."""
     out = np.asarray(mask, bool).copy()
     runs = _runs(out)
-    for (_, b), (c, _) in zip(runs[:-1], runs[1:]):
+    for (_, b), (c, _) in itertools.pairwise(runs):
         if c - b < max_gap:
             out[b:c] = True
     for a, b in _runs(out):
@@ -269,9 +270,9 @@ def detect_contacts(
     contact = np.zeros((F, 2), bool)
     if F == 0:
         return FootContacts(contact, 0.0, np.zeros((0, 2)), fps=float(fps), up=u)
-    min_frames = max(1, int(round(min_contact_s * fps)))
-    max_gap = max(0, int(round(max_gap_s * fps)))
-    window = 2 * max(1, int(round(LOCAL_WINDOW_S * fps / 2))) + 1
+    min_frames = max(1, round(min_contact_s * fps))
+    max_gap = max(0, round(max_gap_s * fps))
+    window = 2 * max(1, round(LOCAL_WINDOW_S * fps / 2)) + 1
     for i, pts in enumerate(sides):
         h = pts[..., u]  # (F, K)
         local = minimum_filter1d(h, size=window, axis=0, mode="nearest")  # (F, K)

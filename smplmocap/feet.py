@@ -30,7 +30,13 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .contacts import FootContacts, detect_contacts, foot_vertex_indices, ground_offset, skeleton_foot_points
+from .contacts import (
+    FootContacts,
+    detect_contacts,
+    foot_vertex_indices,
+    ground_offset,
+    skeleton_foot_points,
+)
 from .rotations import rotmats_to_rotvecs
 
 __all__ = ["BLEND_S", "capture_contacts", "fix_feet", "ground", "level", "place_feet", "two_bone_ik"]
@@ -260,7 +266,7 @@ def fix_feet(smpl, model, contacts: FootContacts, *, blend_s: float = BLEND_S, p
     if any(j not in names for leg in _LEGS for j in leg) or len(names) < 24:
         raise ValueError("feet: fix_feet needs a body with SMPL's hip, knee and ankle joints")
     smpl = ground(model=model, smpl=level(smpl, contacts), contacts=contacts)
-    blend = int(round(blend_s * smpl.fps))
+    blend = round(blend_s * smpl.fps)
     feet = foot_vertex_indices(model)
     for _ in range(passes):
         smpl, worst = _pin_pass(smpl, model, contacts, blend, feet, names)
