@@ -32,14 +32,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from .contacts import (
     FootContacts,
+    body_foot_points,
     detect_contacts,
+    foot_figures,
     foot_vertex_indices,
     ground_offset,
     skeleton_foot_points,
 )
 from .rotations import rotmats_to_rotvecs
 
-__all__ = ["BLEND_S", "capture_contacts", "fix_feet", "ground", "level", "place_feet", "two_bone_ik"]
+__all__ = ["BLEND_S", "capture_contacts", "fix_feet", "foot_fidelity", "ground", "level", "place_feet", "two_bone_ik"]
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +62,17 @@ def capture_contacts(
     joint_map : SMPL joint -> bone (default CMU's). See :func:`smplmocap.contacts.detect_contacts`."""
     left, right = skeleton_foot_points(skeleton, positions, joint_map)
     return detect_contacts(left, right, fps, up="y")
+
+
+def foot_fidelity(skeleton, positions: ArrayLike, fps: float, joint_map, model, pose, betas, trans):
+    """(contacts, capture figures, body figures) of a trial, Y-up: the capture's contacts
+    (:func:`capture_contacts`), its foot bone ends against its own floor, and the posed body's
+    foot vertices against y = 0 (:func:`smplmocap.contacts.foot_figures`)."""
+    contacts = capture_contacts(skeleton, positions, fps, joint_map)
+    left, right = skeleton_foot_points(skeleton, positions, joint_map)
+    src = foot_figures(left, right, contacts.contact, floor=contacts)
+    bl, br = body_foot_points(model, pose, betas, trans)
+    return contacts, src, foot_figures(bl, br, contacts.contact, floor=0.0)
 
 
 def _posed(model, smpl):

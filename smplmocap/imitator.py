@@ -47,6 +47,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -844,6 +845,8 @@ def retarget(
     fps: float | None = None,
     fit_shape: bool = True,
     scale: float | None = None,
+    ground: bool = True,
+    fix_feet: bool = False,
 ) -> SMPLMotion:
     """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
 
@@ -851,13 +854,16 @@ def retarget(
     joint_map : SMPL joint -> bone name; None: chosen automatically
         (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
+    ground : feet at the capture's contacts on the floor y = 0 (one vertical offset);
+    fix_feet : also pin each contact by leg IK (:mod:`smplmocap.feet`).
     See :func:`smplmocap.pipeline.retarget_motion` and :meth:`Imitator.retarget`.
     """
     from .pipeline import retarget_motion
 
     if fps is not None:
         motion = motion.with_fps(fps)
-    return retarget_motion(motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape)
+    return retarget_motion(motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape,
+                           ground=ground, fix_feet=fix_feet)  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -899,6 +905,10 @@ class FidelityReport:
         any joint's axis-angle between neighbouring frames (radians; large where the capture
         itself jumps); flips : (frame, joint) steps whose axis-angle is not the 2 pi k
         equivalent nearest the previous frame's (0 = continuous).
+    contacts : the capture's foot contacts (:class:`smplmocap.contacts.FootContacts`);
+    feet_source / feet_body : :class:`smplmocap.contacts.FootFigures` at those contacts, of the
+        capture's foot bone ends against its own fitted floor, and of the body's lowest foot
+        vertex against the floor y = 0 (penetration, float mm, skate mm/frame); None without feet.
     """
 
     joints: tuple[JointFidelity, ...]
@@ -915,6 +925,9 @@ class FidelityReport:
     flips: int = 0
     limb_twist_mean: float = float("nan")
     limb_twist_max: float = float("nan")
+    contacts: Any = None
+    feet_source: Any = None
+    feet_body: Any = None
 
     def joint(self, name: str) -> JointFidelity:
         for j in self.joints:
@@ -1074,7 +1087,21 @@ def fidelity(
         if limb_twists
         else float("nan"),
         limb_twist_max=float(np.max(np.concatenate(limb_twists))) if limb_twists else float("nan"),
+        **_feet_fields(skeleton, fk, jm, model, smpl_motion, pose, beta),
     )
+
+
+def _feet_fields(skeleton, fk, joint_map, model, smpl_motion, pose, beta) -> dict[str, Any]:
+    """FidelityReport's contacts / feet_source / feet_body (empty without foot bones)."""
+    from .feet import foot_fidelity
+
+    try:
+        contacts, src, body = foot_fidelity(
+            skeleton, fk.positions, smpl_motion.fps, joint_map, model, pose, beta, smpl_motion.trans
+        )
+    except KeyError:
+        return {}
+    return {"contacts": contacts, "feet_source": src, "feet_body": body}
 
 
 def count_flips(rotvecs: ArrayLike, *, tol: float = 1e-3) -> int:

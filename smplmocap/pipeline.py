@@ -208,11 +208,16 @@ def retarget_motion(
     scale: float | None = None,
     fit_shape: bool = True,
     fk: Any = None,
+    ground: bool = True,
+    fix_feet: bool = False,
     **imitator_options: Any,
 ) -> Any:
     """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
 
     model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
+    ground : one vertical offset so that the body's feet at the capture's contacts sit on the
+    floor y = 0 (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
+    (:func:`smplmocap.feet.fix_feet`);
     imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
     ``joint_map_overrides`` (mapping or JSON path) applied.
@@ -242,7 +247,26 @@ def retarget_motion(
             imitator_options.setdefault("aim", ())
             imitator_options.setdefault("inherit", ())
     imitator = Imitator(motion.skeleton, resolve_model(model), scale=scale, **imitator_options)
-    return imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
+    smpl = imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
+    if ground or fix_feet:
+        smpl = _place_feet(imitator, motion, smpl, fk, ground, fix_feet)
+    return smpl
+
+
+def _place_feet(imitator: Any, motion: Any, smpl: Any, fk: Any, ground: bool, fix: bool) -> Any:
+    """``smpl`` grounded (and with ``fix`` its contacts pinned) on the capture's foot contacts;
+    as retargeted when the joint map has no feet."""
+    from . import feet
+    from .asf_amc import forward_kinematics
+
+    if fk is None or abs(float(getattr(fk, "scale", imitator.scale)) - imitator.scale) > 1e-12:
+        fk = forward_kinematics(imitator.skeleton, motion, scale=imitator.scale)
+    try:
+        contacts = feet.capture_contacts(imitator.skeleton, fk.positions, smpl.fps, imitator.joint_map)
+    except KeyError as exc:
+        log.info("feet not grounded: %s", exc)
+        return smpl
+    return feet.place_feet(smpl, imitator.model, contacts, ground_feet=ground, fix=fix)
 
 
 def _name(path: PathLike | None) -> str | None:
@@ -291,6 +315,8 @@ def load_trial(
     fit_shape: bool = True,
     joint_map: Any = None,
     capture_up: str | None = None,
+    ground: bool = True,
+    fix_feet: bool = False,
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
@@ -299,6 +325,7 @@ def load_trial(
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none; a BVH's own rate).
     joint_map : overrides of the automatic joint map (mapping or JSON path), see
     :func:`choose_joint_map`. ``asf`` may be a BVH file (then ``amc`` is None).
+    ground, fix_feet : see :func:`retarget_motion`.
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why.
     """
@@ -317,8 +344,9 @@ def load_trial(
     smpl = None
     try:
         smpl = retarget_motion(
-            motion, model, scale=scale, fit_shape=fit_shape, fk=fk, joint_map_overrides=joint_map
-        )
+            motion, model, scale=scale, fit_shape=fit_shape, fk=fk, joint_map_overrides=joint_map,
+            ground=ground, fix_feet=fix_feet,
+        )  # fmt: skip
     except RetargetError as exc:
         message = f"no body: {exc}"
         log.info("%s", message)  # the caller shows it (HUD, command-line warning)
