@@ -107,6 +107,26 @@ def add_capture_up_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_feet_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--no-ground`` (dest ``ground``) and ``--fix-feet`` (dest ``fix_feet``): what happens to
+    the feet at the capture's foot contacts (:mod:`smplmocap.feet`)."""
+    parser.add_argument(
+        "--no-ground", dest="ground", action="store_false",
+        help="keep the root height as captured (default: one vertical offset per trial puts the "
+        "feet at the capture's contacts on the floor)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--fix-feet", action="store_true",
+        help="pin every foot contact to the floor by leg IK (hip and knee; the foot keeps its "
+        "angle), blended over 0.1 s; the capture floor's tilt is levelled",
+    )  # fmt: skip
+
+
+def feet_options(args: argparse.Namespace) -> dict[str, bool]:
+    """``ground=`` / ``fix_feet=`` keywords of the retarget path from :func:`add_feet_arguments`."""
+    return {"ground": bool(getattr(args, "ground", True)), "fix_feet": bool(getattr(args, "fix_feet", False))}
+
+
 def add_model_argument(parser: argparse.ArgumentParser) -> None:
     """``-m/--model``: the body model file (default: the bundled stand-in body)."""
     parser.add_argument(

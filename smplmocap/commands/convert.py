@@ -32,11 +32,13 @@ from .._optional import optional
 from ..asf_amc import CMU_FPS
 from ..cli import (
     add_capture_up_argument,
+    add_feet_arguments,
     add_fps_argument,
     add_joint_map_argument,
     add_model_argument,
     add_scale_argument,
     check_positive,
+    feet_options,
 )
 from ..errors import RetargetError, UsageError
 
@@ -68,6 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scale_argument(parser)
     add_joint_map_argument(parser)
     add_capture_up_argument(parser)
+    add_feet_arguments(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument(
         "--no-progress", dest="progress", action="store_false", help="no progress bar"
@@ -84,6 +87,8 @@ class ConvertOptions:
     overwrite: bool = False
     joint_map: str | None = None
     capture_up: str | None = None
+    ground: bool = True
+    fix_feet: bool = False
 
 
 @dataclass(frozen=True)
@@ -133,7 +138,8 @@ def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | Non
     motion = read_motion(asf, amc, scale=options.scale, fps=options.fps,
                          capture_up=options.capture_up)  # fmt: skip
     smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
-                           joint_map_overrides=options.joint_map)  # fmt: skip
+                           joint_map_overrides=options.joint_map, ground=options.ground,
+                           fix_feet=options.fix_feet)  # fmt: skip
     smpl.save(out_p, up=options.up, overwrite=options.overwrite)
     return smpl.num_frames
 
@@ -383,7 +389,7 @@ def _options(args: argparse.Namespace) -> ConvertOptions:
     check_positive(args, "scale", "fps")
     return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
                           scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map,
-                          capture_up=args.capture_up)  # fmt: skip
+                          capture_up=args.capture_up, **feet_options(args))  # fmt: skip
 
 
 def _cores() -> int:

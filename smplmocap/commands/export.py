@@ -19,11 +19,13 @@ from typing import Any
 from .._optional import require
 from ..cli import (
     add_capture_up_argument,
+    add_feet_arguments,
     add_fps_argument,
     add_joint_map_argument,
     add_model_argument,
     add_out_fps_argument,
     check_positive,
+    feet_options,
 )
 
 log = logging.getLogger(__name__)
@@ -48,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_fps_argument(parser)
     add_joint_map_argument(parser)
     add_capture_up_argument(parser)
+    add_feet_arguments(parser)
     add_out_fps_argument(parser)
     parser.add_argument(
         "--frames", metavar="START:STOP[:STEP]", help="export only these frames (Python slice)"
@@ -119,7 +122,7 @@ def _motion(args: argparse.Namespace, model: Any, progress: bool) -> Any:
     motion = read_motion(src, args.amc, fps=args.fps, capture_up=args.capture_up)
     stages.update(1)
     stages.set_description("retarget")
-    smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map)
+    smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map, **feet_options(args))
     stages.update(1)
     stages.close()
     return smpl

@@ -24,7 +24,13 @@ from pathlib import Path
 
 from .._media import MIN_FPS
 from .._optional import optional, require
-from ..cli import add_fps_argument, add_out_fps_argument, check_positive
+from ..cli import (
+    add_feet_arguments,
+    add_fps_argument,
+    add_out_fps_argument,
+    check_positive,
+    feet_options,
+)
 from ..errors import OutputExistsError, SmplmocapError, UsageError
 
 log = logging.getLogger(__name__)
@@ -49,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
     add_out_fps_argument(parser, default=30.0)
     add_fps_argument(parser)
+    add_feet_arguments(parser)
     parser.add_argument("--frames", default=None, metavar="START:STOP[:STEP]",
                         help="capture frames to render (0-based, end excluded); with STEP every "
                         "STEP-th capture frame is taken instead of resampling to --out-fps")  # fmt: skip
@@ -101,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     if args.amc is None and not is_bvh(args.asf):
         raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh file")
     trial = load_trial(args.asf, args.amc, args.model, fps=args.fps,
-                       joint_map=getattr(args, "joint_map", None))  # fmt: skip
+                       joint_map=getattr(args, "joint_map", None), **feet_options(args))  # fmt: skip
     seq = MotionSequence.from_trial(trial)
     skeleton = bool(args.skeleton)
     if trial.message:

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..cli import add_fps_argument, check_positive
+from ..cli import add_feet_arguments, add_fps_argument, check_positive, feet_options
 from ..controls import HELP_LINES, SPEEDS
 from ..errors import SmplmocapError
 
@@ -47,6 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-m", "--model", dest="model_option", metavar="MODEL",
                         help="SMPL model .pkl/.npz, as in convert/render/export (same as the MODEL positional)")  # fmt: skip
     add_fps_argument(parser)
+    add_feet_arguments(parser)
     parser.add_argument("--speed", type=_speed, default=1.0,
                         help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
     parser.add_argument("--no-loop", action="store_true", help="stop at the last frame")
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     model = _model(args.model, args.model_option)
     trial = load_trial(args.asf, args.amc, model, fps=args.fps,
-                       joint_map=getattr(args, "joint_map", None))  # fmt: skip
+                       joint_map=getattr(args, "joint_map", None), **feet_options(args))  # fmt: skip
     if trial.message:
         _status(f"smplmocap view: {trial.message}")
     seq = MotionSequence.from_trial(trial)
