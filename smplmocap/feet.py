@@ -18,7 +18,9 @@ contacts (:func:`capture_contacts`, :mod:`smplmocap.contacts`):
   seconds around each contact; every other frame keeps its pose exactly.
 - :func:`place_feet`: both, as the pipeline calls them.
 
-Works on Y-up SMPL motions (what the imitator produces); the floor is the plane y = 0.
+Works on Y-up SMPL motions (what the imitator produces). "The floor" is the level plane
+y = 0, or, for a capture whose own floor is far from it (another origin), at that capture's
+floor height (:func:`floor_height`).
 """
 
 from __future__ import annotations
@@ -52,7 +54,18 @@ IK_PASSES = 3
 #: share of a leg's full length it may stretch to (a knee locked straight flips easily)
 REACH = 0.995
 
+#: a capture floor this close to y = 0 (metres) is the floor y = 0
+FLOOR_AT_ZERO = 0.10
+
 _LEGS = (("left_hip", "left_knee", "left_ankle"), ("right_hip", "right_knee", "right_ankle"))
+
+
+def floor_height(contacts: FootContacts) -> float:
+    """Height (m) of the floor the body stands on: y = 0 for a capture whose own floor (at its
+    contacts' centre) is within :data:`FLOOR_AT_ZERO` of it (CMU's: its foot bone ends rest a few
+    centimetres above the floor), else the capture's floor (a capture with another origin), as
+    :meth:`smplmocap.scene.MotionSequence.floor_height` draws it."""
+    return 0.0 if abs(contacts.floor) <= FLOOR_AT_ZERO else float(contacts.floor)
 
 
 def capture_contacts(
@@ -67,12 +80,13 @@ def capture_contacts(
 def foot_fidelity(skeleton, positions: ArrayLike, fps: float, joint_map, model, pose, betas, trans):
     """(contacts, capture figures, body figures) of a trial, Y-up: the capture's contacts
     (:func:`capture_contacts`), its foot bone ends against its own floor, and the posed body's
-    foot vertices against y = 0 (:func:`smplmocap.contacts.foot_figures`)."""
+    foot vertices against the floor it stands on (:func:`floor_height`; see
+    :func:`smplmocap.contacts.foot_figures`)."""
     contacts = capture_contacts(skeleton, positions, fps, joint_map)
     left, right = skeleton_foot_points(skeleton, positions, joint_map)
     src = foot_figures(left, right, contacts.contact, floor=contacts)
     bl, br = body_foot_points(model, pose, betas, trans)
-    return contacts, src, foot_figures(bl, br, contacts.contact, floor=0.0)
+    return contacts, src, foot_figures(bl, br, contacts.contact, floor=floor_height(contacts))
 
 
 def _posed(model, smpl):
@@ -93,7 +107,8 @@ def _check(smpl, contacts: FootContacts) -> None:
 
 
 def ground(smpl, model, contacts: FootContacts):
-    """``smpl`` moved vertically so that the lowest foot vertex at contact is (median) at y = 0.
+    """``smpl`` moved vertically so that the lowest foot vertex at contact is (median) on the
+    floor (:func:`floor_height`).
 
     Records the offset (metres) in ``extra["ground_offset"]``; no contacts: unchanged (offset 0).
     """
@@ -101,7 +116,7 @@ def ground(smpl, model, contacts: FootContacts):
     out = _posed(model, smpl)
     li, ri = foot_vertex_indices(model)
     v = out.vertices
-    dy = ground_offset(v[:, li], v[:, ri], contacts.contact, floor=0.0, up="y")
+    dy = ground_offset(v[:, li], v[:, ri], contacts.contact, floor=floor_height(contacts), up="y")
     trans = np.asarray(smpl.trans, np.float64).copy()
     trans[:, 1] += dy
     extra = dict(smpl.extra, ground_offset=float(smpl.extra.get("ground_offset", 0.0)) + dy)
@@ -224,12 +239,12 @@ def _spread(x: NDArray[np.float64], frames: int) -> NDArray[np.float64]:
 
 
 def _pin_pass(smpl, model, contacts: FootContacts, blend: int, feet, names):
-    """One IK pass: measure the skinned feet, move each leg so its contacts reach y = 0 (the
+    """One IK pass: measure the skinned feet, move each leg so its contacts reach the floor (the
     pelvis coming down where a straight leg cannot reach)."""
     out = _posed(model, smpl)
     joints = np.asarray(out.joints, np.float64)  # (F, J, 3)
     G = np.asarray(out.glob_transforms, np.float64)[..., :3, :3]  # (F, J, 3, 3)
-    lows = _foot_lows(out.vertices, feet)  # (F, 2)
+    lows = _foot_lows(out.vertices, feet) - floor_height(contacts)  # (F, 2) above the floor
     F = joints.shape[0]
     pose = np.asarray(smpl.pose, np.float64).copy()
     trans = np.asarray(smpl.trans, np.float64).copy()
@@ -271,7 +286,7 @@ def _pin_pass(smpl, model, contacts: FootContacts, blend: int, feet, names):
 
 
 def fix_feet(smpl, model, contacts: FootContacts, *, blend_s: float = BLEND_S, passes: int = IK_PASSES):
-    """``smpl`` with every contact pinned to the floor y = 0 by leg IK (see the module doc):
+    """``smpl`` with every contact pinned to the floor by leg IK (see the module doc):
     levelled (:func:`level`), grounded (:func:`ground`), then ``passes`` IK passes. Frames
     farther than ``blend_s`` seconds from every contact of a foot keep that leg's pose."""
     _check(smpl, contacts)

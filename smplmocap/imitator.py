@@ -854,7 +854,7 @@ def retarget(
     joint_map : SMPL joint -> bone name; None: chosen automatically
         (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
-    ground : feet at the capture's contacts on the floor y = 0 (one vertical offset);
+    ground : feet at the capture's contacts on the floor (one vertical offset);
     fix_feet : also pin each contact by leg IK (:mod:`smplmocap.feet`).
     See :func:`smplmocap.pipeline.retarget_motion` and :meth:`Imitator.retarget`.
     """
@@ -908,7 +908,8 @@ class FidelityReport:
     contacts : the capture's foot contacts (:class:`smplmocap.contacts.FootContacts`);
     feet_source / feet_body : :class:`smplmocap.contacts.FootFigures` at those contacts, of the
         capture's foot bone ends against its own fitted floor, and of the body's lowest foot
-        vertex against the floor y = 0 (penetration, float mm, skate mm/frame); None without feet.
+        vertex against the floor it stands on (y = 0 unless the capture's is far from it, see
+        :func:`smplmocap.feet.floor_height`) (penetration, float mm, skate mm/frame); None without feet.
     """
 
     joints: tuple[JointFidelity, ...]

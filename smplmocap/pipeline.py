@@ -216,7 +216,7 @@ def retarget_motion(
 
     model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
     ground : one vertical offset so that the body's feet at the capture's contacts sit on the
-    floor y = 0 (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
+    floor (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
     (:func:`smplmocap.feet.fix_feet`);
     imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with

@@ -51,7 +51,13 @@ def test_convert_writes_amass_layout_and_round_trips(tmp_path):
         assert str(d["smplmocap_version"]) == smplmocap.__version__
     # load_npz -> SMPL forward gives the same joints as the in-memory result
     motion = smplmocap.load(asf, amc)
-    mem = Imitator(motion.skeleton, body()).retarget(motion)
+    mem = smplmocap.retarget(motion, body())  # grounded, as convert does by default
+    raw = Imitator(motion.skeleton, body()).retarget(motion)
+    # grounding moves the whole trial by one vertical offset and changes nothing else
+    np.testing.assert_array_equal(mem.pose, raw.pose)
+    shift = np.asarray(mem.trans, np.float64) - raw.trans
+    np.testing.assert_allclose(shift, [[0.0, mem.extra["ground_offset"], 0.0]] * n, atol=1e-6)
+    assert 0 < abs(mem.extra["ground_offset"]) < 0.05
     back = load_npz(out)
     assert back.up == "y" and back.fps == 120.0 and back.num_frames == n
     frames = np.arange(0, n, 10)
@@ -150,7 +156,9 @@ def test_convert_refuses_to_overwrite_and_options(tmp_path, capsys):
     # --scale: translation is in metres of the given scale
     s2 = tmp_path / "s2.npz"
     scale = 2 * 0.0254 / 0.45
-    assert _convert(asf, amc, "-o", s2, "--scale", scale, "--no-fit-shape") == 0
+    # (--no-ground: grounding adds one world-vertical offset, which a rigid offset in the root's
+    # frame cannot describe; this test is about the translation's scale)
+    assert _convert(asf, amc, "-o", s2, "--scale", scale, "--no-fit-shape", "--no-ground") == 0
     motion = smplmocap.load(asf, amc)
     root = smplmocap.forward_kinematics(motion.skeleton, motion, scale=scale).root_position
     t = load_npz(s2)
