@@ -256,7 +256,9 @@ def detect_contacts(
     2. The floor: the plane through the lowest foot point of every contact frame (least
        squares, robust; level when the contacts span less than :data:`FLAT_EXTENT`).
     3. Contact runs whose lowest point stays (median) more than ``lift_tol`` above that floor
-       are a foot held still in the air, not a contact: dropped, and the floor refitted.
+       are a foot held still in the air, not a contact: dropped, and the floor refitted (when
+       some runs lie that far below the plane, a held foot pulled it up: the runs above them
+       are dropped instead).
     Without any contact the floor is level at the lowest foot point's low level.
     """
     from scipy.ndimage import minimum_filter1d
@@ -282,18 +284,23 @@ def detect_contacts(
     if not contact.any():
         level = float(np.percentile(lows, LEVEL_PERCENTILE))
         return FootContacts(contact, level, lows - level, fps=float(fps), up=u)
-    for _ in range(2):
+    for attempt in range(5):
         floor, slope, centre = _fit_floor(lowest[contact], u)
         fc = FootContacts(contact, floor, lows, slope, centre, float(fps), u)
         heights = lows - fc.floor_at(lowest)  # (F, 2)
-        lifted = np.zeros_like(contact)
-        for i in range(2):
-            for a, b in fc.runs(i):
-                if np.median(heights[a:b, i]) > lift_tol:
-                    lifted[a:b, i] = True
-        if not lifted.any() or lifted.sum() == contact.sum():
+        if attempt == 4:
             break
-        contact = contact & ~lifted
+        runs = [(i, a, b, float(np.median(heights[a:b, i]))) for i in range(2) for a, b in fc.runs(i)]
+        if any(m < -lift_tol for *_, m in runs):
+            # runs well below the plane: a foot held still in the air pulled it up; the floor is
+            # the lowest level, so keep only the runs below it and fit again
+            drop = [(i, a, b) for i, a, b, m in runs if m >= -lift_tol]
+        else:
+            drop = [(i, a, b) for i, a, b, m in runs if m > lift_tol]
+        if not drop or len(drop) == len(runs):
+            break
+        for i, a, b in drop:
+            contact[a:b, i] = False
     return FootContacts(contact, floor, heights, slope, centre, float(fps), u)
 
 
