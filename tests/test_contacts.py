@@ -3,6 +3,8 @@ bundled 07_05 walk against a simple detector written here on an independent FK."
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from conftest import trial_paths
@@ -37,7 +39,7 @@ def _foot(stances, frames, x, z0, *, hold=None):
     lift = np.zeros(frames)
     if hold is None:
         pos = z0
-        for (_, b), (c, _) in zip(stances[:-1], stances[1:]):
+        for (_, b), (c, _) in itertools.pairwise(stances):
             n = c - b + 1  # from the last stance frame to the first of the next
             s = np.arange(1, n) / n
             z[b:c] = pos + STEP * s
