@@ -217,6 +217,21 @@ def _nearest_branch(rotvecs: NDArray[np.float64], ref: NDArray[np.float64]) -> N
     return best
 
 
+def _continue_branch(rotvecs: NDArray[np.float64], track: NDArray[np.float64], frames: NDArray[np.intp]) -> NDArray[np.float64]:
+    """(T, 3) new rotation vectors of ``frames`` (sorted) on the 2 pi k branch that continues
+    ``track`` (F, 3): each nearest the previous frame's new vector (the original's at a run's
+    first frame)."""
+    out = _nearest_branch(rotvecs, track[frames])
+    prev_f, prev = -2, None
+    for i, f in enumerate(frames):
+        if f == prev_f + 1 and prev is not None:
+            out[i] = _nearest_branch(out[i], prev)
+        elif f > 0:
+            out[i] = _nearest_branch(out[i], track[f - 1])
+        prev_f, prev = f, out[i]
+    return out
+
+
 def _pelvis_drop(hip: NDArray, target: NDArray, reach: NDArray) -> NDArray[np.float64]:
     """(F,) metres the hip must come down for a leg of length ``reach`` to reach ``target``
     (0 where it reaches): the smaller root of |target - hip + drop y|^2 = reach^2."""
@@ -281,7 +296,7 @@ def _pin_pass(smpl, model, contacts: FootContacts, blend: int, feet, names):
             a: np.swapaxes(g_knee, -1, -2) @ G[f, a],  # the foot keeps its world rotation
         }
         for j, R in rel.items():
-            pose[f, j] = _nearest_branch(rotmats_to_rotvecs(R), pose[f, j])
+            pose[f, j] = _continue_branch(rotmats_to_rotvecs(R), pose[:, j], f)
     return replace(smpl, pose=pose.astype(np.float32), trans=trans.astype(np.float32)), worst
 
 
