@@ -36,6 +36,7 @@ HELP_LINES = (
     ("K", "ASF skeleton overlay"),
     ("J", "SMPL joints overlay"),
     ("M", "body mesh on / off"),
+    ("C", "foot contacts: a mark on the floor under each foot in contact"),
     ("F", "follow camera on / off"),
     ("R", "reset camera"),
     ("P", "screenshot (PNG in the current folder)"),
@@ -60,6 +61,7 @@ class ViewerState:
     show_mesh: bool = True
     show_skeleton: bool = False
     show_joints: bool = False
+    show_contacts: bool = False
     follow: bool = False
     show_help: bool = False
     running: bool = True
@@ -249,6 +251,8 @@ class Controls:
             st.show_joints = not st.show_joints
         elif key == pg.K_m:
             st.show_mesh = not st.show_mesh
+        elif key == pg.K_c:
+            st.show_contacts = not st.show_contacts
         elif key == pg.K_f:
             self.set_follow(not st.follow)
         elif key == pg.K_r:
@@ -278,9 +282,11 @@ def hud_lines(
     model_name: str,
     message: str | None = None,
     render_fps: float = 0.0,
+    feet: str | None = None,
 ) -> list[str]:
     """The HUD text (top left): files and body, then frame, time, speed, drawing rate and
-    flags, then (wrapped) why there is no body."""
+    flags, then the trial's feet figures (``feet``, a line), then (wrapped) why there is no
+    body."""
     st = state
     files = " | ".join(x for x in (amc_name, asf_name) if x)
     body = model_name if seq.has_body else "skeleton only"
@@ -292,6 +298,8 @@ def hud_lines(
         flags.append("loop")
     if st.follow:
         flags.append("follow")
+    if st.show_contacts:
+        flags.append("contacts")
     speed = f"x{st.speed:g}"
     fps = f"{render_fps:5.1f}" if render_fps > 0 else "--"
     lines.append(
@@ -299,6 +307,8 @@ def hud_lines(
         f"{seq.duration:.2f} s   speed {speed}   {fps} fps   "
         f"{' '.join(flags)}   (H: help)"
     )
+    if feet:
+        lines.append(feet)
     if message:  # wrapped: RetargetError messages list every missing bone
         wrapped = textwrap.wrap(message, 110)
         lines += wrapped[:4] + (["..."] if len(wrapped) > 4 else [])

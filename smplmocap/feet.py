@@ -27,13 +27,14 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .contacts import (
     FootContacts,
+    FootFigures,
     body_foot_points,
     detect_contacts,
     foot_figures,
@@ -43,7 +44,7 @@ from .contacts import (
 )
 from .rotations import rotmats_to_rotvecs
 
-__all__ = ["BLEND_S", "capture_contacts", "fix_feet", "foot_fidelity", "ground", "level", "place_feet", "two_bone_ik"]
+__all__ = ["BLEND_S", "TrialFeet", "capture_contacts", "fix_feet", "foot_fidelity", "ground", "level", "place_feet", "trial_feet", "two_bone_ik"]
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +88,60 @@ def foot_fidelity(skeleton, positions: ArrayLike, fps: float, joint_map, model, 
     src = foot_figures(left, right, contacts.contact, floor=contacts)
     bl, br = body_foot_points(model, pose, betas, trans)
     return contacts, src, foot_figures(bl, br, contacts.contact, floor=floor_height(contacts))
+
+
+@dataclass(frozen=True, repr=False)
+class TrialFeet:
+    """What the viewer shows about a trial's feet.
+
+    contacts : the capture's :class:`FootContacts`; source / body : :class:`FootFigures` of the
+    capture's foot bone ends (against its own floor) and of the body's lowest foot vertex
+    (against the floor it stands on; None without a body); centres : (F, 2, 3) float32 metres,
+    the middle of each foot (body foot vertices, else the capture's foot points), where a
+    contact mark goes.
+    """
+
+    contacts: FootContacts
+    source: FootFigures
+    body: FootFigures | None
+    centres: NDArray[np.float32]
+
+    def hud_line(self) -> str:
+        """One HUD line: the body's figures (else the capture's) and the share in contact."""
+        figs, who = (self.body, "body") if self.body is not None else (self.source, "capture")
+        if figs.contact_frames == 0:
+            return "feet: no foot contacts found"
+        return (f"feet ({who}, at contacts): sink {figs.penetration_mean:.0f}/{figs.penetration_p95:.0f} mm, "
+                f"float {figs.float_mean:.0f}/{figs.float_p95:.0f} mm (mean/p95), skate "
+                f"{figs.skate_mean:.1f} mm/frame (capture {self.source.skate_mean:.1f})")  # fmt: skip
+
+    def __repr__(self) -> str:
+        return f"TrialFeet({self.contacts!r})"
+
+
+def trial_feet(trial) -> TrialFeet | None:
+    """:class:`TrialFeet` of a :class:`smplmocap.pipeline.Trial` (its ``skeleton_positions``
+    and, if retargeted, its Y-up body), or None when the trial has no capture feet to measure."""
+    skeleton = getattr(trial, "skeleton", None)
+    positions = getattr(trial, "skeleton_positions", None)
+    if skeleton is None or positions is None:
+        return None
+    smpl = getattr(trial, "smpl", None)
+    joint_map = None if smpl is None else smpl.extra.get("joint_map")
+    try:
+        contacts = capture_contacts(skeleton, positions, float(trial.fps), joint_map)
+        left, right = skeleton_foot_points(skeleton, positions, joint_map)
+    except (KeyError, ValueError) as exc:
+        log.info("no foot contacts: %s", exc)
+        return None
+    source = foot_figures(left, right, contacts.contact, floor=contacts)
+    centres = np.stack([left.mean(axis=1), right.mean(axis=1)], axis=1)
+    body = None
+    if smpl is not None and smpl.up == "y" and smpl.num_frames == contacts.frames:
+        bl, br = body_foot_points(trial.model, smpl.pose, smpl.betas, smpl.trans)
+        body = foot_figures(bl, br, contacts.contact, floor=floor_height(contacts))
+        centres = np.stack([bl.mean(axis=1), br.mean(axis=1)], axis=1)
+    return TrialFeet(contacts, source, body, centres.astype(np.float32))
 
 
 def _posed(model, smpl):

@@ -9,7 +9,7 @@ skipping frames when drawing is slower; speed x0.125 to x8; loop). The command l
 
 Keys: Space play/pause; ``.``/Right next frame, ``,``/Left previous (Shift: 10 frames);
 Home/End; ``[``/``]`` slower/faster; L loop; K ASF skeleton; J SMPL joints; M body mesh;
-F follow camera; R reset camera; P screenshot; H or ? help; Esc/Q quit.
+C foot contacts (marks under the feet; the HUD states the trial's sink/float/skate); F follow camera; R reset camera; P screenshot; H or ? help; Esc/Q quit.
 Mouse: left drag orbits, right drag or Shift+left drag pans, wheel zooms, the bottom slider scrubs.
 
 Tests drive it through :class:`Viewer`: ``handle_event``, ``step(dt)``, ``tick()``, ``state``,
@@ -32,7 +32,7 @@ from ._optional import require
 from .controls import HELP_LINES, SCREENSHOT, SPEEDS, Controls, Playback, ViewerState, hud_lines
 from .errors import DisplayUnavailableError
 from .gl import gl_errors, read_pixels
-from .gl.drawables import View
+from .gl.drawables import ContactMarks, View
 from .gl.hud import Hud
 from .gl.renderer import SceneRenderer
 from .scene import Camera, DrawOptions, MotionSequence
@@ -110,6 +110,11 @@ class Viewer:
         self._fonts = {"normal": pygame.font.Font(None, 22), "small": pygame.font.Font(None, 20)}
         self.hud = Hud(self._rasterise, "smplmocap viewer keys")
         self.hud.make_renderable(GL, self.scene.programs)
+        from .feet import trial_feet
+
+        self.feet = trial_feet(trial)  # the trial's contacts and figures, for C and the HUD
+        self.contact_marks = ContactMarks()
+        self.contact_marks.make_renderable(GL, self.scene.programs)
         self.controls = Controls(pygame, self.seq, lambda: self.size, speed=speed, loop=loop,
                                  start_frame=start_frame)  # fmt: skip
         self._last_tick = time.perf_counter()
@@ -245,6 +250,10 @@ class Viewer:
         GL = self.GL
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
         view = self.scene.draw(self.camera, w, h, fd, opts)
+        if st.show_contacts and self.feet is not None:
+            f = min(st.frame, self.feet.contacts.frames - 1)
+            self.contact_marks.update(self.feet.centres[f], self.feet.contacts.contact[f], self.scene.floor.y)
+            self.contact_marks.render(view)
         if hud:
             self.draw_hud(view)
 
@@ -259,7 +268,8 @@ class Viewer:
         """The HUD text (top left)."""
         t = self.trial
         return hud_lines(self.state, self.seq, asf_name=t.asf_name, amc_name=t.amc_name,
-                         model_name=t.model_name, message=t.message, render_fps=self.render_fps)  # fmt: skip
+                         model_name=t.model_name, message=t.message, render_fps=self.render_fps,
+                         feet=None if self.feet is None else self.feet.hud_line())  # fmt: skip
 
     # -- output ----------------------------------------------------------------------------
     def _set_multisample(self, on: bool) -> None:
@@ -310,6 +320,7 @@ class Viewer:
         self._closed = True
         try:
             self.hud.release()
+            self.contact_marks.release()
             self.scene.release()
         except gl_errors() as exc:
             log.debug("GL clean-up failed: %s", exc)

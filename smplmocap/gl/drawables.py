@@ -19,7 +19,8 @@ from ..scene import FLOOR_COLOR, Camera, shadow_matrix
 from .buffers import Buffer, FlatGeometry, vertex_attrib
 from .shaders import Program
 
-__all__ = ["LIGHT1", "SHADOW_LIGHT", "BodyMesh", "Drawable", "Floor", "Shadow", "StickFigure", "View"]
+__all__ = ["LIGHT1", "SHADOW_LIGHT", "BodyMesh", "ContactMarks", "Drawable", "Floor", "Shadow", "StickFigure",
+           "View", "contact_disc"]
 
 #: world-fixed fill light (the key light follows the camera, from its upper left)
 LIGHT1 = np.array([-0.6, 0.35, -0.5]) / np.linalg.norm([-0.6, 0.35, -0.5])
@@ -324,6 +325,55 @@ class StickFigure(Drawable):
         verts = (pts[:, None, :] + self.radius * sv[None]).reshape(-1, 3)  # (K * 12, 3)
         idx = sf[None] + (np.arange(pts.shape[0], dtype=np.uint32) * sv.shape[0])[:, None, None]
         self.geometry.draw(flat, GL.GL_TRIANGLES, verts, rgba, view.vp, idx.reshape(-1))
+        self.dirty = False
+
+    def release(self) -> None:
+        if self.is_renderable:
+            self.geometry.release()
+        super().release()
+
+
+#: colours of the contact marks (left foot blue, right foot violet): apart from the body, the
+#: skeleton's green and the joints' magenta
+CONTACT_COLORS = ((0.15, 0.45, 0.95), (0.50, 0.20, 0.80))
+
+
+def contact_disc(centre: Any, y: float, radius: float, segments: int = 32) -> NDArray[np.float32]:
+    """(segments + 2, 3) a triangle fan of a flat disc at height ``y`` under ``centre`` (x, z)."""
+    ang = np.linspace(0, 2 * np.pi, segments + 1)
+    c = np.asarray(centre, np.float64)
+    pts = np.zeros((segments + 2, 3), np.float32)
+    pts[0] = (c[0], y, c[2])
+    pts[1:, 0] = c[0] + radius * np.cos(ang)
+    pts[1:, 1] = y
+    pts[1:, 2] = c[2] + radius * np.sin(ang)
+    return pts
+
+
+class ContactMarks(Drawable):
+    """A disc on the floor under each foot in contact (left blue, right violet; see
+    :data:`CONTACT_COLORS`). ``update(centres, contact, floor_y)``: (2, 3) foot centres and
+    (2,) bool, this frame."""
+
+    def __init__(self, radius: float = 0.15) -> None:
+        super().__init__()
+        self.radius = float(radius)
+        self.marks: list[tuple[NDArray[np.float32], tuple[float, ...]]] = []
+
+    def make_renderable(self, GL: Any, programs: dict[str, Program]) -> None:
+        super().make_renderable(GL, programs)
+        self.geometry = FlatGeometry(GL)
+
+    def update(self, centres: Any, contact: Any, floor_y: float) -> None:
+        y = float(floor_y) + 0.003  # just above the floor, below any sole
+        self.marks = [(contact_disc(c, y, self.radius), (*CONTACT_COLORS[i], 0.75))
+                      for i, (c, on) in enumerate(zip(centres, contact)) if on]  # fmt: skip
+        self.dirty = True
+
+    def render(self, view: View) -> None:
+        GL = self.GL
+        for pts, rgba in self.marks:
+            self.geometry.draw(self.programs["flat"], GL.GL_TRIANGLE_FAN, pts, rgba, view.vp)
         self.dirty = False
 
     def release(self) -> None:
