@@ -37,6 +37,7 @@ __all__ = [
     "foot_figures",
     "foot_vertex_indices",
     "ground_offset",
+    "posed_feet",
     "skeleton_foot_points",
 ]
 
@@ -448,11 +449,36 @@ def foot_vertex_indices(model, *, threshold: float = 0.5) -> tuple[NDArray[np.in
     return out[0], out[1]
 
 
+#: frames posed at once when only the feet are kept (bounds the (frames, N, 3) temporaries)
+POSE_CHUNK = 256
+
+
+def posed_feet(
+    model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None,
+    *, chunk: int = POSE_CHUNK,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The posed body's feet, ``chunk`` frames at a time: (left (F, Kl, 3), right (F, Kr, 3))
+    foot vertices (:func:`foot_vertex_indices`), joints (F, J, 3) and joint world rotations
+    (F, J, 3, 3), metres; pose, betas, trans as :meth:`SMPLModel.forward` takes them."""
+    li, ri = foot_vertex_indices(model)
+    p = np.asarray(pose)
+    F = p.shape[0]
+    t = None if trans is None else np.broadcast_to(np.asarray(trans), (F, 3))
+    parts: list[list[NDArray]] = [[], [], [], []]
+    for lo in range(0, max(F, 1), max(1, int(chunk))):
+        hi = min(F, lo + int(chunk))
+        out = model.forward(p[lo:hi], betas, None if t is None else t[lo:hi])
+        v = out.vertices
+        for store, a in zip(parts, (v[:, li], v[:, ri], out.joints, out.glob_transforms[..., :3, :3])):
+            store.append(np.asarray(a, np.float64))
+    left, right, joints, rot = (np.concatenate(x) for x in parts)
+    return left, right, joints, rot
+
+
 def body_foot_points(
     model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(left, right) posed foot vertices of ``model``, each (F, K, 3) metres (see
     :func:`foot_vertex_indices`); pose, betas, trans as :meth:`SMPLModel.forward` takes them."""
-    li, ri = foot_vertex_indices(model)
-    v = model.forward(pose, betas, trans).vertices  # (F, N, 3)
-    return np.asarray(v[:, li], np.float64), np.asarray(v[:, ri], np.float64)
+    left, right, _, _ = posed_feet(model, pose, betas, trans)
+    return left, right

@@ -38,8 +38,8 @@ from .contacts import (
     body_foot_points,
     detect_contacts,
     foot_figures,
-    foot_vertex_indices,
     ground_offset,
+    posed_feet,
     skeleton_foot_points,
 )
 from .rotations import rotmats_to_rotvecs
@@ -145,13 +145,8 @@ def trial_feet(trial) -> TrialFeet | None:
 
 
 def _posed(model, smpl):
-    return model.forward(smpl.pose, smpl.betas, smpl.trans)
-
-
-def _foot_lows(vertices: NDArray, feet: tuple[NDArray, NDArray]) -> NDArray[np.float64]:
-    """(F, 2) lowest foot vertex height (y) of each foot."""
-    v = np.asarray(vertices)
-    return np.stack([v[:, idx, 1].min(axis=1) for idx in feet], axis=1).astype(np.float64)
+    """(left, right, joints, rotations) of the posed body (see :func:`smplmocap.contacts.posed_feet`)."""
+    return posed_feet(model, smpl.pose, smpl.betas, smpl.trans)
 
 
 def _check(smpl, contacts: FootContacts) -> None:
@@ -168,10 +163,8 @@ def ground(smpl, model, contacts: FootContacts):
     Records the offset (metres) in ``extra["ground_offset"]``; no contacts: unchanged (offset 0).
     """
     _check(smpl, contacts)
-    out = _posed(model, smpl)
-    li, ri = foot_vertex_indices(model)
-    v = out.vertices
-    dy = ground_offset(v[:, li], v[:, ri], contacts.contact, floor=floor_height(contacts), up="y")
+    left, right, _, _ = _posed(model, smpl)
+    dy = ground_offset(left, right, contacts.contact, floor=floor_height(contacts), up="y")
     trans = np.asarray(smpl.trans, np.float64).copy()
     trans[:, 1] += dy
     extra = dict(smpl.extra, ground_offset=float(smpl.extra.get("ground_offset", 0.0)) + dy)
@@ -308,13 +301,12 @@ def _spread(x: NDArray[np.float64], frames: int) -> NDArray[np.float64]:
     return out
 
 
-def _pin_pass(smpl, model, contacts: FootContacts, blend: int, feet, names):
+def _pin_pass(smpl, model, contacts: FootContacts, blend: int, names):
     """One IK pass: measure the skinned feet, move each leg so its contacts reach the floor (the
     pelvis coming down where a straight leg cannot reach)."""
-    out = _posed(model, smpl)
-    joints = np.asarray(out.joints, np.float64)  # (F, J, 3)
-    G = np.asarray(out.glob_transforms, np.float64)[..., :3, :3]  # (F, J, 3, 3)
-    lows = _foot_lows(out.vertices, feet) - floor_height(contacts)  # (F, 2) above the floor
+    left, right, joints, G = _posed(model, smpl)  # joints (F, J, 3), G (F, J, 3, 3)
+    lows = np.stack([left[..., 1].min(axis=1), right[..., 1].min(axis=1)], axis=1)
+    lows -= floor_height(contacts)  # (F, 2) above the floor
     F = joints.shape[0]
     pose = np.asarray(smpl.pose, np.float64).copy()
     trans = np.asarray(smpl.trans, np.float64).copy()
@@ -365,9 +357,8 @@ def fix_feet(smpl, model, contacts: FootContacts, *, blend_s: float = BLEND_S, p
         raise ValueError("feet: fix_feet needs a body with SMPL's hip, knee and ankle joints")
     smpl = ground(model=model, smpl=level(smpl, contacts), contacts=contacts)
     blend = round(blend_s * smpl.fps)
-    feet = foot_vertex_indices(model)
     for _ in range(passes):
-        smpl, worst = _pin_pass(smpl, model, contacts, blend, feet, names)
+        smpl, worst = _pin_pass(smpl, model, contacts, blend, names)
         if worst < 5e-4:  # within half a millimetre: another pass changes nothing visible
             break
     return replace(smpl, extra=dict(smpl.extra, fix_feet=True))
