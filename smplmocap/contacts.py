@@ -449,30 +449,39 @@ def foot_vertex_indices(model, *, threshold: float = 0.5) -> tuple[NDArray[np.in
     return out[0], out[1]
 
 
-#: frames posed at once when only the feet are kept (bounds the (frames, N, 3) temporaries)
-POSE_CHUNK = 256
-
-
 def posed_feet(
-    model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None,
-    *, chunk: int = POSE_CHUNK,
+    model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """The posed body's feet, ``chunk`` frames at a time: (left (F, Kl, 3), right (F, Kr, 3))
-    foot vertices (:func:`foot_vertex_indices`), joints (F, J, 3) and joint world rotations
-    (F, J, 3, 3), metres; pose, betas, trans as :meth:`SMPLModel.forward` takes them."""
+    """The posed body's feet: (left (F, Kl, 3), right (F, Kr, 3)) foot vertices
+    (:func:`foot_vertex_indices`), joints (F, J, 3) and joint world rotations (F, J, 3, 3),
+    metres, float64. pose : (F, J, 3) axis-angle; betas : (B,); trans : (F, 3) or None.
+
+    The forward pass composed from :mod:`smplmocap.lbs`'s functions (as :func:`lbs.lbs`
+    composes them) on the foot vertices only: a long trial needs no (F, N, 3) array, and the
+    whole-body skinning, most of a forward pass, is skipped.
+    """
+    from . import lbs
+    from ._parallel import single_threaded_blas
+
     li, ri = foot_vertex_indices(model)
-    p = np.asarray(pose)
+    idx = np.concatenate([li, ri])
+    p = np.asarray(pose, np.float64)
     F = p.shape[0]
-    t = None if trans is None else np.broadcast_to(np.asarray(trans), (F, 3))
-    parts: list[list[NDArray]] = [[], [], [], []]
-    for lo in range(0, max(F, 1), max(1, int(chunk))):
-        hi = min(F, lo + int(chunk))
-        out = model.forward(p[lo:hi], betas, None if t is None else t[lo:hi])
-        v = out.vertices
-        for store, a in zip(parts, (v[:, li], v[:, ri], out.joints, out.glob_transforms[..., :3, :3])):
-            store.append(np.asarray(a, np.float64))
-    left, right, joints, rot = (np.concatenate(x) for x in parts)
-    return left, right, joints, rot
+    # small products: BLAS threads only contend (several times slower on a busy machine)
+    with single_threaded_blas():
+        rotmats = lbs.batch_rodrigues(p.reshape(F, -1, 3))  # (F, J, 3, 3)
+        shaped = np.asarray(model.shaped_vertices(betas), np.float64)[idx]  # (K, 3)
+        rest = np.asarray(model.rest_joints(betas), np.float64)  # (J, 3)
+        posedirs = np.asarray(model.posedirs, np.float64)[idx]  # (K, 3, P)
+        v_posed = lbs.pose_blend(shaped, posedirs, lbs.pose_feature(rotmats))  # (F, K, 3)
+        glob, rel = lbs.rigid_chain(rotmats, rest, np.asarray(model.parents))
+        verts = lbs.skin(np.asarray(model.weights, np.float64)[idx], rel, v_posed)  # (F, K, 3)
+    joints = glob[..., :3, 3].copy()
+    if trans is not None:
+        t = np.broadcast_to(np.asarray(trans, np.float64), (F, 3))
+        verts += t[:, None]
+        joints += t[:, None]
+    return verts[:, : li.size], verts[:, li.size :], joints, glob[..., :3, :3]
 
 
 def body_foot_points(

@@ -247,6 +247,10 @@ def retarget_motion(
             imitator_options.setdefault("aim", ())
             imitator_options.setdefault("inherit", ())
     imitator = Imitator(motion.skeleton, resolve_model(model), scale=scale, **imitator_options)
+    if fk is None and (ground or fix_feet):  # computed once for both
+        from .asf_amc import forward_kinematics
+
+        fk = forward_kinematics(imitator.skeleton, motion, scale=imitator.scale)
     smpl = imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
     if ground or fix_feet:
         smpl = _place_feet(imitator, motion, smpl, fk, ground, fix_feet)

@@ -224,3 +224,24 @@ def test_foot_vertices_of_the_stand_in_are_its_feet():
     assert (v[li, 0] > 0).all() and (v[ri, 0] < 0).all()  # the left side is +x
     assert v[li, 1].max() < J[4, 1]  # below the left knee
     assert v[li, 1].min() == pytest.approx(v[:, 1].min(), abs=0.01)  # the soles are the lowest
+
+
+def test_posed_feet_match_the_full_forward_pass():
+    """posed_feet skins only the feet; the whole body's forward pass is the reference (a body
+    with pose blend shapes, and the stand-in)."""
+    from smplmocap import SMPLModel
+    from smplmocap._synthetic import synthetic_model
+    from smplmocap.contacts import posed_feet
+
+    rng = np.random.default_rng(5)
+    pose = rng.normal(0, 0.4, (7, 24, 3))
+    trans = rng.normal(0, 1, (7, 3))
+    for model in (synthetic_model(), SMPLModel.load(None)):
+        betas = rng.normal(0, 1, model.num_betas)
+        left, right, joints, rot = posed_feet(model, pose, betas, trans)
+        out = model.forward(pose, betas, trans)
+        li, ri = foot_vertex_indices(model)
+        np.testing.assert_allclose(left, out.vertices[:, li], atol=2e-5)
+        np.testing.assert_allclose(right, out.vertices[:, ri], atol=2e-5)
+        np.testing.assert_allclose(joints, out.joints, atol=2e-5)
+        np.testing.assert_allclose(rot, out.glob_transforms[..., :3, :3], atol=2e-5)
