@@ -51,6 +51,9 @@ from smplmocap.contacts import foot_figures, foot_vertex_indices, skeleton_foot_
 from smplmocap.feet import BLEND_S, capture_contacts, fix_feet, floor_height, ground
 from smplmocap.imitator import LIMB_JOINTS, Imitator
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from smpl_forward import cpu_name  # the benchmarks' one CPU-name reader
+
 SHARED = ROOT.parent / "shared" / "data" / "cmu"
 TRIALS = {
     "07_05 walk (bundled)": (ROOT / "smplmocap" / "data" / "07.asf", ROOT / "smplmocap" / "data" / "07_05.amc"),
@@ -61,16 +64,6 @@ BREADTH = {
     "131_04 dance": (SHARED / "131" / "131-dance.asf", SHARED / "131" / "131_04-dance.amc"),
     "135_06 martial arts": (SHARED / "135" / "135-martialArts.asf", SHARED / "135" / "135_06-martialArts.amc"),
 }
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def smpl_size_body() -> SMPLModel:

@@ -378,9 +378,10 @@ def ground_offset(
     up: str | int = "y",
 ) -> float:
     """Metres to add along the up axis so that the lowest foot point sits on ``floor`` (a level
-    height or a :class:`FootContacts`' plane) at contact: minus the median height above ``floor`` of the lowest point of each foot in
-    contact, over contact frames (0 without contacts). The median keeps half the contact frames
-    above the floor and half below, whatever glitch frames do."""
+    height or a :class:`FootContacts`' plane) at contact: minus the median height above the
+    floor of the lowest point of each foot in contact, over contact frames (0 without contacts).
+    The median keeps half the contact frames above the floor and half below, whatever glitch
+    frames do."""
     u = _axis(up)
     sides = _stack_sides(left, right)
     c = np.asarray(contact, bool)
