@@ -183,7 +183,18 @@ def main(argv: list[str] | None = None) -> int:
     header = (f"{'trial':<21}{'body':<10}{'method':<9}{'|h| p95':>8}{'sink':>11}{'float':>11}"
               f"{'skate':>7}{'src':>6}{'air':>6}{'src':>5}{'limb out':>9}{'far':>6}{'ms':>7}"
               f"{'none/x':>8}{'naive/x':>8}")  # fmt: skip
+    asf, amc = TRIALS["07_05 walk (bundled)"]
+    walk = smplmocap.load(asf, amc)
+    for bname, model, issue in (("stand-in", standin, "-35 to +31"),
+                                ("SMPL-size", big, "-52 to +43 on its 6,890-vertex body")):  # fmt: skip
+        low = lowest_per_frame(model, smplmocap.retarget(walk, model, ground=False)) * 1000
+        print(f"issue's figure: 07_05 on the {bname} body as retargeted, lowest body vertex "
+              f"{np.percentile(low, 5):+.0f} mm to {np.percentile(low, 95):+.0f} mm (5th-95th "
+              f"percentile over frames; the issue measured {issue})")  # fmt: skip
+    print()
+    print(header)
     verdicts = []
+    summary: dict[str, list[tuple[float, float, float, float]]] = {}
     for tname, (asf, amc) in trials.items():
         if not Path(amc).is_file():
             print(f"{tname}: {amc} missing, skipped")
@@ -196,15 +207,10 @@ def main(argv: list[str] | None = None) -> int:
             contacts = capture_contacts(motion.skeleton, fk.positions, motion.fps)
             left, right = skeleton_foot_points(motion.skeleton, fk.positions)
             src = foot_figures(left, right, contacts.contact, floor=contacts)
+            if bname == "stand-in":
+                print(f"  {tname} capture: {contacts!r}")
             flight = ~contacts.contact.any(axis=1)
             src_air = float(np.mean(contacts.heights[flight].min(axis=1))) * 1000 if flight.any() else float("nan")
-            if tname.startswith("07_05") and bname == "stand-in":
-                low = lowest_per_frame(model, raw) * 1000
-                print(f"issue's figure: 07_05 on the stand-in as retargeted, lowest body vertex "
-                      f"{np.percentile(low, 5):+.0f} mm to {np.percentile(low, 95):+.0f} mm (5th-95th "
-                      f"percentile; the issue measured -35 to +31)")  # fmt: skip
-                print(f"capture: {contacts!r}\n")
-                print(header)
             methods = {
                 "none": (lambda r=raw: r),
                 "naive": (lambda m=model, r=raw: naive_ground(m, r)),
@@ -236,10 +242,20 @@ def main(argv: list[str] | None = None) -> int:
                       f"{ratio(rows['none'][0].abs_p95, figs.abs_p95):>8}"
                       f"{ratio(rows['naive'][0].abs_p95, figs.abs_p95):>8}")  # fmt: skip
             if tname in TRIALS:
+                for mname, (figs, limb, _, _, ms) in rows.items():
+                    summary.setdefault(mname, []).append((figs.abs_p95, figs.skate_mean - src.skate_mean, limb, ms))
                 figs, limb, far, _, _ = rows["fix-feet"]
                 ok = figs.abs_p95 <= 10 and figs.skate_mean <= src.skate_mean + 1 and limb <= 2
                 ok = ok and abs(far - rows["none"][2]) < 1e-6
                 verdicts.append((tname, bname, ok, figs.abs_p95, figs.skate_mean - src.skate_mean, limb, far - rows["none"][2]))
+    print(f"\nmedians over the walks and runs ({len(summary.get('none', []))} trial-body pairs):")
+    print(f"  {'method':<9}{'|h| p95 mm':>11}{'skate - src':>12}{'limb out':>9}{'ms':>7}{'none/x':>8}{'naive/x':>8}")
+    med = {m: [statistics.median(c) for c in zip(*v)] for m, v in summary.items()}
+    for mname, (h, ds, limb, ms) in med.items():
+        r1 = med["none"][0] / max(h, 0.1)
+        r2 = med["naive"][0] / max(h, 0.1)
+        mark = ">" if h < 0.1 else ""
+        print(f"  {mname:<9}{h:11.1f}{ds:+12.2f}{limb:9.2f}{ms:7.0f}{mark + f'{r1:.1f}':>8}{mark + f'{r2:.1f}':>8}")
     print("\ntargets with --fix-feet (walks and runs): |h| p95 <= 10 mm, skate <= source + 1 mm/frame, "
           "limb-direction error outside contacts <= 2 deg mean and unchanged beyond the blend frames")  # fmt: skip
     for tname, bname, ok, h, ds, limb, dfar in verdicts:

@@ -34,7 +34,8 @@ Approach:
    ``pelvis_t = root_t + W_root,t @ root_offset``, where ``root_offset`` (in the root's frame,
    metres) is the least-squares offset that puts the SMPL hips, knees, ankles and feet on the
    captured ones over the whole trial, so the feet reach the captured floor. Then
-   ``trans_t = pelvis_t - J_0(beta)``.
+   ``trans_t = pelvis_t - J_0(beta)``. (:func:`retarget` then grounds the body on the
+   capture's foot contacts, and with ``fix_feet`` pins them by leg IK: :mod:`smplmocap.feet`.)
 
 Public: :class:`Imitator`, :func:`load`, :func:`retarget`, :func:`fidelity`,
 :class:`FidelityReport`, :data:`CMU_JOINT_MAP`, :func:`smpl_joints`.
