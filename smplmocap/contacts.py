@@ -55,7 +55,7 @@ SPEED_TOL = 0.3
 #: a run of contact frames whose lowest point stays this far above the floor is a foot held up
 LIFT_TOL = 0.06
 #: seconds around a frame in which a point's resting level is its lowest height
-LOCAL_WINDOW_S = 1.0
+LOCAL_WINDOW_S = 0.5
 #: contacts spanning less than this (metres, horizontally) give a level floor (no slope fit)
 FLAT_EXTENT = 0.5
 #: steepest floor slope fitted (rise per metre): a capture floor is level to a few degrees
@@ -257,9 +257,9 @@ def detect_contacts(
     2. The floor: the plane through the lowest foot point of every contact frame (least
        squares, robust; level when the contacts span less than :data:`FLAT_EXTENT`).
     3. Contact runs whose lowest point stays (median) more than ``lift_tol`` above that floor
-       are a foot held still in the air, not a contact: dropped, and the floor refitted (when
-       some runs lie that far below the plane, a held foot pulled it up: the runs above them
-       are dropped instead).
+       are a foot held still in the air, not a contact: dropped, and the floor refitted. When
+       one foot's contacts lie (median) that far above the other's, that foot was held up
+       (and may have pulled the plane up to it): its runs above the other's level go instead.
     Without any contact the floor is level at the lowest foot point's low level.
     """
     from scipy.ndimage import minimum_filter1d
@@ -292,10 +292,14 @@ def detect_contacts(
         if attempt == 4:
             break
         runs = [(i, a, b, float(np.median(heights[a:b, i]))) for i in range(2) for a, b in fc.runs(i)]
-        if any(m < -lift_tol for *_, m in runs):
-            # runs well below the plane: a foot held still in the air pulled it up; the floor is
-            # the lowest level, so keep only the runs below it and fit again
-            drop = [(i, a, b) for i, a, b, m in runs if m >= -lift_tol]
+        levels = [float(np.median(heights[contact[:, i], i])) if contact[:, i].any() else np.nan
+                  for i in range(2)]  # fmt: skip
+        if np.all(np.isfinite(levels)) and abs(levels[0] - levels[1]) > lift_tol:
+            # one foot's contacts lie well above the other's: a foot held still in the air,
+            # which may even have pulled the plane up to it; its runs above the other foot's
+            # level go, and the floor is fitted again
+            high, low = (0, 1) if levels[0] > levels[1] else (1, 0)
+            drop = [(i, a, b) for i, a, b, m in runs if i == high and m > levels[low] + lift_tol]
         else:
             drop = [(i, a, b) for i, a, b, m in runs if m > lift_tol]
         if not drop or len(drop) == len(runs):

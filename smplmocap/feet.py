@@ -6,16 +6,17 @@ so the retargeted feet sink on some steps and float on others. Here, with the ca
 contacts (:func:`capture_contacts`, :mod:`smplmocap.contacts`):
 
 - :func:`ground` (on by default in :func:`smplmocap.pipeline.retarget_motion`): one vertical
-  offset per trial, so that the body's lowest foot vertex at contact sits (median) on the floor
-  y = 0. Only ``trans`` changes.
+  offset per trial, so that the body's lowest foot vertex at contact sits (median) on the
+  floor. Only ``trans`` changes.
 - :func:`fix_feet` (``--fix-feet``): first the capture floor's tilt is taken out of the pelvis
   height (``trans`` follows the level floor under the pelvis), then each contact is pinned:
-  the ankle's target is where its foot's lowest vertex touches y = 0, with the horizontal
+  the ankle's target is where its foot's lowest vertex touches the floor, with the horizontal
   position as captured (the skate stays the capture's), reached by analytic two-bone IK of hip
   and knee (the knee stays in the plane of hip, target and its own position, so it bends the
   way it bent; bone lengths are kept by construction) with the ankle's world rotation kept
-  (the foot stays level as captured). The correction blends in and out over :data:`BLEND_S`
-  seconds around each contact; every other frame keeps its pose exactly.
+  (the foot stays level as captured); where a straight leg cannot reach, the pelvis comes down
+  as far as needed. The correction blends in and out over :data:`BLEND_S` seconds around each
+  contact; every other frame keeps its pose exactly.
 - :func:`place_feet`: both, as the pipeline calls them.
 
 Works on Y-up SMPL motions (what the imitator produces). "The floor" is the level plane
@@ -42,9 +43,22 @@ from .contacts import (
     posed_feet,
     skeleton_foot_points,
 )
+from .errors import RetargetError
 from .rotations import rotmats_to_rotvecs
 
-__all__ = ["BLEND_S", "TrialFeet", "capture_contacts", "fix_feet", "foot_fidelity", "ground", "level", "place_feet", "trial_feet", "two_bone_ik"]
+__all__ = [
+    "BLEND_S",
+    "TrialFeet",
+    "capture_contacts",
+    "fix_feet",
+    "floor_height",
+    "foot_fidelity",
+    "ground",
+    "level",
+    "place_feet",
+    "trial_feet",
+    "two_bone_ik",
+]
 
 log = logging.getLogger(__name__)
 
@@ -107,7 +121,7 @@ class TrialFeet:
     centres: NDArray[np.float32]
 
     def hud_line(self) -> str:
-        """One HUD line: the body's figures (else the capture's) and the share in contact."""
+        """One HUD line: the body's figures (else the capture's), with the capture's skate."""
         figs, who = (self.body, "body") if self.body is not None else (self.source, "capture")
         if figs.contact_frames == 0:
             return "feet: no foot contacts found"
@@ -131,7 +145,7 @@ def trial_feet(trial) -> TrialFeet | None:
     try:
         contacts = capture_contacts(skeleton, positions, float(trial.fps), joint_map)
         left, right = skeleton_foot_points(skeleton, positions, joint_map)
-    except (KeyError, ValueError) as exc:
+    except (KeyError, ValueError) as exc:  # no foot bones in the map; an empty capture
         log.info("no foot contacts: %s", exc)
         return None
     source = foot_figures(left, right, contacts.contact, floor=contacts)
@@ -151,9 +165,9 @@ def _posed(model, smpl):
 
 def _check(smpl, contacts: FootContacts) -> None:
     if smpl.up != "y":
-        raise ValueError("feet: the motion must be Y-up (as the imitator makes it)")
+        raise RetargetError("feet: the motion must be Y-up (as the imitator makes it); use to_up('y')")
     if contacts.frames != smpl.num_frames:
-        raise ValueError(f"feet: {contacts.frames} contact frames for a {smpl.num_frames}-frame motion")
+        raise RetargetError(f"feet: {contacts.frames} contact frames for a {smpl.num_frames}-frame motion")
 
 
 def ground(smpl, model, contacts: FootContacts):
@@ -217,9 +231,9 @@ def two_bone_ik(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Analytic two-bone IK, (F, 3) points each, metres.
 
-    Returns (knee' (F, 3), R_thigh (F, 3, 3), R_shin (F, 3, 3)): the knee's new position and the world rotations turning the thigh (hip to knee)
-    and the shin (knee to ankle) so that the ankle reaches ``target`` (or, out of reach, the
-    nearest point on the line from the hip to it). The knee stays on the side of the hip-target
+    Returns (knee' (F, 3), R_thigh (F, 3, 3), R_shin (F, 3, 3)): the knee's new position and
+    the world rotations turning the thigh (hip to knee) and the shin (knee to ankle) so that the
+    ankle reaches ``target`` (or, out of reach, the nearest point on the line from the hip to it). The knee stays on the side of the hip-target
     line it was on (``hinge``, the knee's flexion axis in world, decides when the leg is
     straight); both bone lengths are kept exactly.
     """
@@ -354,7 +368,7 @@ def fix_feet(smpl, model, contacts: FootContacts, *, blend_s: float = BLEND_S, p
     _check(smpl, contacts)
     names = list(getattr(model, "joint_names", ()))
     if any(j not in names for leg in _LEGS for j in leg) or len(names) < 24:
-        raise ValueError("feet: fix_feet needs a body with SMPL's hip, knee and ankle joints")
+        raise RetargetError("feet: fix_feet needs a body with SMPL's hip, knee and ankle joints")
     smpl = ground(model=model, smpl=level(smpl, contacts), contacts=contacts)
     blend = round(blend_s * smpl.fps)
     for _ in range(passes):
