@@ -1,12 +1,13 @@
 """Foot contacts: when each foot stands on the floor, where the floor is, and how well feet keep it.
 
 - :func:`detect_contacts`  foot points (F, K, 3) per side -> :class:`FootContacts`: contact
-  frames per foot (left, right), the floor height estimated from those contacts, and the lowest
-  foot point's height above it. A foot is in contact in a frame when one of its points is both
-  low (within ``height_tol`` of the lowest that point gets in the trial) and slow (moving at
-  most ``speed_tol``); runs shorter than ``min_frames`` are dropped and gaps shorter than
-  ``max_gap`` filled. The floor is the median height of the lowest foot point over contact
-  frames, so a capture whose floor is not at 0 is measured against its own floor.
+  frames per foot (left, right), the floor estimated from those contacts (a plane: capture
+  floors are often tilted by a degree), and the lowest foot point's height above it. A foot is
+  in contact in a frame when one of its points is both low (within ``height_tol`` of the
+  lowest that point gets around that frame) and slow (moving at most ``speed_tol``); short
+  runs are dropped and short gaps filled; a foot held still in the air is told from a contact
+  by its height above the fitted floor. A capture whose floor is not at 0 is measured against
+  its own floor.
 - :func:`skeleton_foot_points`  a capture's foot points (ankle, ball, toe tip per side) from
   its bone ends (:class:`~smplmocap.asf_amc.FKResult` positions) and the SMPL joint map.
 - :func:`foot_vertex_indices` / :func:`body_foot_points`  a body model's foot vertices (skin
@@ -16,7 +17,7 @@
 - :func:`ground_offset`  the vertical offset putting the lowest foot point at contact on a floor.
 
 Conventions: metres, frames first; ``up`` is the up axis ("y" for the library's frame, "z" for
-AMASS files). NumPy only.
+AMASS files). NumPy and SciPy only.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ FOOT_JOINTS: tuple[tuple[str, str], tuple[str, str]] = (
 )
 
 #: default thresholds of :func:`detect_contacts`: a point is "low" within HEIGHT_TOL metres of
-#: its own lowest level and "slow" at SPEED_TOL m/s or less (a walking stance foot's ball moves
+#: its lowest within LOCAL_WINDOW_S and "slow" at SPEED_TOL m/s or less (a walking stance foot's ball moves
 #: well under that; a swinging foot several m/s)
 HEIGHT_TOL = 0.03
 SPEED_TOL = 0.3
@@ -63,7 +64,7 @@ MAX_SLOPE = 0.1
 #: contact runs shorter than this (seconds) are noise; gaps shorter than MAX_GAP_S are filled
 MIN_CONTACT_S = 0.05
 MAX_GAP_S = 0.03
-#: a point's "lowest level" is this percentile of its height (robust to a few glitch frames)
+#: without contacts the floor is this percentile of the lowest foot point's height
 LEVEL_PERCENTILE = 2.0
 
 
