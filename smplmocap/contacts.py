@@ -49,8 +49,8 @@ FOOT_JOINTS: tuple[tuple[str, str], tuple[str, str]] = (
 )
 
 #: default thresholds of :func:`detect_contacts`: a point is "low" within HEIGHT_TOL metres of
-#: its lowest within LOCAL_WINDOW_S and "slow" at SPEED_TOL m/s or less (a walking stance foot's ball moves
-#: well under that; a swinging foot several m/s)
+#: its lowest within LOCAL_WINDOW_S and "slow" at SPEED_TOL m/s or less (a walking stance
+#: foot's ball moves well under that; a swinging foot several m/s)
 HEIGHT_TOL = 0.03
 SPEED_TOL = 0.3
 #: a run of contact frames whose lowest point stays this far above the floor is a foot held up
