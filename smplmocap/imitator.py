@@ -36,7 +36,8 @@ Approach:
    ``pelvis_t = root_t + W_root,t @ root_offset``, where ``root_offset`` (in the root's frame,
    metres) is the least-squares offset that puts the SMPL hips, knees, ankles and feet on the
    captured ones over the whole trial, so the feet reach the captured floor. Then
-   ``trans_t = pelvis_t - J_0(beta)``.
+   ``trans_t = pelvis_t - J_0(beta)``. (:func:`retarget` then grounds the body on the
+   capture's foot contacts, and with ``fix_feet`` pins them by leg IK: :mod:`smplmocap.feet`.)
 
 6. **Families.** On SMPL+H (52 joints) and SMPL-X (55) the same happens to the 22 body joints,
    which carry SMPL's names (the map's ``left_hand`` / ``right_hand`` have no joint there:
@@ -56,6 +57,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -1135,6 +1137,8 @@ def retarget(
     fit_shape: bool = True,
     scale: float | None = None,
     hands: str = "mean",
+    ground: bool = True,
+    fix_feet: bool = False,
 ) -> SMPLMotion:
     """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
 
@@ -1143,15 +1147,16 @@ def retarget(
     joint_map : SMPL joint -> bone name; None: chosen automatically
         (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
+    ground : feet at the capture's contacts on the floor (one vertical offset);
+    fix_feet : also pin each contact by leg IK (:mod:`smplmocap.feet`).
     See :func:`smplmocap.pipeline.retarget_motion` and :meth:`Imitator.retarget`.
     """
     from .pipeline import retarget_motion
 
     if fps is not None:
         motion = motion.with_fps(fps)
-    return retarget_motion(
-        motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape, hands=hands
-    )
+    return retarget_motion(motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape,
+                           hands=hands, ground=ground, fix_feet=fix_feet)  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -1199,6 +1204,11 @@ class FidelityReport:
     limb_twist_mean / _max : degrees, the joints' twists over LIMB_JOINTS (see JointFidelity).
     pelvis_facing_mean / _max : degrees about the up axis between the SMPL hips' line and the
         capture's, over frames.
+    contacts : the capture's foot contacts (:class:`smplmocap.contacts.FootContacts`);
+    feet_source / feet_body : :class:`smplmocap.contacts.FootFigures` at those contacts, of the
+        capture's foot bone ends against its own fitted floor, and of the body's lowest foot
+        vertex against the floor it stands on (y = 0 unless the capture's is far from it, see
+        :func:`smplmocap.feet.floor_height`) (penetration, float mm, skate mm/frame); None without feet.
     """
 
     joints: tuple[JointFidelity, ...]
@@ -1217,6 +1227,9 @@ class FidelityReport:
     limb_twist_max: float = float("nan")
     pelvis_facing_mean: float = float("nan")
     pelvis_facing_max: float = float("nan")
+    contacts: Any = None
+    feet_source: Any = None
+    feet_body: Any = None
 
     def joint(self, name: str) -> JointFidelity:
         for j in self.joints:
@@ -1362,7 +1375,21 @@ def fidelity(
         limb_twist_max=float(np.max(np.concatenate(limb_twists))) if limb_twists else float("nan"),
         pelvis_facing_mean=float(np.mean(facing)) if facing is not None else float("nan"),
         pelvis_facing_max=float(np.max(facing)) if facing is not None else float("nan"),
+        **_feet_fields(skeleton, fk, jm, model, smpl_motion, pose, beta),
     )
+
+
+def _feet_fields(skeleton, fk, joint_map, model, smpl_motion, pose, beta) -> dict[str, Any]:
+    """FidelityReport's contacts / feet_source / feet_body (empty without foot bones)."""
+    from .feet import foot_fidelity
+
+    try:
+        contacts, src, body = foot_fidelity(
+            skeleton, fk.positions, smpl_motion.fps, joint_map, model, pose, beta, smpl_motion.trans
+        )
+    except KeyError:
+        return {}
+    return {"contacts": contacts, "feet_source": src, "feet_body": body}
 
 
 #: limbs whose twist :func:`limb_twists_from_positions` measures: (upper, middle, lower) joints;

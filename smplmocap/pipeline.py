@@ -284,6 +284,8 @@ def retarget_motion(
     fit_shape: bool = True,
     fk: Any = None,
     hands: str = "mean",
+    ground: bool = True,
+    fix_feet: bool = False,
     **imitator_options: Any,
 ) -> Any:
     """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
@@ -292,6 +294,9 @@ def retarget_motion(
     follow the capture, the fingers of SMPL+H and SMPL-X take ``hands`` (``"mean"``: the
     model's mean hand, ``"flat"``: zero), jaw and eyes stay neutral.
     model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
+    ground : one vertical offset so that the body's feet at the capture's contacts sit on the
+    floor (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
+    (:func:`smplmocap.feet.fix_feet`);
     imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
     ``joint_map_overrides`` (mapping or JSON path) applied.
@@ -334,7 +339,30 @@ def retarget_motion(
             imitator_options.setdefault("aim", ())
             imitator_options.setdefault("inherit", ())
     imitator = Imitator(motion.skeleton, body, scale=scale, hands=hands, **imitator_options)
-    return imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
+    if fk is None and (ground or fix_feet):  # computed once for both
+        from .asf_amc import forward_kinematics
+
+        fk = forward_kinematics(imitator.skeleton, motion, scale=imitator.scale)
+    smpl = imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
+    if ground or fix_feet:
+        smpl = _place_feet(imitator, motion, smpl, fk, ground, fix_feet)
+    return smpl
+
+
+def _place_feet(imitator: Any, motion: Any, smpl: Any, fk: Any, ground: bool, fix: bool) -> Any:
+    """``smpl`` grounded (and with ``fix`` its contacts pinned) on the capture's foot contacts;
+    as retargeted when the joint map has no feet."""
+    from . import feet
+    from .asf_amc import forward_kinematics
+
+    if fk is None or abs(float(getattr(fk, "scale", imitator.scale)) - imitator.scale) > 1e-12:
+        fk = forward_kinematics(imitator.skeleton, motion, scale=imitator.scale)
+    try:
+        contacts = feet.capture_contacts(imitator.skeleton, fk.positions, smpl.fps, imitator.joint_map)
+    except KeyError as exc:
+        log.info("feet not grounded: %s", exc)
+        return smpl
+    return feet.place_feet(smpl, imitator.model, contacts, ground_feet=ground, fix=fix)
 
 
 def _name(path: PathLike | None) -> str | None:
@@ -391,6 +419,8 @@ def load_trial(
     joint_map: Any = None,
     capture_up: str | None = None,
     hands: str = "mean",
+    ground: bool = True,
+    fix_feet: bool = False,
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
@@ -401,6 +431,7 @@ def load_trial(
     :func:`choose_joint_map`. ``asf`` may be a BVH file (then ``amc`` is None).
     hands : the fingers of an SMPL+H or SMPL-X body, ``"mean"`` or ``"flat"`` (see
     :func:`retarget_motion`).
+    ground, fix_feet : see :func:`retarget_motion`.
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why. ``asf`` may be an SMPL-family ``.npz`` (then ``amc`` is
     None): its motion on ``model`` (:func:`smplmocap.body_match.match_motion`), ``notes``
@@ -424,8 +455,10 @@ def load_trial(
     message = None
     smpl = None
     try:
-        smpl = retarget_motion(motion, model, scale=scale, fit_shape=fit_shape, fk=fk,
-                               joint_map_overrides=joint_map, hands=hands)  # fmt: skip
+        smpl = retarget_motion(
+            motion, model, scale=scale, fit_shape=fit_shape, fk=fk, joint_map_overrides=joint_map,
+            hands=hands, ground=ground, fix_feet=fix_feet,
+        )  # fmt: skip
     except RetargetError as exc:
         message = f"no body: {exc}"
         log.info("%s", message)  # the caller shows it (HUD, command-line warning)

@@ -227,7 +227,7 @@ def test_cmu_trial_onto_the_family(bodies, family):
     motion = _bundled()
     model = resolve_model(path)  # the file's own shape space: AMASS SMPL+H 16, SMPL-X 300
     assert (model.family, model.num_betas) == (family.name, 16 if family is SMPLH else 300)
-    smpl = smplmocap.retarget(motion, model)
+    smpl = smplmocap.retarget(motion, model, ground=False)  # random-mesh body: no feet to ground
     F, J = motion.num_frames, family.num_joints
     assert smpl.pose.shape == (F, J, 3) and smpl.betas.shape == (model.num_betas,)
     assert smpl.family is family and smpl.extra["hands"] == "mean"
@@ -275,7 +275,7 @@ def test_shape_fit_in_the_models_own_shape_space(bodies, family):
     path = bodies[family.name]
     motion = _bundled()
     model = resolve_model(path)
-    smpl = smplmocap.retarget(motion, model)
+    smpl = smplmocap.retarget(motion, model, ground=False)  # random-mesh body: no feet to ground
     zero = np.zeros(model.num_betas)
     rest = np.zeros((2, family.num_joints, 3))
     _, joints = smplx_forward(path, family, rest, smpl.betas.astype(np.float64), np.zeros((2, 3)))
@@ -298,8 +298,8 @@ def test_shape_fit_in_the_models_own_shape_space(bodies, family):
 def test_flat_hands_and_smpl_left_alone(bodies):
     motion = _bundled()
     model = resolve_model(bodies["smplx"])
-    mean = smplmocap.retarget(motion, model)
-    flat = smplmocap.retarget(motion, model, hands="flat")
+    mean = smplmocap.retarget(motion, model, ground=False)  # random-mesh body: no feet to ground
+    flat = smplmocap.retarget(motion, model, hands="flat", ground=False)
     assert flat.extra["hands"] == "flat" and not flat.pose[:, 25:].any()
     np.testing.assert_array_equal(flat.pose[:, :25], mean.pose[:, :25])  # only the fingers change
     np.testing.assert_array_equal(flat.trans, mean.trans)
@@ -334,7 +334,7 @@ def test_bvh_onto_the_family(bodies, tmp_path, family):
     for name, bvh in _bvh_cases(tmp_path).items():
         motion = smplmocap.load(bvh)
         assert motion.bvh_orientation.up == "+y" and motion.bvh_orientation.yaw_deg == 0, name
-        smpl = smplmocap.retarget(motion, model)
+        smpl = smplmocap.retarget(motion, model, ground=False)  # random-mesh body: no feet to ground
         assert smpl.pose.shape == (motion.num_frames, family.num_joints, 3), name
         frames = np.arange(0, motion.num_frames, STEP)
         pose, trans = smpl.pose[frames].astype(np.float64), smpl.trans[frames].astype(np.float64)
@@ -378,7 +378,7 @@ def test_other_asf_onto_smplx(bodies, tmp_path):
         (tmp_path / dst).write_text(pattern.sub(lambda m: OTHER_NAMES[m.group(1)], src.read_text()))
     motion = smplmocap.load(tmp_path / "other.asf", tmp_path / "other.amc")
     model = resolve_model(bodies["smplx"])
-    smpl = smplmocap.retarget(motion, model)
+    smpl = smplmocap.retarget(motion, model, ground=False)  # random-mesh body: no feet to ground
     assert smpl.extra["joint_map"]["left_hip"] == "LeftUpLeg"
     frames = np.arange(0, motion.num_frames, STEP)
     pose, trans = smpl.pose[frames].astype(np.float64), smpl.trans[frames].astype(np.float64)
@@ -472,7 +472,7 @@ motion = smplmocap.load(sample_asf(), sample_amc())
 info = {}
 for path in sys.argv[1:]:
     model = resolve_model(path)
-    smpl = smplmocap.retarget(motion, model)
+    smpl = smplmocap.retarget(motion, model, ground=False)  # random-mesh body: no feet to ground
     rep = fidelity(motion.skeleton, motion, smpl, model)
     hands = smpl.pose[:, model.segment("left_hand")]
     info[path] = {"family": model.family, "shape": list(smpl.pose.shape), "betas": int(smpl.betas.size),
@@ -544,7 +544,7 @@ def test_smplx_bvh_export_reads_back_onto_its_body(bodies, tmp_path):
     path = export_bvh(smpl, model, tmp_path / "smplx.bvh")
     # this synthetic mesh's random vertices put the finger End Sites far out: give the unit
     motion = smplmocap.load(path, scale=1.0)
-    back = smplmocap.retarget(motion, model)
+    back = smplmocap.retarget(motion, model, ground=False)  # random-mesh body: no feet to ground
     assert back.extra["joint_map"] == {n: n for n in SMPLX.joint_names[:22]}
     r0 = Rotation.from_rotvec(smpl.pose.reshape(-1, 3).astype(np.float64))
     r1 = Rotation.from_rotvec(back.pose.reshape(-1, 3).astype(np.float64))

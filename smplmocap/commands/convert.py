@@ -37,6 +37,7 @@ from .._optional import optional
 from ..asf_amc import CMU_FPS
 from ..cli import (
     add_capture_up_argument,
+    add_feet_arguments,
     add_fps_argument,
     add_hands_argument,
     add_joint_map_argument,
@@ -44,6 +45,7 @@ from ..cli import (
     add_out_fps_argument,
     add_scale_argument,
     check_positive,
+    feet_options,
 )
 from ..errors import RetargetError, UsageError
 
@@ -85,6 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scale_argument(parser)
     add_joint_map_argument(parser)
     add_capture_up_argument(parser)
+    add_feet_arguments(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument(
         "--no-progress", dest="progress", action="store_false", help="no progress bar"
@@ -104,6 +107,8 @@ class ConvertOptions:
     joint_map: str | None = None
     capture_up: str | None = None
     hands: str = "mean"
+    ground: bool = True
+    fix_feet: bool = False
 
 
 @dataclass(frozen=True)
@@ -153,7 +158,8 @@ def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | Non
     motion = read_motion(asf, amc, scale=options.scale, fps=options.fps,
                          capture_up=options.capture_up)  # fmt: skip
     smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
-                           joint_map_overrides=options.joint_map, hands=options.hands)  # fmt: skip
+                           joint_map_overrides=options.joint_map, hands=options.hands,
+                           ground=options.ground, fix_feet=options.fix_feet)  # fmt: skip
     if options.out_fps is not None:
         from ..resample import resample_motion
 
@@ -428,7 +434,7 @@ def _options(args: argparse.Namespace) -> ConvertOptions:
     return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
                           scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map,
                           capture_up=args.capture_up, layout=args.layout,
-                          out_fps=args.out_fps, hands=args.hands)  # fmt: skip
+                          out_fps=args.out_fps, hands=args.hands, **feet_options(args))  # fmt: skip
 
 
 def _cores() -> int:

@@ -22,12 +22,14 @@ from typing import Any
 from .._optional import require
 from ..cli import (
     add_capture_up_argument,
+    add_feet_arguments,
     add_fps_argument,
     add_hands_argument,
     add_joint_map_argument,
     add_model_argument,
     add_out_fps_argument,
     check_positive,
+    feet_options,
 )
 
 log = logging.getLogger(__name__)
@@ -53,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_fps_argument(parser)
     add_joint_map_argument(parser)
     add_capture_up_argument(parser)
+    add_feet_arguments(parser)
     add_out_fps_argument(parser)
     parser.add_argument(
         "--frames", metavar="START:STOP[:STEP]", help="export only these frames (Python slice)"
@@ -120,7 +123,8 @@ def _motion(args: argparse.Namespace, progress: bool) -> tuple[Any, Any]:
     if model is None:  # a stored motion: the model read with as many betas as it has
         model = resolve_model(args.model, for_motion=motion)
     stages.set_description("retarget")
-    smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map, hands=args.hands)
+    smpl = retarget_motion(motion, model, joint_map_overrides=args.joint_map, hands=args.hands,
+                           **feet_options(args))
     stages.update(1)
     stages.close()
     return smpl, model

@@ -18,7 +18,13 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..cli import add_fps_argument, add_hands_argument, check_positive
+from ..cli import (
+    add_feet_arguments,
+    add_fps_argument,
+    add_hands_argument,
+    check_positive,
+    feet_options,
+)
 from ..controls import HELP_LINES, SPEEDS
 from ..errors import SmplmocapError
 
@@ -54,6 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="SMPL model .pkl/.npz, as in convert/render/export (same as the MODEL positional)")  # fmt: skip
     add_hands_argument(parser)
     add_fps_argument(parser)
+    add_feet_arguments(parser)
     parser.add_argument("--speed", type=_speed, default=1.0,
                         help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
     parser.add_argument("--no-loop", action="store_true", help="stop at the last frame")
@@ -96,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
         args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     model = _model(args.model, args.model_option)
     trial = load_trial(args.asf, args.amc, model, fps=args.fps,
-                       joint_map=getattr(args, "joint_map", None), hands=args.hands)  # fmt: skip
+                       joint_map=getattr(args, "joint_map", None), hands=args.hands,
+                       **feet_options(args))  # fmt: skip
     if trial.message:
         _status(f"smplmocap view: {trial.message}")
     # trial.notes (a stored motion on another body) were logged as warnings: on stderr already
