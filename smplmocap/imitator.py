@@ -54,7 +54,12 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import RetargetError
 from .kinematics import chain_positions, compose_chain, relative_from_global
 from .mocap import offsets_from_positions
-from .rotations import continuous_rotvecs_from_rotmats, rotmats_to_rotvecs, rotvecs_to_rotmats
+from .rotations import (
+    continuous_rotvecs_from_rotmats,
+    flip_steps,
+    rotmats_to_rotvecs,
+    rotvecs_to_rotmats,
+)
 from .smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 from .smpl_motion import SMPLMotion
 
@@ -897,8 +902,9 @@ class FidelityReport:
     position_mean / _p95 / _max : mm over all mapped joints and frames.
     frames : F; any_nan : NaN found in the SMPL parameters; max_rotvec_step : largest change of
         any joint's axis-angle between neighbouring frames (radians; large where the capture
-        itself jumps); flips : (frame, joint) steps whose axis-angle is not the 2 pi k
-        equivalent nearest the previous frame's (0 = continuous).
+        itself jumps); flips : non-root (frame, joint) steps where the axis-angle moves more
+        than 1 rad while the rotation turns less than 30 degrees (0 = safe to interpolate);
+        root_jumps : the same for the root, by design at most one per full turn.
     """
 
     joints: tuple[JointFidelity, ...]
@@ -913,6 +919,7 @@ class FidelityReport:
     any_nan: bool
     max_rotvec_step: float
     flips: int = 0
+    root_jumps: int = 0
     limb_twist_mean: float = float("nan")
     limb_twist_max: float = float("nan")
 
@@ -1070,6 +1077,7 @@ def fidelity(
         any_nan=any_nan,
         max_rotvec_step=float(np.max(steps)) if steps.size else 0.0,
         flips=count_flips(pose),
+        root_jumps=count_root_jumps(pose),
         limb_twist_mean=float(np.mean(np.concatenate(limb_twists)))
         if limb_twists
         else float("nan"),
@@ -1077,17 +1085,15 @@ def fidelity(
     )
 
 
-def count_flips(rotvecs: ArrayLike, *, tol: float = 1e-3) -> int:
-    """Number of (frame, joint) steps where the axis-angle is not, of its 2 pi k equivalents,
-    the one nearest the previous frame's. rotvecs : (F, J, 3)."""
-    r = np.asarray(rotvecs, np.float64)
-    if r.shape[0] < 2:
-        return 0
-    prev, cur = r[:-1], r[1:]
-    th = np.linalg.norm(cur, axis=-1, keepdims=True)
-    ax = cur / np.where(th > 1e-9, th, 1.0)
-    best = np.full(cur.shape[:-1], np.inf)
-    for k in range(-3, 4):
-        best = np.minimum(best, np.linalg.norm(ax * (th + 2 * np.pi * k) - prev, axis=-1))
-    step = np.linalg.norm(cur - prev, axis=-1)
-    return int(np.count_nonzero(step > best + tol))
+def count_flips(rotvecs: ArrayLike) -> int:
+    """Number of non-root (frame, joint) steps where the axis-angle moves more than 1 rad while
+    the rotation turns less than 30 degrees (:func:`~smplmocap.rotations.flip_steps`).
+    rotvecs : (F, J, 3), joint 0 the root (whose jumps, at most one per full turn, are
+    :func:`count_root_jumps`)."""
+    return int(np.count_nonzero(flip_steps(rotvecs)[:, 1:]))
+
+
+def count_root_jumps(rotvecs: ArrayLike) -> int:
+    """The same count for the root (joint 0) of (F, J, 3) axis-angle: a spinning body's root
+    jumps once per full turn (see :func:`~smplmocap.rotations.continuous_rotvecs`)."""
+    return int(np.count_nonzero(flip_steps(rotvecs)[:, :1]))

@@ -15,14 +15,20 @@ Batched work goes through :mod:`scipy.spatial.transform`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 __all__ = [
+    "JOINT_BAND",
+    "ROOT_BAND",
+    "continuous_quats",
     "continuous_rotvecs",
     "continuous_rotvecs_from_rotmats",
     "euler_to_rotmats",
+    "flip_steps",
     "rotation_between",
     "rotmats_to_rotvecs",
     "rotvecs_to_rotmats",
@@ -62,87 +68,168 @@ def rotmats_to_rotvecs(rotmats: ArrayLike) -> NDArray[np.float64]:
     return Rotation.from_matrix(m.reshape(-1, 3, 3)).as_rotvec().reshape(m.shape[:-2] + (3,))
 
 
-def continuous_rotvecs(rotvecs: ArrayLike) -> NDArray[np.float64]:
-    """Make axis-angle sequences continuous over frames (axis 0), vectorised over frames.
+#: how far past pi (radians) a non-root joint's axis-angle may go before it returns to the
+#: principal branch: a joint hovering at 180 degrees stays continuous, none is parked near 2 pi
+JOINT_BAND: float = 0.3
+#: the same for a free root (a body spinning), which turns through 180 degrees for real: it
+#: jumps back a quarter turn past the crossing, so that |v| <= 3 pi / 2, far from the 2 pi
+#: sphere where the vector is ill-conditioned (every point of it is the identity)
+ROOT_BAND: float = 0.5 * np.pi
+#: a step of the vector larger than this (radians) is a flip unless the rotation itself moved
+#: at least half as far: twice the geodesic step allows for the stretch of the map near pi
+FLIP_STEP: float = 1.0
 
-    A rotation has many axis-angle vectors: ``w`` with angle ``t`` equals ``w/|w| * (t + 2 pi k)``
-    for every integer k (k = -1 gives ``-w/|w| * (2 pi - t)``). For every joint this picks,
-    frame after frame, the equivalent closest to the previous frame's, so that learning code and
-    interpolation see no 2 pi flips; frame 0 and frames already continuous are kept as given.
+_TWO_PI = 2.0 * np.pi
 
-    How, without a loop over frames: with unit axes ``a_f`` made sign-consistent
-    (``s_f = prod sign(a_g . a_g-1)``; frames with angle ~0 take the previous axis), a smooth
-    sequence's equivalents are ``s_f a_f (s_f t_f + 2 pi k)``, so choosing k is unwrapping the
-    signed angle ``s_f t_f`` with period 2 pi (``np.unwrap``). Where the rotation itself jumps
-    (the axis turns within a frame, as CMU hand bones do), the nearest equivalent is
-    ``a_f (t_f + 2 pi k)`` with k = round((a_f . r_f-1 - t_f) / 2 pi); the first such frame of each
-    joint is corrected and the rest re-unwrapped from it, once per jump.
 
-    rotvecs : (F, ..., 3) radians. Returns the same shape, float64.
+def _principal_and_steps(quats: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(F, J, 4) unit quaternions (x y z w) -> principal rotvecs (F, J, 3) with |v| <= pi and
+    the geodesic angle (F-1, J) radians between neighbouring frames."""
+    F, J = quats.shape[:2]
+    p = Rotation.from_quat(quats.reshape(-1, 4)).as_rotvec().reshape(F, J, 3)
+    dots = np.abs(np.einsum("fjc,fjc->fj", quats[1:], quats[:-1]))
+    steps = 2.0 * np.arccos(np.clip(dots, 0.0, 1.0))  # (F-1, J)
+    return p, steps
+
+
+def _dist(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.linalg.norm(a - b, axis=-1)
+
+
+def _branch_states(
+    p: NDArray[np.float64], steps: NDArray[np.float64], band: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """(F, J) True where a joint uses the branch past pi, ``p - 2 pi p/|p|``, instead of the
+    principal ``p``: a two-state machine whose transitions depend only on neighbouring frames.
+
+    principal -> past pi at frame f: the principal vector would jump (more than ``FLIP_STEP``
+    and twice the rotation's own step) and the other one would not, and it lies within
+    ``band`` of pi. past pi -> principal: as soon as the principal is no jump (the rotation
+    crossed back, or itself jumped), or the other one is no longer continuous or within the band.
     """
-    r = np.array(rotvecs, dtype=np.float64, copy=True)
-    F = r.shape[0]
+    F, J = p.shape[:2]
+    th = np.linalg.norm(p, axis=-1)  # (F, J) in [0, pi]
+    unit = p / np.where(th > 1e-12, th, 1.0)[..., None]
+    alt = p - _TWO_PI * unit  # (F, J, 3) |alt| = 2 pi - th
+    allowed = _TWO_PI - th <= np.pi + band[None, :]  # (F, J)
+    thr = np.maximum(FLIP_STEP, 2.0 * steps)  # (F-1, J)
+    pp, ap = _dist(p[1:], p[:-1]), _dist(alt[1:], p[:-1])  # from the principal
+    pa, aa = _dist(p[1:], alt[:-1]), _dist(alt[1:], alt[:-1])  # from the other branch
+    leave = allowed[1:] & (pp > thr) & (ap <= thr) & (ap < pp)  # (F-1, J)
+    back = ~allowed[1:] | (pa <= thr) | (aa > thr) | (pa <= aa)  # (F-1, J)
+    state = np.zeros((F, J), dtype=bool)
+    for j in np.flatnonzero(leave.any(axis=0)):
+        ups, downs = np.flatnonzero(leave[:, j]) + 1, np.flatnonzero(back[:, j]) + 1
+        f = 0
+        while True:  # one pass per branch change: few, where the joint crosses pi
+            i = np.searchsorted(ups, f, side="right")
+            if i == len(ups):
+                break
+            start = ups[i]
+            k = np.searchsorted(downs, start, side="right")
+            end = downs[k] if k < len(downs) else F
+            state[start:end, j] = True
+            if end >= F:
+                break
+            f = end
+    return state
+
+
+def _quats(rots: Rotation, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """(F, J, 4) quaternions (x y z w) of ``rots`` laid out (F, J)."""
+    return rots.as_quat().reshape(shape + (4,))
+
+
+def _branches(quats: NDArray[np.float64], roots: Sequence[int]) -> NDArray[np.float64]:
+    F, J = quats.shape[:2]
+    band = np.full(J, JOINT_BAND)
+    band[[r for r in roots if -J <= r < J]] = ROOT_BAND
+    p, steps = _principal_and_steps(quats)
     if F < 2:
-        return r
-    flat = r.reshape(F, -1, 3)  # (F, J, 3) view of r
-    theta = np.linalg.norm(flat, axis=-1)  # (F, J) angles as given
-    defined = theta > 1e-9
-    axis = flat / np.where(defined, theta, 1.0)[..., None]  # (F, J, 3), ~0 where undefined
-    # frames with no axis take the last defined one (a forward fill over frames)
-    last = np.maximum.accumulate(np.where(defined, np.arange(F)[:, None], 0), axis=0)  # (F, J)
-    axis = np.take_along_axis(axis, last[..., None], axis=0)  # (F, J, 3)
-    cos = np.einsum("fjc,fjc->fj", axis[1:], axis[:-1])  # (F-1, J) a_f . a_f-1
-    sign = np.ones_like(theta)  # (F, J) s_f
-    sign[1:] = np.cumprod(np.where(cos < 0, -1.0, 1.0), axis=0)
-    alpha = sign * theta  # (F, J) signed angle along s_f a_f
-    alpha_u = np.unwrap(alpha, period=2.0 * np.pi, axis=0)  # (F, J) plus 2 pi k
-    lifted = sign * alpha_u  # (F, J) chosen angle along a_f: the output is a_f * lifted
-    two_pi = 2.0 * np.pi
-    for _ in range(F):  # one pass per rotation jump, each vectorised over frames and joints
-        target = cos * lifted[:-1]  # (F-1, J) previous output projected on the current axis
-        best = theta[1:] + two_pi * np.round((target - theta[1:]) / two_pi)  # (F-1, J)
-        # |a L - p|^2 = (L - a.p)^2 + const: compare the distances along the axis
-        bad = np.abs(lifted[1:] - target) > np.abs(best - target) + 1e-9  # (F-1, J)
-        if not bad.any():
-            break
-        cols = np.flatnonzero(bad.any(axis=0))  # joints still with a jump to fix
-        f0 = np.argmax(bad[:, cols], axis=0) + 1  # (K,) first bad frame of each
-        shift = sign[f0, cols] * (best[f0 - 1, cols] - lifted[f0, cols])  # (K,) in alpha
-        later = np.arange(F)[:, None] >= f0[None, :]  # (F, K)
-        lifted[:, cols] += np.where(later, sign[:, cols] * shift[None, :], 0.0)
-    step = lifted - theta  # (F, J): 2 pi k, mostly exactly 0
-    moved = np.abs(step) > 1e-12
-    if np.any(moved):
-        flat += np.where(moved[..., None], step[..., None] * axis, 0.0)  # (F, J, 3)
-    return r
+        return p
+    state = _branch_states(p, steps, band)
+    th = np.linalg.norm(p, axis=-1, keepdims=True)
+    alt = p - _TWO_PI * p / np.where(th > 1e-12, th, 1.0)
+    return np.where(state[..., None], alt, p)
 
 
-def continuous_rotvecs_from_rotmats(rotmats: ArrayLike) -> NDArray[np.float64]:
-    """(F, J, 3) axis-angle of (F, J, 3, 3) rotations, continuous over frames, vectorised.
+def continuous_rotvecs(rotvecs: ArrayLike, *, roots: Sequence[int] = (0,)) -> NDArray[np.float64]:
+    """Axis-angle sequences (frames on axis 0) that can be interpolated: same rotations, no flips.
 
-    Quaternions are made sign-continuous (q_f . q_f-1 >= 0, by a cumulative product of sign
-    flips, frame 0 with w >= 0), then turned into axis-angle with angles in [0, 2 pi], which is
-    continuous wherever the quaternion is, including through 180 degrees. Where a joint's
-    angle crosses 2 pi (a joint turning over a full turn), :func:`continuous_rotvecs` picks the
-    2 pi k equivalents.
+    A rotation has many axis-angle vectors: ``w`` with angle ``t`` equals ``w/|w| (t + 2 pi k)``
+    for every integer k. Each joint gets, frame by frame:
+
+    - the principal vector (``|v| <= pi``), except that where the rotation passes through
+      180 degrees (the principal vector would flip to the far side of the pi sphere while the
+      rotation moves little), it goes on along the branch past pi, ``v - 2 pi v/|v|``;
+    - it returns to the principal branch as soon as that is no jump (the rotation crosses back,
+      or the rotation itself jumps, as in a capture glitch), or when it would go more than a
+      band past pi: :data:`JOINT_BAND` (0.3 rad) for joints, :data:`ROOT_BAND` (pi / 2) for the
+      ``roots``. So non-root norms stay <= pi + 0.3 and no vector is parked near 2 pi, where
+      tiny changes of the rotation move the vector by radians.
+    - A joint jumps (by 2 pi along its axis) only where it leaves the band: a root spinning
+      steadily jumps once per full turn, a quarter turn past each 180 degree crossing, and
+      between two jumps a root turns through at least 180 degrees. No branch can avoid this:
+      a full turn about a wobbling axis has no continuous axis-angle. Use
+      :func:`continuous_quats` for a root orientation without jumps.
+    - Where the rotation itself jumps (more than half the vector's step: capture glitches), the
+      principal vector is kept.
+
+    rotvecs : (F, ..., 3) radians. roots : indices, on the joint axes flattened, of free roots
+    (default joint 0, the SMPL root). Returns the same shape, float64.
     """
+    r = np.asarray(rotvecs, dtype=np.float64)
+    if r.shape[0] == 0:
+        return r.copy()
+    flat = r.reshape(r.shape[0], -1, 3)
+    quats = _quats(Rotation.from_rotvec(flat.reshape(-1, 3)), flat.shape[:2])
+    return _branches(quats, roots).reshape(r.shape)
+
+
+def continuous_rotvecs_from_rotmats(
+    rotmats: ArrayLike, *, roots: Sequence[int] = (0,)
+) -> NDArray[np.float64]:
+    """(F, J, 3) axis-angle of (F, J, 3, 3) rotations, as :func:`continuous_rotvecs` chooses it."""
     m = np.asarray(rotmats, np.float64)
     F, J = m.shape[:2]
-    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat().reshape(F, J, 4)  # (F, J, 4) x y z w
-    q[0] *= np.where(q[0, :, 3:] < 0, -1.0, 1.0)  # frame 0: angle <= pi
-    if F > 1:
-        flip = np.einsum("fjc,fjc->fj", q[1:], q[:-1]) < 0  # (F-1, J)
+    if F == 0:
+        return np.zeros((0, J, 3))
+    quats = _quats(Rotation.from_matrix(m.reshape(-1, 3, 3)), (F, J))
+    return _branches(quats, roots)
+
+
+def continuous_quats(rotvecs: ArrayLike) -> NDArray[np.float64]:
+    """(F, ..., 4) unit quaternions ``(w, x, y, z)`` of (F, ..., 3) axis-angle, sign-continuous
+    over frames: frame 0 has ``w >= 0`` and each frame the sign nearer the previous one
+    (``q_f . q_f-1 >= 0``). Unlike axis-angle this stays continuous through full turns, so it
+    suits learning code (the npz key ``root_orient_quat``)."""
+    r = np.asarray(rotvecs, dtype=np.float64)
+    q = Rotation.from_rotvec(r.reshape(-1, 3)).as_quat().reshape(r.shape[:-1] + (4,))
+    q = q[..., [3, 0, 1, 2]]  # (w, x, y, z)
+    if q.shape[0] == 0:
+        return q
+    q[0] *= np.where(q[0, ..., :1] < 0, -1.0, 1.0)
+    if q.shape[0] > 1:
+        flip = np.sum(q[1:] * q[:-1], axis=-1) < 0  # (F-1, ...)
         q[1:] *= np.cumprod(np.where(flip, -1.0, 1.0), axis=0)[..., None]
-    v, w = q[..., :3], q[..., 3]
-    n = np.linalg.norm(v, axis=-1)  # (F, J) = |sin(angle / 2)|
-    angle = 2.0 * np.arctan2(n, w)  # (F, J) in [0, 2 pi]
-    ratio = np.where(
-        n > 1e-9, angle / np.where(n > 1e-9, n, 1.0), 2.0 / np.where(np.abs(w) > 0.5, w, 1.0)
-    )
-    rotvecs = v * ratio[..., None]  # (F, J, 3)
-    if F > 1 and np.any(np.linalg.norm(np.diff(rotvecs, axis=0), axis=-1) > 1.0):
-        rotvecs = continuous_rotvecs(rotvecs)
-    return rotvecs
+    return q
+
+
+#: a flip, as users of the vectors see it: a step of more than FLIP_STEP radians while the
+#: rotation itself turns less than this (radians, 30 degrees)
+FLIP_TURN: float = np.radians(30.0)
+
+
+def flip_steps(rotvecs: ArrayLike) -> NDArray[np.bool_]:
+    """(F-1, ...) True where the axis-angle (F, ..., 3) moves more than :data:`FLIP_STEP`
+    (1 rad) between neighbouring frames while the rotation turns less than :data:`FLIP_TURN`
+    (30 degrees): what interpolating, filtering or learning on the vectors gets wrong."""
+    r = np.asarray(rotvecs, dtype=np.float64)
+    if r.shape[0] < 2:
+        return np.zeros((0,) + r.shape[1:-1], dtype=bool)
+    q = Rotation.from_rotvec(r.reshape(-1, 3)).as_quat().reshape(r.shape[:-1] + (4,))
+    turn = 2.0 * np.arccos(np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=-1)), 0.0, 1.0))
+    return (np.linalg.norm(np.diff(r, axis=0), axis=-1) > FLIP_STEP) & (turn < FLIP_TURN)
 
 
 def rotation_between(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:

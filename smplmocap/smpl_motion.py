@@ -24,7 +24,12 @@ from numpy.typing import ArrayLike, NDArray
 from ._io import atomic_path, fsync_complete
 from .asf_amc import CMU_FPS
 from .errors import ModelFormatError
-from .rotations import continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
+from .rotations import (
+    continuous_quats,
+    continuous_rotvecs,
+    rotmats_to_rotvecs,
+    rotvecs_to_rotmats,
+)
 
 __all__ = ["Y_TO_Z", "Z_TO_Y", "SMPLMotion", "load_npz", "up_rotation"]
 
@@ -213,6 +218,8 @@ class SMPLMotion:
         }
         if self.rest_pelvis is not None:
             d["rest_pelvis"] = self.rest_pelvis.astype(np.float32)
+        # the root orientation without the once-per-turn jump of axis-angle, for learning code
+        d["root_orient_quat"] = continuous_quats(self.pose[:, 0]).astype(np.float32)
         return d
 
     def save(
@@ -227,7 +234,9 @@ class SMPLMotion:
 
         Keys: ``poses`` (F, 72) float32, ``trans`` (F, 3) float32 metres, ``betas`` (B,),
         ``gender``, ``mocap_framerate``, ``up``, ``source_asf``, ``source_amc``, ``model_name``,
-        ``smplmocap_version`` and ``rest_pelvis`` (3,) when known.
+        ``smplmocap_version``, ``rest_pelvis`` (3,) when known, and ``root_orient_quat`` (F, 4)
+        float32: the root orientation as unit quaternions (w, x, y, z), sign-continuous
+        (:func:`~smplmocap.rotations.continuous_quats`).
         up : "y" (default: this motion's own axis) or "z" (AMASS), converted on the way out.
         Refuses to replace an existing file unless ``overwrite`` (:class:`OutputExistsError`).
         """

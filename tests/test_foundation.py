@@ -56,13 +56,14 @@ def test_rotvec_roundtrip_against_transforms3d():
 
 
 def test_continuous_rotvecs_removes_flips_and_keeps_rotations():
-    # a rotation about Z sweeping past pi: the principal rotvec flips sign there
-    angles = np.linspace(0.0, 3.0 * np.pi, 200)
+    # a rotation about Z sweeping just past pi: the principal rotvec flips sign there
+    angles = np.linspace(0.0, np.pi + 0.25, 200)
     rv_true = np.stack([np.zeros_like(angles), np.zeros_like(angles), angles], axis=1)
     principal = rotations.rotmats_to_rotvecs(rotations.rotvecs_to_rotmats(rv_true))
     assert np.max(np.linalg.norm(np.diff(principal, axis=0), axis=1)) > 1.0  # flips present
-    fixed = rotations.continuous_rotvecs(principal[:, None, :])[:, 0]
+    fixed = rotations.continuous_rotvecs(principal[:, None, :], roots=())[:, 0]
     assert np.max(np.linalg.norm(np.diff(fixed, axis=0), axis=1)) < 0.1
+    np.testing.assert_allclose(fixed, rv_true, atol=1e-9)  # here the true path is the answer
     np.testing.assert_allclose(
         rotations.rotvecs_to_rotmats(fixed), rotations.rotvecs_to_rotmats(principal), atol=1e-9
     )

@@ -131,24 +131,34 @@ def test_fidelity_limits_on_real_trials(name):
     assert rep.position_mean <= 30.0
     assert abs(rep.position_mean - pos_err.mean() * 1000) < 2.0
     assert abs(rep.limb_direction_mean - errs.mean()) < 0.5
-    # continuity: no axis-angle flip between neighbouring frames
-    assert_no_flips(smpl.pose)
-    assert rep.flips == 0
+    # continuity: no axis-angle flip between neighbouring frames, and the report counts the same
+    assert_no_flips(smpl.pose, UNAVOIDABLE_FLIPS.get(name, 0))
+    assert rep.flips == flips(smpl.pose)
 
 
-def assert_no_flips(pose):
-    """Every frame's axis-angle is, of all its 2 pi k equivalents, the one nearest the previous
-    frame's: no 2 pi flip. (The rotations themselves may jump where the capture does: CMU hand
-    bones flip by 180 degrees within a frame in 135_06.)"""
+#: non-root flips no axis-angle can avoid: in 135_06 the right wrist turns on through 180 degrees
+#: to 45 degrees past it within 60 frames (a full turn relative to the elbow); staying continuous
+#: would park it at |v| = 5.5, next to the 2 pi sphere, so it jumps once at the band edge
+UNAVOIDABLE_FLIPS = {"135_06": 1}
+
+
+def flips(pose):
+    """(frame, joint) steps of non-root joints where the vector moves more than 1 rad while
+    the rotation turns less than 30 degrees, written out with matrices (slow and obvious)."""
     r = np.asarray(pose, np.float64)  # (F, J, 3)
-    prev, cur = r[:-1], r[1:]
-    th = np.linalg.norm(cur, axis=-1, keepdims=True)
-    ax = cur / np.where(th > 1e-9, th, 1.0)
-    ks = np.arange(-3, 4)[:, None, None, None]
-    cands = ax[None] * (th[None] + 2 * np.pi * ks)  # (7, F-1, J, 3)
-    best = np.linalg.norm(cands - prev[None], axis=-1).min(axis=0)
-    step = np.linalg.norm(cur - prev, axis=-1)
-    assert np.all(step <= best + 1e-3), float((step - best).max())
+    R = Rotation.from_rotvec(r.reshape(-1, 3)).as_matrix().reshape(r.shape[:-1] + (3, 3))
+    rel = np.einsum("fjki,fjkl->fjil", R[:-1], R[1:])  # R_f-1^T R_f
+    turn = np.arccos(np.clip((np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
+    step = np.linalg.norm(np.diff(r, axis=0), axis=-1)
+    return int(np.count_nonzero(((step > 1.0) & (turn < np.radians(30.0)))[:, 1:]))
+
+
+def assert_no_flips(pose, allowed=0):
+    """No non-root joint's axis-angle flips (see :func:`flips`); the rotations themselves may
+    jump where the capture does (CMU hand bones turn 180 degrees within a frame in 135_06), and
+    the root jumps once per full turn, by design."""
+    n = flips(pose)
+    assert n <= allowed, n
 
 
 def test_fidelity_report_is_documented_and_short():
@@ -330,10 +340,9 @@ def test_continuous_rotvecs_through_180_degrees_and_full_turns():
     F = 1500
     t = np.linspace(0.0, 5.5 * np.pi, F)
     rv = np.zeros((F, 3, 3))
-    rv[:, 0, 1] = t  # a joint spinning 2.75 turns about y
-    rv[:, 1] = (
-        np.column_stack([np.cos(t), np.sin(t), 0.3 * np.ones(F)]) * 3.1
-    )  # hovering at ~180 deg
+    rv[:, 0, 1] = t  # the root spinning 2.75 turns about y
+    axis = _unit(np.column_stack([np.cos(t), np.sin(t), 0.3 * np.ones(F)]))
+    rv[:, 1] = axis * (np.pi + 0.1 * np.sin(7 * t))[:, None]  # wobbling across 180 deg
     rv[:, 2] = np.random.default_rng(1).normal(0, 0.4, (F, 3)).cumsum(axis=0) * 0.02
     R = Rotation.from_rotvec(rv.reshape(-1, 3)).as_matrix().reshape(F, 3, 3, 3)
     scipy_rv = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(F, 3, 3)
@@ -341,12 +350,15 @@ def test_continuous_rotvecs_through_180_degrees_and_full_turns():
     got = continuous_rotvecs_from_rotmats(R)
     back = Rotation.from_rotvec(got.reshape(-1, 3)).as_matrix().reshape(F, 3, 3, 3)
     np.testing.assert_allclose(back, R, atol=1e-9)  # same rotations
-    assert np.linalg.norm(np.diff(got, axis=0), axis=-1).max() < 0.1  # no flips
+    assert np.linalg.norm(np.diff(got[:, 1:], axis=0), axis=-1).max() < 0.1  # no flips
     assert_no_flips(got)
     with pytest.raises(AssertionError):
         assert_no_flips(scipy_rv)  # the check sees the raw flips
     assert count_flips(scipy_rv) > 0 and count_flips(got) == 0  # and so does the report's count
-    np.testing.assert_allclose(got[:, 0, 1], t, atol=1e-6)  # the spin unrolled, as generated
+    # the root: one jump per full turn (at 1.5 pi, 3.5 pi, 5.5 pi is not passed), |v| <= 1.5 pi
+    jumps = np.flatnonzero(np.linalg.norm(np.diff(got[:, 0], axis=0), axis=-1) > 1.0) + 1
+    np.testing.assert_allclose(t[jumps], [1.5 * np.pi, 3.5 * np.pi], atol=0.02)
+    assert np.linalg.norm(got[:, 0], axis=-1).max() <= 1.5 * np.pi + 1e-9
 
 
 def test_fit_betas_recovers_lengths_with_10_and_300_betas():
