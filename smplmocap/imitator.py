@@ -905,6 +905,8 @@ class FidelityReport:
         itself jumps); flips : non-root (frame, joint) steps where the axis-angle moves more
         than 1 rad while the rotation turns less than 30 degrees (0 = safe to interpolate);
         root_jumps : the same for the root, by design at most one per full turn.
+    glitches : :class:`~smplmocap.glitches.Glitch` spans of source frames where a bone turns
+        faster than a body can (:func:`~smplmocap.glitches.find_glitches`), per bone.
     """
 
     joints: tuple[JointFidelity, ...]
@@ -920,6 +922,7 @@ class FidelityReport:
     max_rotvec_step: float
     flips: int = 0
     root_jumps: int = 0
+    glitches: tuple = ()
     limb_twist_mean: float = float("nan")
     limb_twist_max: float = float("nan")
 
@@ -945,7 +948,8 @@ class FidelityReport:
         return (
             f"FidelityReport({self.frames} frames, limb direction mean {self.limb_direction_mean:.2f} deg "
             f"p95 {self.limb_direction_p95:.2f} deg, position mean {self.position_mean:.1f} mm "
-            f"p95 {self.position_p95:.1f} mm, nan={self.any_nan}, flips={self.flips})"
+            f"p95 {self.position_p95:.1f} mm, nan={self.any_nan}, flips={self.flips}, "
+            f"glitches={len(self.glitches)})"
         )
 
 
@@ -982,6 +986,7 @@ def fidelity(
     joint_map : default the one recorded by the imitator, else CMU_JOINT_MAP.
     """
     from .asf_amc import forward_kinematics
+    from .glitches import find_glitches
 
     jm = dict(joint_map or smpl_motion.extra.get("joint_map") or CMU_JOINT_MAP)
     if smpl_motion.up != "y":
@@ -1078,6 +1083,7 @@ def fidelity(
         max_rotvec_step=float(np.max(steps)) if steps.size else 0.0,
         flips=count_flips(pose),
         root_jumps=count_root_jumps(pose),
+        glitches=find_glitches(skeleton, motion, fk=fk),
         limb_twist_mean=float(np.mean(np.concatenate(limb_twists)))
         if limb_twists
         else float("nan"),

@@ -3,7 +3,7 @@
 Single trial::
 
     smplmocap convert 07.asf 07_05.amc -o 07_05.npz [-m MODEL] [--fps HZ] [--up y|z]
-                      [--no-fit-shape] [--scale S] [--overwrite]
+                      [--no-fit-shape] [--scale S] [--despike] [--overwrite]
 
 Batch (CMU layout ``SS/SS.asf`` + ``SS/SS_TT.amc``, or any folder where one ASF sits beside its
 AMCs)::
@@ -68,6 +68,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scale_argument(parser)
     add_joint_map_argument(parser)
     add_capture_up_argument(parser)
+    parser.add_argument(
+        "--despike", action="store_true",
+        help="replace source frames where a bone turns faster than a body can (over 90 deg in "
+        "one 120 Hz frame) by the slerp between the clean frames around them, and report them",
+    )  # fmt: skip
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument(
         "--no-progress", dest="progress", action="store_false", help="no progress bar"
@@ -84,6 +89,7 @@ class ConvertOptions:
     overwrite: bool = False
     joint_map: str | None = None
     capture_up: str | None = None
+    despike: bool = False
 
 
 @dataclass(frozen=True)
@@ -103,6 +109,7 @@ class TrialResult:
     frames: int = 0
     seconds: float = 0.0
     error: str = ""
+    despiked: int = 0  # source frames replaced by --despike
 
 
 # --------------------------------------------------------------------------------------------
@@ -122,6 +129,11 @@ def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | Non
                   options: ConvertOptions = ConvertOptions()) -> int:  # fmt: skip
     """Convert one trial (ASF + AMC, or a BVH with ``amc`` None) to ``out`` (atomic); returns the
     number of frames. Raises on bad input."""
+    return _convert(asf, amc, out, options)[0]
+
+
+def _convert(asf, amc, out, options: ConvertOptions) -> tuple[int, tuple]:
+    """:func:`convert_trial`, also returning the glitches ``--despike`` repaired."""
     from .._io import check_can_write
     from ..pipeline import read_motion, retarget_motion
 
@@ -132,10 +144,19 @@ def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | Non
     model = _model(options.model)
     motion = read_motion(asf, amc, scale=options.scale, fps=options.fps,
                          capture_up=options.capture_up)  # fmt: skip
+    repaired: tuple = ()
+    if options.despike:
+        from ..glitches import despike, glitch_table
+
+        motion, repaired = despike(motion)
+        if repaired:
+            print(f"smplmocap convert: {amc or asf}: --despike replaced "
+                  f"{sum(g.frames for g in repaired)} frame(s) in {len(repaired)} glitch(es): "
+                  + "; ".join(glitch_table(repaired, motion.frame_numbers)), file=sys.stderr)  # fmt: skip
     smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
                            joint_map_overrides=options.joint_map)  # fmt: skip
     smpl.save(out_p, up=options.up, overwrite=options.overwrite)
-    return smpl.num_frames
+    return smpl.num_frames, repaired
 
 
 def _run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
@@ -147,8 +168,9 @@ def _run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
                 f"{trial.amc}: no ASF skeleton found beside it (expected {_subject(trial.amc)}.asf or a single .asf in that folder)"
             )
         bvh = trial.amc.suffix.lower() == ".bvh"
-        n = convert_trial(trial.asf, None if bvh else trial.amc, trial.out, options)
-        return TrialResult(str(trial.amc), True, n, time.perf_counter() - t0)
+        n, fixed = _convert(trial.asf, None if bvh else trial.amc, trial.out, options)
+        dt = time.perf_counter() - t0
+        return TrialResult(str(trial.amc), True, n, dt, despiked=sum(g.frames for g in fixed))
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:  # noqa: BLE001 - carry on past anything a bad trial does
@@ -383,7 +405,7 @@ def _options(args: argparse.Namespace) -> ConvertOptions:
     check_positive(args, "scale", "fps")
     return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
                           scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map,
-                          capture_up=args.capture_up)  # fmt: skip
+                          capture_up=args.capture_up, despike=args.despike)  # fmt: skip
 
 
 def _cores() -> int:
@@ -421,6 +443,10 @@ def run(args: argparse.Namespace) -> int:
         rate = len(results) / dt if dt > 0 else 0.0
         print(f"smplmocap convert: {len(ok)} converted, {skipped} skipped (exist), {len(bad)} failed "
               f"in {dt:.1f} s ({rate:.2f} trials/s)", file=sys.stderr)  # fmt: skip
+        if options.despike:
+            fixed = [r for r in ok if r.despiked]
+            print(f"smplmocap convert: --despike replaced {sum(r.despiked for r in fixed)} frame(s) "
+                  f"in {len(fixed)} trial(s)", file=sys.stderr)  # fmt: skip
         for r in sorted(bad, key=lambda r: r.amc):
             print(f"  FAILED {r.amc}: {r.error}", file=sys.stderr)
         return 1 if bad else 0
@@ -429,6 +455,7 @@ def run(args: argparse.Namespace) -> int:
     single_bvh = bool(args.asf) and not args.amc and is_bvh(args.asf)
     if not args.asf or not (args.amc or single_bvh):
         raise UsageError("need SUBJECT.asf MOTION.amc, or MOTION.bvh (or --batch IN_DIR)")
-    n = convert_trial(args.asf, args.amc, args.output, options)
-    print(f"smplmocap convert: wrote {args.output} ({n} frames, up={options.up})", file=sys.stderr)
+    n, fixed = _convert(args.asf, args.amc, args.output, options)
+    note = "" if not options.despike else f", {sum(g.frames for g in fixed)} frame(s) despiked"
+    print(f"smplmocap convert: wrote {args.output} ({n} frames, up={options.up}{note})", file=sys.stderr)
     return 0

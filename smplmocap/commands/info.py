@@ -80,6 +80,7 @@ def summarise(
             fps=motion.fps,
             duration_s=round(motion.duration(), 6),
         )
+        info["glitches"] = _glitches(motion)
     if joint_map is not None and joint_map is not False:
         from ..joint_map import auto_joint_map, load_joint_map_file
 
@@ -91,6 +92,32 @@ def summarise(
         }
         info["joint_map_table"] = m.table()
     return info
+
+
+def _glitches(motion) -> list[dict[str, Any]]:
+    """Source frames where a bone turns faster than a body can, as file frame numbers."""
+    from ..glitches import find_glitches
+
+    nums = motion.frame_numbers
+    return [
+        {"bone": g.bone, "first_frame": int(nums[g.first]), "last_frame": int(nums[g.last]),
+         "frames": g.frames, "peak_deg": round(g.peak, 1)}
+        for g in find_glitches(motion.skeleton, motion)
+    ]  # fmt: skip
+
+
+def _glitch_lines(glitches: list[dict[str, Any]], fps: float) -> list[str]:
+    from ..glitches import Glitch, glitch_table, limit_per_frame
+
+    limit = f"faster than {limit_per_frame(fps):.0f} deg per frame"
+    if limit_per_frame(fps) >= 180.0:
+        return [f"glitches      not detectable at {fps:g} fps (a bone may turn 180 deg per frame)"]
+    if not glitches:
+        return [f"glitches      none (no bone turns {limit})"]
+    gs = [Glitch(g["bone"], g["first_frame"], g["last_frame"], g["peak_deg"]) for g in glitches]
+    n = sum(g.frames for g in gs)
+    head = f"glitches      {len(gs)} span(s), {n} frame(s), bones turning {limit} (convert --despike repairs them):"
+    return [head] + [f"  {line}" for line in glitch_table(gs)]
 
 
 def _json_safe(value: Any) -> Any:
@@ -147,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
             ),
             f"duration      {info['duration_s']:.3f} s at {info['fps']:g} fps",
         ]
+        lines += _glitch_lines(info["glitches"], info["fps"])
     if "joint_map_table" in info:
         lines += ["", "joint map (SMPL joint <- bone)", info["joint_map_table"]]
     print("\n".join(lines))
