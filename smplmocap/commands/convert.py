@@ -32,11 +32,13 @@ from .._optional import optional
 from ..asf_amc import CMU_FPS
 from ..cli import (
     add_capture_up_argument,
+    add_feet_arguments,
     add_fps_argument,
     add_joint_map_argument,
     add_model_argument,
     add_scale_argument,
     check_positive,
+    feet_options,
 )
 from ..errors import RetargetError, UsageError
 
@@ -73,6 +75,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="replace source frames where a bone turns faster than a body can (over 90 deg in "
         "one 120 Hz frame) by the slerp between the clean frames around them, and report them",
     )  # fmt: skip
+    add_feet_arguments(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument(
         "--no-progress", dest="progress", action="store_false", help="no progress bar"
@@ -89,6 +92,8 @@ class ConvertOptions:
     overwrite: bool = False
     joint_map: str | None = None
     capture_up: str | None = None
+    ground: bool = True
+    fix_feet: bool = False
     despike: bool = False
 
 
@@ -154,7 +159,8 @@ def _convert(asf, amc, out, options: ConvertOptions) -> tuple[int, tuple]:
                   f"{sum(g.frames for g in repaired)} frame(s) in {len(repaired)} glitch(es): "
                   + "; ".join(glitch_table(repaired, motion.frame_numbers)), file=sys.stderr)  # fmt: skip
     smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
-                           joint_map_overrides=options.joint_map)  # fmt: skip
+                           joint_map_overrides=options.joint_map, ground=options.ground,
+                           fix_feet=options.fix_feet)  # fmt: skip
     smpl.save(out_p, up=options.up, overwrite=options.overwrite)
     return smpl.num_frames, repaired
 
@@ -405,7 +411,8 @@ def _options(args: argparse.Namespace) -> ConvertOptions:
     check_positive(args, "scale", "fps")
     return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
                           scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map,
-                          capture_up=args.capture_up, despike=args.despike)  # fmt: skip
+                          capture_up=args.capture_up, despike=args.despike,
+                          **feet_options(args))  # fmt: skip
 
 
 def _cores() -> int:
