@@ -41,6 +41,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "view": ("view", "play a trial in a window (default: the bundled sample)"),
     "render": ("render", "render a trial offscreen to MP4, GIF or PNG frames"),
     "export": ("export", "export a trial as .glb, .bvh or a mesh sequence"),
+    "fidelity": ("fidelity", "how closely the body follows the capture: text, or a picture (-o .png/.html)"),
 }
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
