@@ -1,6 +1,6 @@
 """Rotation conventions and batched conversions, shared by every module.
 
-Conventions (see ``DESIGN.md``):
+Conventions:
 
 - Column vectors: a rotation matrix ``R`` maps ``v`` to ``R @ v``.
 - Euler angles ``(a, b, c)`` with axis order ``"XYZ"`` mean: rotate about fixed X by ``a`` first,

@@ -103,12 +103,6 @@ def foot_heights(trial, rep) -> tuple[np.ndarray | None, np.ndarray | None]:
     return np.asarray(contacts.heights, np.float64), body - floor_height(contacts)
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(first, last) frames of each run of True."""
-    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1))
-
-
 def draw(trial, rep):
     """The report as a matplotlib ``Figure`` (no pyplot: no window, no global state)."""
     from .._optional import require
@@ -169,8 +163,8 @@ def _feet_panel(ax, trial, rep) -> None:
             c = colours[side]
             ax.plot(t, src[:, side] * 1000, color=c, lw=0.8, ls="--", label=f"{label} capture")
             ax.plot(t, body[:, side] * 1000, color=c, lw=1.4, label=f"{label} body")
-            for a, b in _runs(np.asarray(rep.contacts.contact[:, side])):
-                ax.axvspan(t[a], t[b] + 1 / trial.fps, color=c, alpha=0.13, lw=0)
+            for a, b in rep.contacts.runs(side):  # frames a .. b - 1
+                ax.axvspan(a / trial.fps, b / trial.fps, color=c, alpha=0.13, lw=0)
         ax.axhline(0.0, color="black", lw=0.6)
         ax.legend(loc="upper right", fontsize=8, ncol=4, framealpha=0.9)
     for a, b in _glitch_frames(rep):
