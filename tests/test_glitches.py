@@ -194,3 +194,22 @@ def test_shared_trials_real_and_inserted_glitches(name):
     assert find_glitches(fixed.skeleton, fixed) == ()
     q_true, q_fixed = _rel_quats(motion, "lhumerus"), _rel_quats(fixed, "lhumerus")
     assert _angle_deg(q_true[mid : mid + 2], q_fixed[mid : mid + 2]).max() < 10.0
+
+
+def test_a_bvh_capture_real_and_inserted_glitches(shared_data, tmp_path, capsys):
+    from smplmocap.pipeline import read_motion
+
+    path = shared_data / "bvh" / "cmu_cgspeed_example.bvh"
+    motion = read_motion(path, None)
+    real = find_glitches(motion.skeleton, motion)
+    assert [g.bone for g in real] == ["RThumb"]  # the right thumb flips for a fifth of a second
+    bad = with_glitches(motion, [("LeftForeArm", 100, 101, 150.0)])
+    assert ("LeftForeArm", 100, 101) in {(g.bone, g.first, g.last) for g in find_glitches(bad.skeleton, bad)}
+    fixed, repaired = despike(bad)
+    assert len(repaired) == 2 and find_glitches(fixed.skeleton, fixed) == ()
+    assert despike(motion)[0].bvh is motion.bvh  # what the reader attached is kept
+    q_true, q_fixed = _rel_quats(motion, "LeftForeArm"), _rel_quats(fixed, "LeftForeArm")
+    assert _angle_deg(q_true[100:102], q_fixed[100:102]).max() < 10.0
+    out = tmp_path / "cg.npz"
+    assert main(["convert", str(path), "-o", str(out), "--despike"]) == 0
+    assert "RThumb: " in capsys.readouterr().err
