@@ -9,6 +9,7 @@ Nothing physical turns that fast: the default limit is 90 degrees in one 120 Hz 
   to its parent (the root: in the world), from forward kinematics.
 - :func:`find_glitches`  :class:`Glitch` spans per bone: the frames between a too-fast turn away
   and the too-fast turn back (a lone too-fast turn marks its one frame).
+- :func:`by_bone` / :func:`glitch_table`  them grouped per bone, as lines of text.
 - :func:`despike`        the motion with every glitch span replaced by the slerp between the
   clean frames around it, in the file's own channels, and what was changed.
 
@@ -25,7 +26,16 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-__all__ = ["SPEED_LIMIT", "Glitch", "bone_turns", "despike", "find_glitches", "glitch_table"]
+__all__ = [
+    "SPEED_LIMIT",
+    "Glitch",
+    "bone_turns",
+    "by_bone",
+    "despike",
+    "find_glitches",
+    "glitch_table",
+    "limit_per_frame",
+]
 
 log = logging.getLogger(__name__)
 
@@ -114,16 +124,24 @@ def find_glitches(
     return tuple(found)
 
 
+def by_bone(glitches) -> dict[str, tuple[Glitch, ...]]:
+    """The glitches grouped per bone, in the order the bones first appear."""
+    out: dict[str, list[Glitch]] = {}
+    for g in glitches:
+        out.setdefault(g.bone, []).append(g)
+    return {bone: tuple(gs) for bone, gs in out.items()}
+
+
 def glitch_table(glitches, frame_numbers=None) -> list[str]:
     """One line per bone: ``lhand: frames 127-131 (174 deg), 660 (168 deg)``; frame numbers as
     in the file when ``frame_numbers`` ((F,) ints) is given, else 0-based indices."""
-    by_bone: dict[str, list[str]] = {}
-    for g in glitches:
+    def span(g: Glitch) -> str:
         a, b = (g.first, g.last) if frame_numbers is None else (
             int(frame_numbers[g.first]), int(frame_numbers[g.last]))  # fmt: skip
-        by_bone.setdefault(g.bone, []).append(f"{a}" if a == b else f"{a}-{b}")
-        by_bone[g.bone][-1] += f" ({g.peak:.0f} deg)"
-    return [f"{bone}: {', '.join(spans)}" for bone, spans in by_bone.items()]
+        return f"{a}" if a == b else f"{a}-{b}"
+
+    return [f"{bone}: {', '.join(f'{span(g)} ({g.peak:.0f} deg)' for g in gs)}"
+            for bone, gs in by_bone(glitches).items()]  # fmt: skip
 
 
 # -------------------------------------------------------------------------------- repair

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 import smplmocap
 from smplmocap.asf_amc import forward_kinematics, write_amc
 from smplmocap.cli import main
-from smplmocap.glitches import despike, find_glitches, limit_per_frame
+from smplmocap.glitches import by_bone, despike, find_glitches, limit_per_frame
 
 t3d_quat = require_module("transforms3d.quaternions", "pip install transforms3d (test extra)")
 
@@ -107,7 +107,10 @@ def test_fidelity_lists_the_glitches_per_bone():
     motion = walk()
     bad = with_glitches(motion, SPANS)
     rep = smplmocap.fidelity(bad.skeleton, bad, smplmocap.retarget(bad), smplmocap.SMPLModel.load())
-    assert {g.bone for g in rep.glitches} == {"lhand", "rfemur", "lradius"}
+    per_bone = by_bone(rep.glitches)
+    assert {b: [(g.first, g.last) for g in gs] for b, gs in per_bone.items()} == {
+        "lhand": [(200, 202)], "rfemur": [(300, 300)], "lradius": [(100, 100)]
+    }
     assert "glitches=3" in repr(rep)
     clean = smplmocap.fidelity(motion.skeleton, motion, smplmocap.retarget(motion),
                                smplmocap.SMPLModel.load())  # fmt: skip
