@@ -24,12 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from ._io import atomic_path, fsync_complete
 from .asf_amc import CMU_FPS
 from .errors import ModelFormatError
-from .rotations import (
-    continuous_quats,
-    continuous_rotvecs,
-    rotmats_to_rotvecs,
-    rotvecs_to_rotmats,
-)
+from .rotations import continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
 
 __all__ = ["Y_TO_Z", "Z_TO_Y", "SMPLMotion", "load_npz", "up_rotation"]
 
@@ -218,6 +213,8 @@ class SMPLMotion:
         }
         if self.rest_pelvis is not None:
             d["rest_pelvis"] = self.rest_pelvis.astype(np.float32)
+        from .rotations import continuous_quats
+
         # the root orientation without the once-per-turn jump of axis-angle, for learning code
         d["root_orient_quat"] = continuous_quats(self.pose[:, 0]).astype(np.float32)
         return d
