@@ -37,6 +37,7 @@ __all__ = [
     "foot_figures",
     "foot_vertex_indices",
     "ground_offset",
+    "posed_feet",
     "skeleton_foot_points",
 ]
 
@@ -256,7 +257,9 @@ def detect_contacts(
     2. The floor: the plane through the lowest foot point of every contact frame (least
        squares, robust; level when the contacts span less than :data:`FLAT_EXTENT`).
     3. Contact runs whose lowest point stays (median) more than ``lift_tol`` above that floor
-       are a foot held still in the air, not a contact: dropped, and the floor refitted.
+       are a foot held still in the air, not a contact: dropped, and the floor refitted (when
+       some runs lie that far below the plane, a held foot pulled it up: the runs above them
+       are dropped instead).
     Without any contact the floor is level at the lowest foot point's low level.
     """
     from scipy.ndimage import minimum_filter1d
@@ -282,18 +285,23 @@ def detect_contacts(
     if not contact.any():
         level = float(np.percentile(lows, LEVEL_PERCENTILE))
         return FootContacts(contact, level, lows - level, fps=float(fps), up=u)
-    for _ in range(2):
+    for attempt in range(5):
         floor, slope, centre = _fit_floor(lowest[contact], u)
         fc = FootContacts(contact, floor, lows, slope, centre, float(fps), u)
         heights = lows - fc.floor_at(lowest)  # (F, 2)
-        lifted = np.zeros_like(contact)
-        for i in range(2):
-            for a, b in fc.runs(i):
-                if np.median(heights[a:b, i]) > lift_tol:
-                    lifted[a:b, i] = True
-        if not lifted.any() or lifted.sum() == contact.sum():
+        if attempt == 4:
             break
-        contact = contact & ~lifted
+        runs = [(i, a, b, float(np.median(heights[a:b, i]))) for i in range(2) for a, b in fc.runs(i)]
+        if any(m < -lift_tol for *_, m in runs):
+            # runs well below the plane: a foot held still in the air pulled it up; the floor is
+            # the lowest level, so keep only the runs below it and fit again
+            drop = [(i, a, b) for i, a, b, m in runs if m >= -lift_tol]
+        else:
+            drop = [(i, a, b) for i, a, b, m in runs if m > lift_tol]
+        if not drop or len(drop) == len(runs):
+            break
+        for i, a, b in drop:
+            contact[a:b, i] = False
     return FootContacts(contact, floor, heights, slope, centre, float(fps), u)
 
 
@@ -441,11 +449,45 @@ def foot_vertex_indices(model, *, threshold: float = 0.5) -> tuple[NDArray[np.in
     return out[0], out[1]
 
 
+def posed_feet(
+    model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The posed body's feet: (left (F, Kl, 3), right (F, Kr, 3)) foot vertices
+    (:func:`foot_vertex_indices`), joints (F, J, 3) and joint world rotations (F, J, 3, 3),
+    metres, float64. pose : (F, J, 3) axis-angle; betas : (B,); trans : (F, 3) or None.
+
+    The forward pass composed from :mod:`smplmocap.lbs`'s functions (as :func:`lbs.lbs`
+    composes them) on the foot vertices only: a long trial needs no (F, N, 3) array, and the
+    whole-body skinning, most of a forward pass, is skipped.
+    """
+    from . import lbs
+    from ._parallel import single_threaded_blas
+
+    li, ri = foot_vertex_indices(model)
+    idx = np.concatenate([li, ri])
+    p = np.asarray(pose, np.float64)
+    F = p.shape[0]
+    # small products: BLAS threads only contend (several times slower on a busy machine)
+    with single_threaded_blas():
+        rotmats = lbs.batch_rodrigues(p.reshape(F, -1, 3))  # (F, J, 3, 3)
+        shaped = np.asarray(model.shaped_vertices(betas), np.float64)[idx]  # (K, 3)
+        rest = np.asarray(model.rest_joints(betas), np.float64)  # (J, 3)
+        posedirs = np.asarray(model.posedirs, np.float64)[idx]  # (K, 3, P)
+        v_posed = lbs.pose_blend(shaped, posedirs, lbs.pose_feature(rotmats))  # (F, K, 3)
+        glob, rel = lbs.rigid_chain(rotmats, rest, np.asarray(model.parents))
+        verts = lbs.skin(np.asarray(model.weights, np.float64)[idx], rel, v_posed)  # (F, K, 3)
+    joints = glob[..., :3, 3].copy()
+    if trans is not None:
+        t = np.broadcast_to(np.asarray(trans, np.float64), (F, 3))
+        verts += t[:, None]
+        joints += t[:, None]
+    return verts[:, : li.size], verts[:, li.size :], joints, glob[..., :3, :3]
+
+
 def body_foot_points(
     model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(left, right) posed foot vertices of ``model``, each (F, K, 3) metres (see
     :func:`foot_vertex_indices`); pose, betas, trans as :meth:`SMPLModel.forward` takes them."""
-    li, ri = foot_vertex_indices(model)
-    v = model.forward(pose, betas, trans).vertices  # (F, N, 3)
-    return np.asarray(v[:, li], np.float64), np.asarray(v[:, ri], np.float64)
+    left, right, _, _ = posed_feet(model, pose, betas, trans)
+    return left, right

@@ -27,23 +27,24 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .contacts import (
     FootContacts,
+    FootFigures,
     body_foot_points,
     detect_contacts,
     foot_figures,
-    foot_vertex_indices,
     ground_offset,
+    posed_feet,
     skeleton_foot_points,
 )
 from .rotations import rotmats_to_rotvecs
 
-__all__ = ["BLEND_S", "capture_contacts", "fix_feet", "foot_fidelity", "ground", "level", "place_feet", "two_bone_ik"]
+__all__ = ["BLEND_S", "TrialFeet", "capture_contacts", "fix_feet", "foot_fidelity", "ground", "level", "place_feet", "trial_feet", "two_bone_ik"]
 
 log = logging.getLogger(__name__)
 
@@ -89,14 +90,63 @@ def foot_fidelity(skeleton, positions: ArrayLike, fps: float, joint_map, model, 
     return contacts, src, foot_figures(bl, br, contacts.contact, floor=floor_height(contacts))
 
 
+@dataclass(frozen=True, repr=False)
+class TrialFeet:
+    """What the viewer shows about a trial's feet.
+
+    contacts : the capture's :class:`FootContacts`; source / body : :class:`FootFigures` of the
+    capture's foot bone ends (against its own floor) and of the body's lowest foot vertex
+    (against the floor it stands on; None without a body); centres : (F, 2, 3) float32 metres,
+    the middle of each foot (body foot vertices, else the capture's foot points), where a
+    contact mark goes.
+    """
+
+    contacts: FootContacts
+    source: FootFigures
+    body: FootFigures | None
+    centres: NDArray[np.float32]
+
+    def hud_line(self) -> str:
+        """One HUD line: the body's figures (else the capture's) and the share in contact."""
+        figs, who = (self.body, "body") if self.body is not None else (self.source, "capture")
+        if figs.contact_frames == 0:
+            return "feet: no foot contacts found"
+        return (f"feet ({who}, at contacts): sink {figs.penetration_mean:.0f}/{figs.penetration_p95:.0f} mm, "
+                f"float {figs.float_mean:.0f}/{figs.float_p95:.0f} mm (mean/p95), skate "
+                f"{figs.skate_mean:.1f} mm/frame (capture {self.source.skate_mean:.1f})")  # fmt: skip
+
+    def __repr__(self) -> str:
+        return f"TrialFeet({self.contacts!r})"
+
+
+def trial_feet(trial) -> TrialFeet | None:
+    """:class:`TrialFeet` of a :class:`smplmocap.pipeline.Trial` (its ``skeleton_positions``
+    and, if retargeted, its Y-up body), or None when the trial has no capture feet to measure."""
+    skeleton = getattr(trial, "skeleton", None)
+    positions = getattr(trial, "skeleton_positions", None)
+    if skeleton is None or positions is None:
+        return None
+    smpl = getattr(trial, "smpl", None)
+    joint_map = None if smpl is None else smpl.extra.get("joint_map")
+    try:
+        contacts = capture_contacts(skeleton, positions, float(trial.fps), joint_map)
+        left, right = skeleton_foot_points(skeleton, positions, joint_map)
+    except (KeyError, ValueError) as exc:
+        log.info("no foot contacts: %s", exc)
+        return None
+    source = foot_figures(left, right, contacts.contact, floor=contacts)
+    centres = np.stack([left.mean(axis=1), right.mean(axis=1)], axis=1)
+    body = None
+    if smpl is not None and smpl.up == "y" and smpl.num_frames == contacts.frames:
+        bl, br = body_foot_points(trial.model, smpl.pose, smpl.betas, smpl.trans)
+        body = foot_figures(bl, br, contacts.contact, floor=floor_height(contacts))
+        centres = np.stack([bl.mean(axis=1), br.mean(axis=1)], axis=1)
+    return TrialFeet(contacts, source, body, centres.astype(np.float32))
+
+
 def _posed(model, smpl):
-    return model.forward(smpl.pose, smpl.betas, smpl.trans)
-
-
-def _foot_lows(vertices: NDArray, feet: tuple[NDArray, NDArray]) -> NDArray[np.float64]:
-    """(F, 2) lowest foot vertex height (y) of each foot."""
-    v = np.asarray(vertices)
-    return np.stack([v[:, idx, 1].min(axis=1) for idx in feet], axis=1).astype(np.float64)
+    """(left, right, joints, rotations) of the posed body (see :func:`smplmocap.contacts.posed_feet`)."""
+    return posed_feet(model, smpl.pose, smpl.betas, smpl.trans)
 
 
 def _check(smpl, contacts: FootContacts) -> None:
@@ -113,10 +163,8 @@ def ground(smpl, model, contacts: FootContacts):
     Records the offset (metres) in ``extra["ground_offset"]``; no contacts: unchanged (offset 0).
     """
     _check(smpl, contacts)
-    out = _posed(model, smpl)
-    li, ri = foot_vertex_indices(model)
-    v = out.vertices
-    dy = ground_offset(v[:, li], v[:, ri], contacts.contact, floor=floor_height(contacts), up="y")
+    left, right, _, _ = _posed(model, smpl)
+    dy = ground_offset(left, right, contacts.contact, floor=floor_height(contacts), up="y")
     trans = np.asarray(smpl.trans, np.float64).copy()
     trans[:, 1] += dy
     extra = dict(smpl.extra, ground_offset=float(smpl.extra.get("ground_offset", 0.0)) + dy)
@@ -217,6 +265,21 @@ def _nearest_branch(rotvecs: NDArray[np.float64], ref: NDArray[np.float64]) -> N
     return best
 
 
+def _continue_branch(rotvecs: NDArray[np.float64], track: NDArray[np.float64], frames: NDArray[np.intp]) -> NDArray[np.float64]:
+    """(T, 3) new rotation vectors of ``frames`` (sorted) on the 2 pi k branch that continues
+    ``track`` (F, 3): each nearest the previous frame's new vector (the original's at a run's
+    first frame)."""
+    out = _nearest_branch(rotvecs, track[frames])
+    prev_f, prev = -2, None
+    for i, f in enumerate(frames):
+        if f == prev_f + 1 and prev is not None:
+            out[i] = _nearest_branch(out[i], prev)
+        elif f > 0:
+            out[i] = _nearest_branch(out[i], track[f - 1])
+        prev_f, prev = f, out[i]
+    return out
+
+
 def _pelvis_drop(hip: NDArray, target: NDArray, reach: NDArray) -> NDArray[np.float64]:
     """(F,) metres the hip must come down for a leg of length ``reach`` to reach ``target``
     (0 where it reaches): the smaller root of |target - hip + drop y|^2 = reach^2."""
@@ -238,13 +301,12 @@ def _spread(x: NDArray[np.float64], frames: int) -> NDArray[np.float64]:
     return out
 
 
-def _pin_pass(smpl, model, contacts: FootContacts, blend: int, feet, names):
+def _pin_pass(smpl, model, contacts: FootContacts, blend: int, names):
     """One IK pass: measure the skinned feet, move each leg so its contacts reach the floor (the
     pelvis coming down where a straight leg cannot reach)."""
-    out = _posed(model, smpl)
-    joints = np.asarray(out.joints, np.float64)  # (F, J, 3)
-    G = np.asarray(out.glob_transforms, np.float64)[..., :3, :3]  # (F, J, 3, 3)
-    lows = _foot_lows(out.vertices, feet) - floor_height(contacts)  # (F, 2) above the floor
+    left, right, joints, G = _posed(model, smpl)  # joints (F, J, 3), G (F, J, 3, 3)
+    lows = np.stack([left[..., 1].min(axis=1), right[..., 1].min(axis=1)], axis=1)
+    lows -= floor_height(contacts)  # (F, 2) above the floor
     F = joints.shape[0]
     pose = np.asarray(smpl.pose, np.float64).copy()
     trans = np.asarray(smpl.trans, np.float64).copy()
@@ -281,7 +343,7 @@ def _pin_pass(smpl, model, contacts: FootContacts, blend: int, feet, names):
             a: np.swapaxes(g_knee, -1, -2) @ G[f, a],  # the foot keeps its world rotation
         }
         for j, R in rel.items():
-            pose[f, j] = _nearest_branch(rotmats_to_rotvecs(R), pose[f, j])
+            pose[f, j] = _continue_branch(rotmats_to_rotvecs(R), pose[:, j], f)
     return replace(smpl, pose=pose.astype(np.float32), trans=trans.astype(np.float32)), worst
 
 
@@ -295,9 +357,8 @@ def fix_feet(smpl, model, contacts: FootContacts, *, blend_s: float = BLEND_S, p
         raise ValueError("feet: fix_feet needs a body with SMPL's hip, knee and ankle joints")
     smpl = ground(model=model, smpl=level(smpl, contacts), contacts=contacts)
     blend = round(blend_s * smpl.fps)
-    feet = foot_vertex_indices(model)
     for _ in range(passes):
-        smpl, worst = _pin_pass(smpl, model, contacts, blend, feet, names)
+        smpl, worst = _pin_pass(smpl, model, contacts, blend, names)
         if worst < 5e-4:  # within half a millimetre: another pass changes nothing visible
             break
     return replace(smpl, extra=dict(smpl.extra, fix_feet=True))
