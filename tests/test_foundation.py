@@ -289,6 +289,7 @@ def test_require_names_the_extra_to_install(monkeypatch):
     assert str(err.value) == "glTF export needs pygltflib: pip install 'smplmocap[export]'"
     assert isinstance(err.value, ImportError) and isinstance(err.value, SmplmocapError)
     monkeypatch.setitem(sys.modules, "OpenGL", None)
+    monkeypatch.setitem(sys.modules, "OpenGL.GL", None)  # even after another test imported it
     with pytest.raises(MissingDependencyError, match=r"PyOpenGL.*smplmocap\[viewer\]"):
         require("OpenGL.GL", "viewer", package="PyOpenGL")
     assert optional("pygltflib") is None
