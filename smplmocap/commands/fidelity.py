@@ -166,6 +166,13 @@ def _feet_panel(ax, trial, rep) -> None:
             for a, b in rep.contacts.runs(side):  # frames a .. b - 1
                 ax.axvspan(a / trial.fps, b / trial.fps, color=c, alpha=0.13, lw=0)
         ax.axhline(0.0, color="black", lw=0.6)
+        # a glitch can throw a foot a metre: scale to the bulk of the trial, glitches are marked
+        both = np.concatenate([src, body]).ravel() * 1000
+        both = both[np.isfinite(both)]
+        if both.size:
+            lo, hi = np.percentile(both, [0.5, 99.5])
+            pad = 0.15 * max(hi - lo, 1.0)
+            ax.set_ylim(min(lo - pad, -50.0), max(hi + pad, 100.0))
         ax.legend(loc="upper right", fontsize=8, ncol=4, framealpha=0.9)
     for a, b in _glitch_frames(rep):
         ax.axvspan(t[a], t[b] + 1 / trial.fps, color="red", alpha=0.35, lw=0)
