@@ -64,7 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def report_lines(trial, rep) -> list[str]:
     """The text report: summary figures, the per-joint table, the glitches per bone."""
-    from ..glitches import glitch_table
+    from ..glitches import glitch_table, limit_per_frame
 
     name = trial.amc_name or trial.asf_name or "?"
     lines = [
@@ -80,6 +80,8 @@ def report_lines(trial, rep) -> list[str]:
     if rep.glitches:
         lines.append(f"glitches      {len(rep.glitches)} span(s) (frames as in the file):")
         lines += [f"  {ln}" for ln in glitch_table(rep.glitches, trial.motion.frame_numbers)]
+    elif limit_per_frame(trial.fps) >= 180.0:
+        lines.append(f"glitches      not detectable at {trial.fps:g} fps")
     else:
         lines.append("glitches      none")
     return lines + ["", rep.table()]
