@@ -281,6 +281,10 @@ class SMPLMotion:
             d["rest_pelvis"] = m.rest_pelvis.astype(np.float32)
         if m.capture_fps is not None:
             d["capture_framerate"] = np.array(float(m.capture_fps))
+        # the root orientation without the once-per-turn jump of axis-angle, for learning code
+        from .rotations import continuous_quats
+
+        d["root_orient_quat"] = continuous_quats(m.pose[:, 0]).astype(np.float32)
         return d
 
     def save(
@@ -298,6 +302,8 @@ class SMPLMotion:
             are listed in :meth:`to_npz_dict`.
         up : "y" (default: this motion's own axis) or "z" (AMASS), converted on the way out
             (``model`` gives the pelvis rest joint when ``rest_pelvis`` is unknown).
+        Every layout also holds ``root_orient_quat`` (F, 4) float32: the root orientation as unit
+        quaternions (w, x, y, z), sign-continuous (:func:`~smplmocap.rotations.continuous_quats`).
         Refuses to replace an existing file unless ``overwrite`` (:class:`OutputExistsError`).
         """
         motion = self.to_up(up, model=model) if up is not None else self
