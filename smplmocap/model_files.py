@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import io
+import math
 import pickle
 import pickletools
 import struct
@@ -550,10 +551,18 @@ def _hands(d: dict[str, Any], src: str) -> dict[str, Any]:
 
 
 def _check_values(a: NDArray, key: str, src: str) -> None:
-    if not np.all(np.isfinite(a)):
+    """Refuse NaN, infinities and values past float32's range, in two reductions and no copy.
+
+    The smallest and largest value tell all three: NaN propagates through both, an infinity
+    is one of them. Integers of any width are finite and inside float32's range.
+    """
+    if a.size == 0 or a.dtype.kind != "f":
+        return
+    lo, hi = float(a.min()), float(a.max())
+    if not (math.isfinite(lo) and math.isfinite(hi)):
         raise ModelFormatError(f"{src}: {key!r} holds NaN or infinite values")
     # the model computes in float32 by default: a value past its range would become inf
-    peak = float(np.abs(a.astype(np.float64, copy=False)).max()) if a.size else 0.0
+    peak = max(-lo, hi)
     if peak > _FLOAT32_MAX:
         raise ModelFormatError(f"{src}: {key!r} holds values beyond float32's range "
                                f"({peak:.3g}), expected a body model in metres")  # fmt: skip

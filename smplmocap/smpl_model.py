@@ -22,6 +22,8 @@ replace the chain and skinning steps, and are tested against :func:`smplmocap.lb
 
 from __future__ import annotations
 
+import functools
+import math
 import os
 import pickle
 from collections.abc import Iterator
@@ -247,21 +249,10 @@ class SMPLModel:
             np.ascontiguousarray(c, dtype=np.float64) for c in hand_components)  # fmt: skip
         self.hand_mean = None if hand_mean is None else tuple(
             np.ascontiguousarray(np.reshape(m, -1), dtype=np.float64) for m in hand_mean)  # fmt: skip
-        # shape and expression blend shapes as one set of coefficients (betas, then expression):
-        # the expression moves the joints too, as in smplx
-        coeffdirs = self.shapedirs if self.expr_dirs is None else np.concatenate(
-            [self.shapedirs, self.expr_dirs], axis=2)  # fmt: skip
-        # derived, for speed: vertex-last layouts so that every big step is one GEMM or a
-        # contiguous elementwise pass
-        self._posedirs_t = np.ascontiguousarray(
-            self.posedirs.transpose(2, 1, 0).reshape(self._num_pose_features, 3 * n)
-        )  # (P, 3N) in (P, 3, N) order
-        self._posedirs_zero = not np.any(self._posedirs_t)
-        self._shapedirs_t = np.ascontiguousarray(coeffdirs.transpose(1, 0, 2))  # (3, N, B + E)
-        self._v_template_t = np.ascontiguousarray(self.v_template.T)  # (3, N)
-        self._weights_t = np.ascontiguousarray(self.weights.T)  # (J, N)
-        self._j_template = self.J_regressor @ self.v_template  # (J, 3)
-        self._joint_coeffdirs = np.einsum("kn,nib->kib", self.J_regressor, coeffdirs)  # (J, 3, B + E)
+        # what the retarget needs (rest joints and their shape directions) is built now; the
+        # vertex-last layouts of the forward pass on first use (see the cached properties below)
+        self._j_template, self._joint_coeffdirs = _regressed(
+            self.J_regressor, self.v_template, self.shapedirs, self.expr_dirs)  # (J, 3), (J, 3, B + E)
         self._joint_shapedirs = self._joint_coeffdirs[:, :, : self.num_betas]  # (J, 3, B)
         # constants of the single-frame path (pose_frame)
         self._chain_steps = _doubling_steps(self.parents)
@@ -269,25 +260,80 @@ class SMPLModel:
         self._unit_row = np.array([0.0, 0.0, 0.0, 1.0], dtype=self.dtype)
         self._eye34 = np.zeros((nj, 3, 4), dtype=self.dtype)  # [I | 0] per joint
         self._eye34[:, [0, 1, 2], [0, 1, 2]] = 1.0
-        # the Numba backend's sparse skinning weights (ELL: S slots per vertex, S = the most
-        # non-zero weights any vertex has; unused slots hold weight 0 and add exactly 0)
-        nonzero = self.weights != 0  # (N, J)
-        slots = max(1, int(nonzero.sum(axis=1).max()))
-        ell = np.argsort(~nonzero, axis=1, kind="stable")[:, :slots]  # non-zero joints first
-        self._ell_idx = np.ascontiguousarray(ell, dtype=np.uint8)  # (N, S), J <= 55 < 256
-        self._ell_val = np.ascontiguousarray(np.take_along_axis(self.weights, ell, axis=1))  # (N, S)
         self._zero = self.dtype.type(0)
         self._incidence: sp.csr_matrix | None = None
         self._shape_cache: tuple[bytes, NDArray, NDArray] | None = None
         self._aug_cache: tuple[NDArray, NDArray] | None = None
         self._blend_cache: NDArray | None = None
         for arr in (self.v_template, self.shapedirs, self.posedirs, self.J_regressor,
-                    self.weights, self.parents, self.faces, self._posedirs_t, self._shapedirs_t,
-                    self._v_template_t, self._weights_t, self._j_template, self._joint_coeffdirs,
-                    self._joint_shapedirs, self._ell_idx, self._ell_val,
+                    self.weights, self.parents, self.faces, self._j_template, self._joint_coeffdirs,
+                    self._joint_shapedirs,
                     *(() if self.expr_dirs is None else (self.expr_dirs,)),
                     *(self.hand_components or ()), *(self.hand_mean or ())):  # fmt: skip
             arr.setflags(write=False)
+
+    # ---- derived layouts of the forward pass, built on first use ------------------------------
+    # Vertex-last copies, so that every big step of the forward pass is one GEMM or a contiguous
+    # elementwise pass. Reading a model and retargeting onto it needs none of them; each is a
+    # copy of a large array (SMPL-X's posedirs alone: 61 MB). Two threads meeting an unbuilt one
+    # would both build the same read-only array; forward() builds them before its threads start.
+
+    @functools.cached_property
+    def _posedirs_t(self) -> NDArray:
+        """(P, 3N) pose blend shapes in (P, 3, N) order."""
+        p = self._num_pose_features
+        return _frozen(self.posedirs.transpose(2, 1, 0).reshape(p, 3 * self.num_vertices))
+
+    @functools.cached_property
+    def _posedirs_zero(self) -> bool:
+        return not np.any(self.posedirs)
+
+    @functools.cached_property
+    def _shapedirs_t(self) -> NDArray:
+        """(3, N, B + E) shape, then expression, blend shapes: one set of coefficients (the
+        expression moves the joints too, as in smplx)."""
+        out = np.empty((3, self.num_vertices, self.num_betas + self.num_expression), self.dtype)
+        out[:, :, : self.num_betas] = self.shapedirs.transpose(1, 0, 2)
+        if self.expr_dirs is not None:
+            out[:, :, self.num_betas :] = self.expr_dirs.transpose(1, 0, 2)
+        return _frozen(out)
+
+    @functools.cached_property
+    def _v_template_t(self) -> NDArray:
+        return _frozen(self.v_template.T)  # (3, N)
+
+    @functools.cached_property
+    def _weights_t(self) -> NDArray:
+        return _frozen(self.weights.T)  # (J, N)
+
+    @functools.cached_property
+    def _ell(self) -> tuple[NDArray, NDArray]:
+        """The Numba backend's sparse skinning weights, (N, S) joint indices and (N, S) weights
+        (ELL: S slots per vertex, S = the most non-zero weights any vertex has; unused slots
+        hold weight 0 and add exactly 0)."""
+        nonzero = self.weights != 0  # (N, J)
+        slots = max(1, int(nonzero.sum(axis=1).max()))
+        ell = np.argsort(~nonzero, axis=1, kind="stable")[:, :slots]  # non-zero joints first
+        # J <= 55 < 256
+        return _frozen(ell.astype(np.uint8)), _frozen(np.take_along_axis(self.weights, ell, axis=1))
+
+    @property
+    def _ell_idx(self) -> NDArray:
+        return self._ell[0]
+
+    @property
+    def _ell_val(self) -> NDArray:
+        return self._ell[1]
+
+    def _forward_layouts(self, compiled: bool) -> None:
+        """Build the layouts a forward pass reads (before any worker thread starts)."""
+        if not self._posedirs_zero:
+            self._posedirs_t  # noqa: B018 - built for its side effect
+        self._shapedirs_t, self._v_template_t  # noqa: B018
+        if compiled:
+            self._ell  # noqa: B018
+        else:
+            self._weights_t  # noqa: B018
 
     # ---- description -----------------------------------------------------------------------
 
@@ -729,6 +775,7 @@ class SMPLModel:
                                           skin_workers=skin_workers, coeffs=None if shared else b[s])  # fmt: skip
 
         kernels = kernels_for(f)  # the faster backend at this batch size, under "auto"
+        self._forward_layouts(kernels is not None)
         workers = default_workers()
         min_frames = _PIPELINE_MIN_FRAMES["numpy" if kernels is None else "numba"]
         if workers > 1 and f >= min_frames * workers:  # smaller: threaded GEMMs
@@ -1055,3 +1102,42 @@ def _doubling_steps(parents: NDArray) -> tuple[NDArray[np.intp], ...]:
 def _chunks(lo: int, hi: int, size: int) -> Iterator[slice]:
     for start in range(lo, hi, size):
         yield slice(start, min(start + size, hi))
+
+
+def _frozen(a: NDArray) -> NDArray:
+    """A read-only C-contiguous copy (or ``a`` itself when it already is one)."""
+    out = np.ascontiguousarray(a)
+    out.setflags(write=False)
+    return out
+
+
+#: regress over the vertices the regressor touches when they are fewer than this share of all:
+#: gathering their rows costs a copy, which pays only when it skips most of the product
+_SPARSE_SHARE = 0.5
+
+
+def _regressed(J_regressor: NDArray, v_template: NDArray, shapedirs: NDArray,
+               expr_dirs: NDArray | None) -> tuple[NDArray, NDArray]:  # fmt: skip
+    """Rest joints of the template (J, 3) and their shape (then expression) directions
+    (J, 3, B + E): the regressor applied to each, as GEMMs over the vertices it touches.
+
+    The official regressors weigh a few hundred vertices per joint, so most of the N columns
+    are zero and the (N, 3, B + E) blend shapes need not be read whole.
+    """
+    nj, n = J_regressor.shape
+    used = np.flatnonzero(np.any(J_regressor != 0, axis=0))  # (K,) vertices with weight
+    if used.size < _SPARSE_SHARE * n:
+        jr = J_regressor[:, used]  # (J, K)
+
+        def rows(a: NDArray) -> NDArray:  # (K, ...) -> (K, 3 or 3C)
+            return a[used].reshape(used.size, math.prod(a.shape[1:]))
+    else:
+        jr = J_regressor
+
+        def rows(a: NDArray) -> NDArray:  # (N, ...) -> (N, 3 or 3C)
+            return a.reshape(n, math.prod(a.shape[1:]))
+
+    parts = [shapedirs] if expr_dirs is None else [shapedirs, expr_dirs]
+    dirs = [(jr @ rows(a)).reshape(nj, 3, a.shape[2]) for a in parts]
+    coeffdirs = dirs[0] if len(dirs) == 1 else np.concatenate(dirs, axis=2)
+    return jr @ rows(v_template), np.ascontiguousarray(coeffdirs)
