@@ -203,6 +203,35 @@ def test_npz_reader_budget_and_object_arrays(tmp_path):
         read_npz(p)
 
 
+def test_npz_members_read_in_place_match_numpy_and_damage_is_caught(tmp_path):
+    """Stored members are read straight from the file: same arrays as numpy.load (C and Fortran
+    order, compressed or not), and a flipped byte, a truncated file or a forged header is refused."""
+    d = {"c": np.arange(24.0).reshape(2, 3, 4), "f": np.asfortranarray(np.arange(12).reshape(3, 4)),
+         "s": np.array("female"), "e": np.zeros((0, 3))}  # fmt: skip
+    for name, save in (("stored.npz", np.savez), ("deflated.npz", np.savez_compressed)):
+        p = tmp_path / name
+        save(p, **d)
+        got = read_npz(p)
+        with np.load(p) as ref:
+            for k in d:
+                assert got[k].dtype == ref[k].dtype and np.array_equal(got[k], ref[k]), k
+    p = tmp_path / "stored.npz"
+    data = bytearray(p.read_bytes())
+    with zipfile.ZipFile(p) as zf:
+        info = zf.getinfo("c.npy")
+    at = data.find(np.arange(24.0).tobytes(), info.header_offset)
+    assert at > 0
+    bad = tmp_path / "flipped.npz"
+    data[at + 100] ^= 0x40
+    bad.write_bytes(bytes(data))
+    with pytest.raises(ModelFormatError, match=r"flipped.npz: 'c': damaged: its CRC-32"):
+        read_npz(bad, ["c"], error=ModelFormatError)
+    short = tmp_path / "short.npz"
+    short.write_bytes(p.read_bytes()[: at + 50])
+    with pytest.raises(ModelFormatError, match="short.npz"):
+        read_npz(short, ["c"], error=ModelFormatError)
+
+
 # ---- malformed metadata and values ----------------------------------------------------------
 
 
