@@ -43,6 +43,13 @@ _REQUIRED_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights
 # --------------------------------------------------------------------------------------------
 
 
+def _text_keys(state: Any) -> Any:
+    """A state dict with Python 2 byte-string keys (read as bytes) keyed by text."""
+    if not isinstance(state, dict):
+        return state
+    return {(k.decode("latin1") if isinstance(k, bytes) else k): v for k, v in state.items()}
+
+
 class _ChumpyStandIn:
     """Receives the pickled state of a ``chumpy.ch.Ch``; the array is under ``'x'``.
 
@@ -56,7 +63,7 @@ class _ChumpyStandIn:
         self.state: Any = None
 
     def __setstate__(self, state: Any) -> None:
-        self.state = state
+        self.state = _text_keys(state)
 
 
 class _SparseStandIn:
@@ -68,7 +75,7 @@ class _SparseStandIn:
         self.state: Any = None
 
     def __setstate__(self, state: Any) -> None:
-        self.state = state
+        self.state = _text_keys(state)
 
 
 def _sparse_class(fmt: str) -> type:
@@ -264,17 +271,20 @@ def _prescan(data: bytes, source: str) -> None:
                                    f"body-model file (at byte {start})")  # fmt: skip
 
 
-def safe_load_pickle(data: bytes, *, source: str = "<bytes>") -> Any:
+def safe_load_pickle(data: bytes, *, source: str = "<bytes>", encoding: str = "latin1") -> Any:
     """Unpickle untrusted model data: NumPy arrays, chumpy ``Ch`` and scipy sparse stand-ins only.
 
-    Python 2 pickles are read with latin-1 strings. The opcode stream is checked first
+    encoding : how Python 2 strings are read, as in :func:`pickle.loads`: "latin1" (text) or
+    "bytes" (what :func:`read_model_dict` uses: an array's data is then taken as it is, not
+    decoded to text and encoded back; the stand-ins' state keys are text either way).
+    The opcode stream is checked first
     (:data:`MAX_PICKLE_DEPTH`, memo indices, no persistent ids or extension codes). Raises
     :class:`ModelFormatError` naming the refused class for anything outside the allow-list,
     before it can run.
     """
     try:
         _prescan(data, source)
-        return _SafeUnpickler(io.BytesIO(data), encoding="latin1").load()
+        return _SafeUnpickler(io.BytesIO(data), encoding=encoding).load()
     except _RefusedClass as exc:
         raise ModelFormatError(
             f"{source}: refused to load: the pickle asks for {exc.qualname}, which a body-model "
@@ -403,7 +413,7 @@ def read_model_dict(path: Path) -> dict[str, Any]:
             raise ModelFormatError(f"{path}: {path.stat().st_size:,} bytes, larger than any body "
                                    f"model ({MAX_MODEL_FILE_BYTES:,} bytes at most)")  # fmt: skip
         data = path.read_bytes()
-        raw = safe_load_pickle(data, source=str(path))
+        raw = safe_load_pickle(data, source=str(path), encoding="bytes")
     else:
         raise ModelFormatError(
             f"{path}: not a body-model file (expected an SMPL .pkl pickle or .npz archive)"
