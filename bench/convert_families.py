@@ -22,6 +22,7 @@ average, medians, ratios and how far the two outputs are apart.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import io
 import os
 import pickle
@@ -95,8 +96,9 @@ def peer_body(path: Path, num_betas: int):
     import smplx
     import torch
 
-    body = smplx.SMPLX(model_path=str(path), ext=path.suffix[1:], num_betas=num_betas, use_pca=False,
-                       flat_hand_mean=True, use_face_contour=False, dtype=torch.float64)  # fmt: skip
+    with contextlib.redirect_stdout(io.StringIO()):  # smplx prints a warning for 10 components
+        body = smplx.SMPLX(model_path=str(path), ext=path.suffix[1:], num_betas=num_betas, use_pca=False,
+                           flat_hand_mean=True, use_face_contour=False, dtype=torch.float64)  # fmt: skip
     jr = body.J_regressor.numpy()
     sd = body.shapedirs.numpy()  # (N, 3, B)
     return body, np.einsum("jn,nkb->jkb", jr, sd)
