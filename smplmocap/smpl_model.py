@@ -190,8 +190,8 @@ class SMPLModel:
     num_betas, num_expression, dtype
 
     Use :meth:`load` to build one. The arrays are read-only; the only state is memoisation
-    (the shaped template of the last betas, the face incidence matrix), replaced whole, never
-    edited in place. The seed design's stateful layer is :class:`StatefulSMPL`.
+    (the shaped template of the last betas, the face incidence matrix, the forward pass's
+    vertex-last layouts, built on first use), replaced whole, never edited in place. The seed design's stateful layer is :class:`StatefulSMPL`.
     """
 
     def __init__(

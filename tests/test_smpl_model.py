@@ -554,3 +554,29 @@ def test_auto_backend_runs_each_batch_size_on_the_chosen_backend():
         np.testing.assert_array_equal(model.forward(pose).vertices, forced[name])
     assert smpl_model.backend() == "numba"  # Numba is installed: "auto" uses it where it is faster
     assert "numba" in chosen
+
+
+def test_joints_from_a_regressor_touching_few_vertices_and_layouts_built_on_first_use():
+    """The rest joints are regressed over the vertices the regressor uses (SMPL-X, expression
+    included): the same as the regressor applied to the shaped vertices; the forward pass's
+    vertex-last copies exist only once a forward pass asked for them."""
+    from family_models import family_dict
+
+    from smplmocap.families import SMPLX
+
+    d = family_dict(SMPLX, n=400, shape_cols=12, seed=5)
+    jr = d["J_regressor"] * (RNG.random(400) < 0.1)  # most columns zero, as in the official files
+    jr[:, 0] += 1e-3
+    jr /= jr.sum(1, keepdims=True)
+    kt = d["kintree_table"].astype(np.int64)
+    kt[0, 0] = -1
+    model = SMPLModel(v_template=d["v_template"], shapedirs=d["shapedirs"][:, :, :8],
+                      expr_dirs=d["shapedirs"][:, :, 8:], posedirs=d["posedirs"], J_regressor=jr,
+                      weights=d["weights"], parents=kt[0], faces=d["f"], dtype=np.float64)  # fmt: skip
+    assert not {"_posedirs_t", "_shapedirs_t", "_weights_t", "_ell"} & set(vars(model))
+    b, e = RNG.normal(size=8), RNG.normal(size=4)
+    np.testing.assert_allclose(model.rest_joints(b, e), jr @ model.shaped_vertices(b, e), atol=1e-12)
+    np.testing.assert_allclose(model.rest_joints(), jr @ d["v_template"], atol=1e-12)
+    out = model.forward(np.zeros((1, 55, 3)), b, expression=e)
+    np.testing.assert_allclose(out.joints[0], jr @ model.shaped_vertices(b, e), atol=1e-9)
+    assert "_posedirs_t" in vars(model)
