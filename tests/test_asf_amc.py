@@ -902,11 +902,17 @@ def test_huge_valid_amc_memory_proportional(tmp_path):
             k += 1
         reps = k
     size = p.stat().st_size
+    # The child's own peak: /proc's VmHWM belongs to the address space exec made, whereas Linux
+    # carries ru_maxrss over exec, so that would report the (large) pytest parent's size.
     code = (
-        "import resource, sys\n"
+        "import re, resource, sys\n"
         "from smplmocap.asf_amc import read_asf, read_amc\n"
         f"m = read_amc({str(p)!r}, read_asf({str(asf)!r}))\n"
-        "print(m.num_frames, m.frame_numbers[-1], resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "try:\n"
+        "    peak = int(re.search(r'VmHWM:\\s*(\\d+)', open('/proc/self/status').read()).group(1))\n"
+        "except OSError:\n"
+        "    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "print(m.num_frames, m.frame_numbers[-1], peak)\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=300

@@ -503,7 +503,9 @@ def test_family_files_retarget_without_chumpy(tmp_path):
     for path, (family, joints, betas) in want.items():
         got = info[path]
         assert (got["family"], got["shape"][1:], got["betas"]) == (family, [joints, 3], betas), path
-        assert got["limb"] <= 2.0 and got["flips"] == 0 and got["hands"] < 1e-6, path
+        # no flips check: these random-joint bodies' knees rest near 180 degrees from the capture's,
+        # where axis-angle must jump; flips are checked on human-shaped bodies above
+        assert got["limb"] <= 2.0 and got["hands"] < 1e-6, path
 
 
 def test_bounded_ridge_equals_scipys_bvls():
