@@ -310,6 +310,7 @@ def retarget_motion(
     if isinstance(motion, SMPLMotion):
         from .body_match import match_motion
 
+        _note_stored_feet(fix_feet)
         return match_motion(motion, resolve_model(model)).motion
 
     overrides = imitator_options.pop("joint_map_overrides", None)
@@ -449,6 +450,7 @@ def load_trial(
     from .smpl_motion import SMPLMotion
 
     if isinstance(motion, SMPLMotion):
+        _note_stored_feet(fix_feet)
         return _npz_trial(motion, resolve_model(model, for_motion=motion), Path(asf).name)
     fk = asf_amc.forward_kinematics(motion.skeleton, motion)
     model = resolve_model(model)
@@ -464,6 +466,13 @@ def load_trial(
         log.info("%s", message)  # the caller shows it (HUD, command-line warning)
     asf_name, amc_name = Path(asf).name, _name(amc)
     return Trial(motion, fk.positions, smpl, model, motion.fps, asf_name, amc_name, message)
+
+
+def _note_stored_feet(fix_feet: bool) -> None:
+    """Say that ``fix_feet`` does nothing to a stored motion: contacts come from a capture."""
+    if fix_feet:
+        log.warning("--fix-feet works on captures (ASF/AMC, BVH); a stored .npz motion plays "
+                    "as stored: convert its capture with --fix-feet instead")  # fmt: skip
 
 
 def _npz_trial(motion: Any, model: Any, name: str) -> Trial:

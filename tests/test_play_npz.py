@@ -244,6 +244,17 @@ def test_more_betas_than_the_body_export_with_a_note(files, tmp_path, capsys, ca
     assert "Traceback" not in capsys.readouterr().err
 
 
+def test_fix_feet_on_a_stored_motion_says_it_does_nothing(files, tmp_path, caplog):
+    """Contacts come from a capture: a stored motion plays as stored, and --fix-feet says so."""
+    out = tmp_path / "o.bvh"
+    assert main(["export", str(files["smpl"]), "-m", str(files["SMPL"]), "-o", str(out)]) == 0
+    assert "--fix-feet" not in caplog.text
+    out.unlink()
+    assert main(["export", str(files["smpl"]), "-m", str(files["SMPL"]), "--fix-feet",
+                 "-o", str(out)]) == 0  # fmt: skip
+    assert "--fix-feet works on captures" in caplog.text and out.exists()
+
+
 def test_motions_built_in_memory_are_fitted_by_the_sequence(files):
     """A 52- or 55-joint SMPLMotion handed to MotionSequence with a model of another family is
     fitted, with notes (nothing is mis-posed silently)."""
