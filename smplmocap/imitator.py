@@ -1247,11 +1247,13 @@ class FidelityReport:
         """A plain-text table, one row per joint."""
         rows = [
             f"{'joint':<15}{'bone':<11}{'dir mean':>9}{'dir p95':>9}{'pos mean':>10}{'pos p95':>9}"
+            f"{'twist':>7}"
         ]
         for j in self.joints:
+            twist = "" if np.isnan(j.twist_mean) else f"{j.twist_mean:7.1f}"
             rows.append(
                 f"{j.joint:<15}{j.bone:<11}{j.direction_mean:9.2f}{j.direction_p95:9.2f}"
-                f"{j.position_mean:10.1f}{j.position_p95:9.1f}"
+                f"{j.position_mean:10.1f}{j.position_p95:9.1f}{twist}"
             )
         return "\n".join(rows)
 

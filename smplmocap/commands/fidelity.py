@@ -72,6 +72,9 @@ def report_lines(trial, rep) -> list[str]:
         (f"limb dirs     mean {rep.limb_direction_mean:.2f} deg, "
          f"p95 {rep.limb_direction_p95:.2f} deg, max {rep.limb_direction_max:.2f} deg"),
         f"positions     mean {rep.position_mean:.1f} mm, p95 {rep.position_p95:.1f} mm",
+        (f"limb twist    mean {rep.limb_twist_mean:.1f} deg, max {rep.limb_twist_max:.1f} deg "
+         "(SMPL's hinge against the captured limb's bending plane)"),
+        (f"pelvis facing mean {rep.pelvis_facing_mean:.1f} deg, max {rep.pelvis_facing_max:.1f} deg"),
         f"axis-angle    {rep.flips} flip(s) of joints, {rep.root_jumps} root jump(s) (one per full turn)",
     ]
     for label, fig in (("feet capture", rep.feet_source), ("feet body", rep.feet_body)):
