@@ -1245,10 +1245,8 @@ class FidelityReport:
 
     def table(self) -> str:
         """A plain-text table, one row per joint."""
-        rows = [
-            f"{'joint':<15}{'bone':<11}{'dir mean':>9}{'dir p95':>9}{'pos mean':>10}{'pos p95':>9}"
-            f"{'twist':>7}"
-        ]
+        head = f"{'joint':<15}{'bone':<11}{'dir mean':>9}{'dir p95':>9}{'pos mean':>10}{'pos p95':>9}"
+        rows = [head + f"{'twist':>7}"]
         for j in self.joints:
             twist = "" if np.isnan(j.twist_mean) else f"{j.twist_mean:7.1f}"
             rows.append(
