@@ -151,7 +151,7 @@ def _to_y_up(motion: SMPLMotion, model: Any) -> SMPLMotion:
 def match_motion(motion: SMPLMotion, model: Any, *, label: str | None = None) -> MatchedMotion:
     """``motion`` made playable on ``model`` (see the module notes); ``label`` (the file name)
     starts each note. Logs each note as a warning."""
-    label = label or motion.source_amc or "the motion"
+    label = label or motion.extra.get("path") or motion.source_amc or "the motion"
     pose, notes = _pose(motion, model, label)
     betas, more = _betas(motion, model, label)
     notes += more

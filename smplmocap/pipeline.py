@@ -246,7 +246,9 @@ def read_npz_motion(path: PathLike, *, fps: float | None = None) -> Any:
     from .smpl_motion import load_npz
 
     motion = load_npz(_check_file(path, "SMPL motion .npz"))
-    if motion.source_amc is None:  # names the file in what is shown (HUD, notes, glTF)
+    # the notes on what differs name the file the user gave, not the capture it was made from
+    motion = replace(motion, extra=dict(motion.extra, path=Path(path).name))
+    if motion.source_amc is None:  # names the file in what is shown (HUD, glTF)
         motion = replace(motion, source_amc=Path(path).name)
     return motion if fps is None else replace(motion, fps=float(fps))
 
