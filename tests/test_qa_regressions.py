@@ -17,3 +17,17 @@ def test_notes_on_a_stored_motion_name_the_npz_not_its_capture(tmp_path, caplog)
     notes = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert notes and all(n.startswith("stored.npz:") for n in notes), notes
     assert not any("07_05.amc" in n for n in notes), notes
+
+
+def test_info_of_an_npz_converted_from_a_bvh_names_the_bvh_once(tmp_path, capsys):
+    """A BVH is skeleton and motion in one file: `info` says `source walk.bvh`, not `walk.bvh + walk.bvh`."""
+    from smplmocap.export import export_bvh
+
+    smpl = smplmocap.retarget(smplmocap.load(sample_asf(), sample_amc()).crop(0, 20), SMPLModel.load())
+    bvh = export_bvh(smpl, SMPLModel.load(), tmp_path / "walk.bvh") or tmp_path / "walk.bvh"
+    out = tmp_path / "walk.npz"
+    assert main(["convert", str(bvh), "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["info", str(out)]) == 0
+    source = [line for line in capsys.readouterr().out.splitlines() if line.startswith("source")]
+    assert source == ["source        walk.bvh"], source

@@ -123,7 +123,8 @@ def summarise_npz(path: str, amc: str | None = None, *, fps: float | None = None
         "expression": 0 if m.expression is None else int(m.expression.shape[1]),
         "model_name": m.model_name,
         "source_asf": m.source_asf,
-        "source_amc": m.source_amc if m.source_amc != Path(path).name else None,
+        # a BVH is skeleton and motion in one: its name is stored as both
+        "source_amc": m.source_amc if m.source_amc not in (Path(path).name, m.source_asf) else None,
     }
     return info
 
