@@ -31,3 +31,16 @@ def test_info_of_an_npz_converted_from_a_bvh_names_the_bvh_once(tmp_path, capsys
     assert main(["info", str(out)]) == 0
     source = [line for line in capsys.readouterr().out.splitlines() if line.startswith("source")]
     assert source == ["source        walk.bvh"], source
+
+
+def test_export_to_an_unknown_suffix_is_refused_not_a_folder_of_obj(tmp_path, capsys):
+    """`export -o walk.glbb` (a typo) was a folder of 517 OBJ files; now one line, exit 1."""
+    out = tmp_path / "walk.glbb"
+    assert main(["export", str(sample_asf()), str(sample_amc()), "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert not out.exists()
+    assert err.count("\n") == 1 and "walk.glbb: cannot write .glbb" in err, err
+    folder = tmp_path / "walk.v2"  # a folder with a dot: say so with a trailing slash
+    assert main(["export", str(sample_asf()), str(sample_amc()), "--frames", "0:2",
+                 "-o", f"{folder}/"]) == 0  # fmt: skip
+    assert sorted(p.name for p in folder.iterdir()) == ["frame_0000.obj", "frame_0001.obj"]

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -96,9 +97,12 @@ def _infer_format(args: argparse.Namespace) -> str:
         return fmt
     if suffix in ("glb", "bvh", "npz"):
         return suffix
-    if suffix in ("gltf", "obj", "ply", "fbx"):
+    folder = out.endswith(("/", os.sep)) or Path(out).is_dir()
+    if suffix in ("gltf", "obj", "ply", "fbx") or (suffix and not folder):
+        # a mistyped suffix (walk.glbb) would otherwise become a folder of OBJ files
         raise ExportError(
-            f"{out}: cannot write .{suffix}; use OUT.glb, OUT.bvh, OUT.npz or a folder with --format obj|ply"
+            f"{out}: cannot write .{suffix}; use OUT.glb, OUT.bvh, OUT.npz or a folder OUT_DIR/ "
+            "(with --format obj|ply)"
         )
     return "obj"
 
