@@ -104,7 +104,9 @@ def bvh_text(
         raise ExportError(f"BVH units must be 'm' or 'cm', got {units!r}")
     scale = _UNITS[units]
     model = resolve_model(model)
-    sel, _ = prepare_motion(motion, model, frames)
+    sel, idx = prepare_motion(motion, model, frames)
+    # --frames 0:240:2 keeps every 2nd frame: the file's frames are 2 capture frames apart
+    step = abs(int(idx[1] - idx[0])) if idx.size > 1 else 1
     U = up_rotation(up)  # (3, 3)
     body = rest_body(model, sel.betas)
     parents = body.parents
@@ -153,7 +155,7 @@ def bvh_text(
         _close(lines, open_stack, ends, depth_of)
     lines.append("MOTION")
     lines.append(f"Frames: {nf}")
-    lines.append(f"Frame Time: {1.0 / float(sel.fps):.10f}")
+    lines.append(f"Frame Time: {step / float(sel.fps):.10f}")
     header = "\n".join(lines) + "\n"
     row = " ".join(["%.6f"] * values.shape[1]) + "\n"
     body_text = (row * nf) % tuple(values.ravel().tolist())

@@ -111,11 +111,13 @@ def test_header_states_order_units_and_frame_time(tiny):
     )
     assert sum(ln.strip() == "CHANNELS 3 Zrotation Xrotation Yrotation" for ln in lines) == 23
     assert "Frames: 5" in lines
-    assert "Frame Time: 0.0083333333" in lines
+    # every 2nd frame of a 120 Hz motion: the frames are 2/120 s apart, so the file plays in time
+    assert "Frame Time: 0.0166666667" in lines
     assert sum("End Site" in ln for ln in lines) == 5  # feet, head, hands
     bvh = read_bvh(text)
     assert bvh.values.shape == (5, 6 + 23 * 3)
-    assert bvh.fps == pytest.approx(120, rel=1e-8)
+    assert bvh.fps == pytest.approx(60, rel=1e-8)
+    assert "Frame Time: 0.0083333333" in bvh_text(motion, model, frames="3:12").splitlines()
 
 
 def test_frames_selection_round_trip(tiny):

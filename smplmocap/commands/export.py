@@ -208,6 +208,8 @@ def run(args: argparse.Namespace) -> int:
             smpl, model, out, format=fmt, frames=args.frames, up=args.up, overwrite=args.overwrite,
             progress=progress,
         )  # fmt: skip
-    n = ex.frame_indices(args.frames, smpl.num_frames).size
-    print(f"smplmocap export: wrote {path} ({n} frames @ {smpl.fps:g} Hz, {fmt})", file=sys.stderr)
+    idx = ex.frame_indices(args.frames, smpl.num_frames)
+    step = abs(int(idx[1] - idx[0])) if idx.size > 1 else 1  # --frames A:B:STEP
+    print(f"smplmocap export: wrote {path} ({idx.size} frames @ {smpl.fps / step:g} Hz, {fmt})",
+          file=sys.stderr)  # fmt: skip
     return 0
