@@ -44,3 +44,29 @@ def test_export_to_an_unknown_suffix_is_refused_not_a_folder_of_obj(tmp_path, ca
     assert main(["export", str(sample_asf()), str(sample_amc()), "--frames", "0:2",
                  "-o", f"{folder}/"]) == 0  # fmt: skip
     assert sorted(p.name for p in folder.iterdir()) == ["frame_0000.obj", "frame_0001.obj"]
+
+
+def test_view_render_export_take_the_capture_options_convert_takes(tmp_path, caplog):
+    """`--scale`, `--joint-map`, `--capture-up` work in every command that reads a capture
+    (view and render refused them as unrecognised arguments, export refused --scale)."""
+    from smplmocap.cli import build_parser
+
+    parser = build_parser()
+    for cmd in ("view", "render", "export", "convert", "fidelity"):
+        extra = ["-o", "x"] if cmd != "view" else []
+        args = parser.parse_args([cmd, "walk.bvh", *extra, "--scale", "0.01", "--joint-map", "m.json",
+                                  "--capture-up", "z"])  # fmt: skip
+        assert (args.scale, args.joint_map, args.capture_up) == (0.01, "m.json", "z"), cmd
+    # the options reach the reading and the retargeting
+    bad = tmp_path / "map.json"
+    bad.write_text('{"left_hip": "NoSuchBone"}')
+    assert main(["render", str(sample_asf()), str(sample_amc()), "--joint-map", str(bad), "--frames", "0:1",
+                 "--size", "64x48", "-o", str(tmp_path / "r") + "/", "--no-progress"]) == 0  # fmt: skip
+    assert "NoSuchBone" in caplog.text  # skeleton only, and why
+    outs = []
+    for scale in ("0.05", "0.06"):
+        out = tmp_path / f"s{scale}.bvh"
+        assert main(["export", str(sample_asf()), str(sample_amc()), "--frames", "0:1", "--scale", scale,
+                     "--no-ground", "-o", str(out)]) == 0  # fmt: skip
+        outs.append(out.read_text().splitlines()[-1])
+    assert outs[0] != outs[1]  # the root translation follows the length unit

@@ -29,6 +29,7 @@ from ..cli import (
     add_joint_map_argument,
     add_model_argument,
     add_out_fps_argument,
+    add_scale_argument,
     check_positive,
     feet_options,
 )
@@ -54,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="output format (default: from the -o suffix; a folder gets obj)",
     )  # fmt: skip
     add_fps_argument(parser)
+    add_scale_argument(parser)
     add_joint_map_argument(parser)
     add_capture_up_argument(parser)
     add_feet_arguments(parser)
@@ -122,7 +124,7 @@ def _motion(args: argparse.Namespace, progress: bool) -> tuple[Any, Any]:
     model = None if kind == "npz" else resolve_model(args.model)
     stages = _stage_bar(progress)
     stages.set_description("parse")
-    motion = read_motion(src, args.amc, fps=args.fps, capture_up=args.capture_up)
+    motion = read_motion(src, args.amc, scale=args.scale, fps=args.fps, capture_up=args.capture_up)
     stages.update(1)
     if model is None:  # a stored motion: the model read with as many betas as it has
         model = resolve_model(args.model, for_motion=motion)

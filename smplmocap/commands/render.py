@@ -28,10 +28,13 @@ from pathlib import Path
 from .._media import MIN_FPS
 from .._optional import optional, require
 from ..cli import (
+    add_capture_up_argument,
     add_feet_arguments,
     add_fps_argument,
     add_hands_argument,
+    add_joint_map_argument,
     add_out_fps_argument,
+    add_scale_argument,
     check_positive,
     feet_options,
 )
@@ -60,6 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
     add_out_fps_argument(parser, default=30.0)
     add_fps_argument(parser)
+    add_scale_argument(parser)
+    add_joint_map_argument(parser)
+    add_capture_up_argument(parser)
     add_feet_arguments(parser)
     parser.add_argument("--frames", default=None, metavar="START:STOP[:STEP]",
                         help="capture frames to render (0-based, end excluded); with STEP every "
@@ -112,8 +118,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.amc is None and input_kind(args.asf) == "asf":
         raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh or .npz file")
-    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps,
-                       joint_map=getattr(args, "joint_map", None), hands=args.hands,
+    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps, scale=args.scale,
+                       joint_map=args.joint_map, capture_up=args.capture_up, hands=args.hands,
                        **feet_options(args))  # fmt: skip
     seq = MotionSequence.from_trial(trial)
     skeleton = bool(args.skeleton)

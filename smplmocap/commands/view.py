@@ -19,9 +19,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..cli import (
+    add_capture_up_argument,
     add_feet_arguments,
     add_fps_argument,
     add_hands_argument,
+    add_joint_map_argument,
+    add_scale_argument,
     check_positive,
     feet_options,
 )
@@ -60,6 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="SMPL model .pkl/.npz, as in convert/render/export (same as the MODEL positional)")  # fmt: skip
     add_hands_argument(parser)
     add_fps_argument(parser)
+    add_scale_argument(parser)
+    add_joint_map_argument(parser)
+    add_capture_up_argument(parser)
     add_feet_arguments(parser)
     parser.add_argument("--speed", type=_speed, default=1.0,
                         help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
@@ -102,8 +108,8 @@ def run(args: argparse.Namespace) -> int:
     if one_file and args.amc is not None and args.model is None:
         args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     model = _model(args.model, args.model_option)
-    trial = load_trial(args.asf, args.amc, model, fps=args.fps,
-                       joint_map=getattr(args, "joint_map", None), hands=args.hands,
+    trial = load_trial(args.asf, args.amc, model, fps=args.fps, scale=args.scale,
+                       joint_map=args.joint_map, capture_up=args.capture_up, hands=args.hands,
                        **feet_options(args))  # fmt: skip
     if trial.message:
         _status(f"smplmocap view: {trial.message}")
