@@ -36,11 +36,11 @@ from .errors import SmplmocapError, UsageError
 
 #: subcommand name -> (module under smplmocap.commands, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "info": ("info", "summarise an ASF skeleton and, optionally, an AMC motion"),
-    "convert": ("convert", "retarget ASF/AMC to SMPL parameters (AMASS-style .npz)"),
+    "info": ("info", "summarise a skeleton and motion (ASF/AMC, BVH) or a stored SMPL .npz"),
+    "convert": ("convert", "retarget ASF/AMC or BVH to SMPL, SMPL+H or SMPL-X parameters (AMASS .npz)"),
     "view": ("view", "play a trial in a window (default: the bundled sample)"),
     "render": ("render", "render a trial offscreen to MP4, GIF or PNG frames"),
-    "export": ("export", "export a trial as .glb, .bvh or a mesh sequence"),
+    "export": ("export", "export a trial or a stored .npz as .glb, .bvh or a mesh sequence"),
     "fidelity": ("fidelity", "how closely the body follows the capture: text, or a picture (-o .png/.html)"),
 }
 
@@ -132,7 +132,7 @@ def add_model_argument(parser: argparse.ArgumentParser) -> None:
     """``-m/--model``: the body model file (default: the bundled stand-in body)."""
     parser.add_argument(
         "-m", "--model", default=None,
-        help="SMPL model file (.pkl/.npz); default: the bundled stand-in body",
+        help="body model file, SMPL, SMPL+H or SMPL-X (.pkl/.npz); default: the bundled stand-in body",
     )  # fmt: skip
 
 

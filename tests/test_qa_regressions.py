@@ -70,3 +70,15 @@ def test_view_render_export_take_the_capture_options_convert_takes(tmp_path, cap
                      "--no-ground", "-o", str(out)]) == 0  # fmt: skip
         outs.append(out.read_text().splitlines()[-1])
     assert outs[0] != outs[1]  # the root translation follows the length unit
+
+
+def test_help_names_the_inputs_and_bodies_the_commands_take():
+    """The command list said info and convert take ASF/AMC only, and -m an SMPL model."""
+    from smplmocap.cli import build_parser
+
+    parser = build_parser()
+    text = " ".join(parser.format_help().split())
+    assert "info summarise a skeleton and motion (ASF/AMC, BVH) or a stored SMPL .npz" in text
+    assert "convert retarget ASF/AMC or BVH to SMPL, SMPL+H or SMPL-X" in text
+    sub = parser._subparsers._group_actions[0].choices["convert"]
+    assert "SMPL, SMPL+H or SMPL-X" in " ".join(sub.format_help().split())
