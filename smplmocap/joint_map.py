@@ -485,6 +485,12 @@ def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:
             data = json.load(fh)
     except json.JSONDecodeError as exc:
         raise RetargetError(f"{path}: not valid JSON ({exc})") from None
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: joint map file not found (expected a JSON file)") from None
+    except IsADirectoryError:
+        raise IsADirectoryError(f"{path}: is a folder, expected the joint map JSON file") from None
+    except UnicodeDecodeError as exc:
+        raise RetargetError(f"{path}: not a UTF-8 text file ({exc.reason}), expected JSON") from None
     if not isinstance(data, dict) or not all(
         isinstance(k, str) and (v is None or isinstance(v, str)) for k, v in data.items()
     ):

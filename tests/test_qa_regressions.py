@@ -82,3 +82,17 @@ def test_help_names_the_inputs_and_bodies_the_commands_take():
     assert "convert retarget ASF/AMC or BVH to SMPL, SMPL+H or SMPL-X" in text
     sub = parser._subparsers._group_actions[0].choices["convert"]
     assert "SMPL, SMPL+H or SMPL-X" in " ".join(sub.format_help().split())
+
+
+def test_a_missing_joint_map_file_is_one_line_naming_it(tmp_path, capsys):
+    """`--joint-map nope.json` printed `[Errno 2] No such file or directory: 'nope.json'`."""
+    for path, what in ((tmp_path / "nope.json", "joint map file not found (expected a JSON file)"),
+                       (tmp_path, "is a folder, expected the joint map JSON file")):  # fmt: skip
+        assert main(["convert", str(sample_asf()), str(sample_amc()), "--joint-map", str(path),
+                     "-o", str(tmp_path / "o.npz")]) == 1  # fmt: skip
+        assert capsys.readouterr().err == f"smplmocap convert: error: {path}: {what}\n"
+    binary = tmp_path / "map.json"
+    binary.write_bytes(b"\xff\xfe\x00")
+    assert main(["info", str(sample_asf()), "--joint-map", str(binary)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"smplmocap info: error: {binary}: not a UTF-8") and err.count("\n") == 1
