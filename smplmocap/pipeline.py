@@ -148,7 +148,9 @@ def read_motion(
         if amc is not None:
             raise UsageError(f"{amc}: {asf} is an SMPL motion .npz already; give no AMC with it")
         return read_npz_motion(asf, fps=fps)
-    if amc is None and kind == "bvh":
+    if kind == "bvh":
+        if amc is not None and Path(asf).is_file():  # not read as an ASF ("expected a ':' ...")
+            raise UsageError(f"{amc}: {asf} is a BVH file, skeleton and motion in one; give no AMC with it")
         return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up)
     rate = CMU_FPS if fps is None else float(fps)
     if scale is None:

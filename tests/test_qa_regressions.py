@@ -96,3 +96,18 @@ def test_a_missing_joint_map_file_is_one_line_naming_it(tmp_path, capsys):
     assert main(["info", str(sample_asf()), "--joint-map", str(binary)]) == 1
     err = capsys.readouterr().err
     assert err.startswith(f"smplmocap info: error: {binary}: not a UTF-8") and err.count("\n") == 1
+
+
+def test_a_bvh_given_with_an_amc_says_the_bvh_holds_the_motion(tmp_path, capsys):
+    """`info walk.bvh 07_05.amc` read the BVH as an ASF: `walk.bvh:1: expected a ':' section keyword`."""
+    bvh = tmp_path / "walk.bvh"
+    smpl = smplmocap.retarget(smplmocap.load(sample_asf(), sample_amc()).crop(0, 5), SMPLModel.load())
+    from smplmocap.export import export_bvh
+
+    export_bvh(smpl, SMPLModel.load(), bvh)
+    for cmd in (["info"], ["convert", "-o", str(tmp_path / "o.npz")], ["export", "-o", str(tmp_path / "o.glb")]):
+        assert main([*cmd, str(bvh), str(sample_amc())]) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "walk.bvh is a BVH file, skeleton and motion in one; give no AMC" in err
+    assert main(["info", str(tmp_path / "nope.bvh"), str(sample_amc())]) == 1
+    assert "nope.bvh" in capsys.readouterr().err  # a missing file is still said to be missing
