@@ -111,3 +111,17 @@ def test_a_bvh_given_with_an_amc_says_the_bvh_holds_the_motion(tmp_path, capsys)
         assert err.count("\n") == 1 and "walk.bvh is a BVH file, skeleton and motion in one; give no AMC" in err
     assert main(["info", str(tmp_path / "nope.bvh"), str(sample_amc())]) == 1
     assert "nope.bvh" in capsys.readouterr().err  # a missing file is still said to be missing
+
+
+def test_info_of_a_resampled_npz_states_the_capture_rate(tmp_path, capsys):
+    """`convert --out-fps 30` keeps the capture's 120 Hz in the file; `info` now says so."""
+    out = tmp_path / "walk30.npz"
+    assert main(["convert", str(sample_asf()), str(sample_amc()), "--out-fps", "30", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "at 30 fps (resampled; captured at 120 fps)" in text, text
+    assert main(["info", str(out), "--json"]) == 0
+    import json
+
+    assert json.loads(capsys.readouterr().out)["capture_fps"] == 120.0

@@ -116,6 +116,7 @@ def summarise_npz(path: str, amc: str | None = None, *, fps: float | None = None
         "joints": m.num_joints,
         "frames": m.num_frames,
         "fps": m.fps,
+        "capture_fps": m.capture_fps,  # the rate it was captured at, when resampled (--out-fps)
         "duration_s": round(m.duration, 6),
         "betas": int(m.betas.size),
         "gender": m.gender,
@@ -135,7 +136,8 @@ def _npz_lines(info: dict[str, Any]) -> list[str]:
     lines = [
         f"motion        {info['npz']}  ({info['body']}, {info['joints']} joints{expr})",
         f"frames        {info['frames']}",
-        f"duration      {info['duration_s']:.3f} s at {info['fps']:g} fps",
+        f"duration      {info['duration_s']:.3f} s at {info['fps']:g} fps"
+        + (f" (resampled; captured at {info['capture_fps']:g} fps)" if info["capture_fps"] else ""),
         f"shape         {info['betas']} betas, gender {info['gender']}",
         f"up axis       {info['up']}",
     ]
