@@ -125,3 +125,11 @@ def test_info_of_a_resampled_npz_states_the_capture_rate(tmp_path, capsys):
     import json
 
     assert json.loads(capsys.readouterr().out)["capture_fps"] == 120.0
+
+
+def test_render_states_what_it_wrote_as_the_other_commands_do(tmp_path, capsys):
+    """Every command's status line starts `smplmocap COMMAND:`; render's was a bare `wrote ...`."""
+    out = tmp_path / "f"
+    assert main(["render", str(sample_asf()), str(sample_amc()), "--frames", "0:1", "--size", "64x48",
+                 "--no-progress", "-o", f"{out}/"]) == 0  # fmt: skip
+    assert capsys.readouterr().err.splitlines()[-1].startswith(f"smplmocap render: wrote {out}")

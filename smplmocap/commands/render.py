@@ -152,5 +152,5 @@ def run(args: argparse.Namespace) -> int:
         finally:
             if bar is not None:
                 bar.close()  # ends the bar's line, so that an error starts on its own
-    print(f"wrote {out} ({idx.size} frames, {w}x{h}, {out_fps:g} fps)", file=sys.stderr)
+    print(f"smplmocap render: wrote {out} ({idx.size} frames, {w}x{h}, {out_fps:g} fps)", file=sys.stderr)
     return 0
