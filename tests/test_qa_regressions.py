@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from conftest import require_module
+
 import smplmocap
 from smplmocap.cli import main
 from smplmocap.samples import sample_amc, sample_asf
@@ -133,3 +135,14 @@ def test_render_states_what_it_wrote_as_the_other_commands_do(tmp_path, capsys):
     assert main(["render", str(sample_asf()), str(sample_amc()), "--frames", "0:1", "--size", "64x48",
                  "--no-progress", "-o", f"{out}/"]) == 0  # fmt: skip
     assert capsys.readouterr().err.splitlines()[-1].startswith(f"smplmocap render: wrote {out}")
+
+
+def test_view_screenshot_never_replaces_a_file_without_overwrite(tmp_path, capsys):
+    """`view --screenshot shot.png` replaced an existing shot.png silently."""
+    require_module("pygame", "the viewer needs it")
+    shot = tmp_path / "shot.png"
+    shot.write_bytes(b"mine")
+    assert main(["view", str(sample_asf()), str(sample_amc()), "--screenshot", str(shot)]) == 1
+    err = capsys.readouterr().err
+    assert err == f"smplmocap view: error: {shot}: already exists (pass overwrite=True / --overwrite to replace it)\n"
+    assert shot.read_bytes() == b"mine"

@@ -76,6 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skeleton", action="store_true", help="start with the ASF skeleton shown")
     parser.add_argument("--follow", action="store_true", help="start with the follow camera")
     parser.add_argument("--screenshot", metavar="PNG", help="save one screenshot and exit")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing --screenshot file")
     parser.add_argument("--max-frames", type=int, default=None, help=argparse.SUPPRESS)
 
 
@@ -100,6 +101,10 @@ def run(args: argparse.Namespace) -> int:
     check_positive(args, "fps")
 
     require_pygame()  # say what to install before spending time loading the trial
+    if args.screenshot:  # refused before the window opens, as every command refuses an output
+        from .._io import check_can_write
+
+        check_can_write(args.screenshot, overwrite=args.overwrite)
     if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
         raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
     from ..pipeline import input_kind
@@ -124,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     if args.screenshot:
         try:
             viewer.tick(0.0)
-            path = viewer.screenshot(args.screenshot, overwrite=True)
+            path = viewer.screenshot(args.screenshot, overwrite=args.overwrite)
             _status(f"screenshot saved: {path}")
         finally:
             viewer.close()
