@@ -229,9 +229,10 @@ def read_bvh_motion(
     lo, hi = bvh.HUMAN_HEIGHT_RANGE
     if not lo <= height <= hi:
         log.warning(
-            "%s: rest height is %.3f m at %.5g m per unit, outside the human range %.1f-%.1f m; "
-            "pass --scale (metres per file unit) if the length unit is not %s",
-            path, height, scale, lo, hi, unit,
+            "%s: rest height is %.3f m at %.5g m per unit, outside the human range %.1f-%.1f m; %s",
+            path, height, scale, lo, hi,
+            "check the --scale given (metres per file unit)" if unit == "given"
+            else f"pass --scale (metres per file unit) if the length unit is not {unit}",
         )  # fmt: skip
     _, motion = data.to_acclaim(float(scale))
     motion = motion.with_fps(fps)

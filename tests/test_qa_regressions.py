@@ -146,3 +146,15 @@ def test_view_screenshot_never_replaces_a_file_without_overwrite(tmp_path, capsy
     err = capsys.readouterr().err
     assert err == f"smplmocap view: error: {shot}: already exists (pass overwrite=True / --overwrite to replace it)\n"
     assert shot.read_bytes() == b"mine"
+
+
+def test_a_bvh_height_warning_with_scale_given_says_check_it(tmp_path, caplog):
+    """With `--scale` given, the warning said `pass --scale ... if the length unit is not given`."""
+    from smplmocap.export import export_bvh
+
+    smpl = smplmocap.retarget(smplmocap.load(sample_asf(), sample_amc()).crop(0, 5), SMPLModel.load())
+    bvh = tmp_path / "walk.bvh"
+    export_bvh(smpl, SMPLModel.load(), bvh, units="cm")
+    assert main(["info", str(bvh), "--scale", "0.05"]) == 0
+    assert "outside the human range 1.0-2.3 m; check the --scale given (metres per file unit)" in caplog.text
+    assert "not given" not in caplog.text
