@@ -444,6 +444,8 @@ def _guess_gender(path: Path | None, d: dict[str, Any]) -> str:
                     ("neutral", ("neutral", "_n_", "_n."))):  # fmt: skip
         if any(t in name for t in tags):
             return g
+    if path is not None and path.parent.name.lower() in ("female", "male", "neutral"):
+        return path.parent.name.lower()  # AMASS's smplh/{female,male,neutral}/model.npz
     return "unknown"
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from conftest import require_module
 
 import smplmocap
@@ -158,3 +159,22 @@ def test_a_bvh_height_warning_with_scale_given_says_check_it(tmp_path, caplog):
     assert main(["info", str(bvh), "--scale", "0.05"]) == 0
     assert "outside the human range 1.0-2.3 m; check the --scale given (metres per file unit)" in caplog.text
     assert "not given" not in caplog.text
+
+
+def test_a_model_in_amass_gender_folders_takes_the_folder_gender(tmp_path):
+    """AMASS ships SMPL+H as smplh/{female,male,neutral}/model.npz; without a `gender` key in the
+    file the gender was "unknown", and `convert` wrote gender "unknown" into the AMASS file."""
+    from family_models import write_smplh_amass_npz
+
+    for g in ("female", "male", "neutral"):
+        p = tmp_path / "smplh" / g / "model.npz"
+        p.parent.mkdir(parents=True)
+        write_smplh_amass_npz(p, n=60)
+        d = dict(np.load(p))
+        del d["gender"]
+        np.savez(p, **d)
+        assert SMPLModel.load(p).gender == g
+    other = tmp_path / "body" / "model.npz"
+    other.parent.mkdir()
+    np.savez(other, **d)
+    assert SMPLModel.load(other).gender == "unknown"  # nothing tells: not guessed
