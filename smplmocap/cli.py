@@ -45,6 +45,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a reader that left early
 
 
 def number(text: str) -> float:
@@ -211,6 +212,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("smplmocap: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError as exc:
+        if not _stdout_gone():  # a pipe of our own (an encoder) broke: say so
+            print(f"smplmocap {args.command}: error: {exc}", file=sys.stderr)
+            return EXIT_ERROR
+        return EXIT_BROKEN_PIPE  # `smplmocap info ... | head`: the reader has what it wanted
     except Terminated as exc:  # SIGTERM / SIGHUP, after every clean-up ran
         print(f"smplmocap {args.command}: {exc}", file=sys.stderr)
         return int(exc.code or EXIT_TERMINATED)
@@ -226,6 +232,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"smplmocap {args.command}: error: the numbers overflowed or did not converge "
               f"({type(exc).__name__}: {exc}); are the input's values out of range?", file=sys.stderr)  # fmt: skip
         return EXIT_ERROR
+
+
+def _stdout_gone() -> bool:
+    """True when stdout is a pipe whose reader has left (the pipe reports an error); stdout then
+    points at /dev/null, so that Python's flush at exit does not raise a second time."""
+    import os
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        gone = any(ev & select.POLLERR for _, ev in poller.poll(0))
+        if gone:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), fd)
+        return gone
+    except (OSError, ValueError, AttributeError):  # no descriptor (captured), or no poll here
+        return False
 
 
 def _linalg_error() -> type[Exception]:

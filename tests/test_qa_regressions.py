@@ -178,3 +178,22 @@ def test_a_model_in_amass_gender_folders_takes_the_folder_gender(tmp_path):
     other.parent.mkdir()
     np.savez(other, **d)
     assert SMPLModel.load(other).gender == "unknown"  # nothing tells: not guessed
+
+
+def test_info_into_a_pipe_closed_early_is_no_traceback(tmp_path):
+    """`smplmocap info ... | head -1` ended in a BrokenPipeError traceback."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    code = "import sys; from smplmocap.cli import main; sys.exit(main(sys.argv[1:]))"
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader has left before anything is written, as `head -1` leaves
+    try:
+        r = subprocess.run([sys.executable, "-c", code, "info", str(sample_asf()), str(sample_amc())],
+                           stdout=write_end, stderr=subprocess.PIPE, env=env, timeout=120, check=False)  # fmt: skip
+    finally:
+        os.close(write_end)
+    assert r.returncode == 141 and r.stderr == b"", r.stderr.decode()
