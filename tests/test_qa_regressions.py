@@ -197,3 +197,13 @@ def test_info_into_a_pipe_closed_early_is_no_traceback(tmp_path):
     finally:
         os.close(write_end)
     assert r.returncode == 141 and r.stderr == b"", r.stderr.decode()
+
+
+def test_convert_of_a_stored_npz_says_it_is_converted_already(tmp_path, capsys):
+    """`convert walk.npz -o x.npz` said `need SUBJECT.asf MOTION.amc, or MOTION.bvh`."""
+    smpl = smplmocap.retarget(smplmocap.load(sample_asf(), sample_amc()).crop(0, 5), SMPLModel.load())
+    p = tmp_path / "walk.npz"
+    smpl.save(p)
+    assert main(["convert", str(p), "-o", str(tmp_path / "x.npz")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{p}: an SMPL motion .npz is converted already" in err, err

@@ -504,6 +504,12 @@ def run(args: argparse.Namespace) -> int:
     from ..bvh import is_bvh
 
     single_bvh = bool(args.asf) and not args.amc and is_bvh(args.asf)
+    if args.asf and not args.amc and not single_bvh:
+        from ..pipeline import input_kind
+
+        if input_kind(args.asf) == "npz":
+            raise UsageError(f"{args.asf}: an SMPL motion .npz is converted already; convert reads "
+                             "captures (ASF AMC, or one .bvh); play or re-export it with view, render or export")  # fmt: skip
     if not args.asf or not (args.amc or single_bvh):
         raise UsageError("need SUBJECT.asf MOTION.amc, or MOTION.bvh (or --batch IN_DIR)")
     _note_layout(options)
