@@ -125,8 +125,9 @@ def _expression(motion: SMPLMotion, model: Any, label: str) -> tuple[NDArray[np.
 def _gender(motion: SMPLMotion, model: Any, label: str) -> list[str]:
     g = str(motion.gender or "neutral").lower()
     mg = str(getattr(model, "gender", "neutral") or "neutral").lower()
-    if getattr(model, "is_standin", False) or g in ("", mg) or mg not in ("female", "male", "neutral"):
-        return []
+    known = ("female", "male", "neutral")
+    if getattr(model, "is_standin", False) or g == mg or mg not in known or g not in known:
+        return []  # nothing to compare (a file's "unknown" or "" gender is no claim)
     return [f"{label}: the motion is for a {g} body, the model is {mg}"]
 
 

@@ -207,3 +207,20 @@ def test_convert_of_a_stored_npz_says_it_is_converted_already(tmp_path, capsys):
     assert main(["convert", str(p), "-o", str(tmp_path / "x.npz")]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{p}: an SMPL motion .npz is converted already" in err, err
+
+
+def test_a_motion_of_unknown_gender_gets_no_gender_note(tmp_path, caplog):
+    """A motion whose gender is "unknown" (a model file that names none) on a female body said
+    "the motion is for a unknown body, the model is female"; a real difference is still said."""
+    from dataclasses import replace
+
+    from smplmocap.body_match import match_motion
+
+    smpl = smplmocap.retarget(smplmocap.load(sample_asf(), sample_amc()).crop(0, 3), SMPLModel.load())
+    model = SMPLModel.load()
+    object.__setattr__(model, "gender", "female")
+    object.__setattr__(model, "is_standin", False)
+    assert not any("gender" in n or "body, the model is" in n
+                   for n in match_motion(replace(smpl, gender="unknown"), model).notes)  # fmt: skip
+    assert any("for a male body, the model is female" in n
+               for n in match_motion(replace(smpl, gender="male"), model).notes)  # fmt: skip
