@@ -224,3 +224,13 @@ def test_a_motion_of_unknown_gender_gets_no_gender_note(tmp_path, caplog):
                    for n in match_motion(replace(smpl, gender="unknown"), model).notes)  # fmt: skip
     assert any("for a male body, the model is female" in n
                for n in match_motion(replace(smpl, gender="male"), model).notes)  # fmt: skip
+
+
+def test_view_frame_outside_the_trial_is_refused(capsys):
+    """`view --frame 9999` (or -5) on a 517-frame trial opened at a clamped frame, silently."""
+    require_module("pygame", "the viewer needs it")
+    for frame in ("9999", "-5", "517"):
+        assert main(["view", str(sample_asf()), str(sample_amc()), "--frame", frame]) == 1
+        assert capsys.readouterr().err == (
+            f"smplmocap view: error: --frame {frame}: the trial has 517 frame(s), expected 0..516\n"
+        )

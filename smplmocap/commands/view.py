@@ -29,7 +29,7 @@ from ..cli import (
     feet_options,
 )
 from ..controls import HELP_LINES, SPEEDS
-from ..errors import SmplmocapError
+from ..errors import SmplmocapError, UsageError
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -120,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
         _status(f"smplmocap view: {trial.message}")
     # trial.notes (a stored motion on another body) were logged as warnings: on stderr already
     seq = MotionSequence.from_trial(trial)
+    if not 0 <= args.frame < seq.num_frames:  # was clamped silently
+        raise UsageError(f"--frame {args.frame}: the trial has {seq.num_frames} frame(s), "
+                         f"expected 0..{seq.num_frames - 1}")  # fmt: skip
     viewer = Viewer(trial, sequence=seq, size=args.size, speed=args.speed, loop=not args.no_loop,
                     start_frame=args.frame, notify=_status)  # fmt: skip
     viewer.state.playing = not args.paused and not args.screenshot
