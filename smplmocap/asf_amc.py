@@ -846,15 +846,17 @@ def _check_height(skel: Skeleton, scale: float | None = None) -> None:
     h = skel.rest_height(scale=s)
     lo, hi = HUMAN_HEIGHT_RANGE
     if not (lo <= h <= hi):
+        given = scale is not None or skel.length_scale is not None
         log.warning(
             "%s: rest height is %.3f m at %.5g m per length unit, outside the human range %.1f-%.1f m; "
-            "pass scale= (CLI: --scale) if the length unit is not CMU's",
+            + ("check the scale given (CLI: --scale, metres per file unit)" if given else
+               "pass scale= (CLI: --scale) if the length unit is not CMU's"),
             skel.path or skel.name,
             h,
             skel.scale if scale is None else scale,
             lo,
             hi,
-        )
+        )  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------

@@ -617,7 +617,8 @@ def test_scale_override_and_height_warning(caplog):
     with caplog.at_level(logging.WARNING, logger="smplmocap.asf_amc"):
         small = read_asf(asf, scale=0.01)
     assert small.scale == 0.01 and any(
-        "outside the human range" in r.getMessage() for r in caplog.records
+        "outside the human range" in r.getMessage() and "check the scale given" in r.getMessage()
+        for r in caplog.records
     )
     caplog.clear()
     with caplog.at_level(logging.WARNING, logger="smplmocap.asf_amc"):
