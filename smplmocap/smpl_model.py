@@ -98,6 +98,12 @@ DEFAULT_CHUNK = 256
 #: smaller ones as one pipeline with BLAS's own threads (NumPy: below this the threaded GEMMs
 #: win; Numba: the compiled skinning is then split over the cores)
 _PIPELINE_MIN_FRAMES = {"numpy": 512, "numba": 16}
+#: Numba backend: batches of this many frames (inclusive range) run as one single-threaded
+#: pipeline per core over contiguous vertex ranges, each core streaming its own columns of the pose
+#: blend shapes, so that the big matrix is read once per call (split by frames, every core reads
+#: all of it). Smaller batches: OpenBLAS's own threads split their GEMM faster; larger ones: the
+#: frame pipelines have enough rows per GEMM to hide the second read.
+_VERTEX_SPLIT_FRAMES = (32, 128)
 _ZERO3 = np.zeros(3)
 _ZERO3.setflags(write=False)
 
@@ -742,7 +748,8 @@ class SMPLModel:
         run as one pipeline per core (2 by default; ``SMPLMOCAP_THREADS=1`` turns it off), with
         NumPy's OpenBLAS switched to one thread for the call and restored afterwards. Smaller
         batches run in this thread with BLAS's own threads (and, with Numba, the skinning split
-        over the cores).
+        over the cores). With Numba, batches of ``_VERTEX_SPLIT_FRAMES`` frames (32 to 128) run as
+        one single-threaded pipeline per core over contiguous vertex ranges instead.
         """
         rotmats, _ = self._rotmats(pose)
         f = rotmats.shape[0]
@@ -762,7 +769,7 @@ class SMPLModel:
             v_shaped_t = rest_j = None
         chunk = max(1, int(chunk))
 
-        def run(lo: int, hi: int, skin_workers: int = 1) -> None:
+        def run(lo: int, hi: int, skin_workers: int = 1, vertex_parts: int = 1) -> None:
             for s in _chunks(lo, hi, chunk):
                 if shared:
                     vs, rj = v_shaped_t, rest_j
@@ -772,13 +779,17 @@ class SMPLModel:
                     # (J, N) @ (N, 3) product per frame
                     rj = shape_blend(self._j_template, self._joint_coeffdirs, b[s])  # (Fc, J, 3)
                 glob[s] = self._lbs_chunk(rotmats[s], vs, rj, t[s], verts[s], kernels=kernels,
-                                          skin_workers=skin_workers, coeffs=None if shared else b[s])  # fmt: skip
+                                          skin_workers=skin_workers, vertex_parts=vertex_parts,
+                                          coeffs=None if shared else b[s])  # fmt: skip
 
         kernels = kernels_for(f)  # the faster backend at this batch size, under "auto"
         self._forward_layouts(kernels is not None)
         workers = default_workers()
         min_frames = _PIPELINE_MIN_FRAMES["numpy" if kernels is None else "numba"]
-        if workers > 1 and f >= min_frames * workers:  # smaller: threaded GEMMs
+        if workers > 1 and kernels is not None and _VERTEX_SPLIT_FRAMES[0] <= f <= _VERTEX_SPLIT_FRAMES[1]:
+            with single_threaded_blas() as ok:  # one single-threaded pipeline per core by vertices
+                run(0, f, vertex_parts=workers if ok else 1, skin_workers=1 if ok else workers)
+        elif workers > 1 and f >= min_frames * workers:  # smaller: threaded GEMMs
             if not self._posedirs_zero and shared:  # build the shared caches before the threads
                 self._augmented_posedirs(v_shaped_t)
             elif not self._posedirs_zero:
@@ -797,7 +808,8 @@ class SMPLModel:
 
     def _lbs_chunk(
         self, rotmats: NDArray, v_shaped_t: NDArray | None, rest_j: NDArray, trans: NDArray,
-        out: NDArray, *, kernels: Any, skin_workers: int = 1, coeffs: NDArray | None = None,
+        out: NDArray, *, kernels: Any, skin_workers: int = 1, vertex_parts: int = 1,
+        coeffs: NDArray | None = None,
     ) -> NDArray:
         """One chunk: rotmats (F, J, 3, 3), v_shaped_t (3, N) shared or (F, 3, N), rest_j (J, 3)
         or (F, J, 3), trans (F, 3); writes vertices into out (F, N, 3); returns G (F, J, 4, 4).
@@ -807,10 +819,13 @@ class SMPLModel:
         shape coefficients ``coeffs`` (F, B + E) (and pose blend shapes) v_shaped_t is None: one
         GEMM gives ``T + S c + P feat`` from the features ``[feat, c, 1]``. ``kernels`` (the
         Numba module, or None) replaces the skinning step; skin_workers > 1 splits the compiled
-        skinning (it releases the GIL) over that many threads."""
+        skinning (it releases the GIL) over that many threads by frames; with kernels,
+        vertex_parts > 1 instead runs the pose-blend GEMM and the skinning of each of that many
+        contiguous vertex ranges on a thread of its own (the caller makes BLAS single-threaded)."""
         f = rotmats.shape[0]
         n = self.num_vertices
         # pose blend shapes from (R - I) of joints 1..J-1, vertex-last: (F, P) @ (P, 3N), P = 9 (J - 1)
+        feat1 = aug = None
         if self._posedirs_zero:
             v_posed_t = v_shaped_t
         else:
@@ -825,7 +840,8 @@ class SMPLModel:
                 feat1[:, pf:-1] = coeffs
                 feat1[:, -1] = 1.0
             feat1[:, :pf] = pose_feature(rotmats)  # (F, P)
-            v_posed_t = (feat1 @ aug).reshape(f, 3, n)  # (F, 3, N) = v_shaped + P . feat
+            # (F, 3, N) = v_shaped + P . feat, here or per vertex range below
+            v_posed_t = None if kernels is not None and vertex_parts > 1 else (feat1 @ aug).reshape(f, 3, n)
         glob, rel = rigid_chain(rotmats, rest_j, self.parents)  # (F, J, 4, 4), (F, J, 3, 4)
         # translation folded into every skinning transform (the weights sum to 1)
         glob[..., :3, 3] += trans[:, None, :]
@@ -835,6 +851,10 @@ class SMPLModel:
         else:  # one pass over the vertices with the sparse weights
             d = rel.reshape(f, self.num_joints, 12)  # (F, J, 12) row-major 3 x 4, a view of rel
             d[..., [0, 5, 10]] -= 1.0  # G'_k - [I | 0]
+            if vertex_parts > 1:
+                run_in_parts(functools.partial(self._blend_skin_vertices, kernels, d, feat1, aug, v_shaped_t, out),
+                             n, vertex_parts)  # fmt: skip
+                return glob
             vp = v_posed_t if v_posed_t.ndim == 3 else v_posed_t[None]  # (F or 1, 3, N)
 
             def skin(lo: int, hi: int) -> None:
@@ -843,6 +863,21 @@ class SMPLModel:
 
             run_in_parts(skin, f, skin_workers)
         return glob
+
+    def _blend_skin_vertices(self, kernels: Any, d: NDArray, feat1: NDArray | None, aug: NDArray | None,
+                             v_shaped_t: NDArray | None, out: NDArray, lo: int, hi: int) -> None:  # fmt: skip
+        """Pose blend shapes and compiled skinning of vertices lo..hi of every frame: d (F, J, 12)
+        as for skin_ell; feat1 (F, R) @ aug (R, 3N) the pose-blend GEMM (None without pose blend
+        shapes: v_shaped_t (3, N) or (F, 3, N) is then the posed template); out (F, N, 3)."""
+        if feat1 is None:
+            vp = v_shaped_t[..., lo:hi]
+            vp = vp if vp.ndim == 3 else vp[None]  # (F or 1, 3, n)
+        else:
+            cols = aug.reshape(aug.shape[0], 3, self.num_vertices)[:, :, lo:hi]  # (R, 3, n)
+            vp = np.empty((feat1.shape[0], 3, hi - lo), dtype=self.dtype)
+            for c in range(3):
+                np.matmul(feat1, cols[:, c], out=vp[:, c])
+        kernels.skin_ell(d, self._ell_idx[lo:hi], self._ell_val[lo:hi], vp, out[:, lo:hi], self._zero)
 
     def vertex_normals(self, vertices: ArrayLike) -> NDArray:
         """Unit vertex normals of posed vertices (N, 3) or (F, N, 3), incidence matrix cached."""

@@ -380,6 +380,26 @@ def test_threaded_batches_match_serial_and_restore_blas_threads(monkeypatch):
         assert fns[0]() == before
 
 
+def test_mid_batches_split_by_vertices_match_the_pure_core(monkeypatch):
+    """Batches of _VERTEX_SPLIT_FRAMES frames run (with Numba) one pipeline per core over vertex
+    ranges; their borders and the batch sizes next to them must give lbs.lbs's answer."""
+    from smplmocap import lbs, smpl_model
+
+    model = synthetic_model(n=80, dtype=np.float64)
+    lo, hi = smpl_model._VERTEX_SPLIT_FRAMES
+    monkeypatch.setenv("SMPLMOCAP_THREADS", "2")
+    for frames in (lo - 1, lo, hi, hi + 1):
+        pose = RNG.normal(scale=0.5, size=(frames, 72))
+        trans = RNG.normal(size=(frames, 3))
+        for betas in (RNG.normal(size=10), RNG.normal(size=(frames, 10))):  # shared, per frame
+            want_v, want_j, _ = lbs.lbs(lbs.batch_rodrigues(pose.reshape(frames, 24, 3)), betas,
+                                        model.v_template, model.shapedirs, model.posedirs,
+                                        model.J_regressor, model.weights, model.parents)  # fmt: skip
+            got = model.forward(pose, betas, trans)
+            np.testing.assert_allclose(got.vertices, want_v + trans[:, None], atol=1e-10)
+            np.testing.assert_allclose(got.joints, want_j + trans[:, None], atol=1e-10)
+
+
 def test_threaded_forward_works_in_a_forked_child():
     """The worker pool made in the parent must not be reused (dead) in a forked child."""
     import multiprocessing as mp
