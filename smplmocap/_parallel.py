@@ -51,9 +51,10 @@ BACKENDS = ("auto", "numba", "numpy")
 #: - one frame (SMPLModel.pose_frame): the compiled prep replaces about 40 small NumPy calls;
 #: - 2 to 31 frames: both run one pipeline around the threaded pose-blend GEMM; the compiled
 #:   skinning, split over the cores, was as fast or faster, and steadier under load;
-#: - 32 frames: the closest case (one pipeline per core against one threaded pipeline); on a
-#:   2-core EPYC NumPy was ahead, on the machine this table was set on the two tied or Numba led;
-#: - 64 frames and more: one pipeline per core with the compiled sparse skinning leads clearly.
+#: - 32 to 128 frames: one single-threaded pipeline per core over vertex ranges (the model's
+#:   ``_VERTEX_SPLIT_FRAMES``), which reads the pose blend shapes once per call, led NumPy's one
+#:   threaded pipeline and the frame pipelines on both the SMPL and the SMPL-X sizes;
+#: - more frames: one pipeline per core with the compiled sparse skinning leads clearly.
 #: So every size runs on Numba. A range measured faster on NumPy is left out of these ranges.
 _AUTO_NUMBA_FRAMES: tuple[tuple[int, int], ...] = ((1, 1 << 62),)
 
