@@ -4,8 +4,8 @@ Builds synthetic models the size of SMPL (6890 vertices, 13776 faces, 24 joints)
 (10,475 vertices, 20,908 faces, 55 joints, 10 shape + 10 expression components), with random
 dense posedirs, <= 4 skin weights per vertex and a sparse J_regressor, writes them in the
 official layouts (SMPL .pkl, SMPL-X .npz), and times both libraries loading the same file, at
-batch sizes 1, 32, 256 and 4096, float32. The SMPL-X rows pose all 55 joints (axis-angle hands,
-smplx with ``use_pca=False, flat_hand_mean=True``) with shared betas and a per-frame expression;
+batch sizes 1, 8, 16, 32, 64, 256 and 4096, float32. The SMPL-X rows pose all 55 joints
+(axis-angle hands, smplx with ``use_pca=False, flat_hand_mean=True``) with shared betas and a per-frame expression;
 smplx's SMPL-X forward also computes its face landmarks, which are part of what it costs a user:
 
 - smplmocap with its default backend (``"auto"``: the optional Numba kernels when Numba is
@@ -23,7 +23,7 @@ calls run measurably slower on this VM, for every library), then times single ca
 figure is the median over all calls of all rounds.
 Before timing, the parent checks that the three give the same vertices.
 
-Run: ``python bench/smpl_forward.py [--quick] [--all-backends] [--batches 1 32 256 4096]
+Run: ``python bench/smpl_forward.py [--quick] [--all-backends] [--batches 1 8 32 256 4096]
 [--models smpl smplx]``.
 """
 
@@ -256,7 +256,7 @@ def memory_10k(model: SMPLModel) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer rounds")
-    ap.add_argument("--batches", type=int, nargs="*", default=[1, 32, 256, 4096])
+    ap.add_argument("--batches", type=int, nargs="*", default=[1, 8, 16, 32, 64, 256, 4096])
     ap.add_argument(
         "--torch-threads", type=int, default=2, help="torch.set_num_threads (default 2)"
     )
