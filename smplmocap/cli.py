@@ -129,6 +129,28 @@ def feet_options(args: argparse.Namespace) -> dict[str, bool]:
     return {"ground": bool(getattr(args, "ground", True)), "fix_feet": bool(getattr(args, "fix_feet", False))}
 
 
+def add_capture_arguments(parser: argparse.ArgumentParser, *, hands: bool = True) -> None:
+    """How a capture is read and put on the body, the same in every command that retargets:
+    ``--fps``, ``--scale``, ``--joint-map``, ``--capture-up``, ``--no-ground``, ``--fix-feet``
+    and (``hands``) ``--hands``. :func:`trial_options` turns them into ``load_trial`` keywords."""
+    if hands:
+        add_hands_argument(parser)
+    add_fps_argument(parser)
+    add_scale_argument(parser)
+    add_joint_map_argument(parser)
+    add_capture_up_argument(parser)
+    add_feet_arguments(parser)
+
+
+def trial_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The :func:`smplmocap.pipeline.load_trial` keywords of :func:`add_capture_arguments`."""
+    options: dict[str, Any] = {"fps": args.fps, "scale": args.scale, "joint_map": args.joint_map,
+                               "capture_up": args.capture_up, **feet_options(args)}  # fmt: skip
+    if hasattr(args, "hands"):
+        options["hands"] = args.hands
+    return options
+
+
 def add_model_argument(parser: argparse.ArgumentParser) -> None:
     """``-m/--model``: the body model file (default: the bundled stand-in body)."""
     parser.add_argument(

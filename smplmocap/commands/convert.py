@@ -36,14 +36,9 @@ from pathlib import Path
 from .._optional import optional
 from ..asf_amc import CMU_FPS
 from ..cli import (
-    add_capture_up_argument,
-    add_feet_arguments,
-    add_fps_argument,
-    add_hands_argument,
-    add_joint_map_argument,
+    add_capture_arguments,
     add_model_argument,
     add_out_fps_argument,
-    add_scale_argument,
     check_positive,
     feet_options,
 )
@@ -63,14 +58,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "-o", "--output", required=True, help="output .npz (with --batch: output folder)"
     )
     add_model_argument(parser)
-    add_hands_argument(parser)
+    add_capture_arguments(parser)
     parser.add_argument(
         "--batch", metavar="IN_DIR", default=None, help="convert every AMC and BVH under IN_DIR"
     )
     parser.add_argument(
         "-j", "--jobs", type=int, default=1, help="worker processes for --batch (default 1)"
     )
-    add_fps_argument(parser)
     add_out_fps_argument(parser)
     parser.add_argument(
         "--up", choices=("y", "z"), default=None,
@@ -84,15 +78,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-fit-shape", dest="fit_shape", action="store_false", help="keep betas at zero"
     )
-    add_scale_argument(parser)
-    add_joint_map_argument(parser)
-    add_capture_up_argument(parser)
     parser.add_argument(
         "--despike", action="store_true",
         help="replace source frames where a bone turns faster than a body can (over 90 deg in "
         "one 120 Hz frame) by the slerp between the clean frames around them, and report them",
     )  # fmt: skip
-    add_feet_arguments(parser)
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument(
         "--no-progress", dest="progress", action="store_false", help="no progress bar"

@@ -22,14 +22,9 @@ from typing import Any
 
 from .._optional import require
 from ..cli import (
-    add_capture_up_argument,
-    add_feet_arguments,
-    add_fps_argument,
-    add_hands_argument,
-    add_joint_map_argument,
+    add_capture_arguments,
     add_model_argument,
     add_out_fps_argument,
-    add_scale_argument,
     check_positive,
     feet_options,
 )
@@ -45,7 +40,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("amc", nargs="?", help="motion (.amc); not used with an .npz input")
     add_model_argument(parser)
-    add_hands_argument(parser)
     parser.add_argument(
         "-o", "--output", required=True,
         help="OUT.glb, OUT.bvh, OUT.npz, or a folder OUT_DIR/ for one mesh file per frame",
@@ -54,11 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--format", choices=FORMATS,
         help="output format (default: from the -o suffix; a folder gets obj)",
     )  # fmt: skip
-    add_fps_argument(parser)
-    add_scale_argument(parser)
-    add_joint_map_argument(parser)
-    add_capture_up_argument(parser)
-    add_feet_arguments(parser)
+    add_capture_arguments(parser)
     add_out_fps_argument(parser)
     parser.add_argument(
         "--frames", metavar="START:STOP[:STEP]", help="export only these frames (Python slice)"

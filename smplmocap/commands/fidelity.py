@@ -25,14 +25,10 @@ from typing import Any
 import numpy as np
 
 from ..cli import (
-    add_capture_up_argument,
-    add_feet_arguments,
-    add_fps_argument,
-    add_joint_map_argument,
+    add_capture_arguments,
     add_model_argument,
-    add_scale_argument,
     check_positive,
-    feet_options,
+    trial_options,
 )
 from ..errors import RetargetError, UsageError
 
@@ -51,11 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="write the picture: report.png, or report.html (picture and text); default: print "
         "the text report",
     )  # fmt: skip
-    add_fps_argument(parser)
-    add_scale_argument(parser)
-    add_joint_map_argument(parser)
-    add_capture_up_argument(parser)
-    add_feet_arguments(parser)
+    add_capture_arguments(parser, hands=False)
     parser.add_argument("--overwrite", action="store_true", help="replace an existing report")
 
 
@@ -251,9 +243,7 @@ def run(args: argparse.Namespace) -> int:
         from .._optional import require
 
         require("matplotlib", "plot", why="the fidelity picture")
-    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps, scale=args.scale,
-                       joint_map=args.joint_map, capture_up=args.capture_up,
-                       **feet_options(args))  # fmt: skip
+    trial = load_trial(args.asf, args.amc, args.model, **trial_options(args))
     if trial.smpl is None:
         raise RetargetError(f"{args.asf}: {trial.message}")
     rep: Any = fidelity(trial.skeleton, trial.motion, trial.smpl, trial.model)

@@ -28,15 +28,10 @@ from pathlib import Path
 from .._media import MIN_FPS
 from .._optional import optional, require
 from ..cli import (
-    add_capture_up_argument,
-    add_feet_arguments,
-    add_fps_argument,
-    add_hands_argument,
-    add_joint_map_argument,
+    add_capture_arguments,
     add_out_fps_argument,
-    add_scale_argument,
     check_positive,
-    feet_options,
+    trial_options,
 )
 from ..errors import OutputExistsError, SmplmocapError, UsageError
 
@@ -57,16 +52,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh or .npz")
     parser.add_argument("amc", nargs="?", help="AMC motion file (none for a .bvh or .npz)")
     parser.add_argument("-m", "--model", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
-    add_hands_argument(parser)
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip
     parser.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
     add_out_fps_argument(parser, default=30.0)
-    add_fps_argument(parser)
-    add_scale_argument(parser)
-    add_joint_map_argument(parser)
-    add_capture_up_argument(parser)
-    add_feet_arguments(parser)
+    add_capture_arguments(parser)
     parser.add_argument("--frames", default=None, metavar="START:STOP[:STEP]",
                         help="capture frames to render (0-based, end excluded); with STEP every "
                         "STEP-th capture frame is taken instead of resampling to --out-fps")  # fmt: skip
@@ -118,9 +108,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.amc is None and input_kind(args.asf) == "asf":
         raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh or .npz file")
-    trial = load_trial(args.asf, args.amc, args.model, fps=args.fps, scale=args.scale,
-                       joint_map=args.joint_map, capture_up=args.capture_up, hands=args.hands,
-                       **feet_options(args))  # fmt: skip
+    trial = load_trial(args.asf, args.amc, args.model, **trial_options(args))
     seq = MotionSequence.from_trial(trial)
     skeleton = bool(args.skeleton)
     if trial.message:

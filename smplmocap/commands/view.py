@@ -19,14 +19,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..cli import (
-    add_capture_up_argument,
-    add_feet_arguments,
-    add_fps_argument,
-    add_hands_argument,
-    add_joint_map_argument,
-    add_scale_argument,
+    add_capture_arguments,
     check_positive,
-    feet_options,
+    trial_options,
 )
 from ..controls import HELP_LINES, SPEEDS
 from ..errors import SmplmocapError, UsageError
@@ -61,12 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-m", "--model", dest="model_option", metavar="MODEL",
                         help="SMPL model .pkl/.npz, as in convert/render/export (same as the MODEL positional)")  # fmt: skip
-    add_hands_argument(parser)
-    add_fps_argument(parser)
-    add_scale_argument(parser)
-    add_joint_map_argument(parser)
-    add_capture_up_argument(parser)
-    add_feet_arguments(parser)
+    add_capture_arguments(parser)
     parser.add_argument("--speed", type=_speed, default=1.0,
                         help="playback speed: 0.125, 0.25, 0.5, 1, 2, 4 or 8")  # fmt: skip
     parser.add_argument("--no-loop", action="store_true", help="stop at the last frame")
@@ -113,9 +103,7 @@ def run(args: argparse.Namespace) -> int:
     if one_file and args.amc is not None and args.model is None:
         args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     model = _model(args.model, args.model_option)
-    trial = load_trial(args.asf, args.amc, model, fps=args.fps, scale=args.scale,
-                       joint_map=args.joint_map, capture_up=args.capture_up, hands=args.hands,
-                       **feet_options(args))  # fmt: skip
+    trial = load_trial(args.asf, args.amc, model, **trial_options(args))
     if trial.message:
         _status(f"smplmocap view: {trial.message}")
     # trial.notes (a stored motion on another body) were logged as warnings: on stderr already
