@@ -7,12 +7,21 @@
   imitator (which retargets Acclaim bones) and its fast batched FK take BVH captures unchanged
 - :func:`bvh_joint_positions`  (F, J, 3) world joint positions in file units
 
-Format as read (the one every BVH tool agrees on): a joint's local transform is
-``T(OFFSET) T(position channels) R``, ``R`` the product of its rotation channels in file order
+Format as read: a joint's local transform is ``T(t) R``. ``t`` is the joint's translation: its
+OFFSET, except that each position channel the joint has *replaces* that component of it (a root
+with ``Xposition Yposition Zposition`` sits at exactly the channel values, whatever its OFFSET).
+This is how the programs that write such files read them back: Blender's BVH importer, bvhio and
+MotionBuilder all take position channels as the joint's translation and the OFFSET as its rest
+position only, so a Mixamo or LAFAN1 root (OFFSET ``0 96 0``, Yposition ``96``) stands on the
+floor rather than 96 units above it. ``R`` is the product of the rotation channels in file order
 left to right (``Zrotation Xrotation Yrotation`` gives ``Rz Rx Ry``, column vectors); world =
 parent world @ local. Any order and subset of the six channels is allowed on any joint. Angles
 are degrees. Names run to the end of the line (spaces and ``:`` kept); a ``{`` may end the name
 line. CRLF, tabs and scientific notation are read as is; NaN and infinity are refused.
+
+In the motion model (:meth:`BVH.to_capture`), whose rigs compose ``T(offset) T(channels) R``,
+a position channel is therefore stored as its value minus the OFFSET's component: the rest
+geometry stays the OFFSETs, and the world positions are the file's.
 """
 
 from __future__ import annotations
@@ -138,13 +147,38 @@ class BVH:
             cols += [i for _, i in pos + rot]
         return tuple(chans), np.asarray(cols, dtype=np.intp)
 
+    def motion_values(self) -> NDArray[np.float64]:
+        """(F, C) the motion matrix with each position channel made relative to its joint's
+        OFFSET (value - OFFSET component), for rigs that compose ``T(offset) T(channels) R``:
+        the channel *replaces* the OFFSET's component (see the module docstring)."""
+        values = self.values.copy()
+        col = 0
+        for j, ch in enumerate(self.channels):
+            for c in ch:
+                if c.endswith("position"):
+                    values[:, col] -= self.offsets[j, "XYZ".index(c[0])]
+                col += 1
+        return values
+
+    def translations(self) -> NDArray[np.float64]:
+        """(F, J, 3) each joint's translation from its parent, file units and parent axes: the
+        OFFSET with every position channel's component replaced by the channel's value."""
+        t = np.broadcast_to(self.offsets, (self.num_frames, len(self.names), 3)).copy()
+        col = 0
+        for j, ch in enumerate(self.channels):
+            for c in ch:
+                if c.endswith("position"):
+                    t[:, j, "XYZ".index(c[0])] = self.values[:, col]
+                col += 1
+        return t
+
     def to_capture(self, scale: float = 1.0) -> Any:
         """The capture as :class:`smplmocap.mocap.Capture`; ``scale`` metres per file unit.
 
         Rig axes are the identity (BVH channels turn about the parent's axes), offsets the
         OFFSETs, segments the End Sites (zero elsewhere: a BVH joint is a point). The channel
         columns are those of the file, each joint's rotation columns reversed (see
-        ``_rig_layout``).
+        ``_rig_layout``), position channels relative to the OFFSET (:meth:`motion_values`).
         """
         from .mocap import Capture, Rig
 
@@ -160,7 +194,7 @@ class BVH:
             angle_unit="deg",
             length_scale=float(scale),
         )
-        return Capture(rig, self.values[:, cols], self.fps)
+        return Capture(rig, self.motion_values()[:, cols], self.fps)
 
     def primary_children(self) -> list[int]:
         """Per joint the child that continues its chain (-1 for leaves and for the root).
@@ -264,7 +298,8 @@ class BVH:
             parents=np.asarray(parents, dtype=np.int64),
             length_scale=float(scale),
         )
-        values = self.values[:, np.concatenate(order_cols)] if order_cols else self.values
+        values = self.motion_values()
+        values = values[:, np.concatenate(order_cols)] if order_cols else values
         motion = Motion(
             skeleton,
             self.path,
@@ -277,28 +312,22 @@ class BVH:
 
     # ------------------------------------------------------------------ frames and rests
     def local_motion(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(F, J, 3, 3) local rotations and (F, J, 3) position-channel translations (file units)."""
+        """(F, J, 3, 3) local rotations and (F, J, 3) translations (:meth:`translations`, file units)."""
         from .kinematics import relative_from_global
         from .mocap import forward_kinematics
 
         cap = self.to_capture(1.0)
         glob, _, _ = forward_kinematics(cap)
         local = relative_from_global(glob, self.parents)
-        t = np.zeros((self.num_frames, len(self.names), 3))
-        col = 0
-        for j, ch in enumerate(self.channels):
-            for c in ch:
-                if c.endswith("position"):
-                    t[:, j, "XYZ".index(c[0])] = self.values[:, col]
-                col += 1
-        return local, t
+        return local, self.translations()
 
     def rebased(self, world: ArrayLike, rest: ArrayLike | None = None) -> BVH:
         """The same motion in the world frame turned by ``world`` (3, 3), with each joint's frame
         turned by the constant ``rest[j]`` (J, 3, 3; default ``world^T``: rest pose unchanged).
 
         New world rotations ``G'_j = world G_j rest_j``, so locals ``R'_j = rest_p^T R_j rest_j``
-        (root: ``world R rest``), offsets and translations ``rest_p^T o_j`` (root: ``world o``),
+        (root: ``world R rest``), offsets and translations ``rest_p^T o_j`` (root: ``world o``;
+        translations as :meth:`translations`, written as position channels),
         End Sites ``rest_j^T e_j``. Channels become ``Zrotation Xrotation Yrotation`` (and
         ``X/Y/Zposition`` on joints that had any).
         ``rest = (world G(f))^T`` makes frame ``f``'s pose the rest pose.
@@ -404,8 +433,9 @@ def detect_scale(bvh: BVH) -> tuple[float, str]:
 
 @dataclass(frozen=True)
 class Orientation:
-    """How :func:`standardise` turned a capture: its up axis (``"+y"``, ``"+z"`` ...), the turn
-    about the up axis that made the body face +z (degrees, a multiple of 90), and the rest pose
+    """How :func:`standardise` read a capture: its up axis (``"+y"``, ``"+z"`` ...), the heading
+    of its rest about the up axis (degrees from +z, a multiple of 90 for a T-pose rest: taken
+    out of the joints' rest frames, never out of the world), and the rest pose
     used (``"file"``, or ``"frame 0"`` when the file's rest is not a T-pose and frame 0 is one,
     or is at least a standing body while the rest is not); ``t_pose``: whether that rest is a
     T-pose (else the imitator aligns each bone through its T-pose frame in that rest)."""
@@ -420,8 +450,8 @@ class Orientation:
         how = "detected" if self.detected else "given"
         kind = "T-pose" if self.t_pose else "not a T-pose"
         return (
-            f"up {self.up} ({how}), turned {self.yaw_deg:g} deg to face +z, rest pose: "
-            f"{self.rest} ({kind})"
+            f"up {self.up} ({how}), rest faces {self.yaw_deg:g} deg from +z (aligned per "
+            f"joint; the world is kept), rest pose: {self.rest} ({kind})"
         )
 
 
@@ -481,7 +511,11 @@ def _t_pose_score(
 
 
 def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
-    """The capture in the frame the imitator expects: Y up, the body facing +z at rest.
+    """The capture in the frame the imitator expects: Y up, each joint's rest frame facing +z.
+
+    Only the up axis turns the world; the capture's heading, path and floor are kept. The
+    rest's facing about the up axis is taken out of every joint's rest frame instead
+    (:meth:`BVH.rebased` with ``rest``), so the rest the imitator aligns faces +z.
 
     up : the file's up axis (``"y"``, ``"z"``, ``"+z"``, ``"-y"`` ...); None: detected from the
         rest pose, as the axis the spine (root to head) points along.
@@ -547,18 +581,21 @@ def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
         if yaw % 90.0 == 0:
             c, s_ = round(c), round(s_)
         Y = np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]], float)
-    world = Y @ U
     rest_name = "file" if use_frame is None else f"frame {use_frame}"
     info = Orientation(key, yaw, rest_name, detected, t_pose)
+    # The world is only turned upright (U); the rest's facing is taken out of each joint's rest
+    # frame (K), so the rest the imitator aligns faces +z while every world position and the
+    # heading stay the capture's (the root's rotation carries Y^T).
     if use_frame is not None:
         from .mocap import forward_kinematics
 
         glob, _, _ = forward_kinematics(bvh.to_capture(1.0))
-        K = np.swapaxes(world[None] @ glob[use_frame], -1, -2)  # (J, 3, 3)
-        return bvh.rebased(world, K), info
-    if np.allclose(world, np.eye(3)):
+        K = np.swapaxes((Y @ U)[None] @ glob[use_frame], -1, -2)  # (J, 3, 3)
+        return bvh.rebased(U, K), info
+    if np.allclose(Y @ U, np.eye(3)):
         return bvh, info
-    return bvh.rebased(world), info
+    K = np.broadcast_to((Y @ U).T, (len(names), 3, 3))
+    return bvh.rebased(U, K), info
 
 
 def _text(source: str | os.PathLike[str] | bytes) -> tuple[str, str | None]:

@@ -124,15 +124,20 @@ def add_feet_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
-def feet_options(args: argparse.Namespace) -> dict[str, bool]:
-    """``ground=`` / ``fix_feet=`` keywords of the retarget path from :func:`add_feet_arguments`."""
-    return {"ground": bool(getattr(args, "ground", True)), "fix_feet": bool(getattr(args, "fix_feet", False))}
+def feet_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``ground=`` / ``fix_feet=`` (and ``face=``, where given) keywords of the retarget path,
+    from :func:`add_feet_arguments` and :func:`add_face_argument`: where the body is put."""
+    out: dict[str, Any] = {"ground": bool(getattr(args, "ground", True)),
+                           "fix_feet": bool(getattr(args, "fix_feet", False))}  # fmt: skip
+    if getattr(args, "face", None) is not None:
+        out["face"] = args.face
+    return out
 
 
 def add_capture_arguments(parser: argparse.ArgumentParser, *, hands: bool = True) -> None:
     """How a capture is read and put on the body, the same in every command that retargets:
-    ``--fps``, ``--scale``, ``--joint-map``, ``--capture-up``, ``--no-ground``, ``--fix-feet``
-    and (``hands``) ``--hands``. :func:`trial_options` turns them into ``load_trial`` keywords."""
+    ``--fps``, ``--scale``, ``--joint-map``, ``--capture-up``, ``--no-ground``, ``--fix-feet``,
+    ``--face`` and (``hands``) ``--hands``. :func:`trial_options` turns them into ``load_trial`` keywords."""
     if hands:
         add_hands_argument(parser)
     add_fps_argument(parser)
@@ -140,6 +145,16 @@ def add_capture_arguments(parser: argparse.ArgumentParser, *, hands: bool = True
     add_joint_map_argument(parser)
     add_capture_up_argument(parser)
     add_feet_arguments(parser)
+    add_face_argument(parser)
+
+
+def add_face_argument(parser: argparse.ArgumentParser) -> None:
+    """``--face +z|-z|+x|-x``: turn the trial so the body faces that way in its first frame."""
+    parser.add_argument(
+        "--face", choices=("+z", "-z", "+x", "-x"), default=None,
+        help="turn the trial about the vertical through its first-frame pelvis so that the body "
+        "faces this way in frame 0 (default: the capture's own heading and path, kept)",
+    )  # fmt: skip
 
 
 def trial_options(args: argparse.Namespace) -> dict[str, Any]:

@@ -19,9 +19,11 @@ contacts (:func:`capture_contacts`, :mod:`smplmocap.contacts`):
   contact; every other frame keeps its pose exactly.
 - :func:`place_feet`: both, as the pipeline calls them.
 
-Works on Y-up SMPL motions (what the imitator produces). "The floor" is the level plane
-y = 0, or, for a capture whose own floor is far from it (another origin), at that capture's
-floor height (:func:`floor_height`).
+Works on Y-up SMPL motions (what the imitator produces), in the capture's own world (only
+turned upright). "The floor" is the capture's: the plane fitted through its foot contacts
+(:func:`smplmocap.contacts.detect_contacts`), at its height under the contacts' centre
+(:func:`floor_height`). It is not snapped to y = 0: a file whose origin is not on its floor
+keeps its floor where it is, and the body's soles stand where the capture's feet stand.
 """
 
 from __future__ import annotations
@@ -69,18 +71,16 @@ IK_PASSES = 3
 #: share of a leg's full length it may stretch to (a knee locked straight flips easily)
 REACH = 0.995
 
-#: a capture floor this close to y = 0 (metres) is the floor y = 0
-FLOOR_AT_ZERO = 0.10
-
 _LEGS = (("left_hip", "left_knee", "left_ankle"), ("right_hip", "right_knee", "right_ankle"))
 
 
 def floor_height(contacts: FootContacts) -> float:
-    """Height (m) of the floor the body stands on: y = 0 for a capture whose own floor (at its
-    contacts' centre) is within :data:`FLOOR_AT_ZERO` of it (CMU's: its foot bone ends rest a few
-    centimetres above the floor), else the capture's floor (a capture with another origin), as
-    :meth:`smplmocap.scene.MotionSequence.floor_height` draws it."""
-    return 0.0 if abs(contacts.floor) <= FLOOR_AT_ZERO else float(contacts.floor)
+    """Height (m, Y-up) of the floor the body stands on: the capture's own floor, the plane
+    through its foot contacts at their centre (``contacts.floor``), never snapped to y = 0
+    (CMU's foot bone ends rest a few centimetres above y = 0, and the body's soles stand
+    there with them, so the body keeps the capture's height above its floor). Recorded by
+    :func:`ground` and :func:`fix_feet` in ``extra["floor"]``, where the viewer draws it."""
+    return float(contacts.floor)
 
 
 def capture_contacts(
@@ -181,7 +181,8 @@ def ground(smpl, model, contacts: FootContacts):
     dy = ground_offset(left, right, contacts.contact, floor=floor_height(contacts), up="y")
     trans = np.asarray(smpl.trans, np.float64).copy()
     trans[:, 1] += dy
-    extra = dict(smpl.extra, ground_offset=float(smpl.extra.get("ground_offset", 0.0)) + dy)
+    extra = dict(smpl.extra, ground_offset=float(smpl.extra.get("ground_offset", 0.0)) + dy,
+                 floor=floor_height(contacts))
     return replace(smpl, trans=trans.astype(np.float32), extra=extra)
 
 
@@ -375,7 +376,7 @@ def fix_feet(smpl, model, contacts: FootContacts, *, blend_s: float = BLEND_S, p
         smpl, worst = _pin_pass(smpl, model, contacts, blend, names)
         if worst < 5e-4:  # within half a millimetre: another pass changes nothing visible
             break
-    return replace(smpl, extra=dict(smpl.extra, fix_feet=True))
+    return replace(smpl, extra=dict(smpl.extra, fix_feet=True, floor=floor_height(contacts)))
 
 
 def place_feet(smpl, model, contacts: FootContacts, *, ground_feet: bool = True, fix: bool = False):

@@ -1207,7 +1207,15 @@ class FidelityReport:
         faster than a body can (:func:`~smplmocap.glitches.find_glitches`), per bone.
     limb_twist_mean / _max : degrees, the joints' twists over LIMB_JOINTS (see JointFidelity).
     pelvis_facing_mean / _max : degrees about the up axis between the SMPL hips' line and the
-        capture's, over frames.
+        capture's, over frames: the heading difference, in the file's own world (only turned
+        upright), so a trial turned away from its capture (``face=``) shows here.
+    pelvis_offset_mean : metres, mean distance between the posed SMPL pelvis joint and the
+        capture's root joint, in the file's world; pelvis_offset_spread : metres, how much that
+        offset vector moves over time (root of the summed per-axis variances): a constant offset
+        is where the two rigs put the joint, a spread is the body drifting from the capture.
+    floor_gap_median / _p95 : mm, the body's lowest foot vertex at the capture's contacts above
+        the capture's own floor (the plane through its foot contacts, tilt included, under that
+        vertex): median (signed) and 95th percentile of its size; NaN without feet or contacts.
     contacts : the capture's foot contacts (:class:`smplmocap.contacts.FootContacts`);
     feet_source / feet_body : :class:`smplmocap.contacts.FootFigures` at those contacts, of the
         capture's foot bone ends against its own fitted floor, and of the body's lowest foot
@@ -1236,6 +1244,17 @@ class FidelityReport:
     contacts: Any = None
     feet_source: Any = None
     feet_body: Any = None
+    pelvis_offset_mean: float = float("nan")
+    pelvis_offset_spread: float = float("nan")
+    floor_gap_median: float = float("nan")
+    floor_gap_p95: float = float("nan")
+
+    def placement_line(self) -> str:
+        """Where the body is against the capture's world, in one line."""
+        return (f"placement: pelvis {self.pelvis_offset_mean * 100:.1f} cm from the capture's root "
+                f"(spread {self.pelvis_offset_spread * 100:.1f} cm), heading {self.pelvis_facing_mean:.1f} "
+                f"deg mean / {self.pelvis_facing_max:.1f} max, floor gap {self.floor_gap_median:.0f} mm "
+                f"median / {self.floor_gap_p95:.0f} p95")  # fmt: skip
 
     def joint(self, name: str) -> JointFidelity:
         for j in self.joints:
@@ -1385,8 +1404,17 @@ def fidelity(
         limb_twist_max=float(np.max(np.concatenate(limb_twists))) if limb_twists else float("nan"),
         pelvis_facing_mean=float(np.mean(facing)) if facing is not None else float("nan"),
         pelvis_facing_max=float(np.max(facing)) if facing is not None else float("nan"),
+        **_placement_fields(joints[:, 0], np.asarray(fk.positions, np.float64)[:, 0]),
         **_feet_fields(skeleton, fk, jm, model, smpl_motion, pose, beta),
     )
+
+
+def _placement_fields(pelvis: NDArray[np.float64], root: NDArray[np.float64]) -> dict[str, float]:
+    """FidelityReport's pelvis_offset_mean / _spread: pelvis (F, 3) and the capture's root
+    joint (F, 3), metres, both in the file's world."""
+    d = pelvis - root  # (F, 3)
+    return {"pelvis_offset_mean": float(np.linalg.norm(d, axis=1).mean()),
+            "pelvis_offset_spread": float(np.sqrt(np.sum(np.var(d, axis=0))))}  # fmt: skip
 
 
 def _feet_fields(skeleton, fk, joint_map, model, smpl_motion, pose, beta) -> dict[str, Any]:
@@ -1399,7 +1427,20 @@ def _feet_fields(skeleton, fk, joint_map, model, smpl_motion, pose, beta) -> dic
         )
     except KeyError:
         return {}
-    return {"contacts": contacts, "feet_source": src, "feet_body": body}
+    out: dict[str, Any] = {"contacts": contacts, "feet_source": src, "feet_body": body}
+    mask = np.asarray(contacts.contact, bool)  # (F, 2) left, right
+    if mask.any():
+        from .contacts import body_foot_points
+
+        bl, br = body_foot_points(model, pose, beta, smpl_motion.trans)  # (F, K, 3) each
+        gaps = []
+        for side, pts in enumerate((bl, br)):  # each foot at its own contacts
+            low = pts[np.arange(len(pts)), np.argmin(pts[..., 1], axis=1)]  # (F, 3) lowest vertex
+            gaps.append((low[:, 1] - contacts.floor_at(low))[mask[:, side]])  # above the plane
+        gap = np.concatenate(gaps) * 1000.0
+        out.update(floor_gap_median=float(np.median(gap)),
+                   floor_gap_p95=float(np.percentile(np.abs(gap), 95)))  # fmt: skip
+    return out
 
 
 #: limbs whose twist :func:`limb_twists_from_positions` measures: (upper, middle, lower) joints;

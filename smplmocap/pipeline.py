@@ -35,6 +35,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "CMU_FPS",
     "Trial",
+    "face_trial",
     "choose_joint_map",
     "input_kind",
     "load_trial",
@@ -291,6 +292,7 @@ def retarget_motion(
     hands: str = "mean",
     ground: bool = True,
     fix_feet: bool = False,
+    face: str | None = None,
     **imitator_options: Any,
 ) -> Any:
     """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
@@ -302,6 +304,10 @@ def retarget_motion(
     ground : one vertical offset so that the body's feet at the capture's contacts sit on the
     floor (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
     (:func:`smplmocap.feet.fix_feet`);
+    face : None (default) keeps the capture's world: its heading and path as in the file, only
+    turned upright; ``"+z"``, ``"-z"``, ``"+x"`` or ``"-x"`` turns the whole trial about the
+    vertical through its first-frame pelvis so that the body faces that way in frame 0
+    (:func:`face_trial`; ``extra["face_turn_deg"]`` and ``extra["face_about"]`` say how);
     imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
     ``joint_map_overrides`` (mapping or JSON path) applied.
@@ -316,7 +322,8 @@ def retarget_motion(
         from .body_match import match_motion
 
         _note_stored_feet(fix_feet)
-        return match_motion(motion, resolve_model(model)).motion
+        matched = match_motion(motion, resolve_model(model)).motion
+        return matched if face is None else face_trial(matched, face)
 
     overrides = imitator_options.pop("joint_map_overrides", None)
     if imitator_options.get("joint_map") is None:
@@ -352,7 +359,39 @@ def retarget_motion(
     smpl = imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
     if ground or fix_feet:
         smpl = _place_feet(imitator, motion, smpl, fk, ground, fix_feet)
+    if face is not None:
+        smpl = face_trial(smpl, face)
     return smpl
+
+
+def face_trial(smpl: Any, face: str) -> Any:
+    """``smpl`` (Y-up) turned about the vertical through its frame-0 pelvis so that the body
+    faces ``face`` (``"+z"``, ``"-z"``, ``"+x"``, ``"-x"``) in frame 0. The turn (degrees) and
+    the point it was made about are recorded in ``extra["face_turn_deg"]`` / ``["face_about"]``
+    (so a capture's skeleton can be turned with it: :func:`turn_points`)."""
+    from dataclasses import replace
+
+    from .smpl_motion import FACINGS, heading_deg
+
+    if face not in FACINGS:
+        raise UsageError(f"--face must be one of {', '.join(FACINGS)}, got {face!r}")
+    turn = float(heading_deg(np.asarray(FACINGS[face]))) - smpl.heading(0)
+    turn = (turn + 180.0) % 360.0 - 180.0
+    about = smpl.pelvis_positions()[0].copy()
+    about[1] = 0.0
+    out = smpl.turned(turn, about)
+    return replace(out, extra=dict(out.extra, face_turn_deg=turn, face_about=about))
+
+
+def turn_points(points: Any, smpl: Any) -> Any:
+    """(..., 3) points turned as :func:`face_trial` turned ``smpl`` (unchanged if it was not)."""
+    if points is None or "face_turn_deg" not in smpl.extra:
+        return points
+    from .smpl_motion import yaw_matrix
+
+    Q = yaw_matrix(smpl.extra["face_turn_deg"])
+    c = np.asarray(smpl.extra["face_about"], np.float64)
+    return (np.asarray(points, np.float64) - c) @ Q.T + c
 
 
 def _place_feet(imitator: Any, motion: Any, smpl: Any, fk: Any, ground: bool, fix: bool) -> Any:
@@ -427,6 +466,7 @@ def load_trial(
     hands: str = "mean",
     ground: bool = True,
     fix_feet: bool = False,
+    face: str | None = None,
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
@@ -437,7 +477,8 @@ def load_trial(
     :func:`choose_joint_map`. ``asf`` may be a BVH file (then ``amc`` is None).
     hands : the fingers of an SMPL+H or SMPL-X body, ``"mean"`` or ``"flat"`` (see
     :func:`retarget_motion`).
-    ground, fix_feet : see :func:`retarget_motion`.
+    ground, fix_feet, face : see :func:`retarget_motion` (``face`` turns the capture's
+    skeleton with the body).
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why. ``asf`` may be an SMPL-family ``.npz`` (then ``amc`` is
     None): its motion on ``model`` (:func:`smplmocap.body_match.match_motion`), ``notes``
@@ -464,13 +505,14 @@ def load_trial(
     try:
         smpl = retarget_motion(
             motion, model, scale=scale, fit_shape=fit_shape, fk=fk, joint_map_overrides=joint_map,
-            hands=hands, ground=ground, fix_feet=fix_feet,
+            hands=hands, ground=ground, fix_feet=fix_feet, face=face,
         )  # fmt: skip
     except RetargetError as exc:
         message = f"no body: {exc}"
         log.info("%s", message)  # the caller shows it (HUD, command-line warning)
     asf_name, amc_name = Path(asf).name, _name(amc)
-    return Trial(motion, fk.positions, smpl, model, motion.fps, asf_name, amc_name, message)
+    positions = fk.positions if smpl is None else turn_points(fk.positions, smpl)
+    return Trial(motion, positions, smpl, model, motion.fps, asf_name, amc_name, message)
 
 
 def _note_stored_feet(fix_feet: bool) -> None:

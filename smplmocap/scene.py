@@ -237,6 +237,9 @@ class MotionSequence:
     skeleton_parents : (B,) int, parent bone of each, -1 for the root.
     fps : frame rate; default the motion's own (120 Hz for CMU).
     cache_size : at most this many posed frames are kept (least recently used dropped).
+    floor : metres, the height of the floor the motion stands on (a capture's: the plane of its
+        foot contacts, ``extra["floor"]`` of a grounded motion); None: found from the motion
+        (:meth:`floor_height`).
     """
 
     def __init__(
@@ -248,6 +251,7 @@ class MotionSequence:
         skeleton_parents: Any = None,
         fps: float | None = None,
         cache_size: int = 8,
+        floor: float | None = None,
     ) -> None:
         self.smpl_motion = smpl_motion
         self.poser: BodyPoser | None = None
@@ -304,18 +308,21 @@ class MotionSequence:
         self.cache_size = max(1, int(cache_size))
         self._cache: OrderedDict[int, FrameData] = OrderedDict()
         self._bounds: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
-        self._floor: float | None = None
+        self._floor: float | None = floor
 
     @classmethod
     def from_trial(cls, trial: Any, *, cache_size: int = 8) -> MotionSequence:
         """The sequence of a :class:`smplmocap.pipeline.Trial`: its body (if it was retargeted),
         its source skeleton's joint positions and its capture rate."""
         skeleton = trial.skeleton  # None for a stored motion (.npz)
+        floor = None
+        if trial.smpl is not None and skeleton is not None:  # a capture: its own floor
+            floor = trial.smpl.extra.get("floor")
         return cls(
             trial.smpl, trial.model if trial.smpl is not None else None,
             skeleton_positions=trial.skeleton_positions,
             skeleton_parents=None if skeleton is None else skeleton.parents,
-            fps=trial.fps, cache_size=cache_size,
+            fps=trial.fps, cache_size=cache_size, floor=floor,
         )  # fmt: skip
 
     # -- info -----------------------------------------------------------------------------
@@ -401,7 +408,7 @@ class MotionSequence:
     def floor_height(self) -> float:
         """Height (m) of the floor.
 
-        The contact level is the 10th percentile over (sampled) frames of each frame's lowest
+        Given (``floor=``, a capture's own floor): that. Otherwise the contact level is the 10th percentile over (sampled) frames of each frame's lowest
         vertex (or ASF bone end), so that a foot dipping below the floor in a few frames, or a
         jump, does not move it. Captures whose contact level is within 10 cm of y = 0 (CMU's
         floor) get the floor at exactly 0, so feet that sink or float show as they are;

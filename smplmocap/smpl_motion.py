@@ -70,6 +70,24 @@ def rotate_params(
     return out.astype(np.float32), new_trans.astype(np.float32)
 
 
+#: the headings ``--face`` accepts, as unit vectors in the Y-up library frame
+FACINGS: dict[str, tuple[float, float, float]] = {
+    "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0), "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
+}  # fmt: skip
+
+
+def heading_deg(facing: ArrayLike) -> NDArray[np.float64]:
+    """(...,) degrees about +Y from +z towards +x of horizontal facing vectors (..., 3), Y-up."""
+    f = np.asarray(facing, np.float64)
+    return np.degrees(np.arctan2(f[..., 0], f[..., 2]))
+
+
+def yaw_matrix(deg: float) -> NDArray[np.float64]:
+    """(3, 3) rotation by ``deg`` about +Y (Y-up): +z turns towards +x for positive angles."""
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
 @dataclass(frozen=True, repr=False)
 class SMPLMotion:
     """SMPL parameters for F frames.
@@ -213,6 +231,31 @@ class SMPLMotion:
         pelvis = self._pelvis(model)
         pose, trans = rotate_params(self.pose, self.trans, pelvis, Q)
         return replace(self, pose=pose, trans=trans, up=up, rest_pelvis=pelvis)
+
+    def heading(self, frame: int = 0) -> float:
+        """Degrees about +Y from +z of where the body faces in ``frame`` (Y-up): SMPL's rest
+        faces +z, so this is the root rotation's image of +z, made horizontal."""
+        if self.up != "y":
+            raise ValueError("heading: the motion must be Y-up; use to_up('y')")
+        R = rotvecs_to_rotmats(np.asarray(self.pose[frame, 0], np.float64)[None])[0]
+        return float(heading_deg(R[:, 2]))
+
+    def turned(self, deg: float, about: ArrayLike, *, model=None) -> SMPLMotion:
+        """The motion turned by ``deg`` about the vertical line through ``about`` (3,) metres
+        (Y-up): every vertex ``v`` goes to ``Q (v - c) + c``. Only the root rotation and
+        ``trans`` change (``t' = Q (J_0 + t - c) + c - J_0``)."""
+        if self.up != "y":
+            raise ValueError("turned: the motion must be Y-up; use to_up('y')")
+        Q = yaw_matrix(deg)
+        c = np.asarray(about, np.float64).reshape(3)
+        pelvis = self._pelvis(model)
+        pose, trans = rotate_params(self.pose, self.trans, pelvis, Q)
+        trans = (trans.astype(np.float64) + (c - Q @ c)).astype(np.float32)
+        return replace(self, pose=pose, trans=trans, rest_pelvis=pelvis)
+
+    def pelvis_positions(self, model=None) -> NDArray[np.float64]:
+        """(F, 3) float64 metres: where the pelvis joint is in each frame (``J_0 + trans``)."""
+        return np.asarray(self._pelvis(model), np.float64)[None] + np.asarray(self.trans, np.float64)
 
     def _pelvis(self, model=None) -> NDArray[np.float32]:
         if self.rest_pelvis is not None:

@@ -105,6 +105,7 @@ class ConvertOptions:
     ground: bool = True
     fix_feet: bool = False
     despike: bool = False
+    face: str | None = None  # None: the capture's own heading (see pipeline.face_trial)
 
 
 @dataclass(frozen=True)
@@ -170,7 +171,8 @@ def _convert(asf, amc, out, options: ConvertOptions) -> tuple[int, tuple]:
                   + "; ".join(glitch_table(repaired, motion.frame_numbers)), file=sys.stderr)  # fmt: skip
     smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
                            joint_map_overrides=options.joint_map, hands=options.hands,
-                           ground=options.ground, fix_feet=options.fix_feet)  # fmt: skip
+                           ground=options.ground, fix_feet=options.fix_feet,
+                           face=options.face)  # fmt: skip
     if options.out_fps is not None:
         from ..resample import resample_motion
 

@@ -67,6 +67,7 @@ def report_lines(trial, rep) -> list[str]:
         (f"limb twist    mean {rep.limb_twist_mean:.1f} deg, max {rep.limb_twist_max:.1f} deg "
          "(SMPL's hinge against the captured limb's bending plane)"),
         (f"pelvis facing mean {rep.pelvis_facing_mean:.1f} deg, max {rep.pelvis_facing_max:.1f} deg"),
+        rep.placement_line(),
         f"axis-angle    {rep.flips} flip(s) of joints, {rep.root_jumps} root jump(s) (one per full turn)",
     ]
     for label, fig in (("feet capture", rep.feet_source), ("feet body", rep.feet_body)):

@@ -11,6 +11,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..cli import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 from ..errors import UsageError
 
@@ -89,6 +91,8 @@ def summarise(
             duration_s=round(motion.duration(), 6),
         )
         info["glitches"] = _glitches(motion)
+        if motion.num_frames:
+            info["heading_deg"] = round(_heading(motion), 3)
     if joint_map is not None and joint_map is not False:
         from ..joint_map import auto_joint_map, load_joint_map_file
 
@@ -146,6 +150,16 @@ def _npz_lines(info: dict[str, Any]) -> list[str]:
     if src:
         lines.append(f"source        {src}")
     return lines
+
+
+def _heading(motion) -> float:
+    """Degrees about the up axis from +z that the capture faces in its first frame: its root's
+    world rotation applied to the rest's facing (+z once read: see ``bvh.standardise``)."""
+    from ..asf_amc import forward_kinematics
+    from ..smpl_motion import heading_deg
+
+    fk = forward_kinematics(motion.skeleton, motion.crop(0, 1))
+    return float(heading_deg(np.asarray(fk.glob_rotmats[0, 0], np.float64)[:, 2]))
 
 
 def _glitches(motion) -> list[dict[str, Any]]:
@@ -231,6 +245,10 @@ def run(args: argparse.Namespace) -> int:
             ),
             f"duration      {info['duration_s']:.3f} s at {info['fps']:g} fps",
         ]
+        if "heading_deg" in info:
+            h = info["heading_deg"]
+            lines.append(f"heading       frame 0 faces {h:.1f} deg from +z, kept as in the file; "
+                         f"--face +z would turn the trial {-h:.1f} deg about its first-frame pelvis")  # fmt: skip
         lines += _glitch_lines(info["glitches"], info["fps"])
     if "joint_map_table" in info:
         lines += ["", "joint map (SMPL joint <- bone)", info["joint_map_table"]]
