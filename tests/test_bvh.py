@@ -48,8 +48,10 @@ def _text(values: np.ndarray) -> str:
 
 
 def reference_positions(values: np.ndarray) -> np.ndarray:
-    """FK straight from the BVH definition for TEXT: local = T(offset) T(pos) R(channels, left
-    to right), world = parent @ local; one frame at a time with 4x4 matrices."""
+    """FK straight from the BVH definition for TEXT: local = T(t) R(channels, left to right),
+    t the OFFSET with each position channel replacing its component (as Blender's importer,
+    bvhio and MotionBuilder read it), world = parent @ local; one frame at a time with 4x4
+    matrices."""
     out = []
     offsets = {0: [0, 1, 0], 1: [0.1, -0.05, 0], 2: [0, -0.45, 0], 3: [0, 0.3, 0]}
     parent = {0: -1, 1: 0, 2: 1, 3: 0}
@@ -67,7 +69,7 @@ def reference_positions(values: np.ndarray) -> np.ndarray:
             R = np.eye(3)
             for name, v in chans[j]:
                 if name[1] == "p":
-                    T[:3, 3] += np.eye(3)["XYZ".index(name[0])] * v
+                    T["XYZ".index(name[0]), 3] = v
                 else:
                     R = R @ Rotation.from_euler(name[0].lower(), v, degrees=True).as_matrix()
             L = T.copy()
@@ -407,7 +409,8 @@ def model_index(name: str) -> int:
 
 
 def _definition_fk(b) -> np.ndarray:
-    """(F, J, 3) joint positions by the BVH definition, frame by frame, file units."""
+    """(F, J, 3) joint positions by the BVH definition, frame by frame, file units (a position
+    channel replaces the OFFSET's component, as Blender, bvhio and MotionBuilder read it)."""
     F, J = b.num_frames, len(b.names)
     out = np.zeros((F, J, 3))
     col = 0
@@ -421,7 +424,7 @@ def _definition_fk(b) -> np.ndarray:
         rot = np.tile(np.eye(3), (F, 1, 1))
         for c, k in zip(b.channels[j], cols[j]):
             if c.endswith("position"):
-                t[:, "XYZ".index(c[0])] += b.values[:, k]
+                t[:, "XYZ".index(c[0])] = b.values[:, k]
             else:
                 rot = (
                     rot
@@ -507,7 +510,10 @@ def test_cmu_trial_as_asf_writer_bvh_and_independent_bvh_agree(tmp_path):
         r1 = Rotation.from_rotvec(np.asarray(got.pose, float).reshape(-1, 3))
         err = np.degrees((r0.inv() * r1).magnitude()).reshape(ref.num_frames, 24)
         assert err.max() <= 1.0, (name, err.max(axis=0).round(2))
-        assert np.abs(np.asarray(got.trans) - np.asarray(ref.trans)).max() < 0.01, name
+        # each capture stands on its own floor (the plane of its foot contacts): the writer's rig
+        # has SMPL's foot joints, a centimetre from CMU's foot bone ends, so its height may differ
+        d = np.abs(np.asarray(got.trans) - np.asarray(ref.trans))
+        assert d[:, [0, 2]].max() < 0.01 and d[:, 1].max() < 0.02, (name, d.max(axis=0))
 
 
 def _variant_pose(path, tmp_path, name, world=None, rest_seed=None):
@@ -560,10 +566,15 @@ def test_up_axis_and_facing_are_detected(tmp_path, world, up):
     # exactly, the hands too: a bone without a hinge takes the smallest turn onto its capture
     # bone, not a world axis chosen by CMU's 1e-11 and 1e-26 components (0.6 degrees once)
     assert err.max() < 0.01, err.max()
-    # the pelvis turns once by a constant (the world's turn back, then the snap to face +z)
+    # the pelvis turns once by a constant: the world's turn, made upright, and nothing more (the
+    # world is kept; the rest's facing is aligned per joint, not by turning the world back)
     pel = got[:, 0] @ np.swapaxes(ref[:, 0], -1, -2)
     assert np.abs(pel - pel[0]).max() < 1e-4
-    assert np.abs(pel[0] - np.eye(3)).max() < 1e-4  # facing +z again
+    up_in_file = world @ np.array([0.0, 1.0, 0.0])
+    upright = Rotation.align_vectors([[0.0, 1.0, 0.0]], [up_in_file])[0].as_matrix()
+    kept = upright @ world  # what is left of the world's turn once the file is Y-up: a yaw
+    assert np.abs(kept @ [0.0, 1.0, 0.0] - [0.0, 1.0, 0.0]).max() < 1e-9
+    assert np.abs(pel[0] - kept).max() < 1e-4
 
 
 def test_rest_that_is_no_t_pose_is_replaced_by_frame_0(tmp_path):

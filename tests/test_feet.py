@@ -38,10 +38,13 @@ def reference():
 
 
 def _lows(smpl, model=None):
-    """(F, 2) the lowest left / right foot vertex height, posed independently of smplmocap.feet."""
+    """(F, 2) the lowest left / right foot vertex height above the floor the motion stands on
+    (a grounded capture's own, ``extra["floor"]``; else y = 0), posed independently of
+    smplmocap.feet."""
     model = model or body()
     v = np.asarray(model.forward(smpl.pose, smpl.betas, smpl.trans).vertices, np.float64)
-    return np.stack([v[:, idx, 1].min(axis=1) for idx in foot_vertex_indices(model)], axis=1)
+    lows = np.stack([v[:, idx, 1].min(axis=1) for idx in foot_vertex_indices(model)], axis=1)
+    return lows - smpl.extra.get("floor", 0.0)
 
 
 @functools.cache
@@ -120,13 +123,15 @@ def test_grounding_puts_the_contacts_on_the_floor():
     np.testing.assert_allclose(shift - shift[0], 0.0, atol=1e-6)
     assert shift[0, 0] == 0 and shift[0, 2] == 0
     assert abs(np.median(_lows(grounded)[simple])) < 0.004  # (contacts detected another way)
-    # a capture 40 mm higher: the raw body floats by that much, the grounded one does not
+    # a capture 40 mm higher: its floor is 40 mm higher, and the grounded body stands on it
+    # (the capture's world is kept), as the raw body (no grounding) does
     up = _shifted_motion(0.04)
     up_raw = smplmocap.retarget(up, body(), ground=False)
     up_grounded = smplmocap.retarget(up, body())
     assert np.median(_lows(up_raw)[simple]) == pytest.approx(np.median(_lows(raw)[simple]) + 0.04, abs=0.002)
     assert abs(np.median(_lows(up_grounded)[simple])) < 0.004
-    assert up_grounded.extra["ground_offset"] == pytest.approx(grounded.extra["ground_offset"] - 0.04, abs=0.002)
+    assert up_grounded.extra["floor"] == pytest.approx(grounded.extra["floor"] + 0.04, abs=0.002)
+    assert up_grounded.extra["ground_offset"] == pytest.approx(grounded.extra["ground_offset"], abs=0.002)
 
 
 # ---------------------------------------------------------------------------------- --fix-feet

@@ -186,6 +186,7 @@ def test_floor_layout_covers_the_motion(bundled_trial):
     seq = scene.MotionSequence.from_trial(bundled_trial)
     y, center, radius = scene.floor_layout(seq)
     lo, hi = seq.bounds()
-    assert y == seq.floor_height() == 0.0  # CMU's floor, snapped
+    # the capture's own floor (its foot contacts' plane, a few cm above y = 0 for CMU), not snapped
+    assert y == seq.floor_height() == bundled_trial.smpl.extra["floor"] > 0.02
     assert np.all(np.abs(np.array([lo[0], hi[0]]) - center[0]) < radius)
     assert np.all(np.abs(np.array([lo[2], hi[2]]) - center[2]) < radius)
