@@ -71,12 +71,31 @@ LIMB_BASES: dict[str, tuple[str, ...]] = {
     "hand": ("fingers", "fingerbase", "handmiddle1", "middle1", "mid1", "hand1", "fingersjoint"),
 }  # fmt: skip
 
+#: naming schemes whose names are less preferred bases above, but which are unambiguous when
+#: a skeleton carries the whole scheme (limb joint without side -> base): every limb joint of
+#: both sides found by exactly these names, on its chain, gets confidence 1. NaturalMotion's
+#: endorphin names each bone after the joint it starts at (``LeftKneeJoint`` is the shin);
+#: alone, a ``LHipJoint`` is CMU BVH's pelvis bone, not a thigh.
+NAME_SCHEMES: dict[str, dict[str, str]] = {
+    "NaturalMotion": {
+        "hip": "hipjoint", "knee": "kneejoint", "ankle": "anklejoint", "foot": "toesjoint",
+        "collar": "claviclejoint", "shoulder": "shoulderjoint", "elbow": "elbowjoint",
+        "wrist": "wristjoint", "hand": "fingersjoint",
+    },
+}  # fmt: skip
+
 #: limb chains from the body outwards: (SMPL joint without side, ...)
 LEG = ("hip", "knee", "ankle", "foot")
 ARM = ("collar", "shoulder", "elbow", "wrist", "hand")
 
+#: head bone names (normalised), most preferred first. NaturalMotion's endorphin has no head
+#: bone: its ``UpperNeckJoint`` runs from the top of the neck to the top of the head.
+HEAD_NAMES: tuple[str, ...] = ("head", "headjoint", "upperneckjoint")
+
+# ``_dum``: NaturalMotion's dof-less offset bones between a parent and the real joint
+# (``LeftHipJoint_dum``), also numbered or sided (``_dum1``, ``_dum_L``)
 _HELPER = re.compile(
-    r"(rigmesh|_dum\b|dummy|twist|roll|nub|_end$|end$|site$|helper|^ik|_ik|pole|effector|->)",
+    r"(rigmesh|_dum(?![a-z])|dummy|twist|roll|nub|_end$|end$|site$|helper|^ik|_ik|pole|effector|->)",
     re.IGNORECASE,
 )
 _SIDES = (("left", "L"), ("right", "R"))
@@ -220,14 +239,63 @@ def _by_name(tree: _Tree, joint: str, side: str, taken: set[int]) -> tuple[int, 
     return best[0], 1.0 if best[1] == 0 else max(0.6, 0.95 - 0.05 * best[1])
 
 
-def _head(tree: _Tree) -> int | None:
-    cands = [
-        b for b, n in enumerate(tree.names)
-        if tree.usable(b) and normalise_name(n) in ("head", "headjoint")
-    ]  # fmt: skip
-    if cands:
-        return cands[0]
+def _head(tree: _Tree) -> tuple[int, float] | None:
+    """(bone, confidence) of the head by name (:data:`HEAD_NAMES`). A name of the last rank
+    (``UpperNeckJoint``) counts only on the top bone of its chain: nothing of length above it."""
+    for rank, want in enumerate(HEAD_NAMES):
+        for b, n in enumerate(tree.names):
+            if not tree.usable(b) or normalise_name(n) != want:
+                continue
+            if rank == len(HEAD_NAMES) - 1 and any(
+                tree.length[c] > 0 and tree.usable(c) for c in tree.subtree(b)[1:]
+            ):
+                continue
+            return b, 1.0 if rank < 2 else 0.9
     return None
+
+
+def _head_by_topology(tree: _Tree, found: Mapping[str, tuple[int, float, str]]) -> int | None:
+    """The head of a skeleton without a head name: the top of the chain that leaves the bone
+    both arms hang from (their nearest common ancestor) upwards, without the arms. The chain
+    ends where it ends or branches (a head with jaw or eye bones); its last bone of non-zero
+    length is the head. None without both arms or without a chain going up."""
+    tops = []
+    for p in ("left_", "right_"):
+        j = next((p + j for j in ("collar", "shoulder") if p + j in found), None)
+        if j is None:
+            return None
+        tops.append(found[j][0])
+    branch = tops[0]
+    while branch > 0 and not tree.is_ancestor(branch, tops[1]):
+        branch = int(tree.parents[branch])
+    if branch <= 0:
+        return None
+    up = _unit_vec(tree.ends[branch] - tree.ends[0])
+    best: list[int] = []
+    for c in tree.children[branch]:
+        if any(tree.is_ancestor(c, t) for t in tops):
+            continue
+        chain: list[int] = []
+        b: int | None = c
+        while b is not None:
+            if tree.usable(b) and tree.length[b] > 0:
+                chain.append(b)
+            kids = [k for k in tree.children[b] if tree.usable(k)] or tree.children[b]
+            b = kids[0] if len(kids) == 1 else None
+        if chain and (tree.ends[chain[-1]] - tree.ends[branch]) @ up > 0 and len(chain) > len(best):
+            best = chain
+    return best[-1] if best else None
+
+
+def _whole_schemes(tree: _Tree, found: dict[str, tuple[int, float, str]]) -> None:
+    """Confidence 1 for the limb joints of a naming scheme (:data:`NAME_SCHEMES`) the skeleton
+    carries whole: every joint of both sides found by that scheme's name."""
+    for scheme in NAME_SCHEMES.values():
+        keys = [(p + j, base) for p in ("left_", "right_") for j, base in scheme.items()]
+        if all(k in found and found[k][2] == "name" and tree.sides[found[k][0]][1] == base
+               for k, base in keys):  # fmt: skip
+            for k, _ in keys:
+                found[k] = (found[k][0], 1.0, "name")
 
 
 def _chain_bones(tree: _Tree, bones: list[int]) -> list[int]:
@@ -356,8 +424,14 @@ def auto_joint_map(
         for joints in (LEG, ARM):
             got = _limb(tree, joints, side, 0, taken)
             found.update({prefix + k: v for k, v in got.items()})
+    _whole_schemes(tree, found)
+    # the head: by name, else the top of the chain above the arms (NaturalMotion)
+    named_head = _head(tree)
+    head, head_conf, head_how = (*named_head, "name") if named_head else (None, 0.0, "")
+    if head is None:
+        head = _head_by_topology(tree, found)
+        head_conf, head_how = 0.8, "topology"
     # limbs without names: by topology and the side of the body
-    head = _head(tree)
     _topology_limbs(tree, found, taken, head)
     # spine: the chain from the root to the head; arms hang from spine3
     if head is not None:
@@ -387,7 +461,7 @@ def auto_joint_map(
         if above:
             named = "neck" in normalise_name(tree.names[above[0]])
             found["neck"] = (above[0], 1.0 if named else 0.8, "topology")
-        found["head"] = (head, 1.0, "name")
+        found["head"] = (head, head_conf, head_how)
     # humanoid check: the legs run against the spine
     reasons = []
     if head is not None:
