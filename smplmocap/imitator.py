@@ -720,6 +720,11 @@ class Imitator:
                 # from the motion (a limb that never bends: SMPL's axis carried into the rest)
                 if self.hinge_frame == "axes":
                     ref = bone.C[:, 0]
+                    # the rx axis is the hinge's line, either way along it (endorphin's left
+                    # limbs point theirs to -x): the sign nearer the SMPL axis, or the SMPL knee
+                    # would be turned half a turn about its shin
+                    if float(np.dot(ref, Q[k] @ h)) < 0.0:
+                        ref = -ref
                 else:
                     ref = self.capture_hinges.get(names[k], Q[k] @ h)
                 A[k] = align_frames(dirs[k], bone.direction, h, ref)
