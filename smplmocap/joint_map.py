@@ -9,8 +9,14 @@ primary child). It decides in three steps:
    ``l``, ``_L`` ...) and a base. Each SMPL limb joint has a list of bases in order of
    preference (``upleg`` before ``hip``, so CMU BVH's ``LHipJoint`` pelvis bone loses to
    ``LeftUpLeg``, while NaturalMotion's ``LeftHipJoint`` is taken when nothing better exists).
-   Helper bones (``*_RIGMESH``, ``*_dum``, twist, roll, end and nub bones, the BVH view's
-   ``a->b`` connectors) are never chosen.
+   A skeleton that carries a whole naming scheme (:data:`NAME_SCHEMES`: NaturalMotion's
+   ``LeftHipJoint`` ... ``LeftFingersJoint``, each bone named after the joint it starts at)
+   gets confidence 1 for those names. Helper bones (``*_RIGMESH``, ``*_dum``, twist, roll,
+   end and nub bones, the BVH view's ``a->b`` connectors) are never chosen; a ``_dum`` offset
+   between a parent and its joint is skipped without breaking the chain. The head is the bone
+   named ``Head`` (:data:`HEAD_NAMES`; NaturalMotion's ``UpperNeckJoint``, its head segment,
+   when nothing of length is above it), else the top of the chain that leaves the bone both
+   arms hang from upwards.
 2. **Topology.** The spine is the chain from the root to the head: SMPL spine1 is its first
    bone, spine3 the bone the arms hang from, spine2 the middle one, neck the first bone above
    the arms (further neck bones are folded into the head, as :data:`~smplmocap.imitator.CMU_JOINT_MAP`
@@ -95,7 +101,8 @@ HEAD_NAMES: tuple[str, ...] = ("head", "headjoint", "upperneckjoint")
 # ``_dum``: NaturalMotion's dof-less offset bones between a parent and the real joint
 # (``LeftHipJoint_dum``), also numbered or sided (``_dum1``, ``_dum_L``)
 _HELPER = re.compile(
-    r"(rigmesh|_dum(?![a-z])|dummy|twist|roll|nub|_end$|end$|site$|helper|^ik|_ik|pole|effector|->)",
+    r"(rigmesh|_dum(?![a-z])|dummy|twist|roll|nub|_end$|end$|site$|helper|^ik|_ik|pole|effector"
+    r"|->)",
     re.IGNORECASE,
 )
 _SIDES = (("left", "L"), ("right", "R"))
