@@ -209,7 +209,12 @@ def test_body_follows_the_capture(files, model, retargeted):
     assert rep.limb_direction_mean <= 2.0 and rep.limb_direction_max <= 5.0
     assert rep.limb_twist_max <= 5.0
     assert not rep.any_nan and rep.flips == 0 and rep.root_jumps == 0
-    legs = [j for j in rep.joints if j.joint.endswith(("hip", "knee", "ankle"))]
+    # joint positions as fitted, at the captured root height (grounding then lifts the body by
+    # the capture's foot-joint height above its y = 0, which says nothing about the fit)
+    from smplmocap.imitator import retarget
+
+    raw = fidelity(motion.skeleton, motion, retarget(motion, model, ground=False), model)
+    legs = [j for j in raw.joints if j.joint.endswith(("hip", "knee", "ankle"))]
     assert max(j.position_mean for j in legs) < 40.0  # mm
 
 

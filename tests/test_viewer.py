@@ -225,7 +225,9 @@ def test_screenshots_body_centred_walk_moves_skeleton_coloured(viewer, tmp_path)
     _key(viewer, pg.K_m, unicode="m")
     _key(viewer, pg.K_j, unicode="j")
     d = _shot(viewer, tmp_path, "d.png")
-    assert _body(d).sum() < 0.1 * body.sum()
+    # the mesh is gone: what is left of its colour is the SMPL joints' magenta (which stand a
+    # few centimetres above the capture's on CMU: the body's soles are on the capture's floor)
+    assert (_body(d) & ~_colour(d, scene.JOINT_COLOR)).sum() < 0.1 * body.sum()
     assert _colour(d, scene.JOINT_COLOR).sum() > 50
 
 
