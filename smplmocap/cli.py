@@ -15,10 +15,14 @@ The convention every command follows:
 - stdout carries data only (``info`` and its ``--json``); status ("wrote ...", warnings,
   progress bars) goes to stderr.
 - ``--fps`` is always the capture rate of the input motion (AMC stores none: CMU's 120 by
-  default); a command that writes at another rate calls that ``--out-fps``. Define them with
-  :func:`add_fps_argument` / :func:`add_out_fps_argument` so the names and checks stay the same.
+  default); a command that writes at another rate calls that ``--out-fps``. The shared options
+  live in :mod:`smplmocap.commands._args` (re-exported here) so the names and checks stay the same.
 - Commands raise :class:`~smplmocap.errors.UsageError` for refused values
-  (:func:`check_positive` does the common check).
+  (:func:`~smplmocap.commands._args.check_positive` does the common check).
+
+Start-up stays quick: the top level knows the commands from :data:`SUBCOMMANDS` alone, and a
+command's module (with NumPy, SciPy and the rest of what it runs) is imported only when that
+command is parsed, so ``smplmocap --help`` and ``--version`` load neither.
 """
 
 from __future__ import annotations
@@ -32,7 +36,47 @@ from typing import Any, NoReturn
 
 from . import __version__
 from ._io import Terminated, unwind_on_signals
-from .errors import SmplmocapError, UsageError
+from .commands._args import (  # re-exported: the commands' shared options lived here
+    add_capture_arguments,
+    add_capture_up_argument,
+    add_feet_arguments,
+    add_fps_argument,
+    add_hands_argument,
+    add_joint_map_argument,
+    add_model_argument,
+    add_out_fps_argument,
+    add_scale_argument,
+    check_positive,
+    feet_options,
+    number,
+    trial_options,
+)
+from .errors import SmplmocapError
+
+__all__ = [
+    "EXIT_BROKEN_PIPE",
+    "EXIT_ERROR",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_TERMINATED",
+    "EXIT_USAGE",
+    "SUBCOMMANDS",
+    "add_capture_arguments",
+    "add_capture_up_argument",
+    "add_feet_arguments",
+    "add_fps_argument",
+    "add_hands_argument",
+    "add_joint_map_argument",
+    "add_model_argument",
+    "add_out_fps_argument",
+    "add_scale_argument",
+    "build_parser",
+    "check_positive",
+    "feet_options",
+    "main",
+    "number",
+    "trial_options",
+]
 
 #: subcommand name -> (module under smplmocap.commands, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -48,154 +92,44 @@ EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 13
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a reader that left early
 
 
-def number(text: str) -> float:
-    """argparse type of the numeric options: a plain ASCII decimal such as ``30``, ``0.5`` or
-    ``1e-3`` (``float`` alone would also take ``1_000`` and other scripts' digits). Whether the
-    value is allowed is :func:`check_positive`'s business: not a number = the command line does
-    not parse (exit 2); a number out of range = a refused value (exit 1)."""
-    try:
-        if not text.isascii() or "_" in text:
-            raise ValueError(text)
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number such as 30 or 0.5, got {text!r}") from None
-
-
-def add_fps_argument(parser: argparse.ArgumentParser) -> None:
-    """``--fps``: the capture rate of the input (default: the motion's own, CMU 120 for AMC).
-
-    ``--capture-fps`` is kept as a hidden alias (the name ``export`` and ``render`` used).
-    """
-    from .asf_amc import CMU_FPS
-
-    parser.add_argument(
-        "--fps", type=number, default=None, metavar="HZ",
-        help=f"capture rate of the motion in frames/s (AMC stores none; default {CMU_FPS:g}, CMU's)",
-    )  # fmt: skip
-    parser.add_argument("--capture-fps", dest="fps", type=number, help=argparse.SUPPRESS)
-
-
-def add_out_fps_argument(parser: argparse.ArgumentParser, *, default: float | None = None) -> None:
-    """``--out-fps``: the frame rate written (resampled by slerp from the capture rate)."""
-    what = f"default {default:g}" if default is not None else "default: the capture rate"
-    parser.add_argument(
-        "--out-fps", type=number, default=default, metavar="HZ",
-        help=f"frame rate of the output in frames/s, resampled by slerp ({what})",
-    )  # fmt: skip
-
-
-def add_scale_argument(parser: argparse.ArgumentParser) -> None:
-    """``--scale``: metres per ASF length unit (default: the CMU convention)."""
-    parser.add_argument(
-        "--scale", type=number, default=None, metavar="M",
-        help="metres per ASF length unit (default: CMU's convention, 0.0254 / units.length)",
-    )  # fmt: skip
-
-
-def add_joint_map_argument(parser: argparse.ArgumentParser) -> None:
-    """``--joint-map FILE.json``: overrides of the automatic SMPL joint map."""
-    parser.add_argument(
-        "--joint-map", default=None, metavar="FILE.json",
-        help='SMPL joint -> bone name overrides of the automatic map, e.g. {"left_hip": "Thigh_L"}',
-    )  # fmt: skip
-
-
-def add_capture_up_argument(parser: argparse.ArgumentParser) -> None:
-    """``--capture-up``: the up axis of a BVH input (default: detected from its spine)."""
-    parser.add_argument(
-        "--capture-up", default=None, metavar="AXIS",
-        choices=("x", "y", "z", "+x", "+y", "+z", "-x", "-y", "-z"),
-        help="up axis of a BVH input: y, z, -z ... (default: detected from the rest pose's spine)",
-    )  # fmt: skip
-
-
-def add_feet_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--no-ground`` (dest ``ground``) and ``--fix-feet`` (dest ``fix_feet``): what happens to
-    the feet at the capture's foot contacts (:mod:`smplmocap.feet`)."""
-    parser.add_argument(
-        "--no-ground", dest="ground", action="store_false",
-        help="keep the root height as captured (default: one vertical offset per trial puts the "
-        "feet at the capture's contacts on the floor)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--fix-feet", action="store_true",
-        help="pin every foot contact to the floor by leg IK (hip and knee; the foot keeps its "
-        "angle), blended over 0.1 s; the capture floor's tilt is levelled",
-    )  # fmt: skip
-
-
-def feet_options(args: argparse.Namespace) -> dict[str, bool]:
-    """``ground=`` / ``fix_feet=`` keywords of the retarget path from :func:`add_feet_arguments`."""
-    return {"ground": bool(getattr(args, "ground", True)), "fix_feet": bool(getattr(args, "fix_feet", False))}
-
-
-def add_capture_arguments(parser: argparse.ArgumentParser, *, hands: bool = True) -> None:
-    """How a capture is read and put on the body, the same in every command that retargets:
-    ``--fps``, ``--scale``, ``--joint-map``, ``--capture-up``, ``--no-ground``, ``--fix-feet``
-    and (``hands``) ``--hands``. :func:`trial_options` turns them into ``load_trial`` keywords."""
-    if hands:
-        add_hands_argument(parser)
-    add_fps_argument(parser)
-    add_scale_argument(parser)
-    add_joint_map_argument(parser)
-    add_capture_up_argument(parser)
-    add_feet_arguments(parser)
-
-
-def trial_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The :func:`smplmocap.pipeline.load_trial` keywords of :func:`add_capture_arguments`."""
-    options: dict[str, Any] = {"fps": args.fps, "scale": args.scale, "joint_map": args.joint_map,
-                               "capture_up": args.capture_up, **feet_options(args)}  # fmt: skip
-    if hasattr(args, "hands"):
-        options["hands"] = args.hands
-    return options
-
-
-def add_model_argument(parser: argparse.ArgumentParser) -> None:
-    """``-m/--model``: the body model file (default: the bundled stand-in body)."""
-    parser.add_argument(
-        "-m", "--model", default=None,
-        help="body model file, SMPL, SMPL+H or SMPL-X (.pkl/.npz); default: the bundled stand-in body",
-    )  # fmt: skip
-
-
-def add_hands_argument(parser: argparse.ArgumentParser) -> None:
-    """``--hands mean|flat``: the fingers of an SMPL+H or SMPL-X body (SMPL has none to pose)."""
-    parser.add_argument(
-        "--hands", choices=("mean", "flat"), default="mean",
-        help="fingers of an SMPL+H / SMPL-X body: the model's mean hand pose (default) or flat",
-    )  # fmt: skip
-
-
-def check_positive(args: argparse.Namespace, *names: str) -> None:
-    """Raise UsageError unless each option in ``names`` (dest names) is None or a finite positive
-    number; the frame rates ``fps`` and ``out_fps`` must also be at most
-    :data:`~smplmocap.limits.MAX_FPS` (a higher rate only multiplies frames), and ``scale``
-    within :data:`~smplmocap.limits.SCALE_RANGE`."""
-    import math
-
-    from .limits import MAX_FPS, check_scale
-
-    for name in names:
-        value: Any = getattr(args, name, None)
-        flag = "--" + name.replace("_", "-")
-        if value is not None and not (value > 0 and math.isfinite(value)):
-            raise UsageError(f"{flag} must be a positive number, got {value:g}")
-        if value is not None and name in ("fps", "out_fps") and value > MAX_FPS:
-            raise UsageError(f"{flag} {value:g} is above the {MAX_FPS:g} frames/s accepted")
-        if value is not None and name == "scale":
-            try:
-                check_scale(value)
-            except ValueError as exc:
-                raise UsageError(f"{flag}: {exc}") from None
-
-
 class _Parser(argparse.ArgumentParser):
     """argparse with the project's one-line errors: a refused or missing argument prints
     ``PROG: error: ...`` and a pointer to ``--help``, not the whole usage block."""
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class _CommandParser(_Parser):
+    """The parser of one subcommand, completed on first use: its module under
+    :mod:`smplmocap.commands` is imported, its ``add_arguments`` run and its ``run`` set as
+    the ``_run`` default only when the command is parsed or its help is asked for. The top
+    level's help lists the commands from :data:`SUBCOMMANDS` without importing any of them."""
+
+    def __init__(self, *args: Any, command_module: str, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._command_module = command_module
+        self._completed = False
+
+    def _complete(self) -> None:
+        if self._completed:
+            return
+        mod = importlib.import_module(f"smplmocap.commands.{self._command_module}")
+        mod.add_arguments(self)
+        self.set_defaults(_run=mod.run)
+        self._completed = True
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
+        self._complete()
+        return super().parse_known_args(args, namespace)
+
+    def format_usage(self) -> str:
+        self._complete()
+        return super().format_usage()
+
+    def format_help(self) -> str:
+        self._complete()
+        return super().format_help()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -205,12 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"smplmocap {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_CommandParser)
     for name, (module, help_text) in SUBCOMMANDS.items():
-        mod = importlib.import_module(f"smplmocap.commands.{module}")
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        sub.add_parser(name, help=help_text, description=help_text, command_module=module)
     return parser
 
 

@@ -35,7 +35,7 @@ from pathlib import Path
 
 from .._optional import optional
 from ..asf_amc import CMU_FPS
-from ..cli import (
+from ._args import (
     add_capture_arguments,
     add_model_argument,
     add_out_fps_argument,

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from .._optional import require
-from ..cli import (
+from ._args import (
     add_capture_arguments,
     add_model_argument,
     add_out_fps_argument,

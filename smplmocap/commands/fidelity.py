@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ..cli import (
+from ._args import (
     add_capture_arguments,
     add_model_argument,
     check_positive,

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..cli import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
+from ._args import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 from ..errors import UsageError
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from .._media import MIN_FPS
 from .._optional import optional, require
-from ..cli import (
+from ._args import (
     add_capture_arguments,
     add_out_fps_argument,
     check_positive,

@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..cli import (
+from ._args import (
     add_capture_arguments,
     check_positive,
     trial_options,
