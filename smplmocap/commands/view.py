@@ -86,7 +86,7 @@ def _model(positional: str | None, option: str | None) -> str | None:
 def run(args: argparse.Namespace) -> int:
     from ..pipeline import load_trial
     from ..scene import MotionSequence
-    from ..viewer import Viewer, require_pygame
+    from ..window import Viewer, require_pygame
 
     check_positive(args, "fps")
 
