@@ -8,8 +8,9 @@ shared across threads:
   batch size;
 - one worker pool, :func:`run_in_parts`, which splits a range of frames over it (rebuilt in a
   forked child, which has none of the parent's threads);
-- :func:`single_threaded_blas`, which switches NumPy's OpenBLAS (found through the libraries this
-  process has loaded) to one thread for a block, so that one pipeline per core can run.
+- :func:`single_threaded_blas`, which switches NumPy's OpenBLAS (found by threadpoolctl among the
+  libraries this process has loaded) to one thread for a block, so that one pipeline per core
+  can run.
 """
 
 from __future__ import annotations
@@ -177,38 +178,41 @@ def run_in_parts(fn: Callable[[int, int], Any], total: int, parts: int) -> None:
 
 
 @functools.lru_cache(maxsize=1)
-def numpy_openblas() -> tuple[Any, Any] | None:
+def numpy_openblas() -> tuple[Callable[[], int | None], Callable[[int], Any]] | None:
     """(get_num_threads, set_num_threads) of the OpenBLAS that NumPy's matmul uses, or None.
 
-    Found by name in the libraries this process has loaded (as threadpoolctl does), Linux only.
-    Used to run the batched forward pass as one single-threaded BLAS pipeline per core: on two
-    cores that beats one pipeline with two-threaded GEMMs, because NumPy's elementwise steps then
-    run on both cores too.
+    Found by threadpoolctl among the libraries this process has loaded: the OpenBLAS inside
+    NumPy's own install (SciPy ships another, which keeps its threads). Used to run the batched
+    forward pass as one single-threaded BLAS pipeline per core: on two cores that beats one
+    pipeline with two-threaded GEMMs, because NumPy's elementwise steps then run on both cores
+    too. None without threadpoolctl (a dependency of the package, imported through
+    :mod:`smplmocap._optional` so that the core still imports with NumPy and SciPy alone) or
+    when NumPy uses another BLAS: the forward pass then runs one pipeline on the BLAS's threads.
     """
-    import ctypes
-
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as fh:
-            paths = {ln.split()[-1] for ln in fh if "openblas" in ln.lower() and "/" in ln}
-    except OSError:
+    threadpoolctl = optional("threadpoolctl")
+    if threadpoolctl is None:
+        log.debug("threadpoolctl is not installed: BLAS threads are left as they are")
         return None
     np_dir = os.path.dirname(os.path.dirname(np.__file__))
-    for path in sorted(paths, key=lambda p: not p.startswith(np_dir)):  # NumPy's own first
-        if "numpy" not in path:
-            continue
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for prefix in ("scipy_openblas", "openblas"):
-            for suffix in ("64_", ""):
-                get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
-                set_ = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
-                if get is not None and set_ is not None:
-                    get.restype = ctypes.c_int
-                    set_.argtypes = [ctypes.c_int]
-                    return get, set_
-    return None
+    openblas = threadpoolctl.ThreadpoolController().select(internal_api="openblas")
+    libs = [lib for lib in openblas.lib_controllers if "numpy" in lib.filepath]
+    if not libs:
+        return None
+    lib = min(libs, key=lambda lib: not lib.filepath.startswith(np_dir))  # NumPy's own first
+    # threadpoolctl >= 3.8 lets only one "controlling" thread change a process-wide OpenBLAS pool
+    # and ignores the others; here the switch is shared by every thread that runs a forward pass
+    # (under _BLAS_LOCK: the first to enter sets, the last to leave restores, not always the same
+    # thread), so each change is made from whichever thread makes it, leaving no thread in control.
+    release = getattr(type(lib), "clear_controlling_thread", None)
+
+    def set_num_threads(n: int) -> None:
+        if release is not None:
+            release(force=True)
+        lib.set_num_threads(n)
+        if release is not None:
+            release(force=True)
+
+    return lib.get_num_threads, set_num_threads
 
 
 @contextlib.contextmanager
@@ -225,7 +229,7 @@ def single_threaded_blas() -> Iterator[bool]:
     get, set_ = fns
     with _BLAS_LOCK:
         if _BLAS_STATE["depth"] == 0:
-            _BLAS_STATE["saved"] = int(get())
+            _BLAS_STATE["saved"] = int(get() or 0)
             set_(1)
         _BLAS_STATE["depth"] += 1
     try:
