@@ -35,16 +35,16 @@ from . import body_params, model_load
 from . import lbs as _lbs
 from ._parallel import backend, backend_for, set_backend, single_threaded_blas
 from .families import FAMILIES, BodyFamily
-from .forward import (  # re-exported: they lived here
-    _PIPELINE_MIN_FRAMES,
-    _VERTEX_SPLIT_FRAMES,
+from .forward import (  # the private ones re-exported: they lived here
+    _PIPELINE_MIN_FRAMES,  # noqa: F401
+    _VERTEX_SPLIT_FRAMES,  # noqa: F401
     DEFAULT_CHUNK,
     ForwardCache,
     SMPLOutput,
-    _chunks,
-    _doubling_steps,
-    _frozen,
-    _regressed,
+    _chunks,  # noqa: F401
+    _doubling_steps,  # noqa: F401
+    _frozen,  # noqa: F401
+    _regressed,  # noqa: F401
 )
 from .forward import forward as _forward
 from .forward import pose_frame as _pose_frame

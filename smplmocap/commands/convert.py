@@ -35,6 +35,7 @@ from pathlib import Path
 
 from .._optional import optional
 from ..asf_amc import CMU_FPS
+from ..errors import RetargetError, UsageError
 from ._args import (
     add_capture_arguments,
     add_model_argument,
@@ -42,7 +43,6 @@ from ._args import (
     check_positive,
     feet_options,
 )
-from ..errors import RetargetError, UsageError
 
 log = logging.getLogger(__name__)
 

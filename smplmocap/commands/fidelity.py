@@ -24,13 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import RetargetError, UsageError
 from ._args import (
     add_capture_arguments,
     add_model_argument,
     check_positive,
     trial_options,
 )
-from ..errors import RetargetError, UsageError
 
 #: picture size in pixels (width, height) and the resolution it is drawn at
 SIZE = (1400, 1000)

@@ -11,8 +11,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ._args import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 from ..errors import UsageError
+from ._args import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -27,13 +27,13 @@ from pathlib import Path
 
 from .._media import MIN_FPS
 from .._optional import optional, require
+from ..errors import OutputExistsError, SmplmocapError, UsageError
 from ._args import (
     add_capture_arguments,
     add_out_fps_argument,
     check_positive,
     trial_options,
 )
-from ..errors import OutputExistsError, SmplmocapError, UsageError
 
 log = logging.getLogger(__name__)
 

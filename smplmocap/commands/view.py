@@ -18,13 +18,13 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..controls import HELP_LINES, SPEEDS
+from ..errors import SmplmocapError, UsageError
 from ._args import (
     add_capture_arguments,
     check_positive,
     trial_options,
 )
-from ..controls import HELP_LINES, SPEEDS
-from ..errors import SmplmocapError, UsageError
 
 
 def _size(text: str) -> tuple[int, int]:
