@@ -15,7 +15,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._io import check_writable
+from .body_match import match_motion
 from .errors import SmplmocapError
+from .smpl_model import SMPL_JOINT_NAMES
+from .smpl_motion import SMPLMotion
 
 log = logging.getLogger(__name__)
 
@@ -70,8 +74,6 @@ def output_file(
 ) -> Path:
     """Check a single-file export target: name ends in ``suffix`` (e.g. ``".bvh"``), is not a
     folder, and does not exist unless ``overwrite``. ``kind`` names the format in the message."""
-    from ._io import check_writable
-
     p = Path(path)
     if p.suffix.lower() != suffix:
         raise ExportError(f"{p}: a {kind} file name must end in {suffix}")
@@ -93,8 +95,6 @@ def frame_indices(spec: str | slice | None, num_frames: int) -> NDArray[np.int64
 def joint_names(num_joints: int) -> tuple[str, ...]:
     """SMPL's joint names for a 24-joint model, ``joint_K`` otherwise."""
     if num_joints == 24:
-        from .smpl_model import SMPL_JOINT_NAMES
-
         return tuple(SMPL_JOINT_NAMES)
     return tuple(f"joint_{k}" for k in range(num_joints))
 
@@ -128,14 +128,10 @@ def prepare_motion(
     frames. A stored ``SMPLMotion`` of another layout (another family's joints, more betas than
     the model, Z-up as AMASS) is first fitted to the model by
     :func:`smplmocap.body_match.match_motion`, which logs what differs."""
-    from .smpl_motion import SMPLMotion
-
     if isinstance(motion, SMPLMotion) and (
         motion.num_joints != len(model.parents) or motion.up != "y"
         or motion.betas.size > int(getattr(model, "num_betas", motion.betas.size))
     ):  # fmt: skip
-        from .body_match import match_motion
-
         motion = match_motion(motion, model).motion
     check_motion(motion, model)
     if str(getattr(motion, "up", "y")).lower() != "y":

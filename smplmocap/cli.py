@@ -30,6 +30,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
+import select
 import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
@@ -190,9 +192,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _stdout_gone() -> bool:
     """True when stdout is a pipe whose reader has left (the pipe reports an error); stdout then
     points at /dev/null, so that Python's flush at exit does not raise a second time."""
-    import os
-    import select
-
     try:
         fd = sys.stdout.fileno()
         poller = select.poll()
@@ -206,6 +205,7 @@ def _stdout_gone() -> bool:
 
 
 def _linalg_error() -> type[Exception]:
+    # imported only when an error reaches here: --help and --version never load NumPy
     import numpy as np
 
     return np.linalg.LinAlgError

@@ -62,6 +62,7 @@ from .kinematics import compose_chain
 from .lbs import batch_rodrigues, pose_feature
 from .mocap import offsets_from_positions
 from .pipeline import resolve_model
+from .smpl_model import vertex_normals as smooth_normals
 
 log = logging.getLogger(__name__)
 
@@ -118,8 +119,6 @@ def vertex_normals(
     :func:`smplmocap.smpl_model.vertex_normals` in float64, with the zero normals of vertices in
     no face replaced by +Y (glTF requires unit normals), renormalised after the float32 cast.
     """
-    from .smpl_model import vertex_normals as smooth_normals
-
     v = np.asarray(vertices, dtype=np.float64)  # (N, 3)
     n = smooth_normals(v, np.asarray(faces, dtype=np.int64))  # (N, 3), (0, 0, 0) where unused
     n[~np.any(n != 0.0, axis=1)] = (0.0, 1.0, 0.0)

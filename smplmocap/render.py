@@ -25,6 +25,8 @@ from numpy.typing import NDArray
 
 from ._optional import require
 from .errors import RenderError
+from .gl.offscreen import OffscreenContext
+from .gl.renderer import SceneRenderer
 from .scene import STANDIN_CAPTION, DrawOptions, MotionSequence, check_rate, render_cameras
 
 log = logging.getLogger(__name__)
@@ -52,6 +54,7 @@ def parse_frames(spec: str | None) -> slice:
     The exporters' parser (:func:`smplmocap.export.parse_frames`); errors are
     :class:`~smplmocap.export.ExportError` (a ``ValueError``) naming ``--frames``.
     """
+    # the drawing modules never import the exporters at import time (tests/test_render.py)
     from ._export_util import parse_frames as parse
 
     return parse(spec, name="--frames")
@@ -165,9 +168,6 @@ class FrameStream(Iterator[NDArray[np.uint8]]):
         return img
 
     def _open(self) -> None:
-        from .gl.offscreen import OffscreenContext
-        from .gl.renderer import SceneRenderer
-
         ctx = OffscreenContext(*self.size, samples=self._samples)
         self._gl["ctx"] = ctx
         try:

@@ -257,6 +257,7 @@ class MotionSequence:
         self.notes: tuple[str, ...] = ()
         if smpl_motion is not None:
             if model is None:
+                # scene loads no reader or retargeting at import (tests/test_render.py)
                 from .pipeline import resolve_model
 
                 model = resolve_model(None)  # the bundled stand-in body

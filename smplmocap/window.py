@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import atomic_path
 from ._optional import require
 from .controls import HELP_LINES, SCREENSHOT, SPEEDS, Controls, Playback, ViewerState, hud_lines
 from .errors import DisplayUnavailableError
@@ -92,7 +93,7 @@ class Viewer:
                 "without a display use: smplmocap render ASF AMC -o out.mp4"
             )
         self._open_window(size, hidden)
-        from OpenGL import GL
+        from OpenGL import GL  # the optional dependency, checked by require_pygame above
 
         self.GL = GL
         renderer = (GL.glGetString(GL.GL_RENDERER) or b"").decode("ascii", "replace")
@@ -105,6 +106,8 @@ class Viewer:
         self._fonts = {"normal": pygame.font.Font(None, 22), "small": pygame.font.Font(None, 20)}
         self.hud = Hud(self._rasterise, "smplmocap viewer keys")
         self.hud.make_renderable(GL, self.scene.programs)
+        # the drawing modules load no capture code at import (tests/test_render.py): the
+        # contacts come with the trial, computed only when a window opens on it
         from .feet import trial_feet
 
         self.feet = trial_feet(trial)  # the trial's contacts and figures, for C and the HUD
@@ -294,8 +297,6 @@ class Viewer:
 
         path : default ``smplmocap-<amc>-YYYYmmdd-HHMMSS-f<frame>.png`` in the current folder.
         """
-        from ._io import atomic_path
-
         if path is None:
             stem = Path(self.trial.amc_name or self.trial.asf_name or "view").stem
             stamp = time.strftime("%Y%m%d-%H%M%S")

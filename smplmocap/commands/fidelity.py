@@ -24,7 +24,15 @@ from typing import Any
 
 import numpy as np
 
+from .._io import atomic_path, check_can_write
+from .._optional import require
+from ..bvh import is_bvh
+from ..contacts import body_foot_points
 from ..errors import RetargetError, UsageError
+from ..feet import floor_height
+from ..glitches import glitch_table, limit_per_frame
+from ..imitator import fidelity
+from ..pipeline import load_trial
 from ._args import (
     add_capture_arguments,
     add_model_argument,
@@ -56,8 +64,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def report_lines(trial, rep) -> list[str]:
     """The text report: summary figures, the per-joint table, the glitches per bone."""
-    from ..glitches import glitch_table, limit_per_frame
-
     name = trial.amc_name or trial.asf_name or "?"
     lines = [
         f"trial         {name} ({rep.frames} frames at {trial.fps:g} fps, body {trial.smpl.model_name})",
@@ -91,8 +97,6 @@ def foot_heights(trial, rep) -> tuple[np.ndarray | None, np.ndarray | None]:
     contacts = rep.contacts
     if contacts is None:
         return None, None
-    from ..contacts import body_foot_points
-    from ..feet import floor_height
 
     smpl = trial.smpl
     left, right = body_foot_points(trial.model, smpl.pose, smpl.betas, smpl.trans)
@@ -102,8 +106,6 @@ def foot_heights(trial, rep) -> tuple[np.ndarray | None, np.ndarray | None]:
 
 def draw(trial, rep):
     """The report as a matplotlib ``Figure`` (no pyplot: no window, no global state)."""
-    from .._optional import require
-
     require("matplotlib", "plot", why="the fidelity picture")
     from matplotlib.figure import Figure
 
@@ -198,8 +200,6 @@ def _glitch_panel(ax, trial, rep) -> None:
 
 def write_report(trial, rep, path: str | Path, *, overwrite: bool = False) -> Path:
     """Draw the report into ``path`` (.png, or .html with the text report), atomically."""
-    from .._io import atomic_path
-
     p = Path(path)
     kind = p.suffix.lower()
     fig = draw(trial, rep)
@@ -226,11 +226,6 @@ def write_report(trial, rep, path: str | Path, *, overwrite: bool = False) -> Pa
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._io import check_can_write
-    from ..bvh import is_bvh
-    from ..imitator import fidelity
-    from ..pipeline import load_trial
-
     check_positive(args, "fps", "scale")
     if args.amc is None and not is_bvh(args.asf):
         raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh file")
@@ -240,8 +235,6 @@ def run(args: argparse.Namespace) -> int:
         if out.suffix.lower() not in KINDS:
             raise UsageError(f"{out}: the report is a .png or .html file")
         check_can_write(out, overwrite=args.overwrite)  # before the slow work
-        from .._optional import require
-
         require("matplotlib", "plot", why="the fidelity picture")
     trial = load_trial(args.asf, args.amc, args.model, **trial_options(args))
     if trial.smpl is None:

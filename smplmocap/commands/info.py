@@ -11,7 +11,11 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ..bvh import UNIT_SCALES
 from ..errors import UsageError
+from ..glitches import Glitch, find_glitches, glitch_table, limit_per_frame
+from ..joint_map import auto_joint_map, load_joint_map_file
+from ..pipeline import input_kind, read_motion
 from ._args import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 
 
@@ -41,8 +45,6 @@ def summarise(
     """The summary as a JSON-ready dict (also used by ``run``); ``fps`` is the capture rate
     (default CMU's 120, a BVH's own), which sets the duration. ``joint_map`` True (or a JSON
     overrides path) adds ``joint_map``: SMPL joint -> {bone, confidence, how}."""
-    from ..pipeline import input_kind, read_motion
-
     if input_kind(asf) == "npz":
         if joint_map is not None and joint_map is not False:
             raise UsageError(f"{asf}: --joint-map is for captures; a stored SMPL motion has SMPL's joints")
@@ -67,8 +69,6 @@ def summarise(
         "bone_names": list(skel.bone_names),
     }
     if bvh is not None:
-        from ..bvh import UNIT_SCALES
-
         unit = next((k for k, v in UNIT_SCALES.items() if v == skel.scale), None)
         info.update(
             format="bvh",
@@ -90,8 +90,6 @@ def summarise(
         )
         info["glitches"] = _glitches(motion)
     if joint_map is not None and joint_map is not False:
-        from ..joint_map import auto_joint_map, load_joint_map_file
-
         overrides = None if joint_map is True else load_joint_map_file(joint_map)
         m = auto_joint_map(skel, overrides)
         info["joint_map"] = {
@@ -104,8 +102,6 @@ def summarise(
 
 def summarise_npz(path: str, amc: str | None = None, *, fps: float | None = None) -> dict[str, Any]:
     """The summary of a stored motion (:func:`smplmocap.pipeline.read_npz_motion`)."""
-    from ..pipeline import read_motion
-
     m = read_motion(path, amc, fps=fps)  # refuses an AMC beside an .npz
     info: dict[str, Any] = {
         "format": "npz",
@@ -150,8 +146,6 @@ def _npz_lines(info: dict[str, Any]) -> list[str]:
 
 def _glitches(motion) -> list[dict[str, Any]]:
     """Source frames where a bone turns faster than a body can, as file frame numbers."""
-    from ..glitches import find_glitches
-
     nums = motion.frame_numbers
     return [
         {"bone": g.bone, "first_frame": int(nums[g.first]), "last_frame": int(nums[g.last]),
@@ -161,8 +155,6 @@ def _glitches(motion) -> list[dict[str, Any]]:
 
 
 def _glitch_lines(glitches: list[dict[str, Any]], fps: float) -> list[str]:
-    from ..glitches import Glitch, glitch_table, limit_per_frame
-
     limit = f"faster than {limit_per_frame(fps):.0f} deg per frame"
     if limit_per_frame(fps) >= 180.0:
         return [f"glitches      not detectable at {fps:g} fps (a bone may turn 180 deg per frame)"]

@@ -25,9 +25,13 @@ import os
 import sys
 from pathlib import Path
 
+from .. import _media
 from .._media import MIN_FPS
 from .._optional import optional, require
 from ..errors import OutputExistsError, SmplmocapError, UsageError
+from ..pipeline import input_kind, load_trial
+from ..render import output_frame_indices, parse_frames, render_frames
+from ..scene import MotionSequence
 from ._args import (
     add_capture_arguments,
     add_out_fps_argument,
@@ -78,11 +82,6 @@ def _kind(output: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import _media
-    from ..pipeline import load_trial
-    from ..render import output_frame_indices, parse_frames, render_frames
-    from ..scene import MotionSequence
-
     check_positive(args, "fps", "out_fps")
     if args.out_fps < MIN_FPS:
         raise UsageError(f"--out-fps {args.out_fps:g}: the slowest video is {MIN_FPS:g} frames per second")
@@ -104,7 +103,6 @@ def run(args: argparse.Namespace) -> int:
     tqdm_module = optional("tqdm")  # the progress bar is a nicety
     tqdm = tqdm_module.tqdm if tqdm_module is not None else None
 
-    from ..pipeline import input_kind
 
     if args.amc is None and input_kind(args.asf) == "asf":
         raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh or .npz file")

@@ -18,8 +18,12 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from .._io import check_can_write
 from ..controls import HELP_LINES, SPEEDS
 from ..errors import SmplmocapError, UsageError
+from ..pipeline import input_kind, load_trial
+from ..scene import MotionSequence
+from ..window import Viewer, require_pygame
 from ._args import (
     add_capture_arguments,
     check_positive,
@@ -84,20 +88,13 @@ def _model(positional: str | None, option: str | None) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..pipeline import load_trial
-    from ..scene import MotionSequence
-    from ..window import Viewer, require_pygame
-
     check_positive(args, "fps")
 
     require_pygame()  # say what to install before spending time loading the trial
     if args.screenshot:  # refused before the window opens, as every command refuses an output
-        from .._io import check_can_write
-
         check_can_write(args.screenshot, overwrite=args.overwrite)
     if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
         raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
-    from ..pipeline import input_kind
 
     one_file = args.asf is not None and input_kind(args.asf) in ("bvh", "npz")
     if one_file and args.amc is not None and args.model is None:
@@ -131,6 +128,8 @@ def run(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m smplmocap.viewer [ASF [AMC [MODEL]]]``: ``smplmocap view`` with the same
     arguments, through the command line's one error path; returns the exit code."""
+    # the command line imports the commands by name when one runs; a command importing it at
+    # import time would close the loop
     from ..cli import main as cli_main
 
     return cli_main(["view", *(sys.argv[1:] if argv is None else argv)])

@@ -6,6 +6,7 @@ software rasteriser works with no display and no GPU.
 
 from __future__ import annotations
 
+import ctypes.util
 import logging
 import os
 import sys
@@ -73,8 +74,6 @@ class OffscreenContext:
             raise DisplayUnavailableError(f"OpenGL offscreen framebuffer failed: {exc}") from exc
 
     def _make_context(self) -> None:
-        import ctypes.util
-
         override = os.environ.get("SMPLMOCAP_EGL_LIBRARY")
         names = [override] if override else [ctypes.util.find_library("EGL"), "libEGL.so.1"]
         egl = None
