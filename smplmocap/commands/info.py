@@ -13,8 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from ..cli import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
+from ..asf_amc import forward_kinematics
+from ..bvh import UNIT_SCALES
 from ..errors import UsageError
+from ..glitches import Glitch, find_glitches, glitch_table, limit_per_frame
+from ..joint_map import auto_joint_map, load_joint_map_file
+from ..pipeline import input_kind, read_motion
+from ..smpl_motion import heading_deg
+from ._args import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,8 +49,6 @@ def summarise(
     """The summary as a JSON-ready dict (also used by ``run``); ``fps`` is the capture rate
     (default CMU's 120, a BVH's own), which sets the duration. ``joint_map`` True (or a JSON
     overrides path) adds ``joint_map``: SMPL joint -> {bone, confidence, how}."""
-    from ..pipeline import input_kind, read_motion
-
     if input_kind(asf) == "npz":
         if joint_map is not None and joint_map is not False:
             raise UsageError(f"{asf}: --joint-map is for captures; a stored SMPL motion has SMPL's joints")
@@ -69,8 +73,6 @@ def summarise(
         "bone_names": list(skel.bone_names),
     }
     if bvh is not None:
-        from ..bvh import UNIT_SCALES
-
         unit = next((k for k, v in UNIT_SCALES.items() if v == skel.scale), None)
         info.update(
             format="bvh",
@@ -94,8 +96,6 @@ def summarise(
         if motion.num_frames:
             info["heading_deg"] = round(_heading(motion), 3)
     if joint_map is not None and joint_map is not False:
-        from ..joint_map import auto_joint_map, load_joint_map_file
-
         overrides = None if joint_map is True else load_joint_map_file(joint_map)
         m = auto_joint_map(skel, overrides)
         info["joint_map"] = {
@@ -108,8 +108,6 @@ def summarise(
 
 def summarise_npz(path: str, amc: str | None = None, *, fps: float | None = None) -> dict[str, Any]:
     """The summary of a stored motion (:func:`smplmocap.pipeline.read_npz_motion`)."""
-    from ..pipeline import read_motion
-
     m = read_motion(path, amc, fps=fps)  # refuses an AMC beside an .npz
     info: dict[str, Any] = {
         "format": "npz",
@@ -155,17 +153,12 @@ def _npz_lines(info: dict[str, Any]) -> list[str]:
 def _heading(motion) -> float:
     """Degrees about the up axis from +z that the capture faces in its first frame: its root's
     world rotation applied to the rest's facing (+z once read: see ``bvh.standardise``)."""
-    from ..asf_amc import forward_kinematics
-    from ..smpl_motion import heading_deg
-
     fk = forward_kinematics(motion.skeleton, motion.crop(0, 1))
     return float(heading_deg(np.asarray(fk.glob_rotmats[0, 0], np.float64)[:, 2]))
 
 
 def _glitches(motion) -> list[dict[str, Any]]:
     """Source frames where a bone turns faster than a body can, as file frame numbers."""
-    from ..glitches import find_glitches
-
     nums = motion.frame_numbers
     return [
         {"bone": g.bone, "first_frame": int(nums[g.first]), "last_frame": int(nums[g.last]),
@@ -175,8 +168,6 @@ def _glitches(motion) -> list[dict[str, Any]]:
 
 
 def _glitch_lines(glitches: list[dict[str, Any]], fps: float) -> list[str]:
-    from ..glitches import Glitch, glitch_table, limit_per_frame
-
     limit = f"faster than {limit_per_frame(fps):.0f} deg per frame"
     if limit_per_frame(fps) >= 180.0:
         return [f"glitches      not detectable at {fps:g} fps (a bone may turn 180 deg per frame)"]
