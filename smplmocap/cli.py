@@ -66,6 +66,7 @@ __all__ = [
     "SUBCOMMANDS",
     "add_capture_arguments",
     "add_capture_up_argument",
+    "add_face_argument",
     "add_feet_arguments",
     "add_fps_argument",
     "add_hands_argument",
