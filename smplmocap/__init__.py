@@ -36,6 +36,7 @@ _LAZY: dict[str, tuple[str, str]] = {
     "SMPLMotion": ("smpl_motion", "SMPLMotion"),
     "load_npz": ("smpl_motion", "load_npz"),
     "render_frames": ("render", "render_frames"),
+    "show": ("player", "show"),
     "export_glb": ("export", "export_glb"),
     "export_bvh": ("export", "export_bvh"),
     "export_mesh_sequence": ("export", "export_mesh_sequence"),
@@ -61,6 +62,7 @@ __all__ = [
     "read_asf",
     "render_frames",
     "retarget",
+    "show",
     "write_amc",
 ]
 

@@ -282,6 +282,21 @@ class Motion:
         """The same frames at capture rate ``fps`` (None: unchanged)."""
         return self if fps is None or float(fps) == self.fps else replace(self, fps=float(fps))
 
+    def _repr_html_(self) -> str | None:
+        """The notebook display: an interactive 3D player (:mod:`smplmocap.player`),
+        the skeleton moving."""
+        from .player import repr_html
+
+        return repr_html(self)
+
+    def to_html(self, path: str | os.PathLike[str], *, overwrite: bool = False, **options) -> Path:
+        """Write the interactive player as one self-contained HTML file (see
+        :class:`smplmocap.player.Player` for the options); refuses an existing file unless
+        ``overwrite``."""
+        from .player import to_html
+
+        return to_html(self, path, overwrite=overwrite, **options)
+
     def to_capture(self, *, scale: float | None = None) -> Capture:
         """The format-neutral motion (:class:`smplmocap.mocap.Capture`): the skeleton's rig, these
         channels and the capture rate; ``mocap.forward_kinematics`` of it gives what

@@ -408,6 +408,21 @@ class Trial:
     def model_name(self) -> str:
         return str(getattr(self.model, "name", "SMPL"))
 
+    def _repr_html_(self) -> str | None:
+        """The notebook display: an interactive 3D player (:mod:`smplmocap.player`),
+        the body and the capture's skeleton."""
+        from .player import repr_html
+
+        return repr_html(self)
+
+    def to_html(self, path: str | os.PathLike[str], *, overwrite: bool = False, **options: Any) -> Path:
+        """Write the interactive player as one self-contained HTML file (see
+        :class:`smplmocap.player.Player` for the options); refuses an existing file unless
+        ``overwrite``."""
+        from .player import to_html
+
+        return to_html(self, path, overwrite=overwrite, **options)
+
     def __repr__(self) -> str:
         body = "no body" if self.smpl is None else self.model_name
         frames = len(self.skeleton_positions) if self.skeleton_positions is not None else self.smpl.num_frames

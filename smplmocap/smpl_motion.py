@@ -175,6 +175,21 @@ class SMPLMotion:
             f"betas={self.betas.shape[0]}, gender={self.gender}, up={self.up}, source={src})"
         )
 
+    def _repr_html_(self) -> str | None:
+        """The notebook display: an interactive 3D player (:mod:`smplmocap.player`)."""
+        from .player import repr_html
+
+        return repr_html(self)
+
+    def to_html(self, path: str | os.PathLike[str], model=None, *, overwrite: bool = False,
+                **options) -> Path:
+        """Write the interactive player as one self-contained HTML file (see
+        :class:`smplmocap.player.Player` for the options); refuses an existing file unless
+        ``overwrite``."""
+        from .player import to_html
+
+        return to_html(self, path, model, overwrite=overwrite, **options)
+
     def as_family(self, family: str) -> SMPLMotion:
         """The same motion laid out for another family: "smpl", "smplh" or "smplx".
 

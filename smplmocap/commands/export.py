@@ -5,6 +5,7 @@ smplmocap export SUBJECT.asf MOTION.amc -o walk.bvh [--bvh-units cm] [--out-fps 
 smplmocap export SUBJECT.asf MOTION.amc -o walk_obj/ [--format ply] [--frames 0:240:2]
 smplmocap export SUBJECT.asf MOTION.amc -o walk_vertices.npz
 smplmocap export MOTION.npz -o walk.glb [-m MODEL]  # a stored SMPL / SMPL+H / SMPL-X motion
+smplmocap export SUBJECT.asf MOTION.amc -o walk.html  # the interactive player, one offline file
 
 A stored motion (``convert``'s or AMASS's) is fitted to the model first
 (:func:`smplmocap.body_match.match_motion`: the joints they share, betas padded or cut, Y-up);
@@ -27,11 +28,12 @@ from ..cli import (
     add_out_fps_argument,
     check_positive,
     feet_options,
+    trial_options,
 )
 
 log = logging.getLogger(__name__)
 
-FORMATS = ("glb", "bvh", "obj", "ply", "npz")
+FORMATS = ("glb", "bvh", "obj", "ply", "npz", "html")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,7 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_model_argument(parser)
     parser.add_argument(
         "-o", "--output", required=True,
-        help="OUT.glb, OUT.bvh, OUT.npz, or a folder OUT_DIR/ for one mesh file per frame",
+        help="OUT.glb, OUT.bvh, OUT.npz, OUT.html (the 3D player), or a folder OUT_DIR/ for one "
+        "mesh file per frame",
     )  # fmt: skip
     parser.add_argument(
         "--format", choices=FORMATS,
@@ -80,20 +83,20 @@ def _infer_format(args: argparse.Namespace) -> str:
     suffix = Path(out).suffix.lower().lstrip(".")
     if args.format:
         fmt = args.format
-        if fmt in ("glb", "bvh") and suffix != fmt:
+        if fmt in ("glb", "bvh", "html") and suffix != fmt:
             raise ExportError(f"{out}: --format {fmt} needs an output name ending in .{fmt}")
-        if fmt in ("obj", "ply") and suffix in ("glb", "bvh", "npz", "obj", "ply"):
+        if fmt in ("obj", "ply") and suffix in ("glb", "bvh", "npz", "obj", "ply", "html"):
             raise ExportError(
                 f"{out}: --format {fmt} writes one file per frame; -o must be a folder"
             )
         return fmt
-    if suffix in ("glb", "bvh", "npz"):
+    if suffix in ("glb", "bvh", "npz", "html"):
         return suffix
     folder = out.endswith(("/", os.sep)) or Path(out).is_dir()
     if suffix in ("gltf", "obj", "ply", "fbx") or (suffix and not folder):
         # a mistyped suffix (walk.glbb) would otherwise become a folder of OBJ files
         raise ExportError(
-            f"{out}: cannot write .{suffix}; use OUT.glb, OUT.bvh, OUT.npz or a folder OUT_DIR/ "
+            f"{out}: cannot write .{suffix}; use OUT.glb, OUT.bvh, OUT.npz, OUT.html or a folder OUT_DIR/ "
             "(with --format obj|ply)"
         )
     return "obj"
@@ -160,6 +163,26 @@ def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
         log.warning("%s: %d frames make an output of about %.0f MB", out, frames, size / 1e6)
 
 
+def _export_html(args: argparse.Namespace, out: Path) -> int:
+    """The player (:mod:`smplmocap.player`) of the trial, body and skeleton, as one HTML file;
+    at ``--out-fps`` (default 30)."""
+    from smplmocap._export_util import ExportError
+    from smplmocap.pipeline import input_kind, load_trial
+    from smplmocap.player import DEFAULT_FPS, Player
+
+    if not args.amc and input_kind(args.asf) == "asf":
+        raise ExportError(f"{args.asf}: need the motion file too: smplmocap export SUBJECT.asf MOTION.amc -o ...")
+    trial = load_trial(args.asf, args.amc, args.model, **trial_options(args))
+    if trial.message:
+        log.warning("%s", trial.message)
+    player = Player(trial, fps=args.out_fps or DEFAULT_FPS, frames=args.frames)
+    path = player.save(out, overwrite=args.overwrite)
+    d = player.data
+    print(f"smplmocap export: wrote {path} ({d.num_frames} frames @ {d.fps:g} Hz, html, "
+          f"{path.stat().st_size / 1e6:.1f} MB)", file=sys.stderr)  # fmt: skip
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from smplmocap import export as ex
     from smplmocap._io import check_can_write
@@ -169,12 +192,14 @@ def run(args: argparse.Namespace) -> int:
     fmt = _infer_format(args)
     out = Path(args.output)
     # fail before the (slow) retargeting if the output is refused anyway
-    if fmt in ("glb", "bvh") or (fmt == "npz" and out.suffix.lower() == ".npz"):
+    if fmt in ("glb", "bvh", "html") or (fmt == "npz" and out.suffix.lower() == ".npz"):
         if out.is_dir():
             raise ex.ExportError(f"{out}: is a directory, expected a .{fmt} file name")
         check_can_write(out, overwrite=args.overwrite)
     if args.frames is not None:
         ex.parse_frames(args.frames)
+    if fmt == "html":
+        return _export_html(args, out)
     progress = not args.no_progress and sys.stderr.isatty()
     smpl, model = _motion(args, progress)
     if args.out_fps is not None:
