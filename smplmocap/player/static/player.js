@@ -308,6 +308,7 @@ export async function start(root, data) {
   const api = {
     numFrames: F,
     fps,
+    revision: THREE.REVISION,
     setFrame(n) { st.playing = false; setFrame(n); draw(); },
     frame: () => frameOf(st.t),
     time: () => st.t,
