@@ -101,7 +101,7 @@ class Browser:
             self._pw.stop()
             shutil.rmtree(self._profile, ignore_errors=True)
 
-    def __enter__(self) -> Browser:
+    def __enter__(self) -> Browser:  # noqa: PYI034
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -19,7 +19,6 @@ import subprocess
 import sys
 import time
 import urllib.request
-from pathlib import Path
 
 import pytest
 from browser_support import (
@@ -140,7 +139,7 @@ def jupyter(tmp_path_factory):
            f"--port={port}", f"--ServerApp.token={token}", f"--ServerApp.root_dir={where}",
            "--LabApp.news_url=None",
            "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]  # fmt: skip
-    log = open(where / "server.log", "wb")
+    log = open(where / "server.log", "wb")  # noqa: SIM115 (the server writes it until teardown)
     proc = subprocess.Popen(cmd, cwd=where, env=env, stdout=log, stderr=subprocess.STDOUT)
     base = f"http://127.0.0.1:{port}"
     try:

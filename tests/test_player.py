@@ -94,6 +94,9 @@ def test_capture_alone_is_its_skeleton():
     assert data.num_frames == 517 and data.fps == 120
     fk = forward_kinematics(capture.skeleton, capture).positions
     assert np.allclose(data.skeleton, fk, atol=1e-6)
+    rest = smplmocap.load(sample_asf())  # an ASF alone: its rest pose, one frame
+    assert player_data(rest).num_frames == 1
+    assert player_data(load_trial(sample_asf()), fps=30).num_frames == 1  # a body at rest too
 
 
 def test_trial_without_body_shows_why(trial):

@@ -197,3 +197,37 @@ def test_cli_html_opens(tmp_path, browser, capsys):
         page.screenshot(path=f"{shots_dir()}/cli_walk_html.png")
     assert browser.log.errors == [] and browser.log.remote == []
     page.close()
+
+
+def test_smplx_body_with_expression_plays(tmp_path, browser):
+    """An SMPL-X motion (55 joints, an animated expression: glTF morph targets) on an SMPL-X
+    model file (synthetic, in the layout SMPL-X ships) loads and plays in three.js."""
+    from family_models import write_smplx_npz
+
+    from smplmocap.player import Player, player_data
+    from smplmocap.smpl_model import SMPLModel
+    from smplmocap.smpl_motion import SMPLMotion
+
+    write_smplx_npz(tmp_path / "SMPLX_NEUTRAL.npz")
+    model = SMPLModel.load(tmp_path / "SMPLX_NEUTRAL.npz")
+    f = 60
+    rng = np.random.default_rng(0)
+    pose = np.zeros((f, 55, 3), np.float32)
+    pose[:, 1:22] = 0.2 * np.sin(np.linspace(0, 3, f))[:, None, None] * rng.standard_normal((21, 3))
+    motion = SMPLMotion(pose=pose, trans=np.zeros((f, 3)), betas=np.zeros(10), fps=30.0,
+                        expression=rng.standard_normal((f, 10)).astype(np.float32))  # fmt: skip
+    data = player_data(motion, model)
+    assert data.num_frames == f
+    one = player_data(motion, model, frames="0:1")
+    print(f"SMPL-X glb: {(len(data.glb) - len(one.glb)) / (f - 1):.0f} bytes a frame")
+    path = tmp_path / "smplx.html"
+    Player(motion, model, autoplay=False, width=W, height=H).save(path)
+    page = browser.page()
+    browser.log.clear()
+    page.goto(path.as_uri())
+    wait_ready(page)
+    page.evaluate("window.smplmocapPlayer.setFrame(30)")
+    assert page.evaluate("window.smplmocapPlayer.frame()") == 30
+    snapshot(page)
+    assert browser.log.errors == [] and browser.log.remote == []
+    page.close()

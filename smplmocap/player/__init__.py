@@ -84,7 +84,7 @@ _SPECIFIERS: dict[str, str] = {
 
 #: ``from 'SPEC'`` of an import or export statement (comments name other specifiers; only
 #: the shipped ones are rewritten, and a module left with another fails to load in the test)
-_IMPORT = re.compile(r"""(\bfrom\s*)(["'])(%s)\2""" % "|".join(re.escape(k) for k in _SPECIFIERS))
+_IMPORT = re.compile(r"""(\bfrom\s*)(["'])(""" + "|".join(map(re.escape, _SPECIFIERS)) + r")\2")
 
 #: default playback data rate: the motion is resampled to it (smplmocap.resample)
 DEFAULT_FPS = 30.0
@@ -176,8 +176,12 @@ class PlayerData:
             "skeleton": skel,
             "camera": self.camera,
             "floor": {"y": float(y), "center": [float(c) for c in center], "half": float(half)},
-            "colors": {"body": BODY_COLOR, "skeleton": SKELETON_COLOR,
-                       "background": BACKGROUND_COLOR, "floor": FLOOR_COLOR},  # fmt: skip
+            "colors": {
+                "body": BODY_COLOR,
+                "skeleton": SKELETON_COLOR,
+                "background": BACKGROUND_COLOR,
+                "floor": FLOOR_COLOR,
+            },
             "title": self.title,
             "body": self.body,
             "notes": list(self.notes),
@@ -372,7 +376,8 @@ html, body { margin: 0; padding: 0; background: transparent; }
 #smplmocap-player .smp-hud { position: absolute; left: 8px; top: 6px; white-space: pre;
   font: 12px/1.35 ui-monospace, SFMono-Regular, Menlo, Consolas, monospace; color: #1d232b;
   text-shadow: 0 0 3px rgba(255,255,255,0.8); pointer-events: none; }
-#smplmocap-player .smp-bar { display: flex; align-items: center; gap: 8px; padding: 4px 2px; }
+#smplmocap-player .smp-bar { display: flex; align-items: center; gap: 8px; padding: 4px 4px;
+  background: #eef0f3; color: #222; }
 #smplmocap-player .smp-bar input[type=range] { flex: 1; min-width: 80px; }
 #smplmocap-player .smp-bar button { min-width: 64px; }
 #smplmocap-player .smp-bar label { white-space: nowrap; }
