@@ -137,6 +137,11 @@ def test_rich_display_and_show(trial):
         Player(trial, fps=0)
     with pytest.raises(UsageError, match="height"):
         Player(trial, height=5)
+    # a motion that cannot be drawn displays as its text and one line why, not a traceback
+    bad = trial.smpl.pose.copy()
+    bad[3, 4, 0] = np.nan
+    frag = replace(trial.smpl, pose=bad)._repr_html_()
+    assert frag.startswith("<pre>SMPLMotion(") and "NaN" in frag and "iframe" not in frag
 
 
 def test_to_html_atomic_and_no_overwrite(trial, tmp_path):

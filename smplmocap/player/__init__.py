@@ -496,10 +496,11 @@ def to_html(
 
 def repr_html(obj: Any) -> str | None:
     """The rich display of a motion, a trial or a capture (their ``_repr_html_``): the player,
-    or a one-line note when it cannot be made (a missing optional dependency)."""
-    from ..errors import MissingDependencyError
+    or the object's text and one line saying why there is none (a missing optional dependency,
+    a motion that cannot be drawn), not a traceback in the notebook."""
+    from ..errors import SmplmocapError
 
     try:
         return Player(obj)._repr_html_()
-    except MissingDependencyError as exc:
+    except SmplmocapError as exc:
         return f"<pre>{html.escape(repr(obj))}\n(no player: {html.escape(str(exc))})</pre>"
