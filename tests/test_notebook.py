@@ -57,6 +57,14 @@ def executed(tmp_path_factory):
     return nb, where
 
 
+@pytest.fixture(scope="module")
+def browser():
+    """One Chromium for the module (the live test lets the local Jupyter server through)."""
+    require_module("PIL", "comes with imageio (the render extra)")
+    with Browser(1200, 900) as b:
+        yield b
+
+
 def _player_outputs(nb):
     found = []
     for cell in nb.cells:
@@ -80,34 +88,35 @@ def test_every_cell_runs_and_plays(executed):
     assert "left_hip" in text and "walk.html" in text and "SMPL+H" in text
 
 
-def test_exported_html_plays_offline(executed):
+def test_exported_html_plays_offline(executed, browser):
     """nbconvert's HTML of the executed notebook, opened from disk: five players draw."""
     nbconvert = require_module("nbconvert", "pip install nbconvert (the test extra)")
     nb, where = executed
     body, _ = nbconvert.HTMLExporter().from_notebook_node(nb)
     page_path = where / "quickstart.html"
     page_path.write_text(body, encoding="utf-8")
-    with Browser(1100, 900) as browser:
-        page = browser.page()
-        page.goto(page_path.as_uri())
-        frames = player_frames(page)
-        assert len(frames) == PLAYERS
-        for k, frame in enumerate(frames):
-            frame.frame_element().scroll_into_view_if_needed()
-            wait_ready(frame)
-            img = snapshot(frame)
-            save_png(img, f"exported_notebook_player{k}.png")
-            if k == 0:  # the capture alone: its skeleton, no body
-                assert skeleton_mask(img).sum() > 200 and body_mask(img).sum() < 20
-            else:
-                assert body_mask(img).sum() > 500, k
-        if shots_dir():
-            page.screenshot(path=f"{shots_dir()}/exported_notebook.png")
-        player_errors = [e for e in browser.log.errors if not e[0].startswith(("http:", "https:"))]
-        assert player_errors == []
-        # the template's own scripts are the only requests for a network, and none is a player's
-        assert all(f == page_path.as_uri() for f, _ in browser.log.remote), browser.log.remote
-        assert all("require" in u or "mathjax" in u.lower() for _, u in browser.log.remote)
+    browser.log.clear()
+    page = browser.page()
+    page.goto(page_path.as_uri())
+    frames = player_frames(page)
+    assert len(frames) == PLAYERS
+    for k, frame in enumerate(frames):
+        frame.frame_element().scroll_into_view_if_needed()
+        wait_ready(frame)
+        img = snapshot(frame)
+        save_png(img, f"exported_notebook_player{k}.png")
+        if k == 0:  # the capture alone: its skeleton, no body
+            assert skeleton_mask(img).sum() > 200 and body_mask(img).sum() < 20
+        else:
+            assert body_mask(img).sum() > 500, k
+    if shots_dir():
+        page.screenshot(path=f"{shots_dir()}/exported_notebook.png")
+    page.close()
+    player_errors = [e for e in browser.log.errors if not e[0].startswith(("http:", "https:"))]
+    assert player_errors == []
+    # the template's own scripts are the only requests for a network, and none is a player's
+    assert all(f == page_path.as_uri() for f, _ in browser.log.remote), browser.log.remote
+    assert all("require" in u or "mathjax" in u.lower() for _, u in browser.log.remote)
 
 
 def _free_port() -> int:
@@ -173,31 +182,40 @@ FRONT_ENDS = {
 }
 
 
-def test_live_front_ends(jupyter):
+def test_live_front_ends(jupyter, browser):
     """In each front end, the cell run in the browser shows the player, which draws the body
     and the skeleton, with no error from the player and no request outside the machine."""
     base, token, _ = jupyter
-    with Browser(1200, 900, allow=(base,)) as browser:
-        for name, (path, editor) in FRONT_ENDS.items():
-            page = browser.page()
-            page.goto(f"{base}/{path}?token={token}")
-            page.wait_for_selector(editor, timeout=90_000)
-            # the kernel: wait until the front end shows it idle, then run the cell
-            page.wait_for_timeout(1500)
+    browser.log.clear()
+    browser.allow = (*browser.allow, base)
+    for name, (path, editor) in FRONT_ENDS.items():
+        page = browser.page()
+        page.goto(f"{base}/{path}?token={token}")
+        page.wait_for_selector(editor, timeout=90_000)
+        # a cell run before the kernel is up is queued; the pause lets the page settle
+        page.wait_for_timeout(1500)
+        handle = None
+        for _ in range(3):  # a key press the page was not ready for is lost: press again
             page.locator(editor).first.click()
             page.keyboard.press("Shift+Enter")
-            handle = page.wait_for_selector("iframe.smplmocap-player", timeout=120_000)
-            frame = handle.content_frame()
-            wait_ready(frame)
-            img = snapshot(frame)
-            save_png(img, f"live_{name}_player.png")
-            if shots_dir():
-                page.screenshot(path=f"{shots_dir()}/live_{name}.png")
-            assert body_mask(img).sum() > 500, name
-            assert skeleton_mask(img).sum() > 100, name
-            frame.evaluate("window.smplmocapPlayer.setFrame(60)")
-            assert frame.evaluate("window.smplmocapPlayer.frame()") == 60
-            page.close()
-        player_errors = [e for e in browser.log.errors if e[0].startswith(("about:srcdoc", "blob:"))]
-        assert player_errors == []
-        assert browser.log.remote == [], browser.log.remote
+            try:
+                handle = page.wait_for_selector("iframe.smplmocap-player", timeout=40_000)
+                break
+            except Exception:
+                if shots_dir():
+                    page.screenshot(path=f"{shots_dir()}/live_{name}_waiting.png")
+        assert handle is not None, f"{name}: the cell showed no player"
+        frame = handle.content_frame()
+        wait_ready(frame)
+        img = snapshot(frame)
+        save_png(img, f"live_{name}_player.png")
+        if shots_dir():
+            page.screenshot(path=f"{shots_dir()}/live_{name}.png")
+        assert body_mask(img).sum() > 500, name
+        assert skeleton_mask(img).sum() > 100, name
+        frame.evaluate("window.smplmocapPlayer.setFrame(60)")
+        assert frame.evaluate("window.smplmocapPlayer.frame()") == 60
+        page.close()
+    player_errors = [e for e in browser.log.errors if e[0].startswith(("about:srcdoc", "blob:"))]
+    assert player_errors == []
+    assert browser.log.remote == [], browser.log.remote
