@@ -194,6 +194,8 @@ def test_live_front_ends(jupyter, browser):
         page.wait_for_selector(editor, timeout=90_000)
         # a cell run before the kernel is up is queued; the pause lets the page settle
         page.wait_for_timeout(1500)
+        from playwright.sync_api import TimeoutError as PageTimeout
+
         handle = None
         for _ in range(3):  # a key press the page was not ready for is lost: press again
             page.locator(editor).first.click()
@@ -201,7 +203,7 @@ def test_live_front_ends(jupyter, browser):
             try:
                 handle = page.wait_for_selector("iframe.smplmocap-player", timeout=40_000)
                 break
-            except Exception:
+            except PageTimeout:
                 if shots_dir():
                     page.screenshot(path=f"{shots_dir()}/live_{name}_waiting.png")
         assert handle is not None, f"{name}: the cell showed no player"
