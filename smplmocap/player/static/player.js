@@ -81,6 +81,25 @@ function floorGrid(floor, colors) {
   return group;
 }
 
+// a soft dark disc on the floor under the body, as a contact cue
+function contactShadow(floorY) {
+  const c = document.createElement("canvas");
+  c.width = c.height = 64;
+  const g = c.getContext("2d");
+  const grad = g.createRadialGradient(32, 32, 0, 32, 32, 32);
+  grad.addColorStop(0, "rgba(0,0,0,0.30)");
+  grad.addColorStop(1, "rgba(0,0,0,0)");
+  g.fillStyle = grad;
+  g.fillRect(0, 0, 64, 64);
+  const disc = new THREE.Mesh(
+    new THREE.PlaneGeometry(0.8, 0.8),
+    new THREE.MeshBasicMaterial({ map: new THREE.CanvasTexture(c), transparent: true, depthWrite: false }),
+  );
+  disc.rotation.x = -Math.PI / 2;
+  disc.position.y = floorY + 0.001;
+  return disc;
+}
+
 export async function start(root, data) {
   const opts = data.options || {};
   const F = data.num_frames;
@@ -128,6 +147,8 @@ export async function start(root, data) {
 
   // --- the body ------------------------------------------------------------------------------
   let body = null;
+  let pelvis = null;
+  let shadow = null;
   let action = null;
   let mixer = null;
   if (data.glb) {
@@ -143,6 +164,11 @@ export async function start(root, data) {
       }
     });
     scene.add(body);
+    pelvis = body.getObjectByName("pelvis") || null; // the skin's root joint node
+    if (pelvis) {
+      shadow = contactShadow(data.floor.y);
+      scene.add(shadow);
+    }
     if (gltf.animations.length) {
       mixer = new THREE.AnimationMixer(body);
       action = mixer.clipAction(gltf.animations[0]);
@@ -209,6 +235,13 @@ export async function start(root, data) {
     if (action) {
       action.time = Math.min(st.t, action.getClip().duration);
       mixer.update(0);
+    }
+    if (shadow) { // under the pelvis as the animation placed it (read back, not computed)
+      body.updateMatrixWorld(true);
+      const p = pelvis.getWorldPosition(new THREE.Vector3());
+      shadow.position.x = p.x;
+      shadow.position.z = p.z;
+      shadow.visible = body.visible;
     }
     if (skel && skel.visible) {
       const { pairs, lines, joints } = skel.userData;
