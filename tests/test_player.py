@@ -92,6 +92,9 @@ def test_capture_alone_is_its_skeleton():
     data = player_data(capture, fps=None)
     assert data.glb is None and data.body == "skeleton only"
     assert data.num_frames == 517 and data.fps == 120
+    thinned = player_data(capture, frames="0:400:4")  # every 4th frame: 30 Hz, nothing to resample
+    assert thinned.num_frames == 100 and thinned.fps == 30
+    assert np.allclose(thinned.skeleton, data.skeleton[0:400:4], atol=1e-6)
     fk = forward_kinematics(capture.skeleton, capture).positions
     assert np.allclose(data.skeleton, fk, atol=1e-6)
     rest = smplmocap.load(sample_asf())  # an ASF alone: its rest pose, one frame

@@ -285,22 +285,27 @@ def player_data(
     )  # fmt: skip
     notes += [n for n in seq.notes if n not in notes]
     sel = _frames(frames, seq.num_frames)
+    step = int(sel[1] - sel[0]) if sel.size > 1 else 1  # "START:STOP:STEP" thins the frames
+    sel_fps = src_fps / step  # the rate of the frames selected
     # the data played: the motion the sequence draws (fitted to the model), at ``fps``
     played = None
     if seq.has_body:
+        from dataclasses import replace
+
         from .._export_util import select_motion
 
         played, _ = select_motion(seq.smpl_motion, frames)
+        played = replace(played, fps=sel_fps)
     pts = None if seq.skeleton_positions is None else seq.skeleton_positions[sel]
-    out_fps = src_fps if fps is None else float(fps)
+    out_fps = sel_fps if fps is None else float(fps)
     if fps is not None and not (math.isfinite(out_fps) and out_fps > 0):
         raise UsageError(f"fps must be finite and above 0 (got {fps!r})")
-    if played is not None and abs(out_fps - src_fps) > 1e-9:
+    if played is not None and abs(out_fps - sel_fps) > 1e-9:
         from ..resample import resample_motion
 
         played = resample_motion(played, out_fps)
-    if pts is not None and abs(out_fps - src_fps) > 1e-9:
-        pts = _resample_points(pts, src_fps, out_fps)
+    if pts is not None and abs(out_fps - sel_fps) > 1e-9:
+        pts = _resample_points(pts, sel_fps, out_fps)
     count = [x for x in (None if played is None else played.num_frames,
                          None if pts is None else pts.shape[0]) if x is not None]  # fmt: skip
     num = int(min(count))
