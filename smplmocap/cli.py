@@ -40,7 +40,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "convert": ("convert", "retarget ASF/AMC or BVH to SMPL, SMPL+H or SMPL-X parameters (AMASS .npz)"),
     "view": ("view", "play a trial in a window (default: the bundled sample)"),
     "render": ("render", "render a trial offscreen to MP4, GIF or PNG frames"),
-    "export": ("export", "export a trial or a stored .npz as .glb, .bvh or a mesh sequence"),
+    "export": ("export", "export a trial or a stored .npz as .glb, .bvh, a mesh sequence or a 3D player .html"),
     "fidelity": ("fidelity", "how closely the body follows the capture: text, or a picture (-o .png/.html)"),
 }
 
