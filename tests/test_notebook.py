@@ -101,8 +101,10 @@ def test_exported_html_plays_offline(executed, browser):
     frames = player_frames(page)
     assert len(frames) == PLAYERS
     for k, frame in enumerate(frames):
+        wait_ready(frame)  # every player has drawn (a failed one says why in its HUD)
+        if k > 1:  # the pictures of the capture alone and of the body are looked at
+            continue
         frame.frame_element().scroll_into_view_if_needed()
-        wait_ready(frame)
         img = snapshot(frame)
         save_png(img, f"exported_notebook_player{k}.png")
         if k == 0:  # the capture alone: its skeleton, no body
