@@ -16,6 +16,7 @@ import io
 import math
 import pickle
 import pickletools
+import re
 import struct
 from pathlib import Path
 from typing import Any
@@ -112,6 +113,8 @@ def _safe_codecs_encode(obj: Any, encoding: str = "utf-8", errors: str = "strict
 class _NDArrayName:
     """What ``GLOBAL numpy ndarray`` resolves to: a name to pass to ``_reconstruct``, not callable."""
 
+    __slots__ = ()
+
     def __repr__(self) -> str:
         return "numpy.ndarray"
 
@@ -120,29 +123,7 @@ _NDARRAY = _NDArrayName()
 
 
 def _allowed_globals() -> dict[tuple[str, str], Any]:
-    try:
-        from numpy._core import multiarray as _ma
-        from numpy._core import numeric as _num
-    except ImportError:  # NumPy < 2
-        from numpy.core import multiarray as _ma  # type: ignore[no-redef]
-        from numpy.core import numeric as _num  # type: ignore[no-redef]
-    def reconstruct(subtype: Any, shape: Any, dtype: Any) -> Any:
-        # NumPy pickles an array as _reconstruct(ndarray, (0,), b'b') and then BUILD; the
-        # class is only ever an argument there. Handing out numpy.ndarray itself would let a
-        # file REDUCE ndarray(shape, dtype, buffer, offset, strides): a view of a few bytes
-        # with zero strides that claims a million vertices.
-        if subtype is not _NDARRAY:
-            raise pickle.UnpicklingError("numpy _reconstruct is only allowed for numpy.ndarray")
-        return _ma._reconstruct(np.ndarray, shape, dtype)
-
-    table: dict[tuple[str, str], Any] = {}
-    for mod in ("numpy.core", "numpy._core"):
-        table[(f"{mod}.multiarray", "_reconstruct")] = reconstruct
-        table[(f"{mod}.multiarray", "scalar")] = _ma.scalar
-        table[(f"{mod}.numeric", "_frombuffer")] = _num._frombuffer
-    table[("numpy", "ndarray")] = _NDARRAY
-    table[("numpy", "dtype")] = np.dtype
-    table[("chumpy.ch", "Ch")] = _ChumpyStandIn
+    table: dict[tuple[str, str], Any] = {("numpy", "ndarray"): _NDARRAY, ("chumpy.ch", "Ch"): _ChumpyStandIn}
     for mod in ("scipy.sparse.csc", "scipy.sparse._csc", "scipy.sparse.csr", "scipy.sparse._csr",
                 "scipy.sparse.coo", "scipy.sparse._coo"):  # fmt: skip
         fmt = mod.rsplit(".", 1)[1].lstrip("_")
@@ -161,18 +142,153 @@ def _allowed_globals() -> dict[tuple[str, str], Any]:
     return table
 
 
+# ---- NumPy objects, built from checked parts ---------------------------------------------
+#
+# NumPy pickles a dtype as dtype('f8', False, True) + BUILD (byte order, subarray, fields,
+# element size, alignment, flags), an array as _reconstruct(ndarray, (0,), b'b') + BUILD
+# (shape, dtype, order, bytes), a scalar as scalar(dtype, bytes) and, under protocol 5, an
+# array as _frombuffer(bytes, dtype, shape, order). NumPy's own dtype and array __setstate__
+# trust that state: a file can set the "holds Python references" flag on a uint32, or give
+# an element size its type does not have, and NumPy's internals break (internal errors at
+# garbage collection, SystemError, a crash at exit). So no file data reaches those setters:
+# each part is compared with what NumPy writes for a plain dtype, and the objects are made
+# afresh by np.dtype(type string) and np.frombuffer. A part that does not pass becomes a
+# _Refused marker, and the load ends in an error naming the model key it sits under.
+
+#: the dtypes a model array may have, as NumPy's pickles name them (the byte order comes in
+#: the state): booleans, integers, floats, complex numbers, byte and Unicode text
+_PLAIN_TYPE = re.compile(r"b1|[iu][1248]|f[248]|c(?:8|16)|[SU][1-9][0-9]{0,5}")
+MAX_ARRAY_DIMS = 32
+#: the items of NumPy's dtype state (version 3), for the messages
+_DTYPE_STATE = ("version", "byte order", "subarray", "field names", "fields", "element size",
+                "alignment", "flags")  # fmt: skip
+
+
+class _Refused:
+    """Stands where a file described a dtype, array or scalar that is not plain NumPy data.
+
+    Inert and, like an array, unhashable; :func:`safe_load_pickle` raises for it once the
+    load ends, naming the model key it sits under.
+    """
+
+    __slots__ = ("reason",)
+    __hash__ = None  # type: ignore[assignment]
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+
+    def __repr__(self) -> str:
+        return f"<refused: {self.reason}>"
+
+
+class _Pending:
+    """A dtype or array between its REDUCE and its BUILD; BUILD puts the real object in its place."""
+
+    __slots__ = ("type_str", "result")
+    __hash__ = None  # type: ignore[assignment]
+
+    def __init__(self, type_str: str | None = None) -> None:
+        self.type_str = type_str  # a dtype: its checked type string ('f8', 'U3'); an array: None
+        self.result: Any = None
+
+
+def _text(value: Any) -> str | None:
+    """A short name as a pickle holds it: text, or a Python 2 string read as bytes."""
+    if type(value) is bytes:
+        return value.decode("latin1")
+    return value if type(value) is str else None
+
+
+def _is_bit(value: Any) -> bool:
+    """True/False as Python 3 (bool) or Python 2's NumPy (the integers 0 and 1) pickle it."""
+    return type(value) is bool or (type(value) is int and value in (0, 1))
+
+
+def _describe(value: Any) -> str:
+    """A short, safe description of a value from the file (no deep or huge repr)."""
+    plain = (str, bytes, float, bool, type(None))
+    if type(value) is int:
+        return repr(value) if value.bit_length() <= 64 else "a very large integer"
+    if isinstance(value, plain):
+        text = repr(value)
+        return text if len(text) <= 40 else text[:37] + "..."
+    if type(value) is tuple and len(value) <= 8 and all(
+        isinstance(v, plain) or (type(v) is int and v.bit_length() <= 64) for v in value
+    ):  # fmt: skip
+        text = repr(value)
+        return text if len(text) <= 60 else text[:57] + "..."
+    if isinstance(value, np.dtype):
+        return f"dtype {value}"
+    return f"a {type(value).__name__}"
+
+
+@functools.lru_cache(maxsize=64)
+def _plain_dtype(type_str: str, order: str) -> tuple[np.dtype, tuple]:
+    """The plain dtype of a checked type string in a byte order, and the state NumPy pickles for it."""
+    base = np.dtype(type_str)
+    dt = base if order == "|" else base.newbyteorder(order)
+    return dt, dt.__reduce__()[2]
+
+
+def _is_plain(dt: np.dtype) -> bool:
+    """A dtype as :func:`_plain_dtype` makes them (checked again wherever one is used)."""
+    name = dt.str
+    return (dt.fields is None and dt.subdtype is None and dt.metadata is None
+            and _PLAIN_TYPE.fullmatch(name[1:]) is not None and name[0] in "<>|"
+            and _plain_dtype(name[1:], name[0])[0] == dt and dt.flags == np.dtype(name).flags)  # fmt: skip
+
+
+def _buffer_bytes(raw: Any) -> bytes | bytearray | None:
+    """An array's bytes as pickles hold them: bytes, a protocol-5 bytearray or memoryview, or
+    (a Python 2 file read with encoding="latin1") text standing for bytes."""
+    if type(raw) in (bytes, bytearray):
+        return raw
+    if type(raw) is str:
+        try:
+            return raw.encode("latin1")
+        except UnicodeEncodeError:
+            return None
+    if type(raw) is memoryview:
+        return raw.tobytes()
+    return None
+
+
 class _RefusedClass(Exception):
     def __init__(self, module: str, name: str):
         super().__init__(f"{module}.{name}")
         self.qualname = f"{module}.{name}"
 
 
-class _SafeUnpickler(pickle.Unpickler):
-    """Resolves only the classes body-model files need; anything else stops the load at once."""
+#: the NumPy callables of NumPy's pickles: each resolves to a method of the unpickler below
+_NUMPY_CALLS = {("numpy", "dtype"): "_np_dtype"}
+for _mod in ("numpy.core", "numpy._core"):
+    _NUMPY_CALLS[(f"{_mod}.multiarray", "_reconstruct")] = "_np_reconstruct"
+    _NUMPY_CALLS[(f"{_mod}.multiarray", "scalar")] = "_np_scalar"
+    _NUMPY_CALLS[(f"{_mod}.numeric", "_frombuffer")] = "_np_frombuffer"
+
+
+class _SafeUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
+    """Resolves only the classes body-model files need; anything else stops the load at once.
+
+    This is Python's own unpickler in Python (``pickle._Unpickler``), not the C one, because
+    its opcode table can be extended: BUILD on a NumPy placeholder builds the dtype or array
+    from checked parts and puts it in the placeholder's place, on the stack and (through the
+    GET opcodes) wherever the memo refers to it. BUILD on anything else that is not one of the
+    stand-ins is refused: nothing in a model file sets state on other objects.
+    """
 
     _table = _allowed_globals()
+    dispatch = dict(pickle._Unpickler.dispatch)  # type: ignore[attr-defined]
+
+    def __init__(self, file: io.BytesIO, *, encoding: str) -> None:
+        super().__init__(file, encoding=encoding)
+        self.refused: list[_Refused] = []
+        self.pending: list[_Pending] = []
 
     def find_class(self, module: str, name: str) -> Any:
+        method = _NUMPY_CALLS.get((module, name))
+        if method is not None:
+            return getattr(self, method)
         try:
             return self._table[(module, name)]
         except KeyError:
@@ -183,6 +299,206 @@ class _SafeUnpickler(pickle.Unpickler):
 
     def persistent_load(self, pid: Any) -> Any:
         raise _RefusedClass("<persistent id>", repr(pid)[:40])
+
+    # ---- the NumPy callables ----------------------------------------------------------------
+
+    def _refuse(self, reason: str) -> _Refused:
+        marker = _Refused(reason)
+        self.refused.append(marker)
+        return marker
+
+    def _np_dtype(self, *args: Any) -> _Pending | _Refused:
+        """``numpy.dtype(type, align, copy)``: the type string checked; the state comes by BUILD."""
+        if not 1 <= len(args) <= 3:
+            return self._refuse(f"numpy.dtype is called with {len(args)} arguments, NumPy writes 3")
+        type_str = _text(args[0])
+        if type_str is None or _PLAIN_TYPE.fullmatch(type_str) is None:
+            return self._refuse(f"its dtype {_describe(args[0])} is not a plain numeric, boolean or "
+                                "text type")  # fmt: skip
+        # official Python 2 files pass the integer 0 (NumPy 1.x wrote ints), Python 3 False
+        if len(args) > 1 and not (args[1] is False or (type(args[1]) is int and args[1] == 0)):
+            return self._refuse(f"its dtype {type_str} has align={_describe(args[1])}, expected False or 0")
+        if len(args) > 2 and not _is_bit(args[2]):
+            return self._refuse(f"its dtype {type_str} has copy={_describe(args[2])}, expected True or 1")
+        pending = _Pending(type_str)
+        self.pending.append(pending)
+        return pending
+
+    def _dtype_from_state(self, type_str: str, state: Any) -> np.dtype | _Refused:
+        if type(state) is not tuple or len(state) != len(_DTYPE_STATE):
+            return self._refuse(f"its dtype {type_str} has the state {_describe(state)}, expected "
+                                f"NumPy's {len(_DTYPE_STATE)} items")  # fmt: skip
+        order = _text(state[1])
+        if order not in ("<", ">", "|"):
+            return self._refuse(f"its dtype {type_str} has byte order {_describe(state[1])}")
+        dt, expected = _plain_dtype(type_str, order)
+        for what, got, want in zip(_DTYPE_STATE, (state[0], order, *state[2:]), expected):
+            if type(got) is not type(want) or got != want:
+                return self._refuse(f"its dtype {dt} has {what} {_describe(got)} in its state, "
+                                    f"NumPy writes {want!r} for a plain {dt}")  # fmt: skip
+        return dt
+
+    def _np_reconstruct(self, subtype: Any, shape: Any, code: Any) -> _Pending | _Refused:
+        # NumPy pickles an array as _reconstruct(ndarray, (0,), b'b') and then BUILD; the
+        # class is only ever an argument there. Handing out numpy.ndarray itself would let a
+        # file REDUCE ndarray(shape, dtype, buffer, offset, strides): a view of a few bytes
+        # with zero strides that claims a million vertices.
+        if subtype is not _NDARRAY:
+            raise pickle.UnpicklingError("numpy _reconstruct is only allowed for numpy.ndarray")
+        if not (type(shape) is tuple and len(shape) == 1 and type(shape[0]) is int and shape[0] == 0) \
+                or _text(code) != "b":  # fmt: skip
+            return self._refuse(f"numpy _reconstruct is called with {_describe(shape)}, {_describe(code)}; "
+                                "NumPy writes (0,), b'b'")  # fmt: skip
+        pending = _Pending()
+        self.pending.append(pending)
+        return pending
+
+    def _array_from_state(self, state: Any) -> NDArray | _Refused:
+        if type(state) is not tuple or len(state) != 5 or type(state[0]) is not int or state[0] != 1:
+            return self._refuse(f"its array state is {_describe(state)}, expected NumPy's "
+                                "(1, shape, dtype, is_fortran, bytes)")  # fmt: skip
+        _, shape, dt, fortran, raw = state
+        if not _is_bit(fortran):
+            return self._refuse(f"its array order flag is {_describe(fortran)}, expected True or False")
+        return self._array(dt, shape, bool(fortran), raw)
+
+    def _array(self, dt: Any, shape: Any, fortran: bool, raw: Any) -> NDArray | _Refused:
+        """An array of a checked dtype and shape from exactly the bytes they take (copied)."""
+        if isinstance(dt, _Refused):
+            return dt
+        if not (isinstance(dt, np.dtype) and _is_plain(dt)):
+            return self._refuse(f"its array has {_describe(dt)} where NumPy writes a dtype")
+        if type(shape) is not tuple or len(shape) > MAX_ARRAY_DIMS \
+                or not all(type(n) is int and n >= 0 for n in shape):  # fmt: skip
+            return self._refuse(f"its array shape {_describe(shape)} is not a tuple of at most "
+                                f"{MAX_ARRAY_DIMS} sizes")  # fmt: skip
+        # bounds the shape of an empty array too, whose bytes do not
+        if math.prod(n for n in shape if n) * dt.itemsize > MAX_MODEL_FILE_BYTES:
+            return self._refuse(f"its array claims a shape of {len(shape)} dimensions of {dt} beyond any "
+                                "body model")  # fmt: skip
+        data = _buffer_bytes(raw)
+        if data is None:
+            return self._refuse(f"its array data is {_describe(raw)}, expected bytes")
+        need = math.prod(shape) * dt.itemsize
+        if len(data) != need:
+            return self._refuse(f"its array data holds {len(data):,} bytes; shape {shape} of {dt} "
+                                f"takes {need:,}")  # fmt: skip
+        flat = np.frombuffer(data, dtype=dt)
+        return flat.reshape(shape, order="F" if fortran else "C").copy(order="K")
+
+    def _np_scalar(self, *args: Any) -> np.generic | _Refused:
+        """``multiarray.scalar(dtype, bytes)``: a NumPy scalar from exactly ``itemsize`` bytes."""
+        if len(args) != 2:
+            return self._refuse(f"numpy scalar is called with {len(args)} arguments, NumPy writes 2")
+        dt, raw = args
+        if isinstance(dt, _Refused):
+            return dt
+        if not (isinstance(dt, np.dtype) and _is_plain(dt)):
+            return self._refuse(f"its scalar has {_describe(dt)} where NumPy writes a dtype")
+        data = _buffer_bytes(raw)
+        if data is None or len(data) != dt.itemsize:
+            got = f"{len(data):,} bytes" if data is not None else _describe(raw)
+            return self._refuse(f"its {dt} scalar holds {got}, expected {dt.itemsize} bytes")
+        return np.frombuffer(data, dtype=dt)[0]
+
+    def _np_frombuffer(self, *args: Any) -> NDArray | _Refused:
+        """``numeric._frombuffer(bytes, dtype, shape, order)`` (protocol 5)."""
+        if len(args) != 4:
+            return self._refuse(f"numpy _frombuffer is called with {len(args)} arguments, NumPy writes 4")
+        raw, dt, shape, order = args
+        if _text(order) not in ("C", "F"):
+            return self._refuse(f"its array order is {_describe(order)}, expected 'C' or 'F'")
+        return self._array(dt, shape, _text(order) == "F", raw)
+
+    # ---- opcodes ------------------------------------------------------------------------------
+
+    def load_build(self) -> None:
+        stack = self.stack
+        state = stack.pop()
+        inst = stack[-1]
+        if isinstance(inst, (_ChumpyStandIn, _SparseStandIn)):
+            inst.__setstate__(state)
+        elif isinstance(inst, _Pending):
+            if inst.result is not None:
+                stack[-1] = self._refuse("the state of one of its NumPy objects is set twice")
+            else:
+                inst.result = (self._array_from_state(state) if inst.type_str is None
+                               else self._dtype_from_state(inst.type_str, state))  # fmt: skip
+                stack[-1] = inst.result
+        elif isinstance(inst, (np.ndarray, np.generic, np.dtype)):
+            stack[-1] = self._refuse(f"the state of one of its NumPy {type(inst).__name__} objects is set twice")
+        elif not isinstance(inst, _Refused):
+            raise pickle.UnpicklingError(f"BUILD (setting the state) of {type(inst).__name__} refused")
+
+    dispatch[pickle.BUILD[0]] = load_build
+
+    def _resolve_top(self) -> None:
+        """A memo reference to a placeholder stands for what its BUILD made."""
+        top = self.stack[-1]
+        if isinstance(top, _Pending):
+            self.stack[-1] = top.result if top.result is not None else self._refuse(
+                "it refers to one of its NumPy objects before that object's state")  # fmt: skip
+
+    def load_get(self) -> None:
+        pickle._Unpickler.load_get(self)  # type: ignore[attr-defined]
+        self._resolve_top()
+
+    def load_binget(self) -> None:
+        pickle._Unpickler.load_binget(self)  # type: ignore[attr-defined]
+        self._resolve_top()
+
+    def load_long_binget(self) -> None:
+        pickle._Unpickler.load_long_binget(self)  # type: ignore[attr-defined]
+        self._resolve_top()
+
+    def load_dup(self) -> None:
+        pickle._Unpickler.load_dup(self)  # type: ignore[attr-defined]
+        self._resolve_top()
+
+    dispatch[pickle.GET[0]] = load_get
+    dispatch[pickle.BINGET[0]] = load_binget
+    dispatch[pickle.LONG_BINGET[0]] = load_long_binget
+    dispatch[pickle.DUP[0]] = load_dup
+
+
+def _find_refused(root: Any, bad: dict[int, str]) -> str | None:
+    """The reason of the first refused or unfinished NumPy object reachable from ``root``."""
+    seen: set[int] = set()
+    todo = [root]
+    while todo:
+        value = todo.pop()
+        if id(value) in bad:
+            return bad[id(value)]
+        if id(value) in seen:
+            continue
+        seen.add(id(value))
+        if isinstance(value, dict):
+            todo.extend(value.values())
+            todo.extend(value.keys())
+        elif isinstance(value, (list, tuple, set, frozenset)):
+            todo.extend(value)
+        elif isinstance(value, (_ChumpyStandIn, _SparseStandIn)):
+            todo.append(value.state)
+    return None
+
+
+def _refusal(obj: Any, unpickler: _SafeUnpickler, source: str) -> ModelFormatError | None:
+    """The error for a load that met a refused NumPy object, naming the model key it is under."""
+    bad = {id(m): m.reason for m in unpickler.refused}
+    bad.update((id(p), "one of its NumPy objects has no state") for p in unpickler.pending if p.result is None)
+    if not bad:
+        return None
+    if isinstance(obj, dict):
+        for key, value in obj.items():
+            reason = _find_refused(value, bad)
+            if reason is not None:
+                name = key.decode("latin1") if isinstance(key, bytes) else key
+                return ModelFormatError(
+                    f"{source}: {_describe(name)}: refused to load: {reason} (model files are untrusted; "
+                    "an array must be a plain numeric, boolean or text NumPy array as NumPy pickles it)"
+                )
+    reason = bad.get(id(obj)) or next(iter(bad.values()))
+    return ModelFormatError(f"{source}: not a readable model pickle ({reason})")
 
 
 #: Limits on a model pickle's opcode stream, checked before anything is unpickled. Real body-model
@@ -284,18 +600,22 @@ def safe_load_pickle(data: bytes, *, source: str = "<bytes>", encoding: str = "l
     """
     try:
         _prescan(data, source)
-        return _SafeUnpickler(io.BytesIO(data), encoding=encoding).load()
+        unpickler = _SafeUnpickler(io.BytesIO(data), encoding=encoding)
+        obj = unpickler.load()
     except _RefusedClass as exc:
         raise ModelFormatError(
             f"{source}: refused to load: the pickle asks for {exc.qualname}, which a body-model "
             "file never needs (model files are untrusted; only NumPy arrays, chumpy.ch.Ch, "
             "scipy.sparse matrices and plain containers are allowed)"
         ) from None
-    # SystemError and RuntimeError: what NumPy's dtype and array __setstate__ raise on damaged state
+    # struct.error: a truncated argument, as Python's own unpickler reports it
     except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError,
-            KeyError, MemoryError, OverflowError, UnicodeDecodeError,
-            SystemError, RuntimeError) as exc:  # fmt: skip
+            KeyError, MemoryError, OverflowError, UnicodeDecodeError, struct.error) as exc:  # fmt: skip
         raise ModelFormatError(f"{source}: not a readable model pickle ({type(exc).__name__}: {exc})") from None
+    refused = _refusal(obj, unpickler, source)
+    if refused is not None:
+        raise refused
+    return obj
 
 
 #: largest dense size (elements) a sparse matrix in a model file may claim; SMPL-X's biggest
