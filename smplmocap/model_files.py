@@ -110,6 +110,11 @@ def _safe_codecs_encode(obj: Any, encoding: str = "utf-8", errors: str = "strict
     return obj.encode(encoding, errors)
 
 
+def _empty_bytes() -> bytes:
+    """``bytes()``: how Python 3 pickles b'' (an empty array's data) under protocol 2; no arguments."""
+    return b""
+
+
 class _NDArrayName:
     """What ``GLOBAL numpy ndarray`` resolves to: a name to pass to ``_reconstruct``, not callable."""
 
@@ -138,6 +143,7 @@ def _allowed_globals() -> dict[tuple[str, str], Any]:
         table[(mod, "object")] = object
         table[(mod, "set")] = set
         table[(mod, "frozenset")] = frozenset
+        table[(mod, "bytes")] = _empty_bytes
     table[("_codecs", "encode")] = _safe_codecs_encode
     return table
 
@@ -360,10 +366,15 @@ class _SafeUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
         _, shape, dt, fortran, raw = state
         if not _is_bit(fortran):
             return self._refuse(f"its array order flag is {_describe(fortran)}, expected True or False")
-        return self._array(dt, shape, bool(fortran), raw)
+        # NumPy's __setstate__ hands back a big-endian array in native order (_frombuffer does not)
+        return self._array(dt, shape, bool(fortran), raw, native=True)
 
-    def _array(self, dt: Any, shape: Any, fortran: bool, raw: Any) -> NDArray | _Refused:
-        """An array of a checked dtype and shape from exactly the bytes they take (copied)."""
+    def _array(self, dt: Any, shape: Any, fortran: bool, raw: Any, *, native: bool = False) -> NDArray | _Refused:
+        """An array of a checked dtype and shape from exactly the bytes they take (copied).
+
+        native : give it in the machine's byte order (the values kept), as NumPy's own
+        ``ndarray.__setstate__`` does.
+        """
         if isinstance(dt, _Refused):
             return dt
         if not (isinstance(dt, np.dtype) and _is_plain(dt)):
@@ -383,8 +394,13 @@ class _SafeUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
         if len(data) != need:
             return self._refuse(f"its array data holds {len(data):,} bytes; shape {shape} of {dt} "
                                 f"takes {need:,}")  # fmt: skip
-        flat = np.frombuffer(data, dtype=dt)
-        return flat.reshape(shape, order="F" if fortran else "C").copy(order="K")
+        order = "F" if fortran else "C"
+        if need == 0:  # (a reshaped empty buffer would have zero strides)
+            return np.empty(shape, dtype=dt.newbyteorder("=") if native else dt, order=order)
+        array = np.frombuffer(data, dtype=dt).reshape(shape, order=order)
+        if native and not dt.isnative:
+            return array.astype(dt.newbyteorder("="), order="K")
+        return array.copy(order="K")
 
     def _np_scalar(self, *args: Any) -> np.generic | _Refused:
         """``multiarray.scalar(dtype, bytes)``: a NumPy scalar from exactly ``itemsize`` bytes."""

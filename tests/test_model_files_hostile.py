@@ -259,3 +259,253 @@ def test_too_many_vertices(tmp_path, monkeypatch):
     monkeypatch.setattr(model_files, "MAX_VERTICES", 30)
     _refused(_pkl(tmp_path, _good_npz_dict()), "40 vertices; smplmocap reads bodies of up to 30")
 
+
+
+# ---- NumPy state a file must not hand to NumPy (issue 19) -------------------------------------
+#
+# NumPy's own dtype and array __setstate__ trust the state a pickle gives them: a uint32 whose
+# state sets the "holds Python references" flag got through `convert` with NumPy internal errors
+# printed, and crashed at exit. These files are written by ``pickle`` itself from real arrays:
+# ``_Reduced`` makes the pickler write NumPy's own reduce value (callable, arguments, state)
+# with one part altered, so the opcodes are exactly NumPy's.
+
+try:
+    from numpy._core import multiarray as _multiarray
+except ImportError:  # NumPy < 2
+    from numpy.core import multiarray as _multiarray  # type: ignore[no-redef]
+
+_DTYPE_STATE = ("version", "order", "subarray", "names", "fields", "elsize", "alignment", "flags")
+
+
+class _Reduced:
+    """Pickles as the reduce value it is given."""
+
+    def __init__(self, *value):
+        self.value = value
+
+    def __reduce__(self):
+        return self.value
+
+
+def _dtype(dt: np.dtype, args: tuple | None = None, **state) -> _Reduced:
+    """``dt`` as NumPy pickles it, with named items of its state (or its arguments) replaced."""
+    func, dargs, st = dt.__reduce__()
+    st = list(st)
+    for name, value in state.items():
+        st[_DTYPE_STATE.index(name)] = value
+    return _Reduced(func, dargs if args is None else args, tuple(st))
+
+
+def _array(a: np.ndarray, dtype=None, data: bytes | None = None, shape: tuple | None = None) -> _Reduced:
+    """``a`` as NumPy pickles it (_reconstruct + state), with its dtype, bytes or shape replaced."""
+    func, args, (version, shp, dt, fortran, raw) = a.__reduce__()
+    return _Reduced(func, args, (version, shp if shape is None else shape, dt if dtype is None else dtype,
+                                 fortran, raw if data is None else data))  # fmt: skip
+
+
+def _buffer(a: np.ndarray, dtype) -> _Reduced:
+    """``a`` as NumPy pickles it under protocol 5 (_frombuffer), with its dtype replaced."""
+    func, (buf, _, shape, order) = a.__reduce_ex__(5)
+    return _Reduced(func, (buf, dtype, shape, order))
+
+
+def _scalar(a: np.ndarray, dtype=None, data: bytes | None = None) -> _Reduced:
+    func, (dt, raw) = a.flat[0].__reduce__()
+    assert func is _multiarray.scalar
+    return _Reduced(func, (dt if dtype is None else dtype, raw if data is None else data))
+
+
+def _wide(a: np.ndarray) -> _Reduced:
+    """A genuine subarray dtype as NumPy pickles it: rows of (3,) elements, shape (N,)."""
+    return _array(a, dtype=np.dtype((a.dtype, a.shape[1:])), shape=a.shape[:1])
+
+
+#: case -> (forge the array at a key, what the one-line error says)
+FORGED = {
+    "reference flag": (lambda a: _array(a, _dtype(a.dtype, flags=1)), "has flags 1"),
+    "object flags": (lambda a: _array(a, _dtype(a.dtype, flags=63)), "has flags 63"),
+    "text flag on numbers": (lambda a: _array(a, _dtype(a.dtype, flags=8)), "has flags 8"),
+    "field list": (lambda a: _array(a, _dtype(a.dtype, names=("x",), fields={"x": (a.dtype, 0)},
+                                              elsize=a.itemsize, alignment=a.itemsize)), "has field names"),  # fmt: skip
+    "element size": (lambda a: _array(a, _dtype(a.dtype, elsize=3)), "has element size 3"),
+    "element size of a text type": (lambda a: _array(a, _dtype(np.dtype("U2"), elsize=5), data=a.tobytes()[:8 * (a.nbytes // 8)]),
+                                    "has element size 5"),  # fmt: skip
+    "align 137": (lambda a: _array(a, _dtype(a.dtype, args=(a.dtype.str[1:], 137, True))), "align=137"),
+    "align True": (lambda a: _array(a, _dtype(a.dtype, args=(a.dtype.str[1:], True, True))), "align=True"),
+    "subarray in the state": (lambda a: _array(a, _dtype(a.dtype, subarray=(a.dtype, (2,)), elsize=2 * a.itemsize,
+                                                         alignment=a.itemsize)), "has subarray"),  # fmt: skip
+    "subarray dtype": (_wide, "not a plain numeric"),
+    "byte order": (lambda a: _array(a, _dtype(a.dtype, order="|")), "byte order '|'"),
+    "too few bytes": (lambda a: _array(a, data=a.tobytes()[:-1]), "bytes; shape"),
+    "too many bytes": (lambda a: _array(a, data=a.tobytes() + bytes(a.itemsize)), "bytes; shape"),
+    "protocol-5 buffer, reference flag": (lambda a: _buffer(a, _dtype(a.dtype, flags=1)), "has flags 1"),
+    "scalar, reference flag": (lambda a: _scalar(a, _dtype(a.dtype, flags=1)), "has flags 1"),
+    "scalar, align 137": (lambda a: _scalar(a, _dtype(a.dtype, args=(a.dtype.str[1:], 137, True))), "align=137"),
+    "scalar, wrong byte count": (lambda a: _scalar(a, data=bytes(a.itemsize + 1)), "scalar holds"),
+    "in a chumpy Ch, reference flag": (lambda a: _ChumpyNamed({"x": _array(a, _dtype(a.dtype, flags=1))}), "has flags 1"),
+}  # fmt: skip
+FORGED_KEYS = ("f", "weights", "kintree_table", "v_template")
+
+
+def _forged_model(tmp_path: Path, case: str, key: str, protocol: int) -> Path:
+    d = _good_npz_dict()
+    d[key] = FORGED[case][0](d[key])
+    p = tmp_path / f"{key}_{protocol}_{case.replace(' ', '_').replace(',', '')}.pkl"
+    p.write_bytes(_evil_dump(d, protocol))  # pickle.dumps, with chumpy.ch.Ch resolvable
+    return p
+
+
+@pytest.fixture
+def unraisable(monkeypatch):
+    """What Python would print as "Exception ignored ..." (NumPy's internal errors at GC)."""
+    import gc
+    import sys
+
+    seen: list = []
+    monkeypatch.setattr(sys, "unraisablehook", seen.append)
+    yield seen
+    gc.collect()
+
+
+#: (case, key, protocol): each case under protocol 2 (as the official Python 2 files), 4 and 5;
+#: NumPy's protocol-5 buffers only under 5
+FORGED_FILES = [(case, key, protocol) for case in sorted(FORGED) for key in FORGED_KEYS
+                for protocol in ((5,) if "protocol-5" in case else (2, 4, 5))]  # fmt: skip
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("case, key, protocol", FORGED_FILES)
+def test_forged_numpy_state_is_refused_naming_the_key(tmp_path, unraisable, case, key, protocol):
+    import gc
+
+    p = _forged_model(tmp_path, case, key, protocol)
+    msg = _refused(p, f"{p}: '{key}': refused to load: ")
+    assert FORGED[case][1] in msg, msg
+    gc.collect()
+    assert unraisable == []
+
+
+def test_forged_files_are_what_numpy_would_load_otherwise(tmp_path):
+    """The forgeries are NumPy's own opcodes: with the part put back, the same file loads."""
+    d = _good_npz_dict()
+    for key in FORGED_KEYS:
+        a = d[key]
+        for protocol in (2, 4, 5):
+            plain_forms = [_array(a, _dtype(a.dtype)), _ChumpyNamed({"x": _array(a)})]
+            if protocol == 5:
+                plain_forms.append(_buffer(a, _dtype(a.dtype)))
+            for plain in plain_forms:
+                data = _evil_dump(dict(d, **{key: plain}), protocol)
+                if isinstance(plain, _ChumpyNamed):
+                    got = _plain(safe_load_pickle(data)[key], key, "m.pkl")
+                else:
+                    got = pickle.loads(data)[key]  # the standard unpickler agrees
+                    np.testing.assert_array_equal(got, a)
+                    got = safe_load_pickle(data)[key]
+                assert got.dtype == a.dtype and got.shape == a.shape and got.tobytes() == a.tobytes()
+                assert got.flags.writeable and got.flags.owndata
+        got = safe_load_pickle(_evil_dump(dict(d, **{key: _scalar(a)}), 2))[key]
+        assert type(got) is type(a.flat[0]) and got == a.flat[0]
+    # NumPy's own unpickler takes the reference flag without complaint: the bug this guards
+    assert pickle.loads(pickle.dumps(_dtype(np.dtype("u4"), flags=1))).flags == 1
+
+
+@pytest.mark.parametrize(
+    "value",
+    [np.array([1.5, -2.0], ">f8"), np.array([[1, 2], [3, 4]], "<i2", order="F"), np.array([True, False]),
+     np.array(["lbs", "lrotmin"], "U7"), np.array([b"lbs", b"x"], "S3"), np.array(3 + 4j, ">c16"),
+     np.zeros((0, 3), np.float32), np.float64(2.5), np.bytes_(b"abc"), np.str_("neutral"), np.uint8(7)],
+    ids=lambda v: f"{type(v).__name__}-{v.dtype.str}",
+)  # fmt: skip
+@pytest.mark.parametrize("protocol", [2, 4, 5])
+def test_plain_numpy_values_load_as_numpy_loads_them(value, protocol):
+    data = pickle.dumps({"x": value}, protocol=protocol)
+    got, want = safe_load_pickle(data)["x"], pickle.loads(data)["x"]
+    assert type(got) is type(want) and got.dtype == want.dtype and np.shape(got) == np.shape(want)
+    assert np.asarray(got).tobytes(order="A") == np.asarray(want).tobytes(order="A")
+    if isinstance(want, np.ndarray) and want.size:  # (an empty array's strides mean nothing)
+        assert got.strides == want.strides
+
+
+def test_numpy_placeholders_cannot_be_left_unbuilt_or_used_early():
+    reconstruct = b"cnumpy.core.multiarray\n_reconstruct\ncnumpy\nndarray\nK\x00\x85U\x01b\x87R"
+    state = (b"(K\x01K\x00\x85cnumpy\ndtype\nU\x02f8K\x00K\x01\x87R(K\x03U\x01<NNNJ\xff\xff\xff\xff"
+             b"J\xff\xff\xff\xffK\x00tb\x89U\x00t")  # (1, (0,), dtype('f8') + its state, False, b'')
+    head = b"\x80\x02}X\x01\x00\x00\x00v"
+    assert pickle.loads(head + reconstruct + state + b"bs.")["v"].shape == (0,)  # NumPy's own form
+    assert safe_load_pickle(head + reconstruct + state + b"bs.")["v"].shape == (0,)
+    # _reconstruct(ndarray, (0,), b'b') with no BUILD: an array without its state
+    with pytest.raises(ModelFormatError, match=r"x.pkl: 'v': refused to load: one of its NumPy objects has no state"):
+        safe_load_pickle(head + reconstruct + b"s.", source="x.pkl")
+    # v = [the placeholder fetched from the memo before its BUILD, the array it became]
+    early = head + b"]q\x02" + reconstruct + b"q\x01h\x02h\x01a0" + state + b"bas."
+    with pytest.raises(ModelFormatError, match=r"'v': refused to load: it refers to one of its NumPy objects before"):
+        safe_load_pickle(early, source="x.pkl")
+    # BUILD on an object that is not a stand-in (here the allowed builtin set) is refused
+    with pytest.raises(ModelFormatError, match="BUILD"):
+        safe_load_pickle(b"\x80\x02c__builtin__\nset\n)R}b.", source="x.pkl")
+
+
+def _one_line_errors(err: str, count: int, command: str) -> list[str]:
+    lines = err.splitlines()
+    assert len(lines) == count, err[-3000:]
+    assert all(ln.startswith(f"smplmocap {command}: error: ") for ln in lines), err[-3000:]
+    return lines
+
+
+@pytest.mark.filterwarnings("error")
+def test_forged_numpy_state_through_the_command_line(tmp_path, capsys, unraisable):
+    """`convert` and `export` answer each forged model with one line naming the key, exit 1 and write nothing."""
+    import gc
+
+    from smplmocap.cli import main
+    from smplmocap.samples import sample_amc, sample_asf
+
+    capsys.readouterr()
+    for case, key, protocol in FORGED_FILES:
+        model = _forged_model(tmp_path, case, key, protocol)
+        out = tmp_path / "walk.npz"
+        rc = main(["convert", str(sample_asf()), str(sample_amc()), "-m", str(model), "-o", str(out)])
+        (line,) = _one_line_errors(capsys.readouterr().err, 1, "convert")
+        assert rc == 1 and f"{model}: '{key}': refused to load: " in line and FORGED[case][1] in line, line
+        assert not out.exists() and not list(tmp_path.glob("*.part*"))
+        gc.collect()
+        assert unraisable == [], (case, key, protocol)
+    for key in FORGED_KEYS:
+        model = _forged_model(tmp_path, "reference flag", key, 2)
+        rc = main(["export", str(sample_asf()), str(sample_amc()), "-m", str(model), "-o", str(tmp_path / "w.bvh")])
+        (line,) = _one_line_errors(capsys.readouterr().err, 1, "export")
+        assert rc == 1 and f"'{key}': refused to load: " in line and not (tmp_path / "w.bvh").exists()
+
+
+# A fresh interpreter that runs `convert` on every forged model and exits: NumPy's broken dtypes
+# showed as "Exception ignored" at garbage collection and an ImportError at interpreter exit.
+CONVERT_ALL = r"""
+import gc, sys
+from smplmocap.cli import main
+asf, amc, out, *models = sys.argv[1:]
+codes = [main(["convert", asf, amc, "-m", m, "-o", out]) for m in models]
+gc.collect()
+print(codes)
+"""
+
+
+def test_forged_numpy_state_leaves_nothing_at_exit(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from smplmocap.samples import sample_amc, sample_asf
+
+    models = [str(_forged_model(tmp_path, *spec)) for spec in FORGED_FILES]
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root))
+    r = subprocess.run([sys.executable, "-W", "error", "-c", CONVERT_ALL, str(sample_asf()), str(sample_amc()),
+                        str(tmp_path / "walk.npz"), *models], capture_output=True, text=True, env=env,
+                       timeout=600, check=False)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.strip() == str([1] * len(models)), r.stdout[-2000:]
+    lines = _one_line_errors(r.stderr, len(models), "convert")
+    for line, model, (case, key, _) in zip(lines, models, FORGED_FILES):
+        assert f"{model}: '{key}': refused to load: " in line and FORGED[case][1] in line, line
+    assert not (tmp_path / "walk.npz").exists()
