@@ -3,7 +3,8 @@
 Model files are untrusted. Pickles are read with an unpickler that resolves only the handful of
 classes that body-model files contain (NumPy arrays and dtypes, a stand-in for ``chumpy.ch.Ch``, a
 stand-in for ``scipy.sparse`` matrices) and refuses everything else, naming the refused class,
-before anything runs. ``chumpy`` is never imported.
+before anything runs. ``chumpy`` is never imported. NumPy never sees a file's dtype or array
+state: each dtype, array and scalar is checked part by part and made afresh from those parts.
 
 :func:`read_model_dict` gives ``{key: array or str}``; :func:`model_arrays` checks the SMPL, SMPL+H or SMPL-X layout
 and returns the keyword arguments of :class:`smplmocap.smpl_model.SMPLModel`.
@@ -19,7 +20,7 @@ import pickletools
 import re
 import struct
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -190,7 +191,7 @@ class _Refused:
 class _Pending:
     """A dtype or array between its REDUCE and its BUILD; BUILD puts the real object in its place."""
 
-    __slots__ = ("type_str", "result")
+    __slots__ = ("result", "type_str")
     __hash__ = None  # type: ignore[assignment]
 
     def __init__(self, type_str: str | None = None) -> None:
@@ -225,6 +226,10 @@ def _describe(value: Any) -> str:
         return text if len(text) <= 60 else text[:57] + "..."
     if isinstance(value, np.dtype):
         return f"dtype {value}"
+    if isinstance(value, _Pending):
+        return "a NumPy object without its state"
+    if isinstance(value, _Refused):
+        return "a refused NumPy object"
     return f"a {type(value).__name__}"
 
 
@@ -284,7 +289,7 @@ class _SafeUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
     """
 
     _table = _allowed_globals()
-    dispatch = dict(pickle._Unpickler.dispatch)  # type: ignore[attr-defined]
+    dispatch: ClassVar[dict[int, Any]] = dict(pickle._Unpickler.dispatch)  # type: ignore[attr-defined]
 
     def __init__(self, file: io.BytesIO, *, encoding: str) -> None:
         super().__init__(file, encoding=encoding)
@@ -610,9 +615,12 @@ def safe_load_pickle(data: bytes, *, source: str = "<bytes>", encoding: str = "l
     "bytes" (what :func:`read_model_dict` uses: an array's data is then taken as it is, not
     decoded to text and encoded back; the stand-ins' state keys are text either way).
     The opcode stream is checked first
-    (:data:`MAX_PICKLE_DEPTH`, memo indices, no persistent ids or extension codes). Raises
+    (:data:`MAX_PICKLE_STACK`, :data:`MAX_PICKLE_MARKS`, memo indices, no persistent ids or extension codes). Raises
     :class:`ModelFormatError` naming the refused class for anything outside the allow-list,
-    before it can run.
+    before it can run, and naming the top-level key for a NumPy dtype, array or scalar that is
+    not plain data exactly as NumPy pickles it (a plain numeric, boolean or text dtype in its
+    byte order, no fields or subarray, NumPy's own flags, element size and alignment; a shape
+    within bounds; exactly the bytes that shape takes).
     """
     try:
         _prescan(data, source)

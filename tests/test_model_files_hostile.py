@@ -321,19 +321,21 @@ def _wide(a: np.ndarray) -> _Reduced:
 
 
 #: case -> (forge the array at a key, what the one-line error says)
+# fmt: off
 FORGED = {
     "reference flag": (lambda a: _array(a, _dtype(a.dtype, flags=1)), "has flags 1"),
     "object flags": (lambda a: _array(a, _dtype(a.dtype, flags=63)), "has flags 63"),
     "text flag on numbers": (lambda a: _array(a, _dtype(a.dtype, flags=8)), "has flags 8"),
     "field list": (lambda a: _array(a, _dtype(a.dtype, names=("x",), fields={"x": (a.dtype, 0)},
-                                              elsize=a.itemsize, alignment=a.itemsize)), "has field names"),  # fmt: skip
+                                              elsize=a.itemsize, alignment=a.itemsize)), "has field names"),
     "element size": (lambda a: _array(a, _dtype(a.dtype, elsize=3)), "has element size 3"),
     "element size of a text type": (lambda a: _array(a, _dtype(np.dtype("U2"), elsize=5), data=a.tobytes()[:8 * (a.nbytes // 8)]),
-                                    "has element size 5"),  # fmt: skip
+                                    "has element size 5"),
+    "text type without its flag": (lambda a: _array(a, _dtype(np.dtype("U2"), flags=0)), "has flags 0"),
     "align 137": (lambda a: _array(a, _dtype(a.dtype, args=(a.dtype.str[1:], 137, True))), "align=137"),
     "align True": (lambda a: _array(a, _dtype(a.dtype, args=(a.dtype.str[1:], True, True))), "align=True"),
     "subarray in the state": (lambda a: _array(a, _dtype(a.dtype, subarray=(a.dtype, (2,)), elsize=2 * a.itemsize,
-                                                         alignment=a.itemsize)), "has subarray"),  # fmt: skip
+                                                         alignment=a.itemsize)), "has subarray"),
     "subarray dtype": (_wide, "not a plain numeric"),
     "byte order": (lambda a: _array(a, _dtype(a.dtype, order="|")), "byte order '|'"),
     "too few bytes": (lambda a: _array(a, data=a.tobytes()[:-1]), "bytes; shape"),
@@ -343,7 +345,8 @@ FORGED = {
     "scalar, align 137": (lambda a: _scalar(a, _dtype(a.dtype, args=(a.dtype.str[1:], 137, True))), "align=137"),
     "scalar, wrong byte count": (lambda a: _scalar(a, data=bytes(a.itemsize + 1)), "scalar holds"),
     "in a chumpy Ch, reference flag": (lambda a: _ChumpyNamed({"x": _array(a, _dtype(a.dtype, flags=1))}), "has flags 1"),
-}  # fmt: skip
+}
+# fmt: on
 FORGED_KEYS = ("f", "weights", "kintree_table", "v_template")
 
 
@@ -357,14 +360,13 @@ def _forged_model(tmp_path: Path, case: str, key: str, protocol: int) -> Path:
 
 @pytest.fixture
 def unraisable(monkeypatch):
-    """What Python would print as "Exception ignored ..." (NumPy's internal errors at GC)."""
-    import gc
+    """What Python would print as "Exception ignored ..." (NumPy's internal errors when a broken
+    dtype is freed; the arrays here hold no cycles, so that happens as soon as they are dropped)."""
     import sys
 
     seen: list = []
     monkeypatch.setattr(sys, "unraisablehook", seen.append)
-    yield seen
-    gc.collect()
+    return seen
 
 
 #: (case, key, protocol): each case under protocol 2 (as the official Python 2 files), 4 and 5;
@@ -376,12 +378,9 @@ FORGED_FILES = [(case, key, protocol) for case in sorted(FORGED) for key in FORG
 @pytest.mark.filterwarnings("error")
 @pytest.mark.parametrize("case, key, protocol", FORGED_FILES)
 def test_forged_numpy_state_is_refused_naming_the_key(tmp_path, unraisable, case, key, protocol):
-    import gc
-
     p = _forged_model(tmp_path, case, key, protocol)
     msg = _refused(p, f"{p}: '{key}': refused to load: ")
     assert FORGED[case][1] in msg, msg
-    gc.collect()
     assert unraisable == []
 
 
@@ -463,14 +462,16 @@ def test_forged_numpy_state_through_the_command_line(tmp_path, capsys, unraisabl
 
     capsys.readouterr()
     for case, key, protocol in FORGED_FILES:
+        if protocol == 4 or (protocol == 5 and "protocol-5" not in case):
+            continue  # (every protocol: above, and in a fresh interpreter below)
         model = _forged_model(tmp_path, case, key, protocol)
         out = tmp_path / "walk.npz"
         rc = main(["convert", str(sample_asf()), str(sample_amc()), "-m", str(model), "-o", str(out)])
         (line,) = _one_line_errors(capsys.readouterr().err, 1, "convert")
         assert rc == 1 and f"{model}: '{key}': refused to load: " in line and FORGED[case][1] in line, line
         assert not out.exists() and not list(tmp_path.glob("*.part*"))
-        gc.collect()
-        assert unraisable == [], (case, key, protocol)
+    gc.collect()
+    assert unraisable == []
     for key in FORGED_KEYS:
         model = _forged_model(tmp_path, "reference flag", key, 2)
         rc = main(["export", str(sample_asf()), str(sample_amc()), "-m", str(model), "-o", str(tmp_path / "w.bvh")])
