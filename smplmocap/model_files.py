@@ -111,6 +111,21 @@ def _safe_codecs_encode(obj: Any, encoding: str = "utf-8", errors: str = "strict
     return obj.encode(encoding, errors)
 
 
+def _items_of(kind: type) -> Any:
+    """``set`` / ``frozenset`` as Python 2 pickles call them: from a list (or nothing), never from
+    an array (iterating one makes a Python object of every element)."""
+
+    def make(items: Any = ()) -> Any:
+        if type(items) not in (list, tuple):
+            raise pickle.UnpicklingError(f"{kind.__name__}() of a {type(items).__name__} refused")
+        return kind(items)
+
+    return make
+
+
+_SET, _FROZENSET = _items_of(set), _items_of(frozenset)
+
+
 def _empty_bytes() -> bytes:
     """``bytes()``: how Python 3 pickles b'' (an empty array's data) under protocol 2; no arguments."""
     return b""
@@ -142,8 +157,8 @@ def _allowed_globals() -> dict[tuple[str, str], Any]:
     # set or frozenset from already-unpickled items runs no code of the file's choosing.
     for mod in ("__builtin__", "builtins"):
         table[(mod, "object")] = object
-        table[(mod, "set")] = set
-        table[(mod, "frozenset")] = frozenset
+        table[(mod, "set")] = _SET
+        table[(mod, "frozenset")] = _FROZENSET
         table[(mod, "bytes")] = _empty_bytes
     table[("_codecs", "encode")] = _safe_codecs_encode
     return table
@@ -476,6 +491,26 @@ class _SafeUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
         pickle._Unpickler.load_dup(self)  # type: ignore[attr-defined]
         self._resolve_top()
 
+    # The C unpickler insists on a tuple of arguments; Python's would unpack any iterable (a
+    # large array into millions of scalars)
+    def load_reduce(self) -> None:
+        if type(self.stack[-1]) is not tuple:
+            raise pickle.UnpicklingError("REDUCE arguments are not a tuple")
+        pickle._Unpickler.load_reduce(self)  # type: ignore[attr-defined]
+
+    def load_newobj(self) -> None:
+        if type(self.stack[-1]) is not tuple:
+            raise pickle.UnpicklingError("NEWOBJ arguments are not a tuple")
+        pickle._Unpickler.load_newobj(self)  # type: ignore[attr-defined]
+
+    def load_newobj_ex(self) -> None:
+        if type(self.stack[-1]) is not dict or type(self.stack[-2]) is not tuple:
+            raise pickle.UnpicklingError("NEWOBJ_EX arguments are not a tuple and a dict")
+        pickle._Unpickler.load_newobj_ex(self)  # type: ignore[attr-defined]
+
+    dispatch[pickle.REDUCE[0]] = load_reduce
+    dispatch[pickle.NEWOBJ[0]] = load_newobj
+    dispatch[pickle.NEWOBJ_EX[0]] = load_newobj_ex
     dispatch[pickle.GET[0]] = load_get
     dispatch[pickle.BINGET[0]] = load_binget
     dispatch[pickle.LONG_BINGET[0]] = load_long_binget

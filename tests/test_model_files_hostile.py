@@ -510,3 +510,17 @@ def test_forged_numpy_state_leaves_nothing_at_exit(tmp_path):
     for line, model, (case, key, _) in zip(lines, models, FORGED_FILES):
         assert f"{model}: '{key}': refused to load: " in line and FORGED[case][1] in line, line
     assert not (tmp_path / "walk.npz").exists()
+
+
+def test_calls_take_a_tuple_and_sets_take_a_list():
+    """As the C unpickler: REDUCE's arguments are a tuple (Python's own would unpack any
+    iterable); and a set is built from a list, not by iterating an array element by element."""
+    reduce_list = b"\x80\x02c__builtin__\nset\n]R."  # set(*[])
+    with pytest.raises(ModelFormatError, match="REDUCE arguments are not a tuple"):
+        safe_load_pickle(reduce_list, source="x.pkl")
+    array = pickle.dumps(np.arange(1000.0), protocol=2)[2:-1]  # NumPy's own opcodes of an array
+    set_of_array = b"\x80\x02c__builtin__\nset\n" + array + b"\x85R."
+    assert len(pickle.loads(set_of_array)) == 1000  # what the standard unpickler does
+    with pytest.raises(ModelFormatError, match=r"set\(\) of a ndarray refused"):
+        safe_load_pickle(set_of_array, source="x.pkl")
+    assert safe_load_pickle(pickle.dumps({"s": {1, 2}, "f": frozenset({3})}, protocol=2)) == {"s": {1, 2}, "f": frozenset({3})}
