@@ -101,11 +101,17 @@ def add_joint_map_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def add_capture_up_argument(parser: argparse.ArgumentParser) -> None:
-    """``--capture-up``: the up axis of a BVH input (default: detected from its spine)."""
+    """``--capture-up``: the up axis of a BVH input (default: detected from its spine), and
+    ``--take``: an FBX input's animation stack."""
     parser.add_argument(
         "--capture-up", default=None, metavar="AXIS",
         choices=("x", "y", "z", "+x", "+y", "+z", "-x", "-y", "-z"),
         help="up axis of a BVH input: y, z, -z ... (default: detected from the rest pose's spine)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--take", default=None, metavar="NAME",
+        help="the animation stack (take) of an FBX input, by its FBX name (default: the only "
+        "one with animation curves)",
     )  # fmt: skip
 
 
@@ -161,6 +167,8 @@ def trial_options(args: argparse.Namespace) -> dict[str, Any]:
     """The :func:`smplmocap.pipeline.load_trial` keywords of :func:`add_capture_arguments`."""
     options: dict[str, Any] = {"fps": args.fps, "scale": args.scale, "joint_map": args.joint_map,
                                "capture_up": args.capture_up, **feet_options(args)}  # fmt: skip
+    if getattr(args, "take", None) is not None:
+        options["take"] = args.take
     if hasattr(args, "hands"):
         options["hands"] = args.hands
     return options

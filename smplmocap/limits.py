@@ -10,6 +10,9 @@ time. The README's "Resource limits" section lists these with the readers' own l
 from __future__ import annotations
 
 __all__ = [
+    "MAX_BONES",
+    "MAX_FBX_FILE_BYTES",
+    "MAX_FBX_SAMPLES",
     "MAX_FPS",
     "MAX_FRAMES",
     "MAX_MOTION_FILE_BYTES",
@@ -30,6 +33,19 @@ MAX_FPS = 10_000.0
 #: the largest motion ``.npz`` whose arrays are read (uncompressed; a MAX_FRAMES SMPL-X motion
 #: holds about 700 MB)
 MAX_MOTION_FILE_BYTES = 1 << 30
+
+#: the largest FBX file read (ufbx holds it in memory and builds its scene from it; real
+#: captures with a skinned mesh are tens of MB)
+MAX_FBX_FILE_BYTES = 512 << 20
+
+#: the most bones a capture's skeleton may have (a full-body rig with fingers and face has a
+#: few hundred)
+MAX_BONES = 2000
+
+#: the most bone transforms (frames x bones with their ancestors) evaluated from one FBX take:
+#: 20 minutes at 120 Hz of a 65-bone Mixamo rig. Bounds the reading time (ufbx evaluates each)
+#: and the memory (about 200 bytes each), whatever time span a small file claims.
+MAX_FBX_SAMPLES = 10_000_000
 
 #: exports expected to be larger than this get a warning before they are written
 WARN_OUTPUT_BYTES = 256 << 20

@@ -3,8 +3,9 @@
 The window, the offscreen renderer and every command call :func:`load_trial`; the Python API's
 ``smplmocap.load`` / ``smplmocap.retarget`` are its two halves. Nothing here draws.
 
-- :func:`input_kind`     which input a file is: ``"asf"`` (ASF skeleton, + AMC), ``"bvh"`` or
-  ``"npz"`` (an SMPL, SMPL+H or SMPL-X motion, ours or AMASS's): the one place that decides
+- :func:`input_kind`     which input a file is: ``"asf"`` (ASF skeleton, + AMC), ``"bvh"``,
+  ``"fbx"`` or ``"npz"`` (an SMPL, SMPL+H or SMPL-X motion, ours or AMASS's): the one place
+  that decides
 - :func:`resolve_model`  ``None`` / a path / an ``SMPLModel`` -> ``SMPLModel``
 - :func:`read_motion`    skeleton + motion files, or one BVH file -> ``Motion`` (with
   ``.skeleton`` and ``.fps``; a BVH comes as its Acclaim view, :meth:`smplmocap.bvh.BVH.to_acclaim`);
@@ -75,6 +76,7 @@ def resolve_model(model: Any = None, *, for_motion: Any = None) -> Any:
 INPUT_KINDS: dict[str, str] = {
     "asf": "ASF skeleton (+ AMC motion)",
     "bvh": "BVH motion",
+    "fbx": "FBX motion",
     "npz": "SMPL-family motion .npz (SMPL, SMPL+H, SMPL-X; smplmocap's or AMASS's)",
 }
 
@@ -83,17 +85,20 @@ _ZIP_MAGIC = b"PK\x03\x04"
 
 def input_kind(path: PathLike) -> str:
     """``"npz"`` for an ``.npz`` name or a zip archive (what ``np.savez`` writes), ``"bvh"`` for a
-    BVH (:func:`smplmocap.bvh.is_bvh`), else ``"asf"`` (the reader then says what is wrong).
+    BVH (:func:`smplmocap.bvh.is_bvh`), ``"fbx"`` for an FBX (:func:`smplmocap.fbx.is_fbx`),
+    else ``"asf"`` (the reader then says what is wrong).
 
     Looks at the name and the first bytes only; a missing file is ``"asf"`` unless its name
-    says ``.npz`` / ``.bvh``, so that the reader's message names the file.
+    says ``.npz`` / ``.bvh`` / ``.fbx``, so that the reader's message names the file.
     """
-    from . import bvh
+    from . import bvh, fbx
 
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix == ".npz":
         return "npz"
+    if suffix == ".fbx":
+        return "fbx"
     if not p.is_file():  # missing, a folder, a device or a FIFO: never opened here
         return "bvh" if suffix == ".bvh" else "asf"
     try:
@@ -103,6 +108,8 @@ def input_kind(path: PathLike) -> str:
         head = b""
     if head == _ZIP_MAGIC:
         return "npz"
+    if fbx.is_fbx(p):
+        return "fbx"
     return "bvh" if bvh.is_bvh(p) else "asf"
 
 
@@ -124,6 +131,7 @@ def read_motion(
     scale: float | None = None,
     fps: float | None = None,
     capture_up: str | None = None,
+    take: str | None = None,
 ) -> Any:
     """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
 
@@ -136,6 +144,9 @@ def read_motion(
     (:func:`smplmocap.bvh.detect_scale`), and its up axis, facing and rest pose are made the
     imitator's (Y up, facing +z, a T-pose rest: :func:`smplmocap.bvh.standardise`) unless
     ``capture_up`` names the up axis.
+
+    An FBX file (``.fbx``) in place of ``asf``, with no ``amc``, is one take of its armature
+    (:func:`read_fbx_motion`; ``take`` names the animation stack when it has several).
     scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
     Raises FileNotFoundError for a missing file, AcclaimParseError / BVHParseError for a
@@ -153,6 +164,12 @@ def read_motion(
         if amc is not None and Path(asf).is_file():  # not read as an ASF ("expected a ':' ...")
             raise UsageError(f"{amc}: {asf} is a BVH file, skeleton and motion in one; give no AMC with it")
         return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up)
+    if kind == "fbx":
+        if amc is not None:
+            raise UsageError(f"{amc}: {asf} is an FBX file, skeleton and motion in one; give no AMC with it")
+        return read_fbx_motion(asf, scale=scale, fps=fps, capture_up=capture_up, take=take)
+    if take is not None:
+        raise UsageError(f"{asf}: --take names an FBX animation stack; this is not an FBX file")
     rate = CMU_FPS if fps is None else float(fps)
     if scale is None:
         skeleton = _asf_with_plausible_scale(_check_file(asf, "ASF skeleton"))
@@ -220,6 +237,15 @@ def read_bvh_motion(
     from . import bvh
 
     data = bvh.read_bvh(_check_file(path, "BVH motion"))
+    return _bvh_motion(data, path, scale=scale, fps=fps, capture_up=capture_up)
+
+
+def _bvh_motion(
+    data: Any, path: PathLike, *, scale: float | None, fps: float | None, capture_up: str | None
+) -> Any:
+    """A parsed :class:`~smplmocap.bvh.BVH` as an Acclaim ``Motion`` (:func:`read_bvh_motion`)."""
+    from . import bvh
+
     data, orientation = bvh.standardise(data, up=capture_up)
     unit = "given"
     if scale is None:
@@ -240,6 +266,39 @@ def read_bvh_motion(
     for key, value in (("bvh", data), ("bvh_orientation", orientation), ("bvh_unit", unit)):
         object.__setattr__(motion, key, value)  # for callers that show how it was read
     return motion
+
+
+def read_fbx_motion(
+    path: PathLike,
+    *,
+    scale: float | None = None,
+    fps: float | None = None,
+    capture_up: str | None = None,
+    take: str | None = None,
+) -> Any:
+    """An FBX file's take as an Acclaim ``Motion`` (see :func:`read_motion`).
+
+    ufbx reads it into a right-handed Y-up world in metres (:func:`smplmocap.fbx.read_fbx`), so
+    the up axis is ``+y`` and the unit metres unless ``capture_up`` / ``scale`` (metres per
+    unit of the file's own declared unit) say otherwise. The take goes the BVH path from here
+    (:func:`_fbx_capture`); ``motion.fbx`` is the :class:`~smplmocap.fbx.FBX` read.
+    """
+    from . import fbx
+
+    data = fbx.read_fbx(_check_file(path, "FBX motion"), take=take)
+    factor = 1.0 if scale is None else float(scale) / data.file_unit_m
+    motion = _fbx_capture(data, path, scale=factor, fps=fps, capture_up=capture_up or "+y")
+    object.__setattr__(motion, "fbx", data)
+    return motion
+
+
+def _fbx_capture(
+    data: Any, path: PathLike, *, scale: float, fps: float | None, capture_up: str
+) -> Any:
+    """The one place an FBX take enters the retargeting: today as its BVH view
+    (:meth:`smplmocap.fbx.FBX.to_bvh`, metres) through the BVH path; ``data.to_capture()`` is
+    the format-neutral capture for when the retargeting reads those directly."""
+    return _bvh_motion(data.to_bvh(), path, scale=scale, fps=fps, capture_up=capture_up)
 
 
 def read_npz_motion(path: PathLike, *, fps: float | None = None) -> Any:
@@ -467,6 +526,7 @@ def load_trial(
     ground: bool = True,
     fix_feet: bool = False,
     face: str | None = None,
+    take: str | None = None,
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
@@ -478,7 +538,7 @@ def load_trial(
     hands : the fingers of an SMPL+H or SMPL-X body, ``"mean"`` or ``"flat"`` (see
     :func:`retarget_motion`).
     ground, fix_feet, face : see :func:`retarget_motion` (``face`` turns the capture's
-    skeleton with the body).
+    skeleton with the body). take : an FBX file's animation stack (:func:`read_motion`).
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why. ``asf`` may be an SMPL-family ``.npz`` (then ``amc`` is
     None): its motion on ``model`` (:func:`smplmocap.body_match.match_motion`), ``notes``
@@ -492,7 +552,7 @@ def load_trial(
         asf, amc = sample_asf(), sample_amc()
     if asf is None:
         raise ValueError("an AMC motion needs its ASF skeleton")
-    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)
+    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up, take=take)
     from .smpl_motion import SMPLMotion
 
     if isinstance(motion, SMPLMotion):

@@ -52,8 +52,8 @@ LAYOUTS = ("smpl", "smplh", "smplx")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", nargs="?", help="subject skeleton (.asf), or one motion .bvh")
-    parser.add_argument("amc", nargs="?", help="motion (.amc; none for a .bvh)")
+    parser.add_argument("asf", nargs="?", help="subject skeleton (.asf), or one motion .bvh or .fbx")
+    parser.add_argument("amc", nargs="?", help="motion (.amc; none for a .bvh or .fbx)")
     parser.add_argument(
         "-o", "--output", required=True, help="output .npz (with --batch: output folder)"
     )
@@ -101,6 +101,7 @@ class ConvertOptions:
     overwrite: bool = False
     joint_map: str | None = None
     capture_up: str | None = None
+    take: str | None = None  # an FBX input's animation stack (None: its only animated one)
     hands: str = "mean"
     ground: bool = True
     fix_feet: bool = False
@@ -159,7 +160,7 @@ def _convert(asf, amc, out, options: ConvertOptions) -> tuple[int, tuple]:
     check_can_write(out_p, overwrite=options.overwrite)  # before the slow work
     model = _model(options.model)
     motion = read_motion(asf, amc, scale=options.scale, fps=options.fps,
-                         capture_up=options.capture_up)  # fmt: skip
+                         capture_up=options.capture_up, take=options.take)  # fmt: skip
     repaired: tuple = ()
     if options.despike:
         from ..glitches import despike, glitch_table
@@ -209,8 +210,8 @@ def _run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
             raise RetargetError(
                 f"{trial.amc}: no ASF skeleton found beside it (expected {_subject(trial.amc)}.asf or a single .asf in that folder)"
             )
-        bvh = trial.amc.suffix.lower() == ".bvh"
-        n, fixed = _convert(trial.asf, None if bvh else trial.amc, trial.out, options)
+        one_file = trial.amc.suffix.lower() in (".bvh", ".fbx")
+        n, fixed = _convert(trial.asf, None if one_file else trial.amc, trial.out, options)
         dt = time.perf_counter() - t0
         return TrialResult(str(trial.amc), True, n, dt, despiked=sum(g.frames for g in fixed))
     except (KeyboardInterrupt, SystemExit):
@@ -250,17 +251,17 @@ def find_asf(amc: Path) -> Path | None:
 
 
 def discover(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> list[Trial]:
-    """Every ``.amc`` (with its ASF) and ``.bvh`` under ``in_dir`` (sorted), with its output path
+    """Every ``.amc`` (with its ASF), ``.bvh`` and ``.fbx`` under ``in_dir`` (sorted), with its output path
     under ``out_dir`` (same relative folder, ``.npz`` suffix)."""
     root = Path(in_dir)
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: batch input folder not found")
     out_root = Path(out_dir)
     trials = []
-    kinds = (".amc", ".bvh")
+    kinds = (".amc", ".bvh", ".fbx")
     for amc in sorted(p for p in root.rglob("*") if p.suffix.lower() in kinds and p.is_file()):
         rel = amc.relative_to(root).with_suffix(".npz")
-        asf = amc if amc.suffix.lower() == ".bvh" else find_asf(amc)
+        asf = amc if amc.suffix.lower() in (".bvh", ".fbx") else find_asf(amc)
         trials.append(Trial(amc=amc, asf=asf, out=out_root / rel))
     return trials
 
@@ -447,7 +448,7 @@ def _options(args: argparse.Namespace) -> ConvertOptions:
     check_positive(args, "scale", "fps", "out_fps")
     return ConvertOptions(model=args.model, fps=args.fps, up=args.up, fit_shape=args.fit_shape,
                           scale=args.scale, overwrite=args.overwrite, joint_map=args.joint_map,
-                          capture_up=args.capture_up, layout=args.layout,
+                          capture_up=args.capture_up, take=args.take, layout=args.layout,
                           out_fps=args.out_fps, hands=args.hands, despike=args.despike,
                           **feet_options(args))  # fmt: skip
 
@@ -493,17 +494,15 @@ def run(args: argparse.Namespace) -> int:
         for r in sorted(bad, key=lambda r: r.amc):
             print(f"  FAILED {r.amc}: {r.error}", file=sys.stderr)
         return 1 if bad else 0
-    from ..bvh import is_bvh
+    from ..pipeline import input_kind
 
-    single_bvh = bool(args.asf) and not args.amc and is_bvh(args.asf)
+    single_bvh = bool(args.asf) and not args.amc and input_kind(args.asf) in ("bvh", "fbx")
     if args.asf and not args.amc and not single_bvh:
-        from ..pipeline import input_kind
-
         if input_kind(args.asf) == "npz":
             raise UsageError(f"{args.asf}: an SMPL motion .npz is converted already; convert reads "
-                             "captures (ASF AMC, or one .bvh); play or re-export it with view, render or export")  # fmt: skip
+                             "captures (ASF AMC, or one .bvh or .fbx); play or re-export it with view, render or export")  # fmt: skip
     if not args.asf or not (args.amc or single_bvh):
-        raise UsageError("need SUBJECT.asf MOTION.amc, or MOTION.bvh (or --batch IN_DIR)")
+        raise UsageError("need SUBJECT.asf MOTION.amc, or MOTION.bvh or MOTION.fbx (or --batch IN_DIR)")
     _note_layout(options)
     n, fixed = _convert(args.asf, args.amc, args.output, options)
     layout, up = output_layout(options, _model(options.model))

@@ -114,7 +114,8 @@ def _motion(args: argparse.Namespace, progress: bool) -> tuple[Any, Any]:
     model = None if kind == "npz" else resolve_model(args.model)
     stages = _stage_bar(progress)
     stages.set_description("parse")
-    motion = read_motion(src, args.amc, scale=args.scale, fps=args.fps, capture_up=args.capture_up)
+    motion = read_motion(src, args.amc, scale=args.scale, fps=args.fps, capture_up=args.capture_up,
+                         take=args.take)
     stages.update(1)
     if model is None:  # a stored motion: the model read with as many betas as it has
         model = resolve_model(args.model, for_motion=motion)

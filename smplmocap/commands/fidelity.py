@@ -228,13 +228,13 @@ def write_report(trial, rep, path: str | Path, *, overwrite: bool = False) -> Pa
 
 def run(args: argparse.Namespace) -> int:
     from .._io import check_can_write
-    from ..bvh import is_bvh
+    from ..pipeline import input_kind
     from ..imitator import fidelity
     from ..pipeline import load_trial
 
     check_positive(args, "fps", "scale")
-    if args.amc is None and not is_bvh(args.asf):
-        raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh file")
+    if args.amc is None and input_kind(args.asf) not in ("bvh", "fbx"):
+        raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh or .fbx file")
     out = None
     if args.output is not None:
         out = Path(args.output)

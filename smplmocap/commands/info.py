@@ -1,4 +1,4 @@
-"""``smplmocap info FILE.asf [FILE.amc]`` or ``smplmocap info MOTION.bvh``: summarise a skeleton
+"""``smplmocap info FILE.asf [FILE.amc]`` or ``smplmocap info MOTION.bvh|.fbx``: summarise a skeleton
 and, optionally, a motion; ``--joint-map`` adds the SMPL joint map chosen for it.
 ``smplmocap info MOTION.npz``: a stored SMPL, SMPL+H or SMPL-X motion (smplmocap's or AMASS's):
 its family, frames, rate, betas, gender and up axis."""
@@ -39,6 +39,7 @@ def summarise(
     scale: float | None = None,
     joint_map: Any = None,
     capture_up: str | None = None,
+    take: str | None = None,
 ) -> dict[str, Any]:
     """The summary as a JSON-ready dict (also used by ``run``); ``fps`` is the capture rate
     (default CMU's 120, a BVH's own), which sets the duration. ``joint_map`` True (or a JSON
@@ -49,7 +50,7 @@ def summarise(
         if joint_map is not None and joint_map is not False:
             raise UsageError(f"{asf}: --joint-map is for captures; a stored SMPL motion has SMPL's joints")
         return summarise_npz(asf, amc, fps=fps)
-    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)  # no AMC: rest
+    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up, take=take)  # no AMC: rest
     skel = motion.skeleton
     bvh = getattr(motion, "bvh", None)
     rot = sum(1 for b in skel.bones for d in b.dof if d.startswith("r"))
@@ -80,6 +81,19 @@ def summarise(
             length_unit=unit or "given by --scale",
             scale_from="--scale" if scale is not None else "detected from the body's height",
         )
+        fbx = getattr(motion, "fbx", None)
+        if fbx is not None:  # read into metres, Y-up (smplmocap.fbx)
+            info.update(
+                format="fbx",
+                fbx_version=fbx.version,
+                fbx_ascii=fbx.ascii,
+                take=fbx.take,
+                animated_takes=list(fbx.takes),
+                file_up_axis=fbx.file_up,
+                file_unit_m=fbx.file_unit_m,
+                length_unit="m (converted from the file's unit)" if scale is None else "given by --scale",
+                scale_from="--scale" if scale is not None else "the file's unit scale",
+            )
     if amc is not None or bvh is not None:
         info.update(
             amc=str(amc if amc is not None else asf),
@@ -203,7 +217,7 @@ def _json_safe(value: Any) -> Any:
 def run(args: argparse.Namespace) -> int:
     check_positive(args, "fps", "scale")
     info = summarise(args.asf, args.amc, fps=args.fps, scale=args.scale, joint_map=args.joint_map,
-                     capture_up=args.capture_up)  # fmt: skip
+                     capture_up=args.capture_up, take=args.take)  # fmt: skip
     if args.json:
         info.pop("joint_map_table", None)
         print(json.dumps(_json_safe(info), indent=2, allow_nan=False))
@@ -221,6 +235,16 @@ def run(args: argparse.Namespace) -> int:
                 f"({info['scale_from']}; override with --scale)"
             ),
             f"orientation   {info['orientation']} (override with --capture-up)",
+        ]
+    elif info.get("format") == "fbx":
+        ver = info["fbx_version"]
+        lines = [
+            f"skeleton      {info['skeleton']}  ({info['asf']}, FBX {ver // 1000}.{ver % 1000 // 100}"
+            f"{' ASCII' if info['fbx_ascii'] else ''})",
+            f"joints        {info['joints']} bones ({info['dof']} channels)",
+            f"take          {info['take']} (animated takes: {', '.join(info['animated_takes']) or 'none'}; "
+            "choose with --take NAME)",
+            f"units         file unit {info['file_unit_m']:g} m, up {info['file_up_axis']}; read as metres, Y up",
         ]
     else:
         lines = [

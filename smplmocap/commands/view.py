@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
     from ..pipeline import input_kind
 
-    one_file = args.asf is not None and input_kind(args.asf) in ("bvh", "npz")
+    one_file = args.asf is not None and input_kind(args.asf) in ("bvh", "fbx", "npz")
     if one_file and args.amc is not None and args.model is None:
         args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     model = _model(args.model, args.model_option)
