@@ -1,4 +1,5 @@
-"""Exports that open in other tools: animated glTF (``.glb``), BVH, and mesh sequences.
+"""Exports that open in other tools: animated glTF (``.glb``), FBX (through Blender), BVH, and
+mesh sequences.
 
 All three take an in-memory :class:`~smplmocap.smpl_motion.SMPLMotion` and the
 :class:`~smplmocap.smpl_model.SMPLModel` it was retargeted to (``None`` = the bundled stand-in)::
@@ -20,6 +21,7 @@ used); BVH and mesh sequences need NumPy and SciPy only.
 from __future__ import annotations
 
 from ._export_util import ExportError, frame_indices, parse_frames
+from .export_fbx import export_fbx
 from .export_bvh import BVH, BVHParseError, bvh_joint_positions, bvh_text, export_bvh, read_bvh
 from .export_gltf import build_gltf, export_glb, gltf_skinned_vertices
 from .export_mesh import MESH_FORMATS, export_mesh_sequence, obj_bytes, ply_bytes
@@ -34,6 +36,7 @@ __all__ = [
     "bvh_joint_positions",
     "bvh_text",
     "export_bvh",
+    "export_fbx",
     "export_glb",
     "export_mesh_sequence",
     "frame_indices",

@@ -240,7 +240,8 @@ def _read_scene(ufbx: Any, data: bytes, take: str | None, path: str | None) -> F
         result = _extract(ufbx, scene, take, path, held)
     except FBXReadError as exc:
         failure = exc.with_traceback(None)
-    except (ufbx.UfbxError, ValueError, TypeError, RuntimeError, OverflowError) as exc:
+    except Exception as exc:  # noqa: BLE001 - a traceback holding ufbx objects past free() crashes
+        log.debug("%s: reading the scene failed", path, exc_info=True)
         failure = _fail(path, f"cannot read its animation ({type(exc).__name__}: {exc})")
     finally:
         held.clear()
@@ -263,7 +264,7 @@ def _extract(ufbx: Any, scene: Any, take: str | None, path: str | None, held: li
     version, is_ascii, creator = int(meta.version), bool(meta.ascii), str(meta.creator)
     if version < 7000:
         raise _fail(path, f"FBX version {version}; FBX 7.0 and later are read")
-    file_up = _AXIS_NAMES[int(settings.original_axis_up)] if int(settings.original_axis_up) < 6 else "?"
+    file_up = _file_up(ufbx, settings, held)
     file_unit = float(settings.original_unit_meters)
     fps = float(settings.frames_per_second)
     if not (math.isfinite(fps) and 0 < fps <= limits.MAX_FPS):
@@ -396,6 +397,21 @@ def _extract(ufbx: Any, scene: Any, take: str | None, path: str | None, held: li
         creator=creator,
         path=path,
     )
+
+
+def _file_up(ufbx: Any, settings: Any, held: list[Any]) -> str:
+    """The up axis the file declares (``"+y"`` ...): ufbx's ``original_axis_up``, else the
+    ``UpAxis`` / ``UpAxisSign`` global settings (Blender's exporter), else ``"?"``."""
+    axis = int(settings.original_axis_up)
+    if 0 <= axis < 6:
+        return _AXIS_NAMES[axis]
+    props = settings.props
+    held.append(props)
+    up = int(ufbx.find_int(props, "UpAxis", -1))
+    sign = int(ufbx.find_int(props, "UpAxisSign", 1))
+    if up not in (0, 1, 2):
+        return "?"
+    return ("-" if sign < 0 else "+") + "xyz"[up]
 
 
 def _local_matrices(raw: NDArray[np.float64]) -> NDArray[np.float64]:

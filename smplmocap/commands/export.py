@@ -1,6 +1,7 @@
-"""`smplmocap export`: a trial as animated glTF (.glb), BVH, or a mesh sequence (.obj/.ply/.npz).
+"""`smplmocap export`: a trial as animated glTF (.glb), FBX, BVH, or a mesh sequence (.obj/.ply/.npz).
 
 smplmocap export SUBJECT.asf MOTION.amc -o walk.glb [--up z]
+smplmocap export MOTION.fbx -o walk.fbx [--up z]      # FBX through Blender, centimetres
 smplmocap export SUBJECT.asf MOTION.amc -o walk.bvh [--bvh-units cm] [--out-fps 30]
 smplmocap export SUBJECT.asf MOTION.amc -o walk_obj/ [--format ply] [--frames 0:240:2]
 smplmocap export SUBJECT.asf MOTION.amc -o walk_vertices.npz
@@ -31,18 +32,19 @@ from ..cli import (
 
 log = logging.getLogger(__name__)
 
-FORMATS = ("glb", "bvh", "obj", "ply", "npz")
+FORMATS = ("glb", "bvh", "fbx", "obj", "ply", "npz")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "asf", help="subject skeleton (.asf), one motion .bvh, or an SMPL, SMPL+H or SMPL-X motion .npz"
+        "asf", help="subject skeleton (.asf), one motion .bvh or .fbx, or an SMPL, SMPL+H or SMPL-X motion .npz"
     )
     parser.add_argument("amc", nargs="?", help="motion (.amc); not used with an .npz input")
     add_model_argument(parser)
     parser.add_argument(
         "-o", "--output", required=True,
-        help="OUT.glb, OUT.bvh, OUT.npz, or a folder OUT_DIR/ for one mesh file per frame",
+        help="OUT.glb, OUT.bvh, OUT.fbx (through Blender), OUT.npz, or a folder OUT_DIR/ for one "
+        "mesh file per frame",
     )  # fmt: skip
     parser.add_argument(
         "--format", choices=FORMATS,
@@ -80,20 +82,20 @@ def _infer_format(args: argparse.Namespace) -> str:
     suffix = Path(out).suffix.lower().lstrip(".")
     if args.format:
         fmt = args.format
-        if fmt in ("glb", "bvh") and suffix != fmt:
+        if fmt in ("glb", "bvh", "fbx") and suffix != fmt:
             raise ExportError(f"{out}: --format {fmt} needs an output name ending in .{fmt}")
-        if fmt in ("obj", "ply") and suffix in ("glb", "bvh", "npz", "obj", "ply"):
+        if fmt in ("obj", "ply") and suffix in ("glb", "bvh", "fbx", "npz", "obj", "ply"):
             raise ExportError(
                 f"{out}: --format {fmt} writes one file per frame; -o must be a folder"
             )
         return fmt
-    if suffix in ("glb", "bvh", "npz"):
+    if suffix in ("glb", "bvh", "fbx", "npz"):
         return suffix
     folder = out.endswith(("/", os.sep)) or Path(out).is_dir()
-    if suffix in ("gltf", "obj", "ply", "fbx") or (suffix and not folder):
+    if suffix in ("gltf", "obj", "ply") or (suffix and not folder):
         # a mistyped suffix (walk.glbb) would otherwise become a folder of OBJ files
         raise ExportError(
-            f"{out}: cannot write .{suffix}; use OUT.glb, OUT.bvh, OUT.npz or a folder OUT_DIR/ "
+            f"{out}: cannot write .{suffix}; use OUT.glb, OUT.bvh, OUT.fbx, OUT.npz or a folder OUT_DIR/ "
             "(with --format obj|ply)"
         )
     return "obj"
@@ -150,7 +152,9 @@ def _bytes_per_frame(fmt: str, model: Any) -> int:
     translation; BVH: the channels as text; meshes: every vertex)."""
     joints = len(model.parents)
     verts = int(getattr(model, "num_vertices", 6890))
-    return {"glb": 16 * joints + 16, "bvh": 10 * 3 * (joints + 1)}.get(fmt, 12 * verts + 64)
+    return {"glb": 16 * joints + 16, "fbx": 40 * joints + 40, "bvh": 10 * 3 * (joints + 1)}.get(
+        fmt, 12 * verts + 64
+    )
 
 
 def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
@@ -170,10 +174,14 @@ def run(args: argparse.Namespace) -> int:
     fmt = _infer_format(args)
     out = Path(args.output)
     # fail before the (slow) retargeting if the output is refused anyway
-    if fmt in ("glb", "bvh") or (fmt == "npz" and out.suffix.lower() == ".npz"):
+    if fmt in ("glb", "bvh", "fbx") or (fmt == "npz" and out.suffix.lower() == ".npz"):
         if out.is_dir():
             raise ex.ExportError(f"{out}: is a directory, expected a .{fmt} file name")
         check_can_write(out, overwrite=args.overwrite)
+    if fmt == "fbx":
+        from smplmocap.export_fbx import blender_program
+
+        blender_program()  # no Blender: say so before the retargeting
     if args.frames is not None:
         ex.parse_frames(args.frames)
     progress = not args.no_progress and sys.stderr.isatty()
@@ -186,6 +194,10 @@ def run(args: argparse.Namespace) -> int:
             smpl, model, out, up=args.up, frames=args.frames, interpolation=args.interpolation,
             overwrite=args.overwrite, pose_correctives=args.pose_correctives,
         )  # fmt: skip
+    elif fmt == "fbx":
+        from smplmocap.export_fbx import export_fbx
+
+        path = export_fbx(smpl, model, out, up=args.up, frames=args.frames, overwrite=args.overwrite)
     elif fmt == "bvh":
         path = ex.export_bvh(
             smpl,
