@@ -24,7 +24,9 @@ How it is read (the decisions):
   ``take=`` (``--take NAME``) unless one is the only one.
 - The skeleton is the bone (``LimbNode``) nodes of the largest bone tree; meshes, the
   armature's Null and other nodes are not joints, but their transforms are in the bones' world.
-- The rest is the nodes' own (unanimated) transforms: Mixamo's T-pose.
+- The rest is the skin's bind pose where the file has one (Mixamo's T-pose; Blender writes the
+  pose of the current frame as the bones' own transforms, and the rest only there), else the
+  nodes' own (unanimated) transforms.
 
 ufbx's Python objects are only valid while their scene is open, and the 0.0.5 bindings crash
 when one is dropped and the same element fetched again: each scene is read inside one function
@@ -34,6 +36,7 @@ and frees the scene last (:func:`_read_scene`).
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import os
@@ -216,7 +219,18 @@ def read_fbx(
 
 def _read_scene(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX:
     """Load ``data`` in ufbx, copy what :class:`FBX` needs, free the scene (see the module
-    docstring on why every ufbx object is fetched once and kept until the scene is freed)."""
+    docstring on why every ufbx object is fetched once and kept until the scene is freed).
+
+    A failure is raised from here, whose frame never held a ufbx object: a traceback that
+    keeps such an object alive past the scene's end crashes the interpreter when the garbage
+    collector reaches it."""
+    outcome = _scene_outcome(ufbx, data, take, path)
+    if isinstance(outcome, Exception):
+        raise outcome
+    return outcome
+
+
+def _scene_outcome(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX | Exception:
     try:
         scene = ufbx.load_memory(
             data,
@@ -232,24 +246,22 @@ def _read_scene(ufbx: Any, data: bytes, take: str | None, path: str | None) -> F
             inherit_mode_handling=ufbx.InheritModeHandling.COMPENSATE,
         )
     except ufbx.UfbxError as exc:
-        raise _fail(path, f"not a readable FBX file ({type(exc).__name__}: {exc})") from None
-    failure: Exception | None = None
-    result: FBX | None = None
+        reason = f"{type(exc).__name__}: {exc}"
+        return _fail(path, f"not a readable FBX file ({reason})")
+    outcome: FBX | Exception
     held: list[Any] = []  # every ufbx object fetched, alive until the scene is freed
     try:
-        result = _extract(ufbx, scene, take, path, held)
+        outcome = _extract(ufbx, scene, take, path, held)
     except FBXReadError as exc:
-        failure = exc.with_traceback(None)
-    except Exception as exc:  # noqa: BLE001 - a traceback holding ufbx objects past free() crashes
+        outcome = _fail(path, exc.reason)
+    except Exception as exc:  # noqa: BLE001 - see the docstring of _read_scene
         log.debug("%s: reading the scene failed", path, exc_info=True)
-        failure = _fail(path, f"cannot read its animation ({type(exc).__name__}: {exc})")
-    finally:
-        held.clear()
-        scene.free()
-    if failure is not None:
-        raise failure
-    assert result is not None
-    return result
+        outcome = _fail(path, f"cannot read its animation ({type(exc).__name__}: {exc})")
+    held.clear()
+    gc.collect()  # the failed _extract's frame and its ufbx objects, while the scene lives
+    scene.free()
+    del scene
+    return outcome
 
 
 def _extract(ufbx: Any, scene: Any, take: str | None, path: str | None, held: list[Any]) -> FBX:
@@ -367,6 +379,13 @@ def _extract(ufbx: Any, scene: Any, take: str | None, path: str | None, held: li
         return [*t.translation, *t.rotation, *t.scale]
 
     rest = np.array([matrix(nodes[i].local_transform) for i in chain], dtype=np.float64)
+    bind: dict[int, NDArray[np.float64]] = {}  # bone -> its bind pose world matrix
+    for i in order:
+        pose = hold(nodes[i].bind_pose)
+        if pose is not None:
+            bone_pose = hold(ufbx.get_bone_pose(pose, nodes[i]))
+            if bone_pose is not None:
+                bind[i] = _matrix(bone_pose.bone_to_world)
     raw = np.empty((frames, len(chain), 10))
     chain_nodes = [nodes[i] for i in chain]
     for f in range(frames):
@@ -378,6 +397,8 @@ def _extract(ufbx: Any, scene: Any, take: str | None, path: str | None, held: li
     world = _compose(_local_matrices(raw), cpar)  # (F, N, 4, 4)
     at = [chain.index(i) for i in order]
     rest_w, world = rest_w[at], world[:, at]
+    if bind:
+        rest_w = _bind_rest(rest_w, parents, [bind.get(i) for i in order])
     if not (np.isfinite(world).all() and np.isfinite(rest_w).all()):
         raise _fail(path, "non-finite bone transforms in the take")
     return FBX(
@@ -412,6 +433,30 @@ def _file_up(ufbx: Any, settings: Any, held: list[Any]) -> str:
     if up not in (0, 1, 2):
         return "?"
     return ("-" if sign < 0 else "+") + "xyz"[up]
+
+
+def _matrix(m: Any) -> NDArray[np.float64]:
+    """A ufbx Matrix (four column Vec3s, affine) as (4, 4)."""
+    out = np.eye(4)
+    out[:3, :] = np.array([list(m.c0), list(m.c1), list(m.c2), list(m.c3)], dtype=np.float64).T
+    return out
+
+
+def _bind_rest(
+    nodes_rest: NDArray[np.float64],
+    parents: NDArray[np.int64],
+    bind: list[NDArray[np.float64] | None],
+) -> NDArray[np.float64]:
+    """(J, 4, 4) rest world matrices: each bone's bind pose where the file has one (a skinned
+    mesh's bind pose is the rig's rest; Blender writes the current pose as the bones' own
+    transforms), else its parent's rest carried by the bone's own offset from that parent."""
+    out = nodes_rest.copy()
+    for j, p in enumerate(parents.tolist()):
+        if bind[j] is not None:
+            out[j] = bind[j]
+        elif p >= 0:
+            out[j] = out[p] @ np.linalg.inv(nodes_rest[p]) @ nodes_rest[j]
+    return out
 
 
 def _local_matrices(raw: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -286,10 +286,34 @@ def read_fbx_motion(
     from . import fbx
 
     data = fbx.read_fbx(_check_file(path, "FBX motion"), take=take)
-    factor = 1.0 if scale is None else float(scale) / data.file_unit_m
+    if scale is not None:
+        factor = float(scale) / data.file_unit_m
+    else:
+        factor = _fbx_plausible_scale(data, path)
     motion = _fbx_capture(data, path, scale=factor, fps=fps, capture_up=capture_up or "+y")
     object.__setattr__(motion, "fbx", data)
     return motion
+
+
+def _fbx_plausible_scale(data: Any, path: PathLike) -> float:
+    """1 (the file's own unit, converted to metres) when that gives a human height; otherwise
+    the factor that does, logged: an armature imported into Blender from a centimetre BVH at
+    Blender's default scale is exported as a body 170 m tall."""
+    from . import bvh
+
+    lo, hi = bvh.HUMAN_HEIGHT_RANGE
+    rest = data.rest_positions
+    height = float(np.ptp(rest, axis=0).max()) if len(rest) else 0.0
+    if lo <= height <= hi or height <= 0:
+        return 1.0
+    factor, unit = bvh.detect_scale(data.to_bvh())
+    if not lo <= height * factor <= hi:
+        return 1.0  # no unit helps: the height warning (bvh path) names --scale
+    log.info(
+        "%s: %.3g m tall in the file's unit (%g m); reading its lengths as %s instead (%.3f m "
+        "tall; --scale overrides)", path, height, data.file_unit_m, unit, height * factor,
+    )  # fmt: skip
+    return factor
 
 
 def _fbx_capture(
