@@ -234,7 +234,8 @@ def _scene_outcome(ufbx: Any, data: bytes, take: str | None, path: str | None) -
     try:
         scene = ufbx.load_memory(
             data,
-            ignore_geometry=True,
+            # ufbx 0.0.5 drops every node of an ASCII file when told to skip geometry
+            ignore_geometry=data.startswith(FBX_MAGIC),
             ignore_embedded=True,
             load_external_files=False,
             file_format=ufbx.FileFormat.FBX,

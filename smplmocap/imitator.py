@@ -477,16 +477,18 @@ def load(
     *,
     scale: float | None = None,
     fps: float | None = None,
+    take: str | None = None,
 ):
     """Read a skeleton and a motion: ``smplmocap.load("07.asf", "07_05.amc") -> Motion``, or
-    one BVH file: ``smplmocap.load("walk.bvh")`` (an ASF alone: its rest pose).
+    one BVH or FBX file: ``smplmocap.load("walk.bvh")``, ``smplmocap.load("walk.fbx")``
+    (``take``: the FBX animation stack, by name; an ASF alone: its rest pose).
 
     The returned :class:`smplmocap.asf_amc.Motion` carries its ``.skeleton`` and capture rate
     ``.fps`` (default CMU's 120). See :func:`smplmocap.pipeline.read_motion`.
     """
     from .pipeline import read_motion
 
-    return read_motion(asf, amc, scale=scale, fps=fps)
+    return read_motion(asf, amc, scale=scale, fps=fps, take=take)
 
 
 # --------------------------------------------------------------------------------------------
