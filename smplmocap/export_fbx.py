@@ -25,7 +25,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from ._export_util import ExportError, frame_indices, output_file
+from ._export_util import ExportError, default_name, frame_indices, output_file
 from ._io import atomic_path
 from .errors import MissingDependencyError
 
@@ -104,7 +104,7 @@ def export_fbx(
     idx = frame_indices(frames, motion.num_frames)
     step = abs(int(idx[1] - idx[0])) if idx.size > 1 else 1
     fps = float(motion.fps) / step
-    take = name or "smplmocap"
+    take = name or default_name(motion)
     with tempfile.TemporaryDirectory(prefix="smplmocap-fbx-") as tmp:
         glb = Path(tmp) / "motion.glb"
         export_glb(motion, model, glb, up="y", frames=frames, name=name)

@@ -51,7 +51,7 @@ from .errors import LocatedError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FBX", "FBXReadError", "is_fbx", "read_fbx", "FBX_MAGIC"]
+__all__ = ["FBX", "FBX_MAGIC", "FBXReadError", "is_fbx", "read_fbx"]
 
 #: the first bytes of a binary FBX file
 FBX_MAGIC = b"Kaydara FBX Binary  \x00"
@@ -255,7 +255,7 @@ def _scene_outcome(ufbx: Any, data: bytes, take: str | None, path: str | None) -
         outcome = _extract(ufbx, scene, take, path, held)
     except FBXReadError as exc:
         outcome = _fail(path, exc.reason)
-    except Exception as exc:  # noqa: BLE001 - see the docstring of _read_scene
+    except Exception as exc:
         log.debug("%s: reading the scene failed", path, exc_info=True)
         outcome = _fail(path, f"cannot read its animation ({type(exc).__name__}: {exc})")
     held.clear()
@@ -369,7 +369,7 @@ def _extract(ufbx: Any, scene: Any, take: str | None, path: str | None, held: li
     span = (t1 - t0) * fps
     if not math.isfinite(span) or span < 0:
         raise _fail(path, f"take {str(stack_.name)!r} has a time span {t0:g}..{t1:g} s")
-    frames = int(math.floor(span + 1e-6)) + 1
+    frames = math.floor(span + 1e-6) + 1
     if frames > limits.MAX_FRAMES or frames * len(chain) > limits.MAX_FBX_SAMPLES:
         raise _fail(path, f"take {str(stack_.name)!r}: {frames} frames of {len(order)} bones, "
                     f"over the {limits.MAX_FRAMES} frames / {limits.MAX_FBX_SAMPLES} bone "

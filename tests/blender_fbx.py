@@ -62,7 +62,7 @@ def import_fbx(path, take):
 
 def world_matrices(arm, action):
     scene = bpy.context.scene
-    first, last = (int(round(v)) for v in action.frame_range)
+    first, last = (round(v) for v in action.frame_range)
     bones = list(arm.pose.bones)
     heads = np.empty((last - first + 1, len(bones), 3))
     rots = np.empty((last - first + 1, len(bones), 3, 3))
@@ -144,7 +144,7 @@ def main() -> None:
             bpy.ops.import_anim.bvh(filepath=job["bvh"], update_scene_fps=True,
                                     update_scene_duration=True)
             arm = bpy.context.active_object
-            first, last = (int(round(v)) for v in arm.animation_data.action.frame_range)
+            first, last = (round(v) for v in arm.animation_data.action.frame_range)
             scene = bpy.context.scene
             scene.frame_start, scene.frame_end = first, last  # the importer adds one frame
             skin_a_cube(arm)  # so that the exporter writes a bind pose: the rig's rest

@@ -88,7 +88,7 @@ def test_cli_mesh_folder_and_npz_and_fps(tmp_path, trial, capsys):
 @pytest.mark.parametrize(
     "extra, match",
     [
-        (["-o", "x.fbx"], "cannot write .fbx"),
+        (["-o", "x.gltf"], "cannot write .gltf"),
         (["-o", "x.obj", "--format", "obj"], "must be a folder"),
         (["-o", "x.glb", "--format", "bvh"], "ending in .bvh"),
         (["-o", "x.glb", "--frames", "1:2:3:4"], "START:STOP"),

@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
 from conftest import SHARED_DATA, require_module, require_program
+from scipy.spatial.transform import Rotation
 
 SCRIPT = Path(__file__).with_name("blender_fbx.py")
 FBX_DIR = SHARED_DATA / "fbx"

@@ -67,7 +67,7 @@ def main() -> None:
     _numpy_aliases()
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
-    whole = max(1, int(round(args.fps)))
+    whole = max(1, round(args.fps))
     scene.render.fps = whole
     scene.render.fps_base = whole / args.fps  # the exact rate for a non-integer one
     # glTF keyframe times -> frames at the scene rate: key k lands on frame k
@@ -79,13 +79,13 @@ def main() -> None:
     action = arm.animation_data.action if arm.animation_data else None
     if action is None:
         raise SystemExit(f"{args.glb}: the glTF import gave no action")
-    first = int(round(action.frame_range[0]))
+    first = round(action.frame_range[0])
     scene.frame_start = first
     scene.frame_end = first + args.frames - 1
     action.name = args.name
     scene.name = args.name  # the FBX take is named after the scene
     to_centimetres(scene, arm, action)
-    kwargs = dict(
+    kwargs = dict(  # noqa: C408 - the exporter's keyword arguments, as documented
         filepath=args.fbx,
         use_selection=False,
         object_types={"ARMATURE", "MESH"},

@@ -497,10 +497,9 @@ def run(args: argparse.Namespace) -> int:
     from ..pipeline import input_kind
 
     single_bvh = bool(args.asf) and not args.amc and input_kind(args.asf) in ("bvh", "fbx")
-    if args.asf and not args.amc and not single_bvh:
-        if input_kind(args.asf) == "npz":
-            raise UsageError(f"{args.asf}: an SMPL motion .npz is converted already; convert reads "
-                             "captures (ASF AMC, or one .bvh or .fbx); play or re-export it with view, render or export")  # fmt: skip
+    if args.asf and not args.amc and not single_bvh and input_kind(args.asf) == "npz":
+        raise UsageError(f"{args.asf}: an SMPL motion .npz is converted already; convert reads "
+                         "captures (ASF AMC, or one .bvh or .fbx); play or re-export it with view, render or export")  # fmt: skip
     if not args.asf or not (args.amc or single_bvh):
         raise UsageError("need SUBJECT.asf MOTION.amc, or MOTION.bvh or MOTION.fbx (or --batch IN_DIR)")
     _note_layout(options)

@@ -39,8 +39,8 @@ KINDS = (".png", ".html")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", help="subject skeleton (.asf), or one motion .bvh")
-    parser.add_argument("amc", nargs="?", help="motion (.amc; none for a .bvh)")
+    parser.add_argument("asf", help="subject skeleton (.asf), or one motion .bvh or .fbx")
+    parser.add_argument("amc", nargs="?", help="motion (.amc; none for a .bvh or .fbx)")
     add_model_argument(parser)
     parser.add_argument(
         "-o", "--output", default=None, metavar="REPORT",
@@ -228,9 +228,8 @@ def write_report(trial, rep, path: str | Path, *, overwrite: bool = False) -> Pa
 
 def run(args: argparse.Namespace) -> int:
     from .._io import check_can_write
-    from ..pipeline import input_kind
     from ..imitator import fidelity
-    from ..pipeline import load_trial
+    from ..pipeline import input_kind, load_trial
 
     check_positive(args, "fps", "scale")
     if args.amc is None and input_kind(args.asf) not in ("bvh", "fbx"):

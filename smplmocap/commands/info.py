@@ -18,7 +18,7 @@ from ..errors import UsageError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh or .npz")
+    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh, .fbx or .npz")
     parser.add_argument("amc", nargs="?", help="AMC motion file (optional)")
     add_fps_argument(parser)
     add_scale_argument(parser)
@@ -239,11 +239,15 @@ def run(args: argparse.Namespace) -> int:
     elif info.get("format") == "fbx":
         ver = info["fbx_version"]
         lines = [
-            f"skeleton      {info['skeleton']}  ({info['asf']}, FBX {ver // 1000}.{ver % 1000 // 100}"
-            f"{' ASCII' if info['fbx_ascii'] else ''})",
+            (
+                f"skeleton      {info['skeleton']}  ({info['asf']}, FBX {ver // 1000}."
+                f"{ver % 1000 // 100}{' ASCII' if info['fbx_ascii'] else ''})"
+            ),
             f"joints        {info['joints']} bones ({info['dof']} channels)",
-            f"take          {info['take']} (animated takes: {', '.join(info['animated_takes']) or 'none'}; "
-            "choose with --take NAME)",
+            (
+                f"take          {info['take']} (animated takes: "
+                f"{', '.join(info['animated_takes']) or 'none'}; choose with --take NAME)"
+            ),
             f"units         file unit {info['file_unit_m']:g} m, up {info['file_up_axis']}; read as metres, Y up",
         ]
     else:

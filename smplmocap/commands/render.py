@@ -49,8 +49,8 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh or .npz")
-    parser.add_argument("amc", nargs="?", help="AMC motion file (none for a .bvh or .npz)")
+    parser.add_argument("asf", help="ASF skeleton file, or one motion .bvh, .fbx or .npz")
+    parser.add_argument("amc", nargs="?", help="AMC motion file (none for a .bvh, .fbx or .npz)")
     parser.add_argument("-m", "--model", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-o", "--output", required=True,
                         help="OUT.mp4, OUT.gif, or a folder (OUT_DIR/) for PNG frames")  # fmt: skip

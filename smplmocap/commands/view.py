@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = "keys and mouse:\n" + "\n".join(f"  {k:<12} {d}" for k, d in HELP_LINES)
     parser.add_argument("asf", nargs="?",
-                        help="ASF skeleton, or one motion .bvh or .npz (default: bundled CMU 07)")  # fmt: skip
+                        help="ASF skeleton, or one motion .bvh, .fbx or .npz (default: bundled CMU 07)")  # fmt: skip
     parser.add_argument("amc", nargs="?", help="AMC motion (default: bundled 07_05; omit: rest pose)")
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-m", "--model", dest="model_option", metavar="MODEL",
