@@ -472,3 +472,46 @@ def test_input_kind_and_missing_ufbx(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ufbx", None)
     with pytest.raises(MissingDependencyError, match=r"pip install 'smplmocap\[fbx\]'"):
         read_fbx(named)
+
+
+def test_mutated_fbx_never_crashes(made, tmp_path):
+    """200 mutations of a real (Blender-written) FBX, byte flips, zeroed runs, cuts and
+    duplicated blocks (seeded): every one is read or refused with FBXReadError, in one process
+    (a subprocess: a crash in the native reader would show as its exit code), within bounds."""
+    good = (made / "chain.fbx").read_bytes()
+    rng = np.random.default_rng(21)
+    paths = []
+    for k in range(200):
+        data = bytearray(good)
+        kind = k % 4
+        if kind == 0:  # flip bytes
+            for at in rng.integers(0, len(data), int(rng.integers(1, 40))):
+                data[at] ^= int(rng.integers(1, 256))
+        elif kind == 1:  # zero a run (counts, offsets, array lengths)
+            at, n = int(rng.integers(0, len(data) - 64)), int(rng.integers(4, 64))
+            data[at : at + n] = bytes(n)
+        elif kind == 2:  # cut
+            data = data[: int(rng.integers(27, len(data)))]
+        else:  # a block repeated
+            at, n = int(rng.integers(0, len(data) - 256)), int(rng.integers(8, 256))
+            data[at:at] = data[at : at + n]
+        p = tmp_path / f"m{k:03d}.fbx"
+        p.write_bytes(bytes(data))
+        paths.append(str(p))
+    code = (
+        "import sys\n"
+        "from smplmocap.fbx import FBXReadError, read_fbx\n"
+        "bad = []\n"
+        "for f in sys.argv[1:]:\n"
+        "    try:\n"
+        "        read_fbx(f, take='Armature|wag')\n"
+        "    except FBXReadError as e:\n"
+        "        assert '\\n' not in str(e) and str(e).startswith(f), e\n"
+        "    except Exception as e:\n"
+        "        bad.append(f'{f}: {type(e).__name__}: {e}')\n"
+        "print('\\n'.join(bad) or 'ok')\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    r = subprocess.run([sys.executable, "-c", code, *paths], capture_output=True, text=True,
+                       timeout=600, env=env, check=False)  # fmt: skip
+    assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stdout[-2000:], r.stderr[-2000:])
