@@ -155,7 +155,8 @@ def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("name", ["samba", "turn"])
 def test_reads_mixamo_as_blender_does(made, name):
     """Bone tree, frame count, rate and every bone's world position per frame as Blender's
-    importer reads the file (to 0.1 mm); takes without curves ignored; units and axes."""
+    importer reads the file (to 0.1 mm); takes without curves ignored; units and axes. The
+    Mixamo bones carry pre-rotations (up to 150 degrees), so the transform chain is tested."""
     _shared()
     from smplmocap.fbx import read_fbx
 
@@ -363,6 +364,30 @@ def test_export_reads_back_in_blender(exported):
         assert ref["heads"].shape[0] == EXPORT_FRAMES
         at = [bl.index(n) for n in names]
         assert np.abs(ref["heads"][:, at] - pos).max() < 1e-4, dump
+
+
+def test_exported_fbx_converts_back_to_the_same_body(exported):
+    """The exported Y-up and Z-up files read as the same capture, and retargeted onto the same
+    body they give back the motion that was exported: every body joint within 0.01 degree,
+    the path the same up to one vertical offset (the feet are grounded on the clip alone)."""
+    from smplmocap.pipeline import load_trial
+    from smplmocap.samples import sample_amc, sample_asf
+
+    orig = load_trial(sample_asf(), sample_amc()).smpl
+    a = load_trial(exported / "walk.fbx").smpl
+    b = load_trial(exported / "walk_z.fbx").smpl
+    n, j = EXPORT_FRAMES, 22
+    assert a.num_frames == b.num_frames == n
+
+    def worst(x, y):
+        rx = Rotation.from_rotvec(x.pose[:n, :j].reshape(-1, 3))
+        ry = Rotation.from_rotvec(y.pose[:n, :j].reshape(-1, 3))
+        return float(np.degrees((rx.inv() * ry).magnitude()).max())
+
+    assert worst(a, b) < 1e-3 and np.abs(a.trans - b.trans).max() < 1e-5
+    assert worst(orig, a) < 0.01
+    d = np.asarray(a.trans, float) - np.asarray(orig.trans[:n], float)
+    assert np.abs(d - d.mean(axis=0)).max() < 1e-3 and np.abs(d[:, [0, 2]]).max() < 1e-3, d.mean(axis=0)
 
 
 def test_export_without_blender_says_how_to_install(tmp_path, monkeypatch, capsys):
