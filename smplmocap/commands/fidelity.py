@@ -32,7 +32,7 @@ from ..errors import RetargetError, UsageError
 from ..feet import floor_height
 from ..glitches import glitch_table, limit_per_frame
 from ..imitator import fidelity
-from ..pipeline import load_trial
+from ..pipeline import input_kind, load_trial
 from ._args import (
     add_capture_arguments,
     add_model_argument,
@@ -47,8 +47,8 @@ KINDS = (".png", ".html")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("asf", help="subject skeleton (.asf), or one motion .bvh")
-    parser.add_argument("amc", nargs="?", help="motion (.amc; none for a .bvh)")
+    parser.add_argument("asf", help="subject skeleton (.asf), or one motion .bvh or .fbx")
+    parser.add_argument("amc", nargs="?", help="motion (.amc; none for a .bvh or .fbx)")
     add_model_argument(parser)
     parser.add_argument(
         "-o", "--output", default=None, metavar="REPORT",
@@ -228,8 +228,8 @@ def write_report(trial, rep, path: str | Path, *, overwrite: bool = False) -> Pa
 
 def run(args: argparse.Namespace) -> int:
     check_positive(args, "fps", "scale")
-    if args.amc is None and not is_bvh(args.asf):
-        raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh file")
+    if args.amc is None and input_kind(args.asf) not in ("bvh", "fbx"):
+        raise UsageError(f"{args.asf}: need the motion too: ASF AMC, or one .bvh or .fbx file")
     out = None
     if args.output is not None:
         out = Path(args.output)

@@ -55,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = "keys and mouse:\n" + "\n".join(f"  {k:<12} {d}" for k, d in HELP_LINES)
     parser.add_argument("asf", nargs="?",
-                        help="ASF skeleton, or one motion .bvh or .npz (default: bundled CMU 07)")  # fmt: skip
+                        help="ASF skeleton, or one motion .bvh, .fbx or .npz (default: bundled CMU 07)")  # fmt: skip
     parser.add_argument("amc", nargs="?", help="AMC motion (default: bundled 07_05; omit: rest pose)")
     parser.add_argument("model", nargs="?", help="SMPL model .pkl/.npz (default: bundled stand-in body)")
     parser.add_argument("-m", "--model", dest="model_option", metavar="MODEL",
@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     if args.amc is None and args.asf is not None and Path(args.asf).suffix.lower() == ".amc":
         raise SmplmocapError(f"{args.asf}: an AMC motion needs its ASF skeleton first: ASF AMC [MODEL]")
 
-    one_file = args.asf is not None and input_kind(args.asf) in ("bvh", "npz")
+    one_file = args.asf is not None and input_kind(args.asf) in ("bvh", "fbx", "npz")
     if one_file and args.amc is not None and args.model is None:
         args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     model = _model(args.model, args.model_option)
