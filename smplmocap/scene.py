@@ -237,9 +237,9 @@ class MotionSequence:
     skeleton_parents : (B,) int, parent bone of each, -1 for the root.
     fps : frame rate; default the motion's own (120 Hz for CMU).
     cache_size : at most this many posed frames are kept (least recently used dropped).
-    floor : metres, the height of the floor the motion stands on (a capture's: the plane of its
-        foot contacts, ``extra["floor"]`` of a grounded motion); None: found from the motion
-        (:meth:`floor_height`).
+    floor : metres, the height of the floor the motion stands on; None: a grounded capture's
+        own (the plane of its foot contacts, ``smpl_motion.extra["floor"]``), else found from the
+        motion (:meth:`floor_height`).
     """
 
     def __init__(
@@ -309,7 +309,9 @@ class MotionSequence:
         self.cache_size = max(1, int(cache_size))
         self._cache: OrderedDict[int, FrameData] = OrderedDict()
         self._bounds: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
-        self._floor: float | None = floor
+        if floor is None and smpl_motion is not None:  # a grounded capture knows its floor
+            floor = getattr(smpl_motion, "extra", {}).get("floor")
+        self._floor: float | None = None if floor is None else float(floor)
 
     @classmethod
     def from_trial(cls, trial: Any, *, cache_size: int = 8) -> MotionSequence:

@@ -117,8 +117,12 @@ def test_matches_the_offscreen_render(walk, trial):
     for n in (0, 50, 120):
         page.evaluate(f"window.smplmocapPlayer.setFrame({n})")
         img = snapshot(page)
+        # the same sequence the player frames (body and capture skeleton: the camera fits both),
+        # the skeleton not drawn
         ref = render_frames(trial.smpl, trial.model, size=(W, H), camera="fixed", fps=None,
-                            frames=f"{STEP * n}:{STEP * n + 1}", caption="")[0]  # fmt: skip
+                            frames=f"{STEP * n}:{STEP * n + 1}", caption="",
+                            skeleton_positions=trial.skeleton_positions,
+                            skeleton_parents=trial.skeleton.parents, skeleton=False)[0]  # fmt: skip
         save_png(img, f"player_frame{n}.png")
         save_png(ref, f"render_frame{STEP * n}.png")
         scores[n] = iou(body_mask(img), body_mask(ref))
