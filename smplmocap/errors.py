@@ -75,3 +75,8 @@ class OutputWriteError(SmplmocapError, OSError):
     The message names the output the user asked for, not the hidden temporary file; nothing is
     left behind and an existing file at that path is untouched.
     """
+
+
+class ClusterError(SmplmocapError, RuntimeError):
+    """A Dask cluster that cannot run a batch: the scheduler cannot be reached, its scheduler file
+    is missing, no worker joined in time, or a worker runs other versions than the client."""

@@ -14,6 +14,11 @@ Batch (CMU layout ``SS/SS.asf`` + ``SS/SS_TT.amc``, or any folder where one ASF 
 AMCs)::
 
     smplmocap convert --batch IN_DIR -o OUT_DIR [-j N] [--overwrite]
+    smplmocap convert --batch IN_DIR -o OUT_DIR --scheduler [tcp://HOST:PORT] | --scheduler-file FILE
+                      [--timeout S]
+
+``--scheduler`` / ``--scheduler-file`` run the batch on a Dask cluster (:mod:`smplmocap.cluster`;
+``pip install 'smplmocap[cluster]'``): the workers need not see the files.
 
 Every output is written atomically (hidden temporary file, renamed when complete). A batch
 skips outputs that exist, carries on past bad trials, reports a summary of the failures on
@@ -41,6 +46,7 @@ from ..cli import (
     add_out_fps_argument,
     check_positive,
     feet_options,
+    number,
 )
 from ..errors import RetargetError, UsageError
 
@@ -65,6 +71,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-j", "--jobs", type=int, default=1, help="worker processes for --batch (default 1)"
     )
+    parser.add_argument(
+        "--scheduler", metavar="ADDRESS", nargs="?", const="", default=None,
+        help="with --batch: convert on the Dask cluster of this scheduler (tcp://HOST:PORT; no "
+        "value: DASK_SCHEDULER_ADDRESS or Dask's configuration); pip install 'smplmocap[cluster]'",
+    )  # fmt: skip
+    parser.add_argument(
+        "--scheduler-file", metavar="FILE", default=None,
+        help="with --batch: the Dask cluster whose scheduler wrote FILE (dask scheduler --scheduler-file)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--timeout", type=number, default=None, metavar="S",
+        help="with --scheduler: seconds to reach the scheduler and to wait for a worker (default 30)",
+    )  # fmt: skip
     add_out_fps_argument(parser)
     parser.add_argument(
         "--up", choices=("y", "z"), default=None,
@@ -314,8 +333,16 @@ def _worker_init(model: str | None, parent: int | None = None) -> None:  # pragm
 
 
 def run_batch(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], options: ConvertOptions,
-              *, jobs: int = 1, progress: bool = True, stream=None) -> tuple[list[TrialResult], int]:  # fmt: skip
-    """Convert a tree; returns (results of the trials attempted, number skipped as existing)."""
+              *, jobs: int = 1, progress: bool = True, stream=None, client=None) -> tuple[list[TrialResult], int]:  # fmt: skip
+    """Convert a tree; returns (results of the trials attempted, number skipped as existing).
+
+    client : a ``distributed.Client``: run on its Dask cluster instead of ``jobs`` local processes
+    (:func:`smplmocap.cluster.run_batch`).
+    """
+    if client is not None:
+        from ..cluster import run_batch as run_on_cluster
+
+        return run_on_cluster(client, in_dir, out_dir, options, progress=progress, stream=stream)
     out_root = Path(out_dir)
     trials = discover(in_dir, out_root)
     stale = _clean_stale_temps(out_root)
@@ -468,16 +495,38 @@ def _jobs(requested: int) -> int:
     return max(1, requested)
 
 
+def _run_on_cluster(args: argparse.Namespace, options: ConvertOptions) -> tuple[list[TrialResult], int]:
+    from .. import cluster
+
+    if args.scheduler is not None and args.scheduler_file is not None:
+        raise UsageError("give either --scheduler or --scheduler-file, not both")
+    if args.jobs != 1:
+        raise UsageError("-j is the local pool's; on a Dask cluster the workers' threads set the pace")
+    check_positive(args, "timeout")
+    timeout = cluster.DEFAULT_TIMEOUT if args.timeout is None else args.timeout
+    client = cluster.connect(args.scheduler, scheduler_file=args.scheduler_file, timeout=timeout)
+    try:
+        return cluster.run_batch(client, args.batch, args.output, options,
+                                 progress=args.progress, timeout=timeout)  # fmt: skip
+    finally:
+        cluster.close(client)
+
+
 def run(args: argparse.Namespace) -> int:
     options = _options(args)
+    if args.batch is None and (args.scheduler is not None or args.scheduler_file is not None):
+        raise UsageError("--scheduler and --scheduler-file go with --batch IN_DIR")
     if args.batch is not None:
         if args.asf or args.amc:
             raise UsageError("give either ASF AMC or --batch IN_DIR, not both")
         _note_layout(options)  # and a bad model is one error, not one per trial
         t0 = time.perf_counter()
-        results, skipped = run_batch(
-            args.batch, args.output, options, jobs=_jobs(args.jobs), progress=args.progress
-        )
+        if args.scheduler is not None or args.scheduler_file is not None:
+            results, skipped = _run_on_cluster(args, options)
+        else:
+            results, skipped = run_batch(
+                args.batch, args.output, options, jobs=_jobs(args.jobs), progress=args.progress
+            )
         dt = time.perf_counter() - t0
         ok = [r for r in results if r.ok]
         bad = [r for r in results if not r.ok]

@@ -1,0 +1,342 @@
+"""``convert --batch --scheduler``: a real ``dask scheduler`` and ``dask worker`` processes on
+127.0.0.1, as a user starts them, with workers that cannot see the inputs, the model or the outputs.
+
+The workers run in a mount namespace of their own (``unshare --mount``) with a tmpfs over the
+folder that holds every input, model and output of these tests, so that a worker reading a path
+of the client's would fail. Every output is compared byte for byte with the local batch's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import shlex
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from smplmocap.cli import main
+from smplmocap.samples import data_dir
+
+from conftest import ROOT, SHARED_DATA, missing_tool, require_module, require_program
+
+distributed = require_module("distributed", "pip install 'smplmocap[cluster]'")
+
+HOLD_NAME = "held_trial"  # trials whose output name contains this are held once (the test hook)
+
+
+def _unshare_works() -> bool:
+    unshare = require_program("unshare", "util-linux; the workers run in a mount namespace")
+    try:
+        probe = subprocess.run([unshare, "--mount", "sh", "-c", "mount -t tmpfs none /mnt"],
+                               capture_output=True, timeout=30)  # fmt: skip
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return probe.returncode == 0
+
+
+def _env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **extra)
+    env.pop("DASK_SCHEDULER_ADDRESS", None)
+    return env
+
+
+class Cluster:
+    """``dask scheduler`` and ``dask worker`` subprocesses; workers see a tmpfs over ``hidden``."""
+
+    def __init__(self, base: Path, hidden: Path, hold: Path) -> None:
+        self.base, self.hidden, self.hold = base, hidden, hold
+        self.file = base / "scheduler.json"
+        self.procs: list[subprocess.Popen] = []
+        self.scheduler = self._start([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
+                                      "--port", "0", "--no-dashboard", "--scheduler-file", str(self.file)],
+                                     "scheduler")  # fmt: skip
+        deadline = time.monotonic() + 60
+        while not self.file.is_file() and time.monotonic() < deadline:
+            assert self.scheduler.poll() is None, self._log("scheduler")
+            time.sleep(0.05)
+        self.workers: list[subprocess.Popen] = []
+        self.n = 0
+
+    def _log(self, name: str) -> str:
+        return (self.base / f"{name}.log").read_text(errors="replace")[-3000:]
+
+    def _start(self, cmd: list[str], name: str, env: dict[str, str] | None = None) -> subprocess.Popen:
+        log = open(self.base / f"{name}.log", "wb")  # noqa: SIM115 - lives as long as the process
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env or _env(),
+                                cwd=self.base, start_new_session=True)  # fmt: skip
+        self.procs.append(proc)
+        return proc
+
+    def add_worker(self, scheduler_file: Path | None = None, pythonpath: Path | None = None) -> subprocess.Popen:
+        """One single-threaded worker without a nanny (a kill -9 really removes it), in its own
+        mount namespace with a tmpfs over ``hidden``, its cwd and local directory elsewhere."""
+        self.n += 1
+        scratch = self.base / f"worker{self.n}"
+        scratch.mkdir()
+        worker = [sys.executable, "-m", "dask", "worker", "--scheduler-file", str(scheduler_file or self.file),
+                  "--host", "127.0.0.1", "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                  "--local-directory", str(scratch)]  # fmt: skip
+        script = f"mount -t tmpfs none {shlex.quote(str(self.hidden))} && cd {shlex.quote(str(scratch))} && exec {shlex.join(worker)}"
+        env = _env(SMPLMOCAP_CLUSTER_TEST_HOLD=str(self.hold), SMPLMOCAP_CLUSTER_TEST_HOLD_NAME=HOLD_NAME)
+        if pythonpath is not None:
+            env["PYTHONPATH"] = str(pythonpath)
+        proc = self._start(["unshare", "--mount", "sh", "-c", script], f"worker{self.n}", env)
+        self.workers.append(proc)
+        return proc
+
+    def stop(self) -> None:
+        for proc in self.procs:
+            if proc.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=30)
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    if not _unshare_works():
+        missing_tool("unshare --mount with a tmpfs mount (needs root or user namespaces)")
+    base = tmp_path_factory.mktemp("cluster")
+    hidden, hold = base / "hidden", base / "hold"
+    hidden.mkdir()
+    hold.mkdir()
+    c = Cluster(base, hidden, hold)
+    try:
+        c.add_worker()
+        c.add_worker()
+        c.client = distributed.Client(_address(c.file), timeout=60)
+        c.client.wait_for_workers(2, timeout=120)
+        yield c
+        c.client.close()
+    finally:
+        c.stop()
+
+
+def _address(scheduler_file: Path) -> str:
+    from smplmocap.cluster import scheduler_address
+
+    return scheduler_address(scheduler_file, timeout=60)
+
+
+def _tree(root: Path, *, breadth: bool = True, held: bool = False) -> Path:
+    """The bundled 07_05 trial, a copy with the same bytes, a broken AMC, and (with the shared
+    data) a CMU trial of another subject and two BVH files."""
+    d = root / "07"
+    d.mkdir(parents=True)
+    shutil.copy(data_dir() / "07.asf", d / "07.asf")
+    shutil.copy(data_dir() / "07_05.amc", d / "07_05.amc")
+    shutil.copy(data_dir() / "07_05.amc", d / "07_06.amc")  # same bytes: a task of its own
+    if held:
+        shutil.copy(data_dir() / "07_05.amc", d / f"07_{HOLD_NAME}.amc")
+    else:
+        (d / "07_bad.amc").write_text(":FULLY-SPECIFIED\n:DEGREES\n1\nroot 0 0 zero 0 0 0\n")
+    if breadth and SHARED_DATA.is_dir():
+        (root / "09").mkdir()
+        for name in ("09-run.asf", "09_06-run.amc"):
+            shutil.copy(SHARED_DATA / "cmu" / "09" / name, root / "09" / name)
+        (root / "bvh").mkdir()
+        for name in ("cmu_jumping_jacks.bvh", "mixamo_test_freebvh.bvh"):
+            shutil.copy(SHARED_DATA / "bvh" / name, root / "bvh" / name)
+    return root
+
+
+def _outputs(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+def _failures(err: str, root: Path) -> list[str]:
+    return sorted(ln.strip().replace(str(root), "ROOT") for ln in err.splitlines() if "FAILED" in ln)
+
+
+def test_batch_on_the_cluster_equals_the_local_batch_byte_for_byte(cluster, tmp_path, capsys):
+    src = _tree(cluster.hidden / "in")
+    model_dir = cluster.hidden / "model"
+    model_dir.mkdir()
+    model = shutil.copy(data_dir() / "standin_body.npz", model_dir / "my_body.npz")
+    # the workers see none of it: a tmpfs covers the folder in their mount namespace
+    seen = cluster.client.run(os.path.exists, str(src / "07" / "07_05.amc"))
+    assert seen and not any(seen.values()), seen
+    assert not any(cluster.client.run(os.path.exists, str(model)).values())
+
+    local = cluster.hidden / "local"
+    assert main(["convert", "--batch", str(src), "-o", str(local), "-m", str(model), "-j", "1", "--no-progress"]) == 1
+    local_err = capsys.readouterr().err
+    out = cluster.hidden / "out"
+    rc = main(["convert", "--batch", str(src), "-o", str(out), "-m", str(model), "--no-progress",
+               "--scheduler-file", str(cluster.file)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 1, err  # the broken AMC
+    expected = _outputs(local)
+    assert len(expected) == (5 if SHARED_DATA.is_dir() else 2)
+    assert _outputs(out) == expected  # bit-identical, no temporary left
+    # the failure names the client's path and says what the local batch says
+    assert _failures(err, src) == _failures(local_err, src)
+    assert len(_failures(err, src)) == 1 and "07_bad.amc" in _failures(err, src)[0]
+    assert "<worker" not in err and "smplmocap-trial-" not in err
+
+    # a rerun skips what exists; only the broken trial is tried again
+    rc = main(["convert", "--batch", str(src), "-o", str(out), "-m", str(model), "--no-progress",
+               "--scheduler", _address(cluster.file)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 1 and f"0 converted, {len(expected)} skipped (exist), 1 failed" in err, err
+    assert _outputs(out) == expected
+
+
+def test_a_worker_killed_mid_trial_loses_nothing(cluster, tmp_path):
+    """The library call with the user's own Client; a test hook holds one trial on its worker
+    until that worker has been killed with SIGKILL."""
+    from smplmocap import cluster as engine
+    from smplmocap.commands.convert import ConvertOptions, run_batch
+
+    src = _tree(cluster.hidden / "kill-in", breadth=False, held=True)
+    local = cluster.hidden / "kill-local"
+    results, _ = run_batch(src, local, ConvertOptions(), progress=False)
+    assert all(r.ok for r in results)
+    out = cluster.hidden / "kill-out"
+    got: dict[str, object] = {}
+
+    def batch() -> None:
+        try:
+            got["value"] = engine.run_batch(cluster.client, src, out, progress=False)
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            got["error"] = exc
+
+    thread = threading.Thread(target=batch, daemon=True)
+    thread.start()
+    held = cluster.hold / "held"
+    deadline = time.monotonic() + 120
+    while not (held.is_file() and held.read_text()) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert held.is_file(), "the held trial never started"
+    pid = int(held.read_text())
+    victims = [w for w in cluster.workers if w.pid == pid]
+    assert victims, (pid, [w.pid for w in cluster.workers])
+    os.kill(pid, signal.SIGKILL)
+    victims[0].wait(timeout=30)
+    (cluster.hold / "release").touch()  # too late for the dead worker; the rerun is not held
+    thread.join(timeout=180)
+    assert not thread.is_alive()
+    assert "error" not in got, got.get("error")
+    results, skipped = got["value"]
+    assert skipped == 0
+    assert sorted(Path(r.amc).name for r in results) == sorted(p.name for p in (src / "07").glob("*.amc"))
+    assert all(r.ok for r in results), [r.error for r in results]
+    assert _outputs(out) == _outputs(local)
+    # the cluster gets its second worker back for the tests after this one
+    cluster.workers.remove(victims[0])
+    cluster.add_worker()
+    cluster.client.wait_for_workers(2, timeout=120)
+
+
+# ---- what goes wrong gets one line, in a bounded time -----------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _one_line_error(capsys, argv: list[str], budget: float) -> str:
+    t0 = time.monotonic()
+    rc = main(argv)
+    elapsed = time.monotonic() - t0
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 1, err
+    assert len(lines) == 1 and lines[0].startswith("smplmocap convert: error: "), err
+    assert elapsed < budget, (elapsed, err)
+    return lines[0]
+
+
+def test_unreachable_scheduler_and_missing_scheduler_file(tmp_path, capsys):
+    src = _tree(tmp_path / "in", breadth=False)
+    base = ["convert", "--batch", str(src), "-o", str(tmp_path / "out"), "--no-progress", "--timeout", "1"]
+    line = _one_line_error(capsys, base + ["--scheduler", f"tcp://127.0.0.1:{_free_port()}"], 15)
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:" in line and "within 1 s" in line
+    missing = tmp_path / "nowhere" / "scheduler.json"
+    line = _one_line_error(capsys, base + ["--scheduler-file", str(missing)], 15)
+    assert str(missing) in line and "not found" in line
+    line = _one_line_error(capsys, base + ["--scheduler"], 15)  # nothing configured
+    assert "DASK_SCHEDULER_ADDRESS" in line
+    line = _one_line_error(capsys, base + ["--scheduler", "nohost"], 15)
+    assert "nohost: not a Dask scheduler address" in line
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("*"))
+
+
+def test_dask_scheduler_address_from_the_environment(tmp_path, capsys, monkeypatch):
+    src = _tree(tmp_path / "in", breadth=False)
+    port = _free_port()
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", f"tcp://127.0.0.1:{port}")
+    import dask
+
+    dask.config.refresh()
+    try:
+        line = _one_line_error(capsys, ["convert", "--batch", str(src), "-o", str(tmp_path / "o"),
+                                        "--timeout", "1", "--scheduler"], 15)  # fmt: skip
+    finally:
+        monkeypatch.delenv("DASK_SCHEDULER_ADDRESS")
+        dask.config.refresh()
+    assert f"tcp://127.0.0.1:{port}" in line
+
+
+def test_missing_extra_names_it(tmp_path, capsys, monkeypatch):
+    src = _tree(tmp_path / "in", breadth=False)
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    line = _one_line_error(capsys, ["convert", "--batch", str(src), "-o", str(tmp_path / "o"),
+                                    "--scheduler", "tcp://127.0.0.1:1"], 30)  # fmt: skip
+    assert "distributed" in line and "pip install 'smplmocap[cluster]'" in line
+
+
+@pytest.fixture(scope="module")
+def bare_scheduler(cluster):
+    """A second scheduler, with no worker (until a test adds one)."""
+    base = cluster.base / "bare"
+    base.mkdir()
+    sched_file = base / "scheduler.json"
+    cluster._start([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                    "--no-dashboard", "--scheduler-file", str(sched_file)], "bare-scheduler")  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not sched_file.is_file() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert sched_file.is_file(), cluster._log("bare-scheduler")
+    return sched_file
+
+
+def test_a_cluster_without_workers_is_one_line_not_a_hang(bare_scheduler, tmp_path, capsys):
+    src = _tree(tmp_path / "in", breadth=False)
+    line = _one_line_error(capsys, ["convert", "--batch", str(src), "-o", str(tmp_path / "o"),
+                                    "--no-progress", "--timeout", "2", "--scheduler-file",
+                                    str(bare_scheduler)], 20)  # fmt: skip
+    assert "no Dask worker joined the scheduler at tcp://127.0.0.1:" in line and "within 2 s" in line
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").rglob("*.npz"))
+
+
+def test_a_worker_with_another_smplmocap_is_refused_before_any_trial(cluster, bare_scheduler, tmp_path, capsys):
+    """A worker importing a copy of smplmocap whose version differs (the same code otherwise)."""
+    other = tmp_path / "other"
+    shutil.copytree(ROOT / "smplmocap", other / "smplmocap", ignore=shutil.ignore_patterns("__pycache__"))
+    init = other / "smplmocap" / "__init__.py"
+    text, n = re.subn(r'__version__ = "[^"]+"', '__version__ = "0.0.0.other"', init.read_text())
+    assert n == 1
+    init.write_text(text)
+    cluster.add_worker(scheduler_file=bare_scheduler, pythonpath=other)
+    with distributed.Client(_address(bare_scheduler), timeout=60) as client:
+        client.wait_for_workers(1, timeout=120)
+        assert set(client.run(lambda: __import__("smplmocap").__version__).values()) == {"0.0.0.other"}
+    src = _tree(tmp_path / "in", breadth=False)
+    out = tmp_path / "o"
+    line = _one_line_error(capsys, ["convert", "--batch", str(src), "-o", str(out), "--no-progress",
+                                    "--timeout", "20", "--scheduler-file", str(bare_scheduler)], 60)  # fmt: skip
+    assert re.search(r"Dask worker tcp://127\.0\.0\.1:\d+ runs smplmocap 0\.0\.0\.other \(the client has "
+                     r"\d[^)]*\)", line), line  # fmt: skip
+    assert not out.exists() or not any(out.rglob("*.npz"))
