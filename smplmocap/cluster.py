@@ -12,9 +12,11 @@ The workers need not see the client's files. For each trial the client reads the
 files with the same bytes are two tasks); the worker converts them in a private temporary folder
 with the code of the local batch and returns the ``.npz`` bytes, which the client writes
 atomically. A task's inputs live in its task spec on the scheduler until it finishes, so a worker
-killed mid-trial costs nothing but the rerun Dask starts on another worker (up to the scheduler's
-``distributed.scheduler.allowed-failures`` retries; then the trial is reported failed as
-``KilledWorker``).
+killed mid-trial costs nothing but the rerun Dask starts on another worker. When a trial's workers
+have died more often than the scheduler's ``distributed.scheduler.allowed-failures`` (3 by
+default, so 4 deaths), Dask gives up on it as ``KilledWorker``, and so it does on the trials that
+sat queued on those workers beside it: every such trial runs once more at the end of the batch,
+alone on the cluster, and only one that kills its workers there too is reported failed.
 
 The body model and the joint-map file travel once to each worker, in a ``WorkerPlugin``
 (:class:`BatchPlugin`): the scheduler keeps the plugin and hands it to every worker that joins
@@ -28,9 +30,11 @@ plus a few hundred bytes of options, and the ``.npz`` once back to the client; p
 plugin: the model file (nothing for the bundled stand-in, which every installation has) and the
 joint map.
 
-Test hook (never set it in use): ``SMPLMOCAP_CLUSTER_TEST_HOLD=DIR`` makes the first task whose
-output name contains ``$SMPLMOCAP_CLUSTER_TEST_HOLD_NAME`` write its worker's pid to ``DIR/held``
-and wait until ``DIR/release`` exists, so that a test can kill that worker mid-trial.
+Test hooks (never set them in use), with ``SMPLMOCAP_CLUSTER_TEST_HOLD=DIR`` in a worker's
+environment: the first task whose output name ``NAME`` contains ``held_trial`` writes its worker's
+pid to ``DIR/NAME.held`` and waits until ``DIR/NAME.release`` exists, so that a test can kill that
+worker mid-trial or interrupt the client; a task whose output name contains ``killer_trial`` kills
+its worker (SIGKILL).
 """
 
 from __future__ import annotations
@@ -315,18 +319,25 @@ class _Job:
         return len(self.asf.data) + (len(self.amc.data) if self.amc is not None else 0)
 
 
-def _test_hold(job: _Job) -> None:
-    """The test hook of the module docstring; does nothing unless its variable is set."""
+def _test_hook(job: _Job) -> None:
+    """The test hooks of the module docstring; nothing happens unless their variable is set."""
     folder = os.environ.get("SMPLMOCAP_CLUSTER_TEST_HOLD")
-    if not folder or os.environ.get("SMPLMOCAP_CLUSTER_TEST_HOLD_NAME", "") not in Path(job.out).name:
+    if not folder:
+        return
+    name = Path(job.out).name
+    if "killer_trial" in name:  # a trial that kills every worker running it
+        import signal
+
+        os.kill(os.getpid(), signal.SIGKILL)
+    if "held_trial" not in name:
         return
     try:
-        fd = os.open(os.path.join(folder, "held"), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        fd = os.open(os.path.join(folder, name + ".held"), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
     except FileExistsError:  # held once already: run normally
         return
     os.write(fd, str(os.getpid()).encode())
     os.close(fd)
-    while not os.path.exists(os.path.join(folder, "release")):
+    while not os.path.exists(os.path.join(folder, name + ".release")):
         time.sleep(0.02)
 
 
@@ -344,7 +355,7 @@ def convert_remote(plugin_name: str, job: _Job) -> tuple:
         why = plugin.mismatch if plugin is not None and plugin.mismatch else (
             f"Dask worker {worker.address} has not got the batch's set-up (see its log)")
         return ("refused", why)
-    _test_hold(job)
+    _test_hook(job)
     with tempfile.TemporaryDirectory(prefix="smplmocap-trial-", dir=plugin.scratch) as tmp:
         names: dict[str, str] = {}  # temporary path -> the client's, for messages
 
@@ -523,11 +534,18 @@ def _drive(client, distributed, plugin, todo, options, results, bar, timeout, in
     running: dict[Any, Any] = {}
     left = len(todo)
     submitted = 0
+    # trials that came back KilledWorker: a worker that died ran them, or only held them queued
+    # beside the trial that killed it; each runs once more at the end, alone on the cluster
+    suspects: list = []
+    alone: set = set()
     try:
         while True:
-            limit = in_flight or max(2, 2 * workers.count())
+            limit = 1 if alone else in_flight or max(2, 2 * workers.count())
             while len(running) < limit:
                 t = next(queue, None)
+                if t is None and suspects and not running:
+                    t = suspects.pop(0)
+                    alone.add(t.out)
                 if t is None:
                     break
                 job = _prepare(t, options, remote)
@@ -550,6 +568,11 @@ def _drive(client, distributed, plugin, todo, options, results, bar, timeout, in
             for fut in done:
                 t = running.pop(fut)
                 res = _collect(distributed, fut, t, options)
+                if res.error.startswith(_KILLED) and t.out not in alone:
+                    suspects.append(t)
+                    continue
+                if res.error.startswith(_KILLED):
+                    res = dataclasses.replace(res, error=res.error + ", also when it ran alone")
                 results.append(res)
                 left -= 1
                 _tick(bar, res)
@@ -561,6 +584,9 @@ def _drive(client, distributed, plugin, todo, options, results, bar, timeout, in
                 except Exception as exc:  # noqa: BLE001
                     log.debug("could not cancel %d task(s): %s", len(running), exc)
         raise
+
+
+_KILLED = "KilledWorker: "
 
 
 def _prepare(t: Any, options: Any, remote: Any) -> Any:
@@ -591,8 +617,8 @@ def _collect(distributed: Any, fut: Any, t: Any, options: Any) -> Any:
     except distributed.KilledWorker as exc:
         tries = exc.allowed_failures + 1 if isinstance(exc.allowed_failures, int) else "several"
         return TrialResult(str(t.amc), False, 0, 0.0,
-                           f"KilledWorker: the Dask worker running it died {tries} times (killed, or "
-                           "out of memory); the scheduler's allowed-failures are used up")  # fmt: skip
+                           f"{_KILLED}the Dask worker running it died {tries} times (killed, or out "
+                           "of memory: the scheduler's allowed-failures)")  # fmt: skip
     except ImportError as exc:  # the task could not be unpickled: no smplmocap there
         raise ClusterError(f"a Dask worker cannot run the batch ({type(exc).__name__}: "
                            f"{_one_line(exc)}); install smplmocap, as on the client, on every "

@@ -31,6 +31,7 @@ from conftest import ROOT, SHARED_DATA, missing_tool, require_module, require_pr
 distributed = require_module("distributed", "pip install 'smplmocap[cluster]'")
 
 HOLD_NAME = "held_trial"  # trials whose output name contains this are held once (the test hook)
+KILLER_NAME = "killer_trial"  # and this kills its worker, every time
 
 
 def _unshare_works() -> bool:
@@ -76,17 +77,30 @@ class Cluster:
         self.procs.append(proc)
         return proc
 
-    def add_worker(self, scheduler_file: Path | None = None, pythonpath: Path | None = None) -> subprocess.Popen:
-        """One single-threaded worker without a nanny (a kill -9 really removes it), in its own
-        mount namespace with a tmpfs over ``hidden``, its cwd and local directory elsewhere."""
+    def new_scheduler(self, name: str, **env: str) -> Path:
+        """Another scheduler (no worker yet); returns its scheduler file."""
+        sched_file = self.base / f"{name}.json"
+        self._start([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                     "--no-dashboard", "--scheduler-file", str(sched_file)], name, _env(**env))  # fmt: skip
+        deadline = time.monotonic() + 60
+        while not sched_file.is_file() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert sched_file.is_file(), self._log(name)
+        return sched_file
+
+    def add_worker(self, scheduler_file: Path | None = None, pythonpath: Path | None = None,
+                   nanny: bool = False) -> subprocess.Popen:  # fmt: skip
+        """One single-threaded worker, by default without a nanny (a kill -9 really removes it),
+        in its own mount namespace with a tmpfs over ``hidden``, its cwd and local directory
+        elsewhere."""
         self.n += 1
         scratch = self.base / f"worker{self.n}"
         scratch.mkdir()
         worker = [sys.executable, "-m", "dask", "worker", "--scheduler-file", str(scheduler_file or self.file),
-                  "--host", "127.0.0.1", "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                  "--host", "127.0.0.1", "--nthreads", "1", "--nanny" if nanny else "--no-nanny", "--no-dashboard",
                   "--local-directory", str(scratch)]  # fmt: skip
         script = f"mount -t tmpfs none {shlex.quote(str(self.hidden))} && cd {shlex.quote(str(scratch))} && exec {shlex.join(worker)}"
-        env = _env(SMPLMOCAP_CLUSTER_TEST_HOLD=str(self.hold), SMPLMOCAP_CLUSTER_TEST_HOLD_NAME=HOLD_NAME)
+        env = _env(SMPLMOCAP_CLUSTER_TEST_HOLD=str(self.hold))
         if pythonpath is not None:
             env["PYTHONPATH"] = str(pythonpath)
         proc = self._start(["unshare", "--mount", "sh", "-c", script], f"worker{self.n}", env)
@@ -127,7 +141,7 @@ def _address(scheduler_file: Path) -> str:
     return scheduler_address(scheduler_file, timeout=60)
 
 
-def _tree(root: Path, *, breadth: bool = True, held: bool = False) -> Path:
+def _tree(root: Path, *, breadth: bool = True, held: bool = False, killer: bool = False) -> Path:
     """The bundled 07_05 trial, a copy with the same bytes, a broken AMC, and (with the shared
     data) a CMU trial of another subject and two BVH files."""
     d = root / "07"
@@ -137,6 +151,8 @@ def _tree(root: Path, *, breadth: bool = True, held: bool = False) -> Path:
     shutil.copy(data_dir() / "07_05.amc", d / "07_06.amc")  # same bytes: a task of its own
     if held:
         shutil.copy(data_dir() / "07_05.amc", d / f"07_{HOLD_NAME}.amc")
+    elif killer:
+        shutil.copy(data_dir() / "07_05.amc", d / f"07_{KILLER_NAME}.amc")
     else:
         (d / "07_bad.amc").write_text(":FULLY-SPECIFIED\n:DEGREES\n1\nroot 0 0 zero 0 0 0\n")
     if breadth and SHARED_DATA.is_dir():
@@ -212,7 +228,7 @@ def test_a_worker_killed_mid_trial_loses_nothing(cluster, tmp_path):
 
     thread = threading.Thread(target=batch, daemon=True)
     thread.start()
-    held = cluster.hold / "held"
+    held = cluster.hold / f"07_{HOLD_NAME}.npz.held"
     deadline = time.monotonic() + 120
     while not (held.is_file() and held.read_text()) and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -222,7 +238,7 @@ def test_a_worker_killed_mid_trial_loses_nothing(cluster, tmp_path):
     assert victims, (pid, [w.pid for w in cluster.workers])
     os.kill(pid, signal.SIGKILL)
     victims[0].wait(timeout=30)
-    (cluster.hold / "release").touch()  # too late for the dead worker; the rerun is not held
+    (cluster.hold / f"07_{HOLD_NAME}.npz.release").touch()  # too late for the dead worker; the rerun is not held
     thread.join(timeout=180)
     assert not thread.is_alive()
     assert "error" not in got, got.get("error")
@@ -300,16 +316,7 @@ def test_missing_extra_names_it(tmp_path, capsys, monkeypatch):
 @pytest.fixture(scope="module")
 def bare_scheduler(cluster):
     """A second scheduler, with no worker (until a test adds one)."""
-    base = cluster.base / "bare"
-    base.mkdir()
-    sched_file = base / "scheduler.json"
-    cluster._start([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
-                    "--no-dashboard", "--scheduler-file", str(sched_file)], "bare-scheduler")  # fmt: skip
-    deadline = time.monotonic() + 60
-    while not sched_file.is_file() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert sched_file.is_file(), cluster._log("bare-scheduler")
-    return sched_file
+    return cluster.new_scheduler("bare-scheduler")
 
 
 def test_a_cluster_without_workers_is_one_line_not_a_hang(bare_scheduler, tmp_path, capsys):
@@ -321,15 +328,26 @@ def test_a_cluster_without_workers_is_one_line_not_a_hang(bare_scheduler, tmp_pa
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").rglob("*.npz"))
 
 
-def test_a_worker_with_another_smplmocap_is_refused_before_any_trial(cluster, bare_scheduler, tmp_path, capsys):
-    """A worker importing a copy of smplmocap whose version differs (the same code otherwise)."""
-    other = tmp_path / "other"
+@pytest.fixture(scope="module")
+def other_smplmocap(tmp_path_factory) -> Path:
+    """A folder for PYTHONPATH with a copy of smplmocap whose version differs (the same code
+    otherwise)."""
+    other = tmp_path_factory.mktemp("other")
     shutil.copytree(ROOT / "smplmocap", other / "smplmocap", ignore=shutil.ignore_patterns("__pycache__"))
     init = other / "smplmocap" / "__init__.py"
     text, n = re.subn(r'__version__ = "[^"]+"', '__version__ = "0.0.0.other"', init.read_text())
     assert n == 1
     init.write_text(text)
-    cluster.add_worker(scheduler_file=bare_scheduler, pythonpath=other)
+    return other
+
+
+VERSION_LINE = re.compile(r"Dask worker tcp://127\.0\.0\.1:\d+ runs smplmocap 0\.0\.0\.other \(the client "
+                          r"has \d[^)]*\)")  # fmt: skip
+
+
+def test_a_worker_with_another_smplmocap_is_refused_before_any_trial(cluster, bare_scheduler, other_smplmocap,
+                                                                      tmp_path, capsys):  # fmt: skip
+    cluster.add_worker(scheduler_file=bare_scheduler, pythonpath=other_smplmocap)
     with distributed.Client(_address(bare_scheduler), timeout=60) as client:
         client.wait_for_workers(1, timeout=120)
         assert set(client.run(lambda: __import__("smplmocap").__version__).values()) == {"0.0.0.other"}
@@ -337,6 +355,112 @@ def test_a_worker_with_another_smplmocap_is_refused_before_any_trial(cluster, ba
     out = tmp_path / "o"
     line = _one_line_error(capsys, ["convert", "--batch", str(src), "-o", str(out), "--no-progress",
                                     "--timeout", "20", "--scheduler-file", str(bare_scheduler)], 60)  # fmt: skip
-    assert re.search(r"Dask worker tcp://127\.0\.0\.1:\d+ runs smplmocap 0\.0\.0\.other \(the client has "
-                     r"\d[^)]*\)", line), line  # fmt: skip
+    assert VERSION_LINE.search(line), line
     assert not out.exists() or not any(out.rglob("*.npz"))
+
+
+def _held_tree(root: Path, tag: str, copies: int) -> tuple[Path, Path]:
+    """07.asf with ``copies`` copies of 07_05 and one held trial, the largest file, so that it is
+    submitted first; returns (tree, the hold folder's file prefix)."""
+    d = root / "07"
+    d.mkdir(parents=True)
+    shutil.copy(data_dir() / "07.asf", d / "07.asf")
+    amc = (data_dir() / "07_05.amc").read_bytes()
+    for i in range(copies):
+        (d / f"07_{10 + i}.amc").write_bytes(amc)
+    name = f"07_{HOLD_NAME}_{tag}"
+    (d / f"{name}.amc").write_bytes(b"# held by the test hook\n" + amc)
+    return root, Path(f"{name}.npz")
+
+
+def _wait_for(path: Path, budget: float = 120) -> None:
+    deadline = time.monotonic() + budget
+    while not (path.is_file() and path.read_text()) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert path.is_file(), f"{path} never appeared"
+
+
+def test_a_worker_joining_later_with_another_smplmocap_stops_the_batch(cluster, other_smplmocap, tmp_path, capsys):
+    sched = cluster.new_scheduler("late-scheduler")
+    cluster.add_worker(scheduler_file=sched)
+    with distributed.Client(_address(sched), timeout=60) as client:
+        client.wait_for_workers(1, timeout=120)
+    src, name = _held_tree(cluster.hidden / "late-in", "late", 3)
+    held = cluster.hold / f"{name}.held"
+
+    def join_while_held() -> None:
+        _wait_for(held)  # the good worker is busy with the held trial; one more trial is queued
+        cluster.add_worker(scheduler_file=sched, pythonpath=other_smplmocap)
+
+    thread = threading.Thread(target=join_while_held, daemon=True)
+    thread.start()
+    out = cluster.hidden / "late-out"
+    try:
+        line = _one_line_error(capsys, ["convert", "--batch", str(src), "-o", str(out), "--no-progress",
+                                        "--scheduler-file", str(sched)], 120)  # fmt: skip
+    finally:
+        (cluster.hold / f"{name}.release").touch()
+        thread.join(timeout=60)
+    assert VERSION_LINE.search(line) and "the batch stopped" in line, line
+    assert not out.exists() or not any(out.rglob("*.npz"))  # the other worker ran none
+
+
+def test_ctrl_c_cancels_what_is_still_queued(cluster, tmp_path):
+    from smplmocap import cluster as engine
+
+    src, name = _held_tree(cluster.hidden / "int-in", "int", 5)
+    held = cluster.hold / f"{name}.held"
+    out = cluster.hidden / "int-out"
+
+    def interrupt() -> None:
+        _wait_for(held)
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: KeyboardInterrupt in the main thread
+
+    thread = threading.Thread(target=interrupt, daemon=True)
+    thread.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            engine.run_batch(cluster.client, src, out, progress=False)
+        left = cluster.client.run_on_scheduler(
+            lambda dask_scheduler: [str(k) for k in dask_scheduler.tasks if "smplmocap-convert" in str(k)]
+        )  # fmt: skip
+    finally:
+        (cluster.hold / f"{name}.release").touch()
+        thread.join(timeout=60)
+    assert left == []  # nothing of the batch is left queued on the scheduler
+    written = sorted(p.name for p in out.rglob("*") if p.is_file()) if out.exists() else []
+    assert len(written) < 6 and all(not n.startswith(".") for n in written), written  # no partial file
+    # a rerun finishes the rest
+    results, skipped = engine.run_batch(cluster.client, src, out, progress=False)
+    assert skipped == len(written) and all(r.ok for r in results) and len(results) + skipped == 6
+
+
+def test_a_trial_that_keeps_killing_its_workers_fails_alone(cluster, tmp_path, capsys):
+    """allowed-failures 1 here (3 by default): the second death ends the trial as KilledWorker
+    (and any trial queued on those workers beside it); each such trial runs once more alone at
+    the end, where only the killer dies again. The nannies restart the workers.
+
+    A nanny starts its worker with OPENBLAS_NUM_THREADS=1 (Dask's ``pre-spawn-environ``), and
+    the forward pass's GEMMs round differently on one BLAS thread than on two: the local batch
+    compared with runs on one BLAS thread too."""
+    from smplmocap._parallel import single_threaded_blas
+
+    sched = cluster.new_scheduler("killer-scheduler", DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1")
+    cluster.add_worker(scheduler_file=sched, nanny=True)
+    cluster.add_worker(scheduler_file=sched, nanny=True)
+    src = _tree(cluster.hidden / "killer-in", breadth=False, killer=True)
+    local = cluster.hidden / "killer-local"
+    with single_threaded_blas():
+        assert main(["convert", "--batch", str(src), "-o", str(local), "--no-progress"]) == 0
+    capsys.readouterr()
+    out = cluster.hidden / "killer-out"
+    rc = main(["convert", "--batch", str(src), "-o", str(out), "--no-progress", "--scheduler-file", str(sched)])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    failed = [ln for ln in err.splitlines() if "FAILED" in ln]
+    assert len(failed) == 1, err
+    assert f"FAILED {src / '07' / f'07_{KILLER_NAME}.amc'}: KilledWorker: " in failed[0]
+    assert "died 2 times" in failed[0] and "also when it ran alone" in failed[0]
+    expected = _outputs(local)
+    del expected[f"07/07_{KILLER_NAME}.npz"]
+    assert _outputs(out) == expected
