@@ -442,16 +442,16 @@ def test_a_trial_that_keeps_killing_its_workers_fails_alone(cluster, tmp_path, c
 
     A nanny starts its worker with OPENBLAS_NUM_THREADS=1 (Dask's ``pre-spawn-environ``), and
     the forward pass's GEMMs round differently on one BLAS thread than on two: the local batch
-    compared with runs on one BLAS thread too."""
-    from smplmocap._parallel import single_threaded_blas
+    compared with runs in a process started so too."""
 
     sched = cluster.new_scheduler("killer-scheduler", DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1")
     cluster.add_worker(scheduler_file=sched, nanny=True)
     cluster.add_worker(scheduler_file=sched, nanny=True)
     src = _tree(cluster.hidden / "killer-in", breadth=False, killer=True)
     local = cluster.hidden / "killer-local"
-    with single_threaded_blas():
-        assert main(["convert", "--batch", str(src), "-o", str(local), "--no-progress"]) == 0
+    one_thread = {k: "1" for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    subprocess.run([sys.executable, "-m", "smplmocap", "convert", "--batch", str(src), "-o", str(local),
+                    "--no-progress"], env=_env(**one_thread), check=True, capture_output=True)  # fmt: skip
     capsys.readouterr()
     out = cluster.hidden / "killer-out"
     rc = main(["convert", "--batch", str(src), "-o", str(out), "--no-progress", "--scheduler-file", str(sched)])
