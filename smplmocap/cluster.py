@@ -54,7 +54,7 @@ from pathlib import Path
 from typing import Any
 
 from ._optional import require
-from .errors import ClusterError, OutputWriteError, SmplmocapError, UsageError
+from .errors import ClusterError, SmplmocapError, UsageError
 
 log = logging.getLogger(__name__)
 
@@ -371,7 +371,9 @@ def convert_remote(plugin_name: str, job: _Job) -> tuple:
         out = Path(tmp, "o", Path(job.out).name)
         out.parent.mkdir()
         names[str(out)] = job.out
-        options = dataclasses.replace(job.options, model=plugin.model_path, joint_map=plugin.joint_map_path)
+        options = dataclasses.replace(job.options, model=plugin.model_path)
+        if plugin.joint_map_path is not None:  # a joint-map file of the client's, now here
+            options = dataclasses.replace(options, joint_map=plugin.joint_map_path)
         for local, f in ((plugin.model_path, plugin.client_model), (plugin.joint_map_path, plugin.client_joint_map)):
             if local is not None and f is not None:
                 names[local] = f

@@ -22,11 +22,10 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import ROOT, SHARED_DATA, missing_tool, require_module, require_program
 
 from smplmocap.cli import main
 from smplmocap.samples import data_dir
-
-from conftest import ROOT, SHARED_DATA, missing_tool, require_module, require_program
 
 distributed = require_module("distributed", "pip install 'smplmocap[cluster]'")
 
@@ -38,7 +37,7 @@ def _unshare_works() -> bool:
     unshare = require_program("unshare", "util-linux; the workers run in a mount namespace")
     try:
         probe = subprocess.run([unshare, "--mount", "sh", "-c", "mount -t tmpfs none /mnt"],
-                               capture_output=True, timeout=30)  # fmt: skip
+                               check=False, capture_output=True, timeout=30)  # fmt: skip
     except (OSError, subprocess.TimeoutExpired):
         return False
     return probe.returncode == 0
@@ -464,3 +463,27 @@ def test_a_trial_that_keeps_killing_its_workers_fails_alone(cluster, tmp_path, c
     expected = _outputs(local)
     del expected[f"07/07_{KILLER_NAME}.npz"]
     assert _outputs(out) == expected
+
+
+def test_a_worker_without_smplmocap_is_one_line(cluster, tmp_path, capsys):
+    """A worker whose Python cannot import smplmocap (a finder in front refuses it)."""
+    hide = tmp_path / "hide"
+    hide.mkdir()
+    (hide / "sitecustomize.py").write_text(
+        "import sys\n\n\nclass _Hide:\n    @staticmethod\n    def find_spec(name, path=None, target=None):\n"
+        "        if name.split('.')[0] == 'smplmocap':\n"
+        "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n\n\n"
+        "sys.meta_path.insert(0, _Hide)\n"
+    )  # fmt: skip
+    sched = cluster.new_scheduler("nosmplmocap-scheduler")
+    cluster.add_worker(scheduler_file=sched, pythonpath=hide)
+    with distributed.Client(_address(sched), timeout=60) as client:
+        client.wait_for_workers(1, timeout=120)
+        found = client.run(lambda: bool(__import__("smplmocap")), on_error="return")
+    assert found and all(isinstance(v, ModuleNotFoundError) for v in found.values()), found
+    src = _tree(tmp_path / "in", breadth=False)
+    out = tmp_path / "o"
+    line = _one_line_error(capsys, ["convert", "--batch", str(src), "-o", str(out), "--no-progress",
+                                    "--scheduler-file", str(sched)], 60)  # fmt: skip
+    assert "a Dask worker cannot take the batch's set-up" in line and "smplmocap" in line, line
+    assert not out.exists() or not any(out.rglob("*.npz"))
