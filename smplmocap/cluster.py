@@ -128,7 +128,10 @@ def connect(address: str | None = None, *, scheduler_file: str | os.PathLike[str
     except (ValueError, TypeError) as exc:
         raise ClusterError(f"{address}: not a Dask scheduler address ({_one_line(exc)})") from None
     try:
-        with _quiet_dask():
+        # Dask keeps the last messages of each connection for debugging (1,000 by default), and
+        # each task message holds a trial's input bytes: 0.6 GB of a client's memory at 585 KiB
+        # a trial. None are kept here.
+        with _quiet_dask(), dask.config.set({"distributed.admin.low-level-log-length": 0}):
             return distributed.Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise ClusterError(f"cannot reach the Dask scheduler at {address} within {timeout:g} s "
@@ -617,10 +620,11 @@ def _collect(distributed: Any, fut: Any, t: Any, options: Any) -> Any:
     try:
         out = fut.result()
     except distributed.KilledWorker as exc:
-        tries = exc.allowed_failures + 1 if isinstance(exc.allowed_failures, int) else "several"
+        n = exc.allowed_failures + 1 if isinstance(exc.allowed_failures, int) else 0
+        tries = "once" if n == 1 else f"{n} times" if n else "several times"
         return TrialResult(str(t.amc), False, 0, 0.0,
-                           f"{_KILLED}the Dask worker running it died {tries} times (killed, or out "
-                           "of memory: the scheduler's allowed-failures)")  # fmt: skip
+                           f"{_KILLED}the Dask worker running it died {tries} (killed, or out of "
+                           "memory: the scheduler's allowed-failures)")  # fmt: skip
     except ImportError as exc:  # the task could not be unpickled: no smplmocap there
         raise ClusterError(f"a Dask worker cannot run the batch ({type(exc).__name__}: "
                            f"{_one_line(exc)}); install smplmocap, as on the client, on every "

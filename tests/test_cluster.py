@@ -435,7 +435,7 @@ def test_ctrl_c_cancels_what_is_still_queued(cluster, tmp_path):
 
 
 def test_a_trial_that_keeps_killing_its_workers_fails_alone(cluster, tmp_path, capsys):
-    """allowed-failures 1 here (3 by default): the second death ends the trial as KilledWorker
+    """allowed-failures 0 here (3 by default): the first death ends the trial as KilledWorker
     (and any trial queued on those workers beside it); each such trial runs once more alone at
     the end, where only the killer dies again. The nannies restart the workers.
 
@@ -443,7 +443,7 @@ def test_a_trial_that_keeps_killing_its_workers_fails_alone(cluster, tmp_path, c
     the forward pass's GEMMs round differently on one BLAS thread than on two: the local batch
     compared with runs in a process started so too."""
 
-    sched = cluster.new_scheduler("killer-scheduler", DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1")
+    sched = cluster.new_scheduler("killer-scheduler", DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0")
     cluster.add_worker(scheduler_file=sched, nanny=True)
     cluster.add_worker(scheduler_file=sched, nanny=True)
     src = _tree(cluster.hidden / "killer-in", breadth=False, killer=True)
@@ -459,7 +459,7 @@ def test_a_trial_that_keeps_killing_its_workers_fails_alone(cluster, tmp_path, c
     failed = [ln for ln in err.splitlines() if "FAILED" in ln]
     assert len(failed) == 1, err
     assert f"FAILED {src / '07' / f'07_{KILLER_NAME}.amc'}: KilledWorker: " in failed[0]
-    assert "died 2 times" in failed[0] and "also when it ran alone" in failed[0]
+    assert "died once" in failed[0] and "also when it ran alone" in failed[0]
     expected = _outputs(local)
     del expected[f"07/07_{KILLER_NAME}.npz"]
     assert _outputs(out) == expected

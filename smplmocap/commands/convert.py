@@ -248,10 +248,16 @@ def _subject(amc: Path) -> str:
     return re.split(r"[_\-. ]", amc.stem, maxsplit=1)[0]
 
 
-def find_asf(amc: Path) -> Path | None:
+def _folder_asfs(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() == ".asf" and p.is_file())
+
+
+def find_asf(amc: Path, *, asfs: list[Path] | None = None) -> Path | None:
     """The skeleton for ``amc``: ``SS.asf`` for ``SS_TT.amc``, else an ASF whose name starts with
-    the subject (``07-walk.asf``), else the only ASF in the folder; None when ambiguous/missing."""
-    asfs = sorted(p for p in amc.parent.iterdir() if p.suffix.lower() == ".asf" and p.is_file())
+    the subject (``07-walk.asf``), else the only ASF in the folder; None when ambiguous/missing.
+
+    asfs : the ASF files of ``amc``'s folder, when the caller has listed them already."""
+    asfs = _folder_asfs(amc.parent) if asfs is None else asfs
     if not asfs:
         return None
     subj = _subject(amc)
@@ -275,9 +281,15 @@ def discover(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]) ->
     out_root = Path(out_dir)
     trials = []
     kinds = (".amc", ".bvh")
+    folders: dict[Path, list[Path]] = {}  # each folder's ASFs, listed once (not once per AMC)
     for amc in sorted(p for p in root.rglob("*") if p.suffix.lower() in kinds and p.is_file()):
         rel = amc.relative_to(root).with_suffix(".npz")
-        asf = amc if amc.suffix.lower() == ".bvh" else find_asf(amc)
+        if amc.suffix.lower() == ".bvh":
+            asf: Path | None = amc
+        else:
+            if amc.parent not in folders:
+                folders[amc.parent] = _folder_asfs(amc.parent)
+            asf = find_asf(amc, asfs=folders[amc.parent])
         trials.append(Trial(amc=amc, asf=asf, out=out_root / rel))
     return trials
 
