@@ -434,6 +434,37 @@ def test_ctrl_c_cancels_what_is_still_queued(cluster, tmp_path):
     assert skipped == len(written) and all(r.ok for r in results) and len(results) + skipped == 6
 
 
+def test_the_client_killed_leaves_no_partial_output_and_a_rerun_resumes(cluster, tmp_path, capsys):
+    src, name = _held_tree(cluster.hidden / "ck-in", "ck", 3)
+    out = cluster.hidden / "ck-out"
+    proc = subprocess.Popen([sys.executable, "-m", "smplmocap", "convert", "--batch", str(src), "-o", str(out),
+                             "--no-progress", "--scheduler-file", str(cluster.file)], env=_env(),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+    try:
+        _wait_for(cluster.hold / f"{name}.held")
+        deadline = time.monotonic() + 120
+        while not list(out.rglob("07_1*.npz")) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGKILL)  # the client, in the middle of the batch
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        (cluster.hold / f"{name}.release").touch()
+    local = cluster.hidden / "ck-local"
+    assert main(["convert", "--batch", str(src), "-o", str(local), "--no-progress"]) == 0
+    expected = _outputs(local)
+    # a hidden temporary may stay behind a kill -9 (the next batch removes it); no output is partial
+    written = {n: data for n, data in _outputs(out).items() if not Path(n).name.startswith(".")}
+    assert 1 <= len(written) < 4, written
+    assert all(data == expected[n] for n, data in written.items())
+    capsys.readouterr()
+    rc = main(["convert", "--batch", str(src), "-o", str(out), "--no-progress", "--scheduler-file", str(cluster.file)])
+    err = capsys.readouterr().err
+    assert rc == 0 and f"{4 - len(written)} converted, {len(written)} skipped (exist)" in err, err
+    assert _outputs(out) == expected  # and no temporary left
+
+
 def test_a_trial_that_keeps_killing_its_workers_fails_alone(cluster, tmp_path, capsys):
     """allowed-failures 0 here (3 by default): the first death ends the trial as KilledWorker
     (and any trial queued on those workers beside it); each such trial runs once more alone at
