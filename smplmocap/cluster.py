@@ -39,6 +39,7 @@ its worker (SIGKILL).
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import functools
 import hashlib
@@ -427,7 +428,13 @@ class _Workers:
     def count(self) -> int:
         now = time.monotonic()
         if now - self.asked >= 1.0:
-            self.threads = sum(self.client.nthreads().values())
+            try:
+                with _quiet_dask():
+                    self.threads = sum(self.client.nthreads().values())
+            except Exception as exc:  # noqa: BLE001 - closed, timed out, ...
+                raise ClusterError(f"lost the Dask scheduler at {self.client.scheduler.address} "
+                                   f"({type(exc).__name__}: {_one_line(exc)}); the outputs written "
+                                   "are kept, a rerun finishes the rest") from None  # fmt: skip
             self.asked = now
             if self.threads:
                 self.last_seen = now
@@ -629,7 +636,7 @@ def _collect(distributed: Any, fut: Any, t: Any, options: Any) -> Any:
         raise ClusterError(f"a Dask worker cannot run the batch ({type(exc).__name__}: "
                            f"{_one_line(exc)}); install smplmocap, as on the client, on every "
                            "worker") from None  # fmt: skip
-    except Exception as exc:  # noqa: BLE001 - cancelled by the scheduler, lost, ...
+    except (Exception, asyncio.CancelledError) as exc:  # noqa: BLE001 - cancelled on the cluster, lost, ...
         return TrialResult(str(t.amc), False, 0, 0.0, f"{type(exc).__name__}: {_one_line(exc)}")
     finally:
         fut.release()
