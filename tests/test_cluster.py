@@ -33,14 +33,19 @@ HOLD_NAME = "held_trial"  # trials whose output name contains this are held once
 KILLER_NAME = "killer_trial"  # and this kills its worker, every time
 
 
-def _unshare_works() -> bool:
+def _unshare() -> list[str] | None:
+    """The command prefix that gives a process a mount namespace of its own in which it may mount
+    a tmpfs: ``unshare --mount`` (root), else through a user namespace; None when neither works."""
     unshare = require_program("unshare", "util-linux; the workers run in a mount namespace")
-    try:
-        probe = subprocess.run([unshare, "--mount", "sh", "-c", "mount -t tmpfs none /mnt"],
-                               check=False, capture_output=True, timeout=30)  # fmt: skip
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return probe.returncode == 0
+    for prefix in ([unshare, "--mount"], [unshare, "--user", "--map-root-user", "--mount"]):
+        try:
+            probe = subprocess.run(prefix + ["sh", "-c", "mount -t tmpfs none /mnt"],
+                                   check=False, capture_output=True, timeout=30)  # fmt: skip
+        except (OSError, subprocess.TimeoutExpired):
+            continue
+        if probe.returncode == 0:
+            return prefix
+    return None
 
 
 def _env(**extra: str) -> dict[str, str]:
@@ -52,8 +57,8 @@ def _env(**extra: str) -> dict[str, str]:
 class Cluster:
     """``dask scheduler`` and ``dask worker`` subprocesses; workers see a tmpfs over ``hidden``."""
 
-    def __init__(self, base: Path, hidden: Path, hold: Path) -> None:
-        self.base, self.hidden, self.hold = base, hidden, hold
+    def __init__(self, base: Path, hidden: Path, hold: Path, unshare: list[str]) -> None:
+        self.base, self.hidden, self.hold, self.unshare = base, hidden, hold, unshare
         self.file = base / "scheduler.json"
         self.procs: list[subprocess.Popen] = []
         self.scheduler = self._start([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
@@ -102,7 +107,7 @@ class Cluster:
         env = _env(SMPLMOCAP_CLUSTER_TEST_HOLD=str(self.hold))
         if pythonpath is not None:
             env["PYTHONPATH"] = str(pythonpath)
-        proc = self._start(["unshare", "--mount", "sh", "-c", script], f"worker{self.n}", env)
+        proc = self._start([*self.unshare, "sh", "-c", script], f"worker{self.n}", env)
         self.workers.append(proc)
         return proc
 
@@ -116,13 +121,14 @@ class Cluster:
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
-    if not _unshare_works():
+    prefix = _unshare()
+    if prefix is None:
         missing_tool("unshare --mount with a tmpfs mount (needs root or user namespaces)")
     base = tmp_path_factory.mktemp("cluster")
     hidden, hold = base / "hidden", base / "hold"
     hidden.mkdir()
     hold.mkdir()
-    c = Cluster(base, hidden, hold)
+    c = Cluster(base, hidden, hold, prefix)
     try:
         c.add_worker()
         c.add_worker()
