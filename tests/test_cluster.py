@@ -426,13 +426,17 @@ def test_ctrl_c_cancels_what_is_still_queued(cluster, tmp_path):
     try:
         with pytest.raises(KeyboardInterrupt):
             engine.run_batch(cluster.client, src, out, progress=False)
-        left = cluster.client.run_on_scheduler(
-            lambda dask_scheduler: [str(k) for k in dask_scheduler.tasks if "smplmocap-convert" in str(k)]
+        # cancelled: none is waiting for a worker, running or finished any more (a task the worker
+        # is still inside stays known to the scheduler, "released", until that worker is out)
+        states = cluster.client.run_on_scheduler(
+            lambda dask_scheduler: {str(k): ts.state for k, ts in dask_scheduler.tasks.items()
+                                    if "smplmocap-convert" in str(k)}
         )  # fmt: skip
+        left = sorted(k for k, state in states.items() if state not in ("released", "forgotten"))
     finally:
         (cluster.hold / f"{name}.release").touch()
         thread.join(timeout=60)
-    assert left == []  # nothing of the batch is left queued on the scheduler
+    assert left == [], states  # nothing of the batch is left queued on the scheduler
     written = sorted(p.name for p in out.rglob("*") if p.is_file()) if out.exists() else []
     assert len(written) < 6 and all(not n.startswith(".") for n in written), written  # no partial file
     # a rerun finishes the rest
