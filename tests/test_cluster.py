@@ -9,6 +9,7 @@ of the client's would fail. Every output is compared byte for byte with the loca
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import re
 import shlex
@@ -528,3 +529,28 @@ def test_a_worker_without_smplmocap_is_one_line(cluster, tmp_path, capsys):
                                     "--scheduler-file", str(sched)], 60)  # fmt: skip
     assert "a Dask worker cannot take the batch's set-up" in line and "smplmocap" in line, line
     assert not out.exists() or not any(out.rglob("*.npz"))
+
+
+def test_the_model_travels_in_the_plugin_not_in_each_trial(tmp_path):
+    """What goes over the network: the task of a trial carries its input files and options, the
+    model file travels once per worker in the plugin (no cluster needed to see it)."""
+    import pickle
+
+    from smplmocap.cluster import _prepare, make_plugin
+    from smplmocap.commands.convert import ConvertOptions, discover
+
+    src = _tree(tmp_path / "in", breadth=False)
+    model = shutil.copy(data_dir() / "standin_body.npz", tmp_path / "body.npz")
+    options = ConvertOptions(model=str(model))
+    plugin = make_plugin(options)
+    assert plugin.model.data == Path(model).read_bytes() and plugin.client_model == str(model)
+    assert len(pickle.dumps(plugin)) > Path(model).stat().st_size
+    remote = dataclasses.replace(options, model=None)
+    for t in discover(src, tmp_path / "out"):
+        job = _prepare(t, options, remote)
+        if t.asf is None:
+            continue
+        inputs = t.amc.stat().st_size + (t.asf.stat().st_size if t.asf != t.amc else 0)
+        assert job.nbytes == inputs
+        assert inputs < len(pickle.dumps(job)) < inputs + 2000  # the files and a few options
+    assert make_plugin(ConvertOptions()).model is None  # the bundled body: every worker has it
