@@ -440,8 +440,10 @@ def test_ctrl_c_cancels_what_is_still_queued(cluster, tmp_path):
     assert left == [], states  # nothing of the batch is left queued on the scheduler
     written = sorted(p.name for p in out.rglob("*") if p.is_file()) if out.exists() else []
     assert len(written) < 6 and all(not n.startswith(".") for n in written), written  # no partial file
-    # a rerun finishes the rest
-    results, skipped = engine.run_batch(cluster.client, src, out, progress=False)
+    # a rerun finishes the rest (through the local batch's function, given the client)
+    from smplmocap.commands.convert import ConvertOptions, run_batch
+
+    results, skipped = run_batch(src, out, ConvertOptions(), progress=False, client=cluster.client)
     assert skipped == len(written) and all(r.ok for r in results) and len(results) + skipped == 6
 
 
