@@ -510,15 +510,28 @@ REGRESSIONS = ROOT / "tests" / "data" / "fuzz_regressions"
 
 
 @pytest.mark.parametrize("path", sorted(REGRESSIONS.iterdir()), ids=lambda p: p.name)
-def test_inputs_the_long_fuzz_run_found(path):
-    """Inputs a long run found (kept as files): each now gives a typed error or a valid object.
+def test_inputs_the_long_fuzz_run_found(path, tmp_path, capsys):
+    """Inputs a fuzz run found (kept as files): each now gives a typed error or a valid object.
+
+    Model files are read as body models; ``motion_*.npz`` as motions, and through ``info`` and
+    ``export`` on the command line.
 
     ``dtype_setstate_systemerror.pkl``: a flipped byte in a NumPy dtype's pickled state made
     ``dtype.__setstate__`` raise SystemError, which escaped the model reader.
+    ``motion_header_tokenize_error.npz``: ``np.savez`` output with one byte flipped, the poses
+    header reading ``'fortran_order'# False``: NumPy's header parser (its Python 2 clean-up
+    through tokenize) raised tokenize.TokenError, which escaped the motion reader.
     """
     from smplmocap.smpl_model import SMPLModel
+    from smplmocap.smpl_motion import load_npz
 
-    if path.suffix in (".pkl", ".npz"):
+    if path.name.startswith("motion_"):
+        motion = expect_typed(load_npz, path)
+        if motion is not None:
+            assert motion.num_frames >= 1 and _finite(motion.pose, motion.trans, [motion.fps])
+        for argv in (["info", str(path)], ["export", str(path), "-o", str(tmp_path / "o.bvh")]):
+            _cli(argv, capsys)
+    elif path.suffix in (".pkl", ".npz"):
         model = expect_typed(SMPLModel.load, path)
         if model is not None:
             _check_model(model)
