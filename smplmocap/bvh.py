@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import LocatedError
+from .limits import MAX_FPS
 
 __all__ = [
     "BVH",
@@ -580,13 +581,16 @@ def _text(source: str | os.PathLike[str] | bytes) -> tuple[str, str | None]:
 def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
     """Parse a BVH file (a path, bytes, or the text itself if it starts with ``HIERARCHY``).
 
-    Raises :class:`BVHParseError` (``path:line: reason``) for a malformed hierarchy, a missing
-    or extra value in a frame line, a short last frame, a row count other than ``Frames:``, or
-    a value that is not a finite number.
+    Raises :class:`BVHParseError` (``path:line: reason``) for a malformed hierarchy, two joints
+    of one name, a missing or extra value in a frame line, a short last frame, a row count other
+    than ``Frames:``, a ``Frame Time:`` that is not a finite number of seconds of at least
+    1 / :data:`~smplmocap.limits.MAX_FPS` (a rate above it), or a value that is not a finite
+    number. ``Frames: 0`` (a rest pose only) is read, with ``values`` (0, C).
     """
     text, path = _text(source)
     lines = text.splitlines()
     names: list[str] = []
+    name_line: dict[str, int] = {}  # joint name -> its (1-based) line
     parents: list[int] = []
     offsets: list[list[float]] = []
     channels: list[tuple[str, ...]] = []
@@ -640,7 +644,11 @@ def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
             if len(tok) < 2:
                 raise err(f"{tok[0]} needs a name", i)
             # the name runs to the end of the line (spaces kept, runs of blanks made one)
-            names.append(" ".join(tok[1:]))
+            name = " ".join(tok[1:])
+            if name in name_line:  # joints are mapped and exported by name: one name, one joint
+                raise err(f"joint name {name!r} is used twice (first on line {name_line[name]})", i)
+            name_line[name] = i + 1
+            names.append(name)
             parents.append(stack[-1] if stack else -1)
             offsets.append([math.nan] * 3)
             channels.append(())
@@ -722,6 +730,12 @@ def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
     if not (frame_time > 0 and math.isfinite(frame_time)):
         raise err(
             f"'Frame Time:' must be a positive number of seconds, got {header['frame time']!r}",
+            header_line["frame time"],
+        )
+    if 1.0 / frame_time > MAX_FPS:  # 1e-300 s would be read as 1e+300 frames/s
+        raise err(
+            f"'Frame Time: {header['frame time']}' is {1.0 / frame_time:.6g} frames/s, above the "
+            f"{MAX_FPS:,.0f} accepted (at least {1.0 / MAX_FPS:g} s per frame)",
             header_line["frame time"],
         )
     if nf < 0:

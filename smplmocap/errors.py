@@ -75,3 +75,8 @@ class OutputWriteError(SmplmocapError, OSError):
     The message names the output the user asked for, not the hidden temporary file; nothing is
     left behind and an existing file at that path is untouched.
     """
+
+
+class NoFramesError(SmplmocapError, ValueError):
+    """A motion with no frames (a BVH with ``Frames: 0``: its rest pose only) given to something
+    that needs frames (retargeting, export, rendering). ``smplmocap view`` shows the rest pose."""

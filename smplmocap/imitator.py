@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import RetargetError
+from .errors import NoFramesError, RetargetError
 from .families import NUM_BODY_JOINTS, BodyFamily, family_by_joints
 from .kinematics import chain_positions, compose_chain, relative_from_global
 from .mocap import offsets_from_positions
@@ -897,6 +897,8 @@ class Imitator:
             beta = np.zeros(nb)
         W = np.asarray(fk.glob_rotmats, np.float64)  # (F, B, 3, 3)
         F = W.shape[0]
+        if F == 0:
+            raise NoFramesError("the motion has no frames (rest pose only): nothing to retarget")
         nj = len(self.joint_names)
         if self.hinge_frame == "motion":
             self.capture_hinges = capture_hinge_axes(self, W)

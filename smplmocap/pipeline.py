@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
-from .errors import RetargetError, UsageError
+from .errors import NoFramesError, RetargetError, UsageError
 
 log = logging.getLogger(__name__)
 
@@ -123,6 +123,7 @@ def read_motion(
     scale: float | None = None,
     fps: float | None = None,
     capture_up: str | None = None,
+    rest_if_empty: bool = False,
 ) -> Any:
     """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
 
@@ -134,7 +135,9 @@ def read_motion(
     given, the length unit is detected from the body's height unless ``scale`` is given
     (:func:`smplmocap.bvh.detect_scale`), and its up axis, facing and rest pose are made the
     imitator's (Y up, facing +z, a T-pose rest: :func:`smplmocap.bvh.standardise`) unless
-    ``capture_up`` names the up axis.
+    ``capture_up`` names the up axis. A BVH with ``Frames: 0`` (a rest pose only) gives a motion
+    of no frames, which :func:`retarget_motion` refuses (:class:`NoFramesError`), or with
+    ``rest_if_empty`` one frame of its rest pose (every channel zero), as an ASF without AMC.
     scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
     Raises FileNotFoundError for a missing file, AcclaimParseError / BVHParseError for a
@@ -151,7 +154,8 @@ def read_motion(
     if kind == "bvh":
         if amc is not None and Path(asf).is_file():  # not read as an ASF ("expected a ':' ...")
             raise UsageError(f"{amc}: {asf} is a BVH file, skeleton and motion in one; give no AMC with it")
-        return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up)
+        return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up,
+                               rest_if_empty=rest_if_empty)  # fmt: skip
     rate = CMU_FPS if fps is None else float(fps)
     if scale is None:
         skeleton = _asf_with_plausible_scale(_check_file(asf, "ASF skeleton"))
@@ -209,6 +213,7 @@ def read_bvh_motion(
     scale: float | None = None,
     fps: float | None = None,
     capture_up: str | None = None,
+    rest_if_empty: bool = False,
 ) -> Any:
     """A BVH file as an Acclaim ``Motion`` (see :func:`read_motion`).
 
@@ -219,6 +224,11 @@ def read_bvh_motion(
     from . import bvh
 
     data = bvh.read_bvh(_check_file(path, "BVH motion"))
+    if rest_if_empty and data.num_frames == 0:  # the file's rest pose as one frame
+        import dataclasses
+
+        log.info("%s: no frames (Frames: 0): its rest pose, as one frame", path)
+        data = dataclasses.replace(data, values=np.zeros((1, data.values.shape[1])))
     data, orientation = bvh.standardise(data, up=capture_up)
     unit = "given"
     if scale is None:
@@ -305,7 +315,8 @@ def retarget_motion(
     imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
     ``joint_map_overrides`` (mapping or JSON path) applied.
-    Raises RetargetError when the skeleton cannot be mapped onto the body.
+    Raises RetargetError when the skeleton cannot be mapped onto the body, NoFramesError for a
+    motion of no frames (a BVH rest pose only, ``Frames: 0``).
     An ``SMPLMotion`` (a stored motion) is not retargeted but fitted to the model's joints,
     betas and the Y-up axis (:func:`smplmocap.body_match.match_motion`, which logs what differs).
     """
@@ -317,6 +328,8 @@ def retarget_motion(
 
         _note_stored_feet(fix_feet)
         return match_motion(motion, resolve_model(model)).motion
+    if motion.num_frames == 0:
+        raise NoFramesError(_no_frames(motion))
 
     overrides = imitator_options.pop("joint_map_overrides", None)
     if imitator_options.get("joint_map") is None:
@@ -353,6 +366,16 @@ def retarget_motion(
     if ground or fix_feet:
         smpl = _place_feet(imitator, motion, smpl, fk, ground, fix_feet)
     return smpl
+
+
+def _no_frames(motion: Any) -> str:
+    """The one line for a motion of no frames: what it is, and what can show it."""
+    path = getattr(motion, "path", None)
+    where = path or "the motion"
+    frames = ", 'Frames: 0'" if getattr(motion, "bvh", None) is not None else ""
+    view = f"`smplmocap view {path}`" if path else "`smplmocap view`"
+    return (f"{where}: has no frames (rest pose only{frames}): nothing to retarget; "
+            f"{view} shows the rest pose")  # fmt: skip
 
 
 def _place_feet(imitator: Any, motion: Any, smpl: Any, fk: Any, ground: bool, fix: bool) -> Any:
@@ -427,6 +450,7 @@ def load_trial(
     hands: str = "mean",
     ground: bool = True,
     fix_feet: bool = False,
+    rest_if_empty: bool = False,
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
@@ -438,6 +462,8 @@ def load_trial(
     hands : the fingers of an SMPL+H or SMPL-X body, ``"mean"`` or ``"flat"`` (see
     :func:`retarget_motion`).
     ground, fix_feet : see :func:`retarget_motion`.
+    rest_if_empty : a BVH with no frames (``Frames: 0``) becomes one frame of its rest pose (what
+    ``view`` plays); otherwise it raises NoFramesError.
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why. ``asf`` may be an SMPL-family ``.npz`` (then ``amc`` is
     None): its motion on ``model`` (:func:`smplmocap.body_match.match_motion`), ``notes``
@@ -451,7 +477,10 @@ def load_trial(
         asf, amc = sample_asf(), sample_amc()
     if asf is None:
         raise ValueError("an AMC motion needs its ASF skeleton")
-    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)
+    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up,
+                         rest_if_empty=rest_if_empty)  # fmt: skip
+    if motion.num_frames == 0:  # before the forward kinematics, which would take it
+        raise NoFramesError(_no_frames(motion))
     from .smpl_motion import SMPLMotion
 
     if isinstance(motion, SMPLMotion):

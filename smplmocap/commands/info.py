@@ -223,12 +223,11 @@ def run(args: argparse.Namespace) -> int:
         ]
     lines.append(f"rest height   {info['rest_height_m']:.3f} m")
     if "frames" in info:
+        numbered = (f"numbered {info['first_frame']}..{info['last_frame']}" if info["frames"]
+                    else "rest pose only: `view` shows it")  # fmt: skip
         lines += [
             f"motion        {info['amc']}",
-            (
-                f"frames        {info['frames']} (numbered {info['first_frame']}..{info['last_frame']}), "
-                f"angles in {info['angle_unit']}"
-            ),
+            f"frames        {info['frames']} ({numbered}), angles in {info['angle_unit']}",
             f"duration      {info['duration_s']:.3f} s at {info['fps']:g} fps",
         ]
         lines += _glitch_lines(info["glitches"], info["fps"])

@@ -103,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
     if one_file and args.amc is not None and args.model is None:
         args.amc, args.model = None, args.amc  # `view MOTION.bvh MODEL`: one motion file
     model = _model(args.model, args.model_option)
-    trial = load_trial(args.asf, args.amc, model, **trial_options(args))
+    # a BVH of its rest pose only (Frames: 0) plays that pose, as an ASF without AMC does
+    trial = load_trial(args.asf, args.amc, model, rest_if_empty=True, **trial_options(args))
     if trial.message:
         _status(f"smplmocap view: {trial.message}")
     # trial.notes (a stored motion on another body) were logged as warnings: on stderr already
