@@ -12,7 +12,8 @@ Format as read (the one every BVH tool agrees on): a joint's local transform is
 left to right (``Zrotation Xrotation Yrotation`` gives ``Rz Rx Ry``, column vectors); world =
 parent world @ local. Any order and subset of the six channels is allowed on any joint. Angles
 are degrees. Names run to the end of the line (spaces and ``:`` kept); a ``{`` may end the name
-line. CRLF, tabs and scientific notation are read as is; NaN and infinity are refused.
+line. CRLF, tabs and scientific notation are read as is; NaN, infinity, magnitudes above 1e9,
+``1_000`` and other scripts' digits are refused.
 """
 
 from __future__ import annotations
@@ -26,8 +27,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._numbers import MAX_ABS_VALUE, parse_number
 from .errors import LocatedError
-from .limits import MAX_FPS
+from .limits import MAX_FPS, MAX_FRAMES
 
 __all__ = [
     "BVH",
@@ -583,9 +585,11 @@ def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
 
     Raises :class:`BVHParseError` (``path:line: reason``) for a malformed hierarchy, two joints
     of one name, a missing or extra value in a frame line, a short last frame, a row count other
-    than ``Frames:``, a ``Frame Time:`` that is not a finite number of seconds of at least
-    1 / :data:`~smplmocap.limits.MAX_FPS` (a rate above it), or a value that is not a finite
-    number. ``Frames: 0`` (a rest pose only) is read, with ``values`` (0, C).
+    than ``Frames:`` (at most :data:`~smplmocap.limits.MAX_FRAMES`), a ``Frame Time:`` that is
+    not a finite number of seconds of at least 1 / :data:`~smplmocap.limits.MAX_FPS` (a rate
+    above it), or a value that is not an ASCII number, finite and at most
+    :data:`~smplmocap._numbers.MAX_ABS_VALUE` in magnitude. ``Frames: 0`` (a rest pose only) is
+    read, with ``values`` (0, C).
     """
     text, path = _text(source)
     lines = text.splitlines()
@@ -611,6 +615,11 @@ def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
             raise err(f"expected numbers, got {' '.join(tokens)!r}", ln) from None
         if not all(math.isfinite(v) for v in vals):
             raise err(f"non-finite value in {' '.join(tokens)!r}", ln)
+        for t in tokens:  # float() also takes 1_000, other scripts' digits and 1e300
+            try:
+                parse_number(t)
+            except ValueError as exc:
+                raise err(str(exc), ln) from None
         return vals
 
     def open_block(ln: int) -> None:
@@ -720,11 +729,16 @@ def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
         header[key], header_line[key] = v.strip(), i
         i += 1
     try:
+        if not header["frames"].isascii() or "_" in header["frames"]:
+            raise ValueError(header["frames"])
         nf = int(header["frames"])
     except ValueError:
         raise err(f"bad 'Frames:' value {header['frames']!r}", header_line["frames"]) from None
+    if nf > MAX_FRAMES:
+        raise err(f"'Frames: {nf}' is more than the {MAX_FRAMES:,} frames accepted",
+                  header_line["frames"])  # fmt: skip
     try:
-        frame_time = float(header["frame time"])
+        frame_time = parse_number(header["frame time"])
     except ValueError:
         frame_time = math.nan
     if not (frame_time > 0 and math.isfinite(frame_time)):
@@ -753,8 +767,12 @@ def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
         if c != nc:
             kind = "short frame" if k == nf - 1 and c < nc else "frame line"
             raise err(f"{kind} has {c} values, the hierarchy has {nc} channels", row_at[k])
+    block = " ".join(rows)
+    if not block.isascii() or "_" in block:  # NumPy, as float(), takes 1_000 and ١٢
+        k = next(k for k, r in enumerate(rows) if not r.isascii() or "_" in r)
+        raise err("non-numeric value in the MOTION section (ASCII numbers only)", row_at[k])
     try:
-        values = np.array(" ".join(rows).split(), dtype=np.float64)
+        values = np.array(block.split(), dtype=np.float64)
     except ValueError:
         for k, r in enumerate(rows):  # find the line for the message
             try:
@@ -766,6 +784,9 @@ def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
     if not np.isfinite(values).all():
         k = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
         raise err("non-finite value (NaN or infinity) in a frame line", row_at[k])
+    if not (np.abs(values) <= MAX_ABS_VALUE).all():
+        k = int(np.flatnonzero(~(np.abs(values) <= MAX_ABS_VALUE).all(axis=1))[0])
+        raise err(f"a value of magnitude above {MAX_ABS_VALUE:g} in a frame line", row_at[k])
     end_sites = np.full((len(names), 3), np.nan)
     for j, e in ends.items():
         end_sites[j] = e

@@ -257,3 +257,58 @@ def test_duplicate_mixamo_name_real_file(tmp_path, capsys):
         msg = _one_line(capsys, cmd)
         assert f"error: {p}:{second}: joint name 'mixamorig:RightArm' is used twice" in msg, msg
         assert f"line {first}" in msg
+
+
+# --------------------------------------------------------------------------------------------
+# numbers: the README's limit for ASF/AMC/BVH (ASCII, finite, magnitude at most 1e9)
+# --------------------------------------------------------------------------------------------
+
+
+def _first_frame_value(text: str, value: str, column: int = 0) -> tuple[str, int]:
+    """``text`` with value ``column`` of its first frame line replaced, and that line's number."""
+    lines, m = _motion_lines(text)
+    toks = lines[m + 3].split()
+    toks[column] = value
+    lines[m + 3] = " ".join(toks)
+    return "\n".join(lines) + "\n", m + 4
+
+
+@pytest.mark.parametrize("value", ["1e300", "-2e9", "1_000", "\u0661\u0662", "\uff11"])
+@pytest.mark.parametrize("column", [0, 5])  # the root's Xposition, a rotation
+def test_frame_values_beyond_the_number_limit(tmp_path, capsys, value, column):
+    text, line = _first_frame_value(_bvh_text(), value, column)
+    with pytest.raises(BVHParseError) as e:
+        read_bvh(text)
+    assert e.value.line == line
+    p = tmp_path / "big.bvh"
+    p.write_text(text, encoding="utf-8")
+    msg = _one_line(capsys, ["convert", p, "-o", tmp_path / "o.npz"])
+    assert msg.startswith(f"smplmocap convert: error: {p}:{line}: ")
+    assert not (tmp_path / "o.npz").exists()
+
+
+def test_frame_value_at_the_limit_is_read():
+    text, _ = _first_frame_value(_bvh_text(), "-1e9", 5)
+    assert read_bvh(text).values[0, 5] == -1e9
+
+
+@pytest.mark.parametrize("value", ["1e300", "1_0", "\u0661"])
+def test_offsets_beyond_the_number_limit(value):
+    text = _bvh_text()
+    lines = text.splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.strip().startswith("OFFSET") and i > 3)
+    toks = lines[k].split()
+    lines[k] = "\t" + " ".join(["OFFSET", value] + toks[2:])
+    with pytest.raises(BVHParseError) as e:
+        read_bvh("\n".join(lines) + "\n")
+    assert e.value.line == k + 1
+
+
+@pytest.mark.parametrize("value, words", [("2000000", "more than the 1,000,000"),
+                                          ("1_0", "bad 'Frames:'"), ("\u0661", "bad 'Frames:'")])  # fmt: skip
+def test_frames_count_limits(value, words):
+    lines, m = _motion_lines(_bvh_text())
+    lines[m + 1] = f"Frames: {value}"
+    with pytest.raises(BVHParseError, match=words) as e:
+        read_bvh("\n".join(lines) + "\n")
+    assert e.value.line == m + 2
