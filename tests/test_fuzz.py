@@ -434,12 +434,12 @@ def test_fuzz_model(data, tmp_path_factory, suffix):
 def test_fuzz_motion_npz(data, tmp_path_factory):
     from smplmocap.smpl_motion import load_npz
 
-    kind = data.draw(st.sampled_from(["arrays", "bytes"]))
+    kind = data.draw(st.sampled_from(["arrays", "bytes", "compressed"]))
     if kind == "arrays":
         raw = data.draw(mutated_arrays(motion_npz_seed()))
-    else:
+    else:  # AMASS ships its files compressed: damage reaches the header through zlib
         buf = io.BytesIO()
-        np.savez(buf, **motion_npz_seed())
+        (np.savez if kind == "bytes" else np.savez_compressed)(buf, **motion_npz_seed())
         raw = data.draw(mutated_binary(buf.getvalue()))
     p = tmp_path_factory.mktemp("motion") / "motion.npz"
     p.write_bytes(raw)
