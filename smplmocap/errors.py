@@ -80,3 +80,8 @@ class OutputWriteError(SmplmocapError, OSError):
 class ClusterError(SmplmocapError, RuntimeError):
     """A Dask cluster that cannot run a batch: the scheduler cannot be reached, its scheduler file
     is missing, no worker joined in time, or a worker runs other versions than the client."""
+
+
+class NoFramesError(SmplmocapError, ValueError):
+    """A motion with no frames (a BVH with ``Frames: 0``: its rest pose only) given to something
+    that needs frames (retargeting, export, rendering). ``smplmocap view`` shows the rest pose."""

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
-from .errors import RetargetError, UsageError
+from .errors import NoFramesError, RetargetError, UsageError
 
 log = logging.getLogger(__name__)
 
@@ -132,6 +132,7 @@ def read_motion(
     fps: float | None = None,
     capture_up: str | None = None,
     take: str | None = None,
+    rest_if_empty: bool = False,
 ) -> Any:
     """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
 
@@ -141,12 +142,15 @@ def read_motion(
     A BVH file (``.bvh``, or text starting ``HIERARCHY``) in place of ``asf``, with no
     ``amc``, is read whole: the capture rate comes from its ``Frame Time:`` unless ``fps`` is
     given, the length unit is detected from the body's height unless ``scale`` is given
-    (:func:`smplmocap.bvh.detect_scale`), and its up axis, facing and rest pose are made the
-    imitator's (Y up, facing +z, a T-pose rest: :func:`smplmocap.bvh.standardise`) unless
-    ``capture_up`` names the up axis.
+    (:func:`smplmocap.bvh.detect_scale`), and its up axis is made Y (detected unless
+    ``capture_up`` names it); the heading, path and floor stay the file's, the rest's facing and
+    pose going into the joints' rest frames (:func:`smplmocap.bvh.standardise`).
 
     An FBX file (``.fbx``) in place of ``asf``, with no ``amc``, is one take of its armature
     (:func:`read_fbx_motion`; ``take`` names the animation stack when it has several).
+    A BVH with ``Frames: 0`` (a rest pose only) gives a motion
+    of no frames, which :func:`retarget_motion` refuses (:class:`NoFramesError`), or with
+    ``rest_if_empty`` one frame of its rest pose (every channel zero), as an ASF without AMC.
     scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
     Raises FileNotFoundError for a missing file, AcclaimParseError / BVHParseError for a
@@ -163,7 +167,8 @@ def read_motion(
     if kind == "bvh":
         if amc is not None and Path(asf).is_file():  # not read as an ASF ("expected a ':' ...")
             raise UsageError(f"{amc}: {asf} is a BVH file, skeleton and motion in one; give no AMC with it")
-        return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up)
+        return read_bvh_motion(asf, scale=scale, fps=fps, capture_up=capture_up,
+                               rest_if_empty=rest_if_empty)  # fmt: skip
     if kind == "fbx":
         if amc is not None:
             raise UsageError(f"{amc}: {asf} is an FBX file, skeleton and motion in one; give no AMC with it")
@@ -227,16 +232,22 @@ def read_bvh_motion(
     scale: float | None = None,
     fps: float | None = None,
     capture_up: str | None = None,
+    rest_if_empty: bool = False,
 ) -> Any:
     """A BVH file as an Acclaim ``Motion`` (see :func:`read_motion`).
 
-    ``motion.bvh`` is the capture as retargeted (Y up, facing +z), ``motion.bvh_orientation``
-    what was turned (:class:`smplmocap.bvh.Orientation`), ``motion.bvh_unit`` the length unit.
+    ``motion.bvh`` is the capture as retargeted (Y up, each joint's rest frame facing +z, the
+    world the file's), ``motion.bvh_orientation`` what was read (:class:`smplmocap.bvh.Orientation`), ``motion.bvh_unit`` the length unit.
     Logs a warning naming ``--scale`` when the body's height is not a human's.
     """
     from . import bvh
 
     data = bvh.read_bvh(_check_file(path, "BVH motion"))
+    if rest_if_empty and data.num_frames == 0:  # the file's rest pose as one frame
+        import dataclasses
+
+        log.info("%s: no frames (Frames: 0): its rest pose, as one frame", path)
+        data = dataclasses.replace(data, values=np.zeros((1, data.values.shape[1])))
     return _bvh_motion(data, path, scale=scale, fps=fps, capture_up=capture_up)
 
 
@@ -394,7 +405,8 @@ def retarget_motion(
     imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
     ``joint_map_overrides`` (mapping or JSON path) applied.
-    Raises RetargetError when the skeleton cannot be mapped onto the body.
+    Raises RetargetError when the skeleton cannot be mapped onto the body, NoFramesError for a
+    motion of no frames (a BVH rest pose only, ``Frames: 0``).
     An ``SMPLMotion`` (a stored motion) is not retargeted but fitted to the model's joints,
     betas and the Y-up axis (:func:`smplmocap.body_match.match_motion`, which logs what differs).
     """
@@ -407,6 +419,8 @@ def retarget_motion(
         _note_stored_feet(fix_feet)
         matched = match_motion(motion, resolve_model(model)).motion
         return matched if face is None else face_trial(matched, face)
+    if motion.num_frames == 0:
+        raise NoFramesError(_no_frames(motion))
 
     overrides = imitator_options.pop("joint_map_overrides", None)
     if imitator_options.get("joint_map") is None:
@@ -475,6 +489,16 @@ def turn_points(points: Any, smpl: Any) -> Any:
     Q = yaw_matrix(smpl.extra["face_turn_deg"])
     c = np.asarray(smpl.extra["face_about"], np.float64)
     return (np.asarray(points, np.float64) - c) @ Q.T + c
+
+
+def _no_frames(motion: Any) -> str:
+    """The one line for a motion of no frames: what it is, and what can show it."""
+    path = getattr(motion, "path", None)
+    where = path or "the motion"
+    frames = ", 'Frames: 0'" if getattr(motion, "bvh", None) is not None else ""
+    view = f"`smplmocap view {path}`" if path else "`smplmocap view`"
+    return (f"{where}: has no frames (rest pose only{frames}): nothing to retarget; "
+            f"{view} shows the rest pose")  # fmt: skip
 
 
 def _place_feet(imitator: Any, motion: Any, smpl: Any, fk: Any, ground: bool, fix: bool) -> Any:
@@ -566,6 +590,7 @@ def load_trial(
     fix_feet: bool = False,
     face: str | None = None,
     take: str | None = None,
+    rest_if_empty: bool = False,
 ) -> Trial:
     """Read, forward-kinematics and retarget a trial.
 
@@ -578,6 +603,8 @@ def load_trial(
     :func:`retarget_motion`).
     ground, fix_feet, face : see :func:`retarget_motion` (``face`` turns the capture's
     skeleton with the body). take : an FBX file's animation stack (:func:`read_motion`).
+    rest_if_empty : a BVH with no frames (``Frames: 0``) becomes one frame of its rest pose (what
+    ``view`` plays); otherwise it raises NoFramesError.
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why. ``asf`` may be an SMPL-family ``.npz`` (then ``amc`` is
     None): its motion on ``model`` (:func:`smplmocap.body_match.match_motion`), ``notes``
@@ -591,7 +618,10 @@ def load_trial(
         asf, amc = sample_asf(), sample_amc()
     if asf is None:
         raise ValueError("an AMC motion needs its ASF skeleton")
-    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up, take=take)
+    motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up, take=take,
+                         rest_if_empty=rest_if_empty)  # fmt: skip
+    if motion.num_frames == 0:  # before the forward kinematics, which would take it
+        raise NoFramesError(_no_frames(motion))
     from .smpl_motion import SMPLMotion
 
     if isinstance(motion, SMPLMotion):
