@@ -235,3 +235,13 @@ def unwind_on_signals(signums: tuple[int, ...] = TERMINATING_SIGNALS) -> Iterato
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+
+
+def read_head(path: str | os.PathLike[str], size: int = 64) -> bytes:
+    """The first ``size`` bytes of ``path`` (what the format sniffers look at); b"" when it
+    cannot be opened."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(size)
+    except OSError:
+        return b""

@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._numbers import MAX_ABS_VALUE, parse_number
+from ._io import read_head
 from .errors import LocatedError
 from .limits import MAX_FPS, MAX_FRAMES
 
@@ -78,11 +79,7 @@ def is_bvh(path: str | os.PathLike[str]) -> bool:
     p = Path(path)
     if p.suffix.lower() == ".bvh":
         return True
-    try:
-        with open(p, "rb") as fh:
-            head = fh.read(64)
-    except OSError:
-        return False
+    head = read_head(p)
     return head.lstrip(b"\xef\xbb\xbf \t\r\n").upper().startswith(b"HIERARCHY")
 
 

@@ -481,17 +481,12 @@ def run_batch(client: Any, in_dir: str | os.PathLike[str], out_dir: str | os.Pat
     Returns (results of the trials attempted, number skipped as existing). Raises
     :class:`ClusterError` for a cluster that cannot run the batch.
     """
-    from .commands.convert import ConvertOptions, _clean_stale_temps, _progress_bar, discover
+    from .commands.convert import ConvertOptions, _clean_stale_temps, _progress_bar, plan_batch
 
     distributed = _distributed()
     options = options if options is not None else ConvertOptions()
     out_root = Path(out_dir)
-    trials = discover(in_dir, out_root)
-    stale = _clean_stale_temps(out_root)
-    if stale:
-        log.info("removed %d stale temporary file(s) under %s", stale, out_root)
-    todo = [t for t in trials if options.overwrite or not t.out.exists()]
-    skipped = len(trials) - len(todo)
+    todo, skipped = plan_batch(in_dir, out_root, options)
     results: list = []
     if not todo:
         return results, skipped

@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._io import read_head
 from .errors import LocatedError
 
 log = logging.getLogger(__name__)
@@ -69,11 +70,7 @@ def is_fbx(path: str | os.PathLike[str]) -> bool:
     p = Path(path)
     if p.suffix.lower() == ".fbx":
         return True
-    try:
-        with open(p, "rb") as fh:
-            head = fh.read(64)
-    except OSError:
-        return False
+    head = read_head(p)
     return head.startswith(FBX_MAGIC) or head.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"; FBX ")
 
 

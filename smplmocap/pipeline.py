@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
+from ._io import read_head
 from .errors import NoFramesError, RetargetError, UsageError
 
 log = logging.getLogger(__name__)
@@ -101,11 +102,7 @@ def input_kind(path: PathLike) -> str:
         return "fbx"
     if not p.is_file():  # missing, a folder, a device or a FIFO: never opened here
         return "bvh" if suffix == ".bvh" else "asf"
-    try:
-        with open(p, "rb") as fh:
-            head = fh.read(4)
-    except OSError:
-        head = b""
+    head = read_head(p, 4)
     if head == _ZIP_MAGIC:
         return "npz"
     if fbx.is_fbx(p):

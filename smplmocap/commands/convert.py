@@ -347,6 +347,17 @@ def _worker_init(model: str | None, parent: int | None = None) -> None:  # pragm
         log.debug("worker could not preload the model: %s", exc)
 
 
+def plan_batch(in_dir: str | os.PathLike[str], out_root: Path, options: ConvertOptions) -> tuple[list[Trial], int]:
+    """(the trials of ``in_dir`` to convert, how many are skipped because their output exists),
+    after clearing dead writers' temporaries under ``out_root``: what every batch engine runs."""
+    trials = discover(in_dir, out_root)
+    stale = _clean_stale_temps(out_root)
+    if stale:
+        log.info("removed %d stale temporary file(s) under %s", stale, out_root)
+    todo = [t for t in trials if options.overwrite or not t.out.exists()]
+    return todo, len(trials) - len(todo)
+
+
 def run_batch(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], options: ConvertOptions,
               *, jobs: int = 1, progress: bool = True, stream=None, client=None) -> tuple[list[TrialResult], int]:  # fmt: skip
     """Convert a tree; returns (results of the trials attempted, number skipped as existing).
@@ -359,12 +370,7 @@ def run_batch(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], o
 
         return run_on_cluster(client, in_dir, out_dir, options, progress=progress, stream=stream)
     out_root = Path(out_dir)
-    trials = discover(in_dir, out_root)
-    stale = _clean_stale_temps(out_root)
-    if stale:
-        log.info("removed %d stale temporary file(s) under %s", stale, out_root)
-    todo = [t for t in trials if options.overwrite or not t.out.exists()]
-    skipped = len(trials) - len(todo)
+    todo, skipped = plan_batch(in_dir, out_root, options)
     results: list[TrialResult] = []
     bar = _progress_bar(len(todo), progress, stream)
     try:
