@@ -36,9 +36,11 @@ and frees the scene last (:func:`_read_scene`).
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import gc
 import logging
 import math
+import multiprocessing as mp
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -211,7 +213,35 @@ def read_fbx(
         head = data[:32].lstrip()
         what = "an OBJ mesh" if head[:2] in (b"# ", b"v ", b"o ", b"mt", b"g ") else "not FBX"
         raise _fail(path, f"{what}: an FBX file starts with 'Kaydara FBX Binary' or '; FBX'")
-    return _read_scene(ufbx, data, take, path)
+    return _read_isolated(ufbx, data, take, path)
+
+
+def _read_isolated(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX:
+    """:func:`_read_scene` in a child process where one can be started (forked: nothing is
+    imported again), so that a crash inside ufbx's C code, which its 0.0.5 bindings can have
+    when a wrapper outlives its scene, ends the child with a one-line error and never the
+    caller's process (a notebook kernel, a test run). A daemonic process (a worker of a process
+    pool or of a Dask nanny) may not start children: it reads in-process."""
+    if mp.current_process().daemon or "fork" not in mp.get_all_start_methods():
+        return _read_scene(ufbx, data, take, path)
+    with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as pool:
+        try:
+            kind, value = pool.submit(_child_read, data, take, path).result()
+        except cf.process.BrokenProcessPool:
+            raise _fail(path, "the FBX reader (ufbx) crashed on this file") from None
+    if kind == "error":
+        raise _fail(path, value)
+    return value
+
+
+def _child_read(data: bytes, take: str | None, path: str | None) -> tuple[str, Any]:
+    """In the child: ("ok", FBX) or ("error", the one-line reason)."""
+    import ufbx
+
+    outcome = _scene_outcome(ufbx, data, take, path)
+    if isinstance(outcome, Exception):
+        return "error", getattr(outcome, "reason", str(outcome))
+    return "ok", outcome
 
 
 def _read_scene(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX:
