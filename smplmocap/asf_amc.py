@@ -54,19 +54,17 @@ import stat
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:
-    from .mocap import Capture, Rig
-
 from ._io import atomic_open
 from ._numbers import MAX_ABS_VALUE, parse_number
 from .errors import AcclaimParseError
-from .kinematics import chain_positions, tree_levels
+from .fk import forward_kinematics as capture_fk
+from .kinematics import chain_positions
 from .limits import MAX_FRAMES, check_scale
+from .mocap import Capture, FKResult, Rig
 from .rotations import euler_to_rotmats
 
 __all__ = [
@@ -201,30 +199,40 @@ class Skeleton:
         p = rest_positions(self, scale=scale)
         return float(p[:, 1].max() - p[:, 1].min())
 
-    def to_rig(self, *, scale: float | None = None) -> Rig:
+    def to_rig(self, *, scale: float | None = None, angle_unit: str | None = None) -> Rig:
         """The format-neutral tree (:class:`smplmocap.mocap.Rig`), lengths in metres.
 
         Each bone is a joint at its start (its parent's far end), its segment the bone itself
-        (``length * direction``), its axes ``C``; the root's offset is its rest position.
-        scale : metres per length unit (default :attr:`scale`).
+        (``length * direction``), its axes ``C``, its direction the file's; the root's offset is
+        its rest position. scale : metres per length unit (default :attr:`scale`).
+        The rig is made once per scale and angle unit (skeletons are immutable).
         """
-        from .mocap import Rig
-
         s = self.scale if scale is None else float(scale)
-        segments = np.array([b.direction * (b.length * s) for b in self.bones]).reshape(-1, 3)
+        unit = self.units.get("angle", "deg") if angle_unit is None else angle_unit
+        cache = self.__dict__.setdefault("_rigs", {})
+        rig = cache.get((s, unit))
+        if rig is not None:
+            return rig
+        vec = np.array([b.direction * b.length for b in self.bones]).reshape(-1, 3)
+        segments = vec * s
         offsets = np.empty_like(segments)
         offsets[0] = self.root_position * s
         offsets[1:] = segments[self.parents[1:]]
-        return Rig(
+        rig = Rig(
             names=self.bone_names,
             parents=self.parents,
             offsets=offsets,
             segments=segments,
             axes=np.array([b.C for b in self.bones]).reshape(-1, 3, 3),
             channels=tuple(b.dof for b in self.bones),
-            angle_unit=self.units.get("angle", "deg"),
+            angle_unit=unit,
             length_scale=s,
+            directions=np.array([b.direction for b in self.bones], np.float64).reshape(-1, 3),
+            name=self.name,
+            path=self.path,
         )
+        cache[(s, unit)] = rig
+        return rig
 
     def __repr__(self) -> str:
         return (
@@ -282,43 +290,24 @@ class Motion:
         """The same frames at capture rate ``fps`` (None: unchanged)."""
         return self if fps is None or float(fps) == self.fps else replace(self, fps=float(fps))
 
-    def to_capture(self, *, scale: float | None = None) -> Capture:
-        """The format-neutral motion (:class:`smplmocap.mocap.Capture`): the skeleton's rig, these
-        channels and the capture rate; ``mocap.forward_kinematics`` of it gives what
+    def to_capture(self, *, scale: float | None = None, unit: str = "asf") -> Capture:
+        """The format-neutral motion (:class:`smplmocap.mocap.Capture`) every stage reads: the
+        skeleton's rig, these channels, the capture rate and frame numbers, and what an ASF
+        says about itself (its rest is the T-pose, each bone's ``axis`` names its hinge, Y up);
+        ``source`` is this motion. ``mocap.forward_kinematics`` of it gives what
         :func:`forward_kinematics` gives (far ends = segment ends)."""
-        from .mocap import Capture
-
-        rig = replace(self.skeleton.to_rig(scale=scale), angle_unit=self.angle_unit)
-        return Capture(rig, self.channels, self.fps)
+        rig = self.skeleton.to_rig(scale=scale, angle_unit=self.angle_unit)
+        return Capture(
+            rig, self.channels, self.fps, path=self.path, frame_numbers=self.frame_numbers,
+            rest_is_t_pose=True, joint_axes=True, smpl_names=False, up="+y", unit=unit,
+            source=self,
+        )  # fmt: skip
 
     def __repr__(self) -> str:
         return (
             f"Motion({self.skeleton.name!r}, frames={self.num_frames}, channels={self.channels.shape[1]}, "
             f"fps={self.fps:g}, angle_unit={self.angle_unit!r}, path={self.path!r})"
         )
-
-
-@dataclass(frozen=True, repr=False, eq=False)
-class FKResult:
-    """Forward kinematics of all frames.
-
-    glob_rotmats : (F, B, 3, 3) float64, bone world rotations W_b.
-    positions : (F, B, 3) float64 metres, far end of each bone (root: the root position).
-    root_position : (F, 3) float64 metres.
-    fps : the motion's capture rate.
-    """
-
-    glob_rotmats: NDArray[np.float64]
-    positions: NDArray[np.float64]
-    root_position: NDArray[np.float64]
-    bone_names: tuple[str, ...] = ()
-    parents: NDArray[np.int64] | None = None
-    scale: float = 1.0
-    fps: float = CMU_FPS
-
-    def __repr__(self) -> str:
-        f, b = self.positions.shape[:2]
-        return f"FKResult(frames={f}, bones={b}, scale={self.scale:.5g})"
 
 
 # --------------------------------------------------------------------------------------------
@@ -1313,236 +1302,12 @@ def write_amc(
 # --------------------------------------------------------------------------------------------
 
 
-def _bone_dof_columns(bone: Bone, sl: slice, root: bool):
-    """(rotation order, rotation columns, translation cols per axis or -1, l column or -1)."""
-    order = ""
-    rcols: list[int] = []
-    tcols = [-1, -1, -1]
-    lcol = -1
-    # the root's rotation channels are composed in the sequence they have in its `order` (the
-    # VICON/CMU definition: "order ... sequence in which root rotations are calculated about fixed,
-    # global axes"), exactly like a bone's dofs; `root` only changes how the caller uses tcols.
-    del root
-    for k, d in enumerate(bone.dof):
-        c = sl.start + k
-        if d in _ROT_DOFS:
-            order += d[1].upper()
-            rcols.append(c)
-        elif d in _TRANS_DOFS:
-            tcols[_TRANS_DOFS.index(d)] = c
-        elif d == "l":
-            lcol = c
-    return order, rcols, tcols, lcol
-
-
 def rest_positions(skeleton: Skeleton, *, scale: float | None = None) -> NDArray[np.float64]:
     """(B, 3) metres: far ends in the rest pose (all dofs zero): parent's + length * direction."""
     s = skeleton.scale if scale is None else float(scale)
     vec = np.array([b.direction * (b.length * s) for b in skeleton.bones]).reshape(-1, 3)
     rest = np.broadcast_to(np.eye(3), (1, len(vec), 3, 3))  # every world rotation is I at rest
     return chain_positions(rest, vec, skeleton.parents, skeleton.root_position[None] * s)[0]
-
-
-@dataclass(frozen=True)
-class _FKPlan:
-    """Index tables for :func:`forward_kinematics`, computed once per skeleton."""
-
-    rot_cols: NDArray[np.intp]  # (R,) channel columns holding rotation angles
-    groups: (
-        tuple  # per slot count k in 1..3: (bones (n,), rows (n, k) into rot_cols, axes u (n, k, 3))
-    )
-    no_rot: NDArray[np.intp]  # bones without rotation dofs
-    levels: tuple  # per tree depth >= 1: (bones, their parents)
-    vec: NDArray[np.float64]  # (B, 3) length * direction, length units
-    specials: tuple  # bones with translation or length dofs: (b, tcols, lcol)
-    root_t: tuple  # root TX TY TZ columns, -1 when absent
-
-
-def _fk_plan(skeleton: Skeleton) -> _FKPlan:
-    plan = getattr(skeleton, "_fk_plan_cache", None)
-    if plan is not None:
-        return plan
-    B = len(skeleton.bones)
-    rot_cols: list[int] = []
-    per_k: dict[int, list] = {1: [], 2: [], 3: []}
-    no_rot = []
-    specials = []
-    root_t: list[int] = [-1, -1, -1]
-    for b, (bone, sl) in enumerate(zip(skeleton.bones, skeleton.channel_slices)):
-        order, rcols, tcols, lcol = _bone_dof_columns(bone, sl, b == 0)
-        if order:
-            rows = []
-            for c in rcols:
-                rows.append(len(rot_cols))
-                rot_cols.append(c)
-            C = bone.C
-            # C R_k(a) C^-1 is the rotation by a about u = C e_k
-            u = np.array([C[:, "XYZ".index(ax)] for ax in order])  # (k, 3)
-            per_k[len(order)].append((b, rows, u))
-        else:
-            no_rot.append(b)
-        if b == 0:
-            root_t = list(tcols)
-        elif lcol >= 0 or any(c >= 0 for c in tcols):
-            specials.append((b, tuple(tcols), lcol))
-    groups: list[tuple | None] = []
-    for k in (1, 2, 3):
-        items = per_k[k]
-        if items:
-            groups.append(
-                (
-                    np.array([i[0] for i in items], dtype=np.intp),
-                    np.array([i[1] for i in items], dtype=np.intp).reshape(len(items), k),
-                    np.array([i[2] for i in items]).reshape(len(items), k, 3),
-                )
-            )
-        else:
-            groups.append(None)
-    plan = _FKPlan(
-        rot_cols=np.array(rot_cols, dtype=np.intp),
-        groups=tuple(groups),
-        no_rot=np.array(no_rot, dtype=np.intp),
-        levels=tree_levels(skeleton.parents),
-        vec=np.array([bone.direction * bone.length for bone in skeleton.bones]).reshape(B, 3),
-        specials=tuple(specials),
-        root_t=tuple(root_t),
-    )
-    object.__setattr__(skeleton, "_fk_plan_cache", plan)
-    return plan
-
-
-_FK_BLOCK = 512  # frames per block for the matrices and positions in forward_kinematics
-_FK_BLOCK_QUATS = 2048  # frames per block for the quaternion chain
-
-
-def _fk_quats(
-    skeleton: Skeleton, plan: _FKPlan, channels: NDArray[np.float64], to_rad: float
-) -> NDArray[np.float64]:
-    """World rotations of a block of frames as quaternions (w, x, y, z): (4, B, F), bone-major."""
-    F = channels.shape[0]
-    B = len(skeleton.bones)
-
-    # cos and sin of the half angles via t = tan(angle / 4) (one transcendental call)
-    t = np.ascontiguousarray(channels[:, plan.rot_cols].T)  # (R, F) angles as in the file
-    t *= 0.25 * to_rad
-    np.tan(t, out=t)
-    t2 = t * t  # (R, F)
-    den = 1.0 + t2
-    np.reciprocal(den, out=den)  # 1 / (1 + t^2)
-    ch = (1.0 - t2) * den  # cos(angle / 2), (R, F)
-    sh = 2.0 * t * den  # sin(angle / 2), (R, F)
-    del t, t2, den
-
-    # L_b as quaternions (w, x, y, z), bone-major: Q (4, B, F)
-    Q = np.empty((4, B, F))
-    Q[0, plan.no_rot] = 1.0
-    Q[1:, plan.no_rot] = 0.0
-    for k, grp in zip((1, 2, 3), plan.groups):
-        if grp is None:
-            continue
-        idx, rows, u = grp
-        c0, s0 = ch[rows[:, 0]], sh[rows[:, 0]]  # (n, F)
-        u0 = u[:, 0, :, None]  # (n, 3, 1)
-        if k == 1:
-            Q[0, idx] = c0
-            for i in range(3):
-                Q[1 + i, idx] = s0 * u0[:, i]
-            continue
-        # q01 = q(u1, a1) q(u0, a0)
-        c1, s1 = ch[rows[:, 1]], sh[rows[:, 1]]
-        u1 = u[:, 1, :, None]
-        d10 = np.sum(u[:, 1] * u[:, 0], axis=-1)[:, None]  # (n, 1)
-        x10 = np.cross(u[:, 1], u[:, 0])[:, :, None]  # (n, 3, 1)
-        cs, sc, ss = c1 * s0, s1 * c0, s1 * s0  # (n, F)
-        w = c1 * c0 - ss * d10
-        v = [cs * u0[:, i] + sc * u1[:, i] + ss * x10[:, i] for i in range(3)]  # 3 x (n, F)
-        if k == 2:
-            Q[0, idx] = w
-            for i in range(3):
-                Q[1 + i, idx] = v[i]
-            continue
-        # q = q(u2, a2) q01
-        c2, s2 = ch[rows[:, 2]], sh[rows[:, 2]]
-        u2 = u[:, 2, :, None]
-        a = [s2 * u2[:, i] for i in range(3)]  # sin(a2 / 2) u2, 3 x (n, F)
-        Q[0, idx] = c2 * w - (a[0] * v[0] + a[1] * v[1] + a[2] * v[2])
-        Q[1, idx] = c2 * v[0] + w * a[0] + (a[1] * v[2] - a[2] * v[1])
-        Q[2, idx] = c2 * v[1] + w * a[1] + (a[2] * v[0] - a[0] * v[2])
-        Q[3, idx] = c2 * v[2] + w * a[2] + (a[0] * v[1] - a[1] * v[0])
-    del ch, sh
-
-    # W_b = W_parent L_b, one tree level at a time (Q becomes W)
-    for idx, par in plan.levels:
-        aw, ax, ay, az = Q[:, par]  # (n, F) each
-        bw, bx, by, bz = Q[:, idx]
-        Q[0, idx] = aw * bw - ax * bx - ay * by - az * bz
-        Q[1, idx] = aw * bx + ax * bw + ay * bz - az * by
-        Q[2, idx] = aw * by - ax * bz + ay * bw + az * bx
-        Q[3, idx] = aw * bz + ax * by - ay * bx + az * bw
-    return Q
-
-
-def _fk_finish(
-    skeleton: Skeleton,
-    plan: _FKPlan,
-    Q: NDArray[np.float64],
-    channels: NDArray[np.float64],
-    s: float,
-    glob: NDArray[np.float64],
-    pos: NDArray[np.float64],
-) -> None:
-    """Rotation matrices and far ends of a block of frames from its quaternions Q (4, B, F),
-    into ``glob`` (F, B, 3, 3) and ``pos`` (F, B, 3)."""
-    F = channels.shape[0]
-    B = len(skeleton.bones)
-
-    # frames-first from here on: one transposition of the quaternions, (4, F, B)
-    w, x, y, z = np.ascontiguousarray(Q.transpose(0, 2, 1))  # (F, B) each
-    del Q
-
-    # world rotation matrices (F, B, 3, 3) from the unit quaternions
-    x2, y2, z2 = 2.0 * x, 2.0 * y, 2.0 * z  # (F, B)
-    xx, yy, zz = x * x2, y * y2, z * z2
-    xy, xz, yz = x * y2, x * z2, y * z2
-    wx, wy, wz = w * x2, w * y2, w * z2
-    r = (
-        1.0 - (yy + zz),
-        xy - wz,
-        xz + wy,
-        xy + wz,
-        1.0 - (xx + zz),
-        yz - wx,
-        xz - wy,
-        yz + wx,
-        1.0 - (xx + yy),
-    )  # 9 x (F, B), row-major entries
-    del x2, y2, z2, xx, yy, zz, xy, xz, yz, wx, wy, wz
-    np.stack(r, axis=-1, out=glob.reshape(F, B, 9))
-
-    # far ends: parent's + W_b (length_b * scale * direction_b), (F, B, 3)
-    vec = plan.vec * s  # (B, 3) metres
-    vx, vy, vz = vec[:, 0], vec[:, 1], vec[:, 2]  # (B,)
-    for i in range(3):
-        pos[..., i] = r[3 * i] * vx + r[3 * i + 1] * vy + r[3 * i + 2] * vz  # (F, B)
-    del r
-    for b, tcols, lcol in plan.specials:  # translation / length dofs (not in CMU files)
-        if lcol >= 0:  # length + l along the rotated direction
-            length = (skeleton.bones[b].length + channels[:, lcol]) * s  # (F,)
-            pos[:, b] = (glob[:, b] @ skeleton.bones[b].direction) * length[:, None]
-        if any(c >= 0 for c in tcols):  # start moved by W_parent C_b (tx, ty, tz)
-            tr = np.zeros((F, 3))
-            for k, c in enumerate(tcols):
-                if c >= 0:
-                    tr[:, k] = channels[:, c]
-            Wp = glob[:, skeleton.parents[b]]  # (F, 3, 3)
-            pos[:, b] += np.einsum("fij,fj->fi", Wp, tr @ skeleton.bones[b].C.T) * s
-    # root position = (position + (TX, TY, TZ)) * scale
-    for i, c in enumerate(plan.root_t):
-        pos[:, 0, i] = skeleton.root_position[i] * s
-        if c >= 0:
-            pos[:, 0, i] += channels[:, c] * s
-    for idx, par in plan.levels:
-        pos[:, idx] += pos[:, par]  # (F, n, 3)
 
 
 def forward_kinematics(
@@ -1552,18 +1317,14 @@ def forward_kinematics(
     scale: float | None = None,
     angle_unit: str | None = None,
 ) -> FKResult:
-    """World rotations and far-end positions of every bone in every frame (no loop over frames).
+    """World rotations and far-end positions of every bone in every frame (no loop over frames):
+    :func:`smplmocap.fk.forward_kinematics` of the motion's :class:`~smplmocap.mocap.Capture`.
 
     motion : a :class:`Motion`, or a (F, C) channel matrix (then ``angle_unit`` defaults to the
         skeleton's unit and the rate to :data:`CMU_FPS`).
     scale : metres per length unit; default ``skeleton.scale`` (CMU: 0.0254 / units.length).
-    Returns :class:`FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3) m,
-    root_position (F, 3) m.
-
-    Implementation: ``C_b R_k(a) C_b^-1`` is the rotation by ``a`` about ``u = C_b e_k``, so each
-    ``L_b`` is a product of rotations about fixed per-bone axes. These are composed as quaternions
-    for all frames and bones at once (bones grouped by dof count, arrays bone-major ``(n, F)``),
-    then ``W_b = W_parent L_b`` is walked one tree level at a time (about 10 levels for CMU).
+    Returns :class:`~smplmocap.mocap.FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3)
+    m (the far ends), starts (F, B, 3) m, root_position (F, 3) m.
     """
     if isinstance(motion, Motion):
         channels = motion.channels
@@ -1577,38 +1338,7 @@ def forward_kinematics(
         raise ValueError(
             f"channels have shape {channels.shape}, expected (F, {skeleton.num_channels})"
         )
-    s = skeleton.scale if scale is None else float(scale)
     if scale is not None and scale != skeleton.scale:
-        _check_height(skeleton, s)
-    to_rad = math.pi / 180.0 if unit == "deg" else 1.0
-    plan = _fk_plan(skeleton)
-    F = channels.shape[0]
-    B = len(skeleton.bones)
-    glob = np.empty((F, B, 3, 3))
-    pos = np.empty((F, B, 3))
-    # blocks of frames keep every temporary in cache; each block is fully vectorised
-    # the chain is cheap per frame but costs numpy calls per tree level: large blocks; the
-    # matrices and positions make big temporaries: blocks small enough to stay in cache
-    for a0 in range(0, F, _FK_BLOCK_QUATS):
-        a1 = min(a0 + _FK_BLOCK_QUATS, F)
-        Q = _fk_quats(skeleton, plan, channels[a0:a1], to_rad)  # (4, B, n)
-        for f0 in range(a0, a1, _FK_BLOCK):
-            f1 = min(f0 + _FK_BLOCK, a1)
-            _fk_finish(
-                skeleton,
-                plan,
-                Q[:, :, f0 - a0 : f1 - a0],
-                channels[f0:f1],
-                s,
-                glob[f0:f1],
-                pos[f0:f1],
-            )
-    return FKResult(
-        glob_rotmats=glob,
-        positions=pos,
-        root_position=pos[:, 0].copy(),
-        bone_names=skeleton.bone_names,
-        parents=skeleton.parents.copy(),
-        scale=s,
-        fps=fps,
-    )
+        _check_height(skeleton, float(scale))
+    rig = skeleton.to_rig(scale=scale)
+    return capture_fk(Capture(rig, channels, fps), angle_unit=unit)
