@@ -3,7 +3,7 @@
 Notebook use::
 
     import smplmocap
-    motion = smplmocap.load("07.asf", "07_05.amc")   # skeleton + motion
+    motion = smplmocap.load("07.asf", "07_05.amc")   # a mocap.Capture: rig, channels, fps
     smpl = smplmocap.retarget(motion)                 # SMPLMotion, bundled stand-in body by default
     smpl.save("07_05.npz")
 
@@ -29,10 +29,11 @@ _LAZY: dict[str, tuple[str, str]] = {
     "Motion": ("asf_amc", "Motion"),
     "SMPLModel": ("smpl_model", "SMPLModel"),
     "Imitator": ("imitator", "Imitator"),
-    "CMU_JOINT_MAP": ("imitator", "CMU_JOINT_MAP"),
-    "fidelity": ("imitator", "fidelity"),
-    "load": ("imitator", "load"),
-    "retarget": ("imitator", "retarget"),
+    "CMU_JOINT_MAP": ("joint_map", "CMU_JOINT_MAP"),
+    "Capture": ("mocap", "Capture"),
+    "fidelity": ("fidelity", "fidelity"),
+    "load": ("pipeline", "load"),
+    "retarget": ("pipeline", "retarget"),
     "SMPLMotion": ("smpl_motion", "SMPLMotion"),
     "load_npz": ("smpl_motion", "load_npz"),
     "render_frames": ("render", "render_frames"),
@@ -44,6 +45,7 @@ _LAZY: dict[str, tuple[str, str]] = {
 __all__ = [
     "CMU_JOINT_MAP",
     "Bone",
+    "Capture",
     "Imitator",
     "Motion",
     "SMPLModel",

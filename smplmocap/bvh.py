@@ -2,9 +2,10 @@
 
 - :func:`read_bvh`   a file (or its text) -> :class:`BVH`: the hierarchy, End Sites and the
   motion matrix exactly as in the file, capture rate from ``Frame Time:``
-- :meth:`BVH.to_capture`  the format-neutral :class:`smplmocap.mocap.Capture` (metres)
-- :meth:`BVH.to_acclaim`  the same tree as an ``asf_amc.Skeleton`` + ``Motion``, so the
-  imitator (which retargets Acclaim bones) and its fast batched FK take BVH captures unchanged
+- :func:`read_capture`  a file -> the format-neutral :class:`smplmocap.mocap.Capture` every
+  stage reads: Y up, the rest facing +z (:func:`standardise`), metres (:func:`detect_scale`),
+  and what the file says about itself (its rest is a T-pose or not, no joint axes, SMPL names)
+- :meth:`BVH.to_capture`  the capture as it is (any scale), a segment rig (see there)
 - :func:`bvh_joint_positions`  (F, J, 3) world joint positions in file units
 
 Format as read: a joint's local transform is ``T(t) R``. ``t`` is the joint's translation: its
@@ -26,6 +27,7 @@ geometry stays the OFFSETs, and the world positions are the file's.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from dataclasses import dataclass
@@ -36,6 +38,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import LocatedError
+from .families import BODY_JOINT_NAMES
+from .fk import forward_kinematics
+from .kinematics import relative_from_global
+from .mocap import Capture, Rig
+from .rotations import rotation_between
 
 __all__ = [
     "BVH",
@@ -46,8 +53,11 @@ __all__ = [
     "detect_scale",
     "is_bvh",
     "read_bvh",
+    "read_capture",
     "standardise",
 ]
+
+log = logging.getLogger(__name__)
 
 #: metres per file unit of the length units BVH files come in (``cmu``: the ASF unit of the
 #: CMU conversions, 1/0.45 inch)
@@ -172,30 +182,6 @@ class BVH:
                 col += 1
         return t
 
-    def to_capture(self, scale: float = 1.0) -> Any:
-        """The capture as :class:`smplmocap.mocap.Capture`; ``scale`` metres per file unit.
-
-        Rig axes are the identity (BVH channels turn about the parent's axes), offsets the
-        OFFSETs, segments the End Sites (zero elsewhere: a BVH joint is a point). The channel
-        columns are those of the file, each joint's rotation columns reversed (see
-        ``_rig_layout``), position channels relative to the OFFSET (:meth:`motion_values`).
-        """
-        from .mocap import Capture, Rig
-
-        chans, cols = self._rig_layout()
-        j = len(self.names)
-        rig = Rig(
-            names=self.names,
-            parents=self.parents,
-            offsets=self.offsets * scale,
-            segments=np.nan_to_num(self.end_sites) * scale,
-            axes=np.broadcast_to(np.eye(3), (j, 3, 3)),
-            channels=chans,
-            angle_unit="deg",
-            length_scale=float(scale),
-        )
-        return Capture(rig, self.motion_values()[:, cols], self.fps)
-
     def primary_children(self) -> list[int]:
         """Per joint the child that continues its chain (-1 for leaves and for the root).
 
@@ -234,38 +220,18 @@ class BVH:
             out[j] = ks[int(np.argmax(cos))]
         return out
 
-    def to_acclaim(self, scale: float = 1.0) -> tuple[Any, Any]:
-        """The capture as an Acclaim ``(Skeleton, Motion)`` with the same world motion.
-
-        Every BVH joint becomes a bone of its own name that starts at the joint and reaches its
-        primary child (:meth:`primary_children`; a leaf: its End Site; the root: length 0).
-        Its other children hang from zero-dof connector bones ``"<joint>-><child>"`` from the
-        bone's far end to where they start, which turn with the joint. Axes are the identity;
-        dofs are the rig channels (:meth:`to_capture`); lengths ``scale`` metres per file unit.
-        The bones' world rotations are the joints' BVH world rotations and the far end of the
-        bone of joint ``j`` is its primary child's position.
-        """
-        from .asf_amc import Bone, Motion, Skeleton
-
-        chans, cols = self._rig_layout()
+    def segment_layout(self) -> tuple[list[str], list[int], list[NDArray[np.float64]], list[int]]:
+        """The segment rig's tree (see :meth:`to_capture`), file units: per rig joint its name,
+        parent, segment and the BVH joint it is (-1 for a branch); depth-first, parents first."""
         prim = self.primary_children()
         kids = self.children()
-        bones: list[Any] = []
+        names: list[str] = []
         parents: list[int] = []
-        bone_of: dict[int, int] = {}
-        segment: dict[int, NDArray[np.float64]] = {}
-        order_cols: list[NDArray[np.intp]] = []
-        col_of = np.cumsum([0] + [len(c) for c in chans])
-
-        def add(name: str, vec: NDArray[np.float64], parent: int, dof: tuple[str, ...]) -> int:
-            length = float(np.linalg.norm(vec))
-            direction = vec / length if length > 1e-12 else np.zeros(3)
-            bones.append(Bone(name, len(bones), direction, length, np.zeros(3), "XYZ", dof))
-            parents.append(parent)
-            return len(bones) - 1
-
+        segs: list[NDArray[np.float64]] = []
+        joint: list[int] = []
+        row_of: dict[int, int] = {}
         stack = [0]
-        while stack:  # depth-first from the root, parents before children
+        while stack:  # depth-first from the root, parents before children (the file's order)
             j = stack.pop()
             p = int(self.parents[j])
             if p < 0:
@@ -274,50 +240,90 @@ class BVH:
                 vec = self.offsets[prim[j]]
             else:
                 vec = np.nan_to_num(self.end_sites[j])
-            if p < 0:
-                parent = -1
-            else:
-                gap = self.offsets[j] - segment[p]
-                parent = bone_of[p]
+            parent = -1
+            if p >= 0:
+                gap = self.offsets[j] - segs[row_of[p]]
+                parent = row_of[p]
                 if np.linalg.norm(gap) > 1e-9 * max(1.0, float(np.linalg.norm(self.offsets[j]))):
-                    parent = add(f"{self.names[p]}->{self.names[j]}", gap, parent, ())
-            bone_of[j] = add(self.names[j], vec, parent, chans[j])
-            segment[j] = vec
-            order_cols.append(cols[col_of[j] : col_of[j + 1]])
+                    names.append(f"{self.names[p]}->{self.names[j]}")
+                    parents.append(parent)
+                    segs.append(gap)
+                    joint.append(-1)
+                    parent = len(names) - 1
+            row_of[j] = len(names)
+            names.append(self.names[j])
+            parents.append(parent)
+            segs.append(np.asarray(vec, np.float64))
+            joint.append(j)
             stack.extend(reversed(kids[j]))
-        root = bones[0]
-        skeleton = Skeleton(
+        return names, parents, segs, joint
+
+    def to_capture(self, scale: float = 1.0, **facts: Any) -> Capture:
+        """The capture as :class:`smplmocap.mocap.Capture`; ``scale`` metres per file unit.
+
+        The rig is a segment rig: every BVH joint is a rig joint of its own name whose segment
+        reaches its primary child (:meth:`primary_children`; a leaf: its End Site; the root:
+        length 0), so that the joint's world rotation turns the segment that continues its
+        chain. Its other children hang from fixed branch joints ``"<joint>-><child>"`` (no
+        channels) from that segment's end to where they start, which turn with the joint. Every
+        rig joint thus starts where its parent's segment ends; a BVH joint's position is its
+        rig joint's start. Axes are the identity (BVH channels turn about the parent's axes);
+        the channel columns are the file's, each joint's rotation columns reversed (see
+        ``_rig_layout``), position channels relative to the OFFSET (:meth:`motion_values`).
+        facts : what the caller knows about the capture (:class:`~smplmocap.mocap.Capture`'s
+        ``rest_is_t_pose``, ``smpl_names``, ``up``, ``unit``, ``orientation``); ``source`` is
+        this BVH.
+        """
+        chans, cols = self._rig_layout()
+        names, parents, segs, joint = self.segment_layout()
+        col_of = np.cumsum([0] + [len(c) for c in chans])
+        vec = np.array(segs, np.float64).reshape(-1, 3)
+        length = np.linalg.norm(vec, axis=1, keepdims=True)
+        directions = np.divide(vec, length, out=np.zeros_like(vec), where=length > 1e-12)
+        segments = vec * scale
+        offsets = np.empty_like(segments)
+        offsets[0] = self.offsets[0] * scale
+        par = np.asarray(parents, np.int64)
+        offsets[1:] = segments[par[1:]]
+        rig = Rig(
+            names=tuple(names),
+            parents=par,
+            offsets=offsets,
+            segments=segments,
+            axes=np.broadcast_to(np.eye(3), (len(names), 3, 3)),
+            channels=tuple(chans[j] if j >= 0 else () for j in joint),
+            angle_unit="deg",
+            length_scale=float(scale),
+            directions=directions,
             name=Path(self.path).stem if self.path else "bvh",
             path=self.path,
-            units={"mass": 1.0, "length": 1.0, "angle": "deg"},
-            root_order=tuple(d.upper() for d in root.dof),
-            root_axis="XYZ",
-            root_position=np.asarray(self.offsets[0], np.float64).copy(),
-            root_orientation=np.zeros(3),
-            bones=tuple(bones),
-            parents=np.asarray(parents, dtype=np.int64),
-            length_scale=float(scale),
         )
+        order = [cols[col_of[j] : col_of[j + 1]] for j in joint if j >= 0]
         values = self.motion_values()
-        values = values[:, np.concatenate(order_cols)] if order_cols else values
-        motion = Motion(
-            skeleton,
-            self.path,
-            np.arange(1, self.num_frames + 1, dtype=np.int64),
-            values,
-            angle_unit="deg",
-            fps=self.fps,
-        )
-        return skeleton, motion
+        values = values[:, np.concatenate(order)] if order else values
+        facts = {"joint_axes": False, "source": self, "path": self.path, **facts}
+        return Capture(rig, values, self.fps, **facts)
+
+    def joint_rows(self) -> NDArray[np.intp]:
+        """(J,) the rig joint of each BVH joint in :meth:`to_capture`'s rig."""
+        joint = self.segment_layout()[3]
+        rows = np.empty(len(self.names), dtype=np.intp)
+        for r, j in enumerate(joint):
+            if j >= 0:
+                rows[j] = r
+        return rows
+
+    def _posed(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(F, J, 3, 3) world rotations and (F, J, 3) positions of the BVH joints, file units."""
+        fk = forward_kinematics(self.to_capture(1.0))
+        rows = self.joint_rows()
+        assert fk.starts is not None
+        return fk.glob_rotmats[:, rows], fk.starts[:, rows]
 
     # ------------------------------------------------------------------ frames and rests
     def local_motion(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(F, J, 3, 3) local rotations and (F, J, 3) translations (:meth:`translations`, file units)."""
-        from .kinematics import relative_from_global
-        from .mocap import forward_kinematics
-
-        cap = self.to_capture(1.0)
-        glob, _, _ = forward_kinematics(cap)
+        glob, _ = self._posed()
         local = relative_from_global(glob, self.parents)
         return local, self.translations()
 
@@ -475,8 +481,6 @@ _AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "
 
 def _turn_onto(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation taking unit axis ``a`` onto unit axis ``b`` (a quarter or half turn)."""
-    from .rotations import rotation_between
-
     if float(a @ b) < -0.5:  # half turn about an axis perpendicular to both
         perp = np.eye(3)[int(np.argmin(np.abs(a)))]
         perp = perp - (perp @ a) * a
@@ -555,9 +559,7 @@ def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
     use_frame = None
     t_pose = score is None or score >= 0.7
     if not t_pose and bvh.num_frames:
-        from .mocap import forward_kinematics
-
-        _, starts, _ = forward_kinematics(bvh.to_capture(1.0))
+        _, starts = bvh._posed()
         k0, U0, s0 = upright(starts[0])
         if s0 is not None and s0 >= 0.7:
             use_frame, key, U, pos, t_pose = 0, k0, U0, starts[0] @ U0.T, True
@@ -587,9 +589,7 @@ def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
     # frame (K), so the rest the imitator aligns faces +z while every world position and the
     # heading stay the capture's (the root's rotation carries Y^T).
     if use_frame is not None:
-        from .mocap import forward_kinematics
-
-        glob, _, _ = forward_kinematics(bvh.to_capture(1.0))
+        glob, _ = bvh._posed()
         K = np.swapaxes((Y @ U)[None] @ glob[use_frame], -1, -2)  # (J, 3, 3)
         return bvh.rebased(U, K), info
     if np.allclose(Y @ U, np.eye(3)):
@@ -806,7 +806,52 @@ def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
 
 def bvh_joint_positions(bvh: BVH) -> NDArray[np.float64]:
     """(F, J, 3) world joint positions, file units and axes, joints in ``bvh.names`` order."""
-    from .mocap import forward_kinematics
+    return bvh._posed()[1]
 
-    _, starts, _ = forward_kinematics(bvh.to_capture(1.0))
-    return starts
+
+def read_capture(
+    source: str | os.PathLike[str] | bytes,
+    *,
+    scale: float | None = None,
+    fps: float | None = None,
+    up: str | None = None,
+) -> Capture:
+    """A BVH file as the :class:`~smplmocap.mocap.Capture` every stage reads.
+
+    The capture rate comes from its ``Frame Time:`` unless ``fps`` is given, the length unit is
+    detected from the body's height unless ``scale`` (metres per file unit) is given
+    (:func:`detect_scale`), and its up axis, facing and rest pose are made Y up, facing +z
+    (:func:`standardise`) unless ``up`` names the up axis. The capture says what was found:
+    ``rest_is_t_pose`` (the rest used is a T-pose), ``joint_axes=False`` (BVH joints turn about
+    their parent's axes), ``smpl_names`` (every SMPL body joint's name is a joint's: this
+    package's own export, in SMPL's rest frame), ``up``, ``unit`` (a key of
+    :data:`UNIT_SCALES`, or ``"given"``), ``orientation`` (:class:`Orientation`) and ``source``
+    (the BVH as turned). Logs a warning naming ``--scale`` when the body's height is not a
+    human's. Raises :class:`BVHParseError` for a malformed file.
+    """
+    data = read_bvh(source)
+    data, orientation = standardise(data, up=up)
+    unit = "given"
+    where = data.path or "BVH"
+    if scale is None:
+        scale, unit = detect_scale(data)
+        log.info("%s: length unit %s (%.5g m per unit), from the body's height", where, unit, scale)
+    rest = data.rest_positions(float(scale))
+    height = float(np.ptp(rest[:, 1])) if len(rest) else 0.0
+    lo, hi = HUMAN_HEIGHT_RANGE
+    if not lo <= height <= hi:
+        log.warning(
+            "%s: rest height is %.3f m at %.5g m per unit, outside the human range %.1f-%.1f m; %s",
+            where, height, scale, lo, hi,
+            "check the --scale given (metres per file unit)" if unit == "given"
+            else f"pass --scale (metres per file unit) if the length unit is not {unit}",
+        )  # fmt: skip
+    capture = data.to_capture(
+        float(scale),
+        rest_is_t_pose=orientation.t_pose,
+        smpl_names=set(BODY_JOINT_NAMES) <= set(data.names),
+        up=orientation.up,
+        unit=unit,
+        orientation=orientation,
+    )
+    return capture.with_fps(fps)

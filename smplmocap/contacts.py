@@ -28,6 +28,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.ndimage import minimum_filter1d
+
+from . import lbs
+from ._parallel import single_threaded_blas
+from .joint_map import CMU_JOINT_MAP, _rig
+from .smpl_model import SMPL_JOINT_NAMES
 
 __all__ = [
     "FOOT_JOINTS",
@@ -263,7 +269,6 @@ def detect_contacts(
        (and may have pulled the plane up to it): its runs above the other's level go instead.
     Without any contact the floor is level at the lowest foot point's low level.
     """
-    from scipy.ndimage import minimum_filter1d
 
     if not (fps > 0 and np.isfinite(fps)):
         raise ValueError(f"fps must be a positive number, got {fps}")
@@ -418,15 +423,16 @@ def skeleton_foot_points(
     SMPL foot; the ball again when the skeleton has no toe bone).
 
     positions : (F, B, 3) far end of each bone (``FKResult.positions``); joint_map : SMPL joint
-    -> bone name (default :data:`smplmocap.imitator.CMU_JOINT_MAP`).
+    -> joint name (default :data:`smplmocap.joint_map.CMU_JOINT_MAP`).
+    skeleton : the capture's :class:`~smplmocap.mocap.Rig` (a capture, or an
+    ``asf_amc.Skeleton``, are taken too).
     Raises KeyError naming a foot joint the map or skeleton lacks.
     """
-    from .imitator import CMU_JOINT_MAP
-
+    rig = _rig(skeleton)
     jm = dict(joint_map or CMU_JOINT_MAP)
     P = np.asarray(positions, np.float64)
-    names = [b.name for b in skeleton.bones]
-    parents = np.asarray(skeleton.parents)
+    names = list(rig.names)
+    parents = np.asarray(rig.parents)
     out = []
     for ankle, foot in FOOT_JOINTS:
         if ankle not in jm or jm[ankle] not in names:
@@ -441,7 +447,6 @@ def skeleton_foot_points(
 def foot_vertex_indices(model, *, threshold: float = 0.5) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """(left, right) indices of the vertices skinned mostly to each foot: summed skin weight of
     the ankle and foot joints (:data:`FOOT_JOINTS`) above ``threshold``."""
-    from .smpl_model import SMPL_JOINT_NAMES
 
     names = list(getattr(model, "joint_names", SMPL_JOINT_NAMES))
     W = np.asarray(model.weights, np.float64)  # (N, J)
@@ -466,8 +471,6 @@ def posed_feet(
     composes them) on the foot vertices only: a long trial needs no (F, N, 3) array, and the
     whole-body skinning, most of a forward pass, is skipped.
     """
-    from . import lbs
-    from ._parallel import single_threaded_blas
 
     li, ri = foot_vertex_indices(model)
     idx = np.concatenate([li, ri])

@@ -13,18 +13,24 @@ Nothing physical turns that fast: the default limit is 90 degrees in one 120 Hz 
 - :func:`despike`        the motion with every glitch span replaced by the slerp between the
   clean frames around it, in the file's own channels, and what was changed.
 
-Frames are 0-based indices into the motion (``motion.frame_numbers`` holds the file's numbers).
+Both work on a :class:`~smplmocap.mocap.Capture`, any reader's (an ``asf_amc.Motion`` is taken
+too). Frames are 0-based indices into the capture (``capture.frame_numbers`` holds the file's
+numbers).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
+
+from .fk import forward_kinematics
+from .mocap import Capture, FKResult, as_capture
 
 __all__ = [
     "SPEED_LIMIT",
@@ -103,24 +109,25 @@ def _spans(fast: NDArray[np.bool_], gap: int) -> list[tuple[int, int, int, int]]
 
 
 def find_glitches(
-    skeleton, motion, *, fk=None, speed: float = SPEED_LIMIT
+    capture: Any, *args: Any, fk: FKResult | None = None, speed: float = SPEED_LIMIT
 ) -> tuple[Glitch, ...]:
-    """Glitches of every bone of ``motion`` (``asf_amc.Motion``, any reader's), sorted by bone
-    then frame. speed : degrees per second a bone may turn relative to its parent
-    (:data:`SPEED_LIMIT`); fk : the motion's ``FKResult`` if already computed."""
-    from .asf_amc import forward_kinematics
-
+    """Glitches of every joint of ``capture`` (a :class:`~smplmocap.mocap.Capture`, any
+    reader's), sorted by joint then frame. speed : degrees per second a joint may turn relative
+    to its parent (:data:`SPEED_LIMIT`); fk : the capture's ``FKResult`` if already computed.
+    The older form ``find_glitches(skeleton, motion)`` is accepted too."""
+    capture = as_capture(args[0] if args else capture)
     if fk is None:
-        fk = forward_kinematics(skeleton, motion)
-    turns = bone_turns(fk, skeleton.parents)  # (F-1, B)
+        fk = forward_kinematics(capture)
+    rig = capture.rig
+    turns = bone_turns(fk, rig.parents)  # (F-1, B)
     F = turns.shape[0] + 1
-    limit = limit_per_frame(motion.fps, speed)
-    gap = max(1, math.ceil(MAX_SPAN * motion.fps))
+    limit = limit_per_frame(capture.fps, speed)
+    gap = max(1, math.ceil(MAX_SPAN * capture.fps))
     found = []
     for b in np.flatnonzero((turns > limit).any(axis=0)):
         for first, last, s0, s1 in _spans(turns[:, b] > limit, gap):
             peak = float(turns[s0 : s1 + 1, b].max())
-            found.append(Glitch(skeleton.bones[b].name, first, min(last, F - 1), peak))
+            found.append(Glitch(rig.names[b], first, min(last, F - 1), peak))
     return tuple(found)
 
 
@@ -148,11 +155,12 @@ def glitch_table(glitches, frame_numbers=None) -> list[str]:
 
 
 def despike(
-    motion, glitches: tuple[Glitch, ...] | None = None, *, speed: float = SPEED_LIMIT
-):
-    """``(repaired motion, glitches repaired)``: every glitch span of a bone replaced by the
+    motion: Any, glitches: tuple[Glitch, ...] | None = None, *, speed: float = SPEED_LIMIT
+) -> tuple[Capture, tuple[Glitch, ...]]:
+    """``(repaired capture, glitches repaired)``: every glitch span of a joint replaced by the
     interpolation between the clean frames just before and after it (a span at either end of
-    the trial holds the one clean neighbour).
+    the trial holds the one clean neighbour). motion : a :class:`~smplmocap.mocap.Capture` (an
+    ``asf_amc.Motion`` is taken too, and comes back as its capture).
 
     The bone's own channels are rewritten: a bone with three rotation channels gets the slerp
     of its rotation turned back into its Euler angles (each the equivalent nearest the linear
@@ -160,17 +168,19 @@ def despike(
     and length channels are blended linearly (for rotation angles, the shorter way round).
     glitches : default :func:`find_glitches` of the motion.
     """
-    skeleton = motion.skeleton
+    capture = as_capture(motion)
+    rig = capture.rig
     if glitches is None:
-        glitches = find_glitches(skeleton, motion, speed=speed)
+        glitches = find_glitches(capture, speed=speed)
     if not glitches:
-        return motion, ()
+        return capture, ()
+    motion = capture
     ch = np.array(motion.channels, dtype=np.float64, copy=True)  # (F, C)
     F = ch.shape[0]
     full = 360.0 if motion.angle_unit == "deg" else 2.0 * math.pi
     for g in glitches:
-        b = skeleton.bone_index(g.bone)
-        sl = skeleton.channel_slices[b]
+        b = rig.index(g.bone)
+        sl = rig.channel_slices[b]
         lo, hi = g.first - 1, g.last + 1
         if lo < 0 and hi >= F:
             continue  # no clean frame at all
@@ -178,7 +188,7 @@ def despike(
         frames = np.arange(g.first, g.last + 1)
         w = (frames - lo) / (hi - lo) if hi != lo else np.zeros(len(frames))  # (n,)
         a, z = ch[lo, sl], ch[hi, sl]
-        dof = skeleton.bones[b].dof
+        dof = rig.channels[b]
         is_rot = np.array([d.startswith("r") for d in dof])
         cols = np.flatnonzero(is_rot)
         order = "".join(dof[i][1] for i in cols)  # "rx rz" -> "xz": fixed axes, listed first
@@ -195,8 +205,4 @@ def despike(
     n = sum(g.frames for g in glitches)
     log.info("despike: replaced %d frame(s) in %d glitch(es) of %d bone(s)", n, len(glitches),
              len({g.bone for g in glitches}))  # fmt: skip
-    out = replace(motion, channels=ch)
-    for key, value in vars(motion).items():  # what a reader attached (a BVH's own data)
-        if not hasattr(out, key):
-            object.__setattr__(out, key, value)
-    return out, tuple(glitches)
+    return capture.with_channels(ch), tuple(glitches)

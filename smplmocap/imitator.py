@@ -1,9 +1,11 @@
-"""The imitator: an Acclaim skeleton and motion as SMPL pose, translation and body shape.
+"""The imitator: a capture (:class:`~smplmocap.mocap.Capture`, any format's) as SMPL pose,
+translation and body shape. Its joints are segments ("bones" below): Acclaim's bones, a BVH's
+joints each reaching its primary child.
 
 Approach:
 
 1. **Joint map.** Every SMPL joint ``k`` turns as one ASF bone ``b = joint_map[k]`` turns.
-   ``CMU_JOINT_MAP`` is the map for CMU skeletons; ``bench/convert.py`` measures the choices for
+   :data:`~smplmocap.joint_map.CMU_JOINT_MAP` is the map for CMU skeletons; ``bench/convert.py`` measures the choices for
    the spine, neck, head and hands (see :data:`SPINE_CANDIDATES`, :data:`HAND_CANDIDATES`).
    Separately, ``CMU_JOINT_POSITIONS`` says where on the capture each SMPL joint sits (a point
    along an ASF bone); the shape fit, the pelvis offset and :func:`fidelity` use it.
@@ -28,16 +30,15 @@ Approach:
    axis-angle, made continuous over frames (:func:`continuous_rotvecs_from_rotmats`). Nothing
    accumulates along the chain: every SMPL limb bone points exactly where its ASF bone points,
    whatever happens upstream.
-4. **Shape.** ``fit_shape=True`` fits betas to the subject's segment lengths. Rest joints are
-   linear in betas (``J(beta) = J_0 + joint_shapedirs . beta``), so the lengths, linearised about
-   the current estimate, give a small regularised least-squares problem with bounds
-   ``|beta| <= BETA_LIMIT`` (a few Gauss-Newton steps, exact for that objective).
+4. **Shape.** ``fit_shape=True`` fits betas to the subject's segment lengths
+   (:func:`smplmocap.shape.fit_betas`).
 5. **Translation.** The SMPL pelvis follows the ASF root rigidly:
    ``pelvis_t = root_t + W_root,t @ root_offset``, where ``root_offset`` (in the root's frame,
    metres) is the least-squares offset that puts the SMPL hips, knees, ankles and feet on the
    captured ones over the whole trial, so the feet reach the captured floor. Then
-   ``trans_t = pelvis_t - J_0(beta)``. (:func:`retarget` then grounds the body on the
-   capture's foot contacts, and with ``fix_feet`` pins them by leg IK: :mod:`smplmocap.feet`.)
+   ``trans_t = pelvis_t - J_0(beta)``. (:func:`smplmocap.pipeline.retarget_motion` then grounds
+   the body on the capture's foot contacts, and with ``fix_feet`` pins them by leg IK:
+   :mod:`smplmocap.feet`.)
 
 6. **Families.** On SMPL+H (52 joints) and SMPL-X (55) the same happens to the 22 body joints,
    which carry SMPL's names (the map's ``left_hand`` / ``right_hand`` have no joint there:
@@ -46,16 +47,26 @@ Approach:
    take the model's mean hand or a flat one (``hands=``), written as full axis-angle (AMASS's
    convention); jaw and eyes stay neutral; the betas are all the model's own.
 
-Public: :class:`Imitator`, :func:`load`, :func:`retarget`, :func:`fidelity`,
-:class:`FidelityReport`, :data:`CMU_JOINT_MAP`, :func:`smpl_joints`.
+7. **What the capture says.** The capture's reader tells (:class:`~smplmocap.mocap.Capture`)
+   whether its joints have axes (Acclaim: the hinge is the bone's ``rx`` axis; else measured
+   from the motion, :func:`capture_hinge_axes`), whether its rest is the T-pose (else
+   :meth:`Imitator.rest_frames`), and whether it is an SMPL-family body's own skeleton (names
+   SMPL's, no axes, mapped onto themselves: each joint sits where its joint is, and on the
+   body's own family the rotations carry over without alignment).
+
+Public: :class:`Imitator`, :func:`align_frames`, :func:`capture_hinge_axes`,
+:func:`capture_rest_statistics`. The shape fit lives in :mod:`smplmocap.shape`, the fidelity
+report in :mod:`smplmocap.fidelity`, the CMU maps in :mod:`smplmocap.joint_map`; their old names
+here (``imitator.fidelity``, ``imitator.fit_betas``, ``imitator.CMU_JOINT_MAP`` ...) and
+``imitator.load`` / ``imitator.retarget`` (now :mod:`smplmocap.pipeline`'s) still resolve.
 """
 
 from __future__ import annotations
 
+import importlib
 import logging
-import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -64,15 +75,25 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
 from .families import NUM_BODY_JOINTS, BodyFamily, family_by_joints
-from .kinematics import chain_positions, compose_chain, relative_from_global
-from .mocap import offsets_from_positions
+from .fk import forward_kinematics as capture_fk
+from .joint_map import (
+    BETA_LIMIT,
+    CMU_JOINT_MAP,
+    CMU_JOINT_POSITIONS,
+    LIMB_JOINTS,
+    for_family,
+)
+from .kinematics import chain_positions, relative_from_global
+from .mocap import Capture, FKResult, Rig, as_capture, offsets_from_positions
+from .rotations import angles_deg as _angles_deg
 from .rotations import (
     continuous_rotvecs_from_rotmats,
-    flip_steps,
     rotation_between,
     rotmats_to_rotvecs,
     rotvecs_to_rotmats,
 )
+from .rotations import unit_vectors as _unit
+from .shape import fit_betas
 from .smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 from .smpl_motion import SMPLMotion
 
@@ -80,95 +101,21 @@ __all__ = [
     "BETA_LIMIT",
     "CMU_HINGES",
     "CMU_JOINT_MAP",
+    "CMU_JOINT_POSITIONS",
     "HAND_CANDIDATES",
+    "LIMB_JOINTS",
     "SPINE_CANDIDATES",
-    "FidelityReport",
     "Imitator",
-    "JointFidelity",
     "align_frames",
-    "fidelity",
-    "fit_betas",
-    "load",
-    "retarget",
-    "smpl_joints",
+    "capture_hinge_axes",
+    "capture_rest_statistics",
+    "own_body_capture",
 ]
 
 log = logging.getLogger(__name__)
 
 SMPL_NAMES = SMPL_JOINT_NAMES  # (24,) SMPL joint names, file order
 SMPL_PARENTS_DEFAULT = SMPL_PARENTS  # (24,) int64, read-only; for models without ``parents``
-
-#: SMPL joint -> the CMU ASF bone whose world rotation drives it.
-#: Spine: SMPL spine1/2/3 <- lowerback/upperback/thorax, neck <- lowerneck, head <- head
-#: (upperneck folded into the head's relative rotation); hands: wrist <- lhand, hand <-
-#: lfingers (thumbs and the lwrist forearm-twist bone are not separate SMPL joints; the forearm
-#: twist shows at the SMPL wrist). Measured in bench/convert.py section 3 over the five shared
-#: trials: of the candidates this map puts the head nearest its capture point (85 mm; with
-#: neck <- upperneck 92 mm) with the head facing where the captured head faces (head <-
-#: upperneck: 5.6 degrees off), and keeps the shoulders on the capture (17 mm; a
-#: shifted spine map: 33 mm); wrist <- lwrist instead would put the palm 22.7 degrees off
-#: (4.3 here).
-CMU_JOINT_MAP: dict[str, str] = {
-    "pelvis": "root",
-    "left_hip": "lfemur",
-    "right_hip": "rfemur",
-    "spine1": "lowerback",
-    "left_knee": "ltibia",
-    "right_knee": "rtibia",
-    "spine2": "upperback",
-    "left_ankle": "lfoot",
-    "right_ankle": "rfoot",
-    "spine3": "thorax",
-    "left_foot": "ltoes",
-    "right_foot": "rtoes",
-    "neck": "lowerneck",
-    "left_collar": "lclavicle",
-    "right_collar": "rclavicle",
-    "head": "head",
-    "left_shoulder": "lhumerus",
-    "right_shoulder": "rhumerus",
-    "left_elbow": "lradius",
-    "right_elbow": "rradius",
-    "left_wrist": "lhand",
-    "right_wrist": "rhand",
-    "left_hand": "lfingers",
-    "right_hand": "rfingers",
-}
-
-#: SMPL joint -> (ASF bone, fraction along it): where on the capture each SMPL joint sits. Used
-#: by the shape fit (segment lengths), the pelvis offset and :func:`fidelity` (position errors);
-#: independent of which bone drives the joint's rotation, so rotation maps can be compared.
-#: Most SMPL joints sit where their bone starts; SMPL's spine3, neck, head and collars sit
-#: partway along the ASF thorax, upperneck, head and clavicle (rest heights: SMPL spine3 ~0.30 m
-#: above the pelvis, ASF thorax spans 0.25-0.375 m; SMPL collars sit ~8 cm off the midline,
-#: half way along the clavicle).
-CMU_JOINT_POSITIONS: dict[str, tuple[str, float]] = {
-    "pelvis": ("root", 0.0),
-    "left_hip": ("lfemur", 0.0),
-    "right_hip": ("rfemur", 0.0),
-    "spine1": ("upperback", 0.0),
-    "left_knee": ("ltibia", 0.0),
-    "right_knee": ("rtibia", 0.0),
-    "spine2": ("thorax", 0.0),
-    "left_ankle": ("lfoot", 0.0),
-    "right_ankle": ("rfoot", 0.0),
-    "spine3": ("thorax", 0.5),
-    "left_foot": ("ltoes", 0.0),
-    "right_foot": ("rtoes", 0.0),
-    "neck": ("upperneck", 0.5),
-    "left_collar": ("lclavicle", 0.5),
-    "right_collar": ("rclavicle", 0.5),
-    "head": ("head", 0.5),
-    "left_shoulder": ("lhumerus", 0.0),
-    "right_shoulder": ("rhumerus", 0.0),
-    "left_elbow": ("lradius", 0.0),
-    "right_elbow": ("rradius", 0.0),
-    "left_wrist": ("lhand", 0.0),
-    "right_wrist": ("rhand", 0.0),
-    "left_hand": ("lfingers", 0.0),
-    "right_hand": ("rfingers", 0.0),
-}
-
 #: Candidate spine/neck/head maps measured by bench/convert.py (the first is the default).
 SPINE_CANDIDATES: dict[str, dict[str, str]] = {
     "neck<-lowerneck, head<-head": {"spine1": "lowerback", "spine2": "upperback", "spine3": "thorax", "neck": "lowerneck", "head": "head"},
@@ -200,13 +147,6 @@ CMU_HINGES: dict[str, tuple[float, float, float]] = {
     "right_shoulder": (0.0, 1.0, 0.0),
     "right_elbow": (0.0, 1.0, 0.0),
 }
-
-#: SMPL bones (joint names) whose direction errors make the limb figure of :class:`FidelityReport`.
-LIMB_JOINTS: tuple[str, ...] = (
-    "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
-    "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
-)  # fmt: skip
-
 #: Joints whose captured positions set the pelvis offset (legs: keeps the feet on the floor).
 OFFSET_JOINTS: tuple[str, ...] = (
     "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
@@ -249,10 +189,6 @@ T_POSE_DIRS: dict[str, tuple[float, float, float]] = {
     **{f"{side}_{j}": (sign, 0.0, 0.0) for side, sign in (("left", 1.0), ("right", -1.0))
        for j in ("collar", "shoulder", "elbow", "wrist", "hand")},
 }  # fmt: skip
-
-#: Largest |beta| the shape fit may use.
-BETA_LIMIT = 3.0
-
 #: Joints with several children: the child whose segment is "the" bone of the joint (the
 #: SMPL+H / SMPL-X wrist: the middle finger's base, where SMPL's hand joint points).
 _PRIMARY_CHILD = {
@@ -269,12 +205,6 @@ HAND_POSES: tuple[str, ...] = ("mean", "flat")
 # --------------------------------------------------------------------------------------------
 # Pure functions
 # --------------------------------------------------------------------------------------------
-
-
-def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.where(n > 1e-12, n, 1.0)
-
 
 def _frame(direction: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[np.float64] | None:
     """(3, 3) orthonormal frame [d, u, d x u] with u = ref made perpendicular to d; None if degenerate."""
@@ -334,190 +264,83 @@ def _kabsch(src: NDArray[np.float64], dst: NDArray[np.float64]) -> NDArray[np.fl
     d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
     return Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
 
-
-def smpl_joints(
-    model, pose: ArrayLike, betas: ArrayLike | None = None, trans: ArrayLike | None = None
-) -> NDArray[np.float64]:
-    """(F, J, 3) posed joint positions (metres) of any family's body, without skinning any vertex.
-
-    Same joints as ``model.forward(pose, betas, trans).joints`` (the kinematic chain of the rest
-    joints ``model.rest_joints(betas)``), but cheap enough for long trials.
-    pose : (F, J, 3) rotvecs or (F, 3J); trans : (F, 3) or None.
-    """
-    pose = np.asarray(pose, np.float64)
-    pose = pose.reshape(pose.shape[0], -1, 3)
-    parents = np.asarray(model.parents)
-    J = np.asarray(model.rest_joints(None if betas is None else np.asarray(betas)), np.float64)
-    glob = compose_chain(rotvecs_to_rotmats(pose), parents)  # (F, 24, 3, 3)
-    pos = chain_positions(glob, offsets_from_positions(J, parents), parents)  # (F, 24, 3)
-    if trans is not None:
-        pos = pos + np.asarray(trans, np.float64)[:, None, :]
-    return pos
-
-
-def fit_betas(
-    rest_joints0: NDArray[np.float64],
-    joint_shapedirs: NDArray[np.float64],
-    segments: Sequence[tuple[int, int]],
-    targets: ArrayLike,
-    *,
-    weights: ArrayLike | None = None,
-    reg: float = 1e-5,
-    limit: float = BETA_LIMIT,
-    iterations: int = 4,
-) -> NDArray[np.float64]:
-    """Betas whose rest-joint segment lengths match ``targets`` (regularised, bounded least squares).
-
-    rest_joints0 : (J, 3) joints at beta = 0; joint_shapedirs : (J, 3, B) (J is linear in beta);
-    segments : (i, j) joint index pairs; targets : (S,) metres; weights : (S,) or None.
-    Minimises sum_s w_s (|J_i(b) - J_j(b)| - L_s)^2 + reg |b|^2 subject to |b_m| <= limit, by
-    Gauss-Newton on the lengths (each step a ridge least squares; if a bound is hit, the exact
-    bounded solution by scipy lsq_linear, method "bvls"; with more betas than segments, as
-    SMPL-X's 300, both in the segments' space: :func:`bounded_ridge`).
-    Returns (B,) float64.
-    """
-    from scipy.optimize import lsq_linear  # type: ignore[import-untyped]
-
-    J0 = np.asarray(rest_joints0, np.float64)
-    S = np.asarray(joint_shapedirs, np.float64)
-    B = S.shape[-1]
-    seg = np.asarray(segments, dtype=np.int64).reshape(-1, 2)
-    L = np.asarray(targets, np.float64)
-    w = np.sqrt(np.ones(len(L)) if weights is None else np.asarray(weights, np.float64))
-    dJ0 = J0[seg[:, 0]] - J0[seg[:, 1]]  # (S, 3)
-    dS = S[seg[:, 0]] - S[seg[:, 1]]  # (S, 3, B)
-    beta = np.zeros(B)
-    sreg = np.sqrt(reg) * np.eye(B)
-    for _ in range(iterations):
-        d = dJ0 + dS @ beta  # (S, 3) current segment vectors
-        u = _unit(d)  # (S, 3)
-        # |d(b)| ~ u . (dJ0 + dS b): linear in b
-        A = np.einsum("si,sib->sb", u, dS) * w[:, None]  # (S, B)
-        y = (L - np.einsum("si,si->s", u, dJ0)) * w  # (S,)
-        if B > len(L):  # wide (SMPL-X's 300 betas): solved in the segments' space
-            x = bounded_ridge(A, y, reg, limit, x0=beta)  # from the last step's bounds
-        else:
-            M, rhs = np.vstack([A, sreg]), np.concatenate([y, np.zeros(B)])
-            x = np.linalg.lstsq(M, rhs, rcond=None)[0]  # unconstrained ridge solution
-            if np.abs(x).max() > limit:  # bounds active: exact bounded least squares
-                x = lsq_linear(M, rhs, bounds=(-limit, limit), method="bvls").x
-        step = x - beta
-        beta = x
-        if np.max(np.abs(step)) < 1e-6:
-            break
-    return beta
-
-
-def _ridge(A: NDArray[np.float64], y: NDArray[np.float64], reg: float) -> NDArray[np.float64]:
-    """argmin |A x - y|^2 + reg |x|^2 for a wide A (S, B), S <= B: ``A^T (A A^T + reg I)^-1 y``."""
-    return A.T @ np.linalg.solve(A @ A.T + reg * np.eye(A.shape[0]), y)
-
-
-def bounded_ridge(
-    A: ArrayLike,
-    y: ArrayLike,
-    reg: float,
-    limit: float,
-    *,
-    x0: ArrayLike | None = None,
-    max_steps: int | None = None,
-) -> NDArray[np.float64]:
-    """argmin |A x - y|^2 + reg |x|^2 subject to |x_m| <= limit, exactly, for a wide A (S, B).
-
-    An active-set method (the bounded variant of Lawson and Hanson's, as BVLS): from x = 0
-    (or ``x0``, clipped, its entries at a bound fixed there: a warm start), solve for the free
-    variables with the bound ones fixed, step towards that solution as far as the bounds allow
-    and fix the variable that reaches one; when the free solution is feasible, free the bound
-    variable whose gradient points most inwards, until none does (the KKT conditions). Each solve works in the S-dimensional space of the rows
-    (:func:`_ridge`), so 300 betas and 20 segments cost 20 x 20 systems, not 320 x 300 ones.
-    Falls back to scipy's ``lsq_linear(method="bvls")`` after ``max_steps`` (default 4 B)
-    steps. Returns (B,) float64.
-    """
-    A = np.asarray(A, np.float64)
-    y = np.asarray(y, np.float64)
-    B = A.shape[1]
-    x = np.zeros(B) if x0 is None else np.clip(np.asarray(x0, np.float64), -limit, limit)
-    free = np.abs(x) < limit
-    tol = 1e-12 * max(1.0, float(np.abs(A).max()) ** 2 * limit)
-    for _ in range(max_steps or 4 * B):
-        z = x.copy()
-        if free.any():
-            z[free] = _ridge(A[:, free], y - A[:, ~free] @ x[~free], reg)
-        over = free & (np.abs(z) > limit)
-        if over.any():  # step towards z as far as the bounds allow, fix who gets there first
-            idx = np.flatnonzero(over)
-            bound = np.sign(z[idx]) * limit
-            t = (bound - x[idx]) / (z[idx] - x[idx])
-            k = int(np.argmin(t))
-            x[free] += t[k] * (z[free] - x[free])
-            x[idx[k]] = bound[k]
-            free[idx[k]] = False
-            continue
-        x = z
-        grad = A.T @ (A @ x - y) + reg * x  # half the gradient
-        push = np.where(free, 0.0, grad * np.sign(x))  # > 0: moving inwards lowers the cost
-        k = int(np.argmax(push))
-        if push[k] <= tol:
-            return x
-        free[k] = True
-    from scipy.optimize import lsq_linear  # type: ignore[import-untyped]
-
-    M = np.vstack([A, np.sqrt(reg) * np.eye(B)])
-    return lsq_linear(M, np.concatenate([y, np.zeros(B)]), bounds=(-limit, limit), method="bvls").x
-
-
-# --------------------------------------------------------------------------------------------
-# Reading
-# --------------------------------------------------------------------------------------------
-
-
-def load(
-    asf: str | os.PathLike[str],
-    amc: str | os.PathLike[str] | None = None,
-    *,
-    scale: float | None = None,
-    fps: float | None = None,
-):
-    """Read a skeleton and a motion: ``smplmocap.load("07.asf", "07_05.amc") -> Motion``, or
-    one BVH file: ``smplmocap.load("walk.bvh")`` (an ASF alone: its rest pose).
-
-    The returned :class:`smplmocap.asf_amc.Motion` carries its ``.skeleton`` and capture rate
-    ``.fps`` (default CMU's 120). See :func:`smplmocap.pipeline.read_motion`.
-    """
-    from .pipeline import read_motion
-
-    return read_motion(asf, amc, scale=scale, fps=fps)
-
-
 # --------------------------------------------------------------------------------------------
 # The imitator
 # --------------------------------------------------------------------------------------------
 
 
-class Imitator:
-    """Retargets motions of one Acclaim skeleton onto one SMPL body model.
+def own_body_capture(capture: Capture, joint_map: Mapping[str, str]) -> bool:
+    """Whether ``capture`` is an SMPL-family body's own skeleton: its reader found SMPL's joint
+    names and no joint axes (this package's BVH export, in SMPL's rest frame) and the map takes
+    every SMPL joint from the capture joint of its own name."""
+    jm = dict(joint_map)
+    return (not capture.joint_axes and capture.smpl_names and bool(jm)
+            and all(k == v for k, v in jm.items()))  # fmt: skip
 
-    skeleton : ``asf_amc.Skeleton``; model : ``smpl_model.SMPLModel`` of any family (SMPL,
-        SMPL+H, SMPL-X: see the module docstring, step 6);
-    joint_map : SMPL joint name -> ASF bone name (default :data:`CMU_JOINT_MAP`); SMPL joints
-        left out keep a zero relative rotation. hinges : SMPL joint -> SMPL flexion axis
-        (default :data:`CMU_HINGES`); scale : metres per ASF length unit (default the skeleton's).
+
+def _as_rig_capture(source: Any, scale: float | None) -> Capture:
+    """A :class:`Capture` (at ``scale`` metres per unit, if given) from a capture, a reader's
+    motion (``to_capture``), a :class:`Rig` or a reader's skeleton (``to_rig``: no motion)."""
+    if isinstance(source, Rig) or (not isinstance(source, Capture) and hasattr(source, "to_rig")):
+        rig = source if isinstance(source, Rig) else source.to_rig(scale=scale)
+        capture = Capture(rig, np.zeros((0, rig.num_channels)), 120.0, path=rig.path)
+    else:
+        capture = as_capture(source)
+    return rescaled(capture, scale)
+
+
+def rescaled(capture: Capture, scale: float | None) -> Capture:
+    """``capture`` at ``scale`` metres per file unit (None, or its own: itself), re-read from its
+    reader's view when it has one (so that lengths are computed as that reader computes them)."""
+    if scale is None or float(scale) == capture.rig.length_scale:
+        return capture
+    s = float(scale)
+    src = capture.source
+    if src is not None and hasattr(src, "to_capture"):
+        rig = src.to_capture(scale=s).rig
+    else:
+        f = s / capture.rig.length_scale
+        rig = replace(capture.rig, offsets=capture.rig.offsets * f,
+                      segments=capture.rig.segments * f, length_scale=s, _cache={})  # fmt: skip
+    return replace(capture, rig=rig)
+
+
+class Imitator:
+    """Retargets the motions of one capture's rig onto one SMPL body model.
+
+    The class holds one concern, the retargeting (alignment, rotation transfer, translation), in
+    one place because its steps share the rig, the map and the rest frames; it runs past 300
+    lines for the alignment of rests that are no T-pose (:meth:`rest_frames`).
+
+    capture : a :class:`~smplmocap.mocap.Capture` (any reader's; an ``asf_amc.Motion``, a
+        :class:`~smplmocap.mocap.Rig` or an ``asf_amc.Skeleton`` are taken too);
+        model : ``smpl_model.SMPLModel`` of any family (SMPL, SMPL+H, SMPL-X: see the module
+        docstring, step 6);
+    joint_map : SMPL joint name -> capture joint name (default :data:`CMU_JOINT_MAP`); SMPL
+        joints left out keep a zero relative rotation. hinges : SMPL joint -> SMPL flexion axis
+        (default :data:`CMU_HINGES`); scale : metres per file length unit (default the capture's).
         hinge_frame : where the capture's flexion axis is: ``"axes"`` its bone's first axis
         (Acclaim ``C_b[:, 0]``); ``"world"`` the SMPL hinge axis itself (a rest pose in SMPL's
-        own frame); ``"motion"`` measured from the motion by :func:`capture_hinge_axes` (BVH,
-        whose joints have no axes), the SMPL axis where the motion does not show it.
+        own frame); ``"motion"`` measured from the motion by :func:`capture_hinge_axes`, the
+        SMPL axis where the motion does not show it. Default from the capture: ``"axes"`` when
+        its joints have axes, ``"world"`` for an SMPL body's own skeleton
+        (:func:`own_body_capture`), else ``"motion"``.
         rest_is_t_pose : False for a capture whose rest pose is not SMPL's T-pose (an A-pose,
         arms down, a BVH rebased on a standing frame, bones along their local axes): every
         bone is aligned through its T-pose frame as seen in that rest (:meth:`rest_frames`),
         with what the rest cannot tell taken from the motion (:func:`capture_hinge_axes`,
-        :func:`capture_rest_statistics`).
+        :func:`capture_rest_statistics`). Default: what the capture's reader found.
+        joint_positions : SMPL joint -> (capture joint, fraction along it), default
+        :data:`CMU_JOINT_POSITIONS`; on an SMPL body's own skeleton every joint sits at its
+        joint. orient / aim / inherit : joints kept / aimed / inheriting (default: on the body's
+        own skeleton of its own family, every mapped joint kept, none aimed or inheriting).
         hands : the fingers of SMPL+H / SMPL-X, ``"mean"`` (the model's mean hand) or ``"flat"``.
-    Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
+    Raises :class:`RetargetError` when the capture lacks joints the map needs.
     """
 
     def __init__(
         self,
-        skeleton,
+        capture,
         model,
         *,
         joint_map: Mapping[str, str] = CMU_JOINT_MAP,
@@ -528,23 +351,40 @@ class Imitator:
         aim_limit: Mapping[str, float] | None = None,
         inherit: Sequence[str] | None = None,
         scale: float | None = None,
-        hinge_frame: str = "axes",
-        rest_is_t_pose: bool = True,
+        hinge_frame: str | None = None,
+        rest_is_t_pose: bool | None = None,
         hands: str = "mean",
     ) -> None:
-        self.skeleton = skeleton
+        #: the capture retargeted (its rig at this imitator's scale; its channels as given)
+        self.capture = _as_rig_capture(capture, scale)
+        #: the capture's rig (``skeleton``: the name it had when the imitator read Acclaim)
+        self.rig = self.skeleton = self.capture.rig
         self.model = model
         if hands not in HAND_POSES:
             raise ValueError(f"hands must be 'mean' or 'flat', got {hands!r}")
         self.hands = hands
         #: the map as given (SMPL joint names), recorded in the result
         self.joint_map = dict(joint_map)
+        rig_names = self.rig.names
+        own = own_body_capture(self.capture, self.joint_map)
+        if own:  # each joint sits where its joint is
+            joint_positions = {k: (v, 0.0) for k, v in self.joint_map.items()}
+            if set(getattr(model, "joint_names", self.joint_map)) <= set(rig_names):
+                # this body's own skeleton: the rotations are the body's already, no alignment
+                # whatever the fitted shape (another member's rest differs: aligned as usual)
+                orient = tuple(self.joint_map) if orient is None else orient
+                aim = () if aim is None else aim
+                inherit = () if inherit is None else inherit
+        if hinge_frame is None:
+            hinge_frame = "axes" if self.capture.joint_axes else "world" if own else "motion"
+        if rest_is_t_pose is None:
+            rest_is_t_pose = self.capture.rest_is_t_pose
         self.hinges = dict(CMU_HINGES if hinges is None else hinges)
         self.aim = tuple(AIM_JOINTS if aim is None else aim)
         self.orient = tuple(orient or ())
         self.aim_limit = dict(AIM_LIMIT_DEG if aim_limit is None else aim_limit)
         self.inherit = tuple(INHERIT_JOINTS if inherit is None else inherit)
-        self.scale = float(skeleton.scale if scale is None else scale)
+        self.scale = float(self.rig.length_scale)
         if hinge_frame not in ("axes", "world", "motion"):
             raise ValueError(
                 f"hinge_frame must be 'axes', 'world' or 'motion', got {hinge_frame!r}"
@@ -564,14 +404,12 @@ class Imitator:
         names = list(self.family.joint_names)
         self.joint_names = names
         self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
-        from .joint_map import for_family
-
         #: the map onto this body's joints (SMPL+H / SMPL-X: without SMPL's two hand joints)
         self.body_joint_map = for_family(self.joint_map, names)
-        bone_names = [b.name for b in skeleton.bones]
+        bone_names = list(rig_names)
         missing = sorted({b for b in self.body_joint_map.values() if b not in bone_names})
         if missing:
-            where = getattr(skeleton, "path", None) or getattr(skeleton, "name", "skeleton")
+            where = self.rig.path or self.rig.name or "skeleton"
             needed = ", ".join(f"{k}<-{v}" for k, v in self.body_joint_map.items() if v in missing)
             raise RetargetError(
                 f"{where}: skeleton lacks bones the joint map needs: {', '.join(missing)} "
@@ -581,8 +419,6 @@ class Imitator:
             )
         #: SMPL joint index -> ASF bone index, for mapped joints
         self.bone_of = {names.index(k): bone_names.index(v) for k, v in self.body_joint_map.items()}
-        from .asf_amc import rest_positions
-
         # where each mapped SMPL joint sits on the capture: (bone index, fraction along it)
         jp = dict(CMU_JOINT_POSITIONS if joint_positions is None else joint_positions)
         self.point_of: dict[int, tuple[int, float]] = {}
@@ -592,7 +428,7 @@ class Imitator:
                 self.point_of[k] = (bone_names.index(bone_name), float(frac))
             else:
                 self.point_of[k] = (b, 0.0)
-        self._rest_ends = rest_positions(skeleton, scale=self.scale)  # (B, 3) far ends
+        self._rest_ends = self.rig.rest_ends()  # (B, 3) far ends
         self._children = {
             k: [c for c in range(len(names)) if self.parents[c] == k] for k in range(len(names))
         }
@@ -607,7 +443,7 @@ class Imitator:
         unmapped joints get NaN.
         """
         ends = np.asarray(ends, np.float64)
-        sp = np.asarray(self.skeleton.parents)
+        sp = self.rig.parents
         out = np.full(ends.shape[:-2] + (len(self.joint_names), 3), np.nan)
         for k, (b, frac) in self.point_of.items():
             end = ends[..., b, :]
@@ -703,10 +539,10 @@ class Imitator:
         Q = A.copy() if self.rest_is_t_pose else self.rest_frames(dirs)
         if not self.rest_is_t_pose:
             A[0] = Q[0]
-        bones = self.skeleton.bones
+        rig = self.rig
         for k, b in sorted(self.bone_of.items()):
-            bone = bones[b]
-            if b == 0 or bone.length <= 0 or names[k] in self.orient:
+            direction = rig.directions[b]
+            if b == 0 or rig.lengths[b] <= 0 or names[k] in self.orient:
                 continue
             if self._bone_child[k] is None:
                 # leaves (toes, head, hands: no SMPL child to point at): both T-poses share the
@@ -719,7 +555,7 @@ class Imitator:
                 # Acclaim: the bone's rx axis is its flexion axis; a BVH joint's is measured
                 # from the motion (a limb that never bends: SMPL's axis carried into the rest)
                 if self.hinge_frame == "axes":
-                    ref = bone.C[:, 0]
+                    ref = rig.axes[b][:, 0]
                     # the rx axis is the hinge's line, either way along it (endorphin's left
                     # limbs point theirs to -x): the sign nearer the SMPL axis, or the SMPL knee
                     # would be turned half a turn about its shin
@@ -727,10 +563,10 @@ class Imitator:
                         ref = -ref
                 else:
                     ref = self.capture_hinges.get(names[k], Q[k] @ h)
-                A[k] = align_frames(dirs[k], bone.direction, h, ref)
+                A[k] = align_frames(dirs[k], direction, h, ref)
             else:
                 # the smallest turn in the bone's T-pose frame (for a T-pose rest, in the world)
-                A[k] = Q[k] @ align_frames(dirs[k], Q[k].T @ np.asarray(bone.direction, np.float64))
+                A[k] = Q[k] @ align_frames(dirs[k], Q[k].T @ direction)
         standing = self.rest_is_t_pose or self._rest_stands()
         aim = [
             k for k in range(len(names)) if names[k] in self.aim and k in self.bone_of and standing
@@ -801,16 +637,16 @@ class Imitator:
                 left, up = self.capture_motion.get("left"), self.capture_motion.get("up")
             if up is not None and left is not None:
                 Q[0] = align_frames([1.0, 0.0, 0.0], left, [0.0, 1.0, 0.0], up)
-        bones = self.skeleton.bones
+        rig = self.rig
         aimed = {names.index(j) for j in REST_AIMED if j in names}
         for k in range(1, n):  # parents first (SMPL order)
             p = int(self.parents[k])
             Q[k] = Q[p]
             b = self.bone_of.get(k)
-            if b is None or bones[b].length <= 0:
+            if b is None or rig.lengths[b] <= 0:
                 continue
             t = np.asarray(T_POSE_DIRS.get(names[k], dirs[k]), np.float64)
-            d = np.asarray(bones[b].direction, np.float64)
+            d = rig.directions[b]
             B = rel[k] @ Q[p] if k in rel else Q[p]  # the parent's T-pose frame, carried
             if k in aimed and not self._stub(k):  # onto the bone, unrolled: up stays the body's
                 Q[k] = align_frames(t, d, [0.0, 1.0, 0.0], (Q[0] if standing else B)[:, 1])
@@ -828,8 +664,7 @@ class Imitator:
         p = int(self.parents[k])
         if k not in self.bone_of or p not in self.bone_of:
             return False
-        bones = self.skeleton.bones
-        d, dp = bones[self.bone_of[k]].direction, bones[self.bone_of[p]].direction
+        d, dp = self.rig.directions[self.bone_of[k]], self.rig.directions[self.bone_of[p]]
         return bool(np.linalg.norm(dp) > 0 and _angles_deg(np.asarray(d), np.asarray(dp)) < 1.0)
 
     def _rest_stands(self) -> bool:
@@ -841,42 +676,48 @@ class Imitator:
             if n in names
         ]
         down = [
-            -float(self.skeleton.bones[self.bone_of[k]].direction[1])
+            -float(self.rig.directions[self.bone_of[k]][1])
             for k in legs
             if k in self.bone_of
         ]
         return bool(down) and min(down) > 0.7
 
     # ---------------------------------------------------------------------------------- motion
+    def forward_kinematics(self, capture: Any = None) -> FKResult:
+        """The ``FKResult`` of ``capture`` (default the imitator's; an ``asf_amc.Motion`` is
+        taken too) on this imitator's rig and scale (:func:`smplmocap.fk.forward_kinematics`)."""
+        cap = self.capture if capture is None else rescaled(as_capture(capture), self.scale)
+        return capture_fk(cap)
+
     def retarget(
         self,
-        motion,
+        capture: Any = None,
         *,
         fps: float | None = None,
         fit_shape: bool = True,
         betas: ArrayLike | None = None,
-        fk=None,
+        fk: FKResult | None = None,
     ) -> SMPLMotion:
-        """SMPL parameters that move the body as ``motion`` moves the skeleton.
+        """SMPL parameters that move the body as ``capture`` moves its rig.
 
-        motion : ``asf_amc.Motion`` of this skeleton (F frames).
-        fps : the capture rate recorded in the result (default: ``motion.fps``).
-        fk : the motion's ``FKResult`` at this imitator's scale, if already computed.
-        fit_shape : fit betas to the skeleton's segment lengths (else zeros, or ``betas``).
+        capture : a :class:`~smplmocap.mocap.Capture` of this rig (F frames; default the
+            imitator's own; an ``asf_amc.Motion`` is taken too).
+        fps : the capture rate recorded in the result (default: ``capture.fps``).
+        fk : the capture's ``FKResult`` at this imitator's scale, if already computed.
+        fit_shape : fit betas to the rig's segment lengths (else zeros, or ``betas``).
         Returns :class:`SMPLMotion` with pose (F, J, 3) float32 continuous axis-angle,
         trans (F, 3) float32 metres (Y-up), betas (num_betas,), fps, gender, source names.
         """
-        from .asf_amc import forward_kinematics
-
+        cap = self.capture if capture is None else as_capture(capture)
         if fk is None:
-            fk = forward_kinematics(self.skeleton, motion, scale=self.scale)
+            fk = self.forward_kinematics(cap)
         return self.retarget_fk(
             fk,
             fps=fps,
             fit_shape=fit_shape,
             betas=betas,
-            source_asf=_name(getattr(self.skeleton, "path", None)),
-            source_amc=_name(getattr(motion, "path", None)),
+            source_asf=_name(self.rig.path),
+            source_amc=_name(cap.path),
         )
 
     def retarget_fk(
@@ -997,7 +838,7 @@ class Imitator:
 
     def __repr__(self) -> str:
         return (
-            f"Imitator(skeleton={getattr(self.skeleton, 'name', '?')}, model={_model_name(self.model)}, "
+            f"Imitator(rig={self.rig.name or '?'}, model={_model_name(self.model)}, "
             f"mapped={len(self.bone_of)}/{len(self.joint_names)})"
         )
 
@@ -1033,7 +874,7 @@ def capture_hinge_axes(
     """
     W = np.asarray(glob_rotmats, np.float64)
     names = imitator.joint_names
-    bones = imitator.skeleton.bones
+    rig = imitator.rig
     out: dict[str, NDArray[np.float64]] = {}
     stands = imitator.rest_is_t_pose or imitator._rest_stands()
     for joints, upper, lower in HINGE_CHAINS:
@@ -1041,9 +882,8 @@ def capture_hinge_axes(
         if ku not in imitator.bone_of or kl not in imitator.bone_of:
             continue
         bu, bl = imitator.bone_of[ku], imitator.bone_of[kl]
-        du = np.asarray(bones[bu].direction, np.float64)
-        dl = np.asarray(bones[bl].direction, np.float64)
-        if bones[bu].length <= 0 or bones[bl].length <= 0:
+        du, dl = rig.directions[bu], rig.directions[bl]
+        if rig.lengths[bu] <= 0 or rig.lengths[bl] <= 0:
             continue
         rel = np.swapaxes(W[:, bu], -1, -2) @ W[:, bl]  # (F, 3, 3)
         d = rel @ dl  # (F, 3) lower bone direction in the upper bone's rest frame
@@ -1134,408 +974,19 @@ def _name(path) -> str | None:
     return Path(path).name if path else None
 
 
-def retarget(
-    motion,
-    model=None,
-    *,
-    joint_map: Mapping[str, str] | None = None,
-    fps: float | None = None,
-    fit_shape: bool = True,
-    scale: float | None = None,
-    hands: str = "mean",
-    ground: bool = True,
-    fix_feet: bool = False,
-) -> SMPLMotion:
-    """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
-
-    model : an ``SMPLModel`` (SMPL, SMPL+H or SMPL-X), a path to a model file, or None for the
-        bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"mean"`` or ``"flat"``.
-    joint_map : SMPL joint -> bone name; None: chosen automatically
-        (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
-    fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
-    ground : feet at the capture's contacts on the floor (one vertical offset);
-    fix_feet : also pin each contact by leg IK (:mod:`smplmocap.feet`).
-    See :func:`smplmocap.pipeline.retarget_motion` and :meth:`Imitator.retarget`.
-    """
-    from .pipeline import retarget_motion
-
-    if fps is not None:
-        motion = motion.with_fps(fps)
-    return retarget_motion(motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape,
-                           hands=hands, ground=ground, fix_feet=fix_feet)  # fmt: skip
+#: old names of what moved out of this module (the shape fit, the fidelity report, the reading
+#: and retargeting entry points), resolved on first use so that old import paths keep working
+_MOVED = {
+    "fit_betas": "shape", "bounded_ridge": "shape", "smpl_joints": "shape", "_ridge": "shape",
+    "fidelity": "fidelity", "FidelityReport": "fidelity", "JointFidelity": "fidelity",
+    "limb_twists_from_positions": "fidelity", "pelvis_facing_errors": "fidelity",
+    "count_flips": "fidelity", "count_root_jumps": "fidelity", "TWIST_LIMBS": "fidelity",
+    "TWIST_MIN_BEND_DEG": "fidelity", "load": "pipeline", "retarget": "pipeline",
+}  # fmt: skip
 
 
-# --------------------------------------------------------------------------------------------
-# Fidelity
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class JointFidelity:
-    """Errors of one mapped SMPL joint over a trial.
-
-    direction_* : degrees between the SMPL bone (joint to its primary child; NaN for leaves) and
-        its ASF bone, over frames. position_* : mm between the posed SMPL joint and the start of
-        its ASF bone. twist_mean / twist_max : degrees about the bone between the SMPL limb's
-        flexion axis (:data:`CMU_HINGES`) and the normal of the capture limb's bending plane
-        (hips, knees, shoulders, elbows, over frames where the limb bends), or for an ankle
-        between the feet's directions about the shin (NaN elsewhere, or for a limb that never
-        bends); see :func:`limb_twists_from_positions`.
-    """
-
-    joint: str
-    bone: str
-    direction_mean: float
-    direction_p95: float
-    direction_max: float
-    position_mean: float
-    position_p95: float
-    position_max: float
-    twist_mean: float = float("nan")
-    twist_max: float = float("nan")
-
-
-@dataclass(frozen=True, repr=False)
-class FidelityReport:
-    """How closely the posed SMPL body follows the capture (see :func:`fidelity`).
-
-    joints : one :class:`JointFidelity` per mapped SMPL joint.
-    limb_direction_mean / _p95 / _max : degrees, over LIMB_JOINTS (femur, tibia, foot, humerus,
-        radius bones) and all frames. direction_mean : degrees over every mapped non-leaf bone.
-    position_mean / _p95 / _max : mm over all mapped joints and frames.
-    frames : F; any_nan : NaN found in the SMPL parameters; max_rotvec_step : largest change of
-        any joint's axis-angle between neighbouring frames (radians; large where the capture
-        itself jumps); flips : non-root (frame, joint) steps where the axis-angle moves more
-        than 1 rad while the rotation turns less than 30 degrees (0 = safe to interpolate);
-        root_jumps : the same for the root, by design at most one per full turn.
-    glitches : :class:`~smplmocap.glitches.Glitch` spans of source frames where a bone turns
-        faster than a body can (:func:`~smplmocap.glitches.find_glitches`), per bone.
-    limb_twist_mean / _max : degrees, the joints' twists over LIMB_JOINTS (see JointFidelity).
-    pelvis_facing_mean / _max : degrees about the up axis between the SMPL hips' line and the
-        capture's, over frames: the heading difference, in the file's own world (only turned
-        upright), so a trial turned away from its capture (``face=``) shows here.
-    pelvis_offset_mean : metres, mean distance between the posed SMPL pelvis joint and the
-        capture's root joint, in the file's world; pelvis_offset_spread : metres, how much that
-        offset vector moves over time (root of the summed per-axis variances): a constant offset
-        is where the two rigs put the joint, a spread is the body drifting from the capture.
-    floor_gap_median / _p95 : mm, the body's lowest foot vertex at the capture's contacts above
-        the capture's own floor (the plane through its foot contacts, tilt included, under that
-        vertex): median (signed) and 95th percentile of its size; NaN without feet or contacts.
-    contacts : the capture's foot contacts (:class:`smplmocap.contacts.FootContacts`);
-    feet_source / feet_body : :class:`smplmocap.contacts.FootFigures` at those contacts, of the
-        capture's foot bone ends against its own fitted floor, and of the body's lowest foot
-        vertex against the floor it stands on (y = 0 unless the capture's is far from it, see
-        :func:`smplmocap.feet.floor_height`) (penetration, float mm, skate mm/frame); None without feet.
-    """
-
-    joints: tuple[JointFidelity, ...]
-    limb_direction_mean: float
-    limb_direction_p95: float
-    limb_direction_max: float
-    direction_mean: float
-    position_mean: float
-    position_p95: float
-    position_max: float
-    frames: int
-    any_nan: bool
-    max_rotvec_step: float
-    flips: int = 0
-    root_jumps: int = 0
-    glitches: tuple = ()
-    limb_twist_mean: float = float("nan")
-    limb_twist_max: float = float("nan")
-    pelvis_facing_mean: float = float("nan")
-    pelvis_facing_max: float = float("nan")
-    contacts: Any = None
-    feet_source: Any = None
-    feet_body: Any = None
-    pelvis_offset_mean: float = float("nan")
-    pelvis_offset_spread: float = float("nan")
-    floor_gap_median: float = float("nan")
-    floor_gap_p95: float = float("nan")
-
-    def placement_line(self) -> str:
-        """Where the body is against the capture's world, in one line."""
-        return (f"placement: pelvis {self.pelvis_offset_mean * 100:.1f} cm from the capture's root "
-                f"(spread {self.pelvis_offset_spread * 100:.1f} cm), heading {self.pelvis_facing_mean:.1f} "
-                f"deg mean / {self.pelvis_facing_max:.1f} max, floor gap {self.floor_gap_median:.0f} mm "
-                f"median / {self.floor_gap_p95:.0f} p95")  # fmt: skip
-
-    def joint(self, name: str) -> JointFidelity:
-        for j in self.joints:
-            if j.joint == name:
-                return j
-        raise KeyError(name)
-
-    def table(self) -> str:
-        """A plain-text table, one row per joint."""
-        head = f"{'joint':<15}{'bone':<11}{'dir mean':>9}{'dir p95':>9}{'pos mean':>10}{'pos p95':>9}"
-        rows = [head + f"{'twist':>7}"]
-        for j in self.joints:
-            twist = "" if np.isnan(j.twist_mean) else f"{j.twist_mean:7.1f}"
-            rows.append(
-                f"{j.joint:<15}{j.bone:<11}{j.direction_mean:9.2f}{j.direction_p95:9.2f}"
-                f"{j.position_mean:10.1f}{j.position_p95:9.1f}{twist}"
-            )
-        return "\n".join(rows)
-
-    def __repr__(self) -> str:
-        return (
-            f"FidelityReport({self.frames} frames, limb direction mean {self.limb_direction_mean:.2f} deg "
-            f"p95 {self.limb_direction_p95:.2f} deg, position mean {self.position_mean:.1f} mm "
-            f"p95 {self.position_p95:.1f} mm, nan={self.any_nan}, flips={self.flips}, "
-            f"glitches={len(self.glitches)})"
-        )
-
-
-def _angles_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Angle in degrees between (..., 3) vectors, robust near 0 and 180."""
-    cross = np.linalg.norm(np.cross(a, b), axis=-1)
-    dot = np.sum(a * b, axis=-1)
-    return np.degrees(np.arctan2(cross, dot))
-
-
-def fidelity(
-    skeleton,
-    motion,
-    smpl_motion: SMPLMotion,
-    model,
-    *,
-    joint_map: Mapping[str, str] | None = None,
-    scale: float | None = None,
-) -> FidelityReport:
-    """Measure how closely ``smpl_motion`` posed on ``model`` follows ``motion`` of ``skeleton``.
-
-    For every mapped SMPL joint k (bone b = joint_map[k]) and frame:
-    - direction error: angle (degrees) between the posed SMPL bone (joint k to its primary
-      child, from the posed joints) and the ASF bone's world direction W_b direction_b;
-    - position error: distance (mm) between the posed SMPL joint (with trans) and its capture
-      point (CMU_JOINT_POSITIONS: where on the ASF skeleton that joint sits; the root for the
-      pelvis).
-    Works in the library's Y-up frame (a Z-up ``smpl_motion`` is turned back first).
-    - twist (hips, knees, shoulders, elbows, ankles), from the capture's positions only,
-      independent of the axes the alignment used: :func:`limb_twists_from_positions`;
-    - pelvis facing: :func:`pelvis_facing_errors`.
-    joint_map : default the one recorded by the imitator, else CMU_JOINT_MAP.
-    """
-    from .asf_amc import forward_kinematics
-    from .glitches import find_glitches
-
-    jm = dict(joint_map or smpl_motion.extra.get("joint_map") or CMU_JOINT_MAP)
-    if smpl_motion.up != "y":
-        smpl_motion = smpl_motion.to_up("y", model=model)
-    positions = None
-    if jm != CMU_JOINT_MAP:  # the capture points the automatic map retargeted with
-        from .joint_map import joint_positions
-
-        positions = joint_positions(skeleton, jm)
-    im = Imitator(skeleton, model, joint_map=jm, scale=scale, joint_positions=positions)
-    fk = forward_kinematics(skeleton, motion, scale=im.scale)
-    names = im.joint_names
-    nb = int(model.num_betas)
-    beta = np.zeros(nb)
-    bb = np.asarray(smpl_motion.betas, np.float64)[:nb]
-    beta[: len(bb)] = bb
-    pose = np.asarray(smpl_motion.pose, np.float64)
-    joints = smpl_joints(model, pose, beta, smpl_motion.trans)  # (F, 24, 3)
-    target = im.asf_joint_positions(fk)  # (F, 24, 3)
-    W = np.asarray(fk.glob_rotmats, np.float64)
-    smpl_glob = compose_chain(rotvecs_to_rotmats(pose), im.parents)  # (F, 24, 3, 3)
-    twists = limb_twists_from_positions(names, joints, smpl_glob, target, im.hinges)
-    limb_twists = []
-    per: list[JointFidelity] = []
-    limb_dirs, all_dirs, all_pos = [], [], []
-    for k, b in im.bone_of.items():
-        bone = skeleton.bones[b]
-        c = im._bone_child[k]
-        dir_err = np.full(pose.shape[0], np.nan)
-        if c is not None and b != 0 and bone.length > 0:
-            smpl_dir = joints[:, c] - joints[:, k]  # (F, 3)
-            asf_dir = W[:, b] @ np.asarray(bone.direction, np.float64)  # (F, 3)
-            dir_err = _angles_deg(smpl_dir, asf_dir)
-            all_dirs.append(dir_err)
-            if names[k] in LIMB_JOINTS:
-                limb_dirs.append(dir_err)
-        twist = twists.get(names[k], np.full(pose.shape[0], np.nan))
-        if names[k] in LIMB_JOINTS and np.isfinite(twist).any():
-            limb_twists.append(twist[np.isfinite(twist)])
-        has_twist = bool(np.isfinite(twist).any())
-        pos_err = np.linalg.norm(joints[:, k] - target[:, k], axis=-1) * 1000.0  # (F,) mm
-        all_pos.append(pos_err)
-        has_dir = bool(np.isfinite(dir_err).any())
-        per.append(
-            JointFidelity(
-                joint=names[k],
-                bone=bone.name,
-                direction_mean=float(np.mean(dir_err)) if has_dir else float("nan"),
-                direction_p95=float(np.percentile(dir_err, 95)) if has_dir else float("nan"),
-                direction_max=float(np.max(dir_err)) if has_dir else float("nan"),
-                position_mean=float(np.mean(pos_err)),
-                position_p95=float(np.percentile(pos_err, 95)),
-                position_max=float(np.max(pos_err)),
-                twist_mean=float(np.nanmean(twist)) if has_twist else float("nan"),
-                twist_max=float(np.nanmax(twist)) if has_twist else float("nan"),
-            )
-        )
-    per.sort(key=lambda j: names.index(j.joint))
-    limb = np.concatenate(limb_dirs) if limb_dirs else np.array([np.nan])
-    alld = np.concatenate(all_dirs) if all_dirs else np.array([np.nan])
-    allp = np.concatenate(all_pos)
-    steps = np.linalg.norm(np.diff(pose, axis=0), axis=-1) if pose.shape[0] > 1 else np.zeros(1)
-    facing = pelvis_facing_errors(names, joints, target)
-    any_nan = bool(
-        np.isnan(smpl_motion.pose).any()
-        or np.isnan(smpl_motion.trans).any()
-        or np.isnan(smpl_motion.betas).any()
-    )
-    return FidelityReport(
-        joints=tuple(per),
-        limb_direction_mean=float(np.mean(limb)),
-        limb_direction_p95=float(np.percentile(limb, 95)),
-        limb_direction_max=float(np.max(limb)),
-        direction_mean=float(np.mean(alld)),
-        position_mean=float(np.mean(allp)),
-        position_p95=float(np.percentile(allp, 95)),
-        position_max=float(np.max(allp)),
-        frames=int(pose.shape[0]),
-        any_nan=any_nan,
-        max_rotvec_step=float(np.max(steps)) if steps.size else 0.0,
-        flips=count_flips(pose),
-        root_jumps=count_root_jumps(pose),
-        glitches=find_glitches(skeleton, motion, fk=fk),
-        limb_twist_mean=float(np.mean(np.concatenate(limb_twists)))
-        if limb_twists
-        else float("nan"),
-        limb_twist_max=float(np.max(np.concatenate(limb_twists))) if limb_twists else float("nan"),
-        pelvis_facing_mean=float(np.mean(facing)) if facing is not None else float("nan"),
-        pelvis_facing_max=float(np.max(facing)) if facing is not None else float("nan"),
-        **_placement_fields(joints[:, 0], np.asarray(fk.positions, np.float64)[:, 0]),
-        **_feet_fields(skeleton, fk, jm, model, smpl_motion, pose, beta),
-    )
-
-
-def _placement_fields(pelvis: NDArray[np.float64], root: NDArray[np.float64]) -> dict[str, float]:
-    """FidelityReport's pelvis_offset_mean / _spread: pelvis (F, 3) and the capture's root
-    joint (F, 3), metres, both in the file's world."""
-    d = pelvis - root  # (F, 3)
-    return {"pelvis_offset_mean": float(np.linalg.norm(d, axis=1).mean()),
-            "pelvis_offset_spread": float(np.sqrt(np.sum(np.var(d, axis=0))))}  # fmt: skip
-
-
-def _feet_fields(skeleton, fk, joint_map, model, smpl_motion, pose, beta) -> dict[str, Any]:
-    """FidelityReport's contacts / feet_source / feet_body (empty without foot bones)."""
-    from .feet import foot_fidelity
-
-    try:
-        contacts, src, body = foot_fidelity(
-            skeleton, fk.positions, smpl_motion.fps, joint_map, model, pose, beta, smpl_motion.trans
-        )
-    except KeyError:
-        return {}
-    out: dict[str, Any] = {"contacts": contacts, "feet_source": src, "feet_body": body}
-    mask = np.asarray(contacts.contact, bool)  # (F, 2) left, right
-    if mask.any():
-        from .contacts import body_foot_points
-
-        bl, br = body_foot_points(model, pose, beta, smpl_motion.trans)  # (F, K, 3) each
-        gaps = []
-        for side, pts in enumerate((bl, br)):  # each foot at its own contacts
-            low = pts[np.arange(len(pts)), np.argmin(pts[..., 1], axis=1)]  # (F, 3) lowest vertex
-            gaps.append((low[:, 1] - contacts.floor_at(low))[mask[:, side]])  # above the plane
-        gap = np.concatenate(gaps) * 1000.0
-        out.update(floor_gap_median=float(np.median(gap)),
-                   floor_gap_p95=float(np.percentile(np.abs(gap), 95)))  # fmt: skip
-    return out
-
-
-#: limbs whose twist :func:`limb_twists_from_positions` measures: (upper, middle, lower) joints;
-#: the upper and middle joints take the twist of the plane the three positions span
-TWIST_LIMBS: tuple[tuple[str, str, str], ...] = (
-    ("left_hip", "left_knee", "left_ankle"),
-    ("right_hip", "right_knee", "right_ankle"),
-    ("left_shoulder", "left_elbow", "left_wrist"),
-    ("right_shoulder", "right_elbow", "right_wrist"),
-)
-
-#: least bend (degrees) for a frame's limb plane to say where the capture's hinge is
-TWIST_MIN_BEND_DEG = 20.0
-
-
-def _about(v: NDArray[np.float64], axis: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(F, 3) ``v`` made perpendicular to unit ``axis`` (F, 3)."""
-    return v - np.sum(v * axis, -1, keepdims=True) * axis
-
-
-def limb_twists_from_positions(
-    names: Sequence[str],
-    smpl_joints: NDArray[np.float64],
-    smpl_glob: NDArray[np.float64],
-    capture_points: NDArray[np.float64],
-    hinges: Mapping[str, Sequence[float]],
-) -> dict[str, NDArray[np.float64]]:
-    """SMPL joint -> (F,) twist in degrees, NaN where unmeasured, from positions only.
-
-    Hips, knees, shoulders, elbows: the capture's hinge is the normal of the plane its
-    upper, middle and lower points span, ``(middle - upper) x (lower - middle)`` (the SMPL
-    convention: a bending knee turns positively about it), in frames bending at least
-    :data:`TWIST_MIN_BEND_DEG`; the twist is the angle about the capture bone between it and
-    SMPL's posed flexion axis ``G_k hinge_k``. Ankles: the angle about the capture shin
-    between the SMPL foot (ankle to foot joint) and the capture's (ankle to toe point).
-    smpl_joints, capture_points : (F, J, 3); smpl_glob : (F, J, 3, 3) SMPL world rotations.
-    """
-    out: dict[str, NDArray[np.float64]] = {}
-    for upper, middle, lower in TWIST_LIMBS:
-        if not all(n in names for n in (upper, middle, lower)):
-            continue
-        u, m, w = (names.index(n) for n in (upper, middle, lower))
-        a = capture_points[:, m] - capture_points[:, u]  # (F, 3) upper segment
-        b = capture_points[:, w] - capture_points[:, m]  # (F, 3) lower segment
-        normal = np.cross(a, b)
-        bent = _angles_deg(a, b) >= TWIST_MIN_BEND_DEG
-        for k, bone in ((u, a), (m, b)):
-            hinge = hinges.get(names[k])
-            if hinge is None:
-                continue
-            axis = _unit(bone)
-            s_ax = _about(smpl_glob[:, k] @ np.asarray(hinge, np.float64), axis)
-            tw = _angles_deg(s_ax, _about(normal, axis))
-            out[names[k]] = np.where(bent & np.isfinite(tw), tw, np.nan)
-    for side in ("left", "right"):
-        knee, ankle, foot = (f"{side}_{j}" for j in ("knee", "ankle", "foot"))
-        if not all(n in names for n in (knee, ankle, foot)):
-            continue
-        kn, an, ft = (names.index(n) for n in (knee, ankle, foot))
-        shin = _unit(capture_points[:, an] - capture_points[:, kn])
-        cap = _about(capture_points[:, ft] - capture_points[:, an], shin)
-        ours = _about(smpl_joints[:, ft] - smpl_joints[:, an], shin)
-        out[ankle] = _angles_deg(ours, cap)
-    return out
-
-
-def pelvis_facing_errors(
-    names: Sequence[str], smpl_joints: NDArray[np.float64], capture_points: NDArray[np.float64]
-) -> NDArray[np.float64] | None:
-    """(F,) degrees about the up axis (+y) between the SMPL hips' line (right to left) and the
-    capture's; None without both hips."""
-    if "left_hip" not in names or "right_hip" not in names:
-        return None
-    lh, rh = names.index("left_hip"), names.index("right_hip")
-    flat = np.array([1.0, 0.0, 1.0])
-    ours = (smpl_joints[:, lh] - smpl_joints[:, rh]) * flat
-    cap = (capture_points[:, lh] - capture_points[:, rh]) * flat
-    err = _angles_deg(ours, cap)
-    return err if np.isfinite(err).all() else None
-
-
-def count_flips(rotvecs: ArrayLike) -> int:
-    """Number of non-root (frame, joint) steps where the axis-angle moves more than 1 rad while
-    the rotation turns less than 30 degrees (:func:`~smplmocap.rotations.flip_steps`).
-    rotvecs : (F, J, 3), joint 0 the root (whose jumps, at most one per full turn, are
-    :func:`count_root_jumps`)."""
-    return int(np.count_nonzero(flip_steps(rotvecs)[:, 1:]))
-
-
-def count_root_jumps(rotvecs: ArrayLike) -> int:
-    """The same count for the root (joint 0) of (F, J, 3) axis-angle: a spinning body's root
-    jumps once per full turn (see :func:`~smplmocap.rotations.continuous_rotvecs`)."""
-    return int(np.count_nonzero(flip_steps(rotvecs)[:, :1]))
+def __getattr__(name: str) -> Any:
+    module = _MOVED.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"smplmocap.{module}"), name)

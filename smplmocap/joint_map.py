@@ -1,8 +1,9 @@
 """Automatic joint maps: which bone of any humanoid skeleton drives each SMPL joint.
 
-:func:`auto_joint_map` works on an Acclaim ``Skeleton`` (read from an ASF, or a BVH's
-:meth:`~smplmocap.bvh.BVH.to_acclaim` view, whose bone ``j`` runs from BVH joint ``j`` to its
-primary child). It decides in three steps:
+:func:`auto_joint_map` works on a capture's :class:`~smplmocap.mocap.Rig` (any reader's: an
+ASF's bones, a BVH's segment rig, whose joint ``j`` runs from BVH joint ``j`` to its primary
+child, :meth:`~smplmocap.bvh.BVH.to_capture`; a capture or an ``asf_amc.Skeleton`` are taken
+too). It decides in three steps:
 
 1. **Names.** Every bone name is normalised (prefixes such as ``mixamorig:``, ``mixamorig7:``
    and ``Character1_`` dropped, case and punctuation ignored) and split into a side (``Left``,
@@ -12,7 +13,7 @@ primary child). It decides in three steps:
    A skeleton that carries a whole naming scheme (:data:`NAME_SCHEMES`: NaturalMotion's
    ``LeftHipJoint`` ... ``LeftFingersJoint``, each bone named after the joint it starts at)
    gets confidence 1 for those names. Helper bones (``*_RIGMESH``, ``*_dum``, twist, roll,
-   end and nub bones, the BVH view's ``a->b`` connectors) are never chosen; a ``_dum`` offset
+   end and nub bones, the BVH rig's ``a->b`` branches) are never chosen; a ``_dum`` offset
    between a parent and its joint is skipped without breaking the chain. The head is the bone
    named ``Head`` (:data:`HEAD_NAMES`; NaturalMotion's ``UpperNeckJoint``, its head segment,
    when nothing of length is above it), else the top of the chain that leaves the bone both
@@ -45,6 +46,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RetargetError
+from .families import BODY_JOINT_NAMES, SMPL
+from .mocap import Capture, Rig
 
 __all__ = [
     "REQUIRED",
@@ -156,10 +159,9 @@ class JointMapping:
     how: dict[str, str] = field(default_factory=dict)
 
     def table(self) -> str:
-        from .smpl_model import SMPL_JOINT_NAMES
 
         rows = [f"{'SMPL joint':<16}{'bone':<28}{'confidence':>10}  how"]
-        for k in SMPL_JOINT_NAMES:
+        for k in SMPL.joint_names:
             if k in self.joint_map:
                 rows.append(
                     f"{k:<16}{self.joint_map[k]:<28}{self.confidence.get(k, 1.0):>10.2f}  {self.how.get(k, '')}"
@@ -173,18 +175,112 @@ class JointMapping:
 
 
 # --------------------------------------------------------------------------------------------
+# CMU's map and the figures every stage shares (below the imitator, the shape fit and fidelity)
+# --------------------------------------------------------------------------------------------
+
+#: SMPL joint -> the CMU ASF bone whose world rotation drives it.
+#: Spine: SMPL spine1/2/3 <- lowerback/upperback/thorax, neck <- lowerneck, head <- head
+#: (upperneck folded into the head's relative rotation); hands: wrist <- lhand, hand <-
+#: lfingers (thumbs and the lwrist forearm-twist bone are not separate SMPL joints; the forearm
+#: twist shows at the SMPL wrist). Measured in bench/convert.py section 3 over the five shared
+#: trials: of the candidates this map puts the head nearest its capture point (85 mm; with
+#: neck <- upperneck 92 mm) with the head facing where the captured head faces (head <-
+#: upperneck: 5.6 degrees off), and keeps the shoulders on the capture (17 mm; a
+#: shifted spine map: 33 mm); wrist <- lwrist instead would put the palm 22.7 degrees off
+#: (4.3 here).
+CMU_JOINT_MAP: dict[str, str] = {
+    "pelvis": "root",
+    "left_hip": "lfemur",
+    "right_hip": "rfemur",
+    "spine1": "lowerback",
+    "left_knee": "ltibia",
+    "right_knee": "rtibia",
+    "spine2": "upperback",
+    "left_ankle": "lfoot",
+    "right_ankle": "rfoot",
+    "spine3": "thorax",
+    "left_foot": "ltoes",
+    "right_foot": "rtoes",
+    "neck": "lowerneck",
+    "left_collar": "lclavicle",
+    "right_collar": "rclavicle",
+    "head": "head",
+    "left_shoulder": "lhumerus",
+    "right_shoulder": "rhumerus",
+    "left_elbow": "lradius",
+    "right_elbow": "rradius",
+    "left_wrist": "lhand",
+    "right_wrist": "rhand",
+    "left_hand": "lfingers",
+    "right_hand": "rfingers",
+}
+
+#: SMPL joint -> (ASF bone, fraction along it): where on the capture each SMPL joint sits. Used
+#: by the shape fit (segment lengths), the pelvis offset and :func:`fidelity` (position errors);
+#: independent of which bone drives the joint's rotation, so rotation maps can be compared.
+#: Most SMPL joints sit where their bone starts; SMPL's spine3, neck, head and collars sit
+#: partway along the ASF thorax, upperneck, head and clavicle (rest heights: SMPL spine3 ~0.30 m
+#: above the pelvis, ASF thorax spans 0.25-0.375 m; SMPL collars sit ~8 cm off the midline,
+#: half way along the clavicle).
+CMU_JOINT_POSITIONS: dict[str, tuple[str, float]] = {
+    "pelvis": ("root", 0.0),
+    "left_hip": ("lfemur", 0.0),
+    "right_hip": ("rfemur", 0.0),
+    "spine1": ("upperback", 0.0),
+    "left_knee": ("ltibia", 0.0),
+    "right_knee": ("rtibia", 0.0),
+    "spine2": ("thorax", 0.0),
+    "left_ankle": ("lfoot", 0.0),
+    "right_ankle": ("rfoot", 0.0),
+    "spine3": ("thorax", 0.5),
+    "left_foot": ("ltoes", 0.0),
+    "right_foot": ("rtoes", 0.0),
+    "neck": ("upperneck", 0.5),
+    "left_collar": ("lclavicle", 0.5),
+    "right_collar": ("rclavicle", 0.5),
+    "head": ("head", 0.5),
+    "left_shoulder": ("lhumerus", 0.0),
+    "right_shoulder": ("rhumerus", 0.0),
+    "left_elbow": ("lradius", 0.0),
+    "right_elbow": ("rradius", 0.0),
+    "left_wrist": ("lhand", 0.0),
+    "right_wrist": ("rhand", 0.0),
+    "left_hand": ("lfingers", 0.0),
+    "right_hand": ("rfingers", 0.0),
+}
+
+#: SMPL bones (joint names) whose direction errors make the limb figure of :class:`FidelityReport`.
+LIMB_JOINTS: tuple[str, ...] = (
+    "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+    "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+)  # fmt: skip
+
+#: Largest |beta| the shape fit may use.
+BETA_LIMIT = 3.0
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def _rig(source: Any) -> Rig:
+    """The :class:`~smplmocap.mocap.Rig` of a rig, a capture, or a reader's skeleton
+    (``to_rig()``, an ``asf_amc.Skeleton``)."""
+    if isinstance(source, Rig):
+        return source
+    if isinstance(source, Capture):
+        return source.rig
+    return source.to_rig()
 
 
 class _Tree:
     """Bone names, parents, children and rest geometry of a skeleton, helpers marked."""
 
-    def __init__(self, skeleton: Any) -> None:
-        from .asf_amc import rest_positions
-
-        self.names = [b.name for b in skeleton.bones]
-        self.parents = np.asarray(skeleton.parents, dtype=np.int64)
-        self.length = np.array([float(b.length) for b in skeleton.bones])
-        self.ends = rest_positions(skeleton, scale=1.0)  # (B, 3) file units
+    def __init__(self, rig: Any) -> None:
+        rig = _rig(rig)
+        self.names = list(rig.names)
+        self.parents = np.asarray(rig.parents, dtype=np.int64)
+        self.length = rig.lengths  # (B,) metres
+        self.ends = rig.rest_ends()  # (B, 3) metres
         self.starts = np.array(
             [self.ends[p] if p >= 0 else self.ends[i] for i, p in enumerate(self.parents)]
         )
@@ -415,14 +511,13 @@ def auto_joint_map(
     Raises :class:`RetargetError` for a skeleton that is not a humanoid, naming the SMPL
     joints that found no match.
     """
+    skeleton = _rig(skeleton)
     tree = _Tree(skeleton)
-    from .families import BODY_JOINT_NAMES
-    from .smpl_model import SMPL_JOINT_NAMES
 
     if set(BODY_JOINT_NAMES) <= set(tree.names):
         # a skeleton of the SMPL family (this package's BVH export of SMPL, SMPL+H or SMPL-X)
         found_smpl = {
-            k: (tree.names.index(k), 1.0, "name") for k in SMPL_JOINT_NAMES if k in tree.names
+            k: (tree.names.index(k), 1.0, "name") for k in SMPL.joint_names if k in tree.names
         }
         return _finish(skeleton, tree, found_smpl, overrides, [])
     found: dict[str, tuple[int, float, str]] = {"pelvis": (0, 1.0, "topology")}
@@ -516,9 +611,7 @@ def _finish(
             f"for SMPL {', '.join(missing)}. Pass a joint map (--joint-map FILE.json, "
             f'{{"SMPL joint": "bone name"}}) to map it by hand.'
         )
-    from .smpl_model import SMPL_JOINT_NAMES
-
-    order = {k: i for i, k in enumerate(SMPL_JOINT_NAMES)}
+    order = {k: i for i, k in enumerate(SMPL.joint_names)}
     keys = sorted(joint_map, key=lambda k: order.get(k, 99))
     return JointMapping(
         {k: joint_map[k] for k in keys},
@@ -534,8 +627,9 @@ def joint_positions(skeleton: Any, joint_map: Mapping[str, str]) -> dict[str, tu
     along theirs, the neck half way along the bone above it (the head bone's parent chain),
     every other joint where its bone starts. On a CMU skeleton with ``CMU_JOINT_MAP`` this is
     ``CMU_JOINT_POSITIONS`` (as points)."""
-    names = [b.name for b in skeleton.bones]
-    parents = np.asarray(skeleton.parents)
+    rig = _rig(skeleton)
+    names = list(rig.names)
+    parents = np.asarray(rig.parents)
     out: dict[str, tuple[str, float]] = {k: (v, 0.0) for k, v in joint_map.items()}
     for k in ("spine1", "spine2"):
         if k in joint_map:
@@ -559,8 +653,6 @@ def joint_positions(skeleton: Any, joint_map: Mapping[str, str]) -> dict[str, tu
 
 def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:
     """Read a ``--joint-map`` JSON file: an object SMPL joint -> bone name (or null)."""
-    from .smpl_model import SMPL_JOINT_NAMES
-
     try:
         with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
@@ -576,7 +668,7 @@ def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:
         isinstance(k, str) and (v is None or isinstance(v, str)) for k, v in data.items()
     ):
         raise RetargetError(f'{path}: expected a JSON object {{"SMPL joint": "bone name" or null}}')
-    unknown = sorted(set(data) - set(SMPL_JOINT_NAMES))
+    unknown = sorted(set(data) - set(SMPL.joint_names))
     if unknown:
         raise RetargetError(f"{path}: unknown SMPL joints {', '.join(unknown)}")
     return data
@@ -590,10 +682,8 @@ def for_family(joint_map: Mapping[str, str], joint_names: Sequence[str]) -> dict
     finger chains the imitator poses itself. Raises :class:`RetargetError` for a name that is
     no joint of SMPL's nor of the body's.
     """
-    from .smpl_model import SMPL_JOINT_NAMES
-
     names = set(joint_names)
-    unknown = sorted(set(joint_map) - names - set(SMPL_JOINT_NAMES))
+    unknown = sorted(set(joint_map) - names - set(SMPL.joint_names))
     if unknown:
         raise RetargetError(f"joint_map names SMPL joints that do not exist: {', '.join(unknown)}")
     return {k: v for k, v in joint_map.items() if k in names}

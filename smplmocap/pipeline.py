@@ -1,34 +1,49 @@
 """From files to SMPL parameters: the one read-then-retarget path.
 
-The window, the offscreen renderer and every command call :func:`load_trial`; the Python API's
-``smplmocap.load`` / ``smplmocap.retarget`` are its two halves. Nothing here draws.
+Data flows one way: files -> a reader (:mod:`smplmocap.asf_amc`, :mod:`smplmocap.bvh`) -> a
+:class:`~smplmocap.mocap.Capture` -> the imitator -> an ``SMPLMotion`` -> scene / exporters.
+Nothing here knows which format a capture came from once it is read: what a capture says about
+itself (its rest is a T-pose, its joints have axes, it is an SMPL body's own skeleton) is in the
+``Capture``. The window, the offscreen renderer and every command call :func:`load_trial`;
+``smplmocap.load`` (:func:`load`) and ``smplmocap.retarget`` (:func:`retarget`) are its two
+halves. Nothing here draws.
 
 - :func:`input_kind`     which input a file is: ``"asf"`` (ASF skeleton, + AMC), ``"bvh"`` or
   ``"npz"`` (an SMPL, SMPL+H or SMPL-X motion, ours or AMASS's): the one place that decides
 - :func:`resolve_model`  ``None`` / a path / an ``SMPLModel`` -> ``SMPLModel``
-- :func:`read_motion`    skeleton + motion files, or one BVH file -> ``Motion`` (with
-  ``.skeleton`` and ``.fps``; a BVH comes as its Acclaim view, :meth:`smplmocap.bvh.BVH.to_acclaim`);
-  one ``.npz`` -> its ``SMPLMotion`` as stored
-- :func:`choose_joint_map`  the SMPL joint map for a skeleton (automatic, with overrides)
-- :func:`retarget_motion`  ``Motion`` -> ``SMPLMotion`` at the motion's capture rate (an
-  ``SMPLMotion`` is fitted to the model: :func:`smplmocap.body_match.match_motion`)
+- :func:`read_motion`    skeleton + motion files, or one BVH file -> ``Capture`` (``.rig``,
+  ``.fps``, ``.source``: the reader's own view); one ``.npz`` -> its ``SMPLMotion`` as stored
+- :func:`choose_joint_map`  the SMPL joint map for a rig (automatic, with overrides)
+- :func:`retarget_motion`  ``Capture`` -> ``SMPLMotion`` at the capture rate (an ``SMPLMotion``
+  is fitted to the model: :func:`smplmocap.body_match.match_motion`)
 - :func:`load_trial`     files -> :class:`Trial`: source FK, ``SMPLMotion`` (or why there is none);
   an ``.npz`` -> its motion on the model, with notes of what differs
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from . import asf_amc, bvh, feet
 from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
-from .errors import RetargetError, UsageError
+from .body_match import match_motion
+from .errors import ModelFormatError, RetargetError, UsageError
+from .fk import forward_kinematics
+from .imitator import Imitator
+from .joint_map import CMU_JOINT_MAP, auto_joint_map, joint_positions, load_joint_map_file
+from .mocap import Capture, as_capture
+from .samples import sample_amc, sample_asf
+from .smpl_model import SMPLModel
+from .smpl_motion import FACINGS, SMPLMotion, heading_deg, load_npz, yaw_matrix
 
 log = logging.getLogger(__name__)
 
@@ -38,9 +53,11 @@ __all__ = [
     "face_trial",
     "choose_joint_map",
     "input_kind",
+    "load",
     "load_trial",
     "read_motion",
     "resolve_model",
+    "retarget",
     "retarget_motion",
 ]
 
@@ -56,12 +73,8 @@ def resolve_model(model: Any = None, *, for_motion: Any = None) -> Any:
     with as many expression components as the motion has, when the file holds that many.
     """
     if model is None or isinstance(model, (str, os.PathLike)):
-        from .smpl_model import SMPLModel
-
         expr = getattr(for_motion, "expression", None)
         if model is not None and expr is not None and int(np.shape(expr)[1]) > 10:
-            from .errors import ModelFormatError
-
             try:
                 return SMPLModel.load(model, num_betas=None, num_expression=int(np.shape(expr)[1]))
             except ModelFormatError as exc:  # the file holds fewer: its own count (noted later)
@@ -88,8 +101,6 @@ def input_kind(path: PathLike) -> str:
     Looks at the name and the first bytes only; a missing file is ``"asf"`` unless its name
     says ``.npz`` / ``.bvh``, so that the reader's message names the file.
     """
-    from . import bvh
-
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix == ".npz":
@@ -125,7 +136,9 @@ def read_motion(
     fps: float | None = None,
     capture_up: str | None = None,
 ) -> Any:
-    """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
+    """Read a skeleton and a motion into a :class:`~smplmocap.mocap.Capture`; ``amc=None``
+    gives one rest-pose frame. An ASF/AMC capture's ``source`` is its ``asf_amc.Motion`` (with
+    the ``Skeleton``), a BVH's the ``bvh.BVH`` as turned upright.
 
     One ``.npz`` (:func:`input_kind` ``"npz"``) in place of ``asf``, with no ``amc``, is its
     :class:`~smplmocap.smpl_motion.SMPLMotion` as stored (``fps`` replaces its rate).
@@ -135,14 +148,12 @@ def read_motion(
     given, the length unit is detected from the body's height unless ``scale`` is given
     (:func:`smplmocap.bvh.detect_scale`), and its up axis, facing and rest pose are made the
     imitator's (Y up, facing +z, a T-pose rest: :func:`smplmocap.bvh.standardise`) unless
-    ``capture_up`` names the up axis.
+    ``capture_up`` names the up axis (:func:`smplmocap.bvh.read_capture`).
     scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
     Raises FileNotFoundError for a missing file, AcclaimParseError / BVHParseError for a
     malformed one.
     """
-    from . import asf_amc
-
     kind = input_kind(asf) if asf is not None else "asf"
     log.info("%s: read as %s", asf, INPUT_KINDS[kind])
     if kind == "npz":
@@ -158,10 +169,11 @@ def read_motion(
         skeleton = _asf_with_plausible_scale(_check_file(asf, "ASF skeleton"))
     else:
         skeleton = asf_amc.read_asf(_check_file(asf, "ASF skeleton"), scale=scale)
+    unit = "asf" if scale is None else "given"
     if amc is None:  # rest pose: one frame with every channel at zero, root at its rest position
         channels = np.zeros((1, skeleton.num_channels))
-        return asf_amc.Motion(skeleton, None, np.array([1]), channels, fps=rate)
-    return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton, fps=rate)
+        return asf_amc.Motion(skeleton, None, np.array([1]), channels, fps=rate).to_capture(unit=unit)
+    return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton, fps=rate).to_capture(unit=unit)
 
 
 #: metres per length unit tried for an ASF whose CMU-convention height is not a human's
@@ -173,10 +185,6 @@ def _asf_with_plausible_scale(path: Path) -> Any:
     """The ASF read at the CMU convention (``0.0254 / units.length``) when that gives a human
     height; otherwise at the first of :data:`ASF_SCALES` that does (logged), else as read, with
     the warning naming ``--scale``."""
-    import dataclasses
-
-    from . import asf_amc
-
     asf_log = logging.getLogger(asf_amc.__name__)
     level = asf_log.level
     asf_log.setLevel(logging.ERROR)  # the height warning is decided here
@@ -195,7 +203,7 @@ def _asf_with_plausible_scale(path: Path) -> Any:
                 "%s: %.3g m tall at CMU's %.5g m per length unit; reading it at %g m per unit "
                 "(%.3f m tall; --scale overrides)", path, height, skeleton.scale, s, h,
             )  # fmt: skip
-            return dataclasses.replace(skeleton, length_scale=s, _index={})
+            return dataclasses.replace(skeleton, length_scale=s, _index={})  # fmt: skip
     log.warning(
         "%s: rest height is %.3f m at %.5g m per length unit, outside the human range "
         "%.1f-%.1f m; pass --scale if the length unit is not CMU's",
@@ -210,45 +218,16 @@ def read_bvh_motion(
     scale: float | None = None,
     fps: float | None = None,
     capture_up: str | None = None,
-) -> Any:
-    """A BVH file as an Acclaim ``Motion`` (see :func:`read_motion`).
-
-    ``motion.bvh`` is the capture as retargeted (Y up, facing +z), ``motion.bvh_orientation``
-    what was turned (:class:`smplmocap.bvh.Orientation`), ``motion.bvh_unit`` the length unit.
-    Logs a warning naming ``--scale`` when the body's height is not a human's.
-    """
-    from . import bvh
-
-    data = bvh.read_bvh(_check_file(path, "BVH motion"))
-    data, orientation = bvh.standardise(data, up=capture_up)
-    unit = "given"
-    if scale is None:
-        scale, unit = bvh.detect_scale(data)
-        log.info("%s: length unit %s (%.5g m per unit), from the body's height", path, unit, scale)
-    rest = data.rest_positions(float(scale))
-    height = float(np.ptp(rest[:, 1])) if len(rest) else 0.0
-    lo, hi = bvh.HUMAN_HEIGHT_RANGE
-    if not lo <= height <= hi:
-        log.warning(
-            "%s: rest height is %.3f m at %.5g m per unit, outside the human range %.1f-%.1f m; %s",
-            path, height, scale, lo, hi,
-            "check the --scale given (metres per file unit)" if unit == "given"
-            else f"pass --scale (metres per file unit) if the length unit is not {unit}",
-        )  # fmt: skip
-    _, motion = data.to_acclaim(float(scale))
-    motion = motion.with_fps(fps)
-    for key, value in (("bvh", data), ("bvh_orientation", orientation), ("bvh_unit", unit)):
-        object.__setattr__(motion, key, value)  # for callers that show how it was read
-    return motion
+) -> Capture:
+    """A BVH file as a :class:`~smplmocap.mocap.Capture` (see :func:`read_motion` and
+    :func:`smplmocap.bvh.read_capture`): ``capture.source`` is the capture as retargeted (Y up,
+    facing +z), ``capture.orientation`` what was turned, ``capture.unit`` the length unit."""
+    return bvh.read_capture(_check_file(path, "BVH motion"), scale=scale, fps=fps, up=capture_up)
 
 
 def read_npz_motion(path: PathLike, *, fps: float | None = None) -> Any:
     """An SMPL, SMPL+H or SMPL-X ``.npz`` (ours or AMASS's) as its ``SMPLMotion``, as stored
     (its own up axis and joints); ``fps`` replaces the file's rate."""
-    from dataclasses import replace
-
-    from .smpl_motion import load_npz
-
     motion = load_npz(_check_file(path, "SMPL motion .npz"))
     # the notes on what differs name the file the user gave, not the capture it was made from
     motion = replace(motion, extra=dict(motion.extra, path=Path(path).name))
@@ -257,29 +236,26 @@ def read_npz_motion(path: PathLike, *, fps: float | None = None) -> Any:
     return motion if fps is None else replace(motion, fps=float(fps))
 
 
-def choose_joint_map(skeleton: Any, overrides: Any = None) -> dict[str, str]:
-    """SMPL joint -> bone name for ``skeleton``: :func:`smplmocap.joint_map.auto_joint_map`
-    with ``overrides`` (a mapping, or a JSON file path) applied.
+def choose_joint_map(rig: Any, overrides: Any = None) -> dict[str, str]:
+    """SMPL joint -> joint name for ``rig`` (a capture's :class:`~smplmocap.mocap.Rig`, or the
+    capture): :func:`smplmocap.joint_map.auto_joint_map` with ``overrides`` (a mapping, or a
+    JSON file path) applied.
 
-    Raises RetargetError for a skeleton that cannot be mapped.
+    Raises RetargetError for a rig that cannot be mapped.
     """
-    from .joint_map import auto_joint_map, load_joint_map_file
-
     if isinstance(overrides, (str, os.PathLike)):
         overrides = load_joint_map_file(overrides)
-    return auto_joint_map(skeleton, overrides).joint_map
+    return auto_joint_map(rig, overrides).joint_map
 
 
-def _default_joint_map(skeleton: Any, overrides: Any) -> dict[str, str] | None:
+def _default_joint_map(rig: Any, overrides: Any) -> dict[str, str] | None:
     """The automatic map, except for a CMU skeleton (one with most of ``CMU_JOINT_MAP``'s
     bones): None, the imitator's CMU map as before, whose error names a bone it lacks."""
-    from .imitator import CMU_JOINT_MAP
-
-    names = {b.name for b in skeleton.bones}
+    names = set(rig.names)
     cmu = sum(b in names for b in CMU_JOINT_MAP.values()) >= len(CMU_JOINT_MAP) - 4
     if overrides is None and cmu:
         return None
-    return choose_joint_map(skeleton, overrides)
+    return choose_joint_map(rig, overrides)
 
 
 def retarget_motion(
@@ -294,13 +270,14 @@ def retarget_motion(
     fix_feet: bool = False,
     face: str | None = None,
     **imitator_options: Any,
-) -> Any:
-    """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
+) -> SMPLMotion:
+    """A :class:`~smplmocap.mocap.Capture` (any reader's; an ``asf_amc.Motion`` is taken too)
+    -> ``SMPLMotion`` at the capture rate.
 
     The pose has the body's joints: 24 (SMPL), 52 (SMPL+H) or 55 (SMPL-X); the 22 body joints
     follow the capture, the fingers of SMPL+H and SMPL-X take ``hands`` (``"mean"``: the
     model's mean hand, ``"flat"``: zero), jaw and eyes stay neutral.
-    model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
+    model : see :func:`resolve_model`; fk : the capture's ``FKResult`` if already computed;
     ground : one vertical offset so that the body's feet at the capture's contacts sit on the
     floor (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
     (:func:`smplmocap.feet.fix_feet`);
@@ -310,55 +287,31 @@ def retarget_motion(
     (:func:`face_trial`; ``extra["face_turn_deg"]`` and ``extra["face_about"]`` say how);
     imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
-    ``joint_map_overrides`` (mapping or JSON path) applied.
-    Raises RetargetError when the skeleton cannot be mapped onto the body.
+    ``joint_map_overrides`` (mapping or JSON path) applied. How the capture's own facts (its
+    rest, its axes, an SMPL body's own skeleton) shape the retargeting is the imitator's.
+    Raises RetargetError when the rig cannot be mapped onto the body.
     An ``SMPLMotion`` (a stored motion) is not retargeted but fitted to the model's joints,
     betas and the Y-up axis (:func:`smplmocap.body_match.match_motion`, which logs what differs).
     """
-    from .imitator import Imitator
-    from .smpl_motion import SMPLMotion
-
     if isinstance(motion, SMPLMotion):
-        from .body_match import match_motion
-
         _note_stored_feet(fix_feet)
         matched = match_motion(motion, resolve_model(model)).motion
         return matched if face is None else face_trial(matched, face)
-
+    capture = as_capture(motion)
     overrides = imitator_options.pop("joint_map_overrides", None)
     if imitator_options.get("joint_map") is None:
         imitator_options.pop("joint_map", None)
-        jm = _default_joint_map(motion.skeleton, overrides)
+        jm = _default_joint_map(capture.rig, overrides)
         if jm is not None:
-            from .joint_map import joint_positions
-
             imitator_options["joint_map"] = jm
-            imitator_options.setdefault("joint_positions", joint_positions(motion.skeleton, jm))
+            imitator_options.setdefault("joint_positions", joint_positions(capture.rig, jm))
     body = resolve_model(model)
-    if getattr(motion, "bvh", None) is not None:
-        # a BVH joint has no axes: its flexion axes are measured from the motion, except on a
-        # skeleton of the SMPL family (this package's export), whose rest frame is SMPL's
-        jm = imitator_options.get("joint_map") or {}
-        smpl_named = bool(jm) and all(k == v for k, v in jm.items())
-        imitator_options.setdefault("hinge_frame", "world" if smpl_named else "motion")
-        imitator_options.setdefault("rest_is_t_pose", motion.bvh_orientation.t_pose)
-        if smpl_named:  # each joint sits where its BVH joint is
-            imitator_options["joint_positions"] = {k: (v, 0.0) for k, v in jm.items()}
-        bones = {b.name for b in motion.skeleton.bones}
-        if smpl_named and set(getattr(body, "joint_names", jm)) <= bones:
-            # this body's own skeleton: the rotations are the body's already, no alignment
-            # whatever the fitted shape (another member's rest differs: aligned as usual)
-            imitator_options.setdefault("orient", tuple(jm))
-            imitator_options.setdefault("aim", ())
-            imitator_options.setdefault("inherit", ())
-    imitator = Imitator(motion.skeleton, body, scale=scale, hands=hands, **imitator_options)
-    if fk is None and (ground or fix_feet):  # computed once for both
-        from .asf_amc import forward_kinematics
-
-        fk = forward_kinematics(imitator.skeleton, motion, scale=imitator.scale)
-    smpl = imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
+    imitator = Imitator(capture, body, scale=scale, hands=hands, **imitator_options)
+    if fk is None or abs(float(fk.scale) - imitator.scale) > 1e-12:
+        fk = imitator.forward_kinematics()  # computed once for the body and the feet
+    smpl = imitator.retarget(fit_shape=fit_shape, fk=fk)
     if ground or fix_feet:
-        smpl = _place_feet(imitator, motion, smpl, fk, ground, fix_feet)
+        smpl = _place_feet(imitator, smpl, fk, ground, fix_feet)
     if face is not None:
         smpl = face_trial(smpl, face)
     return smpl
@@ -369,10 +322,6 @@ def face_trial(smpl: Any, face: str) -> Any:
     faces ``face`` (``"+z"``, ``"-z"``, ``"+x"``, ``"-x"``) in frame 0. The turn (degrees) and
     the point it was made about are recorded in ``extra["face_turn_deg"]`` / ``["face_about"]``
     (so a capture's skeleton can be turned with it: :func:`turn_points`)."""
-    from dataclasses import replace
-
-    from .smpl_motion import FACINGS, heading_deg
-
     if face not in FACINGS:
         raise UsageError(f"--face must be one of {', '.join(FACINGS)}, got {face!r}")
     turn = float(heading_deg(np.asarray(FACINGS[face]))) - smpl.heading(0)
@@ -387,23 +336,16 @@ def turn_points(points: Any, smpl: Any) -> Any:
     """(..., 3) points turned as :func:`face_trial` turned ``smpl`` (unchanged if it was not)."""
     if points is None or "face_turn_deg" not in smpl.extra:
         return points
-    from .smpl_motion import yaw_matrix
-
     Q = yaw_matrix(smpl.extra["face_turn_deg"])
     c = np.asarray(smpl.extra["face_about"], np.float64)
     return (np.asarray(points, np.float64) - c) @ Q.T + c
 
 
-def _place_feet(imitator: Any, motion: Any, smpl: Any, fk: Any, ground: bool, fix: bool) -> Any:
+def _place_feet(imitator: Imitator, smpl: SMPLMotion, fk: Any, ground: bool, fix: bool) -> SMPLMotion:
     """``smpl`` grounded (and with ``fix`` its contacts pinned) on the capture's foot contacts;
     as retargeted when the joint map has no feet."""
-    from . import feet
-    from .asf_amc import forward_kinematics
-
-    if fk is None or abs(float(getattr(fk, "scale", imitator.scale)) - imitator.scale) > 1e-12:
-        fk = forward_kinematics(imitator.skeleton, motion, scale=imitator.scale)
     try:
-        contacts = feet.capture_contacts(imitator.skeleton, fk.positions, smpl.fps, imitator.joint_map)
+        contacts = feet.capture_contacts(imitator.rig, fk.positions, smpl.fps, imitator.joint_map)
     except KeyError as exc:
         log.info("feet not grounded: %s", exc)
         return smpl
@@ -418,8 +360,8 @@ def _name(path: PathLike | None) -> str | None:
 class Trial:
     """A capture read and retargeted.
 
-    motion : the source ``Motion`` (``.skeleton`` is its skeleton)
-    skeleton_positions : (F, B, 3) float64, metres, Y-up; the far end of each source bone
+    motion : the source :class:`~smplmocap.mocap.Capture` (``.rig``, also ``.skeleton``: its tree)
+    skeleton_positions : (F, B, 3) float64, metres, Y-up; where each source segment ends
     smpl : the ``SMPLMotion``, or None when the skeleton could not be retargeted (``message``)
     model : the body model ``smpl`` is for
     kind : the input, as :func:`input_kind` names it ("asf", "bvh", "npz"); an ``.npz`` has no
@@ -484,21 +426,15 @@ def load_trial(
     None): its motion on ``model`` (:func:`smplmocap.body_match.match_motion`), ``notes``
     saying what differs.
     """
-    from . import asf_amc
-
     if asf is None and amc is None:
-        from .samples import sample_amc, sample_asf
-
         asf, amc = sample_asf(), sample_amc()
     if asf is None:
         raise ValueError("an AMC motion needs its ASF skeleton")
     motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)
-    from .smpl_motion import SMPLMotion
-
     if isinstance(motion, SMPLMotion):
         _note_stored_feet(fix_feet)
         return _npz_trial(motion, resolve_model(model, for_motion=motion), Path(asf).name)
-    fk = asf_amc.forward_kinematics(motion.skeleton, motion)
+    fk = forward_kinematics(motion)
     model = resolve_model(model)
     message = None
     smpl = None
@@ -524,8 +460,60 @@ def _note_stored_feet(fix_feet: bool) -> None:
 
 def _npz_trial(motion: Any, model: Any, name: str) -> Trial:
     """A stored motion's :class:`Trial`: the motion on ``model``, and the notes on what differs."""
-    from .body_match import match_motion
-
     matched = match_motion(motion, model, label=name)
     return Trial(None, None, matched.motion, model, matched.motion.fps, None, name, None,
                  kind="npz", notes=matched.notes)  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
+# The Python API's two halves
+# --------------------------------------------------------------------------------------------
+
+
+def load(
+    asf: PathLike,
+    amc: PathLike | None = None,
+    *,
+    scale: float | None = None,
+    fps: float | None = None,
+) -> Any:
+    """Read a capture: ``smplmocap.load("07.asf", "07_05.amc") -> Capture``, or one BVH file:
+    ``smplmocap.load("walk.bvh")`` (an ASF alone: its rest pose; an ``.npz``: its stored
+    ``SMPLMotion``).
+
+    The :class:`~smplmocap.mocap.Capture` carries its rig ``.rig`` (also ``.skeleton``), its
+    capture rate ``.fps`` (default CMU's 120), ``.channels`` as in the file and ``.source``, the
+    reader's own view (an ``asf_amc.Motion`` with its ``.skeleton``; a ``bvh.BVH``). See
+    :func:`read_motion`.
+    """
+    return read_motion(asf, amc, scale=scale, fps=fps)
+
+
+def retarget(
+    motion: Any,
+    model: Any = None,
+    *,
+    joint_map: Mapping[str, str] | None = None,
+    fps: float | None = None,
+    fit_shape: bool = True,
+    scale: float | None = None,
+    hands: str = "mean",
+    ground: bool = True,
+    fix_feet: bool = False,
+) -> SMPLMotion:
+    """``smplmocap.retarget(capture)``: SMPL parameters for a loaded capture (an
+    ``asf_amc.Motion`` is taken too).
+
+    model : an ``SMPLModel`` (SMPL, SMPL+H or SMPL-X), a path to a model file, or None for the
+        bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"mean"`` or ``"flat"``.
+    joint_map : SMPL joint -> joint name; None: chosen automatically
+        (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
+    fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
+    ground : feet at the capture's contacts on the floor (one vertical offset);
+    fix_feet : also pin each contact by leg IK (:mod:`smplmocap.feet`).
+    See :func:`retarget_motion` and :meth:`smplmocap.imitator.Imitator.retarget`.
+    """
+    if fps is not None:
+        motion = motion.with_fps(fps)
+    return retarget_motion(motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape,
+                           hands=hands, ground=ground, fix_feet=fix_feet)  # fmt: skip

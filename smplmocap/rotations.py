@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation
 __all__ = [
     "JOINT_BAND",
     "ROOT_BAND",
+    "angles_deg",
     "continuous_quats",
     "continuous_rotvecs",
     "continuous_rotvecs_from_rotmats",
@@ -32,6 +33,7 @@ __all__ = [
     "rotation_between",
     "rotmats_to_rotvecs",
     "rotvecs_to_rotmats",
+    "unit_vectors",
 ]
 
 
@@ -256,3 +258,18 @@ def rotation_between(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         perp /= np.linalg.norm(perp, axis=-1, keepdims=True)
         axis = np.where(anti[..., None], perp, axis)
     return rotvecs_to_rotmats(axis * angle)
+
+
+def unit_vectors(v: ArrayLike) -> NDArray[np.float64]:
+    """(..., 3) ``v`` made unit length (vectors shorter than 1e-12 are left as they are)."""
+    v = np.asarray(v, np.float64)
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 1e-12, n, 1.0)
+
+
+def angles_deg(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """Angle in degrees between (..., 3) vectors, robust near 0 and 180."""
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    dot = np.sum(np.asarray(a) * np.asarray(b), axis=-1)
+    return np.degrees(np.arctan2(cross, dot))
+

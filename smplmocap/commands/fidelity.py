@@ -229,7 +229,7 @@ def write_report(trial, rep, path: str | Path, *, overwrite: bool = False) -> Pa
 def run(args: argparse.Namespace) -> int:
     from .._io import check_can_write
     from ..bvh import is_bvh
-    from ..imitator import fidelity
+    from ..fidelity import fidelity
     from ..pipeline import load_trial
 
     check_positive(args, "fps", "scale")
@@ -247,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
     trial = load_trial(args.asf, args.amc, args.model, **trial_options(args))
     if trial.smpl is None:
         raise RetargetError(f"{args.asf}: {trial.message}")
-    rep: Any = fidelity(trial.skeleton, trial.motion, trial.smpl, trial.model)
+    rep: Any = fidelity(trial.motion, trial.smpl, trial.model)
     if out is None:
         print("\n".join(report_lines(trial, rep)))
         return 0

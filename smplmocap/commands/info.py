@@ -13,8 +13,15 @@ from typing import Any
 
 import numpy as np
 
+from .. import asf_amc
+from ..bvh import BVH, UNIT_SCALES
 from ..cli import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 from ..errors import UsageError
+from ..fk import forward_kinematics
+from ..glitches import Glitch, find_glitches, glitch_table, limit_per_frame
+from ..joint_map import auto_joint_map, load_joint_map_file
+from ..pipeline import input_kind, read_motion
+from ..smpl_motion import heading_deg
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,38 +50,19 @@ def summarise(
     """The summary as a JSON-ready dict (also used by ``run``); ``fps`` is the capture rate
     (default CMU's 120, a BVH's own), which sets the duration. ``joint_map`` True (or a JSON
     overrides path) adds ``joint_map``: SMPL joint -> {bone, confidence, how}."""
-    from ..pipeline import input_kind, read_motion
-
     if input_kind(asf) == "npz":
         if joint_map is not None and joint_map is not False:
             raise UsageError(f"{asf}: --joint-map is for captures; a stored SMPL motion has SMPL's joints")
         return summarise_npz(asf, amc, fps=fps)
     motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up)  # no AMC: rest
-    skel = motion.skeleton
-    bvh = getattr(motion, "bvh", None)
-    rot = sum(1 for b in skel.bones for d in b.dof if d.startswith("r"))
-    info: dict[str, Any] = {
-        "asf": str(asf),
-        "skeleton": skel.name,
-        "version": skel.version,
-        "bones": len(skel.bones),
-        "bones_with_dof": sum(1 for b in skel.bones[1:] if b.dof),
-        "dof": skel.num_channels,
-        "rotational_dof": rot,
-        "units": dict(skel.units),
-        "scale_m_per_unit": skel.scale,
-        "rest_height_m": round(skel.rest_height(), 6),
-        "root_order": " ".join(skel.root_order),
-        "root_axis": skel.root_axis,
-        "bone_names": list(skel.bone_names),
-    }
+    rig = motion.rig
+    bvh = motion.source if isinstance(motion.source, BVH) else None
+    info: dict[str, Any] = {"asf": str(asf), **_skeleton_summary(motion)}
     if bvh is not None:
-        from ..bvh import UNIT_SCALES
-
-        unit = next((k for k, v in UNIT_SCALES.items() if v == skel.scale), None)
+        unit = next((k for k, v in UNIT_SCALES.items() if v == rig.length_scale), None)
         info.update(
             format="bvh",
-            orientation=str(motion.bvh_orientation),
+            orientation=str(motion.orientation),
             joints=len(bvh.names),
             bone_names=list(bvh.names),
             length_unit=unit or "given by --scale",
@@ -94,10 +82,8 @@ def summarise(
         if motion.num_frames:
             info["heading_deg"] = round(_heading(motion), 3)
     if joint_map is not None and joint_map is not False:
-        from ..joint_map import auto_joint_map, load_joint_map_file
-
         overrides = None if joint_map is True else load_joint_map_file(joint_map)
-        m = auto_joint_map(skel, overrides)
+        m = auto_joint_map(rig, overrides)
         info["joint_map"] = {
             k: {"bone": v, "confidence": round(m.confidence[k], 2), "how": m.how[k]}
             for k, v in m.joint_map.items()
@@ -106,10 +92,45 @@ def summarise(
     return info
 
 
+def _skeleton_summary(capture) -> dict[str, Any]:
+    """What the skeleton is: an ASF's own header and bones (its Acclaim view), any other rig's
+    joints (a BVH's segment rig: its joints and the branches between them)."""
+    src = capture.source
+    if isinstance(src, asf_amc.Motion):
+        skel = src.skeleton
+        return {
+            "skeleton": skel.name,
+            "version": skel.version,
+            "bones": len(skel.bones),
+            "bones_with_dof": sum(1 for b in skel.bones[1:] if b.dof),
+            "dof": skel.num_channels,
+            "rotational_dof": sum(1 for b in skel.bones for d in b.dof if d.startswith("r")),
+            "units": dict(skel.units),
+            "scale_m_per_unit": skel.scale,
+            "rest_height_m": round(skel.rest_height(), 6),
+            "root_order": " ".join(skel.root_order),
+            "root_axis": skel.root_axis,
+            "bone_names": list(skel.bone_names),
+        }
+    rig = capture.rig
+    return {
+        "skeleton": rig.name,
+        "version": "",
+        "bones": len(rig.names),
+        "bones_with_dof": sum(1 for c in rig.channels[1:] if c),
+        "dof": rig.num_channels,
+        "rotational_dof": sum(1 for cs in rig.channels for c in cs if c.startswith("r")),
+        "units": {"mass": 1.0, "length": 1.0, "angle": rig.angle_unit},
+        "scale_m_per_unit": rig.length_scale,
+        "rest_height_m": round(rig.rest_height(), 6),
+        "root_order": " ".join(c.upper() for c in rig.channels[0]) if rig.channels else "",
+        "root_axis": "XYZ",
+        "bone_names": list(rig.names),
+    }
+
+
 def summarise_npz(path: str, amc: str | None = None, *, fps: float | None = None) -> dict[str, Any]:
     """The summary of a stored motion (:func:`smplmocap.pipeline.read_npz_motion`)."""
-    from ..pipeline import read_motion
-
     m = read_motion(path, amc, fps=fps)  # refuses an AMC beside an .npz
     info: dict[str, Any] = {
         "format": "npz",
@@ -155,28 +176,21 @@ def _npz_lines(info: dict[str, Any]) -> list[str]:
 def _heading(motion) -> float:
     """Degrees about the up axis from +z that the capture faces in its first frame: its root's
     world rotation applied to the rest's facing (+z once read: see ``bvh.standardise``)."""
-    from ..asf_amc import forward_kinematics
-    from ..smpl_motion import heading_deg
-
-    fk = forward_kinematics(motion.skeleton, motion.crop(0, 1))
+    fk = forward_kinematics(motion.crop(0, 1))
     return float(heading_deg(np.asarray(fk.glob_rotmats[0, 0], np.float64)[:, 2]))
 
 
 def _glitches(motion) -> list[dict[str, Any]]:
     """Source frames where a bone turns faster than a body can, as file frame numbers."""
-    from ..glitches import find_glitches
-
     nums = motion.frame_numbers
     return [
         {"bone": g.bone, "first_frame": int(nums[g.first]), "last_frame": int(nums[g.last]),
          "frames": g.frames, "peak_deg": round(g.peak, 1)}
-        for g in find_glitches(motion.skeleton, motion)
+        for g in find_glitches(motion)
     ]  # fmt: skip
 
 
 def _glitch_lines(glitches: list[dict[str, Any]], fps: float) -> list[str]:
-    from ..glitches import Glitch, glitch_table, limit_per_frame
-
     limit = f"faster than {limit_per_frame(fps):.0f} deg per frame"
     if limit_per_frame(fps) >= 180.0:
         return [f"glitches      not detectable at {fps:g} fps (a bone may turn 180 deg per frame)"]
