@@ -31,7 +31,7 @@ _LAZY: dict[str, tuple[str, str]] = {
     "Imitator": ("imitator", "Imitator"),
     "CMU_JOINT_MAP": ("joint_map", "CMU_JOINT_MAP"),
     "Capture": ("mocap", "Capture"),
-    "fidelity": ("fidelity", "fidelity"),
+    "fidelity": ("fidelity_report", "fidelity"),
     "load": ("pipeline", "load"),
     "retarget": ("pipeline", "retarget"),
     "SMPLMotion": ("smpl_motion", "SMPLMotion"),

@@ -1274,6 +1274,10 @@ def write_amc(
 ) -> Path:
     """Write ``motion`` as an AMC file (atomically; refuses to overwrite unless asked).
 
+    motion : a :class:`Motion` of ``skeleton``, or a :class:`~smplmocap.mocap.Capture` of its rig
+    (``motion.to_capture()``, repaired by ``despike`` ...): its channels and frame numbers;
+    skeleton : the :class:`Skeleton`, or the capture's rig (``capture.skeleton``).
+
     Bones are written in skeleton order, bones without dofs left out. Values are written with the
     shortest repr that reads back to the same float64, so ``read_amc`` reproduces them exactly.
     """
@@ -1281,10 +1285,14 @@ def write_amc(
         raise ValueError(
             f"motion has {motion.channels.shape[1]} channels, skeleton {skeleton.name!r} has {skeleton.num_channels}"
         )
+    if isinstance(skeleton, Rig):  # a capture's tree (``capture.skeleton``): its joints' channels
+        dofs = list(zip(skeleton.names, skeleton.channels))
+    else:
+        dofs = [(b.name, b.dof) for b in skeleton.bones]
     parts = ["%d"]
-    for b, sl in zip(skeleton.bones, skeleton.channel_slices):
-        if b.dof:
-            parts.append(b.name + " %r" * (sl.stop - sl.start))
+    for (name, dof), sl in zip(dofs, skeleton.channel_slices):
+        if dof:
+            parts.append(name + " %r" * (sl.stop - sl.start))
     template = "\n".join(parts) + "\n"
     unit = ":RADIANS" if motion.angle_unit == "rad" else ":DEGREES"
     header = f"# written by smplmocap\n:FULLY-SPECIFIED\n{unit}\n"
@@ -1325,7 +1333,11 @@ def forward_kinematics(
     scale : metres per length unit; default ``skeleton.scale`` (CMU: 0.0254 / units.length).
     Returns :class:`~smplmocap.mocap.FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3)
     m (the far ends), starts (F, B, 3) m, root_position (F, 3) m.
+    A :class:`~smplmocap.mocap.Capture` (what ``smplmocap.load`` gives) is posed as it is, at
+    ``scale`` if given (``skeleton`` is then its rig, or the skeleton it was read with).
     """
+    if isinstance(motion, Capture):
+        return capture_fk(motion.rescaled(scale), angle_unit=angle_unit)
     if isinstance(motion, Motion):
         channels = motion.channels
         unit = motion.angle_unit if angle_unit is None else angle_unit

@@ -56,7 +56,7 @@ Approach:
 
 Public: :class:`Imitator`, :func:`align_frames`, :func:`capture_hinge_axes`,
 :func:`capture_rest_statistics`. The shape fit lives in :mod:`smplmocap.shape`, the fidelity
-report in :mod:`smplmocap.fidelity`, the CMU maps in :mod:`smplmocap.joint_map`; their old names
+report in :mod:`smplmocap.fidelity_report`, the CMU maps in :mod:`smplmocap.joint_map`; their old names
 here (``imitator.fidelity``, ``imitator.fit_betas``, ``imitator.CMU_JOINT_MAP`` ...) and
 ``imitator.load`` / ``imitator.retarget`` (now :mod:`smplmocap.pipeline`'s) still resolve.
 """
@@ -286,23 +286,7 @@ def _as_rig_capture(source: Any, scale: float | None) -> Capture:
         capture = Capture(rig, np.zeros((0, rig.num_channels)), 120.0, path=rig.path)
     else:
         capture = as_capture(source)
-    return rescaled(capture, scale)
-
-
-def rescaled(capture: Capture, scale: float | None) -> Capture:
-    """``capture`` at ``scale`` metres per file unit (None, or its own: itself), re-read from its
-    reader's view when it has one (so that lengths are computed as that reader computes them)."""
-    if scale is None or float(scale) == capture.rig.length_scale:
-        return capture
-    s = float(scale)
-    src = capture.source
-    if src is not None and hasattr(src, "to_capture"):
-        rig = src.to_capture(scale=s).rig
-    else:
-        f = s / capture.rig.length_scale
-        rig = replace(capture.rig, offsets=capture.rig.offsets * f,
-                      segments=capture.rig.segments * f, length_scale=s, _cache={})  # fmt: skip
-    return replace(capture, rig=rig)
+    return capture.rescaled(scale)
 
 
 class Imitator:
@@ -686,7 +670,7 @@ class Imitator:
     def forward_kinematics(self, capture: Any = None) -> FKResult:
         """The ``FKResult`` of ``capture`` (default the imitator's; an ``asf_amc.Motion`` is
         taken too) on this imitator's rig and scale (:func:`smplmocap.fk.forward_kinematics`)."""
-        cap = self.capture if capture is None else rescaled(as_capture(capture), self.scale)
+        cap = self.capture if capture is None else as_capture(capture).rescaled(self.scale)
         return capture_fk(cap)
 
     def retarget(
@@ -978,10 +962,12 @@ def _name(path) -> str | None:
 #: and retargeting entry points), resolved on first use so that old import paths keep working
 _MOVED = {
     "fit_betas": "shape", "bounded_ridge": "shape", "smpl_joints": "shape", "_ridge": "shape",
-    "fidelity": "fidelity", "FidelityReport": "fidelity", "JointFidelity": "fidelity",
-    "limb_twists_from_positions": "fidelity", "pelvis_facing_errors": "fidelity",
-    "count_flips": "fidelity", "count_root_jumps": "fidelity", "TWIST_LIMBS": "fidelity",
-    "TWIST_MIN_BEND_DEG": "fidelity", "load": "pipeline", "retarget": "pipeline",
+    "fidelity": "fidelity_report", "FidelityReport": "fidelity_report",
+    "JointFidelity": "fidelity_report",
+    "limb_twists_from_positions": "fidelity_report", "pelvis_facing_errors": "fidelity_report",
+    "count_flips": "fidelity_report", "count_root_jumps": "fidelity_report",
+    "TWIST_LIMBS": "fidelity_report", "TWIST_MIN_BEND_DEG": "fidelity_report",
+    "load": "pipeline", "retarget": "pipeline",
 }  # fmt: skip
 
 

@@ -142,6 +142,11 @@ class Rig:
         return sum(len(c) for c in self.channels)
 
     @property
+    def scale(self) -> float:
+        """Metres per file length unit (:attr:`length_scale`)."""
+        return float(self.length_scale)
+
+    @property
     def lengths(self) -> NDArray[np.float64]:
         """(J,) metres, each segment's rest length."""
         return np.linalg.norm(self.segments, axis=1)
@@ -164,6 +169,13 @@ class Rig:
             return self.names.index(name)
         except ValueError:
             raise KeyError(f"rig {self.name or self.path or ''!r} has no joint {name!r}") from None
+
+    # the Acclaim names of the same things (a capture's ``.skeleton`` is its rig)
+    bone_index = index
+
+    @property
+    def bone_names(self) -> tuple[str, ...]:
+        return self.names
 
     def rest_starts(self) -> NDArray[np.float64]:
         """(J, 3) metres: where each joint starts at rest (every channel zero)."""
@@ -278,6 +290,23 @@ class Capture:
     def to_capture(self) -> Capture:
         """Itself (every reader's motion offers ``to_capture``)."""
         return self
+
+    def rescaled(self, scale: float | None) -> Capture:
+        """The capture at ``scale`` metres per file unit (None, or its own: itself), made again
+        by its reader's view when it has one (so that lengths are computed as that reader
+        computes them), else by scaling the rig."""
+        rig = self.rig
+        if scale is None or float(scale) == rig.length_scale:
+            return self
+        s = float(scale)
+        src = self.source
+        if src is not None and hasattr(src, "to_capture"):
+            new = src.to_capture(scale=s).rig
+        else:
+            f = s / rig.length_scale
+            new = replace(rig, offsets=rig.offsets * f, segments=rig.segments * f,
+                          length_scale=s, _cache={})  # fmt: skip
+        return replace(self, rig=new)
 
     def __repr__(self) -> str:
         return f"Capture({self.rig!r}, frames={self.num_frames}, fps={self.fps:g}, path={self.path!r})"

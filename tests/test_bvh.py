@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from smplmocap.asf_amc import forward_kinematics as acclaim_fk
 from smplmocap.bvh import BVHParseError, detect_scale, read_bvh
 from smplmocap.errors import RetargetError
 from smplmocap.mocap import forward_kinematics
@@ -89,21 +88,28 @@ def test_reader_layout_names_and_rate():
 
 
 def test_fk_matches_definition_both_paths():
+    """The capture's segment rig posed by the fast batched FK (smplmocap.fk) and by the
+    per-frame reference (mocap.forward_kinematics): the joints where the definition puts them,
+    each segment ending at its primary child, the joints' world rotations the same."""
+    from smplmocap.fk import forward_kinematics as fast_fk
+
     vals = _rows(np.random.default_rng(0), 3)
     b = read_bvh(_text(vals))
     ref = reference_positions(vals)
-    _, starts, _ = forward_kinematics(b.to_capture(1.0))
-    assert np.abs(starts - ref).max() < 1e-9
-    skel, motion = b.to_acclaim(1.0)
-    fk = acclaim_fk(skel, motion)
-    glob, _, _ = forward_kinematics(b.to_capture(1.0))
-    # a bone ends at its primary child (the knee moved by its Yposition channel: at its End Site)
-    chest_end = ref[:, 3] + glob[:, 3] @ np.array([0, 0.2, 0])
-    assert np.abs(fk.positions[:, skel.bone_index("chest")] - chest_end).max() < 1e-9
-    knee_end = ref[:, 2] + glob[:, 2] @ np.array([0, -0.4, 0])
-    assert np.abs(fk.positions[:, skel.bone_index("knee")] - knee_end).max() < 1e-9
-    for j, name in enumerate(b.names):
-        assert np.abs(fk.glob_rotmats[:, skel.bone_index(name)] - glob[:, j]).max() < 1e-9
+    cap = b.to_capture(1.0)
+    rows = b.joint_rows()
+    assert [cap.rig.names[r] for r in rows] == list(b.names)
+    glob, starts, ends = forward_kinematics(cap)
+    assert np.abs(starts[:, rows] - ref).max() < 1e-9
+    fk = fast_fk(cap)
+    assert np.abs(fk.starts[:, rows] - ref).max() < 1e-9
+    assert np.abs(fk.glob_rotmats - glob).max() < 1e-12 and np.abs(fk.positions - ends).max() < 1e-12
+    # a segment ends at its primary child (the knee moved by its Yposition channel: at its End Site)
+    chest_end = ref[:, 3] + glob[:, rows[3]] @ np.array([0, 0.2, 0])
+    assert np.abs(fk.positions[:, cap.rig.index("chest")] - chest_end).max() < 1e-9
+    knee_end = ref[:, 2] + glob[:, rows[2]] @ np.array([0, -0.4, 0])
+    assert np.abs(fk.positions[:, cap.rig.index("knee")] - knee_end).max() < 1e-9
+    assert not cap.joint_axes and cap.rig.chained
 
 
 @pytest.mark.parametrize(
@@ -269,7 +275,7 @@ EXPECTED = {
 def test_auto_map_naming_schemes(names, prefix):
     from smplmocap.joint_map import auto_joint_map
 
-    skel, _ = read_bvh(_humanoid_bvh(names, prefix)).to_acclaim(1.0)
+    skel = read_bvh(_humanoid_bvh(names, prefix)).to_capture(1.0).rig
     got = auto_joint_map(skel).joint_map
     for smpl, canon in EXPECTED.items():
         assert got[smpl] == prefix + names[canon], smpl
@@ -279,7 +285,7 @@ def test_sideless_names_by_topology_and_side_of_body():
     from smplmocap.joint_map import auto_joint_map
 
     plain = {k: f"bone{i}" for i, k in enumerate(MIXAMO)} | {"head": "Head"}
-    skel, _ = read_bvh(_humanoid_bvh(plain)).to_acclaim(1.0)
+    skel = read_bvh(_humanoid_bvh(plain)).to_capture(1.0).rig
     m = auto_joint_map(skel)
     for smpl, canon in EXPECTED.items():
         assert m.joint_map[smpl] == plain[canon], smpl
@@ -289,7 +295,7 @@ def test_sideless_names_by_topology_and_side_of_body():
 def test_overrides():
     from smplmocap.joint_map import auto_joint_map
 
-    skel, _ = read_bvh(_humanoid_bvh(MIXAMO)).to_acclaim(1.0)
+    skel = read_bvh(_humanoid_bvh(MIXAMO)).to_capture(1.0).rig
     m = auto_joint_map(skel, {"left_foot": None, "neck": "Spine1"})
     assert "left_foot" not in m.joint_map and m.how["neck"] == "override"
 
@@ -308,7 +314,7 @@ def _quadruped_bvh() -> str:
 def test_quadruped_is_refused_naming_the_joints():
     from smplmocap.joint_map import auto_joint_map
 
-    skel, _ = read_bvh(_quadruped_bvh()).to_acclaim(1.0)
+    skel = read_bvh(_quadruped_bvh()).to_capture(1.0).rig
     with pytest.raises(RetargetError, match="not a humanoid.*left_hip"):
         auto_joint_map(skel)
 
@@ -448,6 +454,7 @@ def _asf_named_bvh(asf, amc, path) -> None:
     """Write the trial as BVH with the ASF's bone names, independently of the package's writer:
     a joint per bone at its start, OFFSET = the parent bone's rest vector (metres), the local
     rotation ``W_parent^T W_bone`` as Z X Y Euler angles (BVH's left-to-right order)."""
+    from smplmocap.asf_amc import forward_kinematics as acclaim_fk
     from smplmocap.asf_amc import read_amc, read_asf
 
     sk = read_asf(asf)
@@ -537,7 +544,7 @@ def _variant_pose(path, tmp_path, name, world=None, rest_seed=None):
     trial = load_trial(p)
     assert trial.smpl is not None, trial.message
     pose = Rotation.from_rotvec(np.asarray(trial.smpl.pose, float).reshape(-1, 3))
-    return pose.as_matrix().reshape(-1, 24, 3, 3), trial.motion.bvh_orientation
+    return pose.as_matrix().reshape(-1, 24, 3, 3), trial.motion.orientation
 
 
 @pytest.mark.parametrize(
@@ -772,7 +779,7 @@ def test_rest_that_is_no_body_uses_a_standing_frame(tmp_path):
     p = tmp_path / "odd.bvh"
     p.write_text(odd.text(9))
     trial = load_trial(p)
-    o = trial.motion.bvh_orientation
+    o = trial.motion.orientation
     assert o.rest == "frame 0" and not o.t_pose, o
     smpl, model = trial.smpl, trial.model
     rep = fidelity(trial.skeleton, trial.motion, smpl, model)

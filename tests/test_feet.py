@@ -107,8 +107,7 @@ def _shifted_motion(dy: float):
     """The bundled walk with the root raised by dy metres (AMC root ty channel)."""
     motion = smplmocap.load(*trial_paths("07_05")[:2])
     skel = motion.skeleton
-    root = skel.bones[0]
-    ty = skel.channel_slices[0].start + [d for d in root.dof].index("ty")
+    ty = skel.channel_slices[0].start + list(skel.channels[0]).index("ty")
     ch = motion.channels.copy()
     ch[:, ty] += dy / skel.scale
     return dataclasses.replace(motion, channels=ch)

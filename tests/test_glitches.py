@@ -13,7 +13,8 @@ from conftest import TRIALS, require_module, trial_paths
 from scipy.spatial.transform import Rotation
 
 import smplmocap
-from smplmocap.asf_amc import forward_kinematics, write_amc
+from smplmocap.asf_amc import write_amc
+from smplmocap.fk import forward_kinematics
 from smplmocap.cli import main
 from smplmocap.glitches import by_bone, despike, find_glitches, limit_per_frame
 
@@ -29,12 +30,12 @@ def with_glitches(motion, spans):
     """A copy of ``motion`` with, per (bone, first, last, degrees), that bone's first rotation
     channel turned by ``degrees`` on frames first..last (a marker swap, as a solver shows it)."""
     ch = motion.channels.copy()
-    sk = motion.skeleton
+    rig = motion.rig
     for bone, first, last, deg in spans:
-        b = sk.bone_index(bone)
-        col = sk.channel_slices[b].start + [d.startswith("r") for d in sk.bones[b].dof].index(True)
+        b = rig.index(bone)
+        col = rig.channel_slices[b].start + [c.startswith("r") for c in rig.channels[b]].index(True)
         ch[first : last + 1, col] += deg
-    return replace(motion, channels=ch)
+    return motion.with_channels(ch)
 
 
 SPANS = [("lhand", 200, 202, 150.0), ("rfemur", 300, 300, 150.0), ("lradius", 100, 100, 120.0)]
@@ -42,10 +43,10 @@ SPANS = [("lhand", 200, 202, 150.0), ("rfemur", 300, 300, 150.0), ("lradius", 10
 
 def _rel_quats(motion, bone):
     """(F, 4) w x y z of the bone's rotation relative to its parent, through transforms3d."""
-    sk = motion.skeleton
-    W = forward_kinematics(sk, motion).glob_rotmats
-    b = sk.bone_index(bone)
-    rel = np.einsum("fji,fjk->fik", W[:, sk.parents[b]], W[:, b])
+    rig = motion.rig
+    W = forward_kinematics(motion).glob_rotmats
+    b = rig.index(bone)
+    rel = np.einsum("fji,fjk->fik", W[:, rig.parents[b]], W[:, b])
     return np.array([t3d_quat.mat2quat(m) for m in rel])
 
 
@@ -55,9 +56,9 @@ def _angle_deg(qa, qb):
 
 def test_the_bundled_walk_is_clean_and_inserted_glitches_are_found_where_they_are():
     motion = walk()
-    assert find_glitches(motion.skeleton, motion) == ()
+    assert find_glitches(motion) == ()
     bad = with_glitches(motion, SPANS)
-    found = find_glitches(bad.skeleton, bad)
+    found = find_glitches(bad)
     got = sorted((g.bone, g.first, g.last) for g in found)
     assert got == sorted((b, f, la) for b, f, la, _ in SPANS)
     for g in found:
@@ -69,9 +70,9 @@ def test_the_limit_is_a_speed_scaled_by_the_capture_rate():
     assert limit_per_frame(240.0) == pytest.approx(45.0)
     motion = walk()
     bad = with_glitches(motion, [("lhand", 200, 200, 60.0)])  # 60 deg per frame
-    assert find_glitches(bad.skeleton, bad) == ()  # at 120 Hz within the limit
+    assert find_glitches(bad) == ()  # at 120 Hz within the limit
     fast = replace(bad, fps=240.0)  # the same frames, twice as fast: 14,400 deg/s
-    assert [(g.bone, g.first) for g in find_glitches(fast.skeleton, fast)] == [("lhand", 200)]
+    assert [(g.bone, g.first) for g in find_glitches(fast)] == [("lhand", 200)]
 
 
 def test_despike_replaces_only_the_glitch_frames_and_brings_back_the_motion():
@@ -81,7 +82,7 @@ def test_despike_replaces_only_the_glitch_frames_and_brings_back_the_motion():
     assert sorted((g.bone, g.first, g.last) for g in repaired) == sorted(
         (b, f, la) for b, f, la, _ in SPANS
     )
-    assert find_glitches(fixed.skeleton, fixed) == ()
+    assert find_glitches(fixed) == ()
     changed = np.flatnonzero(np.any(fixed.channels != bad.channels, axis=1))
     assert set(changed) <= {f for _, a, b, _ in SPANS for f in range(a, b + 1)}
     for bone, first, last, _ in SPANS:
@@ -98,21 +99,21 @@ def test_despike_replaces_only_the_glitch_frames_and_brings_back_the_motion():
 
 def test_despike_keeps_what_a_bvh_reader_attached():
     bad = with_glitches(walk(), SPANS[:1])
-    object.__setattr__(bad, "bvh_unit", "cm")  # as pipeline.read_bvh_motion does
+    bad = replace(bad, unit="cm", rest_is_t_pose=False)  # what a reader found out
     fixed, repaired = despike(bad)
-    assert fixed.bvh_unit == "cm" and len(repaired) == 1
+    assert fixed.unit == "cm" and not fixed.rest_is_t_pose and len(repaired) == 1
 
 
 def test_fidelity_lists_the_glitches_per_bone():
     motion = walk()
     bad = with_glitches(motion, SPANS)
-    rep = smplmocap.fidelity(bad.skeleton, bad, smplmocap.retarget(bad), smplmocap.SMPLModel.load())
+    rep = smplmocap.fidelity(bad, smplmocap.retarget(bad), smplmocap.SMPLModel.load())
     per_bone = by_bone(rep.glitches)
     assert {b: [(g.first, g.last) for g in gs] for b, gs in per_bone.items()} == {
         "lhand": [(200, 202)], "rfemur": [(300, 300)], "lradius": [(100, 100)]
     }
     assert "glitches=3" in repr(rep)
-    clean = smplmocap.fidelity(motion.skeleton, motion, smplmocap.retarget(motion),
+    clean = smplmocap.fidelity(motion, smplmocap.retarget(motion),
                                smplmocap.SMPLModel.load())  # fmt: skip
     assert clean.glitches == ()
 
@@ -185,16 +186,16 @@ def test_batch_convert_counts_the_despiked_frames(tmp_path, capsys):
 def test_shared_trials_real_and_inserted_glitches(name):
     asf, amc, _ = trial_paths(name)
     motion = smplmocap.load(asf, amc)
-    real = find_glitches(motion.skeleton, motion)
+    real = find_glitches(motion)
     if name == "131_04":  # its right thumb flips by ~180 degrees for a few frames, three times
         assert {g.bone for g in real} == {"rthumb"} and len(real) == 3
     mid = motion.num_frames // 2
     bad = with_glitches(motion, [("lhumerus", mid, mid + 1, 150.0)])
-    found = find_glitches(bad.skeleton, bad)
+    found = find_glitches(bad)
     assert ("lhumerus", mid, mid + 1) in {(g.bone, g.first, g.last) for g in found}
     fixed, repaired = despike(bad)
     assert len(repaired) == len(real) + 1
-    assert find_glitches(fixed.skeleton, fixed) == ()
+    assert find_glitches(fixed) == ()
     q_true, q_fixed = _rel_quats(motion, "lhumerus"), _rel_quats(fixed, "lhumerus")
     assert _angle_deg(q_true[mid : mid + 2], q_fixed[mid : mid + 2]).max() < 10.0
 
@@ -204,13 +205,13 @@ def test_a_bvh_capture_real_and_inserted_glitches(shared_data, tmp_path, capsys)
 
     path = shared_data / "bvh" / "cmu_cgspeed_example.bvh"
     motion = read_motion(path, None)
-    real = find_glitches(motion.skeleton, motion)
+    real = find_glitches(motion)
     assert [g.bone for g in real] == ["RThumb"]  # the right thumb flips for a fifth of a second
     bad = with_glitches(motion, [("LeftForeArm", 100, 101, 150.0)])
-    assert ("LeftForeArm", 100, 101) in {(g.bone, g.first, g.last) for g in find_glitches(bad.skeleton, bad)}
+    assert ("LeftForeArm", 100, 101) in {(g.bone, g.first, g.last) for g in find_glitches(bad)}
     fixed, repaired = despike(bad)
-    assert len(repaired) == 2 and find_glitches(fixed.skeleton, fixed) == ()
-    assert despike(motion)[0].bvh is motion.bvh  # what the reader attached is kept
+    assert len(repaired) == 2 and find_glitches(fixed) == ()
+    assert despike(motion)[0].source is motion.source  # what the reader found is kept
     q_true, q_fixed = _rel_quats(motion, "LeftForeArm"), _rel_quats(fixed, "LeftForeArm")
     assert _angle_deg(q_true[100:102], q_fixed[100:102]).max() < 10.0
     out = tmp_path / "cg.npz"

@@ -482,7 +482,10 @@ def test_retarget_with_more_betas_and_a_model_file(tmp_path):
     model16 = SMPLModel.load(path, num_betas=16)
     smpl16 = smplmocap.retarget(motion, model16)
     assert smpl16.betas.shape == (16,) and np.abs(smpl16.betas).max() <= BETA_LIMIT + 1e-6
-    rep = fidelity(motion.skeleton, motion, smpl16, model16)
+    # the joints as fitted, at the captured root height: grounding then lifts the whole body by
+    # CMU's foot bone ends' height above y = 0 (the capture's floor, 4.6 cm), which says
+    # nothing about the fit
+    rep = fidelity(motion, smplmocap.retarget(motion, model16, ground=False), model16)
     assert rep.limb_direction_mean <= 2.0 and rep.position_mean <= 30.0 and rep.flips == 0
     assert smpl16.model_name == "sixteen.npz"
 

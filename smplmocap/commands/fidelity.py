@@ -229,7 +229,7 @@ def write_report(trial, rep, path: str | Path, *, overwrite: bool = False) -> Pa
 def run(args: argparse.Namespace) -> int:
     from .._io import check_can_write
     from ..bvh import is_bvh
-    from ..fidelity import fidelity
+    from ..fidelity_report import fidelity
     from ..pipeline import load_trial
 
     check_positive(args, "fps", "scale")
