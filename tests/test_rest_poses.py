@@ -200,7 +200,7 @@ def test_rests_give_the_asf_motion(tmp_path, cmu, reference, kind):
         _write_bvh(p, cmu, rest=np.tile(U.T, (len(cmu[0].bones), 1, 1)), world=U)
     trial = load_trial(p)
     assert trial.smpl is not None, trial.message
-    o = trial.motion.bvh_orientation
+    o = trial.motion.orientation
     assert o.up == ("+z" if kind == "z_up" else "+y"), o
     assert o.t_pose == (kind in ("t_pose", "along_y_t_pose_frame", "z_up")), o
     got = _smpl(trial)
@@ -242,7 +242,7 @@ def test_bvhio_a_pose(tmp_path, cmu, reference):
     fore = rest[b.index("lhand")] - rest[b.index("lradius")]
     assert fore[1] / np.linalg.norm(fore) == pytest.approx(-np.sqrt(0.5), abs=0.02)  # arms down
     trial = load_trial(out)
-    assert not trial.motion.bvh_orientation.t_pose
+    assert not trial.motion.orientation.t_pose
     ends = b.end_sites[b.index("ltoes")], b.offsets[b.index("ltoes")]
     assert np.degrees(np.arccos(ends[0] @ ends[1] / np.prod(np.linalg.norm(ends, axis=1)))) < 1
     err = _per_joint_errors(reference, _smpl(trial))
@@ -262,7 +262,7 @@ def test_bones_along_y_with_a_walking_first_frame(tmp_path, cmu, reference):
     p = tmp_path / "along_y.bvh"
     _write_bvh(p, cmu, rest=_along_y(cmu))
     trial = load_trial(p)
-    o = trial.motion.bvh_orientation
+    o = trial.motion.orientation
     assert o.rest == "frame 0" and not o.t_pose, o
     got = _smpl(trial)
     err = dict(zip(NAMES, _per_joint_errors(reference, got)))
@@ -288,9 +288,7 @@ def test_rest_that_is_no_body(tmp_path, cmu, reference):
     p = tmp_path / "along_y.bvh"
     _write_bvh(p, cmu, rest=_along_y(cmu))
     data = read_bvh(p)
-    _, motion = data.to_acclaim(1.0)
-    object.__setattr__(motion, "bvh", data)
-    object.__setattr__(motion, "bvh_orientation", Orientation(t_pose=False))
+    motion = data.to_capture(1.0, rest_is_t_pose=False, orientation=Orientation(t_pose=False))
     smpl = retarget_motion(motion, resolve_model(None))
     from smplmocap.imitator import smpl_joints
 

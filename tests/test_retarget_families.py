@@ -249,17 +249,17 @@ def test_cmu_trial_onto_the_family(bodies, family):
     mine = SMPLModel.load(path, num_betas=None, dtype=np.float64).forward(pose, betas, trans)
     assert np.abs(mine.vertices - verts).max() <= TOL
     assert np.abs(mine.joints - joints).max() <= TOL
-    ends = capture_fk(motion.skeleton, motion)[frames]
-    errs = _limb_errors(joints, family.joint_names, ends, motion.skeleton, smpl.extra["joint_map"])
+    ends = capture_fk(motion.source.skeleton, motion)[frames]
+    errs = _limb_errors(joints, family.joint_names, ends, motion.source.skeleton, smpl.extra["joint_map"])
     assert errs.mean() <= 2.0 and np.percentile(errs, 95) <= 5.0
     # joint error after the shape fit: the report agrees with the figure computed here
-    pts = _capture_points(motion.skeleton, ends)
+    pts = _capture_points(motion.source.skeleton, ends)
     names = [n for n in family.joint_names[:22]]
     pos = (
         np.stack([np.linalg.norm(joints[:, names.index(n)] - pts[n], axis=-1) for n in names])
         * 1000
     )
-    rep = fidelity(motion.skeleton, motion, smpl, model)
+    rep = fidelity(motion.source.skeleton, motion, smpl, model)
     assert rep.frames == F and not rep.any_nan and rep.flips == 0
     assert [j.joint for j in rep.joints] == names
     assert rep.limb_direction_mean <= 2.0 and abs(rep.limb_direction_mean - errs.mean()) < 0.5
@@ -280,8 +280,8 @@ def test_shape_fit_in_the_models_own_shape_space(bodies, family):
     rest = np.zeros((2, family.num_joints, 3))
     _, joints = smplx_forward(path, family, rest, smpl.betas.astype(np.float64), np.zeros((2, 3)))
     _, joints0 = smplx_forward(path, family, rest, zero, np.zeros((2, 3)))
-    ends = capture_fk(motion.skeleton, motion)[:1]  # rest lengths do not change over frames
-    pts = _capture_points(motion.skeleton, ends)
+    ends = capture_fk(motion.source.skeleton, motion)[:1]  # rest lengths do not change over frames
+    pts = _capture_points(motion.source.skeleton, ends)
     names = family.joint_names
     segs = [(a, b) for a, b in LIMBS.items() if a not in ("left_ankle", "right_ankle")]
     want = np.array([np.linalg.norm(pts[a] - pts[b]) for a, b in segs])
@@ -333,7 +333,7 @@ def test_bvh_onto_the_family(bodies, tmp_path, family):
     model = resolve_model(path)
     for name, bvh in _bvh_cases(tmp_path).items():
         motion = smplmocap.load(bvh)
-        assert motion.bvh_orientation.up == "+y" and motion.bvh_orientation.yaw_deg == 0, name
+        assert motion.orientation.up == "+y" and motion.orientation.yaw_deg == 0, name
         smpl = smplmocap.retarget(motion, model, ground=False)  # random-mesh body: no feet to ground
         assert smpl.pose.shape == (motion.num_frames, family.num_joints, 3), name
         frames = np.arange(0, motion.num_frames, STEP)
@@ -353,7 +353,7 @@ def test_bvh_onto_the_family(bodies, tmp_path, family):
                 )
             )
         assert np.mean(errs) <= 2.0, (name, np.mean(errs))
-        rep = fidelity(motion.skeleton, motion, smpl, model)
+        rep = fidelity(motion, smpl, model)
         assert (
             rep.limb_direction_mean <= 2.0 and np.isfinite(rep.position_mean) and rep.flips == 0
         ), name
@@ -383,8 +383,8 @@ def test_other_asf_onto_smplx(bodies, tmp_path):
     frames = np.arange(0, motion.num_frames, STEP)
     pose, trans = smpl.pose[frames].astype(np.float64), smpl.trans[frames].astype(np.float64)
     _, joints = smplx_forward(bodies["smplx"], SMPLX, pose, smpl.betas.astype(np.float64), trans)
-    ends = capture_fk(motion.skeleton, motion)[frames]
-    errs = _limb_errors(joints, SMPLX.joint_names, ends, motion.skeleton, smpl.extra["joint_map"])
+    ends = capture_fk(motion.source.skeleton, motion)[frames]
+    errs = _limb_errors(joints, SMPLX.joint_names, ends, motion.source.skeleton, smpl.extra["joint_map"])
     assert errs.mean() <= 2.0 and np.percentile(errs, 95) <= 5.0
 
 
@@ -420,10 +420,10 @@ def test_convert_and_export_with_a_smplx_model(bodies, tmp_path, hands):
         path, SMPLX, pose, betas.astype(np.float64), trans[frames].astype(np.float64)
     )
     motion = _bundled()
-    ends = capture_fk(motion.skeleton, motion)[frames]
+    ends = capture_fk(motion.source.skeleton, motion)[frames]
     from smplmocap.imitator import CMU_JOINT_MAP
 
-    errs = _limb_errors(joints, SMPLX.joint_names, ends, motion.skeleton, CMU_JOINT_MAP)
+    errs = _limb_errors(joints, SMPLX.joint_names, ends, motion.source.skeleton, CMU_JOINT_MAP)
     assert errs.mean() <= 2.0
 
     common = ["-m", str(path), "--hands", hands, "--no-progress"]
@@ -473,7 +473,7 @@ info = {}
 for path in sys.argv[1:]:
     model = resolve_model(path)
     smpl = smplmocap.retarget(motion, model, ground=False)  # random-mesh body: no feet to ground
-    rep = fidelity(motion.skeleton, motion, smpl, model)
+    rep = fidelity(motion.source.skeleton, motion, smpl, model)
     hands = smpl.pose[:, model.segment("left_hand")]
     info[path] = {"family": model.family, "shape": list(smpl.pose.shape), "betas": int(smpl.betas.size),
                   "limb": rep.limb_direction_mean, "flips": rep.flips,

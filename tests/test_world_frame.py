@@ -226,7 +226,7 @@ def test_converted_body_keeps_the_capture_s_world(tmp_path, fixture_dir, standin
     names, world = bvhio_world(path, tips)
     world = world * detect_scale(data)[0]
     motion = read_motion(path, None)
-    if motion.bvh_orientation.up == "+z":
+    if motion.orientation.up == "+z":
         world = np.stack([world[..., 0], world[..., 2], -world[..., 1]], -1)
     jm = choose_joint_map(motion.skeleton)
     at = {k: names.index(v) for k, v in jm.items() if v in names}
@@ -272,7 +272,7 @@ def test_rest_facing_x_keeps_the_walk_s_heading(fixture_dir):
 
     asf = load_trial(sample_asf(), sample_amc())
     bvh = load_trial(fixture_dir / "rest_faces_x.bvh")
-    assert bvh.motion.bvh_orientation.yaw_deg == 90.0
+    assert bvh.motion.orientation.yaw_deg == 90.0
     a, b = asf.smpl, bvh.smpl
     ha = np.array([a.heading(f) for f in range(FRAMES)])
     hb = np.array([b.heading(f) for f in range(FRAMES)])
