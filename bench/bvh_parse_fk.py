@@ -35,13 +35,12 @@ def _median(fn, n: int = 7) -> float:
 
 
 def ours(path: str, fk: bool) -> None:
-    from smplmocap.asf_amc import forward_kinematics
     from smplmocap.bvh import read_bvh
+    from smplmocap.fk import forward_kinematics
 
     b = read_bvh(path)
     if fk:
-        skel, motion = b.to_acclaim(1.0)
-        forward_kinematics(skel, motion)
+        forward_kinematics(b.to_capture(1.0))
 
 
 def theirs(path: str, fk: bool) -> None:

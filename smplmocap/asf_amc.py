@@ -1338,6 +1338,9 @@ def forward_kinematics(
     """
     if isinstance(motion, Capture):
         return capture_fk(motion.rescaled(scale), angle_unit=angle_unit)
+    if isinstance(skeleton, Rig):  # a capture's rig and a channel matrix
+        cap = Capture(skeleton, np.asarray(motion, np.float64), CMU_FPS)
+        return capture_fk(cap.rescaled(scale), angle_unit=angle_unit)
     if isinstance(motion, Motion):
         channels = motion.channels
         unit = motion.angle_unit if angle_unit is None else angle_unit

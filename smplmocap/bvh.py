@@ -30,16 +30,19 @@ from __future__ import annotations
 import logging
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
 
 from .errors import LocatedError
 from .families import BODY_JOINT_NAMES
 from .fk import forward_kinematics
+from .joint_map import _HELPER, LIMB_BASES, normalise_name, split_side
 from .kinematics import relative_from_global
 from .mocap import Capture, Rig
 from .rotations import rotation_between
@@ -191,8 +194,6 @@ class BVH:
         parent) looks further up the chain. Helper joints (``*_RIGMESH``, ``*_dum`` ...) continue
         no chain while another child is there (a foot's talus mesh joint is not its toes).
         """
-        from .joint_map import _HELPER
-
         kids = [
             [c for c in ks if not _HELPER.search(self.names[c])] or ks for ks in self.children()
         ]
@@ -338,8 +339,6 @@ class BVH:
         ``X/Y/Zposition`` on joints that had any).
         ``rest = (world G(f))^T`` makes frame ``f``'s pose the rest pose.
         """
-        from scipy.spatial.transform import Rotation
-
         U = np.asarray(world, np.float64)
         J = len(self.names)
         K = np.broadcast_to(U.T, (J, 3, 3)) if rest is None else np.asarray(rest, np.float64)
@@ -354,8 +353,6 @@ class BVH:
         ends[np.isnan(self.end_sites[:, 0])] = np.nan
         channels, cols = [], []
         with np.errstate(all="ignore"):
-            import warnings
-
             with warnings.catch_warnings():  # gimbal lock: the angles still compose to R
                 warnings.simplefilter("ignore", UserWarning)
                 eul = Rotation.from_matrix(new_local.reshape(-1, 3, 3)).as_euler(
@@ -462,8 +459,6 @@ class Orientation:
 
 
 def _find(names: tuple[str, ...], base: str, side: str | None) -> int | None:
-    from .joint_map import LIMB_BASES, normalise_name, split_side
-
     if base == "head":
         hits = [j for j, n in enumerate(names) if normalise_name(n) == "head"]
         return hits[0] if hits else None

@@ -25,8 +25,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .body_match import match_motion
 from .errors import RenderError
-from .smpl_model import batch_rodrigues, face_vertex_matrix, single_threaded_blas, vertex_normals
+from .smpl_model import (
+    SMPLModel,
+    batch_rodrigues,
+    face_vertex_matrix,
+    single_threaded_blas,
+    vertex_normals,
+)
 
 log = logging.getLogger(__name__)
 
@@ -261,14 +268,11 @@ class MotionSequence:
         self.notes: tuple[str, ...] = ()
         if smpl_motion is not None:
             if model is None:
-                from .pipeline import resolve_model
-
-                model = resolve_model(None)  # the bundled stand-in body
+                model = SMPLModel.load(None, num_betas=None)  # the bundled stand-in body
             self.model = model
             shape = np.shape(smpl_motion.pose)
             if shape[1:] != (model.num_joints, 3) or getattr(smpl_motion, "up", "y") != "y":
-                from .body_match import match_motion  # a stored motion of another layout
-
+                # a stored motion of another layout
                 matched = match_motion(smpl_motion, model)
                 smpl_motion, self.notes = matched.motion, matched.notes
             self.smpl_motion = smpl_motion
