@@ -318,14 +318,14 @@ class MotionSequence:
     def from_trial(cls, trial: Any, *, cache_size: int = 8) -> MotionSequence:
         """The sequence of a :class:`smplmocap.pipeline.Trial`: its body (if it was retargeted),
         its source skeleton's joint positions and its capture rate."""
-        skeleton = trial.skeleton  # None for a stored motion (.npz)
+        capture = trial.motion  # the source Capture; None for a stored motion (.npz)
         floor = None
-        if trial.smpl is not None and skeleton is not None:  # a capture: its own floor
+        if trial.smpl is not None and capture is not None:  # a capture: its own floor
             floor = trial.smpl.extra.get("floor")
         return cls(
             trial.smpl, trial.model if trial.smpl is not None else None,
             skeleton_positions=trial.skeleton_positions,
-            skeleton_parents=None if skeleton is None else skeleton.parents,
+            skeleton_parents=None if capture is None else capture.rig.parents,
             fps=trial.fps, cache_size=cache_size, floor=floor,
         )  # fmt: skip
 
