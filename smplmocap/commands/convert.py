@@ -35,14 +35,14 @@ from pathlib import Path
 
 from .._optional import optional
 from ..asf_amc import CMU_FPS
-from ..cli import (
+from ..errors import RetargetError, UsageError
+from ._args import (
     add_capture_arguments,
     add_model_argument,
     add_out_fps_argument,
     check_positive,
     feet_options,
 )
-from ..errors import RetargetError, UsageError
 
 log = logging.getLogger(__name__)
 

@@ -15,13 +15,13 @@ import numpy as np
 
 from .. import asf_amc
 from ..bvh import BVH, UNIT_SCALES
-from ..cli import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 from ..errors import UsageError
 from ..fk import forward_kinematics
 from ..glitches import Glitch, find_glitches, glitch_table, limit_per_frame
 from ..joint_map import auto_joint_map, load_joint_map_file
 from ..pipeline import input_kind, read_motion
 from ..smpl_motion import heading_deg
+from ._args import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
