@@ -352,12 +352,10 @@ class BVH:
         ends = np.einsum("jki,jk->ji", K, np.nan_to_num(self.end_sites))
         ends[np.isnan(self.end_sites[:, 0])] = np.nan
         channels, cols = [], []
-        with np.errstate(all="ignore"):
-            with warnings.catch_warnings():  # gimbal lock: the angles still compose to R
-                warnings.simplefilter("ignore", UserWarning)
-                eul = Rotation.from_matrix(new_local.reshape(-1, 3, 3)).as_euler(
-                    "ZXY", degrees=True
-                )
+        # gimbal lock: the angles still compose to R
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            eul = Rotation.from_matrix(new_local.reshape(-1, 3, 3)).as_euler("ZXY", degrees=True)
         eul = eul.reshape(self.num_frames, J, 3)
         for j, ch in enumerate(self.channels):
             has_pos = par[j] < 0 or any(c.endswith("position") for c in ch)

@@ -25,12 +25,11 @@ from .glitches import find_glitches
 from .imitator import Imitator
 from .joint_map import CMU_JOINT_MAP, LIMB_JOINTS, joint_positions
 from .kinematics import compose_chain
-from .mocap import Capture, as_capture
+from .mocap import as_capture
 from .rotations import angles_deg as _angles_deg
 from .rotations import flip_steps, rotvecs_to_rotmats
 from .rotations import unit_vectors as _unit
 from .shape import smpl_joints
-from .smpl_motion import SMPLMotion
 
 __all__ = [
     "FidelityReport",
@@ -142,7 +141,9 @@ class FidelityReport:
 
     def table(self) -> str:
         """A plain-text table, one row per joint."""
-        head = f"{'joint':<15}{'bone':<11}{'dir mean':>9}{'dir p95':>9}{'pos mean':>10}{'pos p95':>9}"
+        head = (
+            f"{'joint':<15}{'bone':<11}{'dir mean':>9}{'dir p95':>9}{'pos mean':>10}{'pos p95':>9}"
+        )
         rows = [head + f"{'twist':>7}"]
         for j in self.joints:
             twist = "" if np.isnan(j.twist_mean) else f"{j.twist_mean:7.1f}"

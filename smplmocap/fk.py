@@ -106,7 +106,9 @@ def _plan(rig: Rig) -> _Plan:
     return plan
 
 
-def _quats(plan: _Plan, J: int, channels: NDArray[np.float64], to_rad: float) -> NDArray[np.float64]:
+def _quats(
+    plan: _Plan, J: int, channels: NDArray[np.float64], to_rad: float
+) -> NDArray[np.float64]:
     """World rotations of a block of frames as quaternions (w, x, y, z): (4, J, F), joint-major."""
     F = channels.shape[0]
     # cos and sin of the half angles via t = tan(angle / 4) (one transcendental call)
@@ -223,7 +225,9 @@ def _finish(
             if not plan.chained:  # children start from the longer segment's end
                 for c in np.flatnonzero(rig.parents == j):
                     assert moved is not None
-                    moved[:, c] += np.einsum("fij,j->fi", glob[:, j], rig.offsets[c]) * (grow - 1.0)[:, None]
+                    moved[:, c] += (
+                        np.einsum("fij,j->fi", glob[:, j], rig.offsets[c]) * (grow - 1.0)[:, None]
+                    )
         if any(c >= 0 for c in tcols):
             tr = np.zeros((F, 3))
             for k, c in enumerate(tcols):

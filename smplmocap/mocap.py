@@ -38,6 +38,7 @@ identity in the rest pose):
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -162,7 +163,7 @@ class Rig:
     def channel_slices(self) -> tuple[slice, ...]:
         """Columns of :attr:`Capture.channels` for each joint."""
         offs = np.cumsum([0] + [len(c) for c in self.channels])
-        return tuple(slice(int(a), int(b)) for a, b in zip(offs[:-1], offs[1:]))
+        return tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(offs))
 
     def index(self, name: str) -> int:
         try:
@@ -243,9 +244,15 @@ class Capture:
         object.__setattr__(self, "channels", ch)
         object.__setattr__(self, "fps", float(self.fps))
         nums = self.frame_numbers
-        nums = np.arange(1, ch.shape[0] + 1, dtype=np.int64) if nums is None else np.asarray(nums, np.int64)
+        nums = (
+            np.arange(1, ch.shape[0] + 1, dtype=np.int64)
+            if nums is None
+            else np.asarray(nums, np.int64)
+        )
         if nums.shape != (ch.shape[0],):
-            raise ValueError(f"capture frame_numbers have shape {nums.shape}, expected ({ch.shape[0]},)")
+            raise ValueError(
+                f"capture frame_numbers have shape {nums.shape}, expected ({ch.shape[0]},)"
+            )
         object.__setattr__(self, "frame_numbers", nums)
 
     @property
@@ -285,7 +292,9 @@ class Capture:
     def crop(self, start: int = 0, stop: int | None = None, step: int = 1) -> Capture:
         """A capture holding frames ``[start:stop:step]`` (frame numbers kept)."""
         sl = slice(start, stop, step)
-        return replace(self, channels=self.channels[sl].copy(), frame_numbers=self.frame_numbers[sl].copy())
+        return replace(
+            self, channels=self.channels[sl].copy(), frame_numbers=self.frame_numbers[sl].copy()
+        )
 
     def to_capture(self) -> Capture:
         """Itself (every reader's motion offers ``to_capture``)."""
@@ -323,7 +332,9 @@ class Capture:
         return replace(self, rig=new)
 
     def __repr__(self) -> str:
-        return f"Capture({self.rig!r}, frames={self.num_frames}, fps={self.fps:g}, path={self.path!r})"
+        return (
+            f"Capture({self.rig!r}, frames={self.num_frames}, fps={self.fps:g}, path={self.path!r})"
+        )
 
 
 def as_capture(motion: Any) -> Capture:
@@ -333,7 +344,9 @@ def as_capture(motion: Any) -> Capture:
         return motion
     to_capture = getattr(motion, "to_capture", None)
     if to_capture is None:
-        raise TypeError(f"expected a mocap.Capture (or a reader's motion with to_capture()), got {type(motion).__name__}")
+        raise TypeError(
+            f"expected a mocap.Capture (or a reader's motion with to_capture()), got {type(motion).__name__}"
+        )
     return to_capture()
 
 

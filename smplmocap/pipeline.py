@@ -50,8 +50,8 @@ log = logging.getLogger(__name__)
 __all__ = [
     "CMU_FPS",
     "Trial",
-    "face_trial",
     "choose_joint_map",
+    "face_trial",
     "input_kind",
     "load",
     "load_trial",

@@ -14,8 +14,8 @@ from scipy.spatial.transform import Rotation
 
 import smplmocap
 from smplmocap.asf_amc import write_amc
-from smplmocap.fk import forward_kinematics
 from smplmocap.cli import main
+from smplmocap.fk import forward_kinematics
 from smplmocap.glitches import by_bone, despike, find_glitches, limit_per_frame
 
 t3d_quat = require_module("transforms3d.quaternions", "pip install transforms3d (test extra)")

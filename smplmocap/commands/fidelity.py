@@ -30,8 +30,8 @@ from ..bvh import is_bvh
 from ..contacts import body_foot_points
 from ..errors import RetargetError, UsageError
 from ..feet import floor_height
-from ..glitches import glitch_table, limit_per_frame
 from ..fidelity_report import fidelity
+from ..glitches import glitch_table, limit_per_frame
 from ..pipeline import load_trial
 from ._args import (
     add_capture_arguments,
