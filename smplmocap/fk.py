@@ -48,6 +48,7 @@ class _Plan:
     specials: tuple  # non-root joints with translation or length channels: (j, tcols, lcol)
     root_t: tuple  # per root: (root, tcols) translation columns per axis, -1 when absent
     chained: bool
+    lazy_starts: bool  # chained, no inner translations, roots of no length: starts = parents' ends
 
 
 def _plan(rig: Rig) -> _Plan:
@@ -101,6 +102,9 @@ def _plan(rig: Rig) -> _Plan:
         specials=tuple(specials),
         root_t=tuple(root_t),
         chained=rig.chained,
+        lazy_starts=rig.chained
+        and not specials
+        and not np.any(rig.segments[rig.parents < 0]),
     )
     rig._cache["fk_plan"] = plan
     return plan
@@ -178,10 +182,11 @@ def _finish(
     channels: NDArray[np.float64],
     glob: NDArray[np.float64],
     pos: NDArray[np.float64],
-    starts: NDArray[np.float64],
+    starts: NDArray[np.float64] | None,
 ) -> None:
     """Rotation matrices, segment ends and starts of a block of frames from its quaternions
-    Q (4, J, F), into ``glob`` (F, J, 3, 3), ``pos`` (F, J, 3) and ``starts`` (F, J, 3)."""
+    Q (4, J, F), into ``glob`` (F, J, 3, 3), ``pos`` (F, J, 3) and ``starts`` (F, J, 3; None:
+    not kept, the plan's ``lazy_starts``)."""
     F = channels.shape[0]
     J = len(rig.names)
     s = rig.length_scale
@@ -237,6 +242,16 @@ def _finish(
             assert moved is not None
             moved[:, j] += np.einsum("fij,fj->fi", Wp, tr @ rig.axes[j].T) * s
     # roots: offsets + t
+    if plan.lazy_starts:  # a root of no length ends where it starts: written straight in
+        for j, tcols in plan.root_t:
+            for i, c in enumerate(tcols):
+                pos[:, j, i] = rig.offsets[j, i]
+                if c >= 0:
+                    pos[:, j, i] += channels[:, c] * s
+        for idx, par in plan.levels:
+            pos[:, idx] += pos[:, par]  # (F, n, 3)
+        return
+    assert starts is not None
     for j, tcols in plan.root_t:
         for i, c in enumerate(tcols):
             starts[:, j, i] = rig.offsets[j, i]
@@ -280,7 +295,7 @@ def forward_kinematics(capture: Capture, *, angle_unit: str | None = None) -> FK
     F, J = channels.shape[0], len(rig.names)
     glob = np.empty((F, J, 3, 3))
     pos = np.empty((F, J, 3))
-    starts = np.empty((F, J, 3))
+    starts = None if plan.lazy_starts else np.empty((F, J, 3))
     # blocks of frames keep every temporary in cache; each block is fully vectorised: the chain
     # is cheap per frame but costs numpy calls per tree level (large blocks), the matrices and
     # positions make big temporaries (blocks small enough to stay in cache)
@@ -289,8 +304,8 @@ def forward_kinematics(capture: Capture, *, angle_unit: str | None = None) -> FK
         Q = _quats(plan, J, channels[a0:a1], to_rad)  # (4, J, n)
         for f0 in range(a0, a1, _BLOCK):
             f1 = min(f0 + _BLOCK, a1)
-            _finish(rig, plan, Q[:, :, f0 - a0 : f1 - a0], channels[f0:f1],
-                    glob[f0:f1], pos[f0:f1], starts[f0:f1])  # fmt: skip
+            _finish(rig, plan, Q[:, :, f0 - a0 : f1 - a0], channels[f0:f1], glob[f0:f1],
+                    pos[f0:f1], None if starts is None else starts[f0:f1])  # fmt: skip
     root = int(plan.roots[0]) if len(plan.roots) else 0
     return FKResult(
         glob_rotmats=glob,
@@ -300,5 +315,5 @@ def forward_kinematics(capture: Capture, *, angle_unit: str | None = None) -> FK
         parents=rig.parents.copy(),
         scale=float(rig.length_scale),
         fps=capture.fps,
-        starts=starts,
+        start_positions=starts,
     )

@@ -358,7 +358,8 @@ class FKResult:
     positions : (F, J, 3) float64 metres, where each segment ends (Acclaim: the bone's far
         end; a root of no length: its position).
     root_position : (F, 3) float64 metres, the first root's start.
-    starts : (F, J, 3) float64 metres, where each segment starts (its joint), or None.
+    start_positions : (F, J, 3) float64 metres, where each segment starts (its joint), or None:
+        then :attr:`starts` finds them on first use (each at its parent's segment end).
     bone_names, parents : the rig's names and parents; scale : the rig's metres per unit;
     fps : the capture rate.
     """
@@ -370,11 +371,26 @@ class FKResult:
     parents: NDArray[np.int64] | None = None
     scale: float = 1.0
     fps: float = 120.0
-    starts: NDArray[np.float64] | None = None
+    start_positions: NDArray[np.float64] | None = None
 
     @property
     def ends(self) -> NDArray[np.float64]:
         return self.positions
+
+    @property
+    def starts(self) -> NDArray[np.float64]:
+        """(F, J, 3) metres, where each segment starts: given, or (a chained rig without inner
+        translations, roots of no length) its parent's segment end, a root's own position."""
+        if self.start_positions is None:
+            if self.parents is None:
+                raise ValueError("FKResult without parents cannot tell where segments start")
+            par = np.asarray(self.parents)
+            st = self.positions.copy()
+            kids = np.flatnonzero(par >= 0)
+            st[:, kids] = self.positions[:, par[kids]]
+            object.__setattr__(self, "start_positions", st)
+        assert self.start_positions is not None
+        return self.start_positions
 
     def __repr__(self) -> str:
         f, b = self.positions.shape[:2]
