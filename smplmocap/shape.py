@@ -12,6 +12,7 @@ bounds ``|beta| <= BETA_LIMIT`` (a few Gauss-Newton steps, exact for that object
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -23,7 +24,7 @@ from .mocap import offsets_from_positions
 from .rotations import rotvecs_to_rotmats
 from .rotations import unit_vectors as _unit
 
-__all__ = ["BETA_LIMIT", "bounded_ridge", "fit_betas", "smpl_joints"]
+__all__ = ["BETA_LIMIT", "bounded_ridge", "fit_betas", "segment_targets", "smpl_joints"]
 
 
 def smpl_joints(
@@ -151,3 +152,41 @@ def bounded_ridge(
         free[k] = True
     M = np.vstack([A, np.sqrt(reg) * np.eye(B)])
     return lsq_linear(M, np.concatenate([y, np.zeros(B)]), bounds=(-limit, limit), method="bvls").x
+
+
+def segment_targets(im: Any) -> tuple[list[tuple[int, int]], NDArray[np.float64]]:
+    """Segments the shape fit matches for an imitator ``im``: SMPL joint pairs and the
+    capture's rest lengths (metres).
+
+    Each mapped SMPL joint with a mapped parent gives the rest distance between the two
+    capture points (CMU_JOINT_POSITIONS), except segments touching the pelvis, the collars or
+    the hands (the ASF root sits behind the hips, the clavicles start at the midline, CMU
+    hands are short marker segments); the hip width and the shoulder width are added.
+    """
+    names = im.joint_names
+    pairs: list[tuple[int, int]] = []
+    for k in im.bone_of:
+        p = int(im.parents[k])
+        if p < 0 or p not in im.bone_of:
+            continue
+        if {names[p], names[k]} & {
+            "pelvis",
+            "left_collar",
+            "right_collar",
+            "left_hand",
+            "right_hand",
+        }:
+            continue
+        pairs.append((k, p))
+    for a, c in (("left_hip", "right_hip"), ("left_shoulder", "right_shoulder")):
+        if (
+            a in names
+            and c in names
+            and names.index(a) in im.bone_of
+            and names.index(c) in im.bone_of
+        ):
+            pairs.append((names.index(a), names.index(c)))
+    P = im.points(im._rest_ends)  # (24, 3)
+    L = np.array([np.linalg.norm(P[i] - P[j]) for i, j in pairs])
+    keep = L > 1e-6
+    return [pr for pr, k in zip(pairs, keep) if k], L[keep]
