@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .joint_map import capture_points
 from .kinematics import chain_positions
 from .mocap import offsets_from_positions
 from .rotations import angles_deg as _angles_deg
@@ -229,7 +230,9 @@ def align_rotmats(im: Any, betas: ArrayLike | None = None) -> NDArray[np.float64
         return A
     # capture rest pose: every W_b = I, so G_k = A_k; SMPL rest-posed joints X (24, 3)
     J = np.asarray(im.model.rest_joints(beta), np.float64)  # (24, 3)
-    P = im.points(im._rest_ends)  # (24, 3) capture points
+    P = capture_points(
+        im.point_of, im.rig.parents, im._rest_ends, len(im.joint_names)
+    )  # (24, 3) capture points
     offsets = offsets_from_positions(J, im.parents)  # (24, 3)
     X = chain_positions(A[None], offsets, im.parents)[0]  # (24, 3), pelvis at J_0
     legs = [names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in im.bone_of]
@@ -281,7 +284,7 @@ def rest_frames(im: Any, dirs: NDArray[np.float64] | None = None) -> NDArray[np.
     Q = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
     standing = rest_stands(im)
     rel = {} if standing else im.capture_motion.get("rel", {})
-    P = im.points(im._rest_ends)
+    P = capture_points(im.point_of, im.rig.parents, im._rest_ends, len(im.joint_names))
     lh, rh = (names.index(s) if s in names else -1 for s in ("left_hip", "right_hip"))
     if lh in im.point_of and rh in im.point_of:
         if standing:

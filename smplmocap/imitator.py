@@ -93,6 +93,7 @@ from .joint_map import (
     CMU_JOINT_MAP,
     CMU_JOINT_POSITIONS,
     LIMB_JOINTS,
+    capture_points,
     for_family,
 )
 from .kinematics import chain_positions, relative_from_global
@@ -328,14 +329,7 @@ class Imitator:
         Point of joint k = start + fraction * (end - start) of its bone (see CMU_JOINT_POSITIONS);
         unmapped joints get NaN.
         """
-        ends = np.asarray(ends, np.float64)
-        sp = self.rig.parents
-        out = np.full(ends.shape[:-2] + (len(self.joint_names), 3), np.nan)
-        for k, (b, frac) in self.point_of.items():
-            end = ends[..., b, :]
-            start = end if b == 0 else ends[..., sp[b], :]
-            out[..., k, :] = start + frac * (end - start)
-        return out
+        return capture_points(self.point_of, self.rig.parents, ends, len(self.joint_names))
 
     # ---------------------------------------------------------------------------------- shape
     def segments(self) -> tuple[list[tuple[int, int]], NDArray[np.float64]]:

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
 from .families import BODY_JOINT_NAMES, SMPL
@@ -53,6 +53,7 @@ __all__ = [
     "REQUIRED",
     "JointMapping",
     "auto_joint_map",
+    "capture_points",
     "for_family",
     "load_joint_map_file",
     "normalise_name",
@@ -687,3 +688,21 @@ def for_family(joint_map: Mapping[str, str], joint_names: Sequence[str]) -> dict
     if unknown:
         raise RetargetError(f"joint_map names SMPL joints that do not exist: {', '.join(unknown)}")
     return {k: v for k, v in joint_map.items() if k in names}
+
+
+def capture_points(
+    point_of: Mapping[int, tuple[int, float]], parents: ArrayLike, ends: ArrayLike, num_joints: int
+) -> NDArray[np.float64]:
+    """(..., num_joints, 3) where each mapped SMPL joint sits on the capture, from the segment
+    ends (..., B, 3): joint k at ``start + fraction * (end - start)`` of its capture segment
+    (``point_of[k] = (segment, fraction)``, as :func:`joint_positions` and
+    :data:`CMU_JOINT_POSITIONS` name them), a segment starting at its parent's end; unmapped
+    joints NaN. parents : (B,) the rig's."""
+    ends = np.asarray(ends, np.float64)
+    sp = np.asarray(parents)
+    out = np.full(ends.shape[:-2] + (num_joints, 3), np.nan)
+    for k, (b, frac) in point_of.items():
+        end = ends[..., b, :]
+        start = end if b == 0 else ends[..., sp[b], :]
+        out[..., k, :] = start + frac * (end - start)
+    return out

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import lsq_linear  # type: ignore[import-untyped]
 
-from .joint_map import BETA_LIMIT
+from .joint_map import BETA_LIMIT, capture_points
 from .kinematics import chain_positions, compose_chain
 from .mocap import offsets_from_positions
 from .rotations import rotvecs_to_rotmats
@@ -186,7 +186,7 @@ def segment_targets(im: Any) -> tuple[list[tuple[int, int]], NDArray[np.float64]
             and names.index(c) in im.bone_of
         ):
             pairs.append((names.index(a), names.index(c)))
-    P = im.points(im._rest_ends)  # (24, 3)
+    P = capture_points(im.point_of, im.rig.parents, im._rest_ends, len(im.joint_names))  # (24, 3)
     L = np.array([np.linalg.norm(P[i] - P[j]) for i, j in pairs])
     keep = L > 1e-6
     return [pr for pr, k in zip(pairs, keep) if k], L[keep]
