@@ -1,0 +1,111 @@
+"""Two source trees convert the same captures to the same files: every shared CMU trial and BVH
+file and the bundled trial, converted (plain, --fix-feet, --despike --face +z) with
+PYTHONPATH=BASE and with PYTHONPATH=NEW; every array of the .npz files compared (bit-identical or
+the largest difference), and the logs, ``fidelity`` reports and ``info --json`` texts.
+
+    BASE=/path/to/old/tree NEW=/path/to/new/tree OUT=/tmp/cmp python bench/compare_trees.py [baseline|new|compare|all]
+"""
+import os, subprocess, sys
+from pathlib import Path
+import numpy as np
+
+WORLD = os.environ.get("BASE", "/work/wt/world")
+MINE = os.environ.get("NEW", str(Path(__file__).resolve().parents[1]))
+D = Path(os.environ.get("SMPLMOCAP_SHARED_DATA", Path(MINE).parent / "shared" / "data"))
+OUT = Path(os.environ.get("OUT", "/tmp/compare_trees"))
+OUT.mkdir(parents=True, exist_ok=True)
+BUNDLED = (f"{MINE}/smplmocap/data/07.asf", f"{MINE}/smplmocap/data/07_05.amc")
+TRIALS = {
+    "bundled": BUNDLED,
+    "02_01": (D / "cmu/02/walk.asf", D / "cmu/02/02_01.amc"),
+    "12_02_01": (D / "cmu/12/12.asf", D / "cmu/02/02_01.amc"),
+    "07_05": (D / "cmu/07/07-walk.asf", D / "cmu/07/07_05-walk.amc"),
+    "09_06": (D / "cmu/09/09-run.asf", D / "cmu/09/09_06-run.amc"),
+    "131_04": (D / "cmu/131/131-dance.asf", D / "cmu/131/131_04-dance.amc"),
+    "135_06": (D / "cmu/135/135-martialArts.asf", D / "cmu/135/135_06-martialArts.amc"),
+    "07_rest": (D / "cmu/07/07-walk.asf",),
+}
+for b in sorted((D / "bvh").glob("*.bvh")):
+    TRIALS["bvh_" + b.stem] = (b,)
+VARIANTS = {"": [], "_fix": ["--fix-feet"], "_despike": ["--despike", "--face", "+z"]}
+FIX_ON = {"bundled", "09_06", "bvh_cmu_cgspeed_example", "bvh_blender_mixamo_samba", "bvh_mixamo_test_freebvh"}
+
+
+def run(tree, args, **kw):
+    env = dict(os.environ, PYTHONPATH=tree, CI="")
+    return subprocess.run(["nice", sys.executable, "-m", "smplmocap.cli", *map(str, args)],
+                          env=env, capture_output=True, text=True, **kw)
+
+
+def produce(tag, tree):
+    d = OUT / tag
+    d.mkdir(exist_ok=True)
+    for name, files in TRIALS.items():
+        for v, extra in VARIANTS.items():
+            if v and name not in FIX_ON:
+                continue
+            out = d / f"{name}{v}.npz"
+            if out.exists():
+                out.unlink()
+            r = run(tree, ["convert", *files, "-o", out, *extra])
+            (d / f"{name}{v}.log").write_text(r.stderr)
+        r = run(tree, ["fidelity", *files])
+        (d / f"{name}.fid").write_text(r.stdout + "\nRC %d\n" % r.returncode + r.stderr)
+    for name in ("bundled", "bvh_cmu_cgspeed_example", "bvh_blender_mixamo_samba"):
+        r = run(tree, ["info", *TRIALS[name], "--json"])
+        (d / f"{name}.info").write_text(r.stdout + "\nRC %d\n" % r.returncode)
+    # stored .npz: fidelity not applicable; info on it
+    print(tag, "done")
+
+
+def compare():
+    worst = {}
+    ident = diff = 0
+    for f in sorted((OUT / "world").glob("*.npz")):
+        g = OUT / "mine" / f.name
+        if not g.exists():
+            print("MISSING", g); diff += 1; continue
+        a, b = np.load(f, allow_pickle=False), np.load(g, allow_pickle=False)
+        if set(a.files) != set(b.files):
+            print("KEYS DIFFER", f.name, set(a.files) ^ set(b.files)); diff += 1
+        for k in a.files:
+            x, y = a[k], b[k]
+            if x.dtype.kind in "fc" and x.shape == y.shape:
+                if np.array_equal(x, y, equal_nan=True):
+                    ident += 1; continue
+                m = float(np.nanmax(np.abs(x.astype(np.float64) - y)))
+                worst[(f.name, k)] = m; diff += 1
+            elif x.shape != y.shape or not np.array_equal(x, y):
+                print("DIFFER", f.name, k, x.shape, y.shape, x if x.size < 5 else "", y if y.size < 5 else ""); diff += 1
+            else:
+                ident += 1
+    for f in sorted((OUT / "world").glob("*.log")):
+        g = OUT / "mine" / f.name
+        a = f.read_text().replace(WORLD, "X").replace(str(OUT / "world"), "O").replace(MINE, "X")
+        b = g.read_text().replace(MINE, "X").replace(str(OUT / "mine"), "O")
+        if a != b:
+            print("LOG DIFFERS", f.name); print("  world:", a[-400:]); print("  mine :", b[-400:])
+    for ext in ("fid", "info"):
+        for f in sorted((OUT / "world").glob("*." + ext)):
+            g = OUT / "mine" / f.name
+            a = f.read_text().replace(WORLD, "X").replace(str(OUT / "world"), "O").replace(MINE, "X")
+            b = g.read_text().replace(MINE, "X").replace(str(OUT / "mine"), "O")
+            if a != b:
+                print(ext.upper(), "DIFFERS", f.name)
+                import difflib
+                for line in list(difflib.unified_diff(a.splitlines(), b.splitlines(), lineterm="", n=0))[:12]:
+                    print("   ", line)
+    print(f"arrays identical: {ident}, differing: {diff}")
+    for (n, k), m in sorted(worst.items(), key=lambda t: -t[1])[:15]:
+        print(f"  {n} {k}: max |diff| {m:.3g}")
+    print("MAX", max(worst.values()) if worst else 0.0)
+
+
+if __name__ == "__main__":
+    what = sys.argv[1] if len(sys.argv) > 1 else "all"
+    if what in ("baseline",):
+        produce("world", WORLD)
+    if what in ("new", "all"):
+        produce("mine", MINE)
+    if what in ("compare", "all"):
+        compare()
