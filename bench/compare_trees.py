@@ -5,8 +5,12 @@ the largest difference), and the logs, ``fidelity`` reports and ``info --json`` 
 
     BASE=/path/to/old/tree NEW=/path/to/new/tree OUT=/tmp/cmp python bench/compare_trees.py [baseline|new|compare|all]
 """
-import os, subprocess, sys
+
+import os
+import subprocess
+import sys
 from pathlib import Path
+
 import numpy as np
 
 WORLD = os.environ.get("BASE", "/work/wt/world")
@@ -28,13 +32,25 @@ TRIALS = {
 for b in sorted((D / "bvh").glob("*.bvh")):
     TRIALS["bvh_" + b.stem] = (b,)
 VARIANTS = {"": [], "_fix": ["--fix-feet"], "_despike": ["--despike", "--face", "+z"]}
-FIX_ON = {"bundled", "09_06", "bvh_cmu_cgspeed_example", "bvh_blender_mixamo_samba", "bvh_mixamo_test_freebvh"}
+FIX_ON = {
+    "bundled",
+    "09_06",
+    "bvh_cmu_cgspeed_example",
+    "bvh_blender_mixamo_samba",
+    "bvh_mixamo_test_freebvh",
+}
 
 
 def run(tree, args, **kw):
     env = dict(os.environ, PYTHONPATH=tree, CI="")
-    return subprocess.run(["nice", sys.executable, "-m", "smplmocap.cli", *map(str, args)],
-                          env=env, capture_output=True, text=True, **kw)
+    return subprocess.run(
+        ["nice", sys.executable, "-m", "smplmocap.cli", *map(str, args)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+        **kw,
+    )
 
 
 def produce(tag, tree):
@@ -50,11 +66,10 @@ def produce(tag, tree):
             r = run(tree, ["convert", *files, "-o", out, *extra])
             (d / f"{name}{v}.log").write_text(r.stderr)
         r = run(tree, ["fidelity", *files])
-        (d / f"{name}.fid").write_text(r.stdout + "\nRC %d\n" % r.returncode + r.stderr)
+        (d / f"{name}.fid").write_text(f"{r.stdout}\nRC {r.returncode}\n{r.stderr}")
     for name in ("bundled", "bvh_cmu_cgspeed_example", "bvh_blender_mixamo_samba"):
         r = run(tree, ["info", *TRIALS[name], "--json"])
-        (d / f"{name}.info").write_text(r.stdout + "\nRC %d\n" % r.returncode)
-    # stored .npz: fidelity not applicable; info on it
+        (d / f"{name}.info").write_text(f"{r.stdout}\nRC {r.returncode}\n")
     print(tag, "done")
 
 
@@ -64,19 +79,33 @@ def compare():
     for f in sorted((OUT / "world").glob("*.npz")):
         g = OUT / "mine" / f.name
         if not g.exists():
-            print("MISSING", g); diff += 1; continue
+            print("MISSING", g)
+            diff += 1
+            continue
         a, b = np.load(f, allow_pickle=False), np.load(g, allow_pickle=False)
         if set(a.files) != set(b.files):
-            print("KEYS DIFFER", f.name, set(a.files) ^ set(b.files)); diff += 1
+            print("KEYS DIFFER", f.name, set(a.files) ^ set(b.files))
+            diff += 1
         for k in a.files:
             x, y = a[k], b[k]
             if x.dtype.kind in "fc" and x.shape == y.shape:
                 if np.array_equal(x, y, equal_nan=True):
-                    ident += 1; continue
+                    ident += 1
+                    continue
                 m = float(np.nanmax(np.abs(x.astype(np.float64) - y)))
-                worst[(f.name, k)] = m; diff += 1
+                worst[(f.name, k)] = m
+                diff += 1
             elif x.shape != y.shape or not np.array_equal(x, y):
-                print("DIFFER", f.name, k, x.shape, y.shape, x if x.size < 5 else "", y if y.size < 5 else ""); diff += 1
+                print(
+                    "DIFFER",
+                    f.name,
+                    k,
+                    x.shape,
+                    y.shape,
+                    x if x.size < 5 else "",
+                    y if y.size < 5 else "",
+                )
+                diff += 1
             else:
                 ident += 1
     for f in sorted((OUT / "world").glob("*.log")):
@@ -84,16 +113,26 @@ def compare():
         a = f.read_text().replace(WORLD, "X").replace(str(OUT / "world"), "O").replace(MINE, "X")
         b = g.read_text().replace(MINE, "X").replace(str(OUT / "mine"), "O")
         if a != b:
-            print("LOG DIFFERS", f.name); print("  world:", a[-400:]); print("  mine :", b[-400:])
+            print("LOG DIFFERS", f.name)
+            print("  world:", a[-400:])
+            print("  mine :", b[-400:])
     for ext in ("fid", "info"):
         for f in sorted((OUT / "world").glob("*." + ext)):
             g = OUT / "mine" / f.name
-            a = f.read_text().replace(WORLD, "X").replace(str(OUT / "world"), "O").replace(MINE, "X")
+            a = (
+                f.read_text()
+                .replace(WORLD, "X")
+                .replace(str(OUT / "world"), "O")
+                .replace(MINE, "X")
+            )
             b = g.read_text().replace(MINE, "X").replace(str(OUT / "mine"), "O")
             if a != b:
                 print(ext.upper(), "DIFFERS", f.name)
                 import difflib
-                for line in list(difflib.unified_diff(a.splitlines(), b.splitlines(), lineterm="", n=0))[:12]:
+
+                for line in list(
+                    difflib.unified_diff(a.splitlines(), b.splitlines(), lineterm="", n=0)
+                )[:12]:
                     print("   ", line)
     print(f"arrays identical: {ident}, differing: {diff}")
     for (n, k), m in sorted(worst.items(), key=lambda t: -t[1])[:15]:
