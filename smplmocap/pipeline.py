@@ -1,48 +1,64 @@
 """From files to SMPL parameters: the one read-then-retarget path.
 
-The window, the offscreen renderer and every command call :func:`load_trial`; the Python API's
-``smplmocap.load`` / ``smplmocap.retarget`` are its two halves. Nothing here draws.
+Data flows one way: files -> a reader (:mod:`smplmocap.asf_amc`, :mod:`smplmocap.bvh`) -> a
+:class:`~smplmocap.mocap.Capture` -> the imitator -> an ``SMPLMotion`` -> scene / exporters.
+Nothing here knows which format a capture came from once it is read: what a capture says about
+itself (its rest is a T-pose, its joints have axes, it is an SMPL body's own skeleton) is in the
+``Capture``. The window, the offscreen renderer and every command call :func:`load_trial`;
+``smplmocap.load`` (:func:`load`) and ``smplmocap.retarget`` (:func:`retarget`) are its two
+halves. Nothing here draws.
 
-- :func:`input_kind`     which input a file is: ``"asf"`` (ASF skeleton, + AMC), ``"bvh"``,
-  ``"fbx"`` or ``"npz"`` (an SMPL, SMPL+H or SMPL-X motion, ours or AMASS's): the one place
-  that decides
+- :func:`input_kind`     which input a file is: ``"asf"`` (ASF skeleton, + AMC), ``"bvh"`` or
+  ``"npz"`` (an SMPL, SMPL+H or SMPL-X motion, ours or AMASS's): the one place that decides
 - :func:`resolve_model`  ``None`` / a path / an ``SMPLModel`` -> ``SMPLModel``
-- :func:`read_motion`    skeleton + motion files, or one BVH file -> ``Motion`` (with
-  ``.skeleton`` and ``.fps``; a BVH comes as its Acclaim view, :meth:`smplmocap.bvh.BVH.to_acclaim`);
-  one ``.npz`` -> its ``SMPLMotion`` as stored
-- :func:`choose_joint_map`  the SMPL joint map for a skeleton (automatic, with overrides)
-- :func:`retarget_motion`  ``Motion`` -> ``SMPLMotion`` at the motion's capture rate (an
-  ``SMPLMotion`` is fitted to the model: :func:`smplmocap.body_match.match_motion`)
+- :func:`read_motion`    skeleton + motion files, or one BVH file -> ``Capture`` (``.rig``,
+  ``.fps``, ``.source``: the reader's own view); one ``.npz`` -> its ``SMPLMotion`` as stored
+- :func:`choose_joint_map`  the SMPL joint map for a rig (automatic, with overrides)
+- :func:`retarget_motion`  ``Capture`` -> ``SMPLMotion`` at the capture rate (an ``SMPLMotion``
+  is fitted to the model: :func:`smplmocap.body_match.match_motion`)
 - :func:`load_trial`     files -> :class:`Trial`: source FK, ``SMPLMotion`` (or why there is none);
   an ``.npz`` -> its motion on the model, with notes of what differs
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
+from . import asf_amc, bvh, fbx, feet
 from ._io import read_head
-from .errors import NoFramesError, RetargetError, UsageError
+from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
+from .body_match import match_motion
+from .errors import ModelFormatError, NoFramesError, RetargetError, UsageError
+from .fk import forward_kinematics
+from .imitator import Imitator
+from .joint_map import CMU_JOINT_MAP, auto_joint_map, joint_positions, load_joint_map_file
+from .mocap import Capture, as_capture
+from .samples import sample_amc, sample_asf
+from .smpl_model import SMPLModel
+from .smpl_motion import FACINGS, SMPLMotion, heading_deg, load_npz, yaw_matrix
 
 log = logging.getLogger(__name__)
 
 __all__ = [
     "CMU_FPS",
     "Trial",
-    "face_trial",
     "choose_joint_map",
+    "face_trial",
     "input_kind",
+    "load",
     "load_trial",
     "read_motion",
     "resolve_model",
+    "retarget",
     "retarget_motion",
 ]
 
@@ -58,12 +74,8 @@ def resolve_model(model: Any = None, *, for_motion: Any = None) -> Any:
     with as many expression components as the motion has, when the file holds that many.
     """
     if model is None or isinstance(model, (str, os.PathLike)):
-        from .smpl_model import SMPLModel
-
         expr = getattr(for_motion, "expression", None)
         if model is not None and expr is not None and int(np.shape(expr)[1]) > 10:
-            from .errors import ModelFormatError
-
             try:
                 return SMPLModel.load(model, num_betas=None, num_expression=int(np.shape(expr)[1]))
             except ModelFormatError as exc:  # the file holds fewer: its own count (noted later)
@@ -92,18 +104,13 @@ def input_kind(path: PathLike) -> str:
     Looks at the name and the first bytes only; a missing file is ``"asf"`` unless its name
     says ``.npz`` / ``.bvh`` / ``.fbx``, so that the reader's message names the file.
     """
-    from . import bvh, fbx
-
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix == ".npz":
         return "npz"
-    if suffix == ".fbx":
-        return "fbx"
     if not p.is_file():  # missing, a folder, a device or a FIFO: never opened here
-        return "bvh" if suffix == ".bvh" else "asf"
-    head = read_head(p, 4)
-    if head == _ZIP_MAGIC:
+        return {".bvh": "bvh", ".fbx": "fbx"}.get(suffix, "asf")
+    if read_head(p, 4) == _ZIP_MAGIC:
         return "npz"
     if fbx.is_fbx(p):
         return "fbx"
@@ -131,7 +138,9 @@ def read_motion(
     take: str | None = None,
     rest_if_empty: bool = False,
 ) -> Any:
-    """Read a skeleton and a motion; ``amc=None`` gives one rest-pose frame.
+    """Read a skeleton and a motion into a :class:`~smplmocap.mocap.Capture`; ``amc=None``
+    gives one rest-pose frame. An ASF/AMC capture's ``source`` is its ``asf_amc.Motion`` (with
+    the ``Skeleton``), a BVH's the ``bvh.BVH`` as turned upright.
 
     One ``.npz`` (:func:`input_kind` ``"npz"``) in place of ``asf``, with no ``amc``, is its
     :class:`~smplmocap.smpl_motion.SMPLMotion` as stored (``fps`` replaces its rate).
@@ -141,20 +150,18 @@ def read_motion(
     given, the length unit is detected from the body's height unless ``scale`` is given
     (:func:`smplmocap.bvh.detect_scale`), and its up axis is made Y (detected unless
     ``capture_up`` names it); the heading, path and floor stay the file's, the rest's facing and
-    pose going into the joints' rest frames (:func:`smplmocap.bvh.standardise`).
+    pose going into the joints' rest frames (:func:`smplmocap.bvh.read_capture`).
 
     An FBX file (``.fbx``) in place of ``asf``, with no ``amc``, is one take of its armature
     (:func:`read_fbx_motion`; ``take`` names the animation stack when it has several).
-    A BVH with ``Frames: 0`` (a rest pose only) gives a motion
-    of no frames, which :func:`retarget_motion` refuses (:class:`NoFramesError`), or with
-    ``rest_if_empty`` one frame of its rest pose (every channel zero), as an ASF without AMC.
+    A BVH with ``Frames: 0`` (a rest pose only) gives a capture of no frames, which
+    :func:`retarget_motion` refuses (:class:`NoFramesError`), or with ``rest_if_empty`` one
+    frame of its rest pose (every channel zero), as an ASF without AMC.
     scale : metres per ASF length unit (default: the CMU convention, 0.0254 / units.length).
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none).
     Raises FileNotFoundError for a missing file, AcclaimParseError / BVHParseError for a
     malformed one.
     """
-    from . import asf_amc
-
     kind = input_kind(asf) if asf is not None else "asf"
     log.info("%s: read as %s", asf, INPUT_KINDS[kind])
     if kind == "npz":
@@ -177,10 +184,11 @@ def read_motion(
         skeleton = _asf_with_plausible_scale(_check_file(asf, "ASF skeleton"))
     else:
         skeleton = asf_amc.read_asf(_check_file(asf, "ASF skeleton"), scale=scale)
+    unit = "asf" if scale is None else "given"
     if amc is None:  # rest pose: one frame with every channel at zero, root at its rest position
         channels = np.zeros((1, skeleton.num_channels))
-        return asf_amc.Motion(skeleton, None, np.array([1]), channels, fps=rate)
-    return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton, fps=rate)
+        return asf_amc.Motion(skeleton, None, np.array([1]), channels, fps=rate).to_capture(unit=unit)
+    return asf_amc.read_amc(_check_file(amc, "AMC motion"), skeleton, fps=rate).to_capture(unit=unit)
 
 
 #: metres per length unit tried for an ASF whose CMU-convention height is not a human's
@@ -192,10 +200,6 @@ def _asf_with_plausible_scale(path: Path) -> Any:
     """The ASF read at the CMU convention (``0.0254 / units.length``) when that gives a human
     height; otherwise at the first of :data:`ASF_SCALES` that does (logged), else as read, with
     the warning naming ``--scale``."""
-    import dataclasses
-
-    from . import asf_amc
-
     asf_log = logging.getLogger(asf_amc.__name__)
     level = asf_log.level
     asf_log.setLevel(logging.ERROR)  # the height warning is decided here
@@ -214,7 +218,7 @@ def _asf_with_plausible_scale(path: Path) -> Any:
                 "%s: %.3g m tall at CMU's %.5g m per length unit; reading it at %g m per unit "
                 "(%.3f m tall; --scale overrides)", path, height, skeleton.scale, s, h,
             )  # fmt: skip
-            return dataclasses.replace(skeleton, length_scale=s, _index={})
+            return dataclasses.replace(skeleton, length_scale=s, _index={})  # fmt: skip
     log.warning(
         "%s: rest height is %.3f m at %.5g m per length unit, outside the human range "
         "%.1f-%.1f m; pass --scale if the length unit is not CMU's",
@@ -230,50 +234,13 @@ def read_bvh_motion(
     fps: float | None = None,
     capture_up: str | None = None,
     rest_if_empty: bool = False,
-) -> Any:
-    """A BVH file as an Acclaim ``Motion`` (see :func:`read_motion`).
-
-    ``motion.bvh`` is the capture as retargeted (Y up, each joint's rest frame facing +z, the
-    world the file's), ``motion.bvh_orientation`` what was read (:class:`smplmocap.bvh.Orientation`), ``motion.bvh_unit`` the length unit.
-    Logs a warning naming ``--scale`` when the body's height is not a human's.
-    """
-    from . import bvh
-
+) -> Capture:
+    """A BVH file as a :class:`~smplmocap.mocap.Capture` (see :func:`read_motion` and
+    :func:`smplmocap.bvh.read_capture`): ``capture.source`` is the capture as retargeted (Y up,
+    each joint's rest frame facing +z, the world the file's), ``capture.orientation`` what was
+    read, ``capture.unit`` the length unit."""
     data = bvh.read_bvh(_check_file(path, "BVH motion"))
-    if rest_if_empty and data.num_frames == 0:  # the file's rest pose as one frame
-        import dataclasses
-
-        log.info("%s: no frames (Frames: 0): its rest pose, as one frame", path)
-        data = dataclasses.replace(data, values=np.zeros((1, data.values.shape[1])))
-    return _bvh_motion(data, path, scale=scale, fps=fps, capture_up=capture_up)
-
-
-def _bvh_motion(
-    data: Any, path: PathLike, *, scale: float | None, fps: float | None, capture_up: str | None
-) -> Any:
-    """A parsed :class:`~smplmocap.bvh.BVH` as an Acclaim ``Motion`` (:func:`read_bvh_motion`)."""
-    from . import bvh
-
-    data, orientation = bvh.standardise(data, up=capture_up)
-    unit = "given"
-    if scale is None:
-        scale, unit = bvh.detect_scale(data)
-        log.info("%s: length unit %s (%.5g m per unit), from the body's height", path, unit, scale)
-    rest = data.rest_positions(float(scale))
-    height = float(np.ptp(rest[:, 1])) if len(rest) else 0.0
-    lo, hi = bvh.HUMAN_HEIGHT_RANGE
-    if not lo <= height <= hi:
-        log.warning(
-            "%s: rest height is %.3f m at %.5g m per unit, outside the human range %.1f-%.1f m; %s",
-            path, height, scale, lo, hi,
-            "check the --scale given (metres per file unit)" if unit == "given"
-            else f"pass --scale (metres per file unit) if the length unit is not {unit}",
-        )  # fmt: skip
-    _, motion = data.to_acclaim(float(scale))
-    motion = motion.with_fps(fps)
-    for key, value in (("bvh", data), ("bvh_orientation", orientation), ("bvh_unit", unit)):
-        object.__setattr__(motion, key, value)  # for callers that show how it was read
-    return motion
+    return bvh.capture_of(data, scale=scale, fps=fps, up=capture_up, rest_if_empty=rest_if_empty)
 
 
 def read_fbx_motion(
@@ -283,32 +250,26 @@ def read_fbx_motion(
     fps: float | None = None,
     capture_up: str | None = None,
     take: str | None = None,
-) -> Any:
-    """An FBX file's take as an Acclaim ``Motion`` (see :func:`read_motion`).
+) -> Capture:
+    """An FBX file's take as a :class:`~smplmocap.mocap.Capture` (see :func:`read_motion`).
 
     ufbx reads it into a right-handed Y-up world in metres (:func:`smplmocap.fbx.read_fbx`), so
     the up axis is ``+y`` and the unit metres unless ``capture_up`` / ``scale`` (metres per
-    unit of the file's own declared unit) say otherwise. The take goes the BVH path from here
-    (:func:`_fbx_capture`); ``motion.fbx`` is the :class:`~smplmocap.fbx.FBX` read.
+    unit of the file's own declared unit) say otherwise. ``capture.fbx`` is the
+    :class:`~smplmocap.fbx.FBX` read (its take, versions, the file's own unit and axes).
     """
-    from . import fbx
-
     data = fbx.read_fbx(_check_file(path, "FBX motion"), take=take)
-    if scale is not None:
-        factor = float(scale) / data.file_unit_m
-    else:
-        factor = _fbx_plausible_scale(data, path)
-    motion = _fbx_capture(data, path, scale=factor, fps=fps, capture_up=capture_up or "+y")
-    object.__setattr__(motion, "fbx", data)
-    return motion
+    factor = float(scale) / data.file_unit_m if scale is not None else _fbx_plausible_scale(data, path)
+    # its joint hierarchy (6 channels a joint, metres) goes the BVH joints' way into the capture
+    capture = bvh.capture_of(data.to_bvh(), scale=factor, fps=fps, up=capture_up or "+y")
+    object.__setattr__(capture, "fbx", data)
+    return capture
 
 
 def _fbx_plausible_scale(data: Any, path: PathLike) -> float:
     """1 (the file's own unit, converted to metres) when that gives a human height; otherwise
     the factor that does, logged: an armature imported into Blender from a centimetre BVH at
     Blender's default scale is exported as a body 170 m tall."""
-    from . import bvh
-
     lo, hi = bvh.HUMAN_HEIGHT_RANGE
     rest = data.rest_positions
     height = float(np.ptp(rest, axis=0).max()) if len(rest) else 0.0
@@ -316,30 +277,15 @@ def _fbx_plausible_scale(data: Any, path: PathLike) -> float:
         return 1.0
     factor, unit = bvh.detect_scale(data.to_bvh())
     if not lo <= height * factor <= hi:
-        return 1.0  # no unit helps: the height warning (bvh path) names --scale
-    log.info(
-        "%s: %.3g m tall in the file's unit (%g m); reading its lengths as %s instead (%.3f m "
-        "tall; --scale overrides)", path, height, data.file_unit_m, unit, height * factor,
-    )  # fmt: skip
-    return factor
-
-
-def _fbx_capture(
-    data: Any, path: PathLike, *, scale: float, fps: float | None, capture_up: str
-) -> Any:
-    """The one place an FBX take enters the retargeting: today as its BVH view
-    (:meth:`smplmocap.fbx.FBX.to_bvh`, metres) through the BVH path; ``data.to_capture()`` is
-    the format-neutral capture for when the retargeting reads those directly."""
-    return _bvh_motion(data.to_bvh(), path, scale=scale, fps=fps, capture_up=capture_up)
+        return 1.0  # no unit helps: the height warning names --scale
+    log.info("%s: %.3g m tall in the file's unit; read as %s (%.3f m tall; --scale overrides)",
+             path, height, unit, height * factor)  # fmt: skip
+    return float(factor)
 
 
 def read_npz_motion(path: PathLike, *, fps: float | None = None) -> Any:
     """An SMPL, SMPL+H or SMPL-X ``.npz`` (ours or AMASS's) as its ``SMPLMotion``, as stored
     (its own up axis and joints); ``fps`` replaces the file's rate."""
-    from dataclasses import replace
-
-    from .smpl_motion import load_npz
-
     motion = load_npz(_check_file(path, "SMPL motion .npz"))
     # the notes on what differs name the file the user gave, not the capture it was made from
     motion = replace(motion, extra=dict(motion.extra, path=Path(path).name))
@@ -348,29 +294,26 @@ def read_npz_motion(path: PathLike, *, fps: float | None = None) -> Any:
     return motion if fps is None else replace(motion, fps=float(fps))
 
 
-def choose_joint_map(skeleton: Any, overrides: Any = None) -> dict[str, str]:
-    """SMPL joint -> bone name for ``skeleton``: :func:`smplmocap.joint_map.auto_joint_map`
-    with ``overrides`` (a mapping, or a JSON file path) applied.
+def choose_joint_map(rig: Any, overrides: Any = None) -> dict[str, str]:
+    """SMPL joint -> joint name for ``rig`` (a capture's :class:`~smplmocap.mocap.Rig`, or the
+    capture): :func:`smplmocap.joint_map.auto_joint_map` with ``overrides`` (a mapping, or a
+    JSON file path) applied.
 
-    Raises RetargetError for a skeleton that cannot be mapped.
+    Raises RetargetError for a rig that cannot be mapped.
     """
-    from .joint_map import auto_joint_map, load_joint_map_file
-
     if isinstance(overrides, (str, os.PathLike)):
         overrides = load_joint_map_file(overrides)
-    return auto_joint_map(skeleton, overrides).joint_map
+    return auto_joint_map(rig, overrides).joint_map
 
 
-def _default_joint_map(skeleton: Any, overrides: Any) -> dict[str, str] | None:
+def _default_joint_map(rig: Any, overrides: Any) -> dict[str, str] | None:
     """The automatic map, except for a CMU skeleton (one with most of ``CMU_JOINT_MAP``'s
     bones): None, the imitator's CMU map as before, whose error names a bone it lacks."""
-    from .imitator import CMU_JOINT_MAP
-
-    names = {b.name for b in skeleton.bones}
+    names = set(rig.names)
     cmu = sum(b in names for b in CMU_JOINT_MAP.values()) >= len(CMU_JOINT_MAP) - 4
     if overrides is None and cmu:
         return None
-    return choose_joint_map(skeleton, overrides)
+    return choose_joint_map(rig, overrides)
 
 
 def retarget_motion(
@@ -385,13 +328,14 @@ def retarget_motion(
     fix_feet: bool = False,
     face: str | None = None,
     **imitator_options: Any,
-) -> Any:
-    """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
+) -> SMPLMotion:
+    """A :class:`~smplmocap.mocap.Capture` (any reader's; an ``asf_amc.Motion`` is taken too)
+    -> ``SMPLMotion`` at the capture rate.
 
     The pose has the body's joints: 24 (SMPL), 52 (SMPL+H) or 55 (SMPL-X); the 22 body joints
     follow the capture, the fingers of SMPL+H and SMPL-X take ``hands`` (``"mean"``: the
     model's mean hand, ``"flat"``: zero), jaw and eyes stay neutral.
-    model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
+    model : see :func:`resolve_model`; fk : the capture's ``FKResult`` if already computed;
     ground : one vertical offset so that the body's feet at the capture's contacts sit on the
     floor (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
     (:func:`smplmocap.feet.fix_feet`);
@@ -401,61 +345,46 @@ def retarget_motion(
     (:func:`face_trial`; ``extra["face_turn_deg"]`` and ``extra["face_about"]`` say how);
     imitator_options : passed to :class:`~smplmocap.imitator.Imitator` (``joint_map=`` ...);
     without ``joint_map`` (or with None) the map is chosen by :func:`choose_joint_map`, with
-    ``joint_map_overrides`` (mapping or JSON path) applied.
-    Raises RetargetError when the skeleton cannot be mapped onto the body, NoFramesError for a
-    motion of no frames (a BVH rest pose only, ``Frames: 0``).
+    ``joint_map_overrides`` (mapping or JSON path) applied. How the capture's own facts (its
+    rest, its axes, an SMPL body's own skeleton) shape the retargeting is the imitator's.
+    Raises RetargetError when the rig cannot be mapped onto the body.
     An ``SMPLMotion`` (a stored motion) is not retargeted but fitted to the model's joints,
     betas and the Y-up axis (:func:`smplmocap.body_match.match_motion`, which logs what differs).
     """
-    from .imitator import Imitator
-    from .smpl_motion import SMPLMotion
-
     if isinstance(motion, SMPLMotion):
-        from .body_match import match_motion
-
         _note_stored_feet(fix_feet)
         matched = match_motion(motion, resolve_model(model)).motion
         return matched if face is None else face_trial(matched, face)
-    if motion.num_frames == 0:
-        raise NoFramesError(_no_frames(motion))
-
+    capture = as_capture(motion)
+    if capture.num_frames == 0:
+        raise NoFramesError(_no_frames(capture))
     overrides = imitator_options.pop("joint_map_overrides", None)
     if imitator_options.get("joint_map") is None:
         imitator_options.pop("joint_map", None)
-        jm = _default_joint_map(motion.skeleton, overrides)
+        jm = _default_joint_map(capture.rig, overrides)
         if jm is not None:
-            from .joint_map import joint_positions
-
             imitator_options["joint_map"] = jm
-            imitator_options.setdefault("joint_positions", joint_positions(motion.skeleton, jm))
+            imitator_options.setdefault("joint_positions", joint_positions(capture.rig, jm))
     body = resolve_model(model)
-    if getattr(motion, "bvh", None) is not None:
-        # a BVH joint has no axes: its flexion axes are measured from the motion, except on a
-        # skeleton of the SMPL family (this package's export), whose rest frame is SMPL's
-        jm = imitator_options.get("joint_map") or {}
-        smpl_named = bool(jm) and all(k == v for k, v in jm.items())
-        imitator_options.setdefault("hinge_frame", "world" if smpl_named else "motion")
-        imitator_options.setdefault("rest_is_t_pose", motion.bvh_orientation.t_pose)
-        if smpl_named:  # each joint sits where its BVH joint is
-            imitator_options["joint_positions"] = {k: (v, 0.0) for k, v in jm.items()}
-        bones = {b.name for b in motion.skeleton.bones}
-        if smpl_named and set(getattr(body, "joint_names", jm)) <= bones:
-            # this body's own skeleton: the rotations are the body's already, no alignment
-            # whatever the fitted shape (another member's rest differs: aligned as usual)
-            imitator_options.setdefault("orient", tuple(jm))
-            imitator_options.setdefault("aim", ())
-            imitator_options.setdefault("inherit", ())
-    imitator = Imitator(motion.skeleton, body, scale=scale, hands=hands, **imitator_options)
-    if fk is None and (ground or fix_feet):  # computed once for both
-        from .asf_amc import forward_kinematics
-
-        fk = forward_kinematics(imitator.skeleton, motion, scale=imitator.scale)
-    smpl = imitator.retarget(motion, fit_shape=fit_shape, fk=fk)
+    imitator = Imitator(capture, body, scale=scale, hands=hands, **imitator_options)
+    if fk is None or abs(float(fk.scale) - imitator.scale) > 1e-12:
+        fk = imitator.forward_kinematics()  # computed once for the body and the feet
+    smpl = imitator.retarget(fit_shape=fit_shape, fk=fk)
     if ground or fix_feet:
-        smpl = _place_feet(imitator, motion, smpl, fk, ground, fix_feet)
+        smpl = _place_feet(imitator, smpl, fk, ground, fix_feet)
     if face is not None:
         smpl = face_trial(smpl, face)
     return smpl
+
+
+def _no_frames(capture: Any) -> str:
+    """The one line for a capture of no frames: what it is, and what can show it."""
+    path = getattr(capture, "path", None)
+    where = path or "the motion"
+    frames = ", 'Frames: 0'" if isinstance(getattr(capture, "source", None), bvh.BVH) else ""
+    view = f"`smplmocap view {path}`" if path else "`smplmocap view`"
+    return (f"{where}: has no frames (rest pose only{frames}): nothing to retarget; "
+            f"{view} shows the rest pose")  # fmt: skip
 
 
 def face_trial(smpl: Any, face: str) -> Any:
@@ -463,10 +392,6 @@ def face_trial(smpl: Any, face: str) -> Any:
     faces ``face`` (``"+z"``, ``"-z"``, ``"+x"``, ``"-x"``) in frame 0. The turn (degrees) and
     the point it was made about are recorded in ``extra["face_turn_deg"]`` / ``["face_about"]``
     (so a capture's skeleton can be turned with it: :func:`turn_points`)."""
-    from dataclasses import replace
-
-    from .smpl_motion import FACINGS, heading_deg
-
     if face not in FACINGS:
         raise UsageError(f"--face must be one of {', '.join(FACINGS)}, got {face!r}")
     turn = float(heading_deg(np.asarray(FACINGS[face]))) - smpl.heading(0)
@@ -481,33 +406,16 @@ def turn_points(points: Any, smpl: Any) -> Any:
     """(..., 3) points turned as :func:`face_trial` turned ``smpl`` (unchanged if it was not)."""
     if points is None or "face_turn_deg" not in smpl.extra:
         return points
-    from .smpl_motion import yaw_matrix
-
     Q = yaw_matrix(smpl.extra["face_turn_deg"])
     c = np.asarray(smpl.extra["face_about"], np.float64)
     return (np.asarray(points, np.float64) - c) @ Q.T + c
 
 
-def _no_frames(motion: Any) -> str:
-    """The one line for a motion of no frames: what it is, and what can show it."""
-    path = getattr(motion, "path", None)
-    where = path or "the motion"
-    frames = ", 'Frames: 0'" if getattr(motion, "bvh", None) is not None else ""
-    view = f"`smplmocap view {path}`" if path else "`smplmocap view`"
-    return (f"{where}: has no frames (rest pose only{frames}): nothing to retarget; "
-            f"{view} shows the rest pose")  # fmt: skip
-
-
-def _place_feet(imitator: Any, motion: Any, smpl: Any, fk: Any, ground: bool, fix: bool) -> Any:
+def _place_feet(imitator: Imitator, smpl: SMPLMotion, fk: Any, ground: bool, fix: bool) -> SMPLMotion:
     """``smpl`` grounded (and with ``fix`` its contacts pinned) on the capture's foot contacts;
     as retargeted when the joint map has no feet."""
-    from . import feet
-    from .asf_amc import forward_kinematics
-
-    if fk is None or abs(float(getattr(fk, "scale", imitator.scale)) - imitator.scale) > 1e-12:
-        fk = forward_kinematics(imitator.skeleton, motion, scale=imitator.scale)
     try:
-        contacts = feet.capture_contacts(imitator.skeleton, fk.positions, smpl.fps, imitator.joint_map)
+        contacts = feet.capture_contacts(imitator.rig, fk.positions, smpl.fps, imitator.joint_map)
     except KeyError as exc:
         log.info("feet not grounded: %s", exc)
         return smpl
@@ -522,8 +430,8 @@ def _name(path: PathLike | None) -> str | None:
 class Trial:
     """A capture read and retargeted.
 
-    motion : the source ``Motion`` (``.skeleton`` is its skeleton)
-    skeleton_positions : (F, B, 3) float64, metres, Y-up; the far end of each source bone
+    motion : the source :class:`~smplmocap.mocap.Capture` (``.rig``, also ``.skeleton``: its tree)
+    skeleton_positions : (F, B, 3) float64, metres, Y-up; where each source segment ends
     smpl : the ``SMPLMotion``, or None when the skeleton could not be retargeted (``message``)
     model : the body model ``smpl`` is for
     kind : the input, as :func:`input_kind` names it ("asf", "bvh", "npz"); an ``.npz`` has no
@@ -607,24 +515,18 @@ def load_trial(
     None): its motion on ``model`` (:func:`smplmocap.body_match.match_motion`), ``notes``
     saying what differs.
     """
-    from . import asf_amc
-
     if asf is None and amc is None:
-        from .samples import sample_amc, sample_asf
-
         asf, amc = sample_asf(), sample_amc()
     if asf is None:
         raise ValueError("an AMC motion needs its ASF skeleton")
     motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up, take=take,
                          rest_if_empty=rest_if_empty)  # fmt: skip
-    if motion.num_frames == 0:  # before the forward kinematics, which would take it
+    if not isinstance(motion, SMPLMotion) and motion.num_frames == 0:  # before the FK
         raise NoFramesError(_no_frames(motion))
-    from .smpl_motion import SMPLMotion
-
     if isinstance(motion, SMPLMotion):
         _note_stored_feet(fix_feet)
         return _npz_trial(motion, resolve_model(model, for_motion=motion), Path(asf).name)
-    fk = asf_amc.forward_kinematics(motion.skeleton, motion)
+    fk = forward_kinematics(motion)
     model = resolve_model(model)
     message = None
     smpl = None
@@ -650,8 +552,62 @@ def _note_stored_feet(fix_feet: bool) -> None:
 
 def _npz_trial(motion: Any, model: Any, name: str) -> Trial:
     """A stored motion's :class:`Trial`: the motion on ``model``, and the notes on what differs."""
-    from .body_match import match_motion
-
     matched = match_motion(motion, model, label=name)
     return Trial(None, None, matched.motion, model, matched.motion.fps, None, name, None,
                  kind="npz", notes=matched.notes)  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
+# The Python API's two halves
+# --------------------------------------------------------------------------------------------
+
+
+def load(
+    asf: PathLike,
+    amc: PathLike | None = None,
+    *,
+    scale: float | None = None,
+    fps: float | None = None,
+    take: str | None = None,
+) -> Any:
+    """Read a capture: ``smplmocap.load("07.asf", "07_05.amc") -> Capture``, or one BVH or FBX
+    file: ``smplmocap.load("walk.bvh")``, ``smplmocap.load("walk.fbx")`` (``take``: the FBX
+    animation stack, by name; an ASF alone: its rest pose; an ``.npz``: its stored
+    ``SMPLMotion``).
+
+    The :class:`~smplmocap.mocap.Capture` carries its rig ``.rig`` (also ``.skeleton``), its
+    capture rate ``.fps`` (default CMU's 120), ``.channels`` as in the file and ``.source``, the
+    reader's own view (an ``asf_amc.Motion`` with its ``.skeleton``; a ``bvh.BVH``). See
+    :func:`read_motion`.
+    """
+    return read_motion(asf, amc, scale=scale, fps=fps, take=take)
+
+
+def retarget(
+    motion: Any,
+    model: Any = None,
+    *,
+    joint_map: Mapping[str, str] | None = None,
+    fps: float | None = None,
+    fit_shape: bool = True,
+    scale: float | None = None,
+    hands: str = "mean",
+    ground: bool = True,
+    fix_feet: bool = False,
+) -> SMPLMotion:
+    """``smplmocap.retarget(capture)``: SMPL parameters for a loaded capture (an
+    ``asf_amc.Motion`` is taken too).
+
+    model : an ``SMPLModel`` (SMPL, SMPL+H or SMPL-X), a path to a model file, or None for the
+        bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"mean"`` or ``"flat"``.
+    joint_map : SMPL joint -> joint name; None: chosen automatically
+        (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
+    fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
+    ground : feet at the capture's contacts on the floor (one vertical offset);
+    fix_feet : also pin each contact by leg IK (:mod:`smplmocap.feet`).
+    See :func:`retarget_motion` and :meth:`smplmocap.imitator.Imitator.retarget`.
+    """
+    if fps is not None:
+        motion = motion.with_fps(fps)
+    return retarget_motion(motion, model, joint_map=joint_map, scale=scale, fit_shape=fit_shape,
+                           hands=hands, ground=ground, fix_feet=fix_feet)  # fmt: skip

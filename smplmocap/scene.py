@@ -26,7 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RenderError
-from .smpl_model import batch_rodrigues, face_vertex_matrix, single_threaded_blas, vertex_normals
+from .smpl_model import (
+    SMPLModel,
+    batch_rodrigues,
+    face_vertex_matrix,
+    single_threaded_blas,
+    vertex_normals,
+)
 
 log = logging.getLogger(__name__)
 
@@ -261,14 +267,13 @@ class MotionSequence:
         self.notes: tuple[str, ...] = ()
         if smpl_motion is not None:
             if model is None:
-                # scene loads no reader or retargeting at import (tests/test_render.py)
-                from .pipeline import resolve_model
-
-                model = resolve_model(None)  # the bundled stand-in body
+                model = SMPLModel.load(None, num_betas=None)  # the bundled stand-in body
             self.model = model
             shape = np.shape(smpl_motion.pose)
             if shape[1:] != (model.num_joints, 3) or getattr(smpl_motion, "up", "y") != "y":
-                from .body_match import match_motion  # a stored motion of another layout
+                # a stored motion of another layout; imported here: scene loads no reader at
+                # import (body_match -> smpl_motion -> asf_amc; tests/test_render.py)
+                from .body_match import match_motion
 
                 matched = match_motion(smpl_motion, model)
                 smpl_motion, self.notes = matched.motion, matched.notes
@@ -317,14 +322,14 @@ class MotionSequence:
     def from_trial(cls, trial: Any, *, cache_size: int = 8) -> MotionSequence:
         """The sequence of a :class:`smplmocap.pipeline.Trial`: its body (if it was retargeted),
         its source skeleton's joint positions and its capture rate."""
-        skeleton = trial.skeleton  # None for a stored motion (.npz)
+        capture = trial.motion  # the source Capture; None for a stored motion (.npz)
         floor = None
-        if trial.smpl is not None and skeleton is not None:  # a capture: its own floor
+        if trial.smpl is not None and capture is not None:  # a capture: its own floor
             floor = trial.smpl.extra.get("floor")
         return cls(
             trial.smpl, trial.model if trial.smpl is not None else None,
             skeleton_positions=trial.skeleton_positions,
-            skeleton_parents=None if skeleton is None else skeleton.parents,
+            skeleton_parents=None if capture is None else capture.rig.parents,
             fps=trial.fps, cache_size=cache_size, floor=floor,
         )  # fmt: skip
 

@@ -30,8 +30,8 @@ from ..bvh import is_bvh
 from ..contacts import body_foot_points
 from ..errors import RetargetError, UsageError
 from ..feet import floor_height
+from ..fidelity_report import fidelity
 from ..glitches import glitch_table, limit_per_frame
-from ..imitator import fidelity
 from ..pipeline import input_kind, load_trial
 from ._args import (
     add_capture_arguments,
@@ -240,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
     trial = load_trial(args.asf, args.amc, args.model, **trial_options(args))
     if trial.smpl is None:
         raise RetargetError(f"{args.asf}: {trial.message}")
-    rep: Any = fidelity(trial.skeleton, trial.motion, trial.smpl, trial.model)
+    rep: Any = fidelity(trial.motion, trial.smpl, trial.model)
     if out is None:
         print("\n".join(report_lines(trial, rep)))
         return 0

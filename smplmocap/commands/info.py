@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from ..asf_amc import forward_kinematics
-from ..bvh import UNIT_SCALES
+from .. import asf_amc
+from ..bvh import BVH, UNIT_SCALES
 from ..errors import UsageError
+from ..fk import forward_kinematics
 from ..glitches import Glitch, find_glitches, glitch_table, limit_per_frame
 from ..joint_map import auto_joint_map, load_joint_map_file
 from ..pipeline import input_kind, read_motion
@@ -55,29 +56,14 @@ def summarise(
             raise UsageError(f"{asf}: --joint-map is for captures; a stored SMPL motion has SMPL's joints")
         return summarise_npz(asf, amc, fps=fps)
     motion = read_motion(asf, amc, scale=scale, fps=fps, capture_up=capture_up, take=take)  # no AMC: rest
-    skel = motion.skeleton
-    bvh = getattr(motion, "bvh", None)
-    rot = sum(1 for b in skel.bones for d in b.dof if d.startswith("r"))
-    info: dict[str, Any] = {
-        "asf": str(asf),
-        "skeleton": skel.name,
-        "version": skel.version,
-        "bones": len(skel.bones),
-        "bones_with_dof": sum(1 for b in skel.bones[1:] if b.dof),
-        "dof": skel.num_channels,
-        "rotational_dof": rot,
-        "units": dict(skel.units),
-        "scale_m_per_unit": skel.scale,
-        "rest_height_m": round(skel.rest_height(), 6),
-        "root_order": " ".join(skel.root_order),
-        "root_axis": skel.root_axis,
-        "bone_names": list(skel.bone_names),
-    }
+    rig = motion.rig
+    bvh = motion.source if isinstance(motion.source, BVH) else None
+    info: dict[str, Any] = {"asf": str(asf), **_skeleton_summary(motion)}
     if bvh is not None:
-        unit = next((k for k, v in UNIT_SCALES.items() if v == skel.scale), None)
+        unit = next((k for k, v in UNIT_SCALES.items() if v == rig.length_scale), None)
         info.update(
             format="bvh",
-            orientation=str(motion.bvh_orientation),
+            orientation=str(motion.orientation),
             joints=len(bvh.names),
             bone_names=list(bvh.names),
             length_unit=unit or "given by --scale",
@@ -111,13 +97,50 @@ def summarise(
             info["heading_deg"] = round(_heading(motion), 3)
     if joint_map is not None and joint_map is not False:
         overrides = None if joint_map is True else load_joint_map_file(joint_map)
-        m = auto_joint_map(skel, overrides)
+        m = auto_joint_map(rig, overrides)
         info["joint_map"] = {
             k: {"bone": v, "confidence": round(m.confidence[k], 2), "how": m.how[k]}
             for k, v in m.joint_map.items()
         }
         info["joint_map_table"] = m.table()
     return info
+
+
+def _skeleton_summary(capture) -> dict[str, Any]:
+    """What the skeleton is: an ASF's own header and bones (its Acclaim view), any other rig's
+    joints (a BVH's segment rig: its joints and the branches between them)."""
+    src = capture.source
+    if isinstance(src, asf_amc.Motion):
+        skel = src.skeleton
+        return {
+            "skeleton": skel.name,
+            "version": skel.version,
+            "bones": len(skel.bones),
+            "bones_with_dof": sum(1 for b in skel.bones[1:] if b.dof),
+            "dof": skel.num_channels,
+            "rotational_dof": sum(1 for b in skel.bones for d in b.dof if d.startswith("r")),
+            "units": dict(skel.units),
+            "scale_m_per_unit": skel.scale,
+            "rest_height_m": round(skel.rest_height(), 6),
+            "root_order": " ".join(skel.root_order),
+            "root_axis": skel.root_axis,
+            "bone_names": list(skel.bone_names),
+        }
+    rig = capture.rig
+    return {
+        "skeleton": rig.name,
+        "version": "",
+        "bones": len(rig.names),
+        "bones_with_dof": sum(1 for c in rig.channels[1:] if c),
+        "dof": rig.num_channels,
+        "rotational_dof": sum(1 for cs in rig.channels for c in cs if c.startswith("r")),
+        "units": {"mass": 1.0, "length": 1.0, "angle": rig.angle_unit},
+        "scale_m_per_unit": rig.length_scale,
+        "rest_height_m": round(rig.rest_height(), 6),
+        "root_order": " ".join(c.upper() for c in rig.channels[0]) if rig.channels else "",
+        "root_axis": "XYZ",
+        "bone_names": list(rig.names),
+    }
 
 
 def summarise_npz(path: str, amc: str | None = None, *, fps: float | None = None) -> dict[str, Any]:
@@ -167,7 +190,7 @@ def _npz_lines(info: dict[str, Any]) -> list[str]:
 def _heading(motion) -> float:
     """Degrees about the up axis from +z that the capture faces in its first frame: its root's
     world rotation applied to the rest's facing (+z once read: see ``bvh.standardise``)."""
-    fk = forward_kinematics(motion.skeleton, motion.crop(0, 1))
+    fk = forward_kinematics(motion.crop(0, 1))
     return float(heading_deg(np.asarray(fk.glob_rotmats[0, 0], np.float64)[:, 2]))
 
 
@@ -177,7 +200,7 @@ def _glitches(motion) -> list[dict[str, Any]]:
     return [
         {"bone": g.bone, "first_frame": int(nums[g.first]), "last_frame": int(nums[g.last]),
          "frames": g.frames, "peak_deg": round(g.peak, 1)}
-        for g in find_glitches(motion.skeleton, motion)
+        for g in find_glitches(motion)
     ]  # fmt: skip
 
 

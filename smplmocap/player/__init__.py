@@ -232,7 +232,8 @@ def player_data(
 
     obj : an :class:`~smplmocap.smpl_motion.SMPLMotion` (played on ``model``, None: the stand-in
         body), a :class:`~smplmocap.pipeline.Trial` (its body and its capture's skeleton), or a
-        loaded capture (``smplmocap.load(...)``: an Acclaim/BVH ``Motion``, its skeleton alone).
+        loaded capture (``smplmocap.load(...)``: a ``mocap.Capture``, or an Acclaim ``Motion``: its
+        skeleton alone).
     fps : the rate the motion is resampled to for playing (``None``: every capture frame).
     frames : "START:STOP[:STEP]" capture frames to play (before resampling).
     skeleton_positions, skeleton_parents : (F, B, 3) metres and (B,): a skeleton overlay for a
@@ -242,6 +243,7 @@ def player_data(
     aspect : width / height the default camera is fitted for.
     """
     from ..asf_amc import Motion
+    from ..mocap import Capture, as_capture
     from ..pipeline import Trial
     from ..scene import MotionSequence, floor_layout, whole_motion_camera
     from ..smpl_motion import SMPLMotion
@@ -263,13 +265,14 @@ def player_data(
         smpl = obj
         names = [x for x in (obj.source_amc, obj.source_asf) if x]
         src_fps = float(obj.fps)
-    elif isinstance(obj, Motion):
-        from ..asf_amc import forward_kinematics
+    elif isinstance(obj, (Capture, Motion)):
+        from ..fk import forward_kinematics
 
-        positions = forward_kinematics(obj.skeleton, obj).positions
-        parents = obj.skeleton.parents
-        names = [Path(x).name for x in (obj.path, getattr(obj.skeleton, "path", None)) if x]
-        src_fps = float(obj.fps)
+        capture = as_capture(obj)
+        positions = forward_kinematics(capture).positions
+        parents = capture.rig.parents
+        names = [Path(x).name for x in (capture.path, capture.rig.path) if x]
+        src_fps = float(capture.fps)
     else:
         raise UsageError(
             f"cannot play a {_what(obj)}: pass an SMPLMotion, a Trial (smplmocap.pipeline.load_trial) "
