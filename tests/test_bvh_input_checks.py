@@ -147,7 +147,7 @@ def test_view_plays_the_rest_pose_as_one_frame(rest_bvh, tmp_path):
     ref_frame = MotionSequence.from_trial(ref).frame(0)
     np.testing.assert_allclose(frame.vertices, ref_frame.vertices, atol=1e-5)
     # the rest pose of this file is SMPL's: arms out to the sides, the hands level with the neck
-    names = [b.name for b in trial.skeleton.bones]
+    names = list(trial.skeleton.names)
     pos = trial.skeleton_positions[0]
     hands = pos[[names.index("left_wrist"), names.index("right_wrist")]]
     assert abs(hands[0, 0] - hands[1, 0]) > 1.0 and np.ptp(hands[:, 1]) < 0.05

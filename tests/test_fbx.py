@@ -191,8 +191,10 @@ def test_bvh_and_capture_views_keep_the_world(made):
     b = fbx.to_bvh()
     assert b.channels == (BVH_CHANNELS,) * 65 and b.frame_time == pytest.approx(1 / 30)
     assert np.abs(bvh_joint_positions(b) - fbx.positions).max() < 1e-9
-    _, starts, _ = forward_kinematics(fbx.to_capture())
-    assert np.abs(starts - fbx.positions).max() < 1e-9
+    cap = fbx.to_capture()  # a segment rig: the bones, and fixed branch joints between them
+    _, starts, _ = forward_kinematics(cap)
+    at = [cap.rig.names.index(n) for n in fbx.names]
+    assert np.abs(starts[:, at] - fbx.positions).max() < 1e-9
     assert np.allclose(b.rest_positions(), fbx.rest_positions)
 
 
