@@ -262,8 +262,11 @@ _PRIMARY_CHILD = {
     "right_wrist": "right_middle1",
 }
 
-#: how the imitator poses the fingers of SMPL+H and SMPL-X: the model's mean hand or flat
-HAND_POSES: tuple[str, ...] = ("mean", "flat")
+#: how the imitator poses the fingers of SMPL+H and SMPL-X: ``auto`` the captured fingers
+#: where the capture has a chain of at least two joints for the finger, the mean hand where it
+#: does not; ``capture`` every captured finger (CMU's one-bone fingers and thumbs included);
+#: the model's mean hand; flat
+HAND_POSES: tuple[str, ...] = ("auto", "capture", "mean", "flat")
 
 
 # --------------------------------------------------------------------------------------------
@@ -513,7 +516,9 @@ class Imitator:
         bone is aligned through its T-pose frame as seen in that rest (:meth:`rest_frames`),
         with what the rest cannot tell taken from the motion (:func:`capture_hinge_axes`,
         :func:`capture_rest_statistics`).
-        hands : the fingers of SMPL+H / SMPL-X, ``"mean"`` (the model's mean hand) or ``"flat"``.
+        hands : the fingers of SMPL+H / SMPL-X: ``"auto"`` (captured fingers where the capture
+        has them, else the mean hand), ``"capture"``, ``"mean"`` (the model's mean hand) or
+        ``"flat"`` (see :data:`HAND_POSES`, :mod:`smplmocap.fingers`).
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
 
@@ -532,12 +537,12 @@ class Imitator:
         scale: float | None = None,
         hinge_frame: str = "axes",
         rest_is_t_pose: bool = True,
-        hands: str = "mean",
+        hands: str = "auto",
     ) -> None:
         self.skeleton = skeleton
         self.model = model
         if hands not in HAND_POSES:
-            raise ValueError(f"hands must be 'mean' or 'flat', got {hands!r}")
+            raise ValueError(f"hands must be one of {', '.join(HAND_POSES)}, got {hands!r}")
         self.hands = hands
         #: the map as given (SMPL joint names), recorded in the result
         self.joint_map = dict(joint_map)
@@ -601,6 +606,26 @@ class Imitator:
         #: joint -> the child its bone points at, or None for a leaf of the body (the SMPL-X
         #: head is one: its jaw and eyes are no bone of the capture's)
         self._bone_child = {k: _bone_child(names, self._children[k], k) for k in range(len(names))}
+        # CAPTURED FINGERS, part 1 of 2 (port note: format-neutral, smplmocap.fingers works on
+        # point names / parents / rest positions; on the refactored core pass the Capture's
+        # joints and its wrist joints instead of _finger_points' Acclaim bone starts)
+        #: (side, finger) -> FingerChain the hands are posed from (empty: mean / flat hands)
+        self.finger_chains: dict = {}
+        self.hand_chains = None
+        if self.family.name != "smpl" and hands in ("auto", "capture"):
+            from .fingers import detect_fingers
+
+            fp = _finger_points(skeleton, self._rest_ends[None], None)
+            wrists = {s: fp.point_of[self.bone_of[names.index(f"{s}_wrist")]]
+                      for s in ("left", "right") if names.index(f"{s}_wrist") in self.bone_of}  # fmt: skip
+            over = {k: v for k, v in self.joint_map.items() if k[-1:] in "123" and "_" in k}
+            self.hand_chains = detect_fingers(fp.names, fp.parents, fp.positions[0],
+                                              wrists=wrists, overrides=over)  # fmt: skip
+            self.finger_chains = self.hand_chains.usable(
+                2 if hands == "auto" else 1, use_shared=hands == "capture"
+            )
+        #: what the hands got: "capture", "capture+mean" (some fingers captured), "mean", "flat"
+        self.hands_used = _hands_used(hands, self.family.name, self.finger_chains)
 
     def points(self, ends: NDArray[np.float64]) -> NDArray[np.float64]:
         """(..., 24, 3) capture position of every mapped SMPL joint from bone far ends (..., B, 3).
@@ -926,6 +951,20 @@ class Imitator:
         rotvecs = np.zeros((F, nj, 3))  # (F, J, 3): jaw and eyes neutral
         rotvecs[:, :nd] = continuous_rotvecs_from_rotmats(rel)
         self._pose_hands(rotvecs)
+        if self.finger_chains:
+            # CAPTURED FINGERS, part 2 of 2: after the body retarget, the captured fingers
+            # replace the mean / flat hand (port: needs only the capture's world point
+            # positions and rotations and the body's posed wrists, glob[:, 20:22])
+            from .fingers import finger_rotvecs
+
+            fp = _finger_points(self.skeleton, fk.positions, W)
+            chains = {k: fp.remap(c) for k, c in self.finger_chains.items()}
+            Jall = np.asarray(self.model.rest_joints(beta), np.float64)
+            rv, got, _ = finger_rotvecs(chains, fp.positions, fp.rotations, glob[:, 20:22],
+                                        Jall, self.parents, self.joint_names)  # fmt: skip
+            first = self.joint_names.index("left_index1")
+            idx = np.flatnonzero(got)
+            rotvecs[:, first + idx] = rv[:, idx]
 
         J = np.asarray(self.model.rest_joints(beta), np.float64)[:nd]  # (nd, 3)
         offsets = offsets_from_positions(J, parents)  # (nd, 3)
@@ -946,7 +985,8 @@ class Imitator:
             source_amc=source_amc,
             model_name=_model_name(m),
             rest_pelvis=J[0].astype(np.float32),
-            extra={"root_offset": offset, "joint_map": dict(self.joint_map), "hands": self.hands},
+            extra={"root_offset": offset, "joint_map": dict(self.joint_map), "hands": self.hands_used,
+                   "fingers": {f"{s}_{f}": c.names for (s, f), c in self.finger_chains.items()}},
         )
 
     def hand_pose(self) -> NDArray[np.float64] | None:
@@ -958,10 +998,11 @@ class Imitator:
             return None
         out = np.zeros((30, 3))
         mean = getattr(self.model, "hand_mean", None)
-        if self.hands == "mean" and mean is None:
+        wants_mean = self.hands == "mean" or (self.hands in ("auto", "capture") and len(self.finger_chains) < 10)
+        if wants_mean and mean is None:
             log.warning("%s holds no mean hand pose (hands_meanl/r): the hands are flat",
                         _model_name(self.model))  # fmt: skip
-        elif self.hands == "mean":
+        elif wants_mean:
             out[:] = np.concatenate([np.reshape(m, (15, 3)) for m in mean])
         return out
 
@@ -1115,6 +1156,65 @@ def _model_family(model) -> BodyFamily:
     return family
 
 
+@dataclass(frozen=True, repr=False)
+class _FingerPoints:
+    """An Acclaim skeleton seen as the points :mod:`smplmocap.fingers` works on: one point per
+    bone at its start (connector bones ``a->b`` folded away), plus ``<bone>_end`` at the far end
+    of every leaf bone; each point's rotation is its bone's."""
+
+    names: tuple[str, ...]
+    parents: NDArray[np.int64]
+    positions: NDArray[np.float64]  # (F, P, 3)
+    rotations: NDArray[np.float64] | None  # (F, P, 3, 3)
+    point_of: dict[int, int]  # bone index -> point index
+    bone_names: tuple[str, ...]
+
+    def remap(self, chain):
+        """The chain (found on another _FingerPoints of the same skeleton) on these points."""
+        return chain  # the same skeleton gives the same points in the same order
+
+
+def _finger_points(skeleton, ends: ArrayLike, W: ArrayLike | None) -> _FingerPoints:
+    ends = np.asarray(ends, np.float64)  # (F, B, 3) far ends
+    bones = skeleton.bones
+    sp = np.asarray(skeleton.parents, np.int64)
+    kids = [[] for _ in bones]
+    for b in range(1, len(bones)):
+        kids[sp[b]].append(b)
+    keep = [b for b in range(len(bones)) if "->" not in bones[b].name]
+    point_of = {b: i for i, b in enumerate(keep)}
+    names = [bones[b].name for b in keep]
+    par, src_pos, src_rot = [], [], []
+    for b in keep:
+        a = int(sp[b])
+        while a >= 0 and a not in point_of:
+            a = int(sp[a])
+        par.append(point_of.get(a, -1))
+        src_pos.append(sp[b] if b != 0 else 0)
+        src_rot.append(b)
+    for b in keep:
+        if not kids[b] and bones[b].length > 0:
+            names.append(f"{bones[b].name}_end")
+            par.append(point_of[b])
+            src_pos.append(-1 - b)  # the bone's own far end
+            src_rot.append(b)
+    idx = np.array([s if s >= 0 else -1 - s for s in src_pos])
+    pos = ends[:, idx]
+    rot = None if W is None else np.asarray(W, np.float64)[:, np.array(src_rot)]
+    return _FingerPoints(tuple(names), np.asarray(par, np.int64), pos, rot, point_of,
+                         tuple(b.name for b in bones))  # fmt: skip
+
+
+def _hands_used(hands: str, family: str, chains: Mapping) -> str | None:
+    if family == "smpl":
+        return hands if hands in ("mean", "flat") else "mean"
+    if hands in ("mean", "flat"):
+        return hands
+    if not chains:
+        return "mean"
+    return "capture" if len(chains) == 10 else "capture+mean"
+
+
 def _bone_child(names: Sequence[str], kids: Sequence[int], k: int) -> int | None:
     """The child joint ``k``'s bone points at (:data:`_PRIMARY_CHILD`, else its first child of
     SMPL's body tree), or None: a leaf of the body (toes, SMPL's hands, the SMPL-X head)."""
@@ -1144,14 +1244,15 @@ def retarget(
     fps: float | None = None,
     fit_shape: bool = True,
     scale: float | None = None,
-    hands: str = "mean",
+    hands: str = "auto",
     ground: bool = True,
     fix_feet: bool = False,
 ) -> SMPLMotion:
     """``smplmocap.retarget(motion)``: SMPL parameters for a loaded motion (``motion.skeleton``).
 
     model : an ``SMPLModel`` (SMPL, SMPL+H or SMPL-X), a path to a model file, or None for the
-        bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"mean"`` or ``"flat"``.
+        bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"auto"`` (default),
+        ``"capture"``, ``"mean"`` or ``"flat"`` (see :data:`HAND_POSES`).
     joint_map : SMPL joint -> bone name; None: chosen automatically
         (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).

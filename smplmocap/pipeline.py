@@ -372,7 +372,7 @@ def retarget_motion(
     scale: float | None = None,
     fit_shape: bool = True,
     fk: Any = None,
-    hands: str = "mean",
+    hands: str = "auto",
     ground: bool = True,
     fix_feet: bool = False,
     face: str | None = None,
@@ -381,8 +381,11 @@ def retarget_motion(
     """``Motion`` (with ``.skeleton``) -> ``SMPLMotion`` at the motion's capture rate.
 
     The pose has the body's joints: 24 (SMPL), 52 (SMPL+H) or 55 (SMPL-X); the 22 body joints
-    follow the capture, the fingers of SMPL+H and SMPL-X take ``hands`` (``"mean"``: the
-    model's mean hand, ``"flat"``: zero), jaw and eyes stay neutral.
+    follow the capture, the fingers of SMPL+H and SMPL-X take ``hands`` (``"auto"``: the
+    captured fingers where the capture has a chain of two or more joints per finger, else the
+    mean hand; ``"capture"``: every captured finger, CMU's one-bone hands included; ``"mean"``:
+    the model's mean hand, ``"flat"``: zero; see :mod:`smplmocap.fingers`), jaw and eyes stay
+    neutral; ``extra["hands"]`` says which the hands got.
     model : see :func:`resolve_model`; fk : the motion's ``FKResult`` if already computed;
     ground : one vertical offset so that the body's feet at the capture's contacts sit on the
     floor (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
@@ -561,7 +564,7 @@ def load_trial(
     fit_shape: bool = True,
     joint_map: Any = None,
     capture_up: str | None = None,
-    hands: str = "mean",
+    hands: str = "auto",
     ground: bool = True,
     fix_feet: bool = False,
     face: str | None = None,
@@ -574,8 +577,8 @@ def load_trial(
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none; a BVH's own rate).
     joint_map : overrides of the automatic joint map (mapping or JSON path), see
     :func:`choose_joint_map`. ``asf`` may be a BVH file (then ``amc`` is None).
-    hands : the fingers of an SMPL+H or SMPL-X body, ``"mean"`` or ``"flat"`` (see
-    :func:`retarget_motion`).
+    hands : the fingers of an SMPL+H or SMPL-X body, ``"auto"``, ``"capture"``, ``"mean"`` or
+    ``"flat"`` (see :func:`retarget_motion`).
     ground, fix_feet, face : see :func:`retarget_motion` (``face`` turns the capture's
     skeleton with the body). take : an FBX file's animation stack (:func:`read_motion`).
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no

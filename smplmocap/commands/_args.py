@@ -177,10 +177,13 @@ def add_model_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def add_hands_argument(parser: argparse.ArgumentParser) -> None:
-    """``--hands mean|flat``: the fingers of an SMPL+H or SMPL-X body (SMPL has none to pose)."""
+    """``--hands auto|capture|mean|flat``: the fingers of an SMPL+H or SMPL-X body (SMPL has
+    none to pose)."""
     parser.add_argument(
-        "--hands", choices=("mean", "flat"), default="mean",
-        help="fingers of an SMPL+H / SMPL-X body: the model's mean hand pose (default) or flat",
+        "--hands", choices=("auto", "capture", "mean", "flat"), default="auto",
+        help="fingers of an SMPL+H / SMPL-X body: auto (default) the captured fingers where the "
+        "capture has a chain of two or more joints per finger, else the model's mean hand; "
+        "capture: every captured finger (CMU's one-bone fingers and thumbs too); mean; flat",
     )  # fmt: skip
 
 

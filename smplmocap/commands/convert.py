@@ -102,7 +102,7 @@ class ConvertOptions:
     joint_map: str | None = None
     capture_up: str | None = None
     take: str | None = None  # an FBX input's animation stack (None: its only animated one)
-    hands: str = "mean"
+    hands: str = "auto"
     ground: bool = True
     fix_feet: bool = False
     despike: bool = False
