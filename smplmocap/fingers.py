@@ -199,7 +199,9 @@ def _children(parents: NDArray[np.int64]) -> list[list[int]]:
 
 
 def _descends(j: int, a: int, parents: NDArray[np.int64]) -> bool:
-    while j >= 0:
+    for _ in range(len(parents) + 1):  # bounded: a tree given with a cycle ends too
+        if j < 0:
+            return False
         if j == a:
             return True
         j = int(parents[j])
@@ -262,7 +264,9 @@ def _by_name(names, parents, kids, side: str, finger: str, parsed, wrist) -> Fin
 
 
 def _ancestors(j: int, parents):
-    while parents[j] >= 0:
+    for _ in range(len(parents)):
+        if parents[j] < 0:
+            return
         j = int(parents[j])
         yield j
 
@@ -304,7 +308,12 @@ def _topology(names, parents, kids, rest, wrist: int, side: str) -> dict[str, Fi
     out = {}
     for finger, i in zip(fingers, [thumb] + order):
         pts = chains[i]
-        joints, tip = pts[:-1][-3:], pts[-1]
+        if len(pts) > 4 and finger != "thumb":
+            # a metacarpal before the finger (starting at the wrist, as Neuron's InHand bones
+            # do) or an end bone after it (Mixamo's ``4``); a thumb's first bone is its own
+            seg = np.linalg.norm(rest[pts[1]] - rest[pts[0]])
+            pts = pts[1:] if np.linalg.norm(rest[pts[0]] - w) < 0.5 * seg else pts
+        joints, tip = pts[:3] if len(pts) > 3 else pts[:-1], pts[3] if len(pts) > 3 else pts[-1]
         out[finger] = FingerChain(side, finger, tuple(joints), tip, 0.5, "topology",
                                   tuple(names[j] for j in joints) + (names[tip],))  # fmt: skip
     return out
@@ -334,8 +343,10 @@ def detect_fingers(
     shared: dict[str, FingerChain] = {}
     for side in SIDES:
         wrist = None if wrists is None else wrists.get(side)
+        # the fingers by name below the wrist's parent (CMU's thumb hangs from lwrist, beside lhand)
+        bound = None if wrist is None else (int(par[wrist]) if par[wrist] >= 0 else wrist)
         for finger in FINGERS + ("fingers",):
-            c = _by_name(names, par, kids, side, finger, parsed, wrist)
+            c = _by_name(names, par, kids, side, finger, parsed, bound)
             if c is None:
                 continue
             if finger == "fingers":

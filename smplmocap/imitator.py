@@ -519,6 +519,8 @@ class Imitator:
         hands : the fingers of SMPL+H / SMPL-X: ``"auto"`` (captured fingers where the capture
         has them, else the mean hand), ``"capture"``, ``"mean"`` (the model's mean hand) or
         ``"flat"`` (see :data:`HAND_POSES`, :mod:`smplmocap.fingers`).
+        finger_map : SMPL+H finger joint (``left_index1`` ...) -> capture bone name, or None to
+        leave that finger to the mean / flat hand: overrides of the detected finger chains.
     Raises :class:`RetargetError` when the skeleton lacks bones the map needs.
     """
 
@@ -538,6 +540,7 @@ class Imitator:
         hinge_frame: str = "axes",
         rest_is_t_pose: bool = True,
         hands: str = "auto",
+        finger_map: Mapping[str, str | None] | None = None,
     ) -> None:
         self.skeleton = skeleton
         self.model = model
@@ -613,14 +616,8 @@ class Imitator:
         self.finger_chains: dict = {}
         self.hand_chains = None
         if self.family.name != "smpl" and hands in ("auto", "capture"):
-            from .fingers import detect_fingers
-
-            fp = _finger_points(skeleton, self._rest_ends[None], None)
-            wrists = {s: fp.point_of[self.bone_of[names.index(f"{s}_wrist")]]
-                      for s in ("left", "right") if names.index(f"{s}_wrist") in self.bone_of}  # fmt: skip
-            over = {k: v for k, v in self.joint_map.items() if k[-1:] in "123" and "_" in k}
-            self.hand_chains = detect_fingers(fp.names, fp.parents, fp.positions[0],
-                                              wrists=wrists, overrides=over)  # fmt: skip
+            # finger_map: model finger joint -> capture bone (or None), from --joint-map
+            self.hand_chains = skeleton_fingers(skeleton, self.body_joint_map, finger_map)
             self.finger_chains = self.hand_chains.usable(
                 2 if hands == "auto" else 1, use_shared=hands == "capture"
             )
@@ -1205,6 +1202,20 @@ def _finger_points(skeleton, ends: ArrayLike, W: ArrayLike | None) -> _FingerPoi
                          tuple(b.name for b in bones))  # fmt: skip
 
 
+def skeleton_fingers(skeleton, joint_map: Mapping[str, str], finger_map=None):
+    """:class:`smplmocap.fingers.HandChains` of an Acclaim skeleton (BVH and FBX captures
+    included) whose body joint map is ``joint_map`` (its wrists bound the search)."""
+    from .asf_amc import rest_positions
+    from .fingers import detect_fingers
+
+    fp = _finger_points(skeleton, rest_positions(skeleton)[None], None)
+    names = [b.name for b in skeleton.bones]
+    wrists = {s: fp.point_of[names.index(joint_map[f"{s}_wrist"])] for s in ("left", "right")
+              if joint_map.get(f"{s}_wrist") in names}  # fmt: skip
+    return detect_fingers(fp.names, fp.parents, fp.positions[0], wrists=wrists,
+                          overrides=dict(finger_map or {}))  # fmt: skip
+
+
 def _hands_used(hands: str, family: str, chains: Mapping) -> str | None:
     if family == "smpl":
         return hands if hands in ("mean", "flat") else "mean"
@@ -1311,6 +1322,10 @@ class FidelityReport:
         itself jumps); flips : non-root (frame, joint) steps where the axis-angle moves more
         than 1 rad while the rotation turns less than 30 degrees (0 = safe to interpolate);
         root_jumps : the same for the root, by design at most one per full turn.
+    hands : what the body's fingers got (``smpl_motion.extra["hands"]``: "capture", "mean" ...);
+        fingers : ``"left_index"`` ... -> (mean, p95) degrees between each posed finger segment
+        (SMPL+H / SMPL-X joint k to k+1) and the capture's finger bone, for every finger chain the
+        capture has (:func:`smplmocap.fingers.detect_fingers`), whatever the hands got.
     glitches : :class:`~smplmocap.glitches.Glitch` spans of source frames where a bone turns
         faster than a body can (:func:`~smplmocap.glitches.find_glitches`), per bone.
     limb_twist_mean / _max : degrees, the joints' twists over LIMB_JOINTS (see JointFidelity).
@@ -1356,6 +1371,14 @@ class FidelityReport:
     pelvis_offset_spread: float = float("nan")
     floor_gap_median: float = float("nan")
     floor_gap_p95: float = float("nan")
+    hands: str | None = None
+    fingers: Mapping[str, tuple[float, float]] = None  # type: ignore[assignment]
+
+    def finger_lines(self) -> list[str]:
+        """One line per captured finger: its segments' direction error, mean and p95."""
+        if not self.fingers:
+            return []
+        return [f"{k:<13} dir mean {m:6.2f}  p95 {p:6.2f} deg" for k, (m, p) in self.fingers.items()]
 
     def placement_line(self) -> str:
         """Where the body is against the capture's world, in one line."""
@@ -1513,8 +1536,23 @@ def fidelity(
         pelvis_facing_mean=float(np.mean(facing)) if facing is not None else float("nan"),
         pelvis_facing_max=float(np.max(facing)) if facing is not None else float("nan"),
         **_placement_fields(joints[:, 0], np.asarray(fk.positions, np.float64)[:, 0]),
+        **_finger_fields(skeleton, model, jm, im.scale, fk, joints, smpl_motion),
         **_feet_fields(skeleton, fk, jm, model, smpl_motion, pose, beta),
     )
+
+
+def _finger_fields(skeleton, model, jm, scale, fk, joints, smpl_motion) -> dict[str, Any]:
+    """FidelityReport's hands / fingers (see there)."""
+    from .fingers import finger_direction_errors
+
+    out: dict[str, Any] = {"hands": smpl_motion.extra.get("hands"), "fingers": {}}
+    im = Imitator(skeleton, model, joint_map=jm, scale=scale, hands="capture")
+    if not im.finger_chains or joints.shape[1] < len(im.joint_names):
+        return out
+    fp = _finger_points(skeleton, fk.positions, None)
+    errs = finger_direction_errors(im.finger_chains, fp.positions, joints, im.joint_names)
+    out["fingers"] = {k: (float(np.mean(v)), float(np.percentile(v, 95))) for k, v in errs.items()}
+    return out
 
 
 def _placement_fields(pelvis: NDArray[np.float64], root: NDArray[np.float64]) -> dict[str, float]:

@@ -576,7 +576,9 @@ def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:
         isinstance(k, str) and (v is None or isinstance(v, str)) for k, v in data.items()
     ):
         raise RetargetError(f'{path}: expected a JSON object {{"SMPL joint": "bone name" or null}}')
-    unknown = sorted(set(data) - set(SMPL_JOINT_NAMES))
+    from .families import HAND_JOINT_NAMES  # SMPL+H / SMPL-X finger joints (smplmocap.fingers)
+
+    unknown = sorted(set(data) - set(SMPL_JOINT_NAMES) - set(sum(HAND_JOINT_NAMES.values(), ())))
     if unknown:
         raise RetargetError(f"{path}: unknown SMPL joints {', '.join(unknown)}")
     return data

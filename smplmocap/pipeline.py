@@ -353,6 +353,22 @@ def choose_joint_map(skeleton: Any, overrides: Any = None) -> dict[str, str]:
     return auto_joint_map(skeleton, overrides).joint_map
 
 
+def _split_finger_overrides(overrides: Any) -> tuple[Any, dict[str, str | None]]:
+    """``(body overrides or None, finger overrides)`` of a joint map override (mapping or JSON
+    path): SMPL+H finger joint names (``left_index1`` ...) apart."""
+    if overrides is None:
+        return None, {}
+    if isinstance(overrides, (str, os.PathLike)):
+        from .joint_map import load_joint_map_file
+
+        overrides = load_joint_map_file(overrides)
+    from .families import HAND_JOINT_NAMES
+
+    fingers = set(HAND_JOINT_NAMES["left"] + HAND_JOINT_NAMES["right"])
+    body = {k: v for k, v in overrides.items() if k not in fingers}
+    return (body or None), {k: v for k, v in overrides.items() if k in fingers}
+
+
 def _default_joint_map(skeleton: Any, overrides: Any) -> dict[str, str] | None:
     """The automatic map, except for a CMU skeleton (one with most of ``CMU_JOINT_MAP``'s
     bones): None, the imitator's CMU map as before, whose error names a bone it lacks."""
@@ -412,6 +428,11 @@ def retarget_motion(
         return matched if face is None else face_trial(matched, face)
 
     overrides = imitator_options.pop("joint_map_overrides", None)
+    # CAPTURED FINGERS: the finger joints of a --joint-map (left_index1 ...) go to the finger
+    # detection (smplmocap.fingers), the rest to the body's joint map as before
+    overrides, finger_map = _split_finger_overrides(overrides)
+    if finger_map:
+        imitator_options.setdefault("finger_map", finger_map)
     if imitator_options.get("joint_map") is None:
         imitator_options.pop("joint_map", None)
         jm = _default_joint_map(motion.skeleton, overrides)

@@ -110,13 +110,25 @@ def summarise(
         if motion.num_frames:
             info["heading_deg"] = round(_heading(motion), 3)
     if joint_map is not None and joint_map is not False:
+        from ..imitator import skeleton_fingers
+        from ..pipeline import _split_finger_overrides
+
         overrides = None if joint_map is True else load_joint_map_file(joint_map)
+        overrides, finger_map = _split_finger_overrides(overrides)
         m = auto_joint_map(skel, overrides)
         info["joint_map"] = {
             k: {"bone": v, "confidence": round(m.confidence[k], 2), "how": m.how[k]}
             for k, v in m.joint_map.items()
         }
-        info["joint_map_table"] = m.table()
+        table = m.table()
+        # the finger joints of SMPL+H / SMPL-X (smplmocap.fingers), as the imitator finds them
+        rows = skeleton_fingers(skel, m.joint_map, finger_map).joint_rows()
+        for joint, bone, conf, how in rows:
+            info["joint_map"][joint] = {"bone": bone, "confidence": round(conf, 2), "how": how}
+            table += f"\n{joint:<16}{bone:<28}{conf:>10.2f}  {how}"
+        if not rows:
+            table += "\n(no finger bones: SMPL+H / SMPL-X hands take the model's mean hand)"
+        info["joint_map_table"] = table
     return info
 
 
