@@ -283,16 +283,17 @@ def hud_lines(
     message: str | None = None,
     render_fps: float = 0.0,
     feet: str | None = None,
+    hands: str | None = None,
 ) -> list[str]:
     """The HUD text (top left): files and body, then frame, time, speed, drawing rate and
     flags, then the trial's feet figures (``feet``, a line), then (wrapped) why there is no
-    body."""
+    body. hands : what an SMPL+H / SMPL-X body's fingers got (``"capture"``, ``"mean"`` ...)."""
     st = state
     files = " | ".join(x for x in (amc_name, asf_name) if x)
     body = model_name if seq.has_body else "skeleton only"
     if seq.has_body and seq.is_standin:
         body = STANDIN_CAPTION
-    lines = [f"{files} | {body}"]
+    lines = [f"{files} | {body}" + (f" | hands: {hands}" if hands and seq.has_body else "")]
     flags = [] if st.playing else ["paused"]
     if st.loop:
         flags.append("loop")

@@ -33,7 +33,7 @@ Public: :data:`FINGERS`, :class:`FingerChain`, :class:`HandChains`, :func:`detec
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -431,6 +431,8 @@ def finger_rotvecs(
     model_rest: ArrayLike,
     model_parents: ArrayLike,
     joint_names: Sequence[str],
+    *,
+    own: Collection[tuple[str, str]] = (),
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], dict[str, NDArray[np.float64]]]:
     """The finger joints' parent-relative axis-angle from the capture's finger chains.
 
@@ -439,7 +441,9 @@ def finger_rotvecs(
     rotations : (F, B, 3, 3) the capture's world point rotations (each point's segment turns with it);
     wrist_glob : (F, 2, 3, 3) the body's posed left and right wrist global rotations;
     model_rest : (J, 3) the model's rest joints; model_parents : (J,); joint_names : (J,)
-    (SMPL+H: 52, SMPL-X: 55).
+    (SMPL+H: 52, SMPL-X: 55). own : the fingers whose capture joints are the model's own (a
+    capture of this body, e.g. its BVH export: joints named as the model's, rest frames the
+    model's): no alignment, their rotations carry over as they are (``A_k = I``).
     Returns ``(rotvecs (F, 30, 3), captured (30,) bool, axes)``: the 30 finger joints in the
     model's own order (SMPL+H joints 22-51, SMPL-X 25-54), which of them the capture drove,
     and model joint name -> the capture's bending axis used (in its capture point's frame).
@@ -454,6 +458,7 @@ def finger_rotvecs(
     first = names.index("left_index1")
     fj = model_finger_joints(names)
     out = np.zeros((F, 30, 3))
+    rel = np.broadcast_to(np.eye(3), (F, 30, 3, 3)).copy()  # (F, 30, 3, 3) R_k = G_parent^T G_k
     captured = np.zeros(30, dtype=bool)
     axes: dict[str, NDArray[np.float64]] = {}
     for (side, finger), chain in chains.items():
@@ -471,6 +476,9 @@ def finger_rotvecs(
                 continue
             c = chain.joints[i]
             Wc = W[:, c]
+            if (side, finger) in own:
+                glob[:, i] = Wc
+                continue
             r = _unit(np.einsum("fji,fj->fi", Wc, _unit(seg[i])).mean(axis=0))  # segment, own frame
             pairs = []
             if i > 0:
@@ -485,14 +493,14 @@ def finger_rotvecs(
             axes[names[k]] = a
             A = _frame(r, a) @ _frame(d, h).T  # model rest frame -> capture point frame
             glob[:, i] = Wc @ A
-        rel = np.empty_like(glob)
-        rel[:, 0] = np.swapaxes(wrist, -1, -2) @ glob[:, 0]
-        rel[:, 1:] = np.swapaxes(glob[:, :-1], -1, -2) @ glob[:, 1:]
-        rv = continuous_rotvecs_from_rotmats(rel)  # (F, 3, 3)
-        for i in range(3):
-            out[:, m[i] - first] = rv[:, i]
-            captured[m[i] - first] = True  # beyond the chain: straight on the captured joint
-        assert parents[m[0]] == names.index(f"{side}_wrist")
+        at = [k - first for k in m]
+        rel[:, at[0]] = np.swapaxes(wrist, -1, -2) @ glob[:, 0]
+        rel[:, at[1:]] = np.swapaxes(glob[:, :-1], -1, -2) @ glob[:, 1:]
+        captured[at] = True  # beyond the chain: straight on the captured joint
+        if parents[m[0]] != names.index(f"{side}_wrist"):
+            raise ValueError(f"{names[m[0]]} does not hang from {side}_wrist in this model's tree")
+    if captured.any():  # one call: continuity per joint over frames, principal branches
+        out[:, captured] = continuous_rotvecs_from_rotmats(rel[:, captured])
     return out, captured, axes
 
 

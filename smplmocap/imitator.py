@@ -957,8 +957,11 @@ class Imitator:
             fp = _finger_points(self.skeleton, fk.positions, W)
             chains = {k: fp.remap(c) for k, c in self.finger_chains.items()}
             Jall = np.asarray(self.model.rest_joints(beta), np.float64)
+            # the body's own skeleton (its BVH export): its finger rotations carry over as they are
+            own = [k for k, c in chains.items() if "left_wrist" in self.orient
+                   and c.names[: len(c.joints)] == tuple(f"{k[0]}_{k[1]}{i}" for i in (1, 2, 3))[: len(c.joints)]]  # fmt: skip
             rv, got, _ = finger_rotvecs(chains, fp.positions, fp.rotations, glob[:, 20:22],
-                                        Jall, self.parents, self.joint_names)  # fmt: skip
+                                        Jall, self.parents, self.joint_names, own=own)  # fmt: skip
             first = self.joint_names.index("left_index1")
             idx = np.flatnonzero(got)
             rotvecs[:, first + idx] = rv[:, idx]

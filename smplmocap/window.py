@@ -269,7 +269,8 @@ class Viewer:
         return hud_lines(self.state, self.seq, asf_name=t.asf_name, amc_name=t.amc_name,
                          model_name=t.model_name, message="; ".join(dict.fromkeys(notes)) or None,
                          render_fps=self.render_fps,
-                         feet=None if self.feet is None else self.feet.hud_line())  # fmt: skip
+                         feet=None if self.feet is None else self.feet.hud_line(),
+                         hands=_hands_label(t))  # fmt: skip
 
     # -- output ----------------------------------------------------------------------------
     def _set_multisample(self, on: bool) -> None:
@@ -323,3 +324,12 @@ class Viewer:
         except gl_errors() as exc:
             log.debug("GL clean-up failed: %s", exc)
         self.pygame.display.quit()
+
+
+def _hands_label(trial) -> str | None:
+    """What the fingers of the trial's SMPL+H / SMPL-X body got (``SMPLMotion.extra["hands"]``),
+    None for SMPL or without a retargeted body."""
+    smpl = getattr(trial, "smpl", None)
+    if smpl is None or getattr(getattr(smpl, "family", None), "name", "smpl") == "smpl":
+        return None
+    return getattr(smpl, "extra", {}).get("hands")

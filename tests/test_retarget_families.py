@@ -447,7 +447,7 @@ def test_hands_option_is_on_every_command_that_takes_a_model(command, capsys):
     from smplmocap.cli import main
 
     assert main([command, "--help"]) == 0
-    assert "--hands {mean,flat}" in capsys.readouterr().out
+    assert "--hands {auto,capture,mean,flat}" in capsys.readouterr().out
     assert main([command, "x.asf", "--hands", "open", "-o", "x"]) == 2
     assert "invalid choice: 'open'" in capsys.readouterr().err
 
