@@ -459,6 +459,10 @@ def retarget_motion(
             imitator_options.setdefault("aim", ())
             imitator_options.setdefault("inherit", ())
     imitator = Imitator(motion.skeleton, body, scale=scale, hands=hands, **imitator_options)
+    if fk is None and hands == "capture" and imitator.finger_chains:
+        # CAPTURED FINGERS: CMU's thumbs and fingers turn ~180 degrees for a few frames where
+        # markers swap; the finger bones (only they: the body is untouched) are despiked
+        motion = _despike_fingers(motion, imitator)
     if fk is None and (ground or fix_feet):  # computed once for both
         from .asf_amc import forward_kinematics
 
@@ -469,6 +473,19 @@ def retarget_motion(
     if face is not None:
         smpl = face_trial(smpl, face)
     return smpl
+
+
+def _despike_fingers(motion: Any, imitator: Any) -> Any:
+    """``motion`` with the glitches of the finger bones the imitator poses the hands from
+    replaced (:func:`smplmocap.glitches.despike`); every other bone as it was."""
+    from .glitches import despike, find_glitches
+
+    bones = {n for c in imitator.finger_chains.values() for n in c.names[: len(c.joints)]}
+    found = tuple(g for g in find_glitches(motion.skeleton, motion) if g.bone in bones)
+    if not found:
+        return motion
+    log.info("finger glitches repaired: %s", ", ".join(f"{g.bone} {g.first}-{g.last}" for g in found))
+    return despike(motion, found)[0]
 
 
 def face_trial(smpl: Any, face: str) -> Any:
