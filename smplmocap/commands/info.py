@@ -49,7 +49,8 @@ def summarise(
 ) -> dict[str, Any]:
     """The summary as a JSON-ready dict (also used by ``run``); ``fps`` is the capture rate
     (default CMU's 120, a BVH's own), which sets the duration. ``joint_map`` True (or a JSON
-    overrides path) adds ``joint_map``: SMPL joint -> {bone, confidence, how}."""
+    overrides path) adds ``joint_map``: SMPL joint -> {bone, confidence, how}, and ``finger_map``:
+    SMPL+H finger joint (``left_index1`` ...) -> the same, for the finger chains found."""
     if input_kind(asf) == "npz":
         if joint_map is not None and joint_map is not False:
             raise UsageError(f"{asf}: --joint-map is for captures; a stored SMPL motion has SMPL's joints")
@@ -123,8 +124,9 @@ def summarise(
         table = m.table()
         # the finger joints of SMPL+H / SMPL-X (smplmocap.fingers), as the imitator finds them
         rows = skeleton_fingers(skel, m.joint_map, finger_map).joint_rows()
+        info["finger_map"] = {}  # SMPL+H finger joint -> {bone, confidence, how}
         for joint, bone, conf, how in rows:
-            info["joint_map"][joint] = {"bone": bone, "confidence": round(conf, 2), "how": how}
+            info["finger_map"][joint] = {"bone": bone, "confidence": round(conf, 2), "how": how}
             table += f"\n{joint:<16}{bone:<28}{conf:>10.2f}  {how}"
         if not rows:
             table += "\n(no finger bones: SMPL+H / SMPL-X hands take the model's mean hand)"
