@@ -429,3 +429,26 @@ def test_joint_map_file_overrides_fingers_and_info_lists_them(bodies, tmp_path, 
     assert main(["info", str(SAMBA_BVH), "--joint-map"]) == 0
     text = capsys.readouterr().out
     assert "left_index1" in text and "mixamorig:LeftHandIndex1" in text and "right_thumb3" in text
+
+
+def test_export_carries_the_fingers(bodies, tmp_path):  # noqa: F811
+    """``export`` to .bvh and .glb has the 52 joints; the .bvh read back onto the body gives the
+    captured finger rotations back (the body's own skeleton: carried over as they are)."""
+    if not SAMBA_BVH.is_file():
+        pytest.skip("shared data missing")
+    from smplmocap.cli import main
+    from smplmocap.pipeline import retarget_motion
+
+    path = bodies["smplh"]
+    for fmt in ("glb", "bvh"):
+        assert main(["export", str(SAMBA_BVH), "-o", str(tmp_path / f"s.{fmt}"), "-m", str(path), "--no-progress"]) == 0
+    model = resolve_model(path)
+    src = retarget_motion(smplmocap.load(SAMBA_BVH), model)
+    back = retarget_motion(smplmocap.load(tmp_path / "s.bvh", scale=1.0), model, ground=False)
+    assert src.extra["hands"] == back.extra["hands"] == "capture"
+    a = Rotation.from_rotvec(src.pose[:, 22:52].reshape(-1, 3).astype(np.float64))
+    b = Rotation.from_rotvec(back.pose[:, 22:52].reshape(-1, 3).astype(np.float64))
+    assert np.degrees((a.inv() * b).magnitude()).max() < 1e-3
+    pygltflib = require_module("pygltflib")
+    g = pygltflib.GLTF2().load(str(tmp_path / "s.glb"))
+    assert [g.nodes[j].name for j in g.skins[0].joints] == list(SMPLH.joint_names)
