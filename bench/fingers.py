@@ -58,7 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     for label, motion in cases:
         t = {}
         for hands in ("mean", "auto", "mean", "auto"):  # interleaved, the second pair counts
-            t[hands] = median_time(lambda: smplmocap.retarget(motion, model, hands=hands), args.runs)
+            t[hands] = median_time(
+                lambda m=motion, h=hands: smplmocap.retarget(m, model, hands=h), args.runs
+            )
         got = smplmocap.retarget(motion, model).extra["hands"]
         print(f"{label}, {motion.num_frames} frames: hands=auto ({got}) {t['auto'] * 1000:.1f} ms, "
               f"hands=mean {t['mean'] * 1000:.1f} ms, ratio {t['auto'] / t['mean']:.3f} "

@@ -35,6 +35,7 @@ from __future__ import annotations
 import re
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -255,7 +256,7 @@ def _by_name(names, parents, kids, side: str, finger: str, parsed, wrist) -> Fin
         joints, tip = joints[:-1], joints[-1]
     if tip is None:
         return None
-    chained = all(parents[b] == a for a, b in zip(joints, joints[1:]))
+    chained = all(parents[b] == a for a, b in pairwise(joints))
     nums = [parsed[j][2] for j in joints]
     conf = 0.95 if chained and (nums == list(range(nums[0] or 1, (nums[0] or 1) + len(nums))) or finger == "fingers" or len(joints) == 1) else 0.8
     how = "shared" if finger == "fingers" else "name"
@@ -418,7 +419,7 @@ def _bend_axis(pairs: list[tuple[NDArray, NDArray]], W: NDArray[np.float64]) -> 
     n = np.concatenate(normals)
     if np.linalg.norm(n, axis=1).max() < np.sin(np.radians(MIN_BEND_DEG)):
         return None
-    vals, vecs = np.linalg.eigh(n.T @ n)
+    _, vecs = np.linalg.eigh(n.T @ n)
     e = vecs[:, -1]
     return e if (n @ e).sum() >= 0 else -e
 

@@ -43,8 +43,9 @@ Approach:
    which carry SMPL's names (the map's ``left_hand`` / ``right_hand`` have no joint there:
    :func:`smplmocap.joint_map.for_family`); the wrist's bone points at the middle finger's
    base, where SMPL's hand joint sits, so the capture's hand bone still turns it. The fingers
-   take the model's mean hand or a flat one (``hands=``), written as full axis-angle (AMASS's
-   convention); jaw and eyes stay neutral; the betas are all the model's own.
+   follow the capture's finger chains (:mod:`smplmocap.fingers`, the same world-rotation
+   transfer, after the body: ``hands="auto"`` / ``"capture"``) or take the model's mean hand or
+   a flat one (``hands=``), written as full axis-angle (AMASS's convention); jaw and eyes stay neutral; the betas are all the model's own.
 
 Public: :class:`Imitator`, :func:`load`, :func:`retarget`, :func:`fidelity`,
 :class:`FidelityReport`, :data:`CMU_JOINT_MAP`, :func:`smpl_joints`.

@@ -232,11 +232,19 @@ def samba_fbx_dump(tmp_path_factory):
 
 @pytest.mark.parametrize("family", [SMPLH, SMPLX], ids=["smplh", "smplx"])
 def test_samba_fbx_fingers_follow_blenders_reading(bodies, samba_fbx_dump, tmp_path, family):  # noqa: F811
-    from smplmocap.cli import main
+    """The same for the samba FBX (read through ufbx), against Blender's reading of it. The
+    conversion runs as the command a user runs, in a process of its own: ufbx's binding has
+    been seen to crash in a long test process that read other FBX files before."""
+    import os
+    import subprocess
+    import sys
 
     path = bodies[family.name]
     out = tmp_path / "samba_fbx.npz"
-    assert main(["convert", str(SAMBA_FBX), "-o", str(out), "-m", str(path), "--up", "y", "--no-progress"]) == 0
+    r = subprocess.run([sys.executable, "-m", "smplmocap.cli", "convert", str(SAMBA_FBX), "-o", str(out),
+                        "-m", str(path), "--up", "y", "--no-progress"], capture_output=True, text=True,
+                       timeout=300, env=dict(os.environ), check=False)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
     ref = np.load(samba_fbx_dump)
     names = [str(n) for n in ref["names"]]
     frames = np.arange(0, ref["heads"].shape[0], STEP)
@@ -294,7 +302,7 @@ def write_grasp_bvh(path: Path) -> None:
         lines.append(f"{pad}}}")
 
     def finger_chain(side, sign, finger):
-        base, d, _ = HAND[finger]
+        base = HAND[finger][0]
         dd, _ = _grasp_axis(finger, sign)
         lengths = (4.0, 3.0, 2.5, 2.0) if finger != "thumb" else (3.5, 3.0, 2.5, 2.0)
         off = [(sign * base[0], base[1], base[2])] + [tuple(dd * L) for L in lengths[:2]]
