@@ -183,8 +183,10 @@ class HandChains:
                     c = self.shared.get(side)
                 if c is None:
                     continue
+                # a one-joint chain (CMU's two-bone hands) drives the hand on request only
+                how = c.how if len(c.joints) >= 2 else f"{c.how}, with --hands capture"
                 for k, name in enumerate(c.names[: len(c.joints)], start=1):
-                    rows.append((f"{side}_{finger}{k}", name, c.confidence, c.how))
+                    rows.append((f"{side}_{finger}{k}", name, c.confidence, how))
         return rows
 
     def __repr__(self) -> str:
