@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from .contacts import body_foot_points
 from .feet import foot_fidelity
 from .glitches import find_glitches
-from .imitator import Imitator
+from .imitator import Imitator, _finger_points, _model_family
 from .joint_map import CMU_JOINT_MAP, LIMB_JOINTS, joint_positions
 from .kinematics import compose_chain
 from .mocap import as_capture
@@ -80,6 +80,10 @@ class FidelityReport:
         itself jumps); flips : non-root (frame, joint) steps where the axis-angle moves more
         than 1 rad while the rotation turns less than 30 degrees (0 = safe to interpolate);
         root_jumps : the same for the root, by design at most one per full turn.
+    hands : what the body's fingers got (``smpl_motion.extra["hands"]``: "capture", "mean" ...);
+        fingers : ``"left_index"`` ... -> (mean, p95) degrees between each posed finger segment
+        (SMPL+H / SMPL-X joint k to k+1) and the capture's finger bone, for every finger chain the
+        capture has (:func:`smplmocap.fingers.detect_fingers`), whatever the hands got.
     glitches : :class:`~smplmocap.glitches.Glitch` spans of source frames where a bone turns
         faster than a body can (:func:`~smplmocap.glitches.find_glitches`), per bone.
     limb_twist_mean / _max : degrees, the joints' twists over LIMB_JOINTS (see JointFidelity).
@@ -125,6 +129,14 @@ class FidelityReport:
     pelvis_offset_spread: float = float("nan")
     floor_gap_median: float = float("nan")
     floor_gap_p95: float = float("nan")
+    hands: str | None = None
+    fingers: Mapping[str, tuple[float, float]] = None  # type: ignore[assignment]
+
+    def finger_lines(self) -> list[str]:
+        """One line per captured finger: its segments' direction error, mean and p95."""
+        if not self.fingers:
+            return []
+        return [f"{k:<13} dir mean {m:6.2f}  p95 {p:6.2f} deg" for k, (m, p) in self.fingers.items()]
 
     def placement_line(self) -> str:
         """Where the body is against the capture's world, in one line."""
@@ -280,8 +292,26 @@ def fidelity(
         pelvis_facing_mean=float(np.mean(facing)) if facing is not None else float("nan"),
         pelvis_facing_max=float(np.max(facing)) if facing is not None else float("nan"),
         **_placement_fields(joints[:, 0], np.asarray(fk.positions, np.float64)[:, 0]),
+        **_finger_fields(capture, model, jm, im.scale, fk, joints, smpl_motion),
         **_feet_fields(rig, fk, jm, model, smpl_motion, pose, beta),
     )
+
+
+def _finger_fields(capture, model, jm, scale, fk, joints, smpl_motion) -> dict[str, Any]:
+    """FidelityReport's hands / fingers (see there): every finger chain of the capture, the
+    one-bone chains included, against the posed finger joints."""
+    from .fingers import finger_direction_errors
+
+    out: dict[str, Any] = {"hands": smpl_motion.extra.get("hands"), "fingers": {}}
+    if _model_family(model).name == "smpl":  # no fingers
+        return out
+    im = Imitator(capture, model, joint_map=jm, scale=scale, hands="capture")
+    if not im.finger_chains or joints.shape[1] < len(im.joint_names):
+        return out
+    fp = _finger_points(im.rig, fk.starts, fk.positions, None)
+    errs = finger_direction_errors(im.finger_chains, fp.positions, joints, im.joint_names)
+    out["fingers"] = {k: (float(np.mean(v)), float(np.percentile(v, 95))) for k, v in errs.items()}
+    return out
 
 
 def _placement_fields(pelvis: NDArray[np.float64], root: NDArray[np.float64]) -> dict[str, float]:

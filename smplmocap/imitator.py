@@ -44,8 +44,10 @@ Approach:
    which carry SMPL's names (the map's ``left_hand`` / ``right_hand`` have no joint there:
    :func:`smplmocap.joint_map.for_family`); the wrist's bone points at the middle finger's
    base, where SMPL's hand joint sits, so the capture's hand bone still turns it. The fingers
-   take the model's mean hand or a flat one (``hands=``), written as full axis-angle (AMASS's
-   convention); jaw and eyes stay neutral; the betas are all the model's own.
+   follow the capture's finger chains (:mod:`smplmocap.fingers`, the same world-rotation
+   transfer, after the body: ``hands="auto"`` / ``"capture"``) or take the model's mean hand or
+   a flat one (``hands=``), written as full axis-angle (AMASS's convention); jaw and eyes stay
+   neutral; the betas are all the model's own.
 
 7. **What the capture says.** The capture's reader tells (:class:`~smplmocap.mocap.Capture`)
    whether its joints have axes (Acclaim: the hinge is the bone's ``rx`` axis; else measured
@@ -67,6 +69,7 @@ from __future__ import annotations
 import importlib
 import logging
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -164,8 +167,11 @@ _PRIMARY_CHILD = {
     "right_wrist": "right_middle1",
 }
 
-#: how the imitator poses the fingers of SMPL+H and SMPL-X: the model's mean hand or flat
-HAND_POSES: tuple[str, ...] = ("mean", "flat")
+#: how the imitator poses the fingers of SMPL+H and SMPL-X: ``auto`` the captured fingers
+#: where the capture has a chain of at least two joints for the finger, the mean hand where it
+#: does not; ``capture`` every captured finger (CMU's one-bone fingers and thumbs included);
+#: the model's mean hand; flat
+HAND_POSES: tuple[str, ...] = ("auto", "capture", "mean", "flat")
 
 
 # --------------------------------------------------------------------------------------------
@@ -221,7 +227,11 @@ class Imitator:
         :data:`CMU_JOINT_POSITIONS`; on an SMPL body's own skeleton every joint sits at its
         joint. orient / aim / inherit : joints kept / aimed / inheriting (default: on the body's
         own skeleton of its own family, every mapped joint kept, none aimed or inheriting).
-        hands : the fingers of SMPL+H / SMPL-X, ``"mean"`` (the model's mean hand) or ``"flat"``.
+        hands : the fingers of SMPL+H / SMPL-X: ``"auto"`` (captured fingers where the capture
+        has them, else the mean hand), ``"capture"``, ``"mean"`` (the model's mean hand) or
+        ``"flat"`` (see :data:`HAND_POSES`, :mod:`smplmocap.fingers`).
+        finger_map : SMPL+H finger joint (``left_index1`` ...) -> capture joint name, or None to
+        leave that finger to the mean / flat hand: overrides of the detected finger chains.
     Raises :class:`RetargetError` when the capture lacks joints the map needs.
     """
 
@@ -240,7 +250,8 @@ class Imitator:
         scale: float | None = None,
         hinge_frame: str | None = None,
         rest_is_t_pose: bool | None = None,
-        hands: str = "mean",
+        hands: str = "auto",
+        finger_map: Mapping[str, str | None] | None = None,
     ) -> None:
         #: the capture retargeted (its rig at this imitator's scale; its channels as given)
         self.capture = _as_rig_capture(capture, scale)
@@ -248,7 +259,7 @@ class Imitator:
         self.rig = self.skeleton = self.capture.rig
         self.model = model
         if hands not in HAND_POSES:
-            raise ValueError(f"hands must be 'mean' or 'flat', got {hands!r}")
+            raise ValueError(f"hands must be one of {', '.join(HAND_POSES)}, got {hands!r}")
         self.hands = hands
         #: the map as given (SMPL joint names), recorded in the result
         self.joint_map = dict(joint_map)
@@ -322,6 +333,19 @@ class Imitator:
         #: joint -> the child its bone points at, or None for a leaf of the body (the SMPL-X
         #: head is one: its jaw and eyes are no bone of the capture's)
         self._bone_child = {k: _bone_child(names, self._children[k], k) for k in range(len(names))}
+        # CAPTURED FINGERS, part 1 of 2: the finger chains below the capture's wrists
+        # (smplmocap.fingers works on the rig's joints as points, see _finger_points)
+        #: (side, finger) -> FingerChain the hands are posed from (empty: mean / flat hands)
+        self.finger_chains: dict = {}
+        self.hand_chains = None
+        if self.family.name != "smpl" and hands in ("auto", "capture"):
+            # finger_map: model finger joint -> capture joint (or None), from --joint-map
+            self.hand_chains = rig_fingers(self.rig, self.body_joint_map, finger_map)
+            self.finger_chains = self.hand_chains.usable(
+                2 if hands == "auto" else 1, use_shared=hands == "capture"
+            )
+        #: what the hands got: "capture", "capture+mean" (some fingers captured), "mean", "flat"
+        self.hands_used = _hands_used(hands, self.family.name, self.finger_chains)
 
     def points(self, ends: NDArray[np.float64]) -> NDArray[np.float64]:
         """(..., 24, 3) capture position of every mapped SMPL joint from bone far ends (..., B, 3).
@@ -451,6 +475,11 @@ class Imitator:
         rotvecs = np.zeros((F, nj, 3))  # (F, J, 3): jaw and eyes neutral
         rotvecs[:, :nd] = continuous_rotvecs_from_rotmats(rel)
         self._pose_hands(rotvecs)
+        if self.finger_chains:
+            # CAPTURED FINGERS, part 2 of 2: after the body retarget, the captured fingers
+            # replace the mean / flat hand, from the capture's world joint positions and
+            # rotations and the body's posed wrists
+            self._pose_fingers(rotvecs, fk, W, glob[:, 20:22], beta)
 
         J = np.asarray(self.model.rest_joints(beta), np.float64)[:nd]  # (nd, 3)
         offsets = offsets_from_positions(J, parents)  # (nd, 3)
@@ -471,7 +500,8 @@ class Imitator:
             source_amc=source_amc,
             model_name=_model_name(m),
             rest_pelvis=J[0].astype(np.float32),
-            extra={"root_offset": offset, "joint_map": dict(self.joint_map), "hands": self.hands},
+            extra={"root_offset": offset, "joint_map": dict(self.joint_map), "hands": self.hands_used,
+                   "fingers": {f"{s}_{f}": c.names for (s, f), c in self.finger_chains.items()}},
         )
 
     def hand_pose(self) -> NDArray[np.float64] | None:
@@ -483,12 +513,40 @@ class Imitator:
             return None
         out = np.zeros((30, 3))
         mean = getattr(self.model, "hand_mean", None)
-        if self.hands == "mean" and mean is None:
+        # auto / capture: the mean hand under the fingers the capture does not drive
+        wants_mean = self.hands == "mean" or (
+            self.hands in ("auto", "capture") and len(self.finger_chains) < 10
+        )
+        if wants_mean and mean is None:
             log.warning("%s holds no mean hand pose (hands_meanl/r): the hands are flat",
                         _model_name(self.model))  # fmt: skip
-        elif self.hands == "mean":
+        elif wants_mean:
             out[:] = np.concatenate([np.reshape(m, (15, 3)) for m in mean])
         return out
+
+    def _pose_fingers(
+        self,
+        rotvecs: NDArray[np.float64],
+        fk: Any,
+        W: NDArray[np.float64],
+        wrists: NDArray[np.float64],
+        beta: NDArray[np.float64],
+    ) -> None:
+        """Write the captured fingers (:func:`smplmocap.fingers.finger_rotvecs`) into the finger
+        joints of ``rotvecs`` (F, J, 3), in place. W : (F, B, 3, 3) the capture's world
+        rotations; wrists : (F, 2, 3, 3) the body's posed wrists (glob of joints 20, 21)."""
+        from .fingers import finger_rotvecs
+
+        fp = _finger_points(self.rig, fk.starts, fk.positions, W)
+        Jall = np.asarray(self.model.rest_joints(beta), np.float64)  # (J, 3)
+        # the body's own skeleton (its BVH export): its finger rotations carry over as they are
+        own = [k for k, c in self.finger_chains.items() if "left_wrist" in self.orient
+               and c.names[: len(c.joints)] == tuple(f"{k[0]}_{k[1]}{i}" for i in (1, 2, 3))[: len(c.joints)]]  # fmt: skip
+        rv, got, _ = finger_rotvecs(self.finger_chains, fp.positions, fp.rotations, wrists,
+                                    Jall, self.parents, self.joint_names, own=own)  # fmt: skip
+        first = self.joint_names.index("left_index1")
+        idx = np.flatnonzero(got)
+        rotvecs[:, first + idx] = rv[:, idx]
 
     def _pose_hands(self, rotvecs: NDArray[np.float64]) -> None:
         """Write :meth:`hand_pose` into the finger joints of ``rotvecs`` (F, J, 3), in place."""
@@ -637,6 +695,71 @@ def _model_family(model) -> BodyFamily:
             "SMPL-X (55)"
         )
     return family
+
+
+@dataclass(frozen=True, repr=False)
+class _FingerPoints:
+    """A rig seen as the points :mod:`smplmocap.fingers` works on: one point per rig joint at
+    its start (a segment rig's fixed branch joints ``a->b`` folded away), plus ``<joint>_end``
+    at the segment end of every leaf of some length; each point's rotation is its joint's."""
+
+    names: tuple[str, ...]
+    parents: NDArray[np.int64]
+    positions: NDArray[np.float64]  # (F, P, 3) metres
+    rotations: NDArray[np.float64] | None  # (F, P, 3, 3)
+    point_of: dict[int, int]  # rig joint index -> point index
+
+
+def _finger_points(rig: Rig, starts: ArrayLike, ends: ArrayLike, W: ArrayLike | None) -> _FingerPoints:
+    """The :class:`_FingerPoints` of ``rig`` posed: starts / ends (F, J, 3) of its segments,
+    W (F, J, 3, 3) its world rotations (None: no rotations, as at rest)."""
+    starts = np.asarray(starts, np.float64)
+    ends = np.asarray(ends, np.float64)
+    sp = np.asarray(rig.parents, np.int64)
+    J = len(rig.names)
+    has_kids = np.zeros(J, bool)
+    has_kids[sp[sp >= 0]] = True
+    keep = [j for j in range(J) if "->" not in rig.names[j]]
+    point_of = {j: i for i, j in enumerate(keep)}
+    names = [rig.names[j] for j in keep]
+    par = []
+    for j in keep:
+        a = int(sp[j])
+        while a >= 0 and a not in point_of:
+            a = int(sp[a])
+        par.append(point_of.get(a, -1))
+    leaves = [j for j in keep if not has_kids[j] and rig.lengths[j] > 0]
+    names += [f"{rig.names[j]}_end" for j in leaves]
+    par += [point_of[j] for j in leaves]
+    pos = np.concatenate([starts[:, keep], ends[:, leaves]], axis=1)
+    rot = None if W is None else np.asarray(W, np.float64)[:, keep + leaves]
+    return _FingerPoints(tuple(names), np.asarray(par, np.int64), pos, rot, point_of)
+
+
+def rig_fingers(rig: Rig, joint_map: Mapping[str, str], finger_map: Mapping | None = None) -> Any:
+    """:class:`smplmocap.fingers.HandChains` of a capture's rig whose body joint map is
+    ``joint_map`` (its wrists bound the search); ``finger_map`` : overrides, SMPL+H finger
+    joint -> capture joint name or None."""
+    from .fingers import detect_fingers
+
+    fp = _finger_points(rig, rig.rest_starts()[None], rig.rest_ends()[None], None)
+    names = list(rig.names)
+    wrists = {s: fp.point_of[names.index(joint_map[f"{s}_wrist"])] for s in ("left", "right")
+              if joint_map.get(f"{s}_wrist") in names}  # fmt: skip
+    return detect_fingers(fp.names, fp.parents, fp.positions[0], wrists=wrists,
+                          overrides=dict(finger_map or {}))  # fmt: skip
+
+
+def _hands_used(hands: str, family: str, chains: Mapping) -> str:
+    """What the hands got (``SMPLMotion.extra["hands"]``): SMPL's are named as asked (it has no
+    fingers), the captured ones "capture" (all ten fingers) or "capture+mean"."""
+    if family == "smpl":
+        return hands if hands in ("mean", "flat") else "mean"
+    if hands in ("mean", "flat"):
+        return hands
+    if not chains:
+        return "mean"
+    return "capture" if len(chains) == 10 else "capture+mean"
 
 
 def _bone_child(names: Sequence[str], kids: Sequence[int], k: int) -> int | None:

@@ -306,6 +306,20 @@ def choose_joint_map(rig: Any, overrides: Any = None) -> dict[str, str]:
     return auto_joint_map(rig, overrides).joint_map
 
 
+def _split_finger_overrides(overrides: Any) -> tuple[Any, dict[str, str | None]]:
+    """``(body overrides or None, finger overrides)`` of a joint map override (mapping or JSON
+    path): SMPL+H finger joint names (``left_index1`` ...) apart."""
+    if overrides is None:
+        return None, {}
+    if isinstance(overrides, (str, os.PathLike)):
+        overrides = load_joint_map_file(overrides)
+    from .families import HAND_JOINT_NAMES
+
+    fingers = set(HAND_JOINT_NAMES["left"] + HAND_JOINT_NAMES["right"])
+    body = {k: v for k, v in overrides.items() if k not in fingers}
+    return (body or None), {k: v for k, v in overrides.items() if k in fingers}
+
+
 def _default_joint_map(rig: Any, overrides: Any) -> dict[str, str] | None:
     """The automatic map, except for a CMU skeleton (one with most of ``CMU_JOINT_MAP``'s
     bones): None, the imitator's CMU map as before, whose error names a bone it lacks."""
@@ -323,7 +337,7 @@ def retarget_motion(
     scale: float | None = None,
     fit_shape: bool = True,
     fk: Any = None,
-    hands: str = "mean",
+    hands: str = "auto",
     ground: bool = True,
     fix_feet: bool = False,
     face: str | None = None,
@@ -333,8 +347,11 @@ def retarget_motion(
     -> ``SMPLMotion`` at the capture rate.
 
     The pose has the body's joints: 24 (SMPL), 52 (SMPL+H) or 55 (SMPL-X); the 22 body joints
-    follow the capture, the fingers of SMPL+H and SMPL-X take ``hands`` (``"mean"``: the
-    model's mean hand, ``"flat"``: zero), jaw and eyes stay neutral.
+    follow the capture, the fingers of SMPL+H and SMPL-X take ``hands`` (``"auto"``: the
+    captured fingers where the capture has a chain of two or more joints per finger, else the
+    mean hand; ``"capture"``: every captured finger, CMU's one-bone hands included; ``"mean"``:
+    the model's mean hand, ``"flat"``: zero; see :mod:`smplmocap.fingers`), jaw and eyes stay
+    neutral; ``extra["hands"]`` says which the hands got.
     model : see :func:`resolve_model`; fk : the capture's ``FKResult`` if already computed;
     ground : one vertical offset so that the body's feet at the capture's contacts sit on the
     floor (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
@@ -359,6 +376,11 @@ def retarget_motion(
     if capture.num_frames == 0:
         raise NoFramesError(_no_frames(capture))
     overrides = imitator_options.pop("joint_map_overrides", None)
+    # CAPTURED FINGERS: the finger joints of a --joint-map (left_index1 ...) go to the finger
+    # detection (smplmocap.fingers), the rest to the body's joint map as before
+    overrides, finger_map = _split_finger_overrides(overrides)
+    if finger_map:
+        imitator_options.setdefault("finger_map", finger_map)
     if imitator_options.get("joint_map") is None:
         imitator_options.pop("joint_map", None)
         jm = _default_joint_map(capture.rig, overrides)
@@ -367,14 +389,34 @@ def retarget_motion(
             imitator_options.setdefault("joint_positions", joint_positions(capture.rig, jm))
     body = resolve_model(model)
     imitator = Imitator(capture, body, scale=scale, hands=hands, **imitator_options)
+    capture = imitator.capture
+    if hands == "capture" and imitator.finger_chains:
+        # CAPTURED FINGERS: CMU's thumbs and fingers turn ~180 degrees for a few frames where
+        # markers swap; the finger joints (only they: the body is untouched) are despiked
+        repaired = _despike_fingers(capture, imitator)
+        if repaired is not capture:
+            capture, fk = repaired, None
     if fk is None or abs(float(fk.scale) - imitator.scale) > 1e-12:
-        fk = imitator.forward_kinematics()  # computed once for the body and the feet
-    smpl = imitator.retarget(fit_shape=fit_shape, fk=fk)
+        fk = imitator.forward_kinematics(capture)  # computed once for the body and the feet
+    smpl = imitator.retarget(capture, fit_shape=fit_shape, fk=fk)
     if ground or fix_feet:
         smpl = _place_feet(imitator, smpl, fk, ground, fix_feet)
     if face is not None:
         smpl = face_trial(smpl, face)
     return smpl
+
+
+def _despike_fingers(capture: Any, imitator: Imitator) -> Any:
+    """``capture`` with the glitches of the finger joints the imitator poses the hands from
+    replaced (:func:`smplmocap.glitches.despike`); every other joint as it was."""
+    from .glitches import despike, find_glitches
+
+    joints = {n for c in imitator.finger_chains.values() for n in c.names[: len(c.joints)]}
+    found = tuple(g for g in find_glitches(capture) if g.bone in joints)
+    if not found:
+        return capture
+    log.info("finger glitches repaired: %s", ", ".join(f"{g.bone} {g.first}-{g.last}" for g in found))
+    return despike(capture, found)[0]
 
 
 def _no_frames(capture: Any) -> str:
@@ -490,7 +532,7 @@ def load_trial(
     fit_shape: bool = True,
     joint_map: Any = None,
     capture_up: str | None = None,
-    hands: str = "mean",
+    hands: str = "auto",
     ground: bool = True,
     fix_feet: bool = False,
     face: str | None = None,
@@ -504,8 +546,8 @@ def load_trial(
     fps : the capture rate (default :data:`CMU_FPS`; AMC files store none; a BVH's own rate).
     joint_map : overrides of the automatic joint map (mapping or JSON path), see
     :func:`choose_joint_map`. ``asf`` may be a BVH file (then ``amc`` is None).
-    hands : the fingers of an SMPL+H or SMPL-X body, ``"mean"`` or ``"flat"`` (see
-    :func:`retarget_motion`).
+    hands : the fingers of an SMPL+H or SMPL-X body, ``"auto"``, ``"capture"``, ``"mean"`` or
+    ``"flat"`` (see :func:`retarget_motion`).
     ground, fix_feet, face : see :func:`retarget_motion` (``face`` turns the capture's
     skeleton with the body). take : an FBX file's animation stack (:func:`read_motion`).
     rest_if_empty : a BVH with no frames (``Frames: 0``) becomes one frame of its rest pose (what
@@ -591,7 +633,7 @@ def retarget(
     fps: float | None = None,
     fit_shape: bool = True,
     scale: float | None = None,
-    hands: str = "mean",
+    hands: str = "auto",
     ground: bool = True,
     fix_feet: bool = False,
 ) -> SMPLMotion:
@@ -599,7 +641,8 @@ def retarget(
     ``asf_amc.Motion`` is taken too).
 
     model : an ``SMPLModel`` (SMPL, SMPL+H or SMPL-X), a path to a model file, or None for the
-        bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"mean"`` or ``"flat"``.
+        bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"auto"`` (default),
+        ``"capture"``, ``"mean"`` or ``"flat"`` (see :data:`smplmocap.imitator.HAND_POSES`).
     joint_map : SMPL joint -> joint name; None: chosen automatically
         (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
