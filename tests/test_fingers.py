@@ -232,19 +232,13 @@ def samba_fbx_dump(tmp_path_factory):
 
 @pytest.mark.parametrize("family", [SMPLH, SMPLX], ids=["smplh", "smplx"])
 def test_samba_fbx_fingers_follow_blenders_reading(bodies, samba_fbx_dump, tmp_path, family):  # noqa: F811
-    """The same for the samba FBX (read through ufbx), against Blender's reading of it. The
-    conversion runs as the command a user runs, in a process of its own: ufbx's binding has
-    been seen to crash in a long test process that read other FBX files before."""
-    import os
-    import subprocess
-    import sys
+    """The same for the samba FBX (read through ufbx, in its own child process:
+    smplmocap.fbx), against Blender's reading of it."""
+    from smplmocap.cli import main
 
     path = bodies[family.name]
     out = tmp_path / "samba_fbx.npz"
-    r = subprocess.run([sys.executable, "-m", "smplmocap.cli", "convert", str(SAMBA_FBX), "-o", str(out),
-                        "-m", str(path), "--up", "y", "--no-progress"], capture_output=True, text=True,
-                       timeout=300, env=dict(os.environ), check=False)  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
+    assert main(["convert", str(SAMBA_FBX), "-o", str(out), "-m", str(path), "--up", "y", "--no-progress"]) == 0
     ref = np.load(samba_fbx_dump)
     names = [str(n) for n in ref["names"]]
     frames = np.arange(0, ref["heads"].shape[0], STEP)
