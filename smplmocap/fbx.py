@@ -36,12 +36,13 @@ and frees the scene last (:func:`_read_scene`).
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import gc
 import logging
 import math
-import multiprocessing as mp
 import os
+import pickle
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -217,31 +218,49 @@ def read_fbx(
 
 
 def _read_isolated(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX:
-    """:func:`_read_scene` in a child process where one can be started (forked: nothing is
-    imported again), so that a crash inside ufbx's C code, which its 0.0.5 bindings can have
-    when a wrapper outlives its scene, ends the child with a one-line error and never the
-    caller's process (a notebook kernel, a test run). A daemonic process (a worker of a process
-    pool or of a Dask nanny) may not start children: it reads in-process."""
-    if mp.current_process().daemon or "fork" not in mp.get_all_start_methods():
-        return _read_scene(ufbx, data, take, path)
-    with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as pool:
-        try:
-            kind, value = pool.submit(_child_read, data, take, path).result()
-        except cf.process.BrokenProcessPool:
-            raise _fail(path, "the FBX reader (ufbx) crashed on this file") from None
+    """:func:`_read_scene` in a fresh Python process (``python -m smplmocap.fbx``), so that a
+    crash inside ufbx's C code, which its 0.0.5 bindings can have when a wrapper outlives its
+    scene, ends that process with a one-line error and never the caller's (a notebook kernel, a
+    test run, a pool worker). A new interpreter inherits nothing: no other scene's wrappers, no
+    threads. The request and the result travel as pickles between this module and itself."""
+    from . import limits
+
+    bounds = {k: v for k, v in vars(limits).items() if k.isupper() and isinstance(v, (int, float))}
+    request = pickle.dumps((data, take, path, bounds), protocol=pickle.HIGHEST_PROTOCOL)
+    env = dict(os.environ)
+    here = str(Path(__file__).resolve().parent.parent)  # this smplmocap, whatever the child's path
+    rest = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    env["PYTHONPATH"] = os.pathsep.join([here, *rest])
+    proc = subprocess.run([sys.executable, "-m", "smplmocap.fbx"], input=request,
+                          capture_output=True, env=env, check=False)  # fmt: skip
+    if proc.returncode != 0:
+        log.debug("%s: the FBX reader exited with %s: %s", path, proc.returncode, proc.stderr[-2000:])
+        raise _fail(path, f"the FBX reader (ufbx) crashed on this file (exit code {proc.returncode})")
+    kind, value = pickle.loads(proc.stdout)  # our own child's answer
     if kind == "error":
         raise _fail(path, value)
     return value
 
 
-def _child_read(data: bytes, take: str | None, path: str | None) -> tuple[str, Any]:
-    """In the child: ("ok", FBX) or ("error", the one-line reason)."""
+def _child_main() -> None:
+    """``python -m smplmocap.fbx``: read the pickled (bytes, take, path, the caller's
+    :mod:`smplmocap.limits`) on stdin, write ("ok", FBX) or ("error", the one-line reason)
+    pickled on stdout."""
     import ufbx
 
+    from . import limits
+
+    data, take, path, bounds = pickle.loads(sys.stdin.buffer.read())
+    for name, value in bounds.items():
+        setattr(limits, name, value)
     outcome = _scene_outcome(ufbx, data, take, path)
     if isinstance(outcome, Exception):
-        return "error", getattr(outcome, "reason", str(outcome))
-    return "ok", outcome
+        result: tuple[str, Any] = ("error", getattr(outcome, "reason", str(outcome)))
+    else:
+        result = ("ok", outcome)
+    sys.stdout.buffer.write(pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+    sys.stdout.flush()
+    os._exit(0)  # no interpreter teardown: nothing of ufbx is collected after its scene
 
 
 def _read_scene(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX:
@@ -520,3 +539,9 @@ def _orthonormal(m: NDArray[np.float64]) -> NDArray[np.float64]:
         u[flip, :, -1] *= -1
         r = u @ vt
     return r
+
+
+if __name__ == "__main__":  # the child of _read_isolated: run as the real module, whose FBX
+    from smplmocap.fbx import _child_main as _main  # class is what the parent unpickles
+
+    _main()
