@@ -437,6 +437,13 @@ def _axis_order(tok: str, path: str | None, line: int) -> str:
 # --------------------------------------------------------------------------------------------
 
 
+#: the sections read_asf knows; others are logged and skipped
+_ASF_SECTIONS = ("version", "name", "units", "documentation", "root", "bonedata", "hierarchy")
+
+#: an ASF section's content lines: (1-based line number, the line without comment or padding)
+_Entries = list[tuple[int, str]]
+
+
 def read_asf(
     path_or_text: str | os.PathLike[str] | bytes, *, scale: float | None = None
 ) -> Skeleton:
@@ -445,18 +452,74 @@ def read_asf(
     scale : metres per length unit, overriding the CMU convention ``0.0254 / units.length``.
     Logs a warning when the rest height falls outside :data:`HUMAN_HEIGHT_RANGE`.
     Raises :class:`AcclaimParseError` naming the file and line on malformed input.
+
+    The grammar is read section by section, each in one function, in file-check order: the
+    sections (:func:`_asf_sections`), ``:units`` (:func:`_asf_units`), ``:root``
+    (:func:`_asf_root`), ``:bonedata`` (:func:`_asf_bonedata`, one bone: :func:`_parse_bone`),
+    ``:hierarchy`` (:func:`_asf_hierarchy`), then the bones parents first
+    (:func:`_parent_first`).
     """
     if scale is not None:
         check_scale(float(scale))  # ValueError: a library caller's mistake
     data, path = _load_bytes(path_or_text)
     text = _decode(data, path, "ASF")
     lines = [line for _, line in _iter_lines(text)]
+    sections, section_line = _asf_sections(lines, path)
 
-    # split into sections: name -> list of (lineno, stripped content)
-    sections: dict[str, list[tuple[int, str]]] = {}
+    version = " ".join(s for _, s in sections.get("version", []))
+    name = " ".join(s for _, s in sections.get("name", [])) or "unnamed"
+    documentation = "\n".join(s for _, s in sections.get("documentation", []))
+    units = _asf_units(sections.get("units", []), path, scale)
+    to_rad = (math.pi / 180.0) if units["angle"] == "deg" else 1.0
+    root_order, root_axis, root_position, root_orientation = _asf_root(
+        sections["root"], path, to_rad, section_line["root"]
+    )
+    root = Bone(
+        name="root",
+        id=0,
+        direction=np.zeros(3),
+        length=0.0,
+        axis=root_orientation[["XYZ".index(c) for c in root_axis]],
+        axis_order=root_axis,
+        dof=tuple(t.lower() for t in root_order),
+        limits=(),
+    )
+    bones, bone_line = _asf_bonedata(sections["bonedata"], path, to_rad, root, section_line["root"])
+    parent_of = _asf_hierarchy(sections["hierarchy"], bones, bone_line, path)
+    ordered, parents = _parent_first(bones, parent_of)
+
+    skel = Skeleton(
+        name=name,
+        path=path,
+        units=units,
+        root_order=root_order,
+        root_axis=root_axis,
+        root_position=root_position,
+        root_orientation=root_orientation,
+        bones=tuple(ordered),
+        parents=parents,
+        version=version,
+        documentation=documentation,
+        length_scale=None if scale is None else float(scale),
+    )
+    _check_height(skel)
+    return skel
+
+
+def _asf_sections(lines: list[str], path: str | None) -> tuple[dict[str, _Entries], dict[str, int]]:
+    """The ASF's lines split into sections: (section name -> its content lines, section name ->
+    the line of its keyword).
+
+    Comments and blank lines go; outside ``:documentation``, ASF 1.10's commas and parentheses
+    are whitespace. Text after a keyword (``:name VICON``) is the section's first line. Raises
+    on a line before any section, a section given twice (``:documentation`` may repeat), and a
+    missing ``:root``, ``:bonedata`` or ``:hierarchy`` (on the last line); unknown sections
+    are logged and kept.
+    """
+    sections: dict[str, _Entries] = {}
     section_line: dict[str, int] = {}
-    current: list[tuple[int, str]] | None = None
-    doc_lines: list[tuple[int, str]] | None = None
+    current: _Entries | None = None
+    doc_lines: _Entries | None = None
     for i, raw in enumerate(lines, start=1):
         s = _strip_comment(raw)
         if not s:
@@ -490,23 +553,17 @@ def read_asf(
                 f"no :{key} section (is this an ASF file?)", path=path, line=end_line
             )
     for key in sections:
-        if key not in (
-            "version",
-            "name",
-            "units",
-            "documentation",
-            "root",
-            "bonedata",
-            "hierarchy",
-        ):
+        if key not in _ASF_SECTIONS:
             log.debug("%s: ignoring section :%s", path or "<text>", key)
+    return sections, section_line
 
-    version = " ".join(s for _, s in sections.get("version", []))
-    name = " ".join(s for _, s in sections.get("name", [])) or "unnamed"
-    documentation = "\n".join(s for _, s in sections.get("documentation", []))
 
+def _asf_units(entries: _Entries, path: str | None, scale: float | None) -> dict:
+    """The ``:units`` section: ``mass`` and ``length`` (numbers; a length must be positive and,
+    unless ``scale`` is given, give a scale ``0.0254 / length`` inside the limits), ``angle``
+    (``deg`` or ``rad``), any other key kept as text. Defaults: 1, 1, ``"deg"``."""
     units: dict = {"mass": 1.0, "length": 1.0, "angle": "deg"}
-    for ln, s in sections.get("units", []):
+    for ln, s in entries:
         toks = s.split()
         key = toks[0].lower()
         if len(toks) < 2:
@@ -536,14 +593,24 @@ def read_asf(
                     ) from None
         else:
             units[key] = " ".join(toks[1:])
-    to_rad = (math.pi / 180.0) if units["angle"] == "deg" else 1.0
+    return units
 
-    # root
+
+def _asf_root(
+    entries: _Entries, path: str | None, to_rad: float, root_line: int
+) -> tuple[tuple[str, ...], str, NDArray[np.float64], NDArray[np.float64]]:
+    """The ``:root`` section: (channel order such as ``("TX", ..., "RZ")``, axis order,
+    position (3,) in length units, orientation (3,) radians about X, Y, Z).
+
+    ``order`` takes distinct channels among TX TY TZ RX RY RZ, ``axis`` one order of all three
+    axes (checked on ``root_line``, the section's keyword, when the section is done); other
+    keywords are logged and skipped.
+    """
     root_order: tuple[str, ...] = ("TX", "TY", "TZ", "RX", "RY", "RZ")
     root_axis = "XYZ"
     root_position = np.zeros(3)
     root_orientation = np.zeros(3)
-    for ln, s in sections["root"]:
+    for ln, s in entries:
         toks = s.split()
         key = toks[0].lower()
         if key == "order":
@@ -569,25 +636,21 @@ def read_asf(
             log.debug("%s:%d: ignoring root keyword %r", path or "<text>", ln, key)
     if len(root_axis) != 3:
         raise AcclaimParseError(
-            f"root axis {root_axis!r}: expected three axes", path=path, line=section_line["root"]
+            f"root axis {root_axis!r}: expected three axes", path=path, line=root_line
         )
+    return root_order, root_axis, root_position, root_orientation
 
-    root = Bone(
-        name="root",
-        id=0,
-        direction=np.zeros(3),
-        length=0.0,
-        axis=root_orientation[["XYZ".index(c) for c in root_axis]],
-        axis_order=root_axis,
-        dof=tuple(t.lower() for t in root_order),
-        limits=(),
-    )
 
-    # bonedata
+def _asf_bonedata(
+    entries: _Entries, path: str | None, to_rad: float, root: Bone, root_line: int
+) -> tuple[list[Bone], dict[str, int]]:
+    """The ``:bonedata`` section: ([root, bones in file order], bone name -> the line of its
+    ``begin``; the root's is ``root_line``). Each ``begin`` ... ``end`` block is one bone
+    (:func:`_parse_bone`); a bone's name is used once."""
     bones: list[Bone] = [root]
-    bone_line: dict[str, int] = {"root": section_line["root"]}
-    block: list[tuple[int, str]] | None = None
-    for ln, s in sections["bonedata"]:
+    bone_line: dict[str, int] = {"root": root_line}
+    block: _Entries | None = None
+    for ln, s in entries:
         low = s.lower()
         if low == "begin":
             if block is not None:
@@ -616,11 +679,22 @@ def read_asf(
         raise AcclaimParseError(
             "bone block not closed: expected 'end'", path=path, line=block[-1][0]
         )
+    return bones, bone_line
 
-    # hierarchy. Linear in the number of bones (a chain of 100,000 bones is read at once): each
-    # bone's tree is tracked with a union-find whose representative knows the tree's top, so a
-    # link "par child" closes a cycle exactly when `child` (which has no parent yet) is the top
-    # of the tree `par` is in.
+
+def _asf_hierarchy(
+    entries: _Entries, bones: list[Bone], bone_line: dict[str, int], path: str | None
+) -> dict[str, str]:
+    """The ``:hierarchy`` section: bone name -> its parent's name, for every bone but the root.
+
+    Each line is ``parent child ...``. Raises on an unknown bone, a second parent, a cycle, and
+    a bone not connected to the root (on the line of its ``begin``, from ``bone_line``).
+
+    Linear in the number of bones (a chain of 100,000 bones is read at once): each bone's tree
+    is tracked with a union-find whose representative knows the tree's top, so a link
+    "par child" closes a cycle exactly when `child` (which has no parent yet) is the top of the
+    tree `par` is in.
+    """
     by_name = {b.name: b for b in bones}
     parent_of: dict[str, str] = {}
     group: dict[str, str] = {b.name: b.name for b in bones}  # union-find parent
@@ -635,7 +709,7 @@ def read_asf(
         return r
 
     state = "before"
-    for ln, s in sections["hierarchy"]:
+    for ln, s in entries:
         toks = s.split()
         low = toks[0].lower()
         if low == "begin" and len(toks) == 1:
@@ -677,12 +751,22 @@ def read_asf(
                 path=path,
                 line=bone_line[b.name],
             )
+    return parent_of
 
-    # parent-first order, keeping file order where possible. This is the order of repeated
-    # passes over the bones in file order, each placing the bones whose parent is placed: a bone
-    # is placed in its parent's pass when it comes later in the file than its parent, else in the
-    # next pass (children of the root: pass 1). Sorting by (pass, file position) gives it in
-    # linear time (passes are computed parents first, walking the tree from the root).
+
+def _parent_first(
+    bones: list[Bone], parent_of: dict[str, str]
+) -> tuple[list[Bone], NDArray[np.int64]]:
+    """(bones parents first, keeping file order where possible; (B,) int64 parent indices into
+    that order, -1 for the root). ``bones[0]`` is the root.
+
+    This is the order of repeated passes over the bones in file order, each placing the bones
+    whose parent is placed: a bone is placed in its parent's pass when it comes later in the
+    file than its parent, else in the next pass (children of the root: pass 1). Sorting by
+    (pass, file position) gives it in linear time (passes are computed parents first, walking
+    the tree from the root).
+    """
+    root = bones[0]
     file_pos = {b.name: i for i, b in enumerate(bones)}
     children: dict[str, list[str]] = {b.name: [] for b in bones}
     for b in bones[1:]:
@@ -698,23 +782,7 @@ def read_asf(
     ordered = [root, *sorted(bones[1:], key=lambda b: (passes[b.name], file_pos[b.name]))]
     placed = {b.name: i for i, b in enumerate(ordered)}
     parents = np.array([-1] + [placed[parent_of[b.name]] for b in ordered[1:]], dtype=np.int64)
-
-    skel = Skeleton(
-        name=name,
-        path=path,
-        units=units,
-        root_order=root_order,
-        root_axis=root_axis,
-        root_position=root_position,
-        root_orientation=root_orientation,
-        bones=tuple(ordered),
-        parents=parents,
-        version=version,
-        documentation=documentation,
-        length_scale=None if scale is None else float(scale),
-    )
-    _check_height(skel)
-    return skel
+    return ordered, parents
 
 
 _BONE_KEYS = ("id", "name", "direction", "length", "axis", "dof", "limits")
