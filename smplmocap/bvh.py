@@ -107,6 +107,11 @@ class BVH:
     channels : per joint, its channel names in file order (``Xposition`` ... ``Zrotation``)
     values : (F, C) float64 motion matrix, columns in channel order, angles in degrees
     frame_time : seconds per frame
+
+    The class is the file's data and its simple views; the conversions its methods offer are
+    module functions of their own: the segment rig (:func:`_segment_layout`) and the capture
+    on it (:func:`_to_capture`), the posed joints (:func:`_posed`), the file turned
+    (:func:`_rebased`) and written back (:func:`_bvh_text`).
     """
 
     names: tuple[str, ...]
@@ -143,271 +148,320 @@ class BVH:
             pos[j] = self.offsets[j] * scale + (pos[p] if p >= 0 else 0.0)
         return pos
 
-    # ------------------------------------------------------------------ into the motion model
-    def _rig_layout(self) -> tuple[tuple[tuple[str, ...], ...], NDArray[np.intp]]:
-        """Per joint the rig channel names, and the file columns in rig order.
-
-        A rig applies rotation channels in column order (``rx rz``: ``Rz Rx``) while BVH
-        composes them left to right (``Xrotation Zrotation``: ``Rx Rz``), so each joint's
-        rotation columns are reversed; position channels keep their order, first.
-        """
-        chans, cols = [], []
-        col = 0
-        for ch in self.channels:
-            idx = list(range(col, col + len(ch)))
-            col += len(ch)
-            pos = [(c, i) for c, i in zip(ch, idx) if c.endswith("position")]
-            rot = [(c, i) for c, i in zip(ch, idx) if c.endswith("rotation")][::-1]
-            chans.append(tuple(_RIG_CHANNEL[c] for c, _ in pos + rot))
-            cols += [i for _, i in pos + rot]
-        return tuple(chans), np.asarray(cols, dtype=np.intp)
-
     def motion_values(self) -> NDArray[np.float64]:
-        """(F, C) the motion matrix with each position channel made relative to its joint's
-        OFFSET (value - OFFSET component), for rigs that compose ``T(offset) T(channels) R``:
-        the channel *replaces* the OFFSET's component (see the module docstring)."""
-        values = self.values.copy()
-        col = 0
-        for j, ch in enumerate(self.channels):
-            for c in ch:
-                if c.endswith("position"):
-                    values[:, col] -= self.offsets[j, "XYZ".index(c[0])]
-                col += 1
-        return values
+        """(F, C) the motion matrix, position channels relative to the OFFSET
+        (:func:`_motion_values`)."""
+        return _motion_values(self)
 
     def translations(self) -> NDArray[np.float64]:
-        """(F, J, 3) each joint's translation from its parent, file units and parent axes: the
-        OFFSET with every position channel's component replaced by the channel's value."""
-        t = np.broadcast_to(self.offsets, (self.num_frames, len(self.names), 3)).copy()
-        col = 0
-        for j, ch in enumerate(self.channels):
-            for c in ch:
-                if c.endswith("position"):
-                    t[:, j, "XYZ".index(c[0])] = self.values[:, col]
-                col += 1
-        return t
+        """(F, J, 3) each joint's translation from its parent, file units (:func:`_translations`)."""
+        return _translations(self)
 
     def primary_children(self) -> list[int]:
-        """Per joint the child that continues its chain (-1 for leaves and for the root).
-
-        Of several children, the one whose offset points most along the joint's incoming
-        direction (the spine continues into the neck rather than the shoulders; the hand into
-        the middle of the fingers). An incoming direction of zero length (a joint placed on its
-        parent) looks further up the chain. Helper joints (``*_RIGMESH``, ``*_dum`` ...) continue
-        no chain while another child is there (a foot's talus mesh joint is not its toes).
-        """
-        kids = [
-            [c for c in ks if not _HELPER.search(self.names[c])] or ks for ks in self.children()
-        ]
-        rest = self.rest_positions()
-        out = [-1] * len(self.names)
-        for j, ks in enumerate(kids):
-            if self.parents[j] < 0 or not ks:
-                continue
-            if len(ks) == 1:
-                out[j] = ks[0]
-                continue
-            incoming = np.zeros(3)
-            a = j
-            while a >= 0 and np.linalg.norm(incoming) < 1e-9:
-                p = int(self.parents[a])
-                incoming = rest[j] - rest[p] if p >= 0 else np.zeros(3)
-                a = p
-            offs = self.offsets[ks]
-            n = np.linalg.norm(offs, axis=1)
-            if np.linalg.norm(incoming) < 1e-9:
-                out[j] = ks[int(np.argmax(n))]
-                continue
-            cos = offs @ incoming / np.where(n > 1e-12, n, 1.0) / np.linalg.norm(incoming)
-            cos[n < 1e-12] = -2.0
-            out[j] = ks[int(np.argmax(cos))]
-        return out
+        """Per joint the child that continues its chain, -1 for none (:func:`_primary_children`)."""
+        return _primary_children(self)
 
     def segment_layout(self) -> tuple[list[str], list[int], list[NDArray[np.float64]], list[int]]:
-        """The segment rig's tree (see :meth:`to_capture`), file units: per rig joint its name,
-        parent, segment and the BVH joint it is (-1 for a branch); depth-first, parents first."""
-        prim = self.primary_children()
-        kids = self.children()
-        names: list[str] = []
-        parents: list[int] = []
-        segs: list[NDArray[np.float64]] = []
-        joint: list[int] = []
-        row_of: dict[int, int] = {}
-        stack = [0]
-        while stack:  # depth-first from the root, parents before children (the file's order)
-            j = stack.pop()
-            p = int(self.parents[j])
-            if p < 0:
-                vec = np.zeros(3)
-            elif prim[j] >= 0:
-                vec = self.offsets[prim[j]]
-            else:
-                vec = np.nan_to_num(self.end_sites[j])
-            parent = -1
-            if p >= 0:
-                gap = self.offsets[j] - segs[row_of[p]]
-                parent = row_of[p]
-                if np.linalg.norm(gap) > 1e-9 * max(1.0, float(np.linalg.norm(self.offsets[j]))):
-                    names.append(f"{self.names[p]}->{self.names[j]}")
-                    parents.append(parent)
-                    segs.append(gap)
-                    joint.append(-1)
-                    parent = len(names) - 1
-            row_of[j] = len(names)
-            names.append(self.names[j])
-            parents.append(parent)
-            segs.append(np.asarray(vec, np.float64))
-            joint.append(j)
-            stack.extend(reversed(kids[j]))
-        return names, parents, segs, joint
+        """The segment rig's tree: names, parents, segments, BVH joints (:func:`_segment_layout`)."""
+        return _segment_layout(self)
 
     def to_capture(self, scale: float = 1.0, **facts: Any) -> Capture:
-        """The capture as :class:`smplmocap.mocap.Capture`; ``scale`` metres per file unit.
-
-        The rig is a segment rig: every BVH joint is a rig joint of its own name whose segment
-        reaches its primary child (:meth:`primary_children`; a leaf: its End Site; the root:
-        length 0), so that the joint's world rotation turns the segment that continues its
-        chain. Its other children hang from fixed branch joints ``"<joint>-><child>"`` (no
-        channels) from that segment's end to where they start, which turn with the joint. Every
-        rig joint thus starts where its parent's segment ends; a BVH joint's position is its
-        rig joint's start. Axes are the identity (BVH channels turn about the parent's axes);
-        the channel columns are the file's, each joint's rotation columns reversed (see
-        ``_rig_layout``), position channels relative to the OFFSET (:meth:`motion_values`).
-        facts : what the caller knows about the capture (:class:`~smplmocap.mocap.Capture`'s
-        ``rest_is_t_pose``, ``smpl_names``, ``up``, ``unit``, ``orientation``); ``source`` is
-        this BVH.
-        """
-        chans, cols = self._rig_layout()
-        names, parents, segs, joint = self.segment_layout()
-        col_of = np.cumsum([0] + [len(c) for c in chans])
-        vec = np.array(segs, np.float64).reshape(-1, 3)
-        length = np.linalg.norm(vec, axis=1, keepdims=True)
-        directions = np.divide(vec, length, out=np.zeros_like(vec), where=length > 1e-12)
-        segments = vec * scale
-        offsets = np.empty_like(segments)
-        offsets[0] = self.offsets[0] * scale
-        par = np.asarray(parents, np.int64)
-        offsets[1:] = segments[par[1:]]
-        rig = Rig(
-            names=tuple(names),
-            parents=par,
-            offsets=offsets,
-            segments=segments,
-            axes=np.broadcast_to(np.eye(3), (len(names), 3, 3)),
-            channels=tuple(chans[j] if j >= 0 else () for j in joint),
-            angle_unit="deg",
-            length_scale=float(scale),
-            directions=directions,
-            name=Path(self.path).stem if self.path else "bvh",
-            path=self.path,
-        )
-        order = [cols[col_of[j] : col_of[j + 1]] for j in joint if j >= 0]
-        values = self.motion_values()
-        values = values[:, np.concatenate(order)] if order else values
-        facts = {"joint_axes": False, "source": self, "path": self.path, **facts}
-        return Capture(rig, values, self.fps, **facts)
+        """The capture as :class:`smplmocap.mocap.Capture` on a segment rig (:func:`_to_capture`
+        says how); ``scale`` metres per file unit; ``facts``: what the caller knows about it."""
+        return _to_capture(self, scale, **facts)
 
     def joint_rows(self) -> NDArray[np.intp]:
         """(J,) the rig joint of each BVH joint in :meth:`to_capture`'s rig."""
-        joint = self.segment_layout()[3]
-        rows = np.empty(len(self.names), dtype=np.intp)
-        for r, j in enumerate(joint):
-            if j >= 0:
-                rows[j] = r
-        return rows
+        return _joint_rows(self)
 
-    def _posed(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(F, J, 3, 3) world rotations and (F, J, 3) positions of the BVH joints, file units."""
-        fk = forward_kinematics(self.to_capture(1.0))
-        rows = self.joint_rows()
-        assert fk.starts is not None
-        return fk.glob_rotmats[:, rows], fk.starts[:, rows]
-
-    # ------------------------------------------------------------------ frames and rests
     def local_motion(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(F, J, 3, 3) local rotations and (F, J, 3) translations (:meth:`translations`, file units)."""
-        glob, _ = self._posed()
-        local = relative_from_global(glob, self.parents)
-        return local, self.translations()
+        return _local_motion(self)
 
     def rebased(self, world: ArrayLike, rest: ArrayLike | None = None) -> BVH:
-        """The same motion in the world frame turned by ``world`` (3, 3), with each joint's frame
-        turned by the constant ``rest[j]`` (J, 3, 3; default ``world^T``: rest pose unchanged).
-
-        New world rotations ``G'_j = world G_j rest_j``, so locals ``R'_j = rest_p^T R_j rest_j``
-        (root: ``world R rest``), offsets and translations ``rest_p^T o_j`` (root: ``world o``;
-        translations as :meth:`translations`, written as position channels),
-        End Sites ``rest_j^T e_j``. Channels become ``Zrotation Xrotation Yrotation`` (and
-        ``X/Y/Zposition`` on joints that had any).
-        ``rest = (world G(f))^T`` makes frame ``f``'s pose the rest pose.
-        """
-        U = np.asarray(world, np.float64)
-        J = len(self.names)
-        K = np.broadcast_to(U.T, (J, 3, 3)) if rest is None else np.asarray(rest, np.float64)
-        local, t = self.local_motion()
-        par = self.parents
-        Kp = np.array([U.T if p < 0 else K[p] for p in par.tolist()])  # (J, 3, 3) parent's K
-        # root: K_parent^T = U; others: K_p^T
-        new_local = np.swapaxes(Kp, -1, -2)[None] @ local @ K[None]  # (F, J, 3, 3)
-        offsets = np.einsum("jki,jk->ji", Kp, self.offsets)  # K_p^T o
-        trans = np.einsum("jki,fjk->fji", Kp, t)
-        ends = np.einsum("jki,jk->ji", K, np.nan_to_num(self.end_sites))
-        ends[np.isnan(self.end_sites[:, 0])] = np.nan
-        channels, cols = [], []
-        # gimbal lock: the angles still compose to R
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            eul = Rotation.from_matrix(new_local.reshape(-1, 3, 3)).as_euler("ZXY", degrees=True)
-        eul = eul.reshape(self.num_frames, J, 3)
-        for j, ch in enumerate(self.channels):
-            has_pos = par[j] < 0 or any(c.endswith("position") for c in ch)
-            names = ("Xposition", "Yposition", "Zposition") if has_pos else ()
-            channels.append(names + ("Zrotation", "Xrotation", "Yrotation"))
-            if has_pos:
-                cols.append(trans[:, j])
-            cols.append(eul[:, j])
-        values = np.concatenate(cols, axis=1) if cols else self.values
-        return BVH(
-            names=self.names,
-            parents=self.parents,
-            offsets=offsets,
-            end_sites=ends,
-            channels=tuple(channels),
-            values=values,
-            frame_time=self.frame_time,
-            path=self.path,
-        )
+        """The same motion in the world turned by ``world`` (3, 3), each joint's frame turned by
+        ``rest[j]`` (J, 3, 3; default ``world^T``) (:func:`_rebased`)."""
+        return _rebased(self, world, rest)
 
     def text(self, precision: int = 6) -> str:
         """The capture as BVH text (tabs, ``precision`` decimals); :func:`read_bvh` reads it back."""
-        kids = self.children()
-        lines = ["HIERARCHY"]
-
-        def emit(j: int, depth: int) -> None:
-            ind = "\t" * depth
-            o = self.offsets[j]
-            lines.extend([
-                f"{ind}{'ROOT' if depth == 0 else 'JOINT'} {self.names[j]}", f"{ind}{{",
-                f"{ind}\tOFFSET {o[0]:.{precision}f} {o[1]:.{precision}f} {o[2]:.{precision}f}",
-                f"{ind}\tCHANNELS {len(self.channels[j])} {' '.join(self.channels[j])}".rstrip(),
-            ])  # fmt: skip
-            for c in kids[j]:
-                emit(c, depth + 1)
-            e = self.end_sites[j]
-            if np.isfinite(e[0]):
-                lines.extend([f"{ind}\tEnd Site", f"{ind}\t{{",
-                              f"{ind}\t\tOFFSET {e[0]:.{precision}f} {e[1]:.{precision}f} {e[2]:.{precision}f}",
-                              f"{ind}\t}}"])  # fmt: skip
-            lines.append(f"{ind}}}")
-
-        emit(0, 0)
-        lines += ["MOTION", f"Frames: {self.num_frames}", f"Frame Time: {self.frame_time:.10g}"]
-        row = " ".join([f"%.{precision}f"] * self.values.shape[1])
-        lines += [row % tuple(r) for r in self.values.tolist()]
-        return "\n".join(lines) + "\n"
+        return _bvh_text(self, precision)
 
     def __repr__(self) -> str:
         return f"BVH({len(self.names)} joints, {self.num_frames} frames @ {self.fps:g} Hz, path={self.path})"
+
+
+# ---------------------------------------------------------------------- into the motion model
+def _rig_layout(bvh: BVH) -> tuple[tuple[tuple[str, ...], ...], NDArray[np.intp]]:
+    """Per joint the rig channel names, and the file columns in rig order.
+
+    A rig applies rotation channels in column order (``rx rz``: ``Rz Rx``) while BVH
+    composes them left to right (``Xrotation Zrotation``: ``Rx Rz``), so each joint's
+    rotation columns are reversed; position channels keep their order, first.
+    """
+    chans, cols = [], []
+    col = 0
+    for ch in bvh.channels:
+        idx = list(range(col, col + len(ch)))
+        col += len(ch)
+        pos = [(c, i) for c, i in zip(ch, idx) if c.endswith("position")]
+        rot = [(c, i) for c, i in zip(ch, idx) if c.endswith("rotation")][::-1]
+        chans.append(tuple(_RIG_CHANNEL[c] for c, _ in pos + rot))
+        cols += [i for _, i in pos + rot]
+    return tuple(chans), np.asarray(cols, dtype=np.intp)
+
+
+def _motion_values(bvh: BVH) -> NDArray[np.float64]:
+    """(F, C) the motion matrix with each position channel made relative to its joint's
+    OFFSET (value - OFFSET component), for rigs that compose ``T(offset) T(channels) R``:
+    the channel *replaces* the OFFSET's component (see the module docstring)."""
+    values = bvh.values.copy()
+    col = 0
+    for j, ch in enumerate(bvh.channels):
+        for c in ch:
+            if c.endswith("position"):
+                values[:, col] -= bvh.offsets[j, "XYZ".index(c[0])]
+            col += 1
+    return values
+
+
+def _translations(bvh: BVH) -> NDArray[np.float64]:
+    """(F, J, 3) each joint's translation from its parent, file units and parent axes: the
+    OFFSET with every position channel's component replaced by the channel's value."""
+    t = np.broadcast_to(bvh.offsets, (bvh.num_frames, len(bvh.names), 3)).copy()
+    col = 0
+    for j, ch in enumerate(bvh.channels):
+        for c in ch:
+            if c.endswith("position"):
+                t[:, j, "XYZ".index(c[0])] = bvh.values[:, col]
+            col += 1
+    return t
+
+
+def _primary_children(bvh: BVH) -> list[int]:
+    """Per joint the child that continues its chain (-1 for leaves and for the root).
+
+    Of several children, the one whose offset points most along the joint's incoming
+    direction (the spine continues into the neck rather than the shoulders; the hand into
+    the middle of the fingers). An incoming direction of zero length (a joint placed on its
+    parent) looks further up the chain. Helper joints (``*_RIGMESH``, ``*_dum`` ...) continue
+    no chain while another child is there (a foot's talus mesh joint is not its toes).
+    """
+    kids = [[c for c in ks if not _HELPER.search(bvh.names[c])] or ks for ks in bvh.children()]
+    rest = bvh.rest_positions()
+    out = [-1] * len(bvh.names)
+    for j, ks in enumerate(kids):
+        if bvh.parents[j] < 0 or not ks:
+            continue
+        if len(ks) == 1:
+            out[j] = ks[0]
+            continue
+        incoming = np.zeros(3)
+        a = j
+        while a >= 0 and np.linalg.norm(incoming) < 1e-9:
+            p = int(bvh.parents[a])
+            incoming = rest[j] - rest[p] if p >= 0 else np.zeros(3)
+            a = p
+        offs = bvh.offsets[ks]
+        n = np.linalg.norm(offs, axis=1)
+        if np.linalg.norm(incoming) < 1e-9:
+            out[j] = ks[int(np.argmax(n))]
+            continue
+        cos = offs @ incoming / np.where(n > 1e-12, n, 1.0) / np.linalg.norm(incoming)
+        cos[n < 1e-12] = -2.0
+        out[j] = ks[int(np.argmax(cos))]
+    return out
+
+
+def _segment_layout(bvh: BVH) -> tuple[list[str], list[int], list[NDArray[np.float64]], list[int]]:
+    """The segment rig's tree (see :func:`_to_capture`), file units: per rig joint its name,
+    parent, segment and the BVH joint it is (-1 for a branch); depth-first, parents first."""
+    prim = _primary_children(bvh)
+    kids = bvh.children()
+    names: list[str] = []
+    parents: list[int] = []
+    segs: list[NDArray[np.float64]] = []
+    joint: list[int] = []
+    row_of: dict[int, int] = {}
+    stack = [0]
+    while stack:  # depth-first from the root, parents before children (the file's order)
+        j = stack.pop()
+        p = int(bvh.parents[j])
+        if p < 0:
+            vec = np.zeros(3)
+        elif prim[j] >= 0:
+            vec = bvh.offsets[prim[j]]
+        else:
+            vec = np.nan_to_num(bvh.end_sites[j])
+        parent = -1
+        if p >= 0:
+            gap = bvh.offsets[j] - segs[row_of[p]]
+            parent = row_of[p]
+            if np.linalg.norm(gap) > 1e-9 * max(1.0, float(np.linalg.norm(bvh.offsets[j]))):
+                names.append(f"{bvh.names[p]}->{bvh.names[j]}")
+                parents.append(parent)
+                segs.append(gap)
+                joint.append(-1)
+                parent = len(names) - 1
+        row_of[j] = len(names)
+        names.append(bvh.names[j])
+        parents.append(parent)
+        segs.append(np.asarray(vec, np.float64))
+        joint.append(j)
+        stack.extend(reversed(kids[j]))
+    return names, parents, segs, joint
+
+
+def _to_capture(bvh: BVH, scale: float = 1.0, **facts: Any) -> Capture:
+    """The capture as :class:`smplmocap.mocap.Capture` (:meth:`BVH.to_capture`); ``scale``
+    metres per file unit.
+
+    The rig is a segment rig: every BVH joint is a rig joint of its own name whose segment
+    reaches its primary child (:func:`_primary_children`; a leaf: its End Site; the root:
+    length 0), so that the joint's world rotation turns the segment that continues its
+    chain. Its other children hang from fixed branch joints ``"<joint>-><child>"`` (no
+    channels) from that segment's end to where they start, which turn with the joint. Every
+    rig joint thus starts where its parent's segment ends; a BVH joint's position is its
+    rig joint's start. Axes are the identity (BVH channels turn about the parent's axes);
+    the channel columns are the file's, each joint's rotation columns reversed (see
+    :func:`_rig_layout`), position channels relative to the OFFSET (:func:`_motion_values`).
+    facts : what the caller knows about the capture (:class:`~smplmocap.mocap.Capture`'s
+    ``rest_is_t_pose``, ``smpl_names``, ``up``, ``unit``, ``orientation``); ``source`` is
+    this BVH.
+    """
+    chans, cols = _rig_layout(bvh)
+    names, parents, segs, joint = _segment_layout(bvh)
+    col_of = np.cumsum([0] + [len(c) for c in chans])
+    vec = np.array(segs, np.float64).reshape(-1, 3)
+    length = np.linalg.norm(vec, axis=1, keepdims=True)
+    directions = np.divide(vec, length, out=np.zeros_like(vec), where=length > 1e-12)
+    segments = vec * scale
+    offsets = np.empty_like(segments)
+    offsets[0] = bvh.offsets[0] * scale
+    par = np.asarray(parents, np.int64)
+    offsets[1:] = segments[par[1:]]
+    rig = Rig(
+        names=tuple(names),
+        parents=par,
+        offsets=offsets,
+        segments=segments,
+        axes=np.broadcast_to(np.eye(3), (len(names), 3, 3)),
+        channels=tuple(chans[j] if j >= 0 else () for j in joint),
+        angle_unit="deg",
+        length_scale=float(scale),
+        directions=directions,
+        name=Path(bvh.path).stem if bvh.path else "bvh",
+        path=bvh.path,
+    )
+    order = [cols[col_of[j] : col_of[j + 1]] for j in joint if j >= 0]
+    values = _motion_values(bvh)
+    values = values[:, np.concatenate(order)] if order else values
+    facts = {"joint_axes": False, "source": bvh, "path": bvh.path, **facts}
+    return Capture(rig, values, bvh.fps, **facts)
+
+
+def _joint_rows(bvh: BVH) -> NDArray[np.intp]:
+    """(J,) the rig joint of each BVH joint in :func:`_to_capture`'s rig."""
+    joint = _segment_layout(bvh)[3]
+    rows = np.empty(len(bvh.names), dtype=np.intp)
+    for r, j in enumerate(joint):
+        if j >= 0:
+            rows[j] = r
+    return rows
+
+
+def _posed(bvh: BVH) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(F, J, 3, 3) world rotations and (F, J, 3) positions of the BVH joints, file units."""
+    fk = forward_kinematics(_to_capture(bvh, 1.0))
+    rows = _joint_rows(bvh)
+    assert fk.starts is not None
+    return fk.glob_rotmats[:, rows], fk.starts[:, rows]
+
+
+# ---------------------------------------------------------------------- frames and rests
+def _local_motion(bvh: BVH) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(F, J, 3, 3) local rotations and (F, J, 3) translations (:func:`_translations`, file units)."""
+    glob, _ = _posed(bvh)
+    local = relative_from_global(glob, bvh.parents)
+    return local, _translations(bvh)
+
+
+def _rebased(bvh: BVH, world: ArrayLike, rest: ArrayLike | None = None) -> BVH:
+    """The same motion in the world frame turned by ``world`` (3, 3), with each joint's frame
+    turned by the constant ``rest[j]`` (J, 3, 3; default ``world^T``: rest pose unchanged).
+
+    New world rotations ``G'_j = world G_j rest_j``, so locals ``R'_j = rest_p^T R_j rest_j``
+    (root: ``world R rest``), offsets and translations ``rest_p^T o_j`` (root: ``world o``;
+    translations as :func:`_translations`, written as position channels),
+    End Sites ``rest_j^T e_j``. Channels become ``Zrotation Xrotation Yrotation`` (and
+    ``X/Y/Zposition`` on joints that had any).
+    ``rest = (world G(f))^T`` makes frame ``f``'s pose the rest pose.
+    """
+    U = np.asarray(world, np.float64)
+    J = len(bvh.names)
+    K = np.broadcast_to(U.T, (J, 3, 3)) if rest is None else np.asarray(rest, np.float64)
+    local, t = _local_motion(bvh)
+    par = bvh.parents
+    Kp = np.array([U.T if p < 0 else K[p] for p in par.tolist()])  # (J, 3, 3) parent's K
+    # root: K_parent^T = U; others: K_p^T
+    new_local = np.swapaxes(Kp, -1, -2)[None] @ local @ K[None]  # (F, J, 3, 3)
+    offsets = np.einsum("jki,jk->ji", Kp, bvh.offsets)  # K_p^T o
+    trans = np.einsum("jki,fjk->fji", Kp, t)
+    ends = np.einsum("jki,jk->ji", K, np.nan_to_num(bvh.end_sites))
+    ends[np.isnan(bvh.end_sites[:, 0])] = np.nan
+    channels, cols = [], []
+    # gimbal lock: the angles still compose to R
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        eul = Rotation.from_matrix(new_local.reshape(-1, 3, 3)).as_euler("ZXY", degrees=True)
+    eul = eul.reshape(bvh.num_frames, J, 3)
+    for j, ch in enumerate(bvh.channels):
+        has_pos = par[j] < 0 or any(c.endswith("position") for c in ch)
+        names = ("Xposition", "Yposition", "Zposition") if has_pos else ()
+        channels.append(names + ("Zrotation", "Xrotation", "Yrotation"))
+        if has_pos:
+            cols.append(trans[:, j])
+        cols.append(eul[:, j])
+    values = np.concatenate(cols, axis=1) if cols else bvh.values
+    return BVH(
+        names=bvh.names,
+        parents=bvh.parents,
+        offsets=offsets,
+        end_sites=ends,
+        channels=tuple(channels),
+        values=values,
+        frame_time=bvh.frame_time,
+        path=bvh.path,
+    )
+
+
+def _bvh_text(bvh: BVH, precision: int = 6) -> str:
+    """The capture as BVH text (tabs, ``precision`` decimals); :func:`read_bvh` reads it back."""
+    kids = bvh.children()
+    lines = ["HIERARCHY"]
+
+    def emit(j: int, depth: int) -> None:
+        ind = "\t" * depth
+        o = bvh.offsets[j]
+        lines.extend([
+            f"{ind}{'ROOT' if depth == 0 else 'JOINT'} {bvh.names[j]}", f"{ind}{{",
+            f"{ind}\tOFFSET {o[0]:.{precision}f} {o[1]:.{precision}f} {o[2]:.{precision}f}",
+            f"{ind}\tCHANNELS {len(bvh.channels[j])} {' '.join(bvh.channels[j])}".rstrip(),
+        ])  # fmt: skip
+        for c in kids[j]:
+            emit(c, depth + 1)
+        e = bvh.end_sites[j]
+        if np.isfinite(e[0]):
+            lines.extend([f"{ind}\tEnd Site", f"{ind}\t{{",
+                          f"{ind}\t\tOFFSET {e[0]:.{precision}f} {e[1]:.{precision}f} {e[2]:.{precision}f}",
+                          f"{ind}\t}}"])  # fmt: skip
+        lines.append(f"{ind}}}")
+
+    emit(0, 0)
+    lines += ["MOTION", f"Frames: {bvh.num_frames}", f"Frame Time: {bvh.frame_time:.10g}"]
+    row = " ".join([f"%.{precision}f"] * bvh.values.shape[1])
+    lines += [row % tuple(r) for r in bvh.values.tolist()]
+    return "\n".join(lines) + "\n"
 
 
 def detect_scale(bvh: BVH) -> tuple[float, str]:
@@ -554,7 +608,7 @@ def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
     use_frame = None
     t_pose = score is None or score >= 0.7
     if not t_pose and bvh.num_frames:
-        _, starts = bvh._posed()
+        _, starts = _posed(bvh)
         k0, U0, s0 = upright(starts[0])
         if s0 is not None and s0 >= 0.7:
             use_frame, key, U, pos, t_pose = 0, k0, U0, starts[0] @ U0.T, True
@@ -584,7 +638,7 @@ def standardise(bvh: BVH, *, up: str | None = None) -> tuple[BVH, Orientation]:
     # frame (K), so the rest the imitator aligns faces +z while every world position and the
     # heading stay the capture's (the root's rotation carries Y^T).
     if use_frame is not None:
-        glob, _ = bvh._posed()
+        glob, _ = _posed(bvh)
         K = np.swapaxes((Y @ U)[None] @ glob[use_frame], -1, -2)  # (J, 3, 3)
         return bvh.rebased(U, K), info
     if np.allclose(Y @ U, np.eye(3)):
@@ -833,7 +887,7 @@ def read_bvh(source: str | os.PathLike[str] | bytes) -> BVH:
 
 def bvh_joint_positions(bvh: BVH) -> NDArray[np.float64]:
     """(F, J, 3) world joint positions, file units and axes, joints in ``bvh.names`` order."""
-    return bvh._posed()[1]
+    return _posed(bvh)[1]
 
 
 def read_capture(
