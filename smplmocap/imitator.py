@@ -203,7 +203,11 @@ class Imitator:
     """Retargets the motions of one capture's rig onto one SMPL body model.
 
     One concern, the retargeting: the rest alignment (:mod:`smplmocap.alignment`), the rotation
-    transfer and the translation; the shape fit is :mod:`smplmocap.shape`'s.
+    transfer and the translation; the shape fit is :mod:`smplmocap.shape`'s. Its size (about
+    300 lines, a third of them this docstring and the constructor's options, which resolve
+    together from what the capture says about itself) is that one concern's public face; the
+    steps with arithmetic of their own are module functions (``_mapped_bones``, ``_body_glob``,
+    ``_translation``, ``_hand_pose``) and modules of their own (alignment, shape, fingers).
 
     capture : a :class:`~smplmocap.mocap.Capture` (any reader's; an ``asf_amc.Motion``, a
         :class:`~smplmocap.mocap.Rig` or an ``asf_amc.Skeleton`` are taken too);
@@ -304,28 +308,11 @@ class Imitator:
         self.parents = np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT), dtype=np.int64)
         #: the map onto this body's joints (SMPL+H / SMPL-X: without SMPL's two hand joints)
         self.body_joint_map = for_family(self.joint_map, names)
-        bone_names = list(rig_names)
-        missing = sorted({b for b in self.body_joint_map.values() if b not in bone_names})
-        if missing:
-            where = self.rig.path or self.rig.name or "skeleton"
-            needed = ", ".join(f"{k}<-{v}" for k, v in self.body_joint_map.items() if v in missing)
-            raise RetargetError(
-                f"{where}: skeleton lacks bones the joint map needs: {', '.join(missing)} "
-                f"(for SMPL {needed}); its bones are {', '.join(bone_names[1:])}. Pass "
-                f"joint_map= (SMPL joint -> ASF bone name, see smplmocap.CMU_JOINT_MAP) to map "
-                f"this skeleton."
-            )
-        #: SMPL joint index -> ASF bone index, for mapped joints
-        self.bone_of = {names.index(k): bone_names.index(v) for k, v in self.body_joint_map.items()}
-        # where each mapped SMPL joint sits on the capture: (bone index, fraction along it)
-        jp = dict(CMU_JOINT_POSITIONS if joint_positions is None else joint_positions)
-        self.point_of: dict[int, tuple[int, float]] = {}
-        for k, b in self.bone_of.items():
-            bone_name, frac = jp.get(names[k], (None, 0.0))
-            if bone_name in bone_names:
-                self.point_of[k] = (bone_names.index(bone_name), float(frac))
-            else:
-                self.point_of[k] = (b, 0.0)
+        #: SMPL joint index -> ASF bone index, for mapped joints; and where each mapped SMPL
+        #: joint sits on the capture: (bone index, fraction along it)
+        self.bone_of, self.point_of = _mapped_bones(
+            self.rig, self.body_joint_map, names, joint_positions
+        )
         self._rest_ends = self.rig.rest_ends()  # (B, 3) far ends
         self._children = {
             k: [c for c in range(len(names)) if self.parents[c] == k] for k in range(len(names))
@@ -440,15 +427,7 @@ class Imitator:
     ) -> SMPLMotion:
         """As :meth:`retarget`, from an ``FKResult`` (glob_rotmats (F, B, 3, 3), positions (F, B, 3));
         ``fps`` defaults to ``fk.fps``."""
-        nb = int(self.model.num_betas)
-        if betas is not None:
-            beta = np.zeros(nb)
-            bb = np.asarray(betas, np.float64).reshape(-1)[:nb]
-            beta[: len(bb)] = bb
-        elif fit_shape:
-            beta = self.fit_betas()
-        else:
-            beta = np.zeros(nb)
+        beta = _betas(self, betas, fit_shape)
         W = np.asarray(fk.glob_rotmats, np.float64)  # (F, B, 3, 3)
         F = W.shape[0]
         if F == 0:
@@ -463,31 +442,18 @@ class Imitator:
         # 0..21 are a tree of their own): fingers, jaw and eyes turn only as posed below
         nd = nj if self.family.name == "smpl" else NUM_BODY_JOINTS
         parents = self.parents[:nd]
-        glob = np.empty((F, nd, 3, 3))  # (F, nd, 3, 3) G_k
-        for k in range(nd):
-            if k in self.bone_of:
-                glob[:, k] = W[:, self.bone_of[k]] @ A[k]  # (F, 3, 3)  W_b align_R
-            elif k == 0:
-                glob[:, 0] = np.eye(3)
-            else:
-                glob[:, k] = glob[:, self.parents[k]]  # unmapped: no relative rotation
+        glob = _body_glob(self, W, A, nd)  # (F, nd, 3, 3) G_k
         rel = relative_from_global(glob, parents)  # (F, nd, 3, 3) R_k = G_parent^T G_k
         rotvecs = np.zeros((F, nj, 3))  # (F, J, 3): jaw and eyes neutral
         rotvecs[:, :nd] = continuous_rotvecs_from_rotmats(rel)
-        self._pose_hands(rotvecs)
+        _pose_hands(self, rotvecs)
         if self.finger_chains:
             # CAPTURED FINGERS, part 2 of 2: after the body retarget, the captured fingers
             # replace the mean / flat hand, from the capture's world joint positions and
             # rotations and the body's posed wrists
             self._pose_fingers(rotvecs, fk, W, glob[:, 20:22], beta)
 
-        J = np.asarray(self.model.rest_joints(beta), np.float64)[:nd]  # (nd, 3)
-        offsets = offsets_from_positions(J, parents)  # (nd, 3)
-        rel_joints = chain_positions(glob, offsets, parents) - J[0]  # (F, nd, 3) pelvis at 0
-        root_pos = np.asarray(fk.positions, np.float64)[:, 0]  # (F, 3)
-        offset = self._root_offset(fk, glob[:, 0], rel_joints)  # (3,) in the root's frame
-        pelvis = root_pos + glob[:, 0] @ offset  # (F, 3)
-        trans = pelvis - J[0]  # (F, 3)
+        trans, offset, rest_pelvis = _translation(self, fk, glob, beta)
         m = self.model
         return SMPLMotion(
             pose=rotvecs.astype(np.float32),
@@ -499,30 +465,15 @@ class Imitator:
             source_asf=source_asf,
             source_amc=source_amc,
             model_name=_model_name(m),
-            rest_pelvis=J[0].astype(np.float32),
+            rest_pelvis=rest_pelvis.astype(np.float32),
             extra={"root_offset": offset, "joint_map": dict(self.joint_map), "hands": self.hands_used,
                    "fingers": {f"{s}_{f}": c.names for (s, f), c in self.finger_chains.items()}},
         )
 
     def hand_pose(self) -> NDArray[np.float64] | None:
         """(30, 3) the finger joints' axis-angle (left hand's 15, then the right's) as
-        :attr:`hands` asks: the model's mean hand (``"mean"``, as AMASS SMPL+H stores hands:
-        full axis-angle with the mean added) or zeros (``"flat"``); None for SMPL (no fingers).
-        A model file without a mean hand gets the flat hand, with a warning."""
-        if self.family.name == "smpl":
-            return None
-        out = np.zeros((30, 3))
-        mean = getattr(self.model, "hand_mean", None)
-        # auto / capture: the mean hand under the fingers the capture does not drive
-        wants_mean = self.hands == "mean" or (
-            self.hands in ("auto", "capture") and len(self.finger_chains) < 10
-        )
-        if wants_mean and mean is None:
-            log.warning("%s holds no mean hand pose (hands_meanl/r): the hands are flat",
-                        _model_name(self.model))  # fmt: skip
-        elif wants_mean:
-            out[:] = np.concatenate([np.reshape(m, (15, 3)) for m in mean])
-        return out
+        :attr:`hands` asks, None for SMPL (:func:`_hand_pose`)."""
+        return _hand_pose(self)
 
     def _pose_fingers(
         self,
@@ -548,34 +499,6 @@ class Imitator:
         idx = np.flatnonzero(got)
         rotvecs[:, first + idx] = rv[:, idx]
 
-    def _pose_hands(self, rotvecs: NDArray[np.float64]) -> None:
-        """Write :meth:`hand_pose` into the finger joints of ``rotvecs`` (F, J, 3), in place."""
-        hands = self.hand_pose()
-        if hands is None:
-            return
-        for side, part in zip(("left_hand", "right_hand"), (hands[:15], hands[15:]), strict=True):
-            rotvecs[:, self.family.segment(side)] = part
-
-    def _root_offset(
-        self, fk, glob_root: NDArray[np.float64], rel_joints: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """(3,) pelvis offset in the root's frame putting the SMPL leg joints on the captured ones.
-
-        Least squares over frames and OFFSET_JOINTS of |root + W_root o + rel_joint - P_asf|^2:
-        o = mean of W_root^T (P_asf - root - rel_joint) (W_root orthonormal).
-        """
-        names = self.joint_names
-        ks = [
-            names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in self.bone_of
-        ]
-        if not ks:
-            return np.zeros(3)
-        pos = np.asarray(fk.positions, np.float64)  # (F, B, 3) far ends
-        target = self.points(pos)[:, ks]  # (F, K, 3)
-        d = target - pos[:, None, 0] - rel_joints[:, ks]  # (F, K, 3)
-        local = np.einsum("fji,fkj->fki", glob_root, d)  # (F, K, 3)  W_root^T d
-        return local.reshape(-1, 3).mean(axis=0)
-
     def asf_joint_positions(self, fk) -> NDArray[np.float64]:
         """(F, 24, 3) metres: the captured position of each mapped SMPL joint (see :meth:`points`)."""
         return self.points(np.asarray(fk.positions, np.float64))
@@ -585,6 +508,143 @@ class Imitator:
             f"Imitator(rig={self.rig.name or '?'}, model={_model_name(self.model)}, "
             f"mapped={len(self.bone_of)}/{len(self.joint_names)})"
         )
+
+
+# --------------------------------------------------------------------------------------------
+# The imitator's steps (the methods of :class:`Imitator` call these)
+# --------------------------------------------------------------------------------------------
+
+
+def _mapped_bones(
+    rig: Rig,
+    body_joint_map: Mapping[str, str],
+    names: Sequence[str],
+    joint_positions: Mapping[str, tuple[str, float]] | None,
+) -> tuple[dict[int, int], dict[int, tuple[int, float]]]:
+    """(SMPL joint index -> rig bone index for the mapped joints, SMPL joint index -> where it
+    sits on the capture: (bone index, fraction along it); default :data:`CMU_JOINT_POSITIONS`,
+    a joint it does not place or whose bone the rig lacks at the start of its own bone).
+    Raises :class:`RetargetError` naming the bones the map needs and the rig lacks."""
+    bone_names = list(rig.names)
+    missing = sorted({b for b in body_joint_map.values() if b not in bone_names})
+    if missing:
+        where = rig.path or rig.name or "skeleton"
+        needed = ", ".join(f"{k}<-{v}" for k, v in body_joint_map.items() if v in missing)
+        raise RetargetError(
+            f"{where}: skeleton lacks bones the joint map needs: {', '.join(missing)} "
+            f"(for SMPL {needed}); its bones are {', '.join(bone_names[1:])}. Pass "
+            f"joint_map= (SMPL joint -> ASF bone name, see smplmocap.CMU_JOINT_MAP) to map "
+            f"this skeleton."
+        )
+    bone_of = {names.index(k): bone_names.index(v) for k, v in body_joint_map.items()}
+    jp = dict(CMU_JOINT_POSITIONS if joint_positions is None else joint_positions)
+    point_of: dict[int, tuple[int, float]] = {}
+    for k, b in bone_of.items():
+        bone_name, frac = jp.get(names[k], (None, 0.0))
+        if bone_name in bone_names:
+            point_of[k] = (bone_names.index(bone_name), float(frac))
+        else:
+            point_of[k] = (b, 0.0)
+    return bone_of, point_of
+
+
+def _betas(im: Imitator, betas: ArrayLike | None, fit_shape: bool) -> NDArray[np.float64]:
+    """(num_betas,) the body's betas: ``betas`` zero-padded or cut to the model's count, else
+    fitted (:meth:`Imitator.fit_betas`) when ``fit_shape``, else zeros."""
+    nb = int(im.model.num_betas)
+    if betas is not None:
+        beta = np.zeros(nb)
+        bb = np.asarray(betas, np.float64).reshape(-1)[:nb]
+        beta[: len(bb)] = bb
+    elif fit_shape:
+        beta = im.fit_betas()
+    else:
+        beta = np.zeros(nb)
+    return beta
+
+
+def _body_glob(
+    im: Imitator, W: NDArray[np.float64], A: NDArray[np.float64], nd: int
+) -> NDArray[np.float64]:
+    """(F, nd, 3, 3) world rotations ``G_k`` of the body's first ``nd`` joints: a mapped joint's
+    ``W_b align_R`` (W : (F, B, 3, 3) the capture's world rotations, A : (J, 3, 3)
+    :meth:`Imitator.align_rotmats`), an unmapped one its parent's (no relative rotation), an
+    unmapped root the identity."""
+    glob = np.empty((W.shape[0], nd, 3, 3))
+    for k in range(nd):
+        if k in im.bone_of:
+            glob[:, k] = W[:, im.bone_of[k]] @ A[k]  # (F, 3, 3)  W_b align_R
+        elif k == 0:
+            glob[:, 0] = np.eye(3)
+        else:
+            glob[:, k] = glob[:, im.parents[k]]  # unmapped: no relative rotation
+    return glob
+
+
+def _translation(
+    im: Imitator, fk: Any, glob: NDArray[np.float64], beta: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(trans (F, 3) metres, the pelvis offset (3,) in the root's frame (:func:`_root_offset`),
+    the rest pelvis (3,)) placing the body posed by ``glob`` (F, nd, 3, 3) on the capture's
+    root (``fk.positions[:, 0]``) with its legs on the captured ones."""
+    nd = glob.shape[1]
+    parents = im.parents[:nd]
+    J = np.asarray(im.model.rest_joints(beta), np.float64)[:nd]  # (nd, 3)
+    offsets = offsets_from_positions(J, parents)  # (nd, 3)
+    rel_joints = chain_positions(glob, offsets, parents) - J[0]  # (F, nd, 3) pelvis at 0
+    root_pos = np.asarray(fk.positions, np.float64)[:, 0]  # (F, 3)
+    offset = _root_offset(im, fk, glob[:, 0], rel_joints)  # (3,) in the root's frame
+    pelvis = root_pos + glob[:, 0] @ offset  # (F, 3)
+    return pelvis - J[0], offset, J[0]
+
+
+def _root_offset(
+    im: Imitator, fk: Any, glob_root: NDArray[np.float64], rel_joints: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(3,) pelvis offset in the root's frame putting the SMPL leg joints on the captured ones.
+
+    Least squares over frames and OFFSET_JOINTS of |root + W_root o + rel_joint - P_asf|^2:
+    o = mean of W_root^T (P_asf - root - rel_joint) (W_root orthonormal).
+    """
+    names = im.joint_names
+    ks = [names.index(n) for n in OFFSET_JOINTS if n in names and names.index(n) in im.bone_of]
+    if not ks:
+        return np.zeros(3)
+    pos = np.asarray(fk.positions, np.float64)  # (F, B, 3) far ends
+    target = im.points(pos)[:, ks]  # (F, K, 3)
+    d = target - pos[:, None, 0] - rel_joints[:, ks]  # (F, K, 3)
+    local = np.einsum("fji,fkj->fki", glob_root, d)  # (F, K, 3)  W_root^T d
+    return local.reshape(-1, 3).mean(axis=0)
+
+
+def _hand_pose(im: Imitator) -> NDArray[np.float64] | None:
+    """(30, 3) the finger joints' axis-angle (left hand's 15, then the right's) as
+    :attr:`Imitator.hands` asks: the model's mean hand (``"mean"``, as AMASS SMPL+H stores
+    hands: full axis-angle with the mean added) or zeros (``"flat"``); None for SMPL (no
+    fingers). A model file without a mean hand gets the flat hand, with a warning."""
+    if im.family.name == "smpl":
+        return None
+    out = np.zeros((30, 3))
+    mean = getattr(im.model, "hand_mean", None)
+    # auto / capture: the mean hand under the fingers the capture does not drive
+    wants_mean = im.hands == "mean" or (
+        im.hands in ("auto", "capture") and len(im.finger_chains) < 10
+    )
+    if wants_mean and mean is None:
+        log.warning("%s holds no mean hand pose (hands_meanl/r): the hands are flat",
+                    _model_name(im.model))  # fmt: skip
+    elif wants_mean:
+        out[:] = np.concatenate([np.reshape(m, (15, 3)) for m in mean])
+    return out
+
+
+def _pose_hands(im: Imitator, rotvecs: NDArray[np.float64]) -> None:
+    """Write :meth:`Imitator.hand_pose` into the finger joints of ``rotvecs`` (F, J, 3), in place."""
+    hands = im.hand_pose()
+    if hands is None:
+        return
+    for side, part in zip(("left_hand", "right_hand"), (hands[:15], hands[15:]), strict=True):
+        rotvecs[:, im.family.segment(side)] = part
 
 
 #: limb hinges measured from the motion: (SMPL joints that take the axis, the upper bone's
