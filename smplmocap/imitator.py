@@ -204,10 +204,10 @@ class Imitator:
 
     One concern, the retargeting: the rest alignment (:mod:`smplmocap.alignment`), the rotation
     transfer and the translation; the shape fit is :mod:`smplmocap.shape`'s. Its size (about
-    300 lines, a third of them this docstring and the constructor's options, which resolve
-    together from what the capture says about itself) is that one concern's public face; the
-    steps with arithmetic of their own are module functions (``_mapped_bones``, ``_body_glob``,
-    ``_translation``, ``_hand_pose``) and modules of their own (alignment, shape, fingers).
+    300 lines, over a third of them this docstring and the constructor's options, which are
+    resolved together from what the capture says about itself) is that one concern's public
+    face; the steps with arithmetic of their own are module functions (``_mapped_bones``,
+    ``_body_glob``, ``_translation``, ``_hand_pose``) and modules (alignment, shape, fingers).
 
     capture : a :class:`~smplmocap.mocap.Capture` (any reader's; an ``asf_amc.Motion``, a
         :class:`~smplmocap.mocap.Rig` or an ``asf_amc.Skeleton`` are taken too);

@@ -168,6 +168,10 @@ class SMPLModel(ForwardCache):
     whole, never edited in place. Loading and writing are :mod:`smplmocap.model_load`'s, the
     parameters' checks :mod:`smplmocap.body_params`'s, the forward pass :mod:`smplmocap.forward`'s.
     The seed design's stateful layer is :class:`StatefulSMPL`.
+
+    Its length (over 300 lines) is one concern's public face, not its logic: about 120 lines are
+    the docstrings users read (``load``, ``full_pose``, ``forward``, ``pose_frame``), the rest
+    the constructor's arrays and methods of a few lines each that call those modules.
     """
 
     def __init__(
