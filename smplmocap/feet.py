@@ -93,15 +93,17 @@ def capture_contacts(
 
 
 def foot_fidelity(skeleton, positions: ArrayLike, fps: float, joint_map, model, pose, betas, trans):
-    """(contacts, capture figures, body figures) of a trial, Y-up: the capture's contacts
-    (:func:`capture_contacts`), its foot bone ends against its own floor, and the posed body's
-    foot vertices against the floor it stands on (:func:`floor_height`; see
-    :func:`smplmocap.contacts.foot_figures`)."""
+    """(contacts, capture figures, body figures, body feet) of a trial, Y-up: the capture's
+    contacts (:func:`capture_contacts`), its foot bone ends against its own floor, the posed
+    body's foot vertices against the floor it stands on (:func:`floor_height`; see
+    :func:`smplmocap.contacts.foot_figures`), and those foot vertices, (left, right), each
+    (F, K, 3) metres (:func:`body_foot_points`), so a caller measures them without posing again."""
     contacts = capture_contacts(skeleton, positions, fps, joint_map)
     left, right = skeleton_foot_points(skeleton, positions, joint_map)
     src = foot_figures(left, right, contacts.contact, floor=contacts)
     bl, br = body_foot_points(model, pose, betas, trans)
-    return contacts, src, foot_figures(bl, br, contacts.contact, floor=floor_height(contacts))
+    body = foot_figures(bl, br, contacts.contact, floor=floor_height(contacts))
+    return contacts, src, body, (bl, br)
 
 
 @dataclass(frozen=True, repr=False)

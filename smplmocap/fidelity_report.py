@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .contacts import body_foot_points
 from .feet import foot_fidelity
 from .glitches import find_glitches
 from .imitator import Imitator, _finger_points, _model_family
@@ -325,15 +324,14 @@ def _placement_fields(pelvis: NDArray[np.float64], root: NDArray[np.float64]) ->
 def _feet_fields(rig, fk, joint_map, model, smpl_motion, pose, beta) -> dict[str, Any]:
     """FidelityReport's contacts / feet_source / feet_body (empty without foot bones)."""
     try:
-        contacts, src, body = foot_fidelity(
+        contacts, src, body, (bl, br) = foot_fidelity(
             rig, fk.positions, smpl_motion.fps, joint_map, model, pose, beta, smpl_motion.trans
-        )
+        )  # bl, br : (F, K, 3) posed foot vertices
     except KeyError:
         return {}
     out: dict[str, Any] = {"contacts": contacts, "feet_source": src, "feet_body": body}
     mask = np.asarray(contacts.contact, bool)  # (F, 2) left, right
     if mask.any():
-        bl, br = body_foot_points(model, pose, beta, smpl_motion.trans)  # (F, K, 3) each
         gaps = []
         for side, pts in enumerate((bl, br)):  # each foot at its own contacts
             low = pts[np.arange(len(pts)), np.argmin(pts[..., 1], axis=1)]  # (F, 3) lowest vertex
