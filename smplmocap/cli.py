@@ -38,22 +38,8 @@ from typing import Any, NoReturn
 
 from . import __version__
 from ._io import Terminated, unwind_on_signals
-from .commands._args import (  # re-exported: the commands' shared options lived here
-    add_capture_arguments,
-    add_capture_up_argument,
-    add_face_argument,
-    add_feet_arguments,
-    add_fps_argument,
-    add_hands_argument,
-    add_joint_map_argument,
-    add_model_argument,
-    add_out_fps_argument,
-    add_scale_argument,
-    check_positive,
-    feet_options,
-    number,
-    trial_options,
-)
+from .commands import _args
+from .commands._args import *  # re-exported: the commands' shared options lived here
 from .errors import SmplmocapError
 
 __all__ = [
@@ -64,23 +50,10 @@ __all__ = [
     "EXIT_TERMINATED",
     "EXIT_USAGE",
     "SUBCOMMANDS",
-    "add_capture_arguments",
-    "add_capture_up_argument",
-    "add_face_argument",
-    "add_feet_arguments",
-    "add_fps_argument",
-    "add_hands_argument",
-    "add_joint_map_argument",
-    "add_model_argument",
-    "add_out_fps_argument",
-    "add_scale_argument",
     "build_parser",
-    "check_positive",
-    "feet_options",
     "main",
-    "number",
-    "trial_options",
 ]
+__all__ += _args.__all__
 
 #: subcommand name -> (module under smplmocap.commands, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
