@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._io import check_writable
+from ._optional import require
 from .body_match import match_motion
 from .errors import SmplmocapError
 from .smpl_model import SMPL_JOINT_NAMES
@@ -203,3 +204,25 @@ def default_name(motion: Any) -> str:
     """A short name for the motion: the AMC file's stem, else ``"motion"``."""
     src = getattr(motion, "source_amc", None)
     return Path(src).stem if src else "motion"
+
+
+class NoBar:
+    """A progress bar that shows nothing: what :func:`progress_bar` gives when progress is off."""
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def set_description(self, s: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def progress_bar(enabled: bool, **options: Any) -> Any:
+    """A tqdm bar made with ``options`` (tqdm from the ``export`` extra), or a :class:`NoBar`
+    when not ``enabled``."""
+    if not enabled:
+        return NoBar()
+    tqdm = require("tqdm", "export", why="progress bars").tqdm
+    return tqdm(**options)

@@ -29,9 +29,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._export_util import ExportError, prepare_motion, up_rotation
+from ._export_util import ExportError, prepare_motion, progress_bar, up_rotation
 from ._io import atomic_open, atomic_path, check_writable, fsync_complete, write_errors
-from ._optional import require
 from .errors import OutputExistsError
 from .pipeline import resolve_model
 
@@ -152,7 +151,8 @@ def export_mesh_sequence(
     sel, idx = prepare_motion(motion, model, frames)
     out_p = Path(out)
     faces = np.asarray(model.faces)
-    bar = _progress(progress, idx.size, out_p)
+    bar = progress_bar(progress, total=idx.size, unit="frame", desc=f"export {out_p.name}",
+                       leave=False)  # fmt: skip
     try:
         if fmt == "npz":
             return _export_npz(sel, model, out_p, idx, faces, up, overwrite, chunk, bar)
@@ -228,16 +228,3 @@ def _export_npz(
     return out_p
 
 
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _progress(enabled: bool, total: int, out: Path) -> Any:
-    if not enabled:
-        return _NoBar()
-    tqdm = require("tqdm", "export", why="progress bars").tqdm
-    return tqdm(total=total, unit="frame", desc=f"export {out.name}", leave=False)

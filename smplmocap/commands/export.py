@@ -22,7 +22,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .._optional import require
 from ._args import (
     add_capture_arguments,
     add_model_argument,
@@ -131,22 +130,11 @@ def _motion(args: argparse.Namespace, progress: bool) -> tuple[Any, Any]:
     return smpl, model
 
 
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def set_description(self, s: str) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
 def _stage_bar(progress: bool) -> Any:
-    if not progress:
-        return _NoBar()
-    tqdm = require("tqdm", "export", why="progress bars").tqdm
-    return tqdm(total=2, unit="step", leave=False, bar_format="{desc}: {n}/{total} {bar} {elapsed}")
+    from smplmocap._export_util import progress_bar
+
+    return progress_bar(progress, total=2, unit="step", leave=False,
+                        bar_format="{desc}: {n}/{total} {bar} {elapsed}")  # fmt: skip
 
 
 def _bytes_per_frame(fmt: str, model: Any) -> int:
