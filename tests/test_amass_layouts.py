@@ -10,13 +10,13 @@ slerp is computed from the quaternion formula.
 from __future__ import annotations
 
 import io
-import zipfile
 from dataclasses import replace
 
 import numpy as np
 import pytest
 from conftest import require_module, trial_paths
 from family_models import smplx_dict, write_smplh_amass_npz
+from npz_support import forge_shape
 
 from smplmocap.cli import main
 from smplmocap.errors import ModelFormatError, UsageError
@@ -262,22 +262,6 @@ def test_reads_amass_smplh_g_with_either_text_type(tmp_path, gender):
     np.testing.assert_allclose(m.pose[:, SMPLH_HANDS].reshape(frames, 90), poses[:, 66:], atol=1e-6)
 
 
-def _forge(path, member, shape):
-    """Rewrite one member's header to claim ``shape`` (same length header, data untouched)."""
-    with zipfile.ZipFile(path) as zf:
-        members = {n: zf.read(n) for n in zf.namelist()}
-    raw = members[member]
-    hlen = int.from_bytes(raw[8:10], "little")
-    header = raw[10 : 10 + hlen].decode("latin-1")
-    a, b = header.index("'shape': (") + len("'shape': ("), header.index(")")
-    new = header[:a] + ", ".join(map(str, shape)) + "," + header[b:]
-    new = new.rstrip() + " " * (hlen - len(new.rstrip()) - 1) + "\n"
-    members[member] = raw[:10] + new.encode("latin-1") + raw[10 + hlen :]
-    with zipfile.ZipFile(path, "w") as zf:
-        for name, data in members.items():
-            zf.writestr(name, data)
-
-
 @pytest.mark.parametrize(
     "over, words",
     [
@@ -319,7 +303,7 @@ def test_huge_headers_refused_before_allocation(tmp_path, member, shape):
         d.pop("poses")
     p = tmp_path / "huge.npz"
     np.savez(p, **d)
-    _forge(p, member, shape)
+    forge_shape(p, member, shape)
     with pytest.raises(ModelFormatError, match=f"'{member[:-4]}'.*header claims"):
         load_npz(p)
 

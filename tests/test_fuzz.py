@@ -21,12 +21,12 @@ from __future__ import annotations
 import functools
 import io
 import os
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import ROOT, SHARED_DATA, require_module
+from npz_support import HEADER_START, npy_bytes, npz_bytes, patch_header
 
 hypothesis = require_module("hypothesis", "pip install -e '.[test]'")
 from hypothesis import HealthCheck, given, settings
@@ -282,29 +282,15 @@ def mutated_arrays(draw, seed: dict[str, np.ndarray]) -> bytes:
             a = np.zeros((0,) + a.shape[1:], a.dtype)
         arrays[key] = a
         if kind == "header":
-            buf = io.BytesIO()
-            np.save(buf, a)
-            raw = bytearray(buf.getvalue())
-            spans = _numeric_spans(bytes(raw[10:128]))
+            raw = npy_bytes(a)
+            spans = _numeric_spans(raw[HEADER_START:128])
             if spans:
                 s0, s1 = spans[draw(st.integers(0, len(spans) - 1))]
                 big = draw(st.sampled_from([b"99999999999", b"0", b"100000000000000000000"]))
-                raw[10 + s0 : 10 + s1] = (
-                    big[: s1 - s0].ljust(s1 - s0, b" ")
-                    if len(big) > s1 - s0
-                    else big.ljust(s1 - s0, b" ")
-                )
-            members[key] = bytes(raw)
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w") as zf:
-        for k, v in arrays.items():
-            if k in members:
-                zf.writestr(k + ".npy", members[k])
-            else:
-                b = io.BytesIO()
-                np.save(b, v, allow_pickle=False)
-                zf.writestr(k + ".npy", b.getvalue())
-    return buf.getvalue()
+                raw = patch_header(raw, s0, s1, big)
+            members[key] = raw
+    return npz_bytes({k + ".npy": members[k] if k in members else npy_bytes(v)
+                      for k, v in arrays.items()})  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from npz_support import forge_shape
 
 from smplmocap.asf_amc import read_amc, read_asf
 from smplmocap.cli import main
@@ -386,32 +387,12 @@ def _npz(tmp_path: Path, **changes) -> Path:
     return p
 
 
-def _forge_header(path: Path, member: str, shape: tuple) -> None:
-    """Rewrite the shape in one member's .npy header (same length), leaving its data alone."""
-    import zipfile
-
-    with zipfile.ZipFile(path) as zf:
-        members = {i.filename: zf.read(i) for i in zf.infolist()}
-    raw = members[member]
-    hlen = int.from_bytes(raw[8:10], "little")  # format 1.0: the header's length after 10 bytes
-    header = raw[10 : 10 + hlen].decode("latin-1")
-    a = header.index("'shape': (") + len("'shape': (")
-    b = header.index(")", a)
-    new = header[:a] + ", ".join(map(str, shape)) + "," + header[b:]
-    new = new.rstrip() + " " * (hlen - len(new.rstrip()) - 1) + "\n"
-    assert len(new) == hlen
-    members[member] = raw[:10] + new.encode("latin-1") + raw[10 + hlen :]
-    with zipfile.ZipFile(path, "w") as zf:
-        for name, data in members.items():
-            zf.writestr(name, data)
-
-
 def test_motion_npz_forged_poses_header(tmp_path, capsys):
     from smplmocap.errors import ModelFormatError
     from smplmocap.smpl_motion import load_npz
 
     p = _npz(tmp_path)
-    _forge_header(p, "poses.npy", (10**11, 72))
+    forge_shape(p, "poses.npy", (10**11, 72))
     with pytest.raises(ModelFormatError, match="'poses'"):
         load_npz(p)
     msg = cli_error(capsys, ["export", p, "-o", tmp_path / "o.bvh"])

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from npz_support import rewrite_member, with_header
 from numpy.lib import format as npy_format
 
 from smplmocap._npz import read_npz
@@ -54,32 +55,6 @@ def _one_line_error(capsys, argv: list[str]) -> str:
     assert rc == 1 and "Traceback" not in err and len(lines) == 1, err
     assert lines[0].startswith(f"smplmocap {argv[0]}: error: "), err
     return lines[0]
-
-
-def _rewrite_member(src: Path, dst: Path, member: str, edit) -> None:
-    """``src`` rewritten to ``dst`` with ``member``'s bytes passed through ``edit``, each member
-    stored with its original compression (the zip checksums are valid: only the header is bad)."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
-        for info in zin.infolist():
-            data = zin.read(info)
-            if info.filename == member:
-                data = edit(data)
-            zout.writestr(info.filename, data, compress_type=info.compress_type)
-
-
-def _with_header(text: str, data: bytes | None = None):
-    """An edit giving a member the .npy 1.0 header dict ``text`` (and ``data`` after it, or the
-    member's own)."""
-
-    def edit(raw: bytes) -> bytes:
-        hlen = struct.unpack("<H", raw[8:10])[0]
-        body = text.encode("latin-1")
-        size = max(hlen, -(-(len(body) + 11) // 64) * 64 - 10)
-        return raw[:8] + struct.pack("<H", size) + body.ljust(size - 1) + b"\n" + (
-            raw[10 + hlen :] if data is None else data
-        )
-
-    return edit
 
 
 # --------------------------------------------------------------------------------------------
@@ -119,7 +94,7 @@ def test_motion_npz_with_the_hash_header(tmp_path, capsys):
 def test_model_npz_with_the_hash_header(tmp_path, capsys):
     """The same header in the bundled stand-in body (a compressed .npz), in ``v_template``."""
     bad = tmp_path / "body.npz"
-    _rewrite_member(standin_body_path(), bad, "v_template.npy", lambda b: b.replace(OLD, HASH, 1))
+    rewrite_member(standin_body_path(), bad, "v_template.npy", lambda b: b.replace(OLD, HASH, 1))
     with pytest.raises(ModelFormatError, match=r"body\.npz: 'v_template': not a NumPy array"):
         SMPLModel.load(bad)
     trial = [sample_asf(), sample_amc()]
@@ -198,7 +173,7 @@ def test_forged_headers_are_one_line(tmp_path, capsys, header, data, words):
     good = tmp_path / "good.npz"
     _savez(good)
     bad = tmp_path / "bad.npz"
-    _rewrite_member(good, bad, "poses.npy", _with_header(header, data))
+    rewrite_member(good, bad, "poses.npy", lambda raw: with_header(raw, header, data))
     tracemalloc.start()
     try:
         with pytest.raises(ModelFormatError, match=r"bad\.npz: 'poses'") as e:
@@ -217,8 +192,8 @@ def test_python2_header_is_read_quietly(tmp_path, capsys):
     good = tmp_path / "good.npz"
     _savez(good, compressed=True)
     old = tmp_path / "old.npz"
-    _rewrite_member(good, old, "poses.npy",
-                    _with_header("{'descr': '<f4', 'fortran_order': False, 'shape': (6L, 72L), }"))  # fmt: skip
+    py2 = "{'descr': '<f4', 'fortran_order': False, 'shape': (6L, 72L), }"
+    rewrite_member(good, old, "poses.npy", lambda raw: with_header(raw, py2))
     with np.load(old) as ref, pytest.warns(UserWarning):
         expected = ref["poses"]
     assert np.array_equal(read_npz(old, ["poses"])["poses"], expected)
