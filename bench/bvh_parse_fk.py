@@ -9,29 +9,10 @@ from __future__ import annotations
 
 import glob
 import platform
-import statistics
 import sys
-import time
 from pathlib import Path
 
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
-def _median(fn, n: int = 7) -> float:
-    times = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from _common import cpu_name, median_time
 
 
 def ours(path: str, fk: bool) -> None:
@@ -61,15 +42,15 @@ def main(argv: list[str]) -> int:
     files = argv or sorted(
         glob.glob(str(Path(__file__).resolve().parents[2] / "shared/data/bvh/*.bvh"))
     )
-    print(f"CPU: {_cpu()}; Python {platform.python_version()}")
+    print(f"CPU: {cpu_name()}; Python {platform.python_version()}")
     print(
         f"{'file':<28}{'ours parse':>11}{'bvhio parse':>12}{'ratio':>7}{'ours +FK':>10}{'bvhio +FK':>11}{'ratio':>8}"
     )
     for f in files:
-        o_p = _median(lambda f=f: ours(f, False))
-        t_p = _median(lambda f=f: theirs(f, False))
-        o_f = _median(lambda f=f: ours(f, True))
-        t_f = _median(lambda f=f: theirs(f, True), 3)
+        o_p = median_time(lambda f=f: ours(f, False))
+        t_p = median_time(lambda f=f: theirs(f, False))
+        o_f = median_time(lambda f=f: ours(f, True))
+        t_f = median_time(lambda f=f: theirs(f, True), 3)
         print(f"{Path(f).name:<28}{o_p*1e3:9.1f}ms{t_p*1e3:10.1f}ms{t_p/o_p:6.1f}x"
               f"{o_f*1e3:8.1f}ms{t_f*1e3:9.1f}ms{t_f/o_f:7.1f}x")  # fmt: skip
     return 0

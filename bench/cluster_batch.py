@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bvh_parse_fk import _cpu
+from _common import cpu_name
 
 CMU = [
     ("02", "walk.asf", "02_01.amc"),
@@ -156,7 +156,7 @@ def main() -> None:
         in_bytes = sum(p.stat().st_size for p in files) + sum(
             (p.parent / a).stat().st_size for p in files if p.suffix == ".amc"
             for a in [next(x.name for x in p.parent.iterdir() if x.suffix == ".asf")])  # fmt: skip
-        print(f"CPU: {_cpu()}; {os.cpu_count()} CPUs; Python {sys.version.split()[0]}, NumPy "
+        print(f"CPU: {cpu_name()}; {os.cpu_count()} CPUs; Python {sys.version.split()[0]}, NumPy "
               f"{numpy.__version__}, smplmocap {__version__}")  # fmt: skip
         import distributed
 

@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
+from _common import median_time
 from scipy.spatial.transform import Rotation
 
 import smplmocap
@@ -59,15 +60,6 @@ TRIALS = {
     "135_06": ("cmu/135/135-martialArts.asf", "cmu/135/135_06-martialArts.amc"),
 }
 NAMES = list(SMPL_JOINT_NAMES)
-
-
-def median_time(fn, runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 # --------------------------------------------------------------------------------------------

@@ -40,8 +40,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bvh_parse_fk import _cpu
-from convert import SHARED, TRIALS, median_time, retarget_per_frame
+from _common import cpu_name, median_time
+from convert import SHARED, TRIALS, retarget_per_frame
 from family_models import smplx_dict, write_smplx_npz, write_smplx_pkl
 
 import smplmocap
@@ -142,7 +142,7 @@ def bench(runs: int, peer_runs: int, skip_peer: bool) -> None:
     asf, amc = (SHARED / p for p in TRIALS["135_06"])
     tmp = Path(tempfile.mkdtemp(prefix="smplmocap-bench-smplx-"))
     counter = iter(range(10**6))
-    print(f"CPU: {_cpu()} ({os.cpu_count()} cores); Python {platform.python_version()}; {_load()}\n")
+    print(f"CPU: {cpu_name()} ({os.cpu_count()} cores); Python {platform.python_version()}; {_load()}\n")
     print("## 135_06 (3261 frames) to SMPL-X end to end: read the model, read the trial, retarget, "
           "shape fit, write .npz\n")  # fmt: skip
     print("| body, file | smplmocap, model read each time | smplmocap, model in memory "

@@ -13,7 +13,6 @@ cannot hold). Target: under 2 s for each export on 2 cores.
 from __future__ import annotations
 
 import argparse
-import statistics
 import struct
 import sys
 import tempfile
@@ -21,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import median_time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -93,15 +93,6 @@ def naive_bvh(motion, model, path: Path) -> None:
                 z, x, y = mat2euler(m, "rzxy")
                 vals += [np.degrees(z), np.degrees(x), np.degrees(y)]
             fh.write(" ".join(f"{v:.6f}" for v in vals) + "\n")
-
-
-def median_time(fn, runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> int:

@@ -15,35 +15,17 @@ and the ratios of Blender's times to smplmocap's read.
 from __future__ import annotations
 
 import json
-import platform
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from _common import cpu_name, median_time
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "data" / "fbx" / "mixamo_samba_dancing.fbx"
 SCRIPT = ROOT / "tests" / "blender_fbx.py"
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
-def _median(fn, n: int) -> float:
-    times = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def blender_once(path: Path) -> tuple[float, float]:
@@ -68,11 +50,11 @@ def main(argv: list[str]) -> int:
     args = [a for a in args if a != str(runs)]
     path = Path(args[0]) if args else DEFAULT
     fbx = read_fbx(path)
-    print(f"CPU: {_cpu()}")
+    print(f"CPU: {cpu_name()}")
     print(f"file: {path.name} ({fbx.num_frames} frames, {len(fbx.names)} bones, {path.stat().st_size} bytes)")
-    read = _median(lambda: read_fbx(path), runs)
+    read = median_time(lambda: read_fbx(path), runs)
     load_trial(path)  # warm caches (the stand-in body, numba if present)
-    convert = _median(lambda: load_trial(path), runs)
+    convert = median_time(lambda: load_trial(path), runs)
     bl = [blender_once(path) for _ in range(runs)]
     inside = statistics.median(b[0] for b in bl)
     whole = statistics.median(b[1] for b in bl)

@@ -35,7 +35,6 @@ import argparse
 import platform
 import statistics
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -52,7 +51,7 @@ from smplmocap.feet import BLEND_S, capture_contacts, fix_feet, floor_height, gr
 from smplmocap.imitator import LIMB_JOINTS, Imitator
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from smpl_forward import cpu_name  # the benchmarks' one CPU-name reader
+from _common import cpu_name, timed
 
 SHARED = ROOT.parent / "shared" / "data" / "cmu"
 TRIALS = {
@@ -160,15 +159,6 @@ def limb_outside(errs: dict[str, np.ndarray], contact: np.ndarray, grow: int = 0
     return float(np.mean(np.concatenate(vals)))
 
 
-def timed(fn, runs: int):
-    times, result = [], None
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - t0)
-    return result, statistics.median(times) * 1000.0
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
@@ -222,7 +212,8 @@ def main(argv: list[str] | None = None) -> int:
             blend = round(BLEND_S * motion.fps)
             rows = {}
             for mname, fn in methods.items():
-                result, ms = timed(fn, args.runs)
+                result, seconds = timed(fn, args.runs)
+                ms = seconds * 1000.0
                 v = model.forward(result.pose, result.betas, result.trans).vertices
                 figs = foot_figures(v[:, li], v[:, ri], contacts.contact, floor=floor)
                 air = float(np.mean(v[flight, :, 1].min(axis=1)) - floor) * 1000 if flight.any() else float("nan")

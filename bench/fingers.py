@@ -25,8 +25,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bvh_parse_fk import _cpu
-from convert import median_time
+from _common import cpu_name, median_time
 from family_models import write_smplh_amass_npz
 
 import smplmocap
@@ -49,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         write_smplh_amass_npz(path, n=6890, seed=21)
         _rewrite_npz(path, SMPLH)
         model = resolve_model(path)
-    print(f"CPU: {_cpu()}; load average {os.getloadavg()[0]:.2f}; medians of {args.runs}")
+    print(f"CPU: {cpu_name()}; load average {os.getloadavg()[0]:.2f}; medians of {args.runs}")
     cases = [("CMU 07_05 (no fingers)", smplmocap.load(sample_asf(), sample_amc()))]
     if SAMBA.is_file():
         cases.insert(0, ("Mixamo samba BVH, 65 bones", smplmocap.load(SAMBA)))

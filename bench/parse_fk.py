@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import median_time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -31,15 +32,6 @@ ASF = DATA / "cmu/135/135-martialArts.asf"
 AMC = DATA / "cmu/135/135_06-martialArts.amc"
 
 TARGETS = {"parse_ms": 30.0, "parse_ratio": 5.0, "fk_ms": 20.0, "fk_ratio": 50.0}
-
-
-def median_ms(fn, runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
 
 
 def _rot(axis: int, a: float) -> np.ndarray:
@@ -126,7 +118,7 @@ def main(argv=None) -> int:
         for k, (fn, runs) in tasks.items():
             if i < runs:
                 c0 = time.process_time()
-                t[k].append(median_ms(fn, 1))
+                t[k].append(1e3 * median_time(fn, 1))
                 cpu[k].append(1e3 * (time.process_time() - c0))
     med = {k: statistics.median(v) for k, v in t.items()}
     med_cpu = {k: statistics.median(v) for k, v in cpu.items()}

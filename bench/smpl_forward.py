@@ -40,6 +40,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import cpu_name
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -273,20 +274,6 @@ def main(argv: list[str] | None = None) -> int:
         return _run(args, tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-
-
-def cpu_name() -> str:
-    """The processor's model name (Linux /proc/cpuinfo, else platform.processor())."""
-    import platform
-
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown CPU"
 
 
 def _have(module: str) -> bool:
