@@ -138,7 +138,7 @@ def limb_errors(skeleton, fk, model, smpl) -> dict[str, np.ndarray]:
         b = im.bone_of[k]
         child = next(c for c in range(24) if im.parents[c] == k)
         s = J[:, child] - J[:, k]
-        c = W[:, b] @ np.asarray(skeleton.bones[b].direction, np.float64)
+        c = W[:, b] @ np.asarray(skeleton.directions[b], np.float64)  # (F, 3) the rig segment
         cos = np.sum(s * c, -1) / np.linalg.norm(s, axis=-1) / np.linalg.norm(c, axis=-1)
         errs[name] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
     return errs
