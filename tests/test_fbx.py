@@ -460,6 +460,14 @@ def test_reading_is_bounded(made, monkeypatch):
         read_fbx(chain, take="Armature|wag")
 
 
+def _fresh_python(code: str, args: list[str], timeout: float) -> subprocess.CompletedProcess:
+    """``code`` run by a new interpreter on this tree with ``args`` as its arguments: a crash in
+    the native reader shows as its exit code, not as this test process dying."""
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                          timeout=timeout, env=env, check=False)  # fmt: skip
+
+
 def test_many_reads_in_one_process(made, tmp_path):
     """ufbx's Python objects never outlive their scene: good and bad files read over and over
     in one process, with garbage collections between, and a clean exit."""
@@ -478,9 +486,7 @@ def test_many_reads_in_one_process(made, tmp_path):
         "        gc.collect()\n"
         "print('ok')\n"
     )
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    r = subprocess.run([sys.executable, "-c", code, *files], capture_output=True, text=True,
-                       timeout=300, env=env, check=False)  # fmt: skip
+    r = _fresh_python(code, files, timeout=300)
     assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stderr[-2000:])
 
 
@@ -538,7 +544,5 @@ def test_mutated_fbx_never_crashes(made, tmp_path):
         "        bad.append(f'{f}: {type(e).__name__}: {e}')\n"
         "print('\\n'.join(bad) or 'ok')\n"
     )
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    r = subprocess.run([sys.executable, "-c", code, *paths], capture_output=True, text=True,
-                       timeout=600, env=env, check=False)  # fmt: skip
+    r = _fresh_python(code, paths, timeout=600)
     assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stdout[-2000:], r.stderr[-2000:])
