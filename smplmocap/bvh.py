@@ -58,10 +58,10 @@ __all__ = [
     "BVHParseError",
     "Orientation",
     "bvh_joint_positions",
+    "capture_of",
     "detect_scale",
     "is_bvh",
     "read_bvh",
-    "capture_of",
     "read_capture",
     "standardise",
 ]

@@ -21,8 +21,8 @@ used); BVH and mesh sequences need NumPy and SciPy only.
 from __future__ import annotations
 
 from ._export_util import ExportError, frame_indices, parse_frames
-from .export_fbx import export_fbx
 from .export_bvh import BVH, BVHParseError, bvh_joint_positions, bvh_text, export_bvh, read_bvh
+from .export_fbx import export_fbx
 from .export_gltf import build_gltf, export_glb, gltf_skinned_vertices
 from .export_mesh import MESH_FORMATS, export_mesh_sequence, obj_bytes, ply_bytes
 from .resample import resample_motion

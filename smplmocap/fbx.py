@@ -541,7 +541,9 @@ def _orthonormal(m: NDArray[np.float64]) -> NDArray[np.float64]:
     return r
 
 
-if __name__ == "__main__":  # the child of _read_isolated: run as the real module, whose FBX
-    from smplmocap.fbx import _child_main as _main  # class is what the parent unpickles
+if __name__ == "__main__":
+    # the child of _read_isolated: run as the real module, whose FBX class is what the parent
+    # unpickles (this file run as __main__ is another module, with another FBX class)
+    from smplmocap.fbx import _child_main as _main  # noqa: PLW0406
 
     _main()

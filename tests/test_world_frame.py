@@ -99,13 +99,13 @@ def write_bvh(path: Path, *, root_offset=(0.0, 0.0, 0.0), rest_yaw_deg=0.0, all_
 
 FIXTURES = {
     # Mixamo / Rokoko: the ROOT OFFSET is the hips' rest height, the channels the hips' position
-    "root_offset_up": dict(root_offset=(0.0, 96.5, 0.0)),
+    "root_offset_up": {"root_offset": (0.0, 96.5, 0.0)},
     # LAFAN1: a ROOT OFFSET far from the origin
-    "root_offset_far": dict(root_offset=(173.4, 92.0, -518.3)),
+    "root_offset_far": {"root_offset": (173.4, 92.0, -518.3)},
     # Blender's exporter: position channels on every joint
-    "positions_everywhere": dict(root_offset=(0.0, 104.3, 1.6), all_positions=True),
+    "positions_everywhere": {"root_offset": (0.0, 104.3, 1.6), "all_positions": True},
     # a rest that faces +x while the walk goes where it goes
-    "rest_faces_x": dict(root_offset=(3.9, 100.8, 112.1), rest_yaw_deg=90.0),
+    "rest_faces_x": {"root_offset": (3.9, 100.8, 112.1), "rest_yaw_deg": 90.0},
 }
 
 
@@ -200,7 +200,7 @@ def test_world_positions_are_bvhio_s(fixture_dir, which):
 def test_fixtures_are_the_walk(fixture_dir):
     """The fixtures hold the walk's world positions (checked with bvhio, not our reader): the
     hips where the ASF/AMC root is, in centimetres, whatever the ROOT OFFSET or rest facing."""
-    sk, fk = _walk()
+    _sk, fk = _walk()
     for name in FIXTURES:
         names, ref = bvhio_world(fixture_dir / f"{name}.bvh")
         np.testing.assert_allclose(ref[:, names.index("root")] / 100.0, fk.positions[:, 0], atol=1e-5)

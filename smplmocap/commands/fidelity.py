@@ -26,7 +26,6 @@ import numpy as np
 
 from .._io import atomic_path, check_can_write
 from .._optional import require
-from ..bvh import is_bvh
 from ..contacts import body_foot_points
 from ..errors import RetargetError, UsageError
 from ..feet import floor_height
