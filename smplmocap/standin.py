@@ -256,13 +256,18 @@ def _project(sdf, v: NDArray, iters: int = 6, eps: float = 1e-4) -> NDArray:
     return v
 
 
-def _relax(sdf, v: NDArray, faces: NDArray, iters: int = 4, lam: float = 0.5) -> NDArray:
-    """Tangential Laplacian smoothing, reprojected onto the surface after each step."""
-    n = v.shape[0]
+def _adjacency(faces: NDArray, n: int) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
+    """The mesh's vertex adjacency (n, n) (1.0 where an edge joins two vertices) and each
+    vertex's degree (n,), from its triangles ``faces`` (M, 3)."""
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
     adj = ((adj + adj.T) > 0).astype(np.float64)
-    deg = np.asarray(adj.sum(axis=1)).ravel()
+    return adj, np.asarray(adj.sum(axis=1)).ravel()
+
+
+def _relax(sdf, v: NDArray, faces: NDArray, iters: int = 4, lam: float = 0.5) -> NDArray:
+    """Tangential Laplacian smoothing, reprojected onto the surface after each step."""
+    adj, deg = _adjacency(faces, v.shape[0])
     for _ in range(iters):
         avg = (adj @ v) / deg[:, None]
         v = _project(sdf, v + lam * (avg - v), iters=3)
@@ -388,11 +393,7 @@ def joint_regressor(v: NDArray, joints: NDArray) -> NDArray[np.float64]:
 
 def _smooth_field(field: NDArray, faces: NDArray, iters: int) -> NDArray:
     """Uniform Laplacian smoothing of a per-vertex field (N, 3) over the mesh."""
-    n = field.shape[0]
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
-    adj = ((adj + adj.T) > 0).astype(np.float64)
-    deg = np.asarray(adj.sum(axis=1)).ravel()
+    adj, deg = _adjacency(faces, field.shape[0])
     for _ in range(iters):
         field = 0.5 * field + 0.5 * (adj @ field) / deg[:, None]
     return field
