@@ -20,6 +20,20 @@ import numpy as np
 HEADER_START = 10
 
 
+def motion_arrays() -> dict[str, np.ndarray]:
+    """A small valid motion ``.npz``'s arrays (6 frames, SMPL layout, Y-up, seeded)."""
+    rng = np.random.default_rng(1)
+    return {
+        "poses": (rng.normal(size=(6, 72)) * 0.2).astype(np.float32),
+        "trans": rng.normal(size=(6, 3)).astype(np.float32),
+        "betas": np.zeros(10, np.float32),
+        "gender": np.array("neutral"),
+        "mocap_framerate": np.array(120.0),
+        "up": np.array("y"),
+        "rest_pelvis": np.array([0.0, 0.9, 0.0], np.float32),
+    }
+
+
 def npy_bytes(a: np.ndarray) -> bytes:
     """``a`` as NumPy writes a ``.npy`` file (no pickles)."""
     buf = io.BytesIO()

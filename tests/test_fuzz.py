@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT, SHARED_DATA, require_module
-from npz_support import HEADER_START, npy_bytes, npz_bytes, patch_header
+from npz_support import HEADER_START, motion_arrays, npy_bytes, npz_bytes, patch_header
 
 hypothesis = require_module("hypothesis", "pip install -e '.[test]'")
 from hypothesis import HealthCheck, given, settings
@@ -139,17 +139,7 @@ def model_npz_seeds() -> tuple[dict[str, np.ndarray], ...]:
 
 
 def motion_npz_seed() -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(1)
-    return {
-        "poses": (rng.normal(size=(6, 72)) * 0.2).astype(np.float32),
-        "trans": rng.normal(size=(6, 3)).astype(np.float32),
-        "betas": np.zeros(10, np.float32),
-        "gender": np.array("neutral"),
-        "mocap_framerate": np.array(120.0),
-        "up": np.array("y"),
-        "rest_pelvis": np.array([0.0, 0.9, 0.0], np.float32),
-        "source_amc": np.array("07_05.amc"),
-    }
+    return {**motion_arrays(), "source_amc": np.array("07_05.amc")}
 
 
 # --------------------------------------------------------------------------------------------

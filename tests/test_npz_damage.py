@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from npz_support import rewrite_member, with_header
+from npz_support import motion_arrays, rewrite_member, with_header
 from numpy.lib import format as npy_format
 
 from smplmocap._npz import read_npz
@@ -29,21 +29,8 @@ from smplmocap.smpl_model import SMPLModel
 from smplmocap.smpl_motion import load_npz
 
 
-def _motion_arrays() -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(1)
-    return {
-        "poses": (rng.normal(size=(6, 72)) * 0.2).astype(np.float32),
-        "trans": rng.normal(size=(6, 3)).astype(np.float32),
-        "betas": np.zeros(10, np.float32),
-        "gender": np.array("neutral"),
-        "mocap_framerate": np.array(120.0),
-        "up": np.array("y"),
-        "rest_pelvis": np.array([0.0, 0.9, 0.0], np.float32),
-    }
-
-
 def _savez(path: Path, compressed: bool = False) -> bytes:
-    (np.savez_compressed if compressed else np.savez)(path, **_motion_arrays())
+    (np.savez_compressed if compressed else np.savez)(path, **motion_arrays())
     return path.read_bytes()
 
 
@@ -78,7 +65,7 @@ def test_numpy_itself_raises_tokenerror_on_that_header():
 
 def test_motion_npz_with_the_hash_header(tmp_path, capsys):
     raw = _savez(tmp_path / "good.npz")
-    assert raw.count(OLD) == len(_motion_arrays())
+    assert raw.count(OLD) == len(motion_arrays())
     i = raw.index(OLD, raw.index(b"poses.npy"))
     bad = tmp_path / "bad.npz"
     bad.write_bytes(raw[:i] + HASH + raw[i + len(HASH) :])  # np.savez's file, one byte flipped
