@@ -1,6 +1,6 @@
 """A/B run of the benchmarks' work between two source trees: is the new tree slower?
 
-    python bench/ab.py --base /work/wt/world --new /path/to/tree [--rounds 5] [--only name,...]
+    python bench/ab.py --base /work/wt/world --new /path/to/tree [--rounds 3] [--only name,...]
                        [--model SMPL_FILE] [--list] [--json OUT.json]
 
 Every workload below is the work one of the bench/*.py scripts times (source in brackets),
@@ -51,6 +51,7 @@ CMU = {
 SAMBA_BVH = "bvh/blender_mixamo_samba.bvh"
 SAMBA_FBX = "fbx/mixamo_samba_dancing.fbx"
 SLOWER = 1.05
+MAX_RUNS = 9
 
 SMPL_PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
 
@@ -336,13 +337,15 @@ def w_export_mesh(c: Ctx):
     import smplmocap
 
     _, smpl, model = _retargeted()
-    return lambda: smplmocap.export_mesh_sequence(smpl, model, c.out(""), format="obj", frames="0:60")
+    return lambda: smplmocap.export_mesh_sequence(
+        smpl, model, c.out(""), format="obj", frames="0:60"
+    )
 
 
 def w_fidelity(c: Ctx):
     import smplmocap
 
-    motion, smpl, model = _retargeted()
+    motion, smpl, model = _retargeted("131_04")
     return lambda: smplmocap.fidelity(motion.skeleton, motion, smpl, model)
 
 
@@ -360,11 +363,11 @@ def w_render(c: Ctx):
     _, smpl, model = _retargeted("07_05")
 
     def run():
-        return smplmocap.render_frames(smpl, model, size=(320, 240), fps=30, frames="0:60")
+        return smplmocap.render_frames(smpl, model, size=(320, 240), fps=30, frames="0:40")
 
     try:  # the EGL context is made here
         smplmocap.render_frames(smpl, model, size=(320, 240), fps=30, frames="0:4")
-    except Exception as exc:  # noqa: BLE001 - no EGL: not timed, the reason printed
+    except Exception as exc:  # no EGL: not timed, the reason printed
         raise Unavailable(f"render_frames failed ({type(exc).__name__}: {exc})") from exc
     return run
 
@@ -412,17 +415,19 @@ def w_dask_batch(c: Ctx):
     c.keep = cluster  # alive until the child exits
     tree = c.fixtures / "batch"
     addr = cluster.scheduler_address
-    return lambda: _cli(["convert", "--batch", tree, "-o", c.out(""), "--scheduler", addr, "--no-progress"])
+    return lambda: _cli(
+        ["convert", "--batch", tree, "-o", c.out(""), "--scheduler", addr, "--no-progress"]
+    )
 
 
 #: name -> (function, timed runs in the child, what it times [bench script])
 WORKLOADS = {
     "parse_amc": (w_parse_amc, 5, "read_amc of CMU 135_06, 3261 frames [parse_fk]"),
-    "fk_amc": (w_fk_amc, 7, "forward_kinematics of 135_06 [parse_fk]"),
+    "fk_amc": (w_fk_amc, 5, "forward_kinematics of 135_06 [parse_fk]"),
     "bvh_load": (w_bvh_load, 3, "smplmocap.load of the 6 shared BVH files [bvh_parse_fk]"),
     "bvh_fk": (w_bvh_fk, 5, "forward_kinematics of the 6 BVH captures [bvh_parse_fk]"),
     "forward_b1": (w_forward_b1, 5, "50 x pose_frame, SMPL-size body (the viewer's per-frame path) [smpl_forward, viewer_frame]"),
-    "forward_b64": (w_forward_b64, 7, "forward, 64 frames, SMPL-size [smpl_forward]"),
+    "forward_b64": (w_forward_b64, 5, "forward, 64 frames, SMPL-size [smpl_forward]"),
     "forward_b1024": (w_forward_b1024, 3, "forward, 1024 frames, SMPL-size [smpl_forward]"),
     "forward_smplx_b64": (w_forward_smplx_b64, 5, "forward, 64 frames, SMPL-X-size .npz, expression [smpl_forward]"),
     "forward_model_b64": (w_forward_model_b64, 5, "forward, 64 frames, --model FILE [smpl_forward]"),
@@ -434,15 +439,23 @@ WORKLOADS = {
     "export_glb": (w_export_glb, 3, "export_glb of 135_06 [export]"),
     "export_bvh": (w_export_bvh, 3, "export_bvh of 135_06 [export]"),
     "export_mesh": (w_export_mesh, 3, "export_mesh_sequence .obj, 60 frames of 135_06 [export]"),
-    "fidelity": (w_fidelity, 3, "fidelity report of 135_06 [convert]"),
-    "fix_feet": (w_fix_feet, 3, "retarget fix_feet=True of 02_01, 07_05, 09_06 [feet]"),
-    "render": (w_render, 3, "render_frames, 15 frames 320x240, headless EGL [viewer_frame]"),
-    "cli_version": (w_cli_version, 5, "python -m smplmocap.cli --version, fresh interpreter [cli_startup]"),
-    "cli_help": (w_cli_help, 5, "python -m smplmocap.cli --help, fresh interpreter [cli_startup]"),
+    "fidelity": (w_fidelity, 3, "fidelity report of 131_04, 1086 frames [convert]"),
+    "fix_feet": (w_fix_feet, 2, "retarget fix_feet=True of 02_01, 07_05, 09_06 [feet]"),
+    "render": (w_render, 3, "render_frames, 10 frames 320x240, headless EGL [viewer_frame]"),
+    "cli_version": (w_cli_version, 3, "python -m smplmocap.cli --version, fresh interpreter [cli_startup]"),
+    "cli_help": (w_cli_help, 3, "python -m smplmocap.cli --help, fresh interpreter [cli_startup]"),
     "fingers": (w_fingers, 3, "retarget samba BVH onto SMPL+H, hands=auto [fingers]"),
     "fbx_convert": (w_fbx_convert, 2, "load + retarget of the samba FBX [fbx_convert]"),
     "dask_batch": (w_dask_batch, 2, "convert --batch on a 2-worker Dask LocalCluster [cluster_batch]"),
 }  # fmt: skip
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its finished subprocesses (user + system)."""
+    import resource
+
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
 
 def child(name: str, runs: int, fixtures: Path, model: str | None) -> int:
@@ -465,13 +478,15 @@ def child(name: str, runs: int, fixtures: Path, model: str | None) -> int:
             print("AB-RESULT " + json.dumps({"unavailable": str(exc)}))
             return 0
         work()  # warm-up: imports, caches, Numba, the page cache
-        times = []
-        for _ in range(runs):
-            t0 = time.perf_counter()
+        times, cpus = [], []
+        # at least ``runs``; a cheap workload runs on, up to MAX_RUNS or a second of work
+        while len(times) < runs or (len(times) < MAX_RUNS and sum(times) < 1.0):
+            c0, t0 = _cpu_seconds(), time.perf_counter()
             work()
             times.append(time.perf_counter() - t0)
+            cpus.append(_cpu_seconds() - c0)
         print("AB-RESULT " + json.dumps({"median": statistics.median(times), "times": times,
-                                          "numpy": np.__version__}))  # fmt: skip
+                                          "cpu": statistics.median(cpus), "numpy": np.__version__}))  # fmt: skip
     return 0
 
 
@@ -490,7 +505,9 @@ def cpu_name() -> str:
 
 def commit(tree: Path) -> str:
     def git(*a):
-        return subprocess.run(["git", "-C", str(tree), *a], capture_output=True, text=True).stdout.strip()
+        return subprocess.run(
+            ["git", "-C", str(tree), *a], check=False, capture_output=True, text=True
+        ).stdout.strip()
 
     head = git("log", "-1", "--format=%h %s") or "(not a git tree)"
     head = head if len(head) <= 70 else head[:67] + "..."
@@ -498,16 +515,27 @@ def commit(tree: Path) -> str:
     return head + (" [uncommitted changes in smplmocap/]" if dirty else "")
 
 
-def run_child(tree: Path, name: str, runs: int, fixtures: Path, model, cache: Path, cwd: Path) -> dict:
+def run_child(
+    tree: Path, name: str, runs: int, fixtures: Path, model, cache: Path, cwd: Path
+) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree), AB_TREE=str(tree),
                PYTHONPYCACHEPREFIX=str(cache / "pyc"), NUMBA_CACHE_DIR=str(cache / "numba"))  # fmt: skip
-    cmd = [sys.executable, str(HERE), "--child", name, "--runs", str(runs), "--fixtures", str(fixtures)]
+    cmd = [
+        sys.executable,
+        str(HERE),
+        "--child",
+        name,
+        "--runs",
+        str(runs),
+        "--fixtures",
+        str(fixtures),
+    ]
     if model:
         cmd += ["--model", model]
-    r = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True)
+    r = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, check=False)
     for line in reversed(r.stdout.splitlines()):
         if line.startswith("AB-RESULT "):
-            return json.loads(line[len("AB-RESULT "):])
+            return json.loads(line[len("AB-RESULT ") :])
     tail = (r.stderr.strip().splitlines() or ["(no output)"])[-1]
     return {"error": f"exit {r.returncode}: {tail[:200]}"}
 
@@ -521,8 +549,12 @@ def fmt_s(x: float | None) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--base", type=Path, default=Path("/work/wt/world"), help="baseline tree")
-    ap.add_argument("--new", type=Path, default=HERE.parents[1], help="tree under test (default: this one)")
-    ap.add_argument("--rounds", type=int, default=3, help="A/B rounds per workload (median over rounds)")
+    ap.add_argument(
+        "--new", type=Path, default=HERE.parents[1], help="tree under test (default: this one)"
+    )
+    ap.add_argument(
+        "--rounds", type=int, default=3, help="A/B rounds per workload (median over rounds)"
+    )
     ap.add_argument("--only", default="", help="comma-separated workload names (see --list)")
     ap.add_argument("--model", help="an official SMPL/SMPL+H/SMPL-X file: also forward_model_b64")
     ap.add_argument("--json", type=Path, help="also write every figure to this file")
@@ -537,9 +569,11 @@ def main(argv: list[str] | None = None) -> int:
         return child(args.child, args.runs, args.fixtures, args.model)
     if args.list:
         for name, (_, runs, what) in WORKLOADS.items():
-            print(f"{name:<19} {what} (median of {runs} in each child)")
+            print(f"{name:<19} {what} (median of >= {runs} runs in each child)")
         return 0
-    names = [n for n in args.only.split(",") if n] or [n for n in WORKLOADS if n != "forward_model_b64" or args.model]
+    names = [n for n in args.only.split(",") if n] or [
+        n for n in WORKLOADS if n != "forward_model_b64" or args.model
+    ]
     unknown = [n for n in names if n not in WORKLOADS]
     if unknown:
         ap.error(f"unknown workload(s) {', '.join(unknown)}; --list shows them")
@@ -556,6 +590,8 @@ def main(argv: list[str] | None = None) -> int:
     load0 = os.getloadavg()
     cache = Path(tempfile.gettempdir()) / f"smplmocap-ab-cache-{os.getuid()}"
     results: dict[str, dict[str, list]] = {n: {"base": [], "new": []} for n in names}
+    cpu: dict[str, dict[str, list]] = {n: {"base": [], "new": []} for n in names}
+    wall: dict[str, float] = dict.fromkeys(names, 0.0)  # the children's own wall time, for tuning
     notes: dict[str, dict[str, str]] = {n: {} for n in names}
     with tempfile.TemporaryDirectory(prefix="smplmocap-ab-") as tmp:
         fixtures = Path(tmp) / "fixtures"
@@ -571,12 +607,20 @@ def main(argv: list[str] | None = None) -> int:
                         continue
                     if r > 0 and any(k in notes[name] for k in ("base", "new")):
                         continue  # one-sided workloads are timed once
-                    res = run_child(trees[label], name, WORKLOADS[name][1], fixtures, args.model, cache, cwd)
+                    t0 = time.perf_counter()
+                    res = run_child(
+                        trees[label], name, WORKLOADS[name][1], fixtures, args.model, cache, cwd
+                    )
+                    wall[name] += time.perf_counter() - t0
                     if "median" in res:
                         results[name][label].append(res["median"])
+                        cpu[name][label].append(res["cpu"])
                     else:
                         notes[name][label] = res.get("unavailable") or "ERROR " + res["error"]
-            print(f"round {r + 1}/{args.rounds} done ({time.perf_counter() - t_start:.0f} s)", file=sys.stderr)
+            print(
+                f"round {r + 1}/{args.rounds} done ({time.perf_counter() - t_start:.0f} s)",
+                file=sys.stderr,
+            )
 
     print(f"CPU: {cpu_name()}; {os.cpu_count()} cores; Python {platform.python_version()}; "
           f"NumPy {np.__version__}")  # fmt: skip
@@ -586,8 +630,10 @@ def main(argv: list[str] | None = None) -> int:
           f"load average {load0[0]:.2f} before, {os.getloadavg()[0]:.2f} after; "
           f"{time.perf_counter() - t_start:.0f} s in all")  # fmt: skip
     print()
-    print(f"| {'workload':<18} | {'base':>11} | {'new':>11} | {'new/base':>8} | verdict | what (medians over rounds) |")
-    print("|---|---:|---:|---:|---|---|")
+    print(
+        f"| {'workload':<18} | {'base':>11} | {'new':>11} | {'new/base':>8} | verdict | CPU new/base | what |"
+    )
+    print("|---|---:|---:|---:|---|---:|---|")
     bad = 0
     table = {}
     for name in names:
@@ -596,6 +642,12 @@ def main(argv: list[str] | None = None) -> int:
         mn = statistics.median(n) if n else None
         nb, nn = notes[name].get("base", ""), notes[name].get("new", "")
         what = WORKLOADS[name][2]
+        cb, cn = cpu[name]["base"], cpu[name]["new"]
+        crs = (
+            f"{statistics.median(cn) / statistics.median(cb):.3f}"
+            if cb and cn and min(cb) > 0
+            else "-"
+        )
         if mb is not None and mn is not None:
             ratio = mn / mb
             verdict = "PASS" if ratio <= SLOWER else "SLOWER"
@@ -614,14 +666,23 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 verdict, what = "skipped", f"{what}; {nn or nb}"
         table[name] = {"base": b, "new": n, "base_median": mb, "new_median": mn, "ratio": ratio,
-                       "verdict": verdict, "notes": notes[name]}  # fmt: skip
-        print(f"| {name:<18} | {fmt_s(mb):>11} | {fmt_s(mn):>11} | {rs:>8} | {verdict} | {what} |")
+                       "verdict": verdict, "notes": notes[name], "cpu_base": cb, "cpu_new": cn,
+                       "children_wall_s": wall[name]}  # fmt: skip
+        print(
+            f"| {name:<18} | {fmt_s(mb):>11} | {fmt_s(mn):>11} | {rs:>8} | {verdict} | {crs:>8} | {what} |"
+        )
     if args.json:
         args.json.write_text(json.dumps({"cpu": cpu_name(), "cores": os.cpu_count(),
                                          "python": platform.python_version(), "numpy": np.__version__,
                                          "base": str(trees["base"]), "new": str(trees["new"]),
                                          "base_commit": commit(trees["base"]), "new_commit": commit(trees["new"]),
                                          "rounds": args.rounds, "workloads": table}, indent=1))  # fmt: skip
+    print()
+    print(
+        "base, new: medians over rounds of each child's median wall time (the work alone); PASS: "
+        f"new/base <= {SLOWER}; CPU new/base: the same for CPU seconds (the child and its finished "
+        "subprocesses), steadier than wall time on a busy machine, though thread pools count too"
+    )
     return 1 if bad else 0
 
 
