@@ -548,7 +548,7 @@ def fmt_s(x: float | None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--base", type=Path, default=Path("/work/wt/world"), help="baseline tree")
+    ap.add_argument("--base", type=Path, required=True, help="the baseline tree")
     ap.add_argument(
         "--new", type=Path, default=HERE.parents[1], help="tree under test (default: this one)"
     )
