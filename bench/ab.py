@@ -548,7 +548,7 @@ def fmt_s(x: float | None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--base", type=Path, required=True, help="the baseline tree")
+    ap.add_argument("--base", type=Path, help="the baseline tree (required)")
     ap.add_argument(
         "--new", type=Path, default=HERE.parents[1], help="tree under test (default: this one)"
     )
@@ -571,6 +571,8 @@ def main(argv: list[str] | None = None) -> int:
         for name, (_, runs, what) in WORKLOADS.items():
             print(f"{name:<19} {what} (median of >= {runs} runs in each child)")
         return 0
+    if args.base is None:
+        ap.error("--base TREE is required")
     names = [n for n in args.only.split(",") if n] or [
         n for n in WORKLOADS if n != "forward_model_b64" or args.model
     ]
