@@ -37,7 +37,8 @@ from scipy.spatial.transform import Rotation
 
 import smplmocap
 from smplmocap.asf_amc import forward_kinematics, read_amc, read_asf
-from smplmocap.commands.convert import ConvertOptions, _model, convert_trial, run_batch
+from smplmocap.batch import ConvertOptions, convert_trial, run_batch
+from smplmocap.batch import body_model as _model
 from smplmocap.imitator import (
     CMU_JOINT_MAP,
     HAND_CANDIDATES,

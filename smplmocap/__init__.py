@@ -13,9 +13,11 @@ dependencies when first used.
 
 from __future__ import annotations
 
+import importlib
+import sys
 from typing import Any
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 # name -> (module, attribute); resolved on first access so that `import smplmocap` stays light
 # and never touches OpenGL or pygame.
@@ -38,6 +40,7 @@ _LAZY: dict[str, tuple[str, str]] = {
     "load_npz": ("smpl_motion", "load_npz"),
     "render_frames": ("render", "render_frames"),
     "show": ("player", "show"),
+    "to_html": ("player", "to_html"),
     "export_glb": ("export", "export_glb"),
     "export_bvh": ("export", "export_bvh"),
     "export_mesh_sequence": ("export", "export_mesh_sequence"),
@@ -65,6 +68,7 @@ __all__ = [
     "render_frames",
     "retarget",
     "show",
+    "to_html",
     "write_amc",
 ]
 
@@ -74,8 +78,6 @@ def __getattr__(name: str) -> Any:
         module, attr = _LAZY[name]
     except KeyError:
         raise AttributeError(f"module 'smplmocap' has no attribute {name!r}") from None
-    import importlib
-
     value = getattr(importlib.import_module(f"smplmocap.{module}"), attr)
     globals()[name] = value
     return value
@@ -83,3 +85,19 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted(__all__)
+
+
+def _ipython_shell() -> Any:
+    """The running IPython shell, or None; IPython itself is never imported here."""
+    ipython = sys.modules.get("IPython")
+    get_ipython = getattr(ipython, "get_ipython", None)
+    return None if get_ipython is None else get_ipython()
+
+
+# In a notebook (or an IPython shell) every motion, trial and capture displays as a player: the
+# player registers its own formatters, the data classes know nothing of it. Elsewhere (a
+# script, the command line) neither IPython nor the player is imported.
+if _ipython_shell() is not None:
+    from .player import register_formatters
+
+    register_formatters(_ipython_shell())

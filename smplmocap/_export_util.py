@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._frames import frame_indices, parse_frames  # noqa: F401 (re-exported)
 from ._io import check_writable
 from .body_match import match_motion
-from .errors import SmplmocapError
+from .errors import ExportError  # re-exported: the exporters' error
 from .smpl_model import SMPL_JOINT_NAMES
 from .smpl_motion import SMPLMotion
 
@@ -28,10 +29,6 @@ log = logging.getLogger(__name__)
 Y_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
-class ExportError(SmplmocapError, ValueError):
-    """An export that cannot be done as asked (bad frame range, unknown format, bad motion)."""
-
-
 def up_rotation(up: str) -> NDArray[np.float64]:
     """(3, 3) rotation from the library's Y-up frame to the requested ``up`` ("y" or "z")."""
     up = str(up).lower()
@@ -40,33 +37,6 @@ def up_rotation(up: str) -> NDArray[np.float64]:
     if up == "z":
         return Y_TO_Z_UP.copy()
     raise ExportError(f"up axis must be 'y' or 'z', got {up!r}")
-
-
-def parse_frames(spec: str | slice | None, *, name: str = "frames") -> slice:
-    """``"START:STOP[:STEP]"`` (Python slice syntax, parts may be empty) -> ``slice``.
-
-    ``None`` or ``""`` means every frame. A single integer ``"K"`` means frame K only.
-    ``name`` starts the error messages (the CLI option, e.g. ``"--frames"``).
-    """
-    if spec is None or isinstance(spec, slice):
-        return spec if isinstance(spec, slice) else slice(None)
-    text = str(spec).strip()
-    if not text:
-        return slice(None)
-    parts = text.split(":")
-    if len(parts) > 3:
-        raise ExportError(f"{name} {spec!r}: expected START:STOP[:STEP]")
-    try:
-        nums = [int(p) if p.strip() else None for p in parts]
-    except ValueError:
-        raise ExportError(f"{name} {spec!r}: expected integers in START:STOP[:STEP]") from None
-    if len(nums) == 1:
-        k = nums[0]
-        assert k is not None
-        return slice(k, k + 1 if k != -1 else None)
-    if len(nums) == 3 and nums[2] is not None and nums[2] <= 0:
-        raise ExportError(f"{name} {spec!r}: STEP must be positive")
-    return slice(*nums)
 
 
 def output_file(
@@ -81,15 +51,6 @@ def output_file(
         raise ExportError(f"{p}: is a directory, expected a {suffix} file name")
     check_writable(p, overwrite=overwrite)
     return p
-
-
-def frame_indices(spec: str | slice | None, num_frames: int) -> NDArray[np.int64]:
-    """Indices (K,) selected by ``spec`` out of ``num_frames``; raises if the selection is empty."""
-    sl = parse_frames(spec)
-    idx = np.arange(num_frames, dtype=np.int64)[sl]
-    if idx.size == 0:
-        raise ExportError(f"frames {spec!r} select no frame of the {num_frames} in the motion")
-    return idx
 
 
 def joint_names(num_joints: int) -> tuple[str, ...]:

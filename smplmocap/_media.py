@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._io import atomic_path, fsync_path
+from ._optional import require
 from .errors import OutputExistsError, RenderError
 
 __all__ = [
@@ -104,7 +105,7 @@ def _written(out: Path, overwrite: bool):
 
 def write_mp4(out: Path, images: Images, size: tuple[int, int], fps: float, *, overwrite: bool = False) -> None:
     """H.264 (yuv420p) MP4 of (H, W, 3) uint8 ``images`` of ``size`` = (W, H) (both even) at ``fps``."""
-    import imageio_ffmpeg
+    imageio_ffmpeg = require("imageio_ffmpeg", "render", why="MP4 output", package="imageio-ffmpeg")
 
     w, h = size
     fps = check_fps(fps)
@@ -205,7 +206,7 @@ def _boxes(f: Any, begin: int, end: int) -> list[tuple[bytes, int, int]] | None:
 
 def write_gif(out: Path, images: Images, fps: float, *, overwrite: bool = False) -> None:
     """Looping GIF of (H, W, 3) uint8 ``images`` at ``fps`` (imageio)."""
-    import imageio.v2 as imageio
+    imageio = require("imageio.v2", "render", why="GIF output", package="imageio")
 
     fps = check_fps(fps)
     # encoded in memory (imageio's GIF writer holds every frame until it closes anyway), so that
@@ -237,7 +238,7 @@ def write_png_frames(folder: Path, images: Images, count: int, *, overwrite: boo
 
     Existing frames of those names are refused without ``overwrite``; other files are left alone.
     """
-    import imageio.v3 as iio
+    iio = require("imageio.v3", "render", why="PNG frames", package="imageio")
 
     names = [f"frame_{k:05d}.png" for k in range(count)]
     clash = [folder / n for n in names if (folder / n).exists() or (folder / n).is_symlink()]

@@ -79,7 +79,8 @@ def _kernels() -> Any:
     if choice == "numba":
         require("numba", "fast", why="the numba backend")
     if choice != "numpy" and optional("numba") is not None:
-        from . import _kernels as kernels
+        # the compiled kernels are Numba's: loaded through _optional, as Numba itself
+        kernels = require(f"{__package__}._kernels", "fast", why="the numba backend", package="numba")
     elif choice == "auto":
         log.debug("Numba is not installed; the SMPL forward pass uses NumPy only")
     _STATE.update(kernels=kernels, resolved=True, auto=choice == "auto")

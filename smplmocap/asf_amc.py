@@ -63,7 +63,7 @@ from ._numbers import MAX_ABS_VALUE, parse_number
 from .errors import AcclaimParseError
 from .fk import forward_kinematics as capture_fk
 from .kinematics import chain_positions
-from .limits import MAX_FRAMES, check_scale
+from .limits import CMU_FPS, MAX_FRAMES, check_scale  # CMU_FPS re-exported
 from .mocap import Capture, FKResult, Rig
 from .rotations import euler_to_rotmats
 
@@ -83,9 +83,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: CMU's capture rate, frames per second. An AMC file stores no rate, so a motion read from one
-#: has this rate unless the caller gives another.
-CMU_FPS = 120.0
 
 #: rest heights (metres) outside this range get a logged warning
 HUMAN_HEIGHT_RANGE = (1.0, 2.3)
@@ -289,21 +286,6 @@ class Motion:
     def with_fps(self, fps: float | None) -> Motion:
         """The same frames at capture rate ``fps`` (None: unchanged)."""
         return self if fps is None or float(fps) == self.fps else replace(self, fps=float(fps))
-
-    def _repr_html_(self) -> str | None:
-        """The notebook display: an interactive 3D player (:mod:`smplmocap.player`),
-        the skeleton moving."""
-        from .player import repr_html
-
-        return repr_html(self)
-
-    def to_html(self, path: str | os.PathLike[str], *, overwrite: bool = False, **options) -> Path:
-        """Write the interactive player as one self-contained HTML file (see
-        :class:`smplmocap.player.Player` for the options); refuses an existing file unless
-        ``overwrite``."""
-        from .player import to_html
-
-        return to_html(self, path, overwrite=overwrite, **options)
 
     def to_capture(self, *, scale: float | None = None, unit: str = "asf") -> Capture:
         """The format-neutral motion (:class:`smplmocap.mocap.Capture`) every stage reads: the

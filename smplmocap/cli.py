@@ -36,8 +36,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
-from . import __version__
 from ._io import Terminated, unwind_on_signals
+from ._version import __version__
 from .commands._args import (  # re-exported: the commands' shared options lived here
     add_capture_arguments,
     add_capture_up_argument,
@@ -207,10 +207,14 @@ def _stdout_gone() -> bool:
 
 
 def _linalg_error() -> type[Exception]:
-    # imported only when an error reaches here: --help and --version never load NumPy
-    import numpy as np
+    """NumPy's LinAlgError, or an exception nothing raises when NumPy is not loaded: --help and
+    --version never import NumPy, and only a loaded NumPy can have raised its error."""
+    numpy = sys.modules.get("numpy")
+    return numpy.linalg.LinAlgError if numpy is not None else _NoNumPyError
 
-    return np.linalg.LinAlgError
+
+class _NoNumPyError(Exception):
+    """Raised by nothing: what :func:`_linalg_error` catches while NumPy is not loaded."""
 
 
 if __name__ == "__main__":  # pragma: no cover

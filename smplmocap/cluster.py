@@ -46,6 +46,7 @@ import hashlib
 import json
 import logging
 import os
+import signal
 import tempfile
 import time
 import uuid
@@ -54,7 +55,23 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy
+import scipy
+
+from ._io import atomic_open, check_can_write
 from ._optional import require
+from ._version import __version__
+from .batch import (
+    ConvertOptions,
+    Trial,
+    TrialResult,
+    clean_stale_temps,
+    file_size,
+    plan_batch,
+    progress_bar,
+    run_one,
+    tick,
+)
 from .errors import ClusterError, SmplmocapError, UsageError
 
 log = logging.getLogger(__name__)
@@ -111,8 +128,7 @@ def connect(address: str | None = None, *, scheduler_file: str | os.PathLike[str
     :class:`UsageError` when no address is given or configured.
     """
     distributed = _distributed()
-    import dask
-
+    dask = require("dask", _EXTRA, why="a batch on a Dask cluster")
     if scheduler_file is not None:
         address = scheduler_address(scheduler_file, timeout)
     elif not address:
@@ -121,11 +137,10 @@ def connect(address: str | None = None, *, scheduler_file: str | os.PathLike[str
             raise UsageError("--scheduler without an address needs DASK_SCHEDULER_ADDRESS or Dask's "
                              "'scheduler-address' setting; give --scheduler tcp://HOST:PORT or "
                              "--scheduler-file FILE")  # fmt: skip
+    addressing = require("distributed.comm.addressing", _EXTRA, why="a batch on a Dask cluster")
     try:
-        from distributed.comm.addressing import get_address_host_port, parse_address
-
-        if parse_address(str(address))[0] in ("tcp", "tls", "ws", "wss"):
-            get_address_host_port(str(address))  # before a Client exists that could not close
+        if addressing.parse_address(str(address))[0] in ("tcp", "tls", "ws", "wss"):
+            addressing.get_address_host_port(str(address))  # before a Client exists that could not close
     except (ValueError, TypeError) as exc:
         raise ClusterError(f"{address}: not a Dask scheduler address ({_one_line(exc)})") from None
     try:
@@ -200,11 +215,6 @@ def _code_digest() -> str:
 
 def versions() -> dict[str, str]:
     """What must match between the client and a worker for equal outputs."""
-    import numpy
-    import scipy
-
-    from . import __version__
-
     return {"smplmocap": __version__, "NumPy": numpy.__version__, "SciPy": scipy.__version__,
             "code": _code_digest()}  # fmt: skip
 
@@ -330,8 +340,6 @@ def _test_hook(job: _Job) -> None:
         return
     name = Path(job.out).name
     if "killer_trial" in name:  # a trial that kills every worker running it
-        import signal
-
         os.kill(os.getpid(), signal.SIGKILL)
     if "held_trial" not in name:
         return
@@ -349,11 +357,7 @@ def convert_remote(plugin_name: str, job: _Job) -> tuple:
     """Convert one trial on a worker: ``("ok", npz bytes, frames, seconds, despiked)``,
     ``("error", one-line reason naming the client's paths, seconds)`` or ``("refused", reason)``
     when this worker may not run the batch (versions, or its set-up failed)."""
-    from distributed import get_worker
-
-    from .commands.convert import Trial, _run_one
-
-    worker = get_worker()
+    worker = _distributed().get_worker()
     plugin = worker.plugins.get(plugin_name)
     if plugin is None or plugin.mismatch or plugin.scratch is None:
         why = plugin.mismatch if plugin is not None and plugin.mismatch else (
@@ -381,7 +385,7 @@ def convert_remote(plugin_name: str, job: _Job) -> tuple:
         for local, f in ((plugin.model_path, plugin.client_model), (plugin.joint_map_path, plugin.client_joint_map)):
             if local is not None and f is not None:
                 names[local] = f
-        res = _run_one(Trial(amc=amc, asf=asf, out=out), options)
+        res = run_one(Trial(amc=amc, asf=asf, out=out), options)
         if not res.ok:
             error = res.error
             for local in sorted(names, key=len, reverse=True):
@@ -468,21 +472,19 @@ def run_batch(client: Any, in_dir: str | os.PathLike[str], out_dir: str | os.Pat
               timeout: float = DEFAULT_TIMEOUT, in_flight: int | None = None) -> tuple[list, int]:  # fmt: skip
     """Convert every trial under ``in_dir`` into ``out_dir`` on the Dask cluster of ``client``.
 
-    The promises of the local batch (:func:`smplmocap.commands.convert.run_batch`): outputs that
+    The promises of the local batch (:func:`smplmocap.batch.run_batch`): outputs that
     exist are skipped (unless ``options.overwrite``) so a rerun finishes what is left; each output
     is written atomically by this process; a bad trial is a failed :class:`TrialResult` naming the
     client's path and the batch goes on; Ctrl-C cancels what is still queued. The ``.npz`` bytes
     are those of the local batch when the workers have the same libraries.
 
-    options : a :class:`~smplmocap.commands.convert.ConvertOptions` (default: its defaults).
+    options : a :class:`~smplmocap.batch.ConvertOptions` (default: its defaults).
     timeout : seconds to wait for a first worker, and for one to come back when all have left.
     in_flight : trials submitted at once (default twice the cluster's threads, at least 2):
         what bounds the memory of the client and the scheduler.
     Returns (results of the trials attempted, number skipped as existing). Raises
     :class:`ClusterError` for a cluster that cannot run the batch.
     """
-    from .commands.convert import ConvertOptions, _clean_stale_temps, _progress_bar, plan_batch
-
     distributed = _distributed()
     options = options if options is not None else ConvertOptions()
     out_root = Path(out_dir)
@@ -493,14 +495,14 @@ def run_batch(client: Any, in_dir: str | os.PathLike[str], out_dir: str | os.Pat
     _wait_for_workers(client, timeout)
     plugin = make_plugin(options)
     _register(client, plugin)
-    bar = _progress_bar(len(todo), progress, stream)
+    bar = progress_bar(len(todo), progress, stream)
     try:
         _drive(client, distributed, plugin, todo, options, results, bar, timeout, in_flight)
     finally:
         if bar is not None:
             bar.close()
         _unregister(client, plugin.name)
-        _clean_stale_temps(out_root)
+        clean_stale_temps(out_root)
     return results, skipped
 
 
@@ -527,14 +529,12 @@ def _unregister(client: Any, name: str) -> None:
 
 
 def _drive(client, distributed, plugin, todo, options, results, bar, timeout, in_flight) -> None:
-    from .commands.convert import _size, _tick
-
     remote = dataclasses.replace(
         options, model=None,
         joint_map=None if isinstance(options.joint_map, (str, os.PathLike)) else options.joint_map,
     )  # fmt: skip
     # longest first (AMC size ~ frames), so that no long trial is left running alone at the end
-    queue: Iterator = iter(sorted(todo, key=lambda t: -_size(t.amc)))
+    queue: Iterator = iter(sorted(todo, key=lambda t: -file_size(t.amc)))
     token = uuid.uuid4().hex[:8]
     workers = _Workers(client, timeout)
     ac = distributed.as_completed(loop=client.loop)
@@ -559,7 +559,7 @@ def _drive(client, distributed, plugin, todo, options, results, bar, timeout, in
                 if not isinstance(job, _Job):
                     results.append(job)
                     left -= 1
-                    _tick(bar, job)
+                    tick(bar, job)
                     continue
                 submitted += 1  # the key names the trial: equal files are tasks of their own
                 key = f"smplmocap-convert-{token}-{submitted}-{t.out.name}"
@@ -582,7 +582,7 @@ def _drive(client, distributed, plugin, todo, options, results, bar, timeout, in
                     res = dataclasses.replace(res, error=res.error + ", also when it ran alone")
                 results.append(res)
                 left -= 1
-                _tick(bar, res)
+                tick(bar, res)
     except BaseException:  # Ctrl-C, SIGTERM, a refused worker: nothing queued may still run
         if running:
             with _quiet_dask():
@@ -599,11 +599,8 @@ _KILLED = "KilledWorker: "
 def _prepare(t: Any, options: Any, remote: Any) -> Any:
     """The :class:`_Job` of a trial, or its failed result when it cannot be sent (no ASF beside
     the AMC, an output that cannot be written, an input that cannot be read)."""
-    from ._io import check_can_write
-    from .commands.convert import TrialResult, _run_one
-
     if t.asf is None:
-        return _run_one(t, options)  # the local batch's message, without a worker
+        return run_one(t, options)  # the local batch's message, without a worker
     try:
         check_can_write(t.out, overwrite=options.overwrite)
         bvh = t.amc.suffix.lower() == ".bvh"
@@ -616,9 +613,6 @@ def _prepare(t: Any, options: Any, remote: Any) -> Any:
 
 def _collect(distributed: Any, fut: Any, t: Any, options: Any) -> Any:
     """The result of a finished task, its output written (atomically)."""
-    from ._io import atomic_open
-    from .commands.convert import TrialResult
-
     try:
         out = fut.result()
     except distributed.KilledWorker as exc:

@@ -30,9 +30,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import minimum_filter1d
 
-from . import lbs
 from ._parallel import single_threaded_blas
 from .joint_map import CMU_JOINT_MAP, _rig
+from .lbs import batch_rodrigues, pose_blend, pose_feature, rigid_chain, skin
 from .smpl_model import SMPL_JOINT_NAMES
 
 __all__ = [
@@ -478,13 +478,13 @@ def posed_feet(
     F = p.shape[0]
     # small products: BLAS threads only contend (several times slower on a busy machine)
     with single_threaded_blas():
-        rotmats = lbs.batch_rodrigues(p.reshape(F, -1, 3))  # (F, J, 3, 3)
+        rotmats = batch_rodrigues(p.reshape(F, -1, 3))  # (F, J, 3, 3)
         shaped = np.asarray(model.shaped_vertices(betas), np.float64)[idx]  # (K, 3)
         rest = np.asarray(model.rest_joints(betas), np.float64)  # (J, 3)
         posedirs = np.asarray(model.posedirs, np.float64)[idx]  # (K, 3, P)
-        v_posed = lbs.pose_blend(shaped, posedirs, lbs.pose_feature(rotmats))  # (F, K, 3)
-        glob, rel = lbs.rigid_chain(rotmats, rest, np.asarray(model.parents))
-        verts = lbs.skin(np.asarray(model.weights, np.float64)[idx], rel, v_posed)  # (F, K, 3)
+        v_posed = pose_blend(shaped, posedirs, pose_feature(rotmats))  # (F, K, 3)
+        glob, rel = rigid_chain(rotmats, rest, np.asarray(model.parents))
+        verts = skin(np.asarray(model.weights, np.float64)[idx], rel, v_posed)  # (F, K, 3)
     joints = glob[..., :3, 3].copy()
     if trans is not None:
         t = np.broadcast_to(np.asarray(trans, np.float64), (F, 3))

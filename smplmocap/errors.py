@@ -63,6 +63,10 @@ class UsageError(SmplmocapError, ValueError):
     """A command-line value or combination of options that is refused (``--fps 0``, ``-o x.txt``)."""
 
 
+class ExportError(SmplmocapError, ValueError):
+    """An export that cannot be done as asked (bad frame range, unknown format, bad motion)."""
+
+
 class RenderError(SmplmocapError, ValueError):
     """Something that cannot be drawn or written as a video/images: non-finite motion values, a
     frame rate that is not finite and positive, too many output frames, an output that could not

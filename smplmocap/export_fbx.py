@@ -21,6 +21,7 @@ import logging
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from typing import Any
 from ._export_util import ExportError, default_name, frame_indices, output_file
 from ._io import atomic_path
 from .errors import MissingDependencyError
+from .export_gltf import export_glb
 
 log = logging.getLogger(__name__)
 
@@ -61,8 +63,6 @@ def blender_env() -> dict[str, str]:
     interpreter's folders on PATH. A Blender linked against the system's Python (Debian's)
     takes its Python home from the first ``python3`` on PATH, and one from a virtual
     environment or pyenv would give it another standard library and hide its NumPy."""
-    import sys
-
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     mine = {os.path.realpath(p) for p in (sys.prefix, sys.base_prefix, sys.exec_prefix)}
     mine -= {"/usr", "/usr/local", "/"}
@@ -95,8 +95,6 @@ def export_fbx(
     + rename); refuses an existing ``path`` unless ``overwrite``. Raises MissingDependencyError
     without Blender, ExportError when Blender fails (its last message in the error).
     """
-    from .export_gltf import export_glb
-
     if up not in ("y", "z"):
         raise ExportError(f"up axis must be 'y' or 'z', got {up!r}")
     p = output_file(path, ".fbx", "FBX", overwrite=overwrite)

@@ -46,7 +46,6 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from . import __version__
 from ._export_util import (
     ExportError,
     RestBody,
@@ -58,6 +57,7 @@ from ._export_util import (
 )
 from ._io import atomic_path
 from ._optional import require
+from ._version import __version__
 from .kinematics import compose_chain
 from .lbs import batch_rodrigues, pose_feature
 from .mocap import offsets_from_positions

@@ -49,8 +49,14 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+# a module, not its names: the FBX reader's child process sets the caller's limits on it
+import smplmocap.limits as limits
 
 from ._io import read_head
+from ._optional import require
+from .bvh import BVH
 from .errors import LocatedError
 
 log = logging.getLogger(__name__)
@@ -126,10 +132,6 @@ class FBX:
         translations. The bone tips of leaves are the ``*_End`` joints the file has, so there
         are no End Sites.
         """
-        from scipy.spatial.transform import Rotation
-
-        from .bvh import BVH
-
         par = self.parents
         glob = self.rotmats @ np.swapaxes(self.rest_rotmats, -1, -2)[None]  # (F, J, 3, 3)
         pos = self.positions
@@ -187,9 +189,6 @@ def read_fbx(
     that is not FBX, one without bones, without an animated take or with several (and no
     ``take``), and one over :mod:`smplmocap.limits`; MissingDependencyError without ufbx.
     """
-    from . import limits
-    from ._optional import require
-
     ufbx = require("ufbx", "fbx", why="reading FBX")
     if isinstance(source, bytes):
         data = source
@@ -223,8 +222,6 @@ def _read_isolated(ufbx: Any, data: bytes, take: str | None, path: str | None) -
     scene, ends that process with a one-line error and never the caller's (a notebook kernel, a
     test run, a pool worker). A new interpreter inherits nothing: no other scene's wrappers, no
     threads. The request and the result travel as pickles between this module and itself."""
-    from . import limits
-
     bounds = {k: v for k, v in vars(limits).items() if k.isupper() and isinstance(v, (int, float))}
     request = pickle.dumps((data, take, path, bounds), protocol=pickle.HIGHEST_PROTOCOL)
     env = dict(os.environ)
@@ -246,10 +243,7 @@ def _child_main() -> None:
     """``python -m smplmocap.fbx``: read the pickled (bytes, take, path, the caller's
     :mod:`smplmocap.limits`) on stdin, write ("ok", FBX) or ("error", the one-line reason)
     pickled on stdout."""
-    import ufbx
-
-    from . import limits
-
+    ufbx = require("ufbx", "fbx", why="reading FBX")
     data, take, path, bounds = pickle.loads(sys.stdin.buffer.read())
     for name, value in bounds.items():
         setattr(limits, name, value)
@@ -312,8 +306,6 @@ def _scene_outcome(ufbx: Any, data: bytes, take: str | None, path: str | None) -
 
 
 def _extract(ufbx: Any, scene: Any, take: str | None, path: str | None, held: list[Any]) -> FBX:
-    from . import limits
-
     def hold(obj: Any) -> Any:
         held.append(obj)
         return obj
@@ -508,8 +500,6 @@ def _bind_rest(
 
 def _local_matrices(raw: NDArray[np.float64]) -> NDArray[np.float64]:
     """(..., 10) translation, quaternion (x y z w), scale -> (..., 4, 4) ``T R S``."""
-    from scipy.spatial.transform import Rotation
-
     shape = raw.shape[:-1]
     q = raw[..., 3:7].reshape(-1, 4)
     norm = np.linalg.norm(q, axis=1)

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .contacts import body_foot_points
 from .feet import foot_fidelity
+from .fingers import finger_direction_errors
 from .glitches import find_glitches
 from .imitator import Imitator, _finger_points, _model_family
 from .joint_map import CMU_JOINT_MAP, LIMB_JOINTS, joint_positions
@@ -300,8 +301,6 @@ def fidelity(
 def _finger_fields(capture, model, jm, scale, fk, joints, smpl_motion) -> dict[str, Any]:
     """FidelityReport's hands / fingers (see there): every finger chain of the capture, the
     one-bone chains included, against the posed finger joints."""
-    from .fingers import finger_direction_errors
-
     out: dict[str, Any] = {"hands": smpl_motion.extra.get("hands"), "fingers": {}}
     if _model_family(model).name == "smpl":  # no fingers
         return out

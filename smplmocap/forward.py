@@ -28,9 +28,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import lbs as _lbs
 from ._parallel import default_workers, kernels_for, run_in_parts, single_threaded_blas
-from .lbs import batch_rodrigues, pose_feature, rigid_chain, shape_blend
+from .lbs import (
+    batch_rodrigues,
+    pose_feature,
+    regress_joints,
+    rigid_chain,
+    shape_blend,
+    skin_vertex_last,
+)
 
 __all__ = ["DEFAULT_CHUNK", "ForwardCache", "SMPLOutput", "forward", "pose_frame"]
 
@@ -175,7 +181,7 @@ class ForwardCache:
         if self._shape_cache is not None and self._shape_cache[0] == key:
             return self._shape_cache[1], self._shape_cache[2]
         v_shaped_t = shape_blend(self._v_template_t, self._shapedirs_t, b)  # (3, N)
-        joints = _lbs.regress_joints(self.J_regressor, v_shaped_t.T).copy()  # (J, 3)
+        joints = regress_joints(self.J_regressor, v_shaped_t.T).copy()  # (J, 3)
         v_shaped_t.setflags(write=False)
         joints.setflags(write=False)
         self._shape_cache = (key, v_shaped_t, joints)
@@ -322,7 +328,7 @@ def _lbs_chunk(
     glob[..., :3, 3] += trans[:, None, :]
     rel[..., 3] += trans[:, None, :]
     if kernels is None:
-        _lbs.skin_vertex_last(c._weights_t, rel, v_posed_t, out)
+        skin_vertex_last(c._weights_t, rel, v_posed_t, out)
     else:  # one pass over the vertices with the sparse weights
         d = rel.reshape(f, c.num_joints, 12)  # (F, J, 12) row-major 3 x 4, a view of rel
         d[..., [0, 5, 10]] -= 1.0  # G'_k - [I | 0]

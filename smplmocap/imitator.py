@@ -90,6 +90,7 @@ from .alignment import (
 )
 from .errors import NoFramesError, RetargetError
 from .families import NUM_BODY_JOINTS, BodyFamily, family_by_joints
+from .fingers import detect_fingers, finger_rotvecs
 from .fk import forward_kinematics as capture_fk
 from .joint_map import (
     BETA_LIMIT,
@@ -535,8 +536,6 @@ class Imitator:
         """Write the captured fingers (:func:`smplmocap.fingers.finger_rotvecs`) into the finger
         joints of ``rotvecs`` (F, J, 3), in place. W : (F, B, 3, 3) the capture's world
         rotations; wrists : (F, 2, 3, 3) the body's posed wrists (glob of joints 20, 21)."""
-        from .fingers import finger_rotvecs
-
         fp = _finger_points(self.rig, fk.starts, fk.positions, W)
         Jall = np.asarray(self.model.rest_joints(beta), np.float64)  # (J, 3)
         # the body's own skeleton (its BVH export): its finger rotations carry over as they are
@@ -740,8 +739,6 @@ def rig_fingers(rig: Rig, joint_map: Mapping[str, str], finger_map: Mapping | No
     """:class:`smplmocap.fingers.HandChains` of a capture's rig whose body joint map is
     ``joint_map`` (its wrists bound the search); ``finger_map`` : overrides, SMPL+H finger
     joint -> capture joint name or None."""
-    from .fingers import detect_fingers
-
     fp = _finger_points(rig, rig.rest_starts()[None], rig.rest_ends()[None], None)
     names = list(rig.names)
     wrists = {s: fp.point_of[names.index(joint_map[f"{s}_wrist"])] for s in ("left", "right")

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import RetargetError
-from .families import BODY_JOINT_NAMES, SMPL
+from .families import BODY_JOINT_NAMES, HAND_JOINT_NAMES, SMPL
 from .mocap import Capture, Rig
 
 __all__ = [
@@ -669,8 +669,6 @@ def load_joint_map_file(path: str | os.PathLike[str]) -> dict[str, str | None]:
         isinstance(k, str) and (v is None or isinstance(v, str)) for k, v in data.items()
     ):
         raise RetargetError(f'{path}: expected a JSON object {{"SMPL joint": "bone name" or null}}')
-    from .families import HAND_JOINT_NAMES  # SMPL+H / SMPL-X finger joints (smplmocap.fingers)
-
     unknown = sorted(set(data) - set(SMPL.joint_names) - set(sum(HAND_JOINT_NAMES.values(), ())))
     if unknown:
         raise RetargetError(f"{path}: unknown SMPL joints {', '.join(unknown)}")

@@ -10,6 +10,7 @@ time. The README's "Resource limits" section lists these with the readers' own l
 from __future__ import annotations
 
 __all__ = [
+    "CMU_FPS",
     "MAX_BONES",
     "MAX_FBX_FILE_BYTES",
     "MAX_FBX_SAMPLES",
@@ -20,6 +21,12 @@ __all__ = [
     "WARN_OUTPUT_BYTES",
     "check_scale",
 ]
+
+#: CMU's capture rate, frames per second. An AMC file stores no rate, so a motion read from one
+#: has this rate unless the caller gives another. Here, in a module of constants, so that the
+#: command line's option definitions can name it without importing the reader (NumPy, SciPy);
+#: :mod:`smplmocap.asf_amc` re-exports it.
+CMU_FPS = 120.0
 
 #: the most frames a motion may have, read or produced by resampling: 2.3 hours at 120 Hz
 #: (the longest CMU trial has about 20,000 frames). Per frame the pipeline keeps every bone's

@@ -300,20 +300,6 @@ class Capture:
         """Itself (every reader's motion offers ``to_capture``)."""
         return self
 
-    def _repr_html_(self) -> str | None:
-        """The notebook display: the interactive 3D player (:mod:`smplmocap.player`), the
-        skeleton moving."""
-        from .player import repr_html
-
-        return repr_html(self)
-
-    def to_html(self, path: Any, *, overwrite: bool = False, **options: Any) -> Any:
-        """Write the interactive player as one self-contained HTML file (see
-        :class:`smplmocap.player.Player`); refuses an existing file unless ``overwrite``."""
-        from .player import to_html
-
-        return to_html(self, path, overwrite=overwrite, **options)
-
     def rescaled(self, scale: float | None) -> Capture:
         """The capture at ``scale`` metres per file unit (None, or its own: itself), made again
         by its reader's view when it has one (so that lengths are computed as that reader

@@ -33,12 +33,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import asf_amc, bvh, fbx, feet
+import smplmocap.asf_amc as asf_amc
+import smplmocap.bvh as bvh
+import smplmocap.fbx as fbx
+import smplmocap.feet as feet
+
 from ._io import read_head
 from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
 from .body_match import match_motion
 from .errors import ModelFormatError, NoFramesError, RetargetError, UsageError
+from .families import HAND_JOINT_NAMES
 from .fk import forward_kinematics
+from .glitches import despike, find_glitches
 from .imitator import Imitator
 from .joint_map import CMU_JOINT_MAP, auto_joint_map, joint_positions, load_joint_map_file
 from .mocap import Capture, as_capture
@@ -313,8 +319,6 @@ def _split_finger_overrides(overrides: Any) -> tuple[Any, dict[str, str | None]]
         return None, {}
     if isinstance(overrides, (str, os.PathLike)):
         overrides = load_joint_map_file(overrides)
-    from .families import HAND_JOINT_NAMES
-
     fingers = set(HAND_JOINT_NAMES["left"] + HAND_JOINT_NAMES["right"])
     body = {k: v for k, v in overrides.items() if k not in fingers}
     return (body or None), {k: v for k, v in overrides.items() if k in fingers}
@@ -409,8 +413,6 @@ def retarget_motion(
 def _despike_fingers(capture: Any, imitator: Imitator) -> Any:
     """``capture`` with the glitches of the finger joints the imitator poses the hands from
     replaced (:func:`smplmocap.glitches.despike`); every other joint as it was."""
-    from .glitches import despike, find_glitches
-
     joints = {n for c in imitator.finger_chains.values() for n in c.names[: len(c.joints)]}
     found = tuple(g for g in find_glitches(capture) if g.bone in joints)
     if not found:
@@ -500,21 +502,6 @@ class Trial:
     @property
     def model_name(self) -> str:
         return str(getattr(self.model, "name", "SMPL"))
-
-    def _repr_html_(self) -> str | None:
-        """The notebook display: an interactive 3D player (:mod:`smplmocap.player`),
-        the body and the capture's skeleton."""
-        from .player import repr_html
-
-        return repr_html(self)
-
-    def to_html(self, path: str | os.PathLike[str], *, overwrite: bool = False, **options: Any) -> Path:
-        """Write the interactive player as one self-contained HTML file (see
-        :class:`smplmocap.player.Player` for the options); refuses an existing file unless
-        ``overwrite``."""
-        from .player import to_html
-
-        return to_html(self, path, overwrite=overwrite, **options)
 
     def __repr__(self) -> str:
         body = "no body" if self.smpl is None else self.model_name

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._frames import parse_frames as parse
 from ._optional import require
 from .errors import RenderError
 from .gl.offscreen import OffscreenContext
@@ -51,12 +52,10 @@ MAX_OUTPUT_FRAMES = 100_000
 def parse_frames(spec: str | None) -> slice:
     """``"START:STOP[:STEP]"`` (capture frames, Python slice rules, parts may be empty) -> slice.
 
-    The exporters' parser (:func:`smplmocap.export.parse_frames`); errors are
+    The exporters' parser (:func:`smplmocap._frames.parse_frames`, apart from the exporters:
+    the drawing modules never import them, tests/test_render.py); errors are
     :class:`~smplmocap.export.ExportError` (a ``ValueError``) naming ``--frames``.
     """
-    # the drawing modules never import the exporters at import time (tests/test_render.py)
-    from ._export_util import parse_frames as parse
-
     return parse(spec, name="--frames")
 
 
@@ -101,8 +100,10 @@ def _check_count(count: float, how: str) -> None:
 
 def _caption(images: NDArray[np.uint8], text: str) -> NDArray[np.uint8]:
     """Burn ``text`` into the bottom-left corner of an (H, W, 3) image (PIL, comes with imageio)."""
-    require("PIL.ImageDraw", "render", why="captions", package="Pillow")  # comes with imageio
-    from PIL import Image, ImageDraw, ImageFont
+    # Pillow comes with imageio
+    Image = require("PIL.Image", "render", why="captions", package="Pillow")
+    ImageDraw = require("PIL.ImageDraw", "render", why="captions", package="Pillow")
+    ImageFont = require("PIL.ImageFont", "render", why="captions", package="Pillow")
     h = images.shape[0]
     size = max(12, h // 30)
     try:

@@ -14,9 +14,11 @@ from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from ._export_util import ExportError
 from .limits import MAX_FRAMES
+from .rotations import continuous_rotvecs
 from .smpl_motion import SMPLMotion
 
 __all__ = ["resample_motion", "resample_times"]
@@ -51,10 +53,6 @@ def resample_times(
 def resample_motion(motion: SMPLMotion, fps: float) -> SMPLMotion:
     """The motion at ``fps`` frames per second (see the module doc); the same motion when
     ``fps`` is its own rate. ``capture_fps`` of the result is the rate of the original capture."""
-    from scipy.spatial.transform import Rotation
-
-    from .rotations import continuous_rotvecs
-
     index, weight = resample_times(motion.num_frames, motion.fps, fps)
     if abs(float(fps) - float(motion.fps)) < 1e-9:
         return motion

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .body_match import match_motion
 from .errors import RenderError
 from .smpl_model import (
     SMPLModel,
@@ -273,8 +274,6 @@ class MotionSequence:
             if shape[1:] != (model.num_joints, 3) or getattr(smpl_motion, "up", "y") != "y":
                 # a stored motion of another layout; imported here: scene loads no reader at
                 # import (body_match -> smpl_motion -> asf_amc; tests/test_render.py)
-                from .body_match import match_motion
-
                 matched = match_motion(smpl_motion, model)
                 smpl_motion, self.notes = matched.motion, matched.notes
             self.smpl_motion = smpl_motion

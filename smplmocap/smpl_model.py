@@ -31,9 +31,8 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from . import body_params, model_load
-from . import lbs as _lbs
 from ._parallel import backend, backend_for, set_backend, single_threaded_blas
+from .body_params import coefficients, frame_pose, full_pose, padded, pose_rotmats
 from .families import FAMILIES, BodyFamily
 from .forward import (  # the private ones re-exported: they lived here
     _PIPELINE_MIN_FRAMES,  # noqa: F401
@@ -48,8 +47,18 @@ from .forward import (  # the private ones re-exported: they lived here
 )
 from .forward import forward as _forward
 from .forward import pose_frame as _pose_frame
-from .lbs import batch_rodrigues, lbs, pose_feature, rigid_chain, shape_blend
+from .lbs import batch_rodrigues, lbs, pose_blend, pose_feature, rigid_chain, shape_blend, skin
 from .model_files import safe_load_pickle
+from .model_load import (
+    body_layout,
+    check_expr_dirs,
+    model_dict,
+    model_file,
+    model_keywords,
+    read_model_keywords,
+    write_npz,
+    write_pkl,
+)
 
 __all__ = [
     "NUM_JOINTS",
@@ -198,7 +207,7 @@ class SMPLModel(ForwardCache):
         self.J_regressor = np.ascontiguousarray(J_regressor, dtype=self.dtype)
         self.weights = np.ascontiguousarray(weights, dtype=self.dtype)
         self.parents = np.asarray(parents, dtype=np.int64).copy()
-        self._layout: BodyFamily = model_load.body_layout(self.parents, family)
+        self._layout: BodyFamily = body_layout(self.parents, family)
         self.faces = np.ascontiguousarray(faces, dtype=np.int32)
         self.gender = gender
         self.path = path
@@ -206,7 +215,7 @@ class SMPLModel(ForwardCache):
         self._model_name = model_name
         self.num_betas = self.shapedirs.shape[2]
         self.expr_dirs = None if expr_dirs is None else np.ascontiguousarray(expr_dirs, dtype=self.dtype)
-        model_load.check_expr_dirs(self.expr_dirs, n)
+        check_expr_dirs(self.expr_dirs, n)
         self.num_expression = 0 if self.expr_dirs is None else self.expr_dirs.shape[2]
         self.hand_components = None if hand_components is None else tuple(
             np.ascontiguousarray(c, dtype=np.float64) for c in hand_components)  # fmt: skip
@@ -308,8 +317,8 @@ class SMPLModel(ForwardCache):
         Raises FileNotFoundError for a missing file and :class:`ModelFormatError` for anything
         that is not a valid model of those families (including refused pickle content).
         """
-        p = model_load.model_file(path)
-        return cls(**model_load.read_model_keywords(p, num_betas=num_betas, num_expression=num_expression,
+        p = model_file(path)
+        return cls(**read_model_keywords(p, num_betas=num_betas, num_expression=num_expression,
                                                     families=families), dtype=dtype)  # fmt: skip
 
     @classmethod
@@ -325,7 +334,7 @@ class SMPLModel(ForwardCache):
         families: tuple[str, ...] = ALL_FAMILIES,
     ) -> SMPLModel:
         """Build a model from a dict with the official keys (validated; see :meth:`load`)."""
-        return cls(**model_load.model_keywords(d, path=path, num_betas=num_betas, num_expression=num_expression,
+        return cls(**model_keywords(d, path=path, num_betas=num_betas, num_expression=num_expression,
                                                families=families), dtype=dtype)  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
@@ -335,16 +344,16 @@ class SMPLModel(ForwardCache):
         them, in one ``shapedirs``; other counts as a separate ``expr_dirs``. SMPL+H / SMPL-X hand
         PCA as ``hands_components{l,r}`` and ``hands_mean{l,r}``.
         """
-        return model_load.model_dict(self)
+        return model_dict(self)
 
     def save_npz(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
         """Write the smplx-style ``.npz`` (same keys as the official files, no pickled objects)."""
-        return model_load.write_npz(self, path, overwrite=overwrite)
+        return write_npz(self, path, overwrite=overwrite)
 
     def save_pkl(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
         """Write a pickle in the official layout without chumpy: plain arrays, J_regressor as a
         scipy csc matrix, kintree_table root parent 4294967295, ``bs_style`` / ``bs_type`` strings."""
-        return model_load.write_pkl(self, path, overwrite=overwrite)
+        return write_pkl(self, path, overwrite=overwrite)
 
     # ---- parameters and math entry points ----------------------------------------------------
 
@@ -354,12 +363,12 @@ class SMPLModel(ForwardCache):
         return self._joint_shapedirs
 
     def _betas(self, betas: ArrayLike | None, frames: int | None = None) -> NDArray:
-        return body_params.padded(self, betas, self.num_betas, "betas", frames)
+        return padded(self, betas, self.num_betas, "betas", frames)
 
     def _coeffs(self, betas: ArrayLike | None, expression: ArrayLike | None = None,
                 frames: int | None = None) -> NDArray:  # fmt: skip
         """Betas, then the SMPL-X expression: (B + E,) shared or (F, B + E) per frame."""
-        return body_params.coefficients(self, betas, expression, frames)
+        return coefficients(self, betas, expression, frames)
 
     def rest_joints(self, betas: ArrayLike | None = None, expression: ArrayLike | None = None) -> NDArray:
         """(J, 3) rest-pose joints J_regressor @ (v_template + shapedirs . betas [+ expr_dirs .
@@ -401,7 +410,7 @@ class SMPLModel(ForwardCache):
         Returns (F, J, 3) float64, the absolute pose that :meth:`forward` takes (no mean is
         added there).
         """
-        return body_params.full_pose(self, frames, hand_mean=hand_mean, pca=pca, **parts)
+        return full_pose(self, frames, hand_mean=hand_mean, pca=pca, **parts)
 
     def forward(
         self,
@@ -431,7 +440,7 @@ class SMPLModel(ForwardCache):
         over the cores). With Numba, batches of ``_VERTEX_SPLIT_FRAMES`` frames (32 to 128) run as
         one single-threaded pipeline per core over contiguous vertex ranges instead.
         """
-        rotmats, _ = body_params.pose_rotmats(self, pose)
+        rotmats, _ = pose_rotmats(self, pose)
         f = rotmats.shape[0]
         b = self._coeffs(betas, expression, f)
         t = np.zeros((f, 3), self.dtype) if trans is None else np.asarray(trans, dtype=self.dtype)
@@ -466,7 +475,7 @@ class SMPLModel(ForwardCache):
         with the chain composed by pointer doubling (4 batched products for SMPL's 9 levels).
         Tested against :func:`smplmocap.lbs.lbs` on the same inputs, both backends.
         """
-        p, is_rotvecs, b = body_params.frame_pose(self, pose, betas, expression)
+        p, is_rotvecs, b = frame_pose(self, pose, betas, expression)
         return _pose_frame(self, p, is_rotvecs, b, trans)
 
 
@@ -555,12 +564,12 @@ class StatefulSMPL:
         v_shaped = m.shaped_vertices(self.beta, self.expression)  # (N, 3)
         rest_j = m.rest_joints(self.beta, self.expression)  # (J, 3)
         rotmats = batch_rodrigues(self.pose, dtype=m.dtype)[None]  # (1, J, 3, 3) for the blend shapes
-        v_posed = _lbs.pose_blend(v_shaped, m.posedirs, pose_feature(rotmats))  # (1, N, 3)
+        v_posed = pose_blend(v_shaped, m.posedirs, pose_feature(rotmats))  # (1, N, 3)
         rel = np.empty((1, nj, 3, 4), dtype=m.dtype)  # G'_k = G_k [I | -J_k], plus trans
         rel[..., :3] = g[..., :3, :3]
         rel[..., 3] = g[..., :3, 3] - (g[..., :3, :3] @ rest_j[None, :, :, None])[..., 0]
         rel[..., 3] += self.trans
-        self.verts = _lbs.skin(m.weights, rel, v_posed)[0]
+        self.verts = skin(m.weights, rel, v_posed)[0]
         return self.verts
 
     def update(self) -> NDArray:

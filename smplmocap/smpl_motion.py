@@ -23,9 +23,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._io import atomic_path, fsync_complete
-from .asf_amc import CMU_FPS
-from .errors import ModelFormatError
-from .rotations import continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
+from ._npz import read_npz
+from ._version import __version__
+from .errors import ModelFormatError, UsageError
+from .families import FAMILIES, NUM_BODY_JOINTS, family_by_joints
+from .limits import CMU_FPS, MAX_FPS, MAX_FRAMES, MAX_MOTION_FILE_BYTES
+from .rotations import continuous_quats, continuous_rotvecs, rotmats_to_rotvecs, rotvecs_to_rotmats
 
 __all__ = ["Y_TO_Z", "Z_TO_Y", "SMPLMotion", "load_npz", "up_rotation"]
 
@@ -128,8 +131,6 @@ class SMPLMotion:
     capture_fps: float | None = None
 
     def __post_init__(self) -> None:
-        from .families import family_by_joints
-
         pose = np.asarray(self.pose, dtype=np.float32)
         if pose.ndim == 2 and pose.shape[1] % 3 == 0 and family_by_joints(pose.shape[1] // 3):
             pose = pose.reshape(pose.shape[0], -1, 3)
@@ -177,8 +178,6 @@ class SMPLMotion:
     @property
     def family(self):
         """The :class:`~smplmocap.families.BodyFamily` the pose is laid out for."""
-        from .families import family_by_joints
-
         return family_by_joints(self.num_joints)
 
     @property
@@ -193,21 +192,6 @@ class SMPLMotion:
             f"betas={self.betas.shape[0]}, gender={self.gender}, up={self.up}, source={src})"
         )
 
-    def _repr_html_(self) -> str | None:
-        """The notebook display: an interactive 3D player (:mod:`smplmocap.player`)."""
-        from .player import repr_html
-
-        return repr_html(self)
-
-    def to_html(self, path: str | os.PathLike[str], model=None, *, overwrite: bool = False,
-                **options) -> Path:
-        """Write the interactive player as one self-contained HTML file (see
-        :class:`smplmocap.player.Player` for the options); refuses an existing file unless
-        ``overwrite``."""
-        from .player import to_html
-
-        return to_html(self, path, model, overwrite=overwrite, **options)
-
     def as_family(self, family: str) -> SMPLMotion:
         """The same motion laid out for another family: "smpl", "smplh" or "smplx".
 
@@ -216,8 +200,6 @@ class SMPLMotion:
         (fingers from SMPL, jaw and eyes from SMPL+H) get the zero (flat, neutral) pose; joints
         the target lacks are dropped, and so is the expression unless the target is SMPL-X.
         """
-        from .families import FAMILIES, NUM_BODY_JOINTS
-
         if family not in FAMILIES:
             raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
         src, dst = self.family, FAMILIES[family]
@@ -305,9 +287,6 @@ class SMPLMotion:
         ``capture_framerate`` when ``fps`` is a resampled rate (:attr:`capture_fps`).
         Raises UsageError when the SMPL+H layout cannot hold the betas (more than 16 in use).
         """
-        from . import __version__
-        from .families import FAMILIES
-
         layout = self.family.name if layout is None else layout
         if layout not in FAMILIES:
             raise ValueError(f"layout must be one of {', '.join(FAMILIES)}, got {layout!r}")
@@ -340,8 +319,6 @@ class SMPLMotion:
         if m.capture_fps is not None:
             d["capture_framerate"] = np.array(float(m.capture_fps))
         # the root orientation without the once-per-turn jump of axis-angle, for learning code
-        from .rotations import continuous_quats
-
         d["root_orient_quat"] = continuous_quats(m.pose[:, 0]).astype(np.float32)
         return d
 
@@ -383,8 +360,6 @@ _AMASS_NUM_BETAS = 16  # what AMASS's SMPL+H G files store
 def _amass_betas(betas: NDArray[np.float32]) -> NDArray[np.float64]:
     """(16,) float64: ``betas`` padded with zeros (shape components not used) or cut, when the
     ones cut are zero."""
-    from .errors import UsageError
-
     n = _AMASS_NUM_BETAS
     if betas[n:].any():
         raise UsageError(
@@ -440,8 +415,6 @@ def _numbers(data: dict, key: str, shape: str) -> NDArray[np.float32]:
 
 def _framerate(data: dict, keys: tuple[str, ...]) -> float | None:
     """The first of ``keys`` in the file as a frame rate, or None when none is there."""
-    from .limits import MAX_FPS
-
     for key in keys:
         if key in data:
             v = data[key]
@@ -478,9 +451,6 @@ def load_npz(path: str | os.PathLike[str], *, up: str | None = None) -> SMPLMoti
     non-finite numbers, or more than :data:`~smplmocap.limits.MAX_FRAMES` frames. Each header is
     checked before anything is allocated.
     """
-    from ._npz import read_npz
-    from .limits import MAX_FRAMES, MAX_MOTION_FILE_BYTES
-
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(
@@ -507,8 +477,6 @@ def _frames(key: str, arr: np.ndarray, max_frames: int, cols: str) -> int:
 
 
 def _surface_model_type(data: dict) -> str | None:
-    from .families import FAMILIES
-
     smt = _str(data, "surface_model_type")
     if smt is None or not smt.strip():
         return None
@@ -522,8 +490,6 @@ def _surface_model_type(data: dict) -> str | None:
 
 def _pose_and_layout(data: dict, max_frames: int) -> tuple[NDArray[np.float32], str]:
     """(F, J, 3) pose and the layout name, from ``poses`` or AMASS SMPL-X G's per-part arrays."""
-    from .families import FAMILIES
-
     declared = _surface_model_type(data)
     if "poses" in data:
         raw = data["poses"]

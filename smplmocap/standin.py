@@ -31,6 +31,8 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from ._io import atomic_open
+from .samples import standin_body_path
 from .smpl_model import NUM_JOINTS, SMPL_JOINT_NAMES, SMPL_PARENTS
 
 log = logging.getLogger(__name__)
@@ -490,8 +492,6 @@ def build_standin(h: float = 0.018) -> dict[str, NDArray]:
 
 def write_standin(path: str | Path, *, overwrite: bool = True, h: float = 0.018) -> Path:
     """Build the stand-in body and write it as a compressed ``.npz`` (float64 arrays, no pickles)."""
-    from ._io import atomic_open
-
     d = build_standin(h)
     # float64 throughout, so that a float64 load is exact (weights sum to 1 to 1e-16)
     out = {k: np.asarray(a) for k, a in d.items()}
@@ -501,8 +501,6 @@ def write_standin(path: str | Path, *, overwrite: bool = True, h: float = 0.018)
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .samples import standin_body_path
-
     ap = argparse.ArgumentParser(prog="python -m smplmocap.standin", description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=standin_body_path(), help="output .npz")
     ap.add_argument("--spacing", type=float, default=0.018, help="grid spacing, metres")

@@ -27,6 +27,7 @@ from ._io import atomic_path
 from ._optional import require
 from .controls import HELP_LINES, SCREENSHOT, SPEEDS, Controls, Playback, ViewerState, hud_lines
 from .errors import DisplayUnavailableError
+from .feet import trial_feet
 from .gl import gl_errors, read_pixels
 from .gl.drawables import ContactMarks, View
 from .gl.hud import Hud
@@ -93,7 +94,7 @@ class Viewer:
                 "without a display use: smplmocap render ASF AMC -o out.mp4"
             )
         self._open_window(size, hidden)
-        from OpenGL import GL  # the optional dependency, checked by require_pygame above
+        GL = require("OpenGL.GL", "viewer", why="the viewer", package="PyOpenGL")
 
         self.GL = GL
         renderer = (GL.glGetString(GL.GL_RENDERER) or b"").decode("ascii", "replace")
@@ -108,8 +109,6 @@ class Viewer:
         self.hud.make_renderable(GL, self.scene.programs)
         # the drawing modules load no capture code at import (tests/test_render.py): the
         # contacts come with the trial, computed only when a window opens on it
-        from .feet import trial_feet
-
         self.feet = trial_feet(trial)  # the trial's contacts and figures, for C and the HUD
         self.contact_marks = ContactMarks()
         self.contact_marks.make_renderable(GL, self.scene.programs)

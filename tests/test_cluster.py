@@ -340,7 +340,7 @@ def other_smplmocap(tmp_path_factory) -> Path:
     otherwise)."""
     other = tmp_path_factory.mktemp("other")
     shutil.copytree(ROOT / "smplmocap", other / "smplmocap", ignore=shutil.ignore_patterns("__pycache__"))
-    init = other / "smplmocap" / "__init__.py"
+    init = other / "smplmocap" / "_version.py"
     text, n = re.subn(r'__version__ = "[^"]+"', '__version__ = "0.0.0.other"', init.read_text())
     assert n == 1
     init.write_text(text)

@@ -226,7 +226,7 @@ def test_killing_the_batch_parent_ends_its_workers(tmp_path, sig):
 
 
 def test_second_batch_keeps_the_first_batchs_temporaries(tmp_path):
-    from smplmocap.commands.convert import _clean_stale_temps
+    from smplmocap.batch import clean_stale_temps as _clean_stale_temps
 
     out = tmp_path / "out"
     out.mkdir()

@@ -13,6 +13,8 @@ import gzip
 import html
 import json
 import re
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -24,7 +26,14 @@ from smplmocap.asf_amc import forward_kinematics
 from smplmocap.cli import main
 from smplmocap.errors import OutputExistsError, UsageError
 from smplmocap.pipeline import load_trial
-from smplmocap.player import THREE_VERSION, Player, library_blob, player_data
+from smplmocap.player import (
+    DISPLAYED_TYPES,
+    THREE_VERSION,
+    Player,
+    library_blob,
+    player_data,
+    repr_html,
+)
 from smplmocap.samples import sample_amc, sample_asf
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -124,14 +133,18 @@ def test_library_is_the_pinned_three_and_offline():
         assert "from'three'" not in src.replace(" ", "") and 'from"./three.core.min.js"' not in src
 
 
+def _iframe_payload(frag: str) -> dict:
+    return _payload(html.unescape(re.search(r'srcdoc="([^"]*)"', frag).group(1)))
+
+
 def test_rich_display_and_show(trial):
-    frag = trial.smpl._repr_html_()
+    frag = repr_html(trial.smpl)
     assert frag.startswith('<iframe class="smplmocap-player" srcdoc="')
     inner = html.unescape(re.search(r'srcdoc="([^"]*)"', frag).group(1))
     assert inner.startswith("<!DOCTYPE html>") and _payload(inner)["glb"]
-    assert "smplmocap-data" in trial._repr_html_()
+    assert "smplmocap-data" in repr_html(trial)
     capture = smplmocap.load(sample_asf(), sample_amc())
-    assert _payload(html.unescape(re.search(r'srcdoc="([^"]*)"', capture._repr_html_()).group(1)))["glb"] is None
+    assert _iframe_payload(repr_html(capture))["glb"] is None
     p = smplmocap.show(trial.smpl, height=300)  # no IPython kernel here: the player comes back
     assert isinstance(p, Player) and p.data.options["height"] == 300
     with pytest.raises(UsageError, match="cannot play a str"):
@@ -143,23 +156,51 @@ def test_rich_display_and_show(trial):
     # a motion that cannot be drawn displays as its text and one line why, not a traceback
     bad = trial.smpl.pose.copy()
     bad[3, 4, 0] = np.nan
-    frag = replace(trial.smpl, pose=bad)._repr_html_()
+    frag = repr_html(replace(trial.smpl, pose=bad))
     assert frag.startswith("<pre>SMPLMotion(") and "NaN" in frag and "iframe" not in frag
+
+
+def test_data_classes_know_nothing_of_the_player():
+    """The display hooks are the player's formatters, not methods of the data (data flows one
+    way: the player reads the motion, the motion never imports the player)."""
+    for cls in DISPLAYED_TYPES:
+        assert not hasattr(cls, "_repr_html_") and not hasattr(cls, "to_html"), cls
+
+
+def test_an_ipython_shell_displays_every_motion_as_a_player():
+    """``import smplmocap`` in a running IPython shell registers the player's formatters; a
+    plain interpreter imports neither IPython nor the player."""
+    require_module("IPython", "the notebook extra's kernel (test extra)")
+    code = (
+        "from IPython.core.interactiveshell import InteractiveShell\n"
+        "shell = InteractiveShell.instance()\n"
+        "import smplmocap\n"
+        "from smplmocap.samples import sample_amc, sample_asf\n"
+        "capture = smplmocap.load(sample_asf(), sample_amc())\n"
+        "data, _ = shell.display_formatter.format(capture)\n"
+        "print(data['text/html'][:41])\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith('<iframe class="smplmocap-player" srcdoc="'), r.stdout
+    plain = "import sys, smplmocap; print(sorted(m for m in sys.modules if m.startswith(('IPython', 'smplmocap.'))))"
+    r = subprocess.run([sys.executable, "-c", plain], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "['smplmocap._version']", r.stdout
 
 
 def test_to_html_atomic_and_no_overwrite(trial, tmp_path):
     out = tmp_path / "walk.html"
-    assert trial.smpl.to_html(out, frames="0:40") == out
+    assert smplmocap.to_html(trial.smpl, out, frames="0:40") == out
     first = out.read_bytes()
     assert first.startswith(b"<!DOCTYPE html>")
     with pytest.raises(OutputExistsError):
-        trial.smpl.to_html(out)
+        smplmocap.to_html(trial.smpl, out)
     assert out.read_bytes() == first
-    trial.to_html(out, overwrite=True, frames="0:80")
+    smplmocap.to_html(trial, out, overwrite=True, frames="0:80")
     assert out.read_bytes() != first
     assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.html"]  # no temporary left
     with pytest.raises(UsageError, match=r"\.html"):
-        trial.to_html(tmp_path / "walk.txt")
+        smplmocap.to_html(trial, tmp_path / "walk.txt")
 
 
 def test_cli_refuses_existing_html(tmp_path, capsys):

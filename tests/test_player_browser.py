@@ -1,4 +1,4 @@
-"""The player file (``to_html`` / ``export -o walk.html``) in a real headless Chromium.
+"""The player file (``smplmocap.to_html`` / ``export -o walk.html``) in a real headless Chromium.
 
 One browser for the module. The file is opened from disk with every non-local request aborted
 and recorded; the checks are what a person would see: the body drawn where the camera puts it,
@@ -23,6 +23,7 @@ from browser_support import (
 )
 from conftest import require_module
 
+import smplmocap
 from smplmocap.cli import main
 from smplmocap.pipeline import load_trial
 from smplmocap.player import THREE_VERSION
@@ -56,7 +57,7 @@ def browser():
 def walk(tmp_path_factory, trial, camera, browser):
     """walk.html of the trial (body and skeleton) opened in the browser: (page, path)."""
     path = tmp_path_factory.mktemp("player") / "walk.html"
-    trial.to_html(path, width=W, height=H, autoplay=False, camera=camera)
+    smplmocap.to_html(trial, path, width=W, height=H, autoplay=False, camera=camera)
     page = browser.page()
     browser.log.clear()
     page.goto(path.as_uri())

@@ -19,7 +19,7 @@ import math
 from typing import Any
 
 from ..errors import UsageError
-from ..limits import MAX_FPS, check_scale
+from ..limits import CMU_FPS, MAX_FPS, check_scale
 
 __all__ = [
     "add_capture_arguments",
@@ -57,10 +57,6 @@ def add_fps_argument(parser: argparse.ArgumentParser) -> None:
 
     ``--capture-fps`` is kept as a hidden alias (the name ``export`` and ``render`` used).
     """
-    # CMU_FPS lives with the AMC reader, which pulls in NumPy and SciPy: imported only when a
-    # command that reads captures builds its options, so that this module stays light
-    from ..asf_amc import CMU_FPS
-
     parser.add_argument(
         "--fps", type=number, default=None, metavar="HZ",
         help=f"capture rate of the motion in frames/s (AMC stores none; default {CMU_FPS:g}, CMU's)",

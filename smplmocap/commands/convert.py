@@ -29,18 +29,28 @@ finishes the rest.
 from __future__ import annotations
 
 import argparse
-import functools
-import logging
 import os
-import re
 import sys
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
-from .._optional import optional
-from ..asf_amc import CMU_FPS
-from ..errors import RetargetError, UsageError
+from ..batch import (  # re-exported: the batch lived here
+    ConvertOptions,
+    Trial,
+    TrialResult,
+    _convert,
+    body_model,
+    convert_trial,
+    discover,
+    find_asf,
+    note_layout,
+    output_layout,
+    plan_batch,
+)
+from ..batch import run_batch as run_local_batch
+from ..cluster import DEFAULT_TIMEOUT, close, connect
+from ..cluster import run_batch as run_on_cluster
+from ..errors import UsageError
+from ..pipeline import input_kind
 from ._args import (
     add_capture_arguments,
     add_model_argument,
@@ -50,9 +60,19 @@ from ._args import (
     number,
 )
 
-log = logging.getLogger(__name__)
-
-_TMP_PATTERN = re.compile(r"^\..+\.part\.npz$")
+__all__ = [
+    "ConvertOptions",
+    "Trial",
+    "TrialResult",
+    "add_arguments",
+    "convert_trial",
+    "discover",
+    "find_asf",
+    "output_layout",
+    "plan_batch",
+    "run",
+    "run_batch",
+]
 
 LAYOUTS = ("smpl", "smplh", "smplx")
 
@@ -108,385 +128,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-@dataclass(frozen=True)
-class ConvertOptions:
-    model: str | None = None
-    fps: float | None = CMU_FPS  # None: the file's own rate (BVH), CMU's for AMC
-    up: str | None = None  # None: the layout's own (y for smpl, z for AMASS's smplh / smplx)
-    layout: str | None = None  # None: the model's family
-    out_fps: float | None = None  # None: the capture rate
-    fit_shape: bool = True
-    scale: float | None = None
-    overwrite: bool = False
-    joint_map: str | None = None
-    capture_up: str | None = None
-    take: str | None = None  # an FBX input's animation stack (None: its only animated one)
-    hands: str = "auto"
-    ground: bool = True
-    fix_feet: bool = False
-    despike: bool = False
-    face: str | None = None  # None: the capture's own heading (see pipeline.face_trial)
-
-
-@dataclass(frozen=True)
-class Trial:
-    """One batch job: ``asf`` may be None when no skeleton was found for the AMC; a BVH job has
-    ``amc`` = ``asf`` = the .bvh file."""
-
-    amc: Path
-    asf: Path | None
-    out: Path
-
-
-@dataclass(frozen=True)
-class TrialResult:
-    amc: str
-    ok: bool
-    frames: int = 0
-    seconds: float = 0.0
-    error: str = ""
-    despiked: int = 0  # source frames replaced by --despike
-
-
-# --------------------------------------------------------------------------------------------
-# One trial
-# --------------------------------------------------------------------------------------------
-
-
-@functools.lru_cache(maxsize=4)
-def _model(path: str | None):
-    """The body model, read once per process (a batch worker converts many trials with it)."""
-    from ..pipeline import resolve_model
-
-    return resolve_model(path)
-
-
-def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | None, out: str | os.PathLike[str],
-                  options: ConvertOptions = ConvertOptions()) -> int:  # fmt: skip
-    """Convert one trial (ASF + AMC, or a BVH with ``amc`` None) to ``out`` (atomic); returns the
-    number of frames. Raises on bad input."""
-    return _convert(asf, amc, out, options)[0]
-
-
-def _convert(asf, amc, out, options: ConvertOptions) -> tuple[int, tuple]:
-    """:func:`convert_trial`, also returning the glitches ``--despike`` repaired."""
-    from .._io import check_can_write
-    from ..pipeline import read_motion, retarget_motion
-
-    out_p = Path(out)
-    if out_p.suffix != ".npz":
-        raise UsageError(f"{out_p}: the output must be a .npz file")
-    check_can_write(out_p, overwrite=options.overwrite)  # before the slow work
-    model = _model(options.model)
-    motion = read_motion(asf, amc, scale=options.scale, fps=options.fps,
-                         capture_up=options.capture_up, take=options.take)  # fmt: skip
-    repaired: tuple = ()
-    if options.despike:
-        from ..glitches import despike, glitch_table
-
-        motion, repaired = despike(motion)
-        if repaired:
-            print(f"smplmocap convert: {amc or asf}: --despike replaced "
-                  f"{sum(g.frames for g in repaired)} frame(s) in {len(repaired)} glitch(es): "
-                  + "; ".join(glitch_table(repaired, motion.frame_numbers)), file=sys.stderr)  # fmt: skip
-    smpl = retarget_motion(motion, model, scale=options.scale, fit_shape=options.fit_shape,
-                           joint_map_overrides=options.joint_map, hands=options.hands,
-                           ground=options.ground, fix_feet=options.fix_feet,
-                           face=options.face)  # fmt: skip
-    if options.out_fps is not None:
-        from ..resample import resample_motion
-
-        smpl = resample_motion(smpl, options.out_fps)
-    layout, up = output_layout(options, model)
-    smpl.save(out_p, up=up, layout=layout, overwrite=options.overwrite)
-    return smpl.num_frames, repaired
-
-
-def output_layout(options: ConvertOptions, model) -> tuple[str, str]:
-    """(layout, up axis) written: ``--layout`` or the model's family; ``--up`` or the layout's
-    convention (AMASS files are Z-up, smplmocap's SMPL files Y-up like SMPL itself)."""
-    layout = options.layout or model.family
-    return layout, options.up or ("y" if layout == "smpl" else "z")
-
-
-def _note_layout(options: ConvertOptions) -> None:
-    """Warn once when the layout is not the model's family: the betas belong to the model's
-    shape space, and joints the model lacks are written in the flat pose."""
-    model = _model(options.model)
-    layout, _ = output_layout(options, model)
-    if layout != model.family:
-        log.warning("writing the motion of a %s body as --layout %s: joints only one of them has "
-                    "are dropped or written flat (zero), and the betas are the %s body's (pose "
-                    "the file with that model, or convert with -m a %s model)", model.family,
-                    layout, model.family, layout)  # fmt: skip
-
-
-def _run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
-    """Batch worker body: never raises for a bad trial (except on interrupt)."""
-    t0 = time.perf_counter()
-    try:
-        if trial.asf is None:
-            raise RetargetError(
-                f"{trial.amc}: no ASF skeleton found beside it (expected {_subject(trial.amc)}.asf or a single .asf in that folder)"
-            )
-        one_file = trial.amc.suffix.lower() in (".bvh", ".fbx")
-        n, fixed = _convert(trial.asf, None if one_file else trial.amc, trial.out, options)
-        dt = time.perf_counter() - t0
-        return TrialResult(str(trial.amc), True, n, dt, despiked=sum(g.frames for g in fixed))
-    except (KeyboardInterrupt, SystemExit):
-        raise
-    except BaseException as exc:  # noqa: BLE001 - carry on past anything a bad trial does
-        return TrialResult(
-            str(trial.amc), False, 0, time.perf_counter() - t0, f"{type(exc).__name__}: {exc}"
-        )
-
-
-# --------------------------------------------------------------------------------------------
-# Batch
-# --------------------------------------------------------------------------------------------
-
-
-def _subject(amc: Path) -> str:
-    """CMU subject of an AMC name: ``07_05-walk`` -> ``07``; no underscore: the whole stem."""
-    return re.split(r"[_\-. ]", amc.stem, maxsplit=1)[0]
-
-
-def _folder_asfs(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if p.suffix.lower() == ".asf" and p.is_file())
-
-
-def find_asf(amc: Path, *, asfs: list[Path] | None = None) -> Path | None:
-    """The skeleton for ``amc``: ``SS.asf`` for ``SS_TT.amc``, else an ASF whose name starts with
-    the subject (``07-walk.asf``), else the only ASF in the folder; None when ambiguous/missing.
-
-    asfs : the ASF files of ``amc``'s folder, when the caller has listed them already."""
-    asfs = _folder_asfs(amc.parent) if asfs is None else asfs
-    if not asfs:
-        return None
-    subj = _subject(amc)
-    exact = [p for p in asfs if p.stem == subj]
-    if exact:
-        return exact[0]
-    prefixed = [p for p in asfs if re.match(re.escape(subj) + r"([_\-. ]|$)", p.stem)]
-    if len(prefixed) == 1:
-        return prefixed[0]
-    if len(asfs) == 1:
-        return asfs[0]
-    return None
-
-
-def discover(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> list[Trial]:
-    """Every ``.amc`` (with its ASF), ``.bvh`` and ``.fbx`` under ``in_dir`` (sorted), with its output path
-    under ``out_dir`` (same relative folder, ``.npz`` suffix)."""
-    root = Path(in_dir)
-    if not root.is_dir():
-        raise FileNotFoundError(f"{root}: batch input folder not found")
-    out_root = Path(out_dir)
-    trials = []
-    kinds = (".amc", ".bvh", ".fbx")
-    folders: dict[Path, list[Path]] = {}  # each folder's ASFs, listed once (not once per AMC)
-    for amc in sorted(p for p in root.rglob("*") if p.suffix.lower() in kinds and p.is_file()):
-        rel = amc.relative_to(root).with_suffix(".npz")
-        if amc.suffix.lower() in (".bvh", ".fbx"):
-            asf: Path | None = amc
-        else:
-            if amc.parent not in folders:
-                folders[amc.parent] = _folder_asfs(amc.parent)
-            asf = find_asf(amc, asfs=folders[amc.parent])
-        trials.append(Trial(amc=amc, asf=asf, out=out_root / rel))
-    return trials
-
-
-def _clean_stale_temps(out_dir: Path) -> int:
-    """Remove hidden temporary files left by killed runs (their writer's pid is dead); those of
-    a run still writing into the same folder stay. Returns how many were removed."""
-    from .._io import is_stale_temp
-
-    n = 0
-    if out_dir.is_dir():
-        for p in out_dir.rglob(".*.part.npz"):
-            if _TMP_PATTERN.match(p.name) and is_stale_temp(p):
-                try:
-                    p.unlink()
-                    n += 1
-                except OSError:  # pragma: no cover
-                    pass
-    return n
-
-
-def _die_with_parent(parent: int) -> None:  # pragma: no cover - runs in the workers
-    """Have the kernel send this worker SIGTERM when the batch parent dies (Linux), so that a
-    ``kill -9`` of the parent leaves no orphans; exit at once if the parent is already gone."""
-    import ctypes
-    import signal
-
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        PR_SET_PDEATHSIG = 1
-        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux: the pool's own shutdown is all there is
-        log.debug("prctl(PR_SET_PDEATHSIG) not available")
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(1)
-
-
-def _worker_init(model: str | None, parent: int | None = None) -> None:  # pragma: no cover
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and cancels
-    # SIGTERM (from the parent, or the kernel when the parent dies) ends a worker at once; the
-    # temporary file it leaves is removed by the parent or the next batch (its pid is dead)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if hasattr(signal, "SIGHUP"):
-        signal.signal(signal.SIGHUP, signal.SIG_DFL)
-    if parent is not None:
-        _die_with_parent(parent)
-    try:
-        _model(model)
-    except Exception as exc:  # noqa: BLE001 - reported per trial instead
-        log.debug("worker could not preload the model: %s", exc)
-
-
-def plan_batch(in_dir: str | os.PathLike[str], out_root: Path, options: ConvertOptions) -> tuple[list[Trial], int]:
-    """(the trials of ``in_dir`` to convert, how many are skipped because their output exists),
-    after clearing dead writers' temporaries under ``out_root``: what every batch engine runs."""
-    trials = discover(in_dir, out_root)
-    stale = _clean_stale_temps(out_root)
-    if stale:
-        log.info("removed %d stale temporary file(s) under %s", stale, out_root)
-    todo = [t for t in trials if options.overwrite or not t.out.exists()]
-    return todo, len(trials) - len(todo)
-
-
 def run_batch(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], options: ConvertOptions,
               *, jobs: int = 1, progress: bool = True, stream=None, client=None) -> tuple[list[TrialResult], int]:  # fmt: skip
-    """Convert a tree; returns (results of the trials attempted, number skipped as existing).
-
-    client : a ``distributed.Client``: run on its Dask cluster instead of ``jobs`` local processes
-    (:func:`smplmocap.cluster.run_batch`).
+    """Convert a tree; returns (results of the trials attempted, number skipped as existing):
+    :func:`smplmocap.batch.run_batch` in ``jobs`` local processes, or with ``client`` (a
+    ``distributed.Client``) :func:`smplmocap.cluster.run_batch` on its Dask cluster.
     """
     if client is not None:
-        from ..cluster import run_batch as run_on_cluster
-
         return run_on_cluster(client, in_dir, out_dir, options, progress=progress, stream=stream)
-    out_root = Path(out_dir)
-    todo, skipped = plan_batch(in_dir, out_root, options)
-    results: list[TrialResult] = []
-    bar = _progress_bar(len(todo), progress, stream)
-    try:
-        if jobs <= 1 or len(todo) <= 1:
-            for t in todo:
-                results.append(_run_one(t, options))
-                _tick(bar, results[-1])
-        else:
-            _run_pool(todo, options, jobs, results, bar, out_root)
-    finally:
-        if bar is not None:
-            bar.close()
-        _clean_stale_temps(out_root)  # every worker has stopped by now
-    return results, skipped
-
-
-def _run_pool(
-    todo: list[Trial],
-    options: ConvertOptions,
-    jobs: int,
-    results: list[TrialResult],
-    bar,
-    out_root: Path,
-) -> None:
-    import concurrent.futures as cf
-    import multiprocessing as mp
-    from concurrent.futures.process import BrokenProcessPool
-
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    attempts = {t.amc: 0 for t in todo}
-    # longest first (AMC size ~ frames), so that no long trial is left running alone at the end
-    pending = sorted(todo, key=lambda t: -_size(t.amc))
-    while pending:
-        pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
-                                      initargs=(options.model, os.getpid()))  # fmt: skip
-        queue, pending = list(reversed(pending)), []
-        running: dict[cf.Future, Trial] = {}
-        broken = False
-        try:
-            # at most `jobs` trials in flight, so that Ctrl-C stops after the running ones
-            while queue or running:
-                while queue and len(running) < jobs and not broken:
-                    t = queue.pop()
-                    attempts[t.amc] += 1
-                    try:
-                        running[pool.submit(_run_one, t, options)] = t
-                    except BrokenProcessPool:
-                        attempts[t.amc] -= 1
-                        queue.append(t)
-                        broken = True
-                if broken and not running:
-                    pending.extend(reversed(queue))
-                    break
-                done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
-                for fut in done:
-                    t = running.pop(fut)
-                    try:
-                        res = fut.result()
-                    except BrokenProcessPool:
-                        broken = True
-                        if attempts[t.amc] < 2:
-                            pending.append(t)  # retry once in a fresh pool
-                            continue
-                        res = TrialResult(
-                            str(t.amc),
-                            False,
-                            0,
-                            0.0,
-                            "worker process died (killed or out of memory)",
-                        )
-                    results.append(res)
-                    _tick(bar, res)
-        except KeyboardInterrupt:
-            for fut in running:
-                fut.cancel()
-            raise
-        except BaseException:  # SIGTERM (_io.Terminated, a SystemExit) or a bug: stop the workers now
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()  # their temporaries go in run_batch once they are dead
-            raise
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
-        if pending:
-            # the broken pool has stopped all its workers: temporaries left by the dead one go
-            _clean_stale_temps(out_root)
-            log.warning("a worker process died; retrying %d trial(s) in a new pool", len(pending))
-
-
-def _size(path: Path) -> int:
-    try:
-        return path.stat().st_size
-    except OSError:
-        return 0
-
-
-def _progress_bar(total: int, enabled: bool, stream):
-    tqdm_module = optional("tqdm") if enabled and total else None  # progress is a nicety
-    if tqdm_module is None:
-        return None
-    tqdm = tqdm_module.tqdm
-    tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked while it runs
-    return tqdm(total=total, unit="trial", file=stream or sys.stderr, dynamic_ncols=True,
-                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, {rate_fmt}{postfix}]")  # fmt: skip
-
-
-def _tick(bar, res: TrialResult) -> None:
-    if bar is not None:
-        bar.update(1)
-        bar.set_postfix_str(
-            Path(res.amc).name if res.ok else f"FAILED {Path(res.amc).name}", refresh=False
-        )
-
-
-# --------------------------------------------------------------------------------------------
-# Entry point
-# --------------------------------------------------------------------------------------------
+    return run_local_batch(in_dir, out_dir, options, jobs=jobs, progress=progress, stream=stream)
 
 
 def _options(args: argparse.Namespace) -> ConvertOptions:
@@ -517,20 +167,18 @@ def _jobs(requested: int) -> int:
 
 
 def _run_on_cluster(args: argparse.Namespace, options: ConvertOptions) -> tuple[list[TrialResult], int]:
-    from .. import cluster
-
     if args.scheduler is not None and args.scheduler_file is not None:
         raise UsageError("give either --scheduler or --scheduler-file, not both")
     if args.jobs != 1:
         raise UsageError("-j is the local pool's; on a Dask cluster the workers' threads set the pace")
     check_positive(args, "timeout")
-    timeout = cluster.DEFAULT_TIMEOUT if args.timeout is None else args.timeout
-    client = cluster.connect(args.scheduler, scheduler_file=args.scheduler_file, timeout=timeout)
+    timeout = DEFAULT_TIMEOUT if args.timeout is None else args.timeout
+    client = connect(args.scheduler, scheduler_file=args.scheduler_file, timeout=timeout)
     try:
-        return cluster.run_batch(client, args.batch, args.output, options,
+        return run_on_cluster(client, args.batch, args.output, options,
                                  progress=args.progress, timeout=timeout)  # fmt: skip
     finally:
-        cluster.close(client)
+        close(client)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -540,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
     if args.batch is not None:
         if args.asf or args.amc:
             raise UsageError("give either ASF AMC or --batch IN_DIR, not both")
-        _note_layout(options)  # and a bad model is one error, not one per trial
+        note_layout(options)  # and a bad model is one error, not one per trial
         t0 = time.perf_counter()
         if args.scheduler is not None or args.scheduler_file is not None:
             results, skipped = _run_on_cluster(args, options)
@@ -561,17 +209,15 @@ def run(args: argparse.Namespace) -> int:
         for r in sorted(bad, key=lambda r: r.amc):
             print(f"  FAILED {r.amc}: {r.error}", file=sys.stderr)
         return 1 if bad else 0
-    from ..pipeline import input_kind
-
     single_bvh = bool(args.asf) and not args.amc and input_kind(args.asf) in ("bvh", "fbx")
     if args.asf and not args.amc and not single_bvh and input_kind(args.asf) == "npz":
         raise UsageError(f"{args.asf}: an SMPL motion .npz is converted already; convert reads "
                          "captures (ASF AMC, or one .bvh or .fbx); play or re-export it with view, render or export")  # fmt: skip
     if not args.asf or not (args.amc or single_bvh):
         raise UsageError("need SUBJECT.asf MOTION.amc, or MOTION.bvh or MOTION.fbx (or --batch IN_DIR)")
-    _note_layout(options)
+    note_layout(options)
     n, fixed = _convert(args.asf, args.amc, args.output, options)
-    layout, up = output_layout(options, _model(options.model))
+    layout, up = output_layout(options, body_model(options.model))
     note = "" if not options.despike else f", {sum(g.frames for g in fixed)} frame(s) despiked"
     print(f"smplmocap convert: wrote {args.output} ({n} frames, layout {layout}, up={up}{note})",
           file=sys.stderr)  # fmt: skip

@@ -22,7 +22,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .._export_util import ExportError
+from .._io import check_can_write
 from .._optional import require
+from ..export import export_bvh, export_glb, export_mesh_sequence, frame_indices, parse_frames
+from ..export_fbx import blender_program, export_fbx
+from ..limits import WARN_OUTPUT_BYTES
+from ..pipeline import input_kind, load_trial, read_motion, resolve_model, retarget_motion
+from ..player import DEFAULT_FPS, Player
+from ..resample import resample_motion
 from ._args import (
     add_capture_arguments,
     add_model_argument,
@@ -78,8 +86,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _infer_format(args: argparse.Namespace) -> str:
-    from smplmocap._export_util import ExportError
-
     out = str(args.output)
     suffix = Path(out).suffix.lower().lstrip(".")
     if args.format:
@@ -106,9 +112,6 @@ def _infer_format(args: argparse.Namespace) -> str:
 def _motion(args: argparse.Namespace, progress: bool) -> tuple[Any, Any]:
     """(the SMPL motion to export, its body model): a capture retargeted, or a stored motion
     fitted to the model (:func:`smplmocap.pipeline.retarget_motion` does either)."""
-    from smplmocap._export_util import ExportError
-    from smplmocap.pipeline import input_kind, read_motion, resolve_model, retarget_motion
-
     src = Path(args.asf)
     kind = input_kind(src)
     if not args.amc and kind == "asf":
@@ -160,8 +163,6 @@ def _bytes_per_frame(fmt: str, model: Any) -> int:
 
 
 def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
-    from smplmocap.limits import WARN_OUTPUT_BYTES
-
     size = frames * _bytes_per_frame(fmt, model)
     if size > WARN_OUTPUT_BYTES:
         log.warning("%s: %d frames make an output of about %.0f MB", out, frames, size / 1e6)
@@ -170,10 +171,6 @@ def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
 def _export_html(args: argparse.Namespace, out: Path) -> int:
     """The player (:mod:`smplmocap.player`) of the trial, body and skeleton, as one HTML file;
     at ``--out-fps`` (default 30)."""
-    from smplmocap._export_util import ExportError
-    from smplmocap.pipeline import input_kind, load_trial
-    from smplmocap.player import DEFAULT_FPS, Player
-
     if not args.amc and input_kind(args.asf) == "asf":
         raise ExportError(f"{args.asf}: need the motion file too: smplmocap export SUBJECT.asf MOTION.amc -o ...")
     trial = load_trial(args.asf, args.amc, args.model, **trial_options(args))
@@ -188,42 +185,34 @@ def _export_html(args: argparse.Namespace, out: Path) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from smplmocap import export as ex
-    from smplmocap._io import check_can_write
-    from smplmocap.resample import resample_motion
-
     check_positive(args, "fps", "out_fps")
     fmt = _infer_format(args)
     out = Path(args.output)
     # fail before the (slow) retargeting if the output is refused anyway
     if fmt in ("glb", "bvh", "fbx", "html") or (fmt == "npz" and out.suffix.lower() == ".npz"):
         if out.is_dir():
-            raise ex.ExportError(f"{out}: is a directory, expected a .{fmt} file name")
+            raise ExportError(f"{out}: is a directory, expected a .{fmt} file name")
         check_can_write(out, overwrite=args.overwrite)
     if fmt == "fbx":
-        from smplmocap.export_fbx import blender_program
-
         blender_program()  # no Blender: say so before the retargeting
     if args.frames is not None:
-        ex.parse_frames(args.frames)
+        parse_frames(args.frames)
     if fmt == "html":
         return _export_html(args, out)
     progress = not args.no_progress and sys.stderr.isatty()
     smpl, model = _motion(args, progress)
     if args.out_fps is not None:
         smpl = resample_motion(smpl, args.out_fps)
-    _warn_size(fmt, ex.frame_indices(args.frames, smpl.num_frames).size, model, out)
+    _warn_size(fmt, frame_indices(args.frames, smpl.num_frames).size, model, out)
     if fmt == "glb":
-        path = ex.export_glb(
+        path = export_glb(
             smpl, model, out, up=args.up, frames=args.frames, interpolation=args.interpolation,
             overwrite=args.overwrite, pose_correctives=args.pose_correctives,
         )  # fmt: skip
     elif fmt == "fbx":
-        from smplmocap.export_fbx import export_fbx
-
         path = export_fbx(smpl, model, out, up=args.up, frames=args.frames, overwrite=args.overwrite)
     elif fmt == "bvh":
-        path = ex.export_bvh(
+        path = export_bvh(
             smpl,
             model,
             out,
@@ -233,11 +222,11 @@ def run(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
         )
     else:
-        path = ex.export_mesh_sequence(
+        path = export_mesh_sequence(
             smpl, model, out, format=fmt, frames=args.frames, up=args.up, overwrite=args.overwrite,
             progress=progress,
         )  # fmt: skip
-    idx = ex.frame_indices(args.frames, smpl.num_frames)
+    idx = frame_indices(args.frames, smpl.num_frames)
     step = abs(int(idx[1] - idx[0])) if idx.size > 1 else 1  # --frames A:B:STEP
     print(f"smplmocap export: wrote {path} ({idx.size} frames @ {smpl.fps / step:g} Hz, {fmt})",
           file=sys.stderr)  # fmt: skip

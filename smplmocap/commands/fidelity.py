@@ -107,10 +107,8 @@ def foot_heights(trial, rep) -> tuple[np.ndarray | None, np.ndarray | None]:
 
 def draw(trial, rep):
     """The report as a matplotlib ``Figure`` (no pyplot: no window, no global state)."""
-    require("matplotlib", "plot", why="the fidelity picture")
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(SIZE[0] / DPI, SIZE[1] / DPI), dpi=DPI, layout="constrained")
+    figure = require("matplotlib.figure", "plot", why="the fidelity picture", package="matplotlib")
+    fig = figure.Figure(figsize=(SIZE[0] / DPI, SIZE[1] / DPI), dpi=DPI, layout="constrained")
     ax_j, ax_f, ax_g = fig.subplots(3, 1, height_ratios=[1.1, 1.0, 0.7])
     name = trial.amc_name or trial.asf_name or "trial"
     fig.suptitle(

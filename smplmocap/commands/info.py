@@ -13,13 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import asf_amc
+from ..asf_amc import Motion
 from ..bvh import BVH, UNIT_SCALES
 from ..errors import UsageError
 from ..fk import forward_kinematics
 from ..glitches import Glitch, find_glitches, glitch_table, limit_per_frame
+from ..imitator import rig_fingers
 from ..joint_map import auto_joint_map, load_joint_map_file
-from ..pipeline import input_kind, read_motion
+from ..pipeline import _split_finger_overrides, input_kind, read_motion
 from ..smpl_motion import heading_deg
 from ._args import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 
@@ -97,9 +98,6 @@ def summarise(
         if motion.num_frames:
             info["heading_deg"] = round(_heading(motion), 3)
     if joint_map is not None and joint_map is not False:
-        from ..imitator import rig_fingers
-        from ..pipeline import _split_finger_overrides
-
         overrides = None if joint_map is True else load_joint_map_file(joint_map)
         overrides, finger_map = _split_finger_overrides(overrides)
         m = auto_joint_map(rig, overrides)
@@ -124,7 +122,7 @@ def _skeleton_summary(capture) -> dict[str, Any]:
     """What the skeleton is: an ASF's own header and bones (its Acclaim view), any other rig's
     joints (a BVH's segment rig: its joints and the branches between them)."""
     src = capture.source
-    if isinstance(src, asf_amc.Motion):
+    if isinstance(src, Motion):
         skel = src.skeleton
         return {
             "skeleton": skel.name,

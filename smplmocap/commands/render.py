@@ -25,8 +25,7 @@ import os
 import sys
 from pathlib import Path
 
-from .. import _media
-from .._media import MIN_FPS
+from .._media import MIN_FPS, check_gif_size, write_gif, write_mp4, write_png_frames
 from .._optional import optional, require
 from ..errors import OutputExistsError, SmplmocapError, UsageError
 from ..pipeline import input_kind, load_trial
@@ -116,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     if idx.size == 0:
         raise SmplmocapError(f"--frames {args.frames}: no frames selected (the trial has {seq.num_frames})")
     if kind == "gif":
-        _media.check_gif_size(int(idx.size), (w, h))
+        check_gif_size(int(idx.size), (w, h))
     stream = render_frames(
         sequence=seq, lazy=True, size=(w, h), fps=out_fps, frames=frames, camera=args.camera,
         skeleton=skeleton, joints=bool(args.joints),
@@ -130,11 +129,11 @@ def run(args: argparse.Namespace) -> int:
             images = bar
         try:
             if kind == "dir":
-                _media.write_png_frames(out, images, int(idx.size), overwrite=args.overwrite)
+                write_png_frames(out, images, int(idx.size), overwrite=args.overwrite)
             elif kind == "mp4":
-                _media.write_mp4(out, images, (w, h), out_fps, overwrite=args.overwrite)
+                write_mp4(out, images, (w, h), out_fps, overwrite=args.overwrite)
             else:
-                _media.write_gif(out, images, out_fps, overwrite=args.overwrite)
+                write_gif(out, images, out_fps, overwrite=args.overwrite)
         finally:
             if bar is not None:
                 bar.close()  # ends the bar's line, so that an error starts on its own

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 from .._io import check_can_write
@@ -124,13 +123,3 @@ def run(args: argparse.Namespace) -> int:
             viewer.close()
         return 0
     return viewer.run(max_frames=args.max_frames)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m smplmocap.viewer [ASF [AMC [MODEL]]]``: ``smplmocap view`` with the same
-    arguments, through the command line's one error path; returns the exit code."""
-    # the command line imports the commands by name when one runs; a command importing it at
-    # import time would close the loop
-    from ..cli import main as cli_main
-
-    return cli_main(["view", *(sys.argv[1:] if argv is None else argv)])

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._optional import require
 from . import gl_errors
 from .shaders import Program
 
@@ -31,7 +32,8 @@ def vertex_attrib(GL: Any, loc: int, size: int, stride: int = 0, offset: int = 0
         # the raw entry point: PyOpenGL's wrapper keeps the pointer in per-context data, which
         # fails when the context was made by another window system than PyOpenGL's platform
         # (a GLX pygame window under PYOPENGL_PLATFORM=egl, or our EGL context under GLX)
-        from OpenGL.raw.GL.VERSION.GL_2_0 import glVertexAttribPointer as _raw_attrib_pointer
+        raw = require("OpenGL.raw.GL.VERSION.GL_2_0", "render", why="drawing", package="PyOpenGL")
+        _raw_attrib_pointer = raw.glVertexAttribPointer
     GL.glEnableVertexAttribArray(loc)
     _raw_attrib_pointer(loc, size, GL.GL_FLOAT, False, stride, ctypes.c_void_p(offset))
 

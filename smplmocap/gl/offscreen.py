@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._optional import require
 from ..errors import DisplayUnavailableError, MissingDependencyError
 from . import gl_errors, import_gl, read_pixels
 
@@ -28,7 +29,7 @@ def _prefer_egl_platform() -> None:
     if "OpenGL" not in sys.modules and "PYOPENGL_PLATFORM" not in os.environ:
         os.environ["PYOPENGL_PLATFORM"] = "egl"
         try:  # PyOpenGL reads the variable once, at import; do not leak it to child processes
-            import OpenGL.platform  # noqa: F401
+            require("OpenGL.platform", "render", why="offscreen rendering", package="PyOpenGL")
         except ImportError:
             pass
         finally:

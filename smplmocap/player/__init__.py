@@ -4,7 +4,7 @@
 
     smplmocap.show(smpl)                 # in a notebook cell: the body moving, with a slider
     smpl                                 # the same, as the rich display of an SMPLMotion
-    smpl.to_html("walk.html")            # one self-contained file that opens from disk
+    smplmocap.to_html(smpl, "walk.html") # one self-contained file that opens from disk
 
 What is shown: the skinned body of the project's own ``.glb`` export
 (:func:`smplmocap.export_gltf.build_gltf`) played by three.js's ``AnimationMixer`` at the
@@ -39,7 +39,8 @@ import logging
 import math
 import os
 import re
-from dataclasses import dataclass, field
+import sys
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -47,7 +48,26 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import UsageError
+from .._export_util import frame_indices, output_file, select_motion
+from .._io import atomic_open
+from .._optional import require
+from ..asf_amc import Motion
+from ..errors import SmplmocapError, UsageError
+from ..export_gltf import build_gltf
+from ..fk import forward_kinematics
+from ..mocap import Capture, as_capture
+from ..pipeline import Trial
+from ..resample import resample_motion, resample_times
+from ..scene import (
+    BACKGROUND_COLOR,
+    BODY_COLOR,
+    FLOOR_COLOR,
+    SKELETON_COLOR,
+    MotionSequence,
+    floor_layout,
+    whole_motion_camera,
+)
+from ..smpl_motion import SMPLMotion
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +76,8 @@ __all__ = [
     "Player",
     "PlayerData",
     "player_data",
+    "register_formatters",
+    "repr_html",
     "show",
     "to_html",
 ]
@@ -152,8 +174,6 @@ class PlayerData:
         return f"PlayerData({self.num_frames} frames @ {self.fps:g} Hz, {what}, glb={glb:,} bytes)"
 
     def to_json(self) -> dict[str, Any]:
-        from ..scene import BACKGROUND_COLOR, BODY_COLOR, FLOOR_COLOR, SKELETON_COLOR
-
         skel = None
         if self.skeleton is not None:
             assert self.parents is not None
@@ -202,8 +222,6 @@ def _camera_json(cam: Any) -> dict[str, Any]:
 
 def _resample_points(points: NDArray[Any], src_fps: float, fps: float) -> NDArray[np.float32]:
     """(F, B, 3) positions at ``fps`` (linear between the capture frames around each time)."""
-    from ..resample import resample_times
-
     index, weight = resample_times(points.shape[0], src_fps, fps)
     nxt = np.minimum(index + 1, points.shape[0] - 1)
     w = weight[:, None, None]
@@ -242,12 +260,6 @@ def player_data(
         ``render_frames(camera="fixed")`` frames it) or a dict with position, target, fov.
     aspect : width / height the default camera is fitted for.
     """
-    from ..asf_amc import Motion
-    from ..mocap import Capture, as_capture
-    from ..pipeline import Trial
-    from ..scene import MotionSequence, floor_layout, whole_motion_camera
-    from ..smpl_motion import SMPLMotion
-
     smpl, body_model, parents = None, model, skeleton_parents
     positions = None if skeleton_positions is None else np.asarray(skeleton_positions, np.float64)
     names: list[str] = []
@@ -266,8 +278,6 @@ def player_data(
         names = [x for x in (obj.source_amc, obj.source_asf) if x]
         src_fps = float(obj.fps)
     elif isinstance(obj, (Capture, Motion)):
-        from ..fk import forward_kinematics
-
         capture = as_capture(obj)
         positions = forward_kinematics(capture).positions
         parents = capture.rig.parents
@@ -293,10 +303,6 @@ def player_data(
     # the data played: the motion the sequence draws (fitted to the model), at ``fps``
     played = None
     if seq.has_body:
-        from dataclasses import replace
-
-        from .._export_util import select_motion
-
         played, _ = select_motion(seq.smpl_motion, frames)
         played = replace(played, fps=sel_fps)
     pts = None if seq.skeleton_positions is None else seq.skeleton_positions[sel]
@@ -304,8 +310,6 @@ def player_data(
     if fps is not None and not (math.isfinite(out_fps) and out_fps > 0):
         raise UsageError(f"fps must be finite and above 0 (got {fps!r})")
     if played is not None and abs(out_fps - sel_fps) > 1e-9:
-        from ..resample import resample_motion
-
         played = resample_motion(played, out_fps)
     if pts is not None and abs(out_fps - sel_fps) > 1e-9:
         pts = _resample_points(pts, sel_fps, out_fps)
@@ -314,8 +318,6 @@ def player_data(
     num = int(min(count))
     glb = None
     if played is not None:
-        from ..export_gltf import build_gltf
-
         glb = _glb_bytes(build_gltf(played, seq.model, name=title or (names[0] if names else None)))
     if camera is None:
         camera = whole_motion_camera(seq, aspect or DEFAULT_ASPECT)
@@ -332,8 +334,6 @@ def player_data(
 
 
 def _frames(spec: str | slice | None, n: int) -> NDArray[np.int64]:
-    from .._export_util import frame_indices
-
     return frame_indices(spec, n)
 
 
@@ -452,9 +452,6 @@ class Player:
     def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
         """Write the standalone document to ``path`` (``.html``), atomically; refuses an
         existing file unless ``overwrite``."""
-        from .._export_util import output_file
-        from .._io import atomic_open
-
         p = Path(path)
         if p.suffix.lower() not in (".html", ".htm"):
             raise UsageError(f"{p}: a player file name must end in .html")
@@ -483,14 +480,11 @@ def show(obj: Any, model: Any = None, **options: Any) -> Player | None:
     :class:`Player` is returned, to ``.save("walk.html")``. Options: see :class:`Player`.
     """
     p = Player(obj, model, **options)
-    try:
-        from IPython import get_ipython
-        from IPython.display import display
-    except ImportError:
+    ipython = sys.modules.get("IPython")  # a kernel has imported it; nothing else needs it
+    get_ipython = getattr(ipython, "get_ipython", None)
+    if get_ipython is None or get_ipython() is None:
         return p
-    if get_ipython() is None:
-        return p
-    display(p)
+    require("IPython.display", "notebook", why="showing a player", package="ipython").display(p)
     return None
 
 
@@ -502,12 +496,25 @@ def to_html(
     return Player(obj, model, **options).save(path, overwrite=overwrite)
 
 
+#: what a notebook shows as a player: every motion, trial and capture the library hands out
+DISPLAYED_TYPES: tuple[type, ...] = (SMPLMotion, Trial, Capture, Motion)
+
+
+def register_formatters(ip: Any) -> None:
+    """Show :data:`DISPLAYED_TYPES` as players in the IPython shell ``ip`` (its ``text/html``
+    formatter, through :func:`repr_html`). The data classes know nothing of the player: the
+    package calls this on import when an IPython shell is running, and a shell started later
+    can call it itself."""
+    formatter = ip.display_formatter.formatters["text/html"]
+    for cls in DISPLAYED_TYPES:
+        formatter.for_type(cls, repr_html)
+
+
 def repr_html(obj: Any) -> str | None:
-    """The rich display of a motion, a trial or a capture (their ``_repr_html_``): the player,
+    """The rich display of a motion, a trial or a capture (registered by
+    :func:`register_formatters`): the player,
     or the object's text and one line saying why there is none (a missing optional dependency,
     a motion that cannot be drawn), not a traceback in the notebook."""
-    from ..errors import SmplmocapError
-
     try:
         return Player(obj)._repr_html_()
     except SmplmocapError as exc:
