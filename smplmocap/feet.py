@@ -135,8 +135,11 @@ class TrialFeet:
 
 def trial_feet(trial) -> TrialFeet | None:
     """:class:`TrialFeet` of a :class:`smplmocap.pipeline.Trial` (its ``skeleton_positions``
-    and, if retargeted, its Y-up body), or None when the trial has no capture feet to measure."""
-    skeleton = getattr(trial, "skeleton", None)
+    and, if retargeted, its Y-up body), or None when the trial has no capture feet to measure.
+    Reads the trial's data (its capture's skeleton), not the pipeline's properties: the
+    pipeline calls this module, never the other way."""
+    capture = getattr(trial, "motion", None)
+    skeleton = None if capture is None else capture.skeleton
     positions = getattr(trial, "skeleton_positions", None)
     if skeleton is None or positions is None:
         return None

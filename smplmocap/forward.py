@@ -84,7 +84,7 @@ class ForwardCache:
 
     The host has: ``dtype``; ``v_template`` (N, 3), ``shapedirs`` (N, 3, B), ``expr_dirs``
     (N, 3, E) or None, ``posedirs`` (N, 3, P), ``J_regressor`` (J, N), ``weights`` (N, J),
-    ``parents`` (J,), all of that dtype; ``num_vertices``, ``num_joints``, ``num_betas``,
+    ``parents`` (J,), all of that dtype; ``_layout`` (its family's layout), ``num_betas``,
     ``num_expression``; and calls :meth:`_init_forward_cache` once they are set. That builds at
     once the rest joints of the template ``_j_template`` (J, 3) and their shape (then expression)
     directions ``_joint_coeffdirs`` (J, 3, B + E), which the retarget needs too, and the
@@ -98,8 +98,18 @@ class ForwardCache:
     last shape is replaced whole, never edited in place.
 
     A base class rather than an object the model holds, so that the layouts keep the names and
-    the place (the model's own attributes) that the model's users and tests know.
+    the place (the model's own attributes) that the model's users and tests know. The counts
+    the forward pass and the parameter checks (:mod:`smplmocap.body_params`) read are defined
+    here, below both, so that neither calls back up into the model's module.
     """
+
+    @property
+    def num_joints(self) -> int:
+        return self._layout.num_joints
+
+    @property
+    def num_vertices(self) -> int:
+        return int(self.v_template.shape[0])
 
     def _init_forward_cache(self) -> None:
         dtype, nj = self.dtype, self.num_joints

@@ -246,10 +246,6 @@ class SMPLModel(ForwardCache):
         return self._layout.joint_names
 
     @property
-    def num_joints(self) -> int:
-        return self._layout.num_joints
-
-    @property
     def pose_parts(self) -> tuple[str, ...]:
         """Names of the parts of this family's pose, in order: the keywords of :meth:`full_pose`."""
         return tuple(name for name, _, _ in self._layout.segments)
@@ -266,10 +262,6 @@ class SMPLModel(ForwardCache):
         if self.is_standin:
             return "stand-in body (not SMPL)"
         return f"{self._layout.label} {self.gender}"
-
-    @property
-    def num_vertices(self) -> int:
-        return int(self.v_template.shape[0])
 
     @property
     def parent(self) -> dict[int, int]:
