@@ -36,12 +36,20 @@ __all__ = [
     "ConvertOptions",
     "Trial",
     "TrialResult",
+    "body_model",
+    "clean_stale_temps",
+    "convert_repaired",
     "convert_trial",
     "discover",
+    "file_size",
     "find_asf",
+    "note_layout",
     "output_layout",
     "plan_batch",
+    "progress_bar",
     "run_batch",
+    "run_one",
+    "tick",
 ]
 
 log = logging.getLogger(__name__)
@@ -104,10 +112,10 @@ def convert_trial(asf: str | os.PathLike[str], amc: str | os.PathLike[str] | Non
                   options: ConvertOptions = ConvertOptions()) -> int:  # fmt: skip
     """Convert one trial (ASF + AMC, or a BVH with ``amc`` None) to ``out`` (atomic); returns the
     number of frames. Raises on bad input."""
-    return _convert(asf, amc, out, options)[0]
+    return convert_repaired(asf, amc, out, options)[0]
 
 
-def _convert(asf, amc, out, options: ConvertOptions) -> tuple[int, tuple]:
+def convert_repaired(asf, amc, out, options: ConvertOptions) -> tuple[int, tuple]:
     """:func:`convert_trial`, also returning the glitches ``--despike`` repaired."""
     out_p = Path(out)
     if out_p.suffix != ".npz":
@@ -162,7 +170,7 @@ def run_one(trial: Trial, options: ConvertOptions) -> TrialResult:
                 f"{trial.amc}: no ASF skeleton found beside it (expected {_subject(trial.amc)}.asf or a single .asf in that folder)"
             )
         one_file = trial.amc.suffix.lower() in (".bvh", ".fbx")
-        n, fixed = _convert(trial.asf, None if one_file else trial.amc, trial.out, options)
+        n, fixed = convert_repaired(trial.asf, None if one_file else trial.amc, trial.out, options)
         dt = time.perf_counter() - t0
         return TrialResult(str(trial.amc), True, n, dt, despiked=sum(g.frames for g in fixed))
     except (KeyboardInterrupt, SystemExit):

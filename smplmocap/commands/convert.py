@@ -37,8 +37,8 @@ from ..batch import (  # re-exported: the batch lived here
     ConvertOptions,
     Trial,
     TrialResult,
-    _convert,
     body_model,
+    convert_repaired,
     convert_trial,
     discover,
     find_asf,
@@ -216,7 +216,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.asf or not (args.amc or single_bvh):
         raise UsageError("need SUBJECT.asf MOTION.amc, or MOTION.bvh or MOTION.fbx (or --batch IN_DIR)")
     note_layout(options)
-    n, fixed = _convert(args.asf, args.amc, args.output, options)
+    n, fixed = convert_repaired(args.asf, args.amc, args.output, options)
     layout, up = output_layout(options, body_model(options.model))
     note = "" if not options.despike else f", {sum(g.frames for g in fixed)} frame(s) despiked"
     print(f"smplmocap convert: wrote {args.output} ({n} frames, layout {layout}, up={up}{note})",
