@@ -6,6 +6,8 @@ Notebook use::
     motion = smplmocap.load("07.asf", "07_05.amc")   # a mocap.Capture: rig, channels, fps
     smpl = smplmocap.retarget(motion)                 # SMPLMotion, bundled stand-in body by default
     smpl.save("07_05.npz")
+    smpl                                              # last line of a cell: the 3D player
+    smplmocap.to_html(smpl, "walk.html")              # the player as one offline file
 
 The core needs only NumPy and SciPy; the viewer, renderer and exporters import their optional
 dependencies when first used.
