@@ -28,9 +28,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import lbs as _lbs
 from ._parallel import default_workers, kernels_for, run_in_parts, single_threaded_blas
-from .lbs import batch_rodrigues, pose_feature, rigid_chain, shape_blend
+from .lbs import (
+    batch_rodrigues,
+    pose_feature,
+    regress_joints,
+    rigid_chain,
+    shape_blend,
+    skin_vertex_last,
+)
 
 __all__ = ["DEFAULT_CHUNK", "ForwardCache", "SMPLOutput", "forward", "pose_frame"]
 
@@ -78,7 +84,7 @@ class ForwardCache:
 
     The host has: ``dtype``; ``v_template`` (N, 3), ``shapedirs`` (N, 3, B), ``expr_dirs``
     (N, 3, E) or None, ``posedirs`` (N, 3, P), ``J_regressor`` (J, N), ``weights`` (N, J),
-    ``parents`` (J,), all of that dtype; ``num_vertices``, ``num_joints``, ``num_betas``,
+    ``parents`` (J,), all of that dtype; ``_layout`` (its family's layout), ``num_betas``,
     ``num_expression``; and calls :meth:`_init_forward_cache` once they are set. That builds at
     once the rest joints of the template ``_j_template`` (J, 3) and their shape (then expression)
     directions ``_joint_coeffdirs`` (J, 3, B + E), which the retarget needs too, and the
@@ -92,8 +98,18 @@ class ForwardCache:
     last shape is replaced whole, never edited in place.
 
     A base class rather than an object the model holds, so that the layouts keep the names and
-    the place (the model's own attributes) that the model's users and tests know.
+    the place (the model's own attributes) that the model's users and tests know. The counts
+    the forward pass and the parameter checks (:mod:`smplmocap.body_params`) read are defined
+    here, below both, so that neither calls back up into the model's module.
     """
+
+    @property
+    def num_joints(self) -> int:
+        return self._layout.num_joints
+
+    @property
+    def num_vertices(self) -> int:
+        return int(self.v_template.shape[0])
 
     def _init_forward_cache(self) -> None:
         dtype, nj = self.dtype, self.num_joints
@@ -175,7 +191,7 @@ class ForwardCache:
         if self._shape_cache is not None and self._shape_cache[0] == key:
             return self._shape_cache[1], self._shape_cache[2]
         v_shaped_t = shape_blend(self._v_template_t, self._shapedirs_t, b)  # (3, N)
-        joints = _lbs.regress_joints(self.J_regressor, v_shaped_t.T).copy()  # (J, 3)
+        joints = regress_joints(self.J_regressor, v_shaped_t.T).copy()  # (J, 3)
         v_shaped_t.setflags(write=False)
         joints.setflags(write=False)
         self._shape_cache = (key, v_shaped_t, joints)
@@ -322,7 +338,7 @@ def _lbs_chunk(
     glob[..., :3, 3] += trans[:, None, :]
     rel[..., 3] += trans[:, None, :]
     if kernels is None:
-        _lbs.skin_vertex_last(c._weights_t, rel, v_posed_t, out)
+        skin_vertex_last(c._weights_t, rel, v_posed_t, out)
     else:  # one pass over the vertices with the sparse weights
         d = rel.reshape(f, c.num_joints, 12)  # (F, J, 12) row-major 3 x 4, a view of rel
         d[..., [0, 5, 10]] -= 1.0  # G'_k - [I | 0]
