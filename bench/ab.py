@@ -330,7 +330,7 @@ def w_export_bvh(c: Ctx):
     import smplmocap
 
     _, smpl, model = _retargeted()
-    return lambda: smplmocap.export_bvh(smpl, model, c.out(".bvh"))
+    return lambda: smplmocap.export.bvh(smpl, model, c.out(".bvh"))
 
 
 def w_export_mesh(c: Ctx):
@@ -391,7 +391,7 @@ def w_cli_help(c: Ctx):
 def w_fingers(c: Ctx):
     import smplmocap
 
-    _needs("smplmocap.fingers", "captured fingers")
+    _needs("smplmocap.retargeting.fingers", "captured fingers")
     model = smplmocap.SMPLModel.load(c.fixtures / "smplh" / "neutral" / "model.npz")
     motion = smplmocap.load(SHARED / SAMBA_BVH)
     return lambda: smplmocap.retarget(motion, model, hands="auto")
@@ -400,14 +400,14 @@ def w_fingers(c: Ctx):
 def w_fbx_convert(c: Ctx):
     import smplmocap
 
-    _needs("smplmocap.fbx", "FBX reader")
+    _needs("smplmocap.formats.fbx", "FBX reader")
     model = _standin()
     path = SHARED / SAMBA_FBX
     return lambda: smplmocap.retarget(smplmocap.load(path), model)
 
 
 def w_dask_batch(c: Ctx):
-    _needs("smplmocap.cluster", "Dask cluster batch")
+    _needs("smplmocap.batch.cluster", "Dask cluster batch")
     from distributed import LocalCluster
 
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,

@@ -16,8 +16,8 @@ from _common import cpu_name, median_time
 
 
 def ours(path: str, fk: bool) -> None:
-    from smplmocap.bvh import read_bvh
-    from smplmocap.fk import forward_kinematics
+    from smplmocap.capture.fk import forward_kinematics
+    from smplmocap.formats.bvh import read_bvh
 
     b = read_bvh(path)
     if fk:

@@ -38,8 +38,10 @@ from scipy.spatial.transform import Rotation
 
 import smplmocap
 from smplmocap.asf_amc import forward_kinematics, read_amc, read_asf
-from smplmocap.batch import ConvertOptions, convert_trial, run_batch
-from smplmocap.batch import body_model as _model
+from smplmocap.batch.local import ConvertOptions, convert_trial, run_batch
+from smplmocap.batch.local import body_model as _model
+from smplmocap.body.smpl_motion import SMPLMotion
+from smplmocap.geometry.kinematics import compose_chain
 from smplmocap.imitator import (
     CMU_JOINT_MAP,
     HAND_CANDIDATES,
@@ -48,9 +50,7 @@ from smplmocap.imitator import (
     fidelity,
     smpl_joints,
 )
-from smplmocap.kinematics import compose_chain
 from smplmocap.smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
-from smplmocap.smpl_motion import SMPLMotion
 
 SHARED = ROOT.parent / "shared" / "data"
 TRIALS = {

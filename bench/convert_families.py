@@ -46,8 +46,8 @@ from family_models import smplx_dict, write_smplx_npz, write_smplx_pkl
 
 import smplmocap
 from smplmocap.asf_amc import read_amc, read_asf
-from smplmocap.batch import ConvertOptions, convert_trial
-from smplmocap.batch import body_model as _model
+from smplmocap.batch.local import ConvertOptions, convert_trial
+from smplmocap.batch.local import body_model as _model
 from smplmocap.imitator import Imitator
 from smplmocap.pipeline import resolve_model
 

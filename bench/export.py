@@ -27,8 +27,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 import smplmocap
-from smplmocap import export_gltf
 from smplmocap.export import export_bvh, export_glb, gltf_skinned_vertices
+from smplmocap.export import gltf as export_gltf
 from smplmocap.smpl_model import SMPLModel
 
 TRIALS = {
@@ -74,7 +74,7 @@ def naive_bvh(motion, model, path: Path) -> None:
     from transforms3d.axangles import axangle2mat
     from transforms3d.euler import mat2euler
 
-    from smplmocap.export_bvh import _depth_first, bvh_text
+    from smplmocap.export.bvh import _depth_first, bvh_text
 
     header = bvh_text(motion, model, frames="0:1").split("MOTION")[0]
     parents = np.asarray(model.parents)

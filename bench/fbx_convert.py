@@ -30,7 +30,7 @@ SCRIPT = ROOT / "tests" / "blender_fbx.py"
 
 def blender_once(path: Path) -> tuple[float, float]:
     """(seconds inside Blender for import + per-frame bone matrices, whole subprocess)."""
-    from smplmocap.export_fbx import blender_env, blender_program
+    from smplmocap.export.fbx import blender_env, blender_program
 
     cmd = [blender_program(), "-b", "--factory-startup", "--python-exit-code", "1", "--python",
            str(SCRIPT), "--", json.dumps([{"op": "time", "fbx": str(path)}])]  # fmt: skip
@@ -42,7 +42,7 @@ def blender_once(path: Path) -> tuple[float, float]:
 
 
 def main(argv: list[str]) -> int:
-    from smplmocap.fbx import read_fbx
+    from smplmocap.formats.fbx import read_fbx
     from smplmocap.pipeline import load_trial
 
     args = [a for a in argv if not a.startswith("--")]

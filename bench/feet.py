@@ -7,7 +7,7 @@ Trials: the bundled CMU 07_05 walk and the shared CMU walks and runs (../shared/
 Bodies: the bundled stand-in body, and an SMPL-size body (6,890 vertices, 13,776 faces: the
 stand-in's generator on a coarser grid, 6,882 vertices, plus 8 edge splits).
 
-Contacts come from the capture (``smplmocap.contacts.detect_contacts`` on the foot bone ends).
+Contacts come from the capture (``smplmocap.retargeting.contacts.detect_contacts`` on the foot bone ends).
 Methods, each on the same retargeted motion:
 - none: the translation as retargeted (the previous behaviour; what a user gets without this);
 - naive: the body moved so its lowest vertex is at y = 0 in every frame (the usual quick fix);
@@ -46,9 +46,9 @@ sys.path.insert(0, str(ROOT))
 import smplmocap
 from smplmocap import SMPLModel
 from smplmocap.asf_amc import forward_kinematics
-from smplmocap.contacts import foot_figures, foot_vertex_indices, skeleton_foot_points
-from smplmocap.feet import BLEND_S, capture_contacts, fix_feet, floor_height, ground
 from smplmocap.imitator import LIMB_JOINTS, Imitator
+from smplmocap.retargeting.contacts import foot_figures, foot_vertex_indices, skeleton_foot_points
+from smplmocap.retargeting.feet import BLEND_S, capture_contacts, fix_feet, floor_height, ground
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import cpu_name, timed
@@ -68,7 +68,7 @@ BREADTH = {
 def smpl_size_body() -> SMPLModel:
     """A humanoid with SMPL's array sizes: the stand-in generator at 19 mm (6,882 vertices),
     then 8 edges split at their midpoints (attributes averaged) to reach 6,890 / 13,776."""
-    from smplmocap.standin import build_standin
+    from smplmocap.body.standin import build_standin
 
     d = build_standin(0.019)
     v, f = d["v_template"], d["f"].astype(np.int64)

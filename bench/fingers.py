@@ -1,4 +1,4 @@
-"""Benchmark: what captured fingers cost (smplmocap.fingers, ``--hands auto``).
+"""Benchmark: what captured fingers cost (smplmocap.retargeting.fingers, ``--hands auto``).
 
     python bench/fingers.py [--runs 7]
 
@@ -29,7 +29,7 @@ from _common import cpu_name, median_time
 from family_models import write_smplh_amass_npz
 
 import smplmocap
-from smplmocap.families import SMPLH
+from smplmocap.body.families import SMPLH
 from smplmocap.pipeline import resolve_model
 from smplmocap.samples import sample_amc, sample_asf
 

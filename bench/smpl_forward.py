@@ -45,7 +45,7 @@ from _common import cpu_name
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from smplmocap.families import SMPLX
+from smplmocap.body.families import SMPLX
 from smplmocap.smpl_model import SMPL_PARENTS, SMPLModel
 
 #: family -> (vertices, faces, joints)
@@ -192,7 +192,7 @@ def _worker(conn, lib: str, model_file: str, torch_threads: int) -> None:
 
 def _describe(lib: str, batch: int) -> str:
     if lib in ("auto", "numba", "numpy"):
-        from smplmocap._parallel import backend_for, numpy_openblas
+        from smplmocap.body._parallel import backend_for, numpy_openblas
 
         fns = numpy_openblas()
         threads = fns[0]() if fns else "?"

@@ -131,7 +131,7 @@ def immediate_fps(viewer, seconds: float) -> float:
 
 
 def _opts(mesh: bool):
-    from smplmocap.scene import DrawOptions
+    from smplmocap.view.scene import DrawOptions
 
     return DrawOptions(show_mesh=mesh, show_shadow=mesh)
 
@@ -147,8 +147,8 @@ def main(argv: list[str] | None = None) -> int:
         from dataclasses import replace
 
         from smplmocap._synthetic import synthetic_model
+        from smplmocap.body.smpl_motion import SMPLMotion
         from smplmocap.pipeline import load_trial
-        from smplmocap.smpl_motion import SMPLMotion
         from smplmocap.viewer import Viewer
 
         trial = load_trial()  # bundled 07_05 on the bundled stand-in body

@@ -19,6 +19,7 @@ import importlib
 import sys
 from typing import Any
 
+from . import _moved
 from ._version import __version__
 
 # name -> (module, attribute); resolved on first access so that `import smplmocap` stays light
@@ -33,16 +34,16 @@ _LAZY: dict[str, tuple[str, str]] = {
     "Motion": ("asf_amc", "Motion"),
     "SMPLModel": ("smpl_model", "SMPLModel"),
     "Imitator": ("imitator", "Imitator"),
-    "CMU_JOINT_MAP": ("joint_map", "CMU_JOINT_MAP"),
-    "Capture": ("mocap", "Capture"),
+    "CMU_JOINT_MAP": ("capture.joint_map", "CMU_JOINT_MAP"),
+    "Capture": ("capture.mocap", "Capture"),
     "fidelity": ("fidelity_report", "fidelity"),
     "load": ("pipeline", "load"),
     "retarget": ("pipeline", "retarget"),
-    "SMPLMotion": ("smpl_motion", "SMPLMotion"),
-    "load_npz": ("smpl_motion", "load_npz"),
-    "render_frames": ("render", "render_frames"),
-    "show": ("player", "show"),
-    "to_html": ("player", "to_html"),
+    "SMPLMotion": ("body.smpl_motion", "SMPLMotion"),
+    "load_npz": ("body.smpl_motion", "load_npz"),
+    "render_frames": ("view.render", "render_frames"),
+    "show": ("view.player", "show"),
+    "to_html": ("view.player", "to_html"),
     "export_glb": ("export", "export_glb"),
     "export_bvh": ("export", "export_bvh"),
     "export_mesh_sequence": ("export", "export_mesh_sequence"),
@@ -75,6 +76,9 @@ __all__ = [
 ]
 
 
+_moved.install()  # old module paths (smplmocap.export_gltf, ...) keep working, with a warning
+
+
 def __getattr__(name: str) -> Any:
     try:
         module, attr = _LAZY[name]
@@ -100,6 +104,6 @@ def _ipython_shell() -> Any:
 # player registers its own formatters, the data classes know nothing of it. Elsewhere (a
 # script, the command line) neither IPython nor the player is imported.
 if _ipython_shell() is not None:
-    from .player import register_formatters
+    from .view.player import register_formatters
 
     register_formatters(_ipython_shell())

@@ -60,12 +60,12 @@ from numpy.typing import NDArray
 
 from ._io import atomic_open
 from ._numbers import MAX_ABS_VALUE, parse_number
+from .capture.fk import forward_kinematics as capture_fk
+from .capture.mocap import Capture, FKResult, Rig
 from .errors import AcclaimParseError
-from .fk import forward_kinematics as capture_fk
-from .kinematics import chain_positions
+from .geometry.kinematics import chain_positions
+from .geometry.rotations import euler_to_rotmats
 from .limits import CMU_FPS, MAX_FRAMES, check_scale  # CMU_FPS re-exported
-from .mocap import Capture, FKResult, Rig
-from .rotations import euler_to_rotmats
 
 __all__ = [
     "CMU_FPS",
@@ -197,7 +197,7 @@ class Skeleton:
         return float(p[:, 1].max() - p[:, 1].min())
 
     def to_rig(self, *, scale: float | None = None, angle_unit: str | None = None) -> Rig:
-        """The format-neutral tree (:class:`smplmocap.mocap.Rig`), lengths in metres.
+        """The format-neutral tree (:class:`smplmocap.capture.mocap.Rig`), lengths in metres.
 
         Each bone is a joint at its start (its parent's far end), its segment the bone itself
         (``length * direction``), its axes ``C``, its direction the file's; the root's offset is
@@ -288,7 +288,7 @@ class Motion:
         return self if fps is None or float(fps) == self.fps else replace(self, fps=float(fps))
 
     def to_capture(self, *, scale: float | None = None, unit: str = "asf") -> Capture:
-        """The format-neutral motion (:class:`smplmocap.mocap.Capture`) every stage reads: the
+        """The format-neutral motion (:class:`smplmocap.capture.mocap.Capture`) every stage reads: the
         skeleton's rig, these channels, the capture rate and frame numbers, and what an ASF
         says about itself (its rest is the T-pose, each bone's ``axis`` names its hinge, Y up);
         ``source`` is this motion. ``mocap.forward_kinematics`` of it gives what
@@ -1339,7 +1339,7 @@ def write_amc(
 ) -> Path:
     """Write ``motion`` as an AMC file (atomically; refuses to overwrite unless asked).
 
-    motion : a :class:`Motion` of ``skeleton``, or a :class:`~smplmocap.mocap.Capture` of its rig
+    motion : a :class:`Motion` of ``skeleton``, or a :class:`~smplmocap.capture.mocap.Capture` of its rig
     (``motion.to_capture()``, repaired by ``despike`` ...): its channels and frame numbers;
     skeleton : the :class:`Skeleton`, or the capture's rig (``capture.skeleton``).
 
@@ -1391,14 +1391,14 @@ def forward_kinematics(
     angle_unit: str | None = None,
 ) -> FKResult:
     """World rotations and far-end positions of every bone in every frame (no loop over frames):
-    :func:`smplmocap.fk.forward_kinematics` of the motion's :class:`~smplmocap.mocap.Capture`.
+    :func:`smplmocap.capture.fk.forward_kinematics` of the motion's :class:`~smplmocap.capture.mocap.Capture`.
 
     motion : a :class:`Motion`, or a (F, C) channel matrix (then ``angle_unit`` defaults to the
         skeleton's unit and the rate to :data:`CMU_FPS`).
     scale : metres per length unit; default ``skeleton.scale`` (CMU: 0.0254 / units.length).
-    Returns :class:`~smplmocap.mocap.FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3)
+    Returns :class:`~smplmocap.capture.mocap.FKResult` with glob_rotmats (F, B, 3, 3), positions (F, B, 3)
     m (the far ends), starts (F, B, 3) m, root_position (F, 3) m.
-    A :class:`~smplmocap.mocap.Capture` (what ``smplmocap.load`` gives) is posed as it is, at
+    A :class:`~smplmocap.capture.mocap.Capture` (what ``smplmocap.load`` gives) is posed as it is, at
     ``scale`` if given (``skeleton`` is then its rig, or the skeleton it was read with).
     """
     if isinstance(motion, Capture):

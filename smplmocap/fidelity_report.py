@@ -19,17 +19,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .feet import foot_fidelity
-from .fingers import finger_direction_errors
-from .glitches import find_glitches
+from .capture.glitches import find_glitches
+from .capture.joint_map import CMU_JOINT_MAP, LIMB_JOINTS, joint_positions
+from .capture.mocap import as_capture
+from .geometry.kinematics import compose_chain
+from .geometry.rotations import angles_deg as _angles_deg
+from .geometry.rotations import flip_steps, rotvecs_to_rotmats
+from .geometry.rotations import unit_vectors as _unit
 from .imitator import Imitator, _finger_points, _model_family
-from .joint_map import CMU_JOINT_MAP, LIMB_JOINTS, joint_positions
-from .kinematics import compose_chain
-from .mocap import as_capture
-from .rotations import angles_deg as _angles_deg
-from .rotations import flip_steps, rotvecs_to_rotmats
-from .rotations import unit_vectors as _unit
-from .shape import smpl_joints
+from .retargeting.feet import foot_fidelity
+from .retargeting.fingers import finger_direction_errors
+from .retargeting.shape import smpl_joints
 
 __all__ = [
     "FidelityReport",
@@ -83,9 +83,9 @@ class FidelityReport:
     hands : what the body's fingers got (``smpl_motion.extra["hands"]``: "capture", "mean" ...);
         fingers : ``"left_index"`` ... -> (mean, p95) degrees between each posed finger segment
         (SMPL+H / SMPL-X joint k to k+1) and the capture's finger bone, for every finger chain the
-        capture has (:func:`smplmocap.fingers.detect_fingers`), whatever the hands got.
-    glitches : :class:`~smplmocap.glitches.Glitch` spans of source frames where a bone turns
-        faster than a body can (:func:`~smplmocap.glitches.find_glitches`), per bone.
+        capture has (:func:`smplmocap.retargeting.fingers.detect_fingers`), whatever the hands got.
+    glitches : :class:`~smplmocap.capture.glitches.Glitch` spans of source frames where a bone turns
+        faster than a body can (:func:`~smplmocap.capture.glitches.find_glitches`), per bone.
     limb_twist_mean / _max : degrees, the joints' twists over LIMB_JOINTS (see JointFidelity).
     pelvis_facing_mean / _max : degrees about the up axis between the SMPL hips' line and the
         capture's, over frames: the heading difference, in the file's own world (only turned
@@ -97,11 +97,11 @@ class FidelityReport:
     floor_gap_median / _p95 : mm, the body's lowest foot vertex at the capture's contacts above
         the capture's own floor (the plane through its foot contacts, tilt included, under that
         vertex): median (signed) and 95th percentile of its size; NaN without feet or contacts.
-    contacts : the capture's foot contacts (:class:`smplmocap.contacts.FootContacts`);
-    feet_source / feet_body : :class:`smplmocap.contacts.FootFigures` at those contacts, of the
+    contacts : the capture's foot contacts (:class:`smplmocap.retargeting.contacts.FootContacts`);
+    feet_source / feet_body : :class:`smplmocap.retargeting.contacts.FootFigures` at those contacts, of the
         capture's foot bone ends against its own fitted floor, and of the body's lowest foot
         vertex against the floor it stands on (y = 0 unless the capture's is far from it, see
-        :func:`smplmocap.feet.floor_height`) (penetration, float mm, skate mm/frame); None without feet.
+        :func:`smplmocap.retargeting.feet.floor_height`) (penetration, float mm, skate mm/frame); None without feet.
     """
 
     joints: tuple[JointFidelity, ...]
@@ -184,7 +184,7 @@ def fidelity(
     fk: Any = None,
 ) -> FidelityReport:
     """Measure how closely ``smpl_motion`` posed on ``model`` follows ``capture``
-    (a :class:`~smplmocap.mocap.Capture`, or an ``asf_amc.Motion``). The older form
+    (a :class:`~smplmocap.capture.mocap.Capture`, or an ``asf_amc.Motion``). The older form
     ``fidelity(skeleton, motion, smpl_motion, model)`` is accepted too.
 
     For every mapped SMPL joint k (capture joint b = joint_map[k]) and frame:
@@ -422,7 +422,7 @@ def pelvis_facing_errors(
 
 def count_flips(rotvecs: ArrayLike) -> int:
     """Number of non-root (frame, joint) steps where the axis-angle moves more than 1 rad while
-    the rotation turns less than 30 degrees (:func:`~smplmocap.rotations.flip_steps`).
+    the rotation turns less than 30 degrees (:func:`~smplmocap.geometry.rotations.flip_steps`).
     rotvecs : (F, J, 3), joint 0 the root (whose jumps, at most one per full turn, are
     :func:`count_root_jumps`)."""
     return int(np.count_nonzero(flip_steps(rotvecs)[:, 1:]))
@@ -430,5 +430,5 @@ def count_flips(rotvecs: ArrayLike) -> int:
 
 def count_root_jumps(rotvecs: ArrayLike) -> int:
     """The same count for the root (joint 0) of (F, J, 3) axis-angle: a spinning body's root
-    jumps once per full turn (see :func:`~smplmocap.rotations.continuous_rotvecs`)."""
+    jumps once per full turn (see :func:`~smplmocap.geometry.rotations.continuous_rotvecs`)."""
     return int(np.count_nonzero(flip_steps(rotvecs)[:, :1]))

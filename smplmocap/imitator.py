@@ -1,11 +1,11 @@
-"""The imitator: a capture (:class:`~smplmocap.mocap.Capture`, any format's) as SMPL pose,
+"""The imitator: a capture (:class:`~smplmocap.capture.mocap.Capture`, any format's) as SMPL pose,
 translation and body shape. Its joints are segments ("bones" below): Acclaim's bones, a BVH's
 joints each reaching its primary child.
 
 Approach:
 
 1. **Joint map.** Every SMPL joint ``k`` turns as one ASF bone ``b = joint_map[k]`` turns.
-   :data:`~smplmocap.joint_map.CMU_JOINT_MAP` is the map for CMU skeletons; ``bench/convert.py`` measures the choices for
+   :data:`~smplmocap.capture.joint_map.CMU_JOINT_MAP` is the map for CMU skeletons; ``bench/convert.py`` measures the choices for
    the spine, neck, head and hands (see :data:`SPINE_CANDIDATES`, :data:`HAND_CANDIDATES`).
    Separately, ``CMU_JOINT_POSITIONS`` says where on the capture each SMPL joint sits (a point
    along an ASF bone); the shape fit, the pelvis offset and :func:`fidelity` use it.
@@ -31,25 +31,25 @@ Approach:
    accumulates along the chain: every SMPL limb bone points exactly where its ASF bone points,
    whatever happens upstream.
 4. **Shape.** ``fit_shape=True`` fits betas to the subject's segment lengths
-   (:func:`smplmocap.shape.fit_betas`).
+   (:func:`smplmocap.retargeting.shape.fit_betas`).
 5. **Translation.** The SMPL pelvis follows the ASF root rigidly:
    ``pelvis_t = root_t + W_root,t @ root_offset``, where ``root_offset`` (in the root's frame,
    metres) is the least-squares offset that puts the SMPL hips, knees, ankles and feet on the
    captured ones over the whole trial, so the feet reach the captured floor. Then
    ``trans_t = pelvis_t - J_0(beta)``. (:func:`smplmocap.pipeline.retarget_motion` then grounds
    the body on the capture's foot contacts, and with ``fix_feet`` pins them by leg IK:
-   :mod:`smplmocap.feet`.)
+   :mod:`smplmocap.retargeting.feet`.)
 
 6. **Families.** On SMPL+H (52 joints) and SMPL-X (55) the same happens to the 22 body joints,
    which carry SMPL's names (the map's ``left_hand`` / ``right_hand`` have no joint there:
-   :func:`smplmocap.joint_map.for_family`); the wrist's bone points at the middle finger's
+   :func:`smplmocap.capture.joint_map.for_family`); the wrist's bone points at the middle finger's
    base, where SMPL's hand joint sits, so the capture's hand bone still turns it. The fingers
-   follow the capture's finger chains (:mod:`smplmocap.fingers`, the same world-rotation
+   follow the capture's finger chains (:mod:`smplmocap.retargeting.fingers`, the same world-rotation
    transfer, after the body: ``hands="auto"`` / ``"capture"``) or take the model's mean hand or
    a flat one (``hands=``), written as full axis-angle (AMASS's convention); jaw and eyes stay
    neutral; the betas are all the model's own.
 
-7. **What the capture says.** The capture's reader tells (:class:`~smplmocap.mocap.Capture`)
+7. **What the capture says.** The capture's reader tells (:class:`~smplmocap.capture.mocap.Capture`)
    whether its joints have axes (Acclaim: the hinge is the bone's ``rx`` axis; else measured
    from the motion, :func:`capture_hinge_axes`), whether its rest is the T-pose (else
    :meth:`Imitator.rest_frames`), and whether it is an SMPL-family body's own skeleton (names
@@ -57,9 +57,9 @@ Approach:
    body's own family the rotations carry over without alignment).
 
 Public: :class:`Imitator`, :func:`capture_hinge_axes`, :func:`capture_rest_statistics`
-(:func:`align_frames` and the rest alignment of step 2 live in :mod:`smplmocap.alignment`, and
-are re-exported here). The shape fit lives in :mod:`smplmocap.shape`, the fidelity
-report in :mod:`smplmocap.fidelity_report`, the CMU maps in :mod:`smplmocap.joint_map`; their old names
+(:func:`align_frames` and the rest alignment of step 2 live in :mod:`smplmocap.retargeting.alignment`, and
+are re-exported here). The shape fit lives in :mod:`smplmocap.retargeting.shape`, the fidelity
+report in :mod:`smplmocap.fidelity_report`, the CMU maps in :mod:`smplmocap.capture.joint_map`; their old names
 here (``imitator.fidelity``, ``imitator.fit_betas``, ``imitator.CMU_JOINT_MAP`` ...) and
 ``imitator.load`` / ``imitator.retarget`` (now :mod:`smplmocap.pipeline`'s) still resolve.
 """
@@ -76,7 +76,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .alignment import (
+from .body.families import NUM_BODY_JOINTS, BodyFamily, family_by_joints
+from .body.smpl_motion import SMPLMotion
+from .capture.fk import forward_kinematics as capture_fk
+from .capture.joint_map import (
+    BETA_LIMIT,
+    CMU_JOINT_MAP,
+    CMU_JOINT_POSITIONS,
+    LIMB_JOINTS,
+    capture_points,
+    for_family,
+)
+from .capture.mocap import Capture, FKResult, Rig, as_capture, offsets_from_positions
+from .errors import NoFramesError, RetargetError
+from .geometry.kinematics import chain_positions, relative_from_global
+from .geometry.rotations import angles_deg as _angles_deg
+from .geometry.rotations import continuous_rotvecs_from_rotmats
+from .geometry.rotations import unit_vectors as _unit
+from .retargeting.alignment import (
     AIM_JOINTS,
     AIM_LIMIT_DEG,
     INHERIT_JOINTS,
@@ -88,26 +105,9 @@ from .alignment import (
     rest_frames,
     rest_stands,
 )
-from .errors import NoFramesError, RetargetError
-from .families import NUM_BODY_JOINTS, BodyFamily, family_by_joints
-from .fingers import detect_fingers, finger_rotvecs
-from .fk import forward_kinematics as capture_fk
-from .joint_map import (
-    BETA_LIMIT,
-    CMU_JOINT_MAP,
-    CMU_JOINT_POSITIONS,
-    LIMB_JOINTS,
-    capture_points,
-    for_family,
-)
-from .kinematics import chain_positions, relative_from_global
-from .mocap import Capture, FKResult, Rig, as_capture, offsets_from_positions
-from .rotations import angles_deg as _angles_deg
-from .rotations import continuous_rotvecs_from_rotmats
-from .rotations import unit_vectors as _unit
-from .shape import fit_betas, segment_targets
+from .retargeting.fingers import detect_fingers, finger_rotvecs
+from .retargeting.shape import fit_betas, segment_targets
 from .smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
-from .smpl_motion import SMPLMotion
 
 __all__ = [
     "BETA_LIMIT",
@@ -203,15 +203,15 @@ def _as_rig_capture(source: Any, scale: float | None) -> Capture:
 class Imitator:
     """Retargets the motions of one capture's rig onto one SMPL body model.
 
-    One concern, the retargeting: the rest alignment (:mod:`smplmocap.alignment`), the rotation
-    transfer and the translation; the shape fit is :mod:`smplmocap.shape`'s. Its size (about
+    One concern, the retargeting: the rest alignment (:mod:`smplmocap.retargeting.alignment`), the rotation
+    transfer and the translation; the shape fit is :mod:`smplmocap.retargeting.shape`'s. Its size (about
     300 lines, over a third of them this docstring and the constructor's options, which are
     resolved together from what the capture says about itself) is that one concern's public
     face; the steps with arithmetic of their own are module functions (``_mapped_bones``,
     ``_body_glob``, ``_translation``, ``_hand_pose``) and modules (alignment, shape, fingers).
 
-    capture : a :class:`~smplmocap.mocap.Capture` (any reader's; an ``asf_amc.Motion``, a
-        :class:`~smplmocap.mocap.Rig` or an ``asf_amc.Skeleton`` are taken too);
+    capture : a :class:`~smplmocap.capture.mocap.Capture` (any reader's; an ``asf_amc.Motion``, a
+        :class:`~smplmocap.capture.mocap.Rig` or an ``asf_amc.Skeleton`` are taken too);
         model : ``smpl_model.SMPLModel`` of any family (SMPL, SMPL+H, SMPL-X: see the module
         docstring, step 6);
     joint_map : SMPL joint name -> capture joint name (default :data:`CMU_JOINT_MAP`); SMPL
@@ -234,7 +234,7 @@ class Imitator:
         own skeleton of its own family, every mapped joint kept, none aimed or inheriting).
         hands : the fingers of SMPL+H / SMPL-X: ``"auto"`` (captured fingers where the capture
         has them, else the mean hand), ``"capture"``, ``"mean"`` (the model's mean hand) or
-        ``"flat"`` (see :data:`HAND_POSES`, :mod:`smplmocap.fingers`).
+        ``"flat"`` (see :data:`HAND_POSES`, :mod:`smplmocap.retargeting.fingers`).
         finger_map : SMPL+H finger joint (``left_index1`` ...) -> capture joint name, or None to
         leave that finger to the mean / flat hand: overrides of the detected finger chains.
     Raises :class:`RetargetError` when the capture lacks joints the map needs.
@@ -322,7 +322,7 @@ class Imitator:
         #: head is one: its jaw and eyes are no bone of the capture's)
         self._bone_child = {k: _bone_child(names, self._children[k], k) for k in range(len(names))}
         # CAPTURED FINGERS, part 1 of 2: the finger chains below the capture's wrists
-        # (smplmocap.fingers works on the rig's joints as points, see _finger_points)
+        # (smplmocap.retargeting.fingers works on the rig's joints as points, see _finger_points)
         #: (side, finger) -> FingerChain the hands are posed from (empty: mean / flat hands)
         self.finger_chains: dict = {}
         self.hand_chains = None
@@ -346,7 +346,7 @@ class Imitator:
     # ---------------------------------------------------------------------------------- shape
     def segments(self) -> tuple[list[tuple[int, int]], NDArray[np.float64]]:
         """Segments the shape fit matches: SMPL joint pairs and the capture's rest lengths
-        (metres; :func:`smplmocap.shape.segment_targets`)."""
+        (metres; :func:`smplmocap.retargeting.shape.segment_targets`)."""
         return segment_targets(self)
 
     def fit_betas(self, *, limit: float = BETA_LIMIT, reg: float = 1e-5) -> NDArray[np.float64]:
@@ -359,17 +359,17 @@ class Imitator:
 
     # ---------------------------------------------------------------------------------- alignment
     def rest_directions(self, betas: ArrayLike | None = None) -> NDArray[np.float64]:
-        """(J, 3) SMPL rest bone direction of every joint (:func:`smplmocap.alignment.rest_directions`)."""
+        """(J, 3) SMPL rest bone direction of every joint (:func:`smplmocap.retargeting.alignment.rest_directions`)."""
         return rest_directions(self, betas)
 
     def align_rotmats(self, betas: ArrayLike | None = None) -> NDArray[np.float64]:
         """(J, 3, 3) ``align_R`` per SMPL joint: SMPL rest bone frame -> the capture's
-        (:func:`smplmocap.alignment.align_rotmats`)."""
+        (:func:`smplmocap.retargeting.alignment.align_rotmats`)."""
         return align_rotmats(self, betas)
 
     def rest_frames(self, dirs: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """(J, 3, 3) the T-pose frame of each SMPL joint's capture bone in the capture's rest
-        (:func:`smplmocap.alignment.rest_frames`)."""
+        (:func:`smplmocap.retargeting.alignment.rest_frames`)."""
         return rest_frames(self, dirs)
 
     def _stub(self, k: int) -> bool:
@@ -381,7 +381,7 @@ class Imitator:
     # ---------------------------------------------------------------------------------- motion
     def forward_kinematics(self, capture: Any = None) -> FKResult:
         """The ``FKResult`` of ``capture`` (default the imitator's; an ``asf_amc.Motion`` is
-        taken too) on this imitator's rig and scale (:func:`smplmocap.fk.forward_kinematics`)."""
+        taken too) on this imitator's rig and scale (:func:`smplmocap.capture.fk.forward_kinematics`)."""
         cap = self.capture if capture is None else as_capture(capture).rescaled(self.scale)
         return capture_fk(cap)
 
@@ -396,7 +396,7 @@ class Imitator:
     ) -> SMPLMotion:
         """SMPL parameters that move the body as ``capture`` moves its rig.
 
-        capture : a :class:`~smplmocap.mocap.Capture` of this rig (F frames; default the
+        capture : a :class:`~smplmocap.capture.mocap.Capture` of this rig (F frames; default the
             imitator's own; an ``asf_amc.Motion`` is taken too).
         fps : the capture rate recorded in the result (default: ``capture.fps``).
         fk : the capture's ``FKResult`` at this imitator's scale, if already computed.
@@ -484,7 +484,7 @@ class Imitator:
         wrists: NDArray[np.float64],
         beta: NDArray[np.float64],
     ) -> None:
-        """Write the captured fingers (:func:`smplmocap.fingers.finger_rotvecs`) into the finger
+        """Write the captured fingers (:func:`smplmocap.retargeting.fingers.finger_rotvecs`) into the finger
         joints of ``rotvecs`` (F, J, 3), in place. W : (F, B, 3, 3) the capture's world
         rotations; wrists : (F, 2, 3, 3) the body's posed wrists (glob of joints 20, 21)."""
         fp = _finger_points(self.rig, fk.starts, fk.positions, W)
@@ -745,7 +745,7 @@ def capture_rest_statistics(
 
 
 def _model_family(model) -> BodyFamily:
-    """The body's :class:`~smplmocap.families.BodyFamily`, from its joint count."""
+    """The body's :class:`~smplmocap.body.families.BodyFamily`, from its joint count."""
     n = len(np.asarray(getattr(model, "parents", SMPL_PARENTS_DEFAULT)))
     family = family_by_joints(n)
     if family is None:
@@ -758,7 +758,7 @@ def _model_family(model) -> BodyFamily:
 
 @dataclass(frozen=True, repr=False)
 class _FingerPoints:
-    """A rig seen as the points :mod:`smplmocap.fingers` works on: one point per rig joint at
+    """A rig seen as the points :mod:`smplmocap.retargeting.fingers` works on: one point per rig joint at
     its start (a segment rig's fixed branch joints ``a->b`` folded away), plus ``<joint>_end``
     at the segment end of every leaf of some length; each point's rotation is its joint's."""
 
@@ -796,7 +796,7 @@ def _finger_points(rig: Rig, starts: ArrayLike, ends: ArrayLike, W: ArrayLike | 
 
 
 def rig_fingers(rig: Rig, joint_map: Mapping[str, str], finger_map: Mapping | None = None) -> Any:
-    """:class:`smplmocap.fingers.HandChains` of a capture's rig whose body joint map is
+    """:class:`smplmocap.retargeting.fingers.HandChains` of a capture's rig whose body joint map is
     ``joint_map`` (its wrists bound the search); ``finger_map`` : overrides, SMPL+H finger
     joint -> capture joint name or None."""
     fp = _finger_points(rig, rig.rest_starts()[None], rig.rest_ends()[None], None)

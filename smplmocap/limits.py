@@ -4,7 +4,7 @@ Each limit is far above any real capture and far below what would exhaust a mach
 small hostile or broken file fails with a one-line error instead of taking all the memory or
 time. The README's "Resource limits" section lists these with the readers' own limits
 (:data:`smplmocap.asf_amc.MAX_FILE_BYTES`, :data:`smplmocap.asf_amc.MAX_ABS_VALUE`,
-:data:`smplmocap.model_files.MAX_VERTICES`, :data:`smplmocap.model_files.MAX_MODEL_FILE_BYTES`).
+:data:`smplmocap.body.model_files.MAX_VERTICES`, :data:`smplmocap.body.model_files.MAX_MODEL_FILE_BYTES`).
 """
 
 from __future__ import annotations

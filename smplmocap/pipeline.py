@@ -1,7 +1,7 @@
 """From files to SMPL parameters: the one read-then-retarget path.
 
-Data flows one way: files -> a reader (:mod:`smplmocap.asf_amc`, :mod:`smplmocap.bvh`) -> a
-:class:`~smplmocap.mocap.Capture` -> the imitator -> an ``SMPLMotion`` -> scene / exporters.
+Data flows one way: files -> a reader (:mod:`smplmocap.asf_amc`, :mod:`smplmocap.formats.bvh`) -> a
+:class:`~smplmocap.capture.mocap.Capture` -> the imitator -> an ``SMPLMotion`` -> scene / exporters.
 Nothing here knows which format a capture came from once it is read: what a capture says about
 itself (its rest is a T-pose, its joints have axes, it is an SMPL body's own skeleton) is in the
 ``Capture``. The window, the offscreen renderer and every command call :func:`load_trial`;
@@ -15,7 +15,7 @@ halves. Nothing here draws.
   ``.fps``, ``.source``: the reader's own view); one ``.npz`` -> its ``SMPLMotion`` as stored
 - :func:`choose_joint_map`  the SMPL joint map for a rig (automatic, with overrides)
 - :func:`retarget_motion`  ``Capture`` -> ``SMPLMotion`` at the capture rate (an ``SMPLMotion``
-  is fitted to the model: :func:`smplmocap.body_match.match_motion`)
+  is fitted to the model: :func:`smplmocap.body.body_match.match_motion`)
 - :func:`load_trial`     files -> :class:`Trial`: source FK, ``SMPLMotion`` (or why there is none);
   an ``.npz`` -> its motion on the model, with notes of what differs
 """
@@ -33,24 +33,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-import smplmocap.asf_amc as asf_amc
-import smplmocap.bvh as bvh
-import smplmocap.fbx as fbx
-import smplmocap.feet as feet
+# the module, not `from . import asf_amc`: that would import the package's top, which sits above
+# everything (it registers the notebook display)
+import smplmocap.asf_amc as asf_amc  # noqa: PLR0402
 
 from ._io import read_head
 from .asf_amc import CMU_FPS  # re-exported: the capture rate when a file stores none
-from .body_match import match_motion
+from .body.body_match import match_motion
+from .body.families import HAND_JOINT_NAMES
+from .body.smpl_motion import FACINGS, SMPLMotion, heading_deg, load_npz, yaw_matrix
+from .capture.fk import forward_kinematics
+from .capture.glitches import despike, find_glitches
+from .capture.joint_map import CMU_JOINT_MAP, auto_joint_map, joint_positions, load_joint_map_file
+from .capture.mocap import Capture, as_capture
 from .errors import ModelFormatError, NoFramesError, RetargetError, UsageError
-from .families import HAND_JOINT_NAMES
-from .fk import forward_kinematics
-from .glitches import despike, find_glitches
+from .formats import bvh, fbx
 from .imitator import Imitator
-from .joint_map import CMU_JOINT_MAP, auto_joint_map, joint_positions, load_joint_map_file
-from .mocap import Capture, as_capture
+from .retargeting import feet
 from .samples import sample_amc, sample_asf
 from .smpl_model import SMPLModel
-from .smpl_motion import FACINGS, SMPLMotion, heading_deg, load_npz, yaw_matrix
 
 log = logging.getLogger(__name__)
 
@@ -104,7 +105,7 @@ _ZIP_MAGIC = b"PK\x03\x04"
 
 def input_kind(path: PathLike) -> str:
     """``"npz"`` for an ``.npz`` name or a zip archive (what ``np.savez`` writes), ``"bvh"`` for a
-    BVH (:func:`smplmocap.bvh.is_bvh`), ``"fbx"`` for an FBX (:func:`smplmocap.fbx.is_fbx`),
+    BVH (:func:`smplmocap.formats.bvh.is_bvh`), ``"fbx"`` for an FBX (:func:`smplmocap.formats.fbx.is_fbx`),
     else ``"asf"`` (the reader then says what is wrong).
 
     Looks at the name and the first bytes only; a missing file is ``"asf"`` unless its name
@@ -144,19 +145,19 @@ def read_motion(
     take: str | None = None,
     rest_if_empty: bool = False,
 ) -> Any:
-    """Read a skeleton and a motion into a :class:`~smplmocap.mocap.Capture`; ``amc=None``
+    """Read a skeleton and a motion into a :class:`~smplmocap.capture.mocap.Capture`; ``amc=None``
     gives one rest-pose frame. An ASF/AMC capture's ``source`` is its ``asf_amc.Motion`` (with
     the ``Skeleton``), a BVH's the ``bvh.BVH`` as turned upright.
 
     One ``.npz`` (:func:`input_kind` ``"npz"``) in place of ``asf``, with no ``amc``, is its
-    :class:`~smplmocap.smpl_motion.SMPLMotion` as stored (``fps`` replaces its rate).
+    :class:`~smplmocap.body.smpl_motion.SMPLMotion` as stored (``fps`` replaces its rate).
 
     A BVH file (``.bvh``, or text starting ``HIERARCHY``) in place of ``asf``, with no
     ``amc``, is read whole: the capture rate comes from its ``Frame Time:`` unless ``fps`` is
     given, the length unit is detected from the body's height unless ``scale`` is given
-    (:func:`smplmocap.bvh.detect_scale`), and its up axis is made Y (detected unless
+    (:func:`smplmocap.formats.bvh.detect_scale`), and its up axis is made Y (detected unless
     ``capture_up`` names it); the heading, path and floor stay the file's, the rest's facing and
-    pose going into the joints' rest frames (:func:`smplmocap.bvh.read_capture`).
+    pose going into the joints' rest frames (:func:`smplmocap.formats.bvh.read_capture`).
 
     An FBX file (``.fbx``) in place of ``asf``, with no ``amc``, is one take of its armature
     (:func:`read_fbx_motion`; ``take`` names the animation stack when it has several).
@@ -241,8 +242,8 @@ def read_bvh_motion(
     capture_up: str | None = None,
     rest_if_empty: bool = False,
 ) -> Capture:
-    """A BVH file as a :class:`~smplmocap.mocap.Capture` (see :func:`read_motion` and
-    :func:`smplmocap.bvh.read_capture`): ``capture.source`` is the capture as retargeted (Y up,
+    """A BVH file as a :class:`~smplmocap.capture.mocap.Capture` (see :func:`read_motion` and
+    :func:`smplmocap.formats.bvh.read_capture`): ``capture.source`` is the capture as retargeted (Y up,
     each joint's rest frame facing +z, the world the file's), ``capture.orientation`` what was
     read, ``capture.unit`` the length unit."""
     data = bvh.read_bvh(_check_file(path, "BVH motion"))
@@ -257,12 +258,12 @@ def read_fbx_motion(
     capture_up: str | None = None,
     take: str | None = None,
 ) -> Capture:
-    """An FBX file's take as a :class:`~smplmocap.mocap.Capture` (see :func:`read_motion`).
+    """An FBX file's take as a :class:`~smplmocap.capture.mocap.Capture` (see :func:`read_motion`).
 
-    ufbx reads it into a right-handed Y-up world in metres (:func:`smplmocap.fbx.read_fbx`), so
+    ufbx reads it into a right-handed Y-up world in metres (:func:`smplmocap.formats.fbx.read_fbx`), so
     the up axis is ``+y`` and the unit metres unless ``capture_up`` / ``scale`` (metres per
     unit of the file's own declared unit) say otherwise. ``capture.fbx`` is the
-    :class:`~smplmocap.fbx.FBX` read (its take, versions, the file's own unit and axes).
+    :class:`~smplmocap.formats.fbx.FBX` read (its take, versions, the file's own unit and axes).
     """
     data = fbx.read_fbx(_check_file(path, "FBX motion"), take=take)
     factor = float(scale) / data.file_unit_m if scale is not None else _fbx_plausible_scale(data, path)
@@ -301,8 +302,8 @@ def read_npz_motion(path: PathLike, *, fps: float | None = None) -> Any:
 
 
 def choose_joint_map(rig: Any, overrides: Any = None) -> dict[str, str]:
-    """SMPL joint -> joint name for ``rig`` (a capture's :class:`~smplmocap.mocap.Rig`, or the
-    capture): :func:`smplmocap.joint_map.auto_joint_map` with ``overrides`` (a mapping, or a
+    """SMPL joint -> joint name for ``rig`` (a capture's :class:`~smplmocap.capture.mocap.Rig`, or the
+    capture): :func:`smplmocap.capture.joint_map.auto_joint_map` with ``overrides`` (a mapping, or a
     JSON file path) applied.
 
     Raises RetargetError for a rig that cannot be mapped.
@@ -347,19 +348,19 @@ def retarget_motion(
     face: str | None = None,
     **imitator_options: Any,
 ) -> SMPLMotion:
-    """A :class:`~smplmocap.mocap.Capture` (any reader's; an ``asf_amc.Motion`` is taken too)
+    """A :class:`~smplmocap.capture.mocap.Capture` (any reader's; an ``asf_amc.Motion`` is taken too)
     -> ``SMPLMotion`` at the capture rate.
 
     The pose has the body's joints: 24 (SMPL), 52 (SMPL+H) or 55 (SMPL-X); the 22 body joints
     follow the capture, the fingers of SMPL+H and SMPL-X take ``hands`` (``"auto"``: the
     captured fingers where the capture has a chain of two or more joints per finger, else the
     mean hand; ``"capture"``: every captured finger, CMU's one-bone hands included; ``"mean"``:
-    the model's mean hand, ``"flat"``: zero; see :mod:`smplmocap.fingers`), jaw and eyes stay
+    the model's mean hand, ``"flat"``: zero; see :mod:`smplmocap.retargeting.fingers`), jaw and eyes stay
     neutral; ``extra["hands"]`` says which the hands got.
     model : see :func:`resolve_model`; fk : the capture's ``FKResult`` if already computed;
     ground : one vertical offset so that the body's feet at the capture's contacts sit on the
-    floor (:func:`smplmocap.feet.ground`); fix_feet : also pin every contact by leg IK
-    (:func:`smplmocap.feet.fix_feet`);
+    floor (:func:`smplmocap.retargeting.feet.ground`); fix_feet : also pin every contact by leg IK
+    (:func:`smplmocap.retargeting.feet.fix_feet`);
     face : None (default) keeps the capture's world: its heading and path as in the file, only
     turned upright; ``"+z"``, ``"-z"``, ``"+x"`` or ``"-x"`` turns the whole trial about the
     vertical through its first-frame pelvis so that the body faces that way in frame 0
@@ -370,7 +371,7 @@ def retarget_motion(
     rest, its axes, an SMPL body's own skeleton) shape the retargeting is the imitator's.
     Raises RetargetError when the rig cannot be mapped onto the body.
     An ``SMPLMotion`` (a stored motion) is not retargeted but fitted to the model's joints,
-    betas and the Y-up axis (:func:`smplmocap.body_match.match_motion`, which logs what differs).
+    betas and the Y-up axis (:func:`smplmocap.body.body_match.match_motion`, which logs what differs).
     """
     if isinstance(motion, SMPLMotion):
         _note_stored_feet(fix_feet)
@@ -381,7 +382,7 @@ def retarget_motion(
         raise NoFramesError(_no_frames(capture))
     overrides = imitator_options.pop("joint_map_overrides", None)
     # CAPTURED FINGERS: the finger joints of a --joint-map (left_index1 ...) go to the finger
-    # detection (smplmocap.fingers), the rest to the body's joint map as before
+    # detection (smplmocap.retargeting.fingers), the rest to the body's joint map as before
     overrides, finger_map = _split_finger_overrides(overrides)
     if finger_map:
         imitator_options.setdefault("finger_map", finger_map)
@@ -412,7 +413,7 @@ def retarget_motion(
 
 def _despike_fingers(capture: Any, imitator: Imitator) -> Any:
     """``capture`` with the glitches of the finger joints the imitator poses the hands from
-    replaced (:func:`smplmocap.glitches.despike`); every other joint as it was."""
+    replaced (:func:`smplmocap.capture.glitches.despike`); every other joint as it was."""
     joints = {n for c in imitator.finger_chains.values() for n in c.names[: len(c.joints)]}
     found = tuple(g for g in find_glitches(capture) if g.bone in joints)
     if not found:
@@ -474,7 +475,7 @@ def _name(path: PathLike | None) -> str | None:
 class Trial:
     """A capture read and retargeted.
 
-    motion : the source :class:`~smplmocap.mocap.Capture` (``.rig``, also ``.skeleton``: its tree)
+    motion : the source :class:`~smplmocap.capture.mocap.Capture` (``.rig``, also ``.skeleton``: its tree)
     skeleton_positions : (F, B, 3) float64, metres, Y-up; where each source segment ends
     smpl : the ``SMPLMotion``, or None when the skeleton could not be retargeted (``message``)
     model : the body model ``smpl`` is for
@@ -541,7 +542,7 @@ def load_trial(
     ``view`` plays); otherwise it raises NoFramesError.
     A skeleton the joint map cannot retarget (:class:`RetargetError`) gives a trial with no
     body whose ``message`` says why. ``asf`` may be an SMPL-family ``.npz`` (then ``amc`` is
-    None): its motion on ``model`` (:func:`smplmocap.body_match.match_motion`), ``notes``
+    None): its motion on ``model`` (:func:`smplmocap.body.body_match.match_motion`), ``notes``
     saying what differs.
     """
     if asf is None and amc is None:
@@ -604,7 +605,7 @@ def load(
     animation stack, by name; an ASF alone: its rest pose; an ``.npz``: its stored
     ``SMPLMotion``).
 
-    The :class:`~smplmocap.mocap.Capture` carries its rig ``.rig`` (also ``.skeleton``), its
+    The :class:`~smplmocap.capture.mocap.Capture` carries its rig ``.rig`` (also ``.skeleton``), its
     capture rate ``.fps`` (default CMU's 120), ``.channels`` as in the file and ``.source``, the
     reader's own view (an ``asf_amc.Motion`` with its ``.skeleton``; a ``bvh.BVH``). See
     :func:`read_motion`.
@@ -631,10 +632,10 @@ def retarget(
         bundled stand-in body. hands : SMPL+H / SMPL-X fingers, ``"auto"`` (default),
         ``"capture"``, ``"mean"`` or ``"flat"`` (see :data:`smplmocap.imitator.HAND_POSES`).
     joint_map : SMPL joint -> joint name; None: chosen automatically
-        (:func:`smplmocap.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
+        (:func:`smplmocap.capture.joint_map.auto_joint_map`; on CMU skeletons :data:`CMU_JOINT_MAP`).
     fps : the capture rate (default: ``motion.fps``, CMU's 120 for an AMC).
     ground : feet at the capture's contacts on the floor (one vertical offset);
-    fix_feet : also pin each contact by leg IK (:mod:`smplmocap.feet`).
+    fix_feet : also pin each contact by leg IK (:mod:`smplmocap.retargeting.feet`).
     See :func:`retarget_motion` and :meth:`smplmocap.imitator.Imitator.retarget`.
     """
     if fps is not None:

@@ -4,7 +4,7 @@
   (24 joints), SMPL+H (52: articulated fingers) and SMPL-X (55: fingers, jaw, eyes, expression
   blend shapes); loading (official ``.pkl`` without chumpy, smplx-style ``.npz``, AMASS's
   ``model.npz``, plain pickles of arrays, or the bundled stand-in body, all through
-  :mod:`smplmocap.model_files`), :meth:`SMPLModel.full_pose` (a full pose from its parts, hands
+  :mod:`smplmocap.body.model_files`), :meth:`SMPLModel.full_pose` (a full pose from its parts, hands
   as axis-angle or PCA coefficients around the mean or flat hand), :meth:`SMPLModel.forward`
   (batched, chunked, threaded) and :meth:`SMPLModel.pose_frame` (one frame, as few calls as
   possible)
@@ -12,13 +12,13 @@
   ``J`` / ``R`` / ``G`` / ``compute_R_G`` / ``do_skinning`` / ``rodrigues``) wrapping a model
 - :func:`vertex_normals` area-weighted vertex normals, batched, no ``np.add.at``
 
-The model is the face of four modules: :mod:`smplmocap.model_load` (finding, reading, checking
-and writing model files, over :mod:`smplmocap.model_files`), :mod:`smplmocap.body_params` (the
+The model is the face of four modules: :mod:`smplmocap.body.model_load` (finding, reading, checking
+and writing model files, over :mod:`smplmocap.body.model_files`), :mod:`smplmocap.body.body_params` (the
 parameters checked: pose, betas, expression, the full pose from its parts),
-:mod:`smplmocap.forward` (the forward pass and the arrays it derives, a
-:class:`~smplmocap.forward.ForwardCache`, a base of the model) and :mod:`smplmocap.lbs` (the math; its
+:mod:`smplmocap.body.forward` (the forward pass and the arrays it derives, a
+:class:`~smplmocap.body.forward.ForwardCache`, a base of the model) and :mod:`smplmocap.body.lbs` (the math; its
 names are re-exported here). The backend, worker threads and BLAS thread control are
-:mod:`smplmocap._parallel`.
+:mod:`smplmocap.body._parallel`.
 """
 
 from __future__ import annotations
@@ -31,10 +31,16 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from ._parallel import backend, backend_for, set_backend, single_threaded_blas
-from .body_params import coefficients, frame_pose, full_pose, padded, pose_rotmats
-from .families import FAMILIES, BodyFamily
-from .forward import (  # the private ones re-exported: they lived here
+from .body._parallel import backend, backend_for, set_backend, single_threaded_blas
+from .body.body_params import coefficients, frame_pose, full_pose, padded, pose_rotmats
+from .body.families import (  # re-exported: SMPL's joints lived here
+    FAMILIES,
+    NUM_JOINTS,
+    SMPL_JOINT_NAMES,
+    SMPL_PARENTS,
+    BodyFamily,
+)
+from .body.forward import (  # the private ones re-exported: they lived here
     _PIPELINE_MIN_FRAMES,  # noqa: F401
     _VERTEX_SPLIT_FRAMES,  # noqa: F401
     DEFAULT_CHUNK,
@@ -45,11 +51,11 @@ from .forward import (  # the private ones re-exported: they lived here
     _frozen,  # noqa: F401
     _regressed,  # noqa: F401
 )
-from .forward import forward as _forward
-from .forward import pose_frame as _pose_frame
-from .lbs import batch_rodrigues, lbs, pose_blend, pose_feature, rigid_chain, shape_blend, skin
-from .model_files import safe_load_pickle
-from .model_load import (
+from .body.forward import forward as _forward
+from .body.forward import pose_frame as _pose_frame
+from .body.lbs import batch_rodrigues, lbs, pose_blend, pose_feature, rigid_chain, shape_blend, skin
+from .body.model_files import safe_load_pickle
+from .body.model_load import (
     body_layout,
     check_expr_dirs,
     model_dict,
@@ -81,22 +87,6 @@ __all__ = [
     "vertex_normals",
 ]
 
-#: SMPL's 24 joints in file order.
-SMPL_JOINT_NAMES: tuple[str, ...] = (
-    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2",
-    "left_ankle", "right_ankle", "spine3", "left_foot", "right_foot", "neck", "left_collar",
-    "right_collar", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
-    "left_wrist", "right_wrist", "left_hand", "right_hand",
-)  # fmt: skip
-
-#: Parent of each SMPL joint (-1 for the root, the pelvis). Parents come before children.
-SMPL_PARENTS: NDArray[np.int64] = np.array(
-    [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21],
-    dtype=np.int64,
-)
-SMPL_PARENTS.setflags(write=False)
-
-NUM_JOINTS = 24  # SMPL's; a model's own count is SMPLModel.num_joints (24, 52 or 55)
 NUM_POSE_FEATURES = 9 * (NUM_JOINTS - 1)  # 207
 #: what :meth:`SMPLModel.load` reads by default: every member of the family
 ALL_FAMILIES: tuple[str, ...] = tuple(FAMILIES)
@@ -155,7 +145,7 @@ class SMPLModel(ForwardCache):
     """A body model of the SMPL family plus the forward pass; immutable, safe to share across threads.
 
     One class for SMPL (24 joints), SMPL+H (52) and SMPL-X (55): the same arrays and the same
-    forward pass (:mod:`smplmocap.lbs`), with J, the tree and the pose segments from the file.
+    forward pass (:mod:`smplmocap.body.lbs`), with J, the tree and the pose segments from the file.
     Attributes (names as in the official files):
 
     v_template : (N, 3) rest template, metres, Y-up
@@ -173,9 +163,9 @@ class SMPLModel(ForwardCache):
 
     Use :meth:`load` to build one. The arrays are read-only; the only state is memoisation
     (the shaped template of the last betas, the face incidence matrix, the forward pass's
-    vertex-last layouts, built on first use: :class:`~smplmocap.forward.ForwardCache`), replaced
-    whole, never edited in place. Loading and writing are :mod:`smplmocap.model_load`'s, the
-    parameters' checks :mod:`smplmocap.body_params`'s, the forward pass :mod:`smplmocap.forward`'s.
+    vertex-last layouts, built on first use: :class:`~smplmocap.body.forward.ForwardCache`), replaced
+    whole, never edited in place. Loading and writing are :mod:`smplmocap.body.model_load`'s, the
+    parameters' checks :mod:`smplmocap.body.body_params`'s, the forward pass :mod:`smplmocap.body.forward`'s.
     The seed design's stateful layer is :class:`StatefulSMPL`.
 
     Its length (over 300 lines) is one concern's public face, not its logic: about 120 lines are
@@ -469,7 +459,7 @@ class SMPLModel(ForwardCache):
         (208, 3N) GEMV over 17 MB of float32 posedirs, which is bound by memory bandwidth. With
         the Numba backend the rest is two compiled calls; with NumPy alone about 40 NumPy calls,
         with the chain composed by pointer doubling (4 batched products for SMPL's 9 levels).
-        Tested against :func:`smplmocap.lbs.lbs` on the same inputs, both backends.
+        Tested against :func:`smplmocap.body.lbs.lbs` on the same inputs, both backends.
         """
         p, is_rotvecs, b = frame_pose(self, pose, betas, expression)
         return _pose_frame(self, p, is_rotvecs, b, trans)

@@ -2,9 +2,9 @@
 
 With no arguments it plays the bundled CMU trial 07_05 on the bundled stand-in body; one
 ``.bvh`` or ``.npz`` (SMPL, SMPL+H, SMPL-X motion) plays that file. The window
-(:class:`Viewer`, from :mod:`smplmocap.window`) opens it, feeds its events to
-:class:`~smplmocap.controls.Controls`, draws each frame with
-:class:`~smplmocap.gl.renderer.SceneRenderer` and the :class:`~smplmocap.gl.hud.Hud`, and keeps
+(:class:`Viewer`, from :mod:`smplmocap.view.window`) opens it, feeds its events to
+:class:`~smplmocap.view.controls.Controls`, draws each frame with
+:class:`~smplmocap.view.gl.renderer.SceneRenderer` and the :class:`~smplmocap.view.gl.hud.Hud`, and keeps
 the timing (play at the capture rate in real time, skipping frames when drawing is slower;
 speed x0.125 to x8; loop). The command line is :mod:`smplmocap.commands.view`.
 
@@ -25,7 +25,7 @@ import sys
 from collections.abc import Sequence
 
 from .cli import main as _cli_main
-from .window import SPEEDS, Playback, Viewer, ViewerState, require_pygame
+from .view.window import SPEEDS, Playback, Viewer, ViewerState, require_pygame
 
 __all__ = ["SPEEDS", "Playback", "Viewer", "ViewerState", "main", "require_pygame"]
 

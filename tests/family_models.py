@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from smplmocap.families import SMPLH, SMPLX
+from smplmocap.body.families import SMPLH, SMPLX
 
 
 def _parents(family) -> list[int]:

@@ -18,11 +18,11 @@ from conftest import require_module, trial_paths
 from family_models import smplx_dict, write_smplh_amass_npz
 from npz_support import forge_shape
 
+from smplmocap.body.resample import resample_motion
+from smplmocap.body.smpl_motion import SMPLMotion, load_npz
 from smplmocap.cli import main
 from smplmocap.errors import ModelFormatError, UsageError
-from smplmocap.resample import resample_motion
 from smplmocap.smpl_model import SMPLModel
-from smplmocap.smpl_motion import SMPLMotion, load_npz
 
 RNG = np.random.default_rng(1313)
 TOL = 2e-5  # metres: the bound for smplx against smplmocap
@@ -95,7 +95,7 @@ def test_each_layout_has_the_amass_keys_and_round_trips(tmp_path, layout, joints
 
 
 def _by_name(pose, family_name):
-    from smplmocap.families import FAMILIES
+    from smplmocap.body.families import FAMILIES
 
     return dict(zip(FAMILIES[family_name].joint_names, pose.transpose(1, 0, 2), strict=True))
 

@@ -1049,7 +1049,7 @@ _UNUSUAL_ASF = (
 def test_motion_converts_into_the_neutral_capture_model():
     """asf_amc's quaternion FK is a fast path of the format-neutral model's forward kinematics
     (compose_chain / chain_positions): same world rotations, far ends = segment ends."""
-    from smplmocap import mocap
+    from smplmocap.capture import mocap
 
     asf, amc, n = trial_paths("07_05")
     skel = read_asf(asf)
@@ -1076,7 +1076,7 @@ def test_motion_converts_into_the_neutral_capture_model():
 
 
 def test_rig_rejects_inconsistent_layouts():
-    from smplmocap.mocap import Capture, Rig, offsets_from_positions
+    from smplmocap.capture.mocap import Capture, Rig, offsets_from_positions
 
     eye = np.broadcast_to(np.eye(3), (2, 3, 3))
     ok = {"names": ("a", "b"), "parents": [-1, 0], "offsets": np.zeros((2, 3)),

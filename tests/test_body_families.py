@@ -1,5 +1,5 @@
 """SMPL+H and SMPL-X bodies posed by SMPLModel: against smplx.SMPLH / smplx.SMPLX on synthetic files
-in the official layouts, against smplmocap.lbs.lbs on both backends, and the full-pose API.
+in the official layouts, against smplmocap.body.lbs.lbs on both backends, and the full-pose API.
 
 smplx is the independent implementation: it reads the same file itself, builds its own full pose
 (PCA hands, the mean or flat hand, jaw, eyes) and adds the expression to the shape. smplx picks
@@ -16,9 +16,9 @@ import pytest
 from conftest import require_module
 from family_models import family_dict, write_smplh_amass_npz, write_smplx_npz, write_smplx_pkl
 
-from smplmocap import lbs as L
+from smplmocap.body import lbs as L
+from smplmocap.body.families import SMPLH, SMPLX
 from smplmocap.errors import ModelFormatError
-from smplmocap.families import SMPLH, SMPLX
 from smplmocap.smpl_model import SMPLModel, StatefulSMPL
 
 FIXTURES = Path(__file__).resolve().parent / "data" / "official_pickles"

@@ -1,4 +1,4 @@
-"""BVH reader (smplmocap.bvh): an FK written here from the BVH definition, hand-built files with
+"""BVH reader (smplmocap.formats.bvh): an FK written here from the BVH definition, hand-built files with
 CRLF, tabs, exponents and odd names, located errors, the writer round trip, automatic joint
 maps, and every real BVH file in the shared data converted to SMPL."""
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from smplmocap.bvh import BVHParseError, detect_scale, read_bvh
+from smplmocap.capture.mocap import forward_kinematics
 from smplmocap.errors import RetargetError
-from smplmocap.mocap import forward_kinematics
+from smplmocap.formats.bvh import BVHParseError, detect_scale, read_bvh
 
 TEXT = (
     "HIERARCHY\r\n"
@@ -88,10 +88,10 @@ def test_reader_layout_names_and_rate():
 
 
 def test_fk_matches_definition_both_paths():
-    """The capture's segment rig posed by the fast batched FK (smplmocap.fk) and by the
+    """The capture's segment rig posed by the fast batched FK (smplmocap.capture.fk) and by the
     per-frame reference (mocap.forward_kinematics): the joints where the definition puts them,
     each segment ending at its primary child, the joints' world rotations the same."""
-    from smplmocap.fk import forward_kinematics as fast_fk
+    from smplmocap.capture.fk import forward_kinematics as fast_fk
 
     vals = _rows(np.random.default_rng(0), 3)
     b = read_bvh(_text(vals))
@@ -177,8 +177,8 @@ def test_writer_round_trip_and_export_reads_back(tmp_path):
 
 def test_cmu_asf_gets_todays_cmu_map():
     from smplmocap.asf_amc import read_asf
+    from smplmocap.capture.joint_map import auto_joint_map
     from smplmocap.imitator import CMU_JOINT_MAP
-    from smplmocap.joint_map import auto_joint_map
     from smplmocap.samples import sample_asf
 
     assert auto_joint_map(read_asf(sample_asf())).joint_map == CMU_JOINT_MAP
@@ -273,7 +273,7 @@ EXPECTED = {
     ],
 )
 def test_auto_map_naming_schemes(names, prefix):
-    from smplmocap.joint_map import auto_joint_map
+    from smplmocap.capture.joint_map import auto_joint_map
 
     skel = read_bvh(_humanoid_bvh(names, prefix)).to_capture(1.0).rig
     got = auto_joint_map(skel).joint_map
@@ -282,7 +282,7 @@ def test_auto_map_naming_schemes(names, prefix):
 
 
 def test_sideless_names_by_topology_and_side_of_body():
-    from smplmocap.joint_map import auto_joint_map
+    from smplmocap.capture.joint_map import auto_joint_map
 
     plain = {k: f"bone{i}" for i, k in enumerate(MIXAMO)} | {"head": "Head"}
     skel = read_bvh(_humanoid_bvh(plain)).to_capture(1.0).rig
@@ -293,7 +293,7 @@ def test_sideless_names_by_topology_and_side_of_body():
 
 
 def test_overrides():
-    from smplmocap.joint_map import auto_joint_map
+    from smplmocap.capture.joint_map import auto_joint_map
 
     skel = read_bvh(_humanoid_bvh(MIXAMO)).to_capture(1.0).rig
     m = auto_joint_map(skel, {"left_foot": None, "neck": "Spine1"})
@@ -312,7 +312,7 @@ def _quadruped_bvh() -> str:
 
 
 def test_quadruped_is_refused_naming_the_joints():
-    from smplmocap.joint_map import auto_joint_map
+    from smplmocap.capture.joint_map import auto_joint_map
 
     skel = read_bvh(_quadruped_bvh()).to_capture(1.0).rig
     with pytest.raises(RetargetError, match="not a humanoid.*left_hip"):
@@ -498,9 +498,9 @@ def _asf_named_bvh(asf, amc, path) -> None:
 def test_cmu_trial_as_asf_writer_bvh_and_independent_bvh_agree(tmp_path):
     """The bundled CMU trial three ways: ASF/AMC, BVH from the package's writer (SMPL names),
     BVH written here with ASF bone names; the three SMPL motions agree to 1 degree per joint."""
+    from smplmocap.body.smpl_motion import load_npz
     from smplmocap.cli import main
     from smplmocap.samples import sample_amc, sample_asf
-    from smplmocap.smpl_motion import load_npz
 
     asf, amc = sample_asf(), sample_amc()
     assert main(["convert", str(asf), str(amc), "-o", str(tmp_path / "asf.npz")]) == 0
@@ -710,9 +710,9 @@ def test_naturalmotion_style_asf_in_metres_maps_and_matches_cmu(tmp_path):
 def test_cli_info_convert_batch_and_joint_map_file(tmp_path, capsys):
     import json
 
+    from smplmocap.body.smpl_motion import load_npz
     from smplmocap.cli import main
     from smplmocap.samples import sample_amc, sample_asf
-    from smplmocap.smpl_motion import load_npz
 
     src = tmp_path / "in" / "walk.bvh"
     src.parent.mkdir()

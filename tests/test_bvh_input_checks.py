@@ -16,16 +16,16 @@ import numpy as np
 import pytest
 from conftest import ROOT, SHARED_DATA
 
-from smplmocap.bvh import BVHParseError, read_bvh
 from smplmocap.cli import main
 from smplmocap.errors import NoFramesError
+from smplmocap.formats.bvh import BVHParseError, read_bvh
 from smplmocap.limits import MAX_FPS
 
 
 def _bvh_text(frames: int = 3) -> str:
     """A humanoid BVH (SMPL's joints, metres) with ``frames`` frames, from this package's writer."""
-    from smplmocap.export_bvh import bvh_text
-    from smplmocap.smpl_motion import SMPLMotion
+    from smplmocap.body.smpl_motion import SMPLMotion
+    from smplmocap.export.bvh import bvh_text
 
     rng = np.random.default_rng(3)
     motion = SMPLMotion(pose=rng.normal(size=(frames, 24, 3)) * 0.1,
@@ -131,7 +131,7 @@ def test_view_plays_the_rest_pose_as_one_frame(rest_bvh, tmp_path):
     """What ``view`` shows (its trial and scene, no window): one frame, the same as the file with
     that frame written out as zeros (the BVH rest pose: every channel 0)."""
     from smplmocap.pipeline import load_trial
-    from smplmocap.scene import MotionSequence
+    from smplmocap.view.scene import MotionSequence
 
     trial = load_trial(rest_bvh, rest_if_empty=True)
     seq = MotionSequence.from_trial(trial)

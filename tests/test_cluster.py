@@ -142,7 +142,7 @@ def cluster(tmp_path_factory):
 
 
 def _address(scheduler_file: Path) -> str:
-    from smplmocap.cluster import scheduler_address
+    from smplmocap.batch.cluster import scheduler_address
 
     return scheduler_address(scheduler_file, timeout=60)
 
@@ -216,7 +216,7 @@ def test_batch_on_the_cluster_equals_the_local_batch_byte_for_byte(cluster, tmp_
 def test_a_worker_killed_mid_trial_loses_nothing(cluster, tmp_path):
     """The library call with the user's own Client; a test hook holds one trial on its worker
     until that worker has been killed with SIGKILL."""
-    from smplmocap import cluster as engine
+    from smplmocap.batch import cluster as engine
     from smplmocap.commands.convert import ConvertOptions, run_batch
 
     src = _tree(cluster.hidden / "kill-in", breadth=False, held=True)
@@ -412,7 +412,7 @@ def test_a_worker_joining_later_with_another_smplmocap_stops_the_batch(cluster, 
 
 
 def test_ctrl_c_cancels_what_is_still_queued(cluster, tmp_path):
-    from smplmocap import cluster as engine
+    from smplmocap.batch import cluster as engine
 
     src, name = _held_tree(cluster.hidden / "int-in", "int", 5)
     held = cluster.hold / f"{name}.held"
@@ -538,7 +538,7 @@ def test_the_model_travels_in_the_plugin_not_in_each_trial(tmp_path):
     model file travels once per worker in the plugin (no cluster needed to see it)."""
     import pickle
 
-    from smplmocap.cluster import _prepare, make_plugin
+    from smplmocap.batch.cluster import _prepare, make_plugin
     from smplmocap.commands.convert import ConvertOptions, discover
 
     src = _tree(tmp_path / "in", breadth=False)

@@ -1,4 +1,4 @@
-"""Foot contacts (smplmocap.contacts): a synthetic walk with hand-computed contacts, and the
+"""Foot contacts (smplmocap.retargeting.contacts): a synthetic walk with hand-computed contacts, and the
 bundled 07_05 walk against a simple detector written here on an independent FK."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from conftest import trial_paths
 from test_asf_amc import reference_fk
 
 from smplmocap.asf_amc import read_amc, read_asf
-from smplmocap.contacts import (
+from smplmocap.retargeting.contacts import (
     FootContacts,
     detect_contacts,
     foot_figures,
@@ -248,7 +248,7 @@ def test_posed_feet_match_the_full_forward_pass():
     with pose blend shapes, and the stand-in)."""
     from smplmocap import SMPLModel
     from smplmocap._synthetic import synthetic_model
-    from smplmocap.contacts import posed_feet
+    from smplmocap.retargeting.contacts import posed_feet
 
     rng = np.random.default_rng(5)
     pose = rng.normal(0, 0.4, (7, 24, 3))

@@ -1,11 +1,11 @@
-"""Tests of smplmocap.controls with no window: the playback clock and the HUD text."""
+"""Tests of smplmocap.view.controls with no window: the playback clock and the HUD text."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from smplmocap.controls import Playback, ViewerState, hud_lines
-from smplmocap.scene import MotionSequence
+from smplmocap.view.controls import Playback, ViewerState, hud_lines
+from smplmocap.view.scene import MotionSequence
 
 
 def test_playback_real_time_and_frame_skipping():

@@ -16,11 +16,11 @@ import pytest
 from conftest import ROOT, trial_paths
 
 import smplmocap
+from smplmocap.body.smpl_motion import Y_TO_Z, SMPLMotion, load_npz
 from smplmocap.cli import main
 from smplmocap.errors import ModelFormatError
 from smplmocap.imitator import Imitator, smpl_joints
 from smplmocap.smpl_model import SMPLModel
-from smplmocap.smpl_motion import Y_TO_Z, SMPLMotion, load_npz
 
 
 @functools.lru_cache(maxsize=1)

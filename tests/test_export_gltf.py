@@ -16,7 +16,7 @@ from test_export_support import REF_NAMES, REF_PARENTS, TinyModel, real_motion, 
 
 from smplmocap.errors import OutputExistsError, SmplmocapError
 from smplmocap.export import ExportError, export_glb, gltf_skinned_vertices
-from smplmocap.export_gltf import top_weights, vertex_normals
+from smplmocap.export.gltf import top_weights, vertex_normals
 
 pygltflib = require_module("pygltflib", "pip install 'smplmocap[export]'")
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,7 +63,7 @@ def validate(path: Path) -> dict:
 
 
 def _accessor(g, blob, i):
-    from smplmocap.export_gltf import _accessor_array
+    from smplmocap.export.gltf import _accessor_array
 
     return _accessor_array(g, blob, i)
 

@@ -103,7 +103,7 @@ def test_existing_folder_refused_then_overwritten(tmp_path, tiny):
 
 def test_failure_midway_leaves_nothing(tmp_path, tiny, monkeypatch):
     model, motion = tiny
-    import smplmocap.export_mesh as em
+    import smplmocap.export.mesh as em
 
     calls = {"n": 0}
     real = em.obj_bytes

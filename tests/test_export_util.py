@@ -41,7 +41,7 @@ def _angle_between(a, b):
 
 def _smpl_motion(frames):
     """tiny_motion as the SMPLMotion resample_motion takes."""
-    from smplmocap.smpl_motion import SMPLMotion
+    from smplmocap.body.smpl_motion import SMPLMotion
 
     m = tiny_motion(frames)
     return SMPLMotion(pose=m.pose, trans=m.trans, betas=m.betas, fps=m.fps)

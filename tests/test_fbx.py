@@ -1,4 +1,4 @@
-"""FBX in (smplmocap.fbx, through ufbx) and out (smplmocap.export_fbx, through Blender).
+"""FBX in (smplmocap.formats.fbx, through ufbx) and out (smplmocap.export.fbx, through Blender).
 
 The second, independent FBX reader is Blender 3.4's importer run as a subprocess
 (tests/blender_fbx.py): it reads the same files and dumps every bone's head world position per
@@ -54,7 +54,7 @@ def _shared():
 
 
 def run_blender(jobs: list[dict]) -> None:
-    from smplmocap.export_fbx import blender_env
+    from smplmocap.export.fbx import blender_env
 
     exe = require_program("blender", "apt-get install blender")
     cmd = [exe, "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(SCRIPT),
@@ -108,7 +108,7 @@ def exported(tmp_path_factory):
 def _glb_joints(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     """(joint names, world positions (K, J, 3), world rotations (K, J, 3, 3)) of a .glb's skin
     at each keyframe, composed here from the file's node TRS with pygltflib."""
-    from smplmocap.export_gltf import gltf_skinned_vertices
+    from smplmocap.export.gltf import gltf_skinned_vertices
 
     pygltflib = require_module("pygltflib")
     g = pygltflib.GLTF2.load(str(path))
@@ -116,7 +116,7 @@ def _glb_joints(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     names = [g.nodes[i].name for i in joints]
     _, pos = gltf_skinned_vertices(path)
     # world rotations: the product of the animated local rotations down the tree
-    from smplmocap.export_gltf import _accessor_array
+    from smplmocap.export.gltf import _accessor_array
 
     blob = g.binary_blob()
     anim = g.animations[0]
@@ -158,7 +158,7 @@ def test_reads_mixamo_as_blender_does(made, name):
     importer reads the file (to 0.1 mm); takes without curves ignored; units and axes. The
     Mixamo bones carry pre-rotations (up to 150 degrees), so the transform chain is tested."""
     _shared()
-    from smplmocap.fbx import read_fbx
+    from smplmocap.formats.fbx import read_fbx
 
     path = {"samba": SAMBA, "turn": TURN}[name]
     fbx = read_fbx(path)
@@ -183,9 +183,9 @@ def test_reads_mixamo_as_blender_does(made, name):
 def test_bvh_and_capture_views_keep_the_world(made):
     """to_bvh (6 channels, ZXY) and to_capture pose to the file's bone positions."""
     _shared()
-    from smplmocap.bvh import bvh_joint_positions
-    from smplmocap.fbx import BVH_CHANNELS, read_fbx
-    from smplmocap.mocap import forward_kinematics
+    from smplmocap.capture.mocap import forward_kinematics
+    from smplmocap.formats.bvh import bvh_joint_positions
+    from smplmocap.formats.fbx import BVH_CHANNELS, read_fbx
 
     fbx = read_fbx(SAMBA)
     b = fbx.to_bvh()
@@ -264,7 +264,7 @@ def test_bvh_and_blender_fbx_of_it_give_the_same_body(made):
 def test_takes_by_name(made):
     """--take picks a stack by its FBX name (the empty Take 001 too: the rest, 101 frames);
     several animated takes without --take, or an unknown name, is a one-line error."""
-    from smplmocap.fbx import FBXReadError, read_fbx
+    from smplmocap.formats.fbx import FBXReadError, read_fbx
 
     chain = made / "chain.fbx"
     with pytest.raises(FBXReadError, match=r"2 animated takes .*--take NAME"):
@@ -286,7 +286,7 @@ def test_ascii_fbx(tmp_path):
     0.1 mm. (assimp re-times the take on the way, 24 fps and its own key times, so the frames
     are not compared.)"""
     _shared()
-    from smplmocap.fbx import read_fbx
+    from smplmocap.formats.fbx import read_fbx
 
     exe = require_program("assimp", "apt-get install assimp-utils")
     path = tmp_path / "turn_ascii.fbx"
@@ -339,7 +339,7 @@ def test_export_reads_back_in_ufbx(exported):
     """The exported .fbx, read back with ufbx: the .glb's joints (smplx names), frame count and
     rate, world positions within 1e-4 m and world rotations within 0.01 degrees of the .glb's;
     the file is in centimetres with Y up (and Z up on request)."""
-    from smplmocap.fbx import read_fbx
+    from smplmocap.formats.fbx import read_fbx
 
     names, pos, rots = _glb_joints(exported / "walk.glb")
     assert pos.shape[0] == EXPORT_FRAMES
@@ -445,7 +445,7 @@ def test_bad_fbx_is_one_line_and_exit_1(made, tmp_path):
 def test_reading_is_bounded(made, monkeypatch):
     """The file size and the bone samples a take may need are limited (smplmocap.limits)."""
     from smplmocap import limits
-    from smplmocap.fbx import FBXReadError, read_fbx
+    from smplmocap.formats.fbx import FBXReadError, read_fbx
 
     chain = made / "chain.fbx"
     monkeypatch.setattr(limits, "MAX_FBX_FILE_BYTES", 1000)
@@ -475,7 +475,7 @@ def test_many_reads_in_one_process(made, tmp_path):
     files += [str(p) for p in _bad_files(made, tmp_path).values()]
     code = (
         "import gc, sys\n"
-        "from smplmocap.fbx import read_fbx\n"
+        "from smplmocap.formats.fbx import read_fbx\n"
         "from smplmocap.errors import SmplmocapError\n"
         "for k in range(4):\n"
         "    for f in sys.argv[1:]:\n"
@@ -492,7 +492,7 @@ def test_many_reads_in_one_process(made, tmp_path):
 
 def test_input_kind_and_missing_ufbx(tmp_path, monkeypatch):
     from smplmocap.errors import MissingDependencyError
-    from smplmocap.fbx import FBX_MAGIC, read_fbx
+    from smplmocap.formats.fbx import FBX_MAGIC, read_fbx
     from smplmocap.pipeline import input_kind
 
     assert input_kind(tmp_path / "missing.fbx") == "fbx"
@@ -533,7 +533,7 @@ def test_mutated_fbx_never_crashes(made, tmp_path):
         paths.append(str(p))
     code = (
         "import sys\n"
-        "from smplmocap.fbx import FBXReadError, read_fbx\n"
+        "from smplmocap.formats.fbx import FBXReadError, read_fbx\n"
         "bad = []\n"
         "for f in sys.argv[1:]:\n"
         "    try:\n"

@@ -1,4 +1,4 @@
-"""Feet on the floor (smplmocap.feet): grounding, leg IK, the options and the fidelity figures.
+"""Feet on the floor (smplmocap.retargeting.feet): grounding, leg IK, the options and the fidelity figures.
 
 Contacts are checked against the simple detector of tests/test_contacts.py, run on the
 independent reference FK of tests/test_asf_amc.py, not against the code under test."""
@@ -16,9 +16,9 @@ from test_contacts import _simple_contacts, reference_positions
 import smplmocap
 from smplmocap import SMPLModel, fidelity, load_npz
 from smplmocap.cli import main
-from smplmocap.contacts import FootContacts, foot_figures, foot_vertex_indices
-from smplmocap.feet import BLEND_S, two_bone_ik
 from smplmocap.imitator import Imitator
+from smplmocap.retargeting.contacts import FootContacts, foot_figures, foot_vertex_indices
+from smplmocap.retargeting.feet import BLEND_S, two_bone_ik
 from smplmocap.smpl_model import SMPL_JOINT_NAMES
 
 LEG_JOINTS = [SMPL_JOINT_NAMES.index(n) for n in
@@ -40,7 +40,7 @@ def reference():
 def _lows(smpl, model=None):
     """(F, 2) the lowest left / right foot vertex height above the floor the motion stands on
     (a grounded capture's own, ``extra["floor"]``; else y = 0), posed independently of
-    smplmocap.feet."""
+    smplmocap.retargeting.feet."""
     model = model or body()
     v = np.asarray(model.forward(smpl.pose, smpl.betas, smpl.trans).vertices, np.float64)
     lows = np.stack([v[:, idx, 1].min(axis=1) for idx in foot_vertex_indices(model)], axis=1)
@@ -183,7 +183,7 @@ def test_fix_feet_pins_contacts_and_leaves_the_rest():
 
 def fixed_contacts(motion) -> FootContacts:
     from smplmocap.asf_amc import forward_kinematics
-    from smplmocap.feet import capture_contacts
+    from smplmocap.retargeting.feet import capture_contacts
 
     fk = forward_kinematics(motion.skeleton, motion)
     return capture_contacts(motion.skeleton, fk.positions, motion.fps)
@@ -238,7 +238,7 @@ def test_convert_ground_and_fix_feet_options(tmp_path):
 
 
 def test_c_key_toggles_contacts_in_the_state_and_help():
-    from smplmocap.controls import HELP_LINES, ViewerState, hud_lines
+    from smplmocap.view.controls import HELP_LINES, ViewerState, hud_lines
 
     assert any(k == "C" and "contact" in d for k, d in HELP_LINES)
     st = ViewerState(show_contacts=True)

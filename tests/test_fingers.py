@@ -1,4 +1,4 @@
-"""Captured fingers onto SMPL+H and SMPL-X hands (smplmocap.fingers, issue 23).
+"""Captured fingers onto SMPL+H and SMPL-X hands (smplmocap.retargeting.fingers, issue 23).
 
 Independent checks:
 - the capture's finger bones come from bvhio's world positions (the samba BVH) and from
@@ -24,9 +24,9 @@ from scipy.spatial.transform import Rotation
 from test_retarget_families import bodies, smplx_forward  # noqa: F401  (the fixture)
 
 import smplmocap
-from smplmocap.families import SMPLH, SMPLX
-from smplmocap.fingers import FINGERS, detect_fingers, parse_finger_name
+from smplmocap.body.families import SMPLH, SMPLX
 from smplmocap.pipeline import resolve_model
+from smplmocap.retargeting.fingers import FINGERS, detect_fingers, parse_finger_name
 
 SAMBA_BVH = SHARED_DATA / "bvh" / "blender_mixamo_samba.bvh"
 SAMBA_FBX = SHARED_DATA / "fbx" / "mixamo_samba_dancing.fbx"
@@ -110,7 +110,7 @@ def test_other_bones_are_no_fingers(name):
 
 def _points(bvh_path: Path):
     """(names, parents, rest (B, 3) metres, wrists) of a BVH's joints with End Sites as points."""
-    from smplmocap.bvh import read_bvh
+    from smplmocap.formats.bvh import read_bvh
 
     b = read_bvh(bvh_path)
     names, parents = list(b.names), list(b.parents)
@@ -183,7 +183,7 @@ def test_rokoko_neuron_and_cmu_trees():
 def _bvhio_fingers(path: Path, frames) -> dict:
     from test_world_frame import bvhio_world
 
-    from smplmocap.bvh import read_bvh
+    from smplmocap.formats.bvh import read_bvh
 
     data = read_bvh(path)
     tips = {n: e for n, e in zip(data.names, data.end_sites) if np.isfinite(e[0])}
@@ -233,7 +233,7 @@ def samba_fbx_dump(tmp_path_factory):
 @pytest.mark.parametrize("family", [SMPLH, SMPLX], ids=["smplh", "smplx"])
 def test_samba_fbx_fingers_follow_blenders_reading(bodies, samba_fbx_dump, tmp_path, family):  # noqa: F811
     """The same for the samba FBX (read through ufbx, in its own child process:
-    smplmocap.fbx), against Blender's reading of it."""
+    smplmocap.formats.fbx), against Blender's reading of it."""
     from smplmocap.cli import main
 
     path = bodies[family.name]

@@ -10,9 +10,9 @@ import pytest
 import transforms3d.axangles as t3d_axangles
 import transforms3d.euler as t3d_euler
 
-from smplmocap import rotations
 from smplmocap._io import atomic_open, atomic_path
 from smplmocap.errors import AcclaimParseError, OutputExistsError, SmplmocapError
+from smplmocap.geometry import rotations
 
 # ---------------------------------------------------------------- rotations
 
@@ -252,8 +252,8 @@ def test_fps_is_the_capture_rate_in_every_command(tmp_path, capsys):
     its old name for the capture rate, --capture-fps, still works."""
     import json
 
+    from smplmocap.body.smpl_motion import load_npz
     from smplmocap.cli import main
-    from smplmocap.smpl_motion import load_npz
 
     asf, amc = _sample_args()
     assert main(["info", asf, amc, "--json", "--fps", "60"]) == 0

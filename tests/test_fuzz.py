@@ -92,8 +92,8 @@ def amc_seeds() -> tuple[tuple[bytes, bytes], ...]:
 
 @functools.lru_cache(maxsize=1)
 def bvh_seeds() -> tuple[bytes, ...]:
+    from smplmocap.body.smpl_motion import SMPLMotion
     from smplmocap.export import export_bvh
-    from smplmocap.smpl_motion import SMPLMotion
 
     rng = np.random.default_rng(0)
     motion = SMPLMotion(
@@ -122,7 +122,7 @@ def pickle_seeds() -> tuple[bytes, ...]:
 @functools.lru_cache(maxsize=1)
 def model_npz_seeds() -> tuple[dict[str, np.ndarray], ...]:
     """The arrays of the official (small, chumpy-made) pickles, as a model .npz holds them."""
-    from smplmocap.model_files import read_model_dict
+    from smplmocap.body.model_files import read_model_dict
 
     out = []
     for p in PICKLES[:3]:
@@ -358,7 +358,7 @@ def _bvh_readers():
 
     readers = [read_bvh]
     try:  # the BVH input reader, where it exists
-        from smplmocap import bvh as bvh_module
+        from smplmocap.formats import bvh as bvh_module
 
         readers += [bvh_module.read_bvh] if hasattr(bvh_module, "read_bvh") else []
     except ImportError:
@@ -408,7 +408,7 @@ def test_fuzz_model(data, tmp_path_factory, suffix):
 @settings(parent=settings.default)
 @given(data=st.data())
 def test_fuzz_motion_npz(data, tmp_path_factory):
-    from smplmocap.smpl_motion import load_npz
+    from smplmocap.body.smpl_motion import load_npz
 
     kind = data.draw(st.sampled_from(["arrays", "bytes", "compressed"]))
     if kind == "arrays":
@@ -498,8 +498,8 @@ def test_inputs_the_long_fuzz_run_found(path, tmp_path, capsys):
     header reading ``'fortran_order'# False``: NumPy's header parser (its Python 2 clean-up
     through tokenize) raised tokenize.TokenError, which escaped the motion reader.
     """
+    from smplmocap.body.smpl_motion import load_npz
     from smplmocap.smpl_model import SMPLModel
-    from smplmocap.smpl_motion import load_npz
 
     if path.name.startswith("motion_"):
         motion = expect_typed(load_npz, path)

@@ -1,4 +1,4 @@
-"""Capture glitches (smplmocap.glitches): synthetic glitches inserted into the bundled 07_05 walk
+"""Capture glitches (smplmocap.capture.glitches): synthetic glitches inserted into the bundled 07_05 walk
 are found exactly where they were put, listed by fidelity() and ``smplmocap info``, and repaired by
 ``convert --despike``; the shared trials add real glitches (CMU thumbs) for breadth."""
 
@@ -14,9 +14,9 @@ from scipy.spatial.transform import Rotation
 
 import smplmocap
 from smplmocap.asf_amc import write_amc
+from smplmocap.capture.fk import forward_kinematics
+from smplmocap.capture.glitches import by_bone, despike, find_glitches, limit_per_frame
 from smplmocap.cli import main
-from smplmocap.fk import forward_kinematics
-from smplmocap.glitches import by_bone, despike, find_glitches, limit_per_frame
 
 t3d_quat = require_module("transforms3d.quaternions", "pip install transforms3d (test extra)")
 

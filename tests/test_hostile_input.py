@@ -388,8 +388,8 @@ def _npz(tmp_path: Path, **changes) -> Path:
 
 
 def test_motion_npz_forged_poses_header(tmp_path, capsys):
+    from smplmocap.body.smpl_motion import load_npz
     from smplmocap.errors import ModelFormatError
-    from smplmocap.smpl_motion import load_npz
 
     p = _npz(tmp_path)
     forge_shape(p, "poses.npy", (10**11, 72))
@@ -434,7 +434,7 @@ def test_object_poses_refused_without_unpickling(tmp_path, capsys):
 
 
 def test_amass_layouts_still_load(tmp_path):
-    from smplmocap.smpl_motion import load_npz
+    from smplmocap.body.smpl_motion import load_npz
 
     d = _good_motion_arrays()
     d.pop("up")

@@ -130,7 +130,7 @@ def test_readonly_folder(tmp_path, capsys):
 
 _SLOW_WRITER = """
 import sys, time, numpy as np
-import smplmocap.smpl_motion as sm
+import smplmocap.body.smpl_motion as sm
 from smplmocap.cli import main
 real = np.savez
 def slow(fh, **kw):
@@ -226,7 +226,7 @@ def test_killing_the_batch_parent_ends_its_workers(tmp_path, sig):
 
 
 def test_second_batch_keeps_the_first_batchs_temporaries(tmp_path):
-    from smplmocap.batch import clean_stale_temps as _clean_stale_temps
+    from smplmocap.batch.local import clean_stale_temps as _clean_stale_temps
 
     out = tmp_path / "out"
     out.mkdir()

@@ -1,4 +1,4 @@
-"""The tree walks of smplmocap.kinematics against per-joint loops written from the definitions."""
+"""The tree walks of smplmocap.geometry.kinematics against per-joint loops written from the definitions."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from smplmocap import kinematics as kin
+from smplmocap.geometry import kinematics as kin
 from smplmocap.smpl_model import SMPL_PARENTS
 
 

@@ -1,4 +1,4 @@
-"""The body-model core (smplmocap.lbs) against a slow per-vertex loop written here from the formulas
+"""The body-model core (smplmocap.body.lbs) against a slow per-vertex loop written here from the formulas
 and against smplx's lbs (PyTorch), on SMPL's tree and on other trees and joint counts; and every
 fast path of SMPLModel (both backends, the single-frame path, the stateful layer) against lbs()."""
 
@@ -12,7 +12,7 @@ from conftest import require_module
 from scipy.spatial.transform import Rotation
 from test_smpl_model import ref_rodrigues
 
-from smplmocap import lbs as L
+from smplmocap.body import lbs as L
 from smplmocap.smpl_model import SMPL_PARENTS, SMPLModel, StatefulSMPL
 
 RNG = np.random.default_rng(2024)

@@ -13,9 +13,9 @@ import pytest
 from conftest import require_module
 from family_models import write_smplh_amass_npz, write_smplx_npz, write_smplx_pkl
 
+from smplmocap.body.families import FAMILIES, SMPLH, SMPLX, family_by_joints
+from smplmocap.body.model_files import model_arrays, read_model_dict
 from smplmocap.errors import ModelFormatError
-from smplmocap.families import FAMILIES, SMPLH, SMPLX, family_by_joints
-from smplmocap.model_files import model_arrays, read_model_dict
 from smplmocap.smpl_model import SMPLModel
 
 FIXTURES = Path(__file__).resolve().parent / "data" / "official_pickles"

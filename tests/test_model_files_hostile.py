@@ -19,8 +19,8 @@ import scipy.sparse as sp
 from test_smpl_loading import _ChumpyNamed, _evil_dump, _good_npz_dict
 
 from smplmocap._npz import read_npz
+from smplmocap.body.model_files import _plain, safe_load_pickle
 from smplmocap.errors import ModelFormatError
-from smplmocap.model_files import _plain, safe_load_pickle
 from smplmocap.smpl_model import SMPLModel
 
 FIXTURES = Path(__file__).resolve().parent / "data" / "official_pickles"
@@ -254,7 +254,7 @@ def test_malformed_metadata_and_values(tmp_path, mutate, match):
 
 
 def test_too_many_vertices(tmp_path, monkeypatch):
-    from smplmocap import model_files
+    from smplmocap.body import model_files
 
     monkeypatch.setattr(model_files, "MAX_VERTICES", 30)
     _refused(_pkl(tmp_path, _good_npz_dict()), "40 vertices; smplmocap reads bodies of up to 30")

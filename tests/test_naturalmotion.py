@@ -19,8 +19,8 @@ import pytest
 from naturalmotion_fixture import BONES, EXPECTED_MAP, nm_world_rotations, write_amc, write_asf
 
 from smplmocap.asf_amc import forward_kinematics, read_amc, read_asf
+from smplmocap.capture.joint_map import _HELPER, auto_joint_map
 from smplmocap.errors import RetargetError
-from smplmocap.joint_map import _HELPER, auto_joint_map
 
 FRAMES = slice(0, 120)
 
@@ -175,8 +175,8 @@ def test_units_give_a_person(files, unit, caplog):
 
 
 def test_cli_info_lists_the_map_and_convert_needs_none(files, tmp_path, capsys):
+    from smplmocap.body.smpl_motion import load_npz
     from smplmocap.cli import main
-    from smplmocap.smpl_motion import load_npz
 
     asf, amc = files["m"]
     assert main(["info", str(asf), str(amc), "--joint-map"]) == 0

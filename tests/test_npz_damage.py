@@ -22,11 +22,11 @@ from npz_support import motion_arrays, rewrite_member, with_header
 from numpy.lib import format as npy_format
 
 from smplmocap._npz import read_npz
+from smplmocap.body.smpl_motion import load_npz
 from smplmocap.cli import main
 from smplmocap.errors import ModelFormatError
 from smplmocap.samples import sample_amc, sample_asf, standin_body_path
 from smplmocap.smpl_model import SMPLModel
-from smplmocap.smpl_motion import load_npz
 
 
 def _savez(path: Path, compressed: bool = False) -> bytes:

@@ -62,7 +62,7 @@ except ImportError:
 from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
-from smplmocap.model_files import read_model_dict
+from smplmocap.body.model_files import read_model_dict
 from smplmocap.smpl_model import SMPLModel
 
 src, out = Path(sys.argv[1]), Path(sys.argv[2])

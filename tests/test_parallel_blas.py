@@ -1,4 +1,4 @@
-"""BLAS thread control of the forward pass (:mod:`smplmocap._parallel`): NumPy's OpenBLAS goes to
+"""BLAS thread control of the forward pass (:mod:`smplmocap.body._parallel`): NumPy's OpenBLAS goes to
 one thread inside ``single_threaded_blas`` and back after; SciPy's keeps its threads; without
 threadpoolctl nothing is switched and the forward pass still runs."""
 
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, require_module
 
-from smplmocap import _parallel
+from smplmocap.body import _parallel
 
 
 def _numpy_openblas_by_hand():

@@ -22,11 +22,11 @@ from conftest import ROOT, require_module
 from family_models import write_smplh_amass_npz, write_smplx_npz
 
 import smplmocap
-from smplmocap import scene
 from smplmocap.cli import main
 from smplmocap.pipeline import input_kind, load_trial
 from smplmocap.samples import sample_amc, sample_asf
 from smplmocap.smpl_model import SMPLModel
+from smplmocap.view import scene
 
 FRAMES = 6
 TOL = 5e-5  # metres: float32 posing of the file against smplx in float64
@@ -258,7 +258,7 @@ def test_fix_feet_on_a_stored_motion_says_it_does_nothing(files, tmp_path, caplo
 def test_motions_built_in_memory_are_fitted_by_the_sequence(files):
     """A 52- or 55-joint SMPLMotion handed to MotionSequence with a model of another family is
     fitted, with notes (nothing is mis-posed silently)."""
-    from smplmocap.smpl_motion import SMPLMotion
+    from smplmocap.body.smpl_motion import SMPLMotion
 
     pose = RNG.normal(scale=0.2, size=(3, 55, 3))
     m = SMPLMotion(pose=pose, trans=np.zeros((3, 3)), betas=np.zeros(10), up="y",
@@ -357,7 +357,7 @@ def test_render_png_frames_of_an_npz(files, tmp_path, motion, model):
     import imageio.v3 as iio
     from test_render import _warm_mask
 
-    from smplmocap.gl.offscreen import OffscreenContext
+    from smplmocap.view.gl.offscreen import OffscreenContext
 
     try:
         with OffscreenContext(16, 16):
@@ -396,7 +396,7 @@ def test_export_glb_and_bvh_of_an_npz(files, tmp_path, capsys, caplog, motion, m
     from test_export_gltf import validate
 
     from smplmocap.export import gltf_skinned_vertices, read_bvh
-    from smplmocap.export_bvh import bvh_joint_positions
+    from smplmocap.export.bvh import bvh_joint_positions
 
     extra = [] if model is None else ["-m", str(files[model])]
     glb, bvh = tmp_path / "x.glb", tmp_path / "x.bvh"
@@ -428,7 +428,7 @@ def test_export_glb_writes_the_smplx_expression_as_morph_targets(files, tmp_path
     pygltflib = require_module("pygltflib", "pip install 'smplmocap[export]'")
     from test_export_gltf import validate
 
-    from smplmocap.export_gltf import _accessor_array
+    from smplmocap.export.gltf import _accessor_array
 
     glb = tmp_path / "face.glb"
     assert main(["export", str(files["smplx"]), "-m", str(files["SMPLX"]), "-o", str(glb)]) == 0

@@ -26,7 +26,8 @@ from smplmocap.asf_amc import forward_kinematics
 from smplmocap.cli import main
 from smplmocap.errors import OutputExistsError, UsageError
 from smplmocap.pipeline import load_trial
-from smplmocap.player import (
+from smplmocap.samples import sample_amc, sample_asf
+from smplmocap.view.player import (
     DISPLAYED_TYPES,
     THREE_VERSION,
     Player,
@@ -34,7 +35,6 @@ from smplmocap.player import (
     player_data,
     repr_html,
 )
-from smplmocap.samples import sample_amc, sample_asf
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -60,7 +60,7 @@ def _library(document: str) -> list:
 def test_glb_payload_is_the_motion_at_30_fps(trial, tmp_path):
     """The body in the payload, skinned as glTF does, is the model's body at capture frames
     0, 4, 8, ... (30 fps from 120 Hz)."""
-    from smplmocap.export_gltf import gltf_skinned_vertices
+    from smplmocap.export.gltf import gltf_skinned_vertices
 
     data = player_data(trial)
     assert data.fps == 30 and data.num_frames == 130  # (517 - 1) / 4 + 1
@@ -185,7 +185,7 @@ def test_an_ipython_shell_displays_every_motion_as_a_player():
     assert r.stdout.startswith('<iframe class="smplmocap-player" srcdoc="'), r.stdout
     plain = "import sys, smplmocap; print(sorted(m for m in sys.modules if m.startswith(('IPython', 'smplmocap.'))))"
     r = subprocess.run([sys.executable, "-c", plain], capture_output=True, text=True, check=True)
-    assert r.stdout.strip() == "['smplmocap._version']", r.stdout
+    assert r.stdout.strip() == "['smplmocap._moved', 'smplmocap._version']", r.stdout
 
 
 def test_to_html_atomic_and_no_overwrite(trial, tmp_path):

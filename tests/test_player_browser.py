@@ -26,8 +26,8 @@ from conftest import require_module
 import smplmocap
 from smplmocap.cli import main
 from smplmocap.pipeline import load_trial
-from smplmocap.player import THREE_VERSION
-from smplmocap.scene import MotionSequence, whole_motion_camera
+from smplmocap.view.player import THREE_VERSION
+from smplmocap.view.scene import MotionSequence, whole_motion_camera
 
 pytestmark = pytest.mark.slow
 
@@ -111,7 +111,7 @@ def test_body_drawn_inside_its_projected_box(walk, trial, camera):
 def test_matches_the_offscreen_render(walk, trial):
     """Player frame N and render_frames of capture frame 4N at the same camera: the silhouettes
     agree (IoU >= 0.9), so the body is the same size, in the same place and the same pose."""
-    render_frames = require_module("smplmocap.render").render_frames
+    render_frames = require_module("smplmocap.view.render").render_frames
     page, _ = walk
     page.evaluate("window.smplmocapPlayer.setSkeleton(false)")
     scores = {}
@@ -209,9 +209,9 @@ def test_smplx_body_with_expression_plays(tmp_path, browser):
     model file (synthetic, in the layout SMPL-X ships) loads and plays in three.js."""
     from family_models import write_smplx_npz
 
-    from smplmocap.player import Player, player_data
+    from smplmocap.body.smpl_motion import SMPLMotion
     from smplmocap.smpl_model import SMPLModel
-    from smplmocap.smpl_motion import SMPLMotion
+    from smplmocap.view.player import Player, player_data
 
     write_smplx_npz(tmp_path / "SMPLX_NEUTRAL.npz")
     model = SMPLModel.load(tmp_path / "SMPLX_NEUTRAL.npz")

@@ -214,7 +214,7 @@ def test_a_motion_of_unknown_gender_gets_no_gender_note(tmp_path, caplog):
     "the motion is for a unknown body, the model is female"; a real difference is still said."""
     from dataclasses import replace
 
-    from smplmocap.body_match import match_motion
+    from smplmocap.body.body_match import match_motion
 
     smpl = smplmocap.retarget(smplmocap.load(sample_asf(), sample_amc()).crop(0, 3), SMPLModel.load())
     model = SMPLModel.load()

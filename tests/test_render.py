@@ -1,4 +1,4 @@
-"""Tests of smplmocap.render: frame selection, the offscreen EGL renderer (in process, on the
+"""Tests of smplmocap.view.render: frame selection, the offscreen EGL renderer (in process, on the
 bundled trial), its frame stream's lifecycle, and ``smplmocap render`` (in a subprocess).
 
 The drawing data (posing, cameras, floor) is tested with no GL in ``test_scene.py``.
@@ -15,12 +15,12 @@ import pytest
 from conftest import ROOT, missing_tool
 from test_scene import walk_motion
 
-from smplmocap import render, scene
 from smplmocap.errors import DisplayUnavailableError
-from smplmocap.gl.offscreen import OffscreenContext
 from smplmocap.pipeline import load_trial
 from smplmocap.samples import sample_amc, sample_asf
 from smplmocap.smpl_model import SMPLModel
+from smplmocap.view import render, scene
+from smplmocap.view.gl.offscreen import OffscreenContext
 
 ASF, AMC, FRAMES = sample_asf(), sample_amc(), 517  # the bundled CMU 07_05 walk
 
@@ -211,7 +211,7 @@ def test_offscreen_context_error_is_typed(monkeypatch, tmp_path):
 
 
 def test_render_module_imports_no_gl():
-    code = ("import sys, smplmocap.render, smplmocap.viewer, smplmocap.commands.view; "
+    code = ("import sys, smplmocap.view.render, smplmocap.viewer, smplmocap.commands.view; "
             "print(any(m.split('.')[0] in ('OpenGL', 'pygame') for m in sys.modules))")  # fmt: skip
     r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd=ROOT)
     assert r.stdout.strip() == "False", r.stderr
@@ -220,8 +220,8 @@ def test_render_module_imports_no_gl():
 def test_drawing_modules_load_no_data():
     """Drawing takes a Trial or an SMPLMotion: it never imports the reader, the retargeting
     or the exporters."""
-    code = ("import sys, smplmocap.render, smplmocap.viewer, smplmocap.scene, smplmocap.controls, "
-            "smplmocap.gl.renderer, smplmocap.gl.hud, smplmocap.gl.offscreen; "
+    code = ("import sys, smplmocap.view.render, smplmocap.viewer, smplmocap.view.scene, smplmocap.view.controls, "
+            "smplmocap.view.gl.renderer, smplmocap.view.gl.hud, smplmocap.view.gl.offscreen; "
             "print(sorted(m for m in sys.modules if m.startswith('smplmocap.')))")  # fmt: skip
     r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr

@@ -22,10 +22,11 @@ import pytest
 from conftest import ROOT, missing_tool
 from test_render import egl  # noqa: F401  (fixture)
 
-from smplmocap import _media, cli, render, scene
+from smplmocap import cli
 from smplmocap.errors import RenderError
 from smplmocap.pipeline import load_trial
 from smplmocap.samples import sample_amc, sample_asf
+from smplmocap.view import _media, render, scene
 
 ASF, AMC, FRAMES = str(sample_asf()), str(sample_amc()), 517  # the bundled CMU 07_05 walk
 

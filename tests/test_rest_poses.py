@@ -15,7 +15,7 @@ from conftest import require_module
 from scipy.spatial.transform import Rotation
 
 from smplmocap.asf_amc import forward_kinematics, read_amc, read_asf
-from smplmocap.kinematics import compose_chain
+from smplmocap.geometry.kinematics import compose_chain
 from smplmocap.samples import sample_amc, sample_asf
 from smplmocap.smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS
 
@@ -221,7 +221,7 @@ def test_bvhio_a_pose(tmp_path, cmu, reference):
     and head say nothing about where they point: they keep their parents' frames."""
     bvhio = require_module("bvhio", "pip install bvhio (in the [test] extra)")
     glm = require_module("glm", "installed with bvhio")
-    from smplmocap.bvh import bvh_joint_positions, read_bvh
+    from smplmocap.formats.bvh import bvh_joint_positions, read_bvh
     from smplmocap.pipeline import load_trial
 
     src, out = tmp_path / "t_pose.bvh", tmp_path / "bvhio_a_pose.bvh"
@@ -282,7 +282,7 @@ def test_bones_along_y_with_a_walking_first_frame(tmp_path, cmu, reference):
 def test_rest_that_is_no_body(tmp_path, cmu, reference):
     """The along-+Y file read without the BVH rebase (a rest with the legs pointing up): the
     hips' line, the up axis and the hinges come from the motion; limbs within 3 degrees."""
-    from smplmocap.bvh import Orientation, read_bvh
+    from smplmocap.formats.bvh import Orientation, read_bvh
     from smplmocap.pipeline import resolve_model, retarget_motion
 
     p = tmp_path / "along_y.bvh"

@@ -32,7 +32,7 @@ from test_bvh import _definition_fk as definition_fk  # the BVH definition, per 
 from test_official_pickles import NO_CHUMPY_LOADER
 
 import smplmocap
-from smplmocap.families import SMPLH, SMPLX
+from smplmocap.body.families import SMPLH, SMPLX
 from smplmocap.imitator import CMU_JOINT_POSITIONS, fidelity
 from smplmocap.pipeline import resolve_model
 from smplmocap.samples import sample_amc, sample_asf
@@ -327,7 +327,7 @@ def _bvh_cases(tmp: Path) -> dict[str, Path]:
 
 @pytest.mark.parametrize("family", [SMPLH, SMPLX], ids=["smplh", "smplx"])
 def test_bvh_onto_the_family(bodies, tmp_path, family):
-    from smplmocap.bvh import detect_scale, read_bvh
+    from smplmocap.formats.bvh import detect_scale, read_bvh
 
     path = bodies[family.name]
     model = resolve_model(path)

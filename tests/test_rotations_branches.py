@@ -1,4 +1,4 @@
-"""Axis-angle branches users can interpolate (smplmocap.rotations.continuous_rotvecs): synthetic
+"""Axis-angle branches users can interpolate (smplmocap.geometry.rotations.continuous_rotvecs): synthetic
 paths against the true rotations, and every shared trial converted, checked for flips with
 transforms3d (an independent rotation library)."""
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import SHARED_DATA, TRIALS, require_module
 
-from smplmocap.rotations import (
+from smplmocap.geometry.rotations import (
     JOINT_BAND,
     ROOT_BAND,
     continuous_quats,

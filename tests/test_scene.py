@@ -1,4 +1,4 @@
-"""Tests of smplmocap.scene, the drawing data with no GL: per-frame posing and normals, camera
+"""Tests of smplmocap.view.scene, the drawing data with no GL: per-frame posing and normals, camera
 maths, the sequence and its bounded cache, the floor, and the default cameras."""
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from test_smpl_model import ref_vertex_normals  # the obvious per-face loop
 
-from smplmocap import scene
 from smplmocap._synthetic import synthetic_model
+from smplmocap.body.smpl_motion import SMPLMotion
 from smplmocap.pipeline import load_trial
 from smplmocap.smpl_model import SMPLModel
-from smplmocap.smpl_motion import SMPLMotion
+from smplmocap.view import scene
 
 
 @pytest.fixture(scope="module")

@@ -359,7 +359,8 @@ def test_matches_smplx_on_the_same_file(tmp_path):
 
 
 def test_threaded_batches_match_serial_and_restore_blas_threads(monkeypatch):
-    from smplmocap import _parallel, smpl_model
+    from smplmocap import smpl_model
+    from smplmocap.body import _parallel
 
     model = synthetic_model(n=80, dtype=np.float32)
     frames = 3 * max(smpl_model._PIPELINE_MIN_FRAMES.values()) + 5  # enough frames for three pipelines
@@ -383,7 +384,8 @@ def test_threaded_batches_match_serial_and_restore_blas_threads(monkeypatch):
 def test_mid_batches_split_by_vertices_match_the_pure_core(monkeypatch):
     """Batches of _VERTEX_SPLIT_FRAMES frames run (with Numba) one pipeline per core over vertex
     ranges; their borders and the batch sizes next to them must give lbs.lbs's answer."""
-    from smplmocap import lbs, smpl_model
+    from smplmocap import smpl_model
+    from smplmocap.body import lbs
 
     model = synthetic_model(n=80, dtype=np.float64)
     lo, hi = smpl_model._VERTEX_SPLIT_FRAMES
@@ -545,7 +547,7 @@ def test_backend_choice_env_and_missing_numba(monkeypatch):
         smpl_model.set_backend("torch")
     # without Numba: "numba" is refused with what to install, "auto" falls back to NumPy
     monkeypatch.setitem(sys.modules, "numba", None)
-    monkeypatch.delitem(sys.modules, "smplmocap._kernels", raising=False)
+    monkeypatch.delitem(sys.modules, "smplmocap.body._kernels", raising=False)
     monkeypatch.delattr(sys.modules["smplmocap"], "_kernels", raising=False)
     smpl_model.set_backend("numpy")
     with pytest.raises(MissingDependencyError, match=r"pip install 'smplmocap\[fast\]'"):
@@ -556,7 +558,8 @@ def test_backend_choice_env_and_missing_numba(monkeypatch):
 
 def test_auto_backend_runs_each_batch_size_on_the_chosen_backend():
     """Under "auto" every batch size runs exactly the code of the backend backend_for names."""
-    from smplmocap import _parallel, smpl_model
+    from smplmocap import smpl_model
+    from smplmocap.body import _parallel
 
     model = synthetic_model(n=50, dtype=np.float32)
     sizes = sorted({1, 2, 8, 32, 33, 64, 300} | {lo for lo, _ in _parallel._AUTO_NUMBA_FRAMES})
@@ -582,7 +585,7 @@ def test_joints_from_a_regressor_touching_few_vertices_and_layouts_built_on_firs
     vertex-last copies exist only once a forward pass asked for them."""
     from family_models import family_dict
 
-    from smplmocap.families import SMPLX
+    from smplmocap.body.families import SMPLX
 
     d = family_dict(SMPLX, n=400, shape_cols=12, seed=5)
     jr = d["J_regressor"] * (RNG.random(400) < 0.1)  # most columns zero, as in the official files

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from smplmocap import standin
+from smplmocap.body import standin
 from smplmocap.samples import standin_body_path
 from smplmocap.smpl_model import SMPL_JOINT_NAMES, SMPL_PARENTS, SMPLModel
 

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from conftest import ROOT, require_program
 
-from smplmocap import scene
-from smplmocap.controls import SPEEDS
 from smplmocap.pipeline import load_trial
 from smplmocap.samples import sample_amc, sample_asf
+from smplmocap.view import scene
+from smplmocap.view.controls import SPEEDS
 from smplmocap.viewer import Viewer, main
 
 pytestmark = pytest.mark.display

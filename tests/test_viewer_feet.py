@@ -13,10 +13,10 @@ pytestmark = pytest.mark.display
 def test_viewer_marks_contacts_under_the_feet_and_states_the_figures(xvfb, tmp_path):
     import imageio.v3 as iio
 
-    from smplmocap.feet import trial_feet
-    from smplmocap.gl.drawables import CONTACT_COLORS
     from smplmocap.pipeline import load_trial
-    from smplmocap.scene import FLOOR_COLOR
+    from smplmocap.retargeting.feet import trial_feet
+    from smplmocap.view.gl.drawables import CONTACT_COLORS
+    from smplmocap.view.scene import FLOOR_COLOR
     from smplmocap.viewer import Viewer
 
     trial = load_trial()

@@ -11,7 +11,7 @@ References, independent of the package's reader:
 
 The checks, per file: the pelvis within 0.15 m of the capture's hips in every frame, the lowest
 foot vertex at the capture's contacts within 3 cm (p95) of the capture's floor (the plane
-through its foot contacts, :mod:`smplmocap.contacts`), the heading within 3 degrees of the
+through its foot contacts, :mod:`smplmocap.retargeting.contacts`), the heading within 3 degrees of the
 capture's hip line.
 """
 
@@ -186,7 +186,7 @@ def _heading(left: np.ndarray, right: np.ndarray) -> np.ndarray:
 def test_world_positions_are_bvhio_s(fixture_dir, which):
     """The package's FK of every file equals bvhio's world positions, frame by frame, to 1e-6
     of the stature (bvhio computes in float32)."""
-    from smplmocap.bvh import bvh_joint_positions, read_bvh
+    from smplmocap.formats.bvh import bvh_joint_positions, read_bvh
 
     path = _bvh_path(fixture_dir, which)
     names, ref = bvhio_world(path)
@@ -212,9 +212,9 @@ def test_converted_body_keeps_the_capture_s_world(tmp_path, fixture_dir, standin
     every frame; soles at contact within 3 cm (p95) of the capture's floor; heading within 3
     degrees of the capture's hip line."""
     from smplmocap import cli
-    from smplmocap.bvh import detect_scale, read_bvh
-    from smplmocap.contacts import detect_contacts
+    from smplmocap.formats.bvh import detect_scale, read_bvh
     from smplmocap.pipeline import choose_joint_map, read_motion
+    from smplmocap.retargeting.contacts import detect_contacts
 
     path = _bvh_path(fixture_dir, which)
     out = tmp_path / "out.npz"
@@ -251,7 +251,7 @@ def test_converted_body_keeps_the_capture_s_world(tmp_path, fixture_dir, standin
     contacts = detect_contacts(foot("left"), foot("right"), motion.fps, up="y")
     if not contacts.contact.any():
         pytest.fail(f"{which}: no foot contacts found in the capture")
-    from smplmocap.contacts import foot_vertex_indices
+    from smplmocap.retargeting.contacts import foot_vertex_indices
     from smplmocap.smpl_model import SMPLModel
 
     li, ri = foot_vertex_indices(SMPLModel.load(standin_pkl))

@@ -106,7 +106,7 @@ def add_capture_up_argument(parser: argparse.ArgumentParser) -> None:
 
 def add_feet_arguments(parser: argparse.ArgumentParser) -> None:
     """``--no-ground`` (dest ``ground``) and ``--fix-feet`` (dest ``fix_feet``): what happens to
-    the feet at the capture's foot contacts (:mod:`smplmocap.feet`)."""
+    the feet at the capture's foot contacts (:mod:`smplmocap.retargeting.feet`)."""
     parser.add_argument(
         "--no-ground", dest="ground", action="store_false",
         help="keep the root height as captured (default: one vertical offset per trial puts the "

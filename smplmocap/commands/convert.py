@@ -17,7 +17,7 @@ AMCs)::
     smplmocap convert --batch IN_DIR -o OUT_DIR --scheduler [tcp://HOST:PORT] | --scheduler-file FILE
                       [--timeout S]
 
-``--scheduler`` / ``--scheduler-file`` run the batch on a Dask cluster (:mod:`smplmocap.cluster`;
+``--scheduler`` / ``--scheduler-file`` run the batch on a Dask cluster (:mod:`smplmocap.batch.cluster`;
 ``pip install 'smplmocap[cluster]'``): the workers need not see the files.
 
 Every output is written atomically (hidden temporary file, renamed when complete). A batch
@@ -33,7 +33,9 @@ import os
 import sys
 import time
 
-from ..batch import (  # re-exported: the batch lived here
+from ..batch.cluster import DEFAULT_TIMEOUT, close, connect
+from ..batch.cluster import run_batch as run_on_cluster
+from ..batch.local import (  # re-exported: the batch lived here
     ConvertOptions,
     Trial,
     TrialResult,
@@ -46,9 +48,7 @@ from ..batch import (  # re-exported: the batch lived here
     output_layout,
     plan_batch,
 )
-from ..batch import run_batch as run_local_batch
-from ..cluster import DEFAULT_TIMEOUT, close, connect
-from ..cluster import run_batch as run_on_cluster
+from ..batch.local import run_batch as run_local_batch
 from ..errors import UsageError
 from ..pipeline import input_kind
 from ._args import (
@@ -131,8 +131,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_batch(in_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str], options: ConvertOptions,
               *, jobs: int = 1, progress: bool = True, stream=None, client=None) -> tuple[list[TrialResult], int]:  # fmt: skip
     """Convert a tree; returns (results of the trials attempted, number skipped as existing):
-    :func:`smplmocap.batch.run_batch` in ``jobs`` local processes, or with ``client`` (a
-    ``distributed.Client``) :func:`smplmocap.cluster.run_batch` on its Dask cluster.
+    :func:`smplmocap.batch.local.run_batch` in ``jobs`` local processes, or with ``client`` (a
+    ``distributed.Client``) :func:`smplmocap.batch.cluster.run_batch` on its Dask cluster.
     """
     if client is not None:
         return run_on_cluster(client, in_dir, out_dir, options, progress=progress, stream=stream)

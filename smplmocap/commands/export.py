@@ -9,7 +9,7 @@ smplmocap export MOTION.npz -o walk.glb [-m MODEL]  # a stored SMPL / SMPL+H / S
 smplmocap export SUBJECT.asf MOTION.amc -o walk.html  # the interactive player, one offline file
 
 A stored motion (``convert``'s or AMASS's) is fitted to the model first
-(:func:`smplmocap.body_match.match_motion`: the joints they share, betas padded or cut, Y-up);
+(:func:`smplmocap.body.body_match.match_motion`: the joints they share, betas padded or cut, Y-up);
 what differs from the file is a warning on stderr.
 """
 
@@ -22,14 +22,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .._export_util import ExportError, progress_bar
 from .._io import check_can_write
+from ..body.resample import resample_motion
 from ..export import export_bvh, export_glb, export_mesh_sequence, frame_indices, parse_frames
-from ..export_fbx import blender_program, export_fbx
+from ..export._util import ExportError, progress_bar
+from ..export.fbx import blender_program, export_fbx
 from ..limits import WARN_OUTPUT_BYTES
 from ..pipeline import input_kind, load_trial, read_motion, resolve_model, retarget_motion
-from ..player import DEFAULT_FPS, Player
-from ..resample import resample_motion
+from ..view.player import DEFAULT_FPS, Player
 from ._args import (
     add_capture_arguments,
     add_model_argument,
@@ -155,7 +155,7 @@ def _warn_size(fmt: str, frames: int, model: Any, out: Path) -> None:
 
 
 def _export_html(args: argparse.Namespace, out: Path) -> int:
-    """The player (:mod:`smplmocap.player`) of the trial, body and skeleton, as one HTML file;
+    """The player (:mod:`smplmocap.view.player`) of the trial, body and skeleton, as one HTML file;
     at ``--out-fps`` (default 30)."""
     if not args.amc and input_kind(args.asf) == "asf":
         raise ExportError(f"{args.asf}: need the motion file too: smplmocap export SUBJECT.asf MOTION.amc -o ...")

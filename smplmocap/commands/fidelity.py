@@ -26,12 +26,12 @@ import numpy as np
 
 from .._io import atomic_path, check_can_write
 from .._optional import require
-from ..contacts import body_foot_points
+from ..capture.glitches import glitch_table, limit_per_frame
 from ..errors import RetargetError, UsageError
-from ..feet import floor_height
 from ..fidelity_report import fidelity
-from ..glitches import glitch_table, limit_per_frame
 from ..pipeline import input_kind, load_trial
+from ..retargeting.contacts import body_foot_points
+from ..retargeting.feet import floor_height
 from ._args import (
     add_capture_arguments,
     add_model_argument,

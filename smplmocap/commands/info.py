@@ -14,14 +14,14 @@ from typing import Any
 import numpy as np
 
 from ..asf_amc import Motion
-from ..bvh import BVH, UNIT_SCALES
+from ..body.smpl_motion import heading_deg
+from ..capture.fk import forward_kinematics
+from ..capture.glitches import Glitch, find_glitches, glitch_table, limit_per_frame
+from ..capture.joint_map import auto_joint_map, load_joint_map_file
 from ..errors import UsageError
-from ..fk import forward_kinematics
-from ..glitches import Glitch, find_glitches, glitch_table, limit_per_frame
+from ..formats.bvh import BVH, UNIT_SCALES
 from ..imitator import rig_fingers
-from ..joint_map import auto_joint_map, load_joint_map_file
 from ..pipeline import _split_finger_overrides, input_kind, read_motion
-from ..smpl_motion import heading_deg
 from ._args import add_capture_up_argument, add_fps_argument, add_scale_argument, check_positive
 
 
@@ -72,7 +72,7 @@ def summarise(
             scale_from="--scale" if scale is not None else "detected from the body's height",
         )
         fbx = getattr(motion, "fbx", None)
-        if fbx is not None:  # read into metres, Y-up (smplmocap.fbx)
+        if fbx is not None:  # read into metres, Y-up (smplmocap.formats.fbx)
             info.update(
                 format="fbx",
                 fbx_version=fbx.version,
@@ -106,7 +106,7 @@ def summarise(
             for k, v in m.joint_map.items()
         }
         table = m.table()
-        # the finger joints of SMPL+H / SMPL-X (smplmocap.fingers), as the imitator finds them
+        # the finger joints of SMPL+H / SMPL-X (smplmocap.retargeting.fingers), as the imitator finds them
         rows = rig_fingers(rig, m.joint_map, finger_map).joint_rows()
         info["finger_map"] = {}  # SMPL+H finger joint -> {bone, confidence, how}
         for joint, bone, conf, how in rows:

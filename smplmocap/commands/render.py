@@ -8,10 +8,10 @@ keeps the whole motion in view. Videos of the bundled stand-in body carry the ca
 "stand-in body (not SMPL)".
 
 Limits and failures: both rates must be finite and above 0, and one render makes at most
-:data:`smplmocap.render.MAX_OUTPUT_FRAMES` frames, a GIF at most
-:data:`smplmocap._media.MAX_GIF_BYTES` of frame pixels (both checked before drawing). The output is written
+:data:`smplmocap.view.render.MAX_OUTPUT_FRAMES` frames, a GIF at most
+:data:`smplmocap.view._media.MAX_GIF_BYTES` of frame pixels (both checked before drawing). The output is written
 to a hidden temporary beside the target, checked complete, and only then renamed into place
-(:mod:`smplmocap._media`): a full disk or a failing encoder is a one-line error and leaves the
+(:mod:`smplmocap.view._media`): a full disk or a failing encoder is a one-line error and leaves the
 target as it was. SIGTERM and SIGHUP unwind like Ctrl-C: the temporary is removed, the exit code
 is 128 + the signal number (130 for Ctrl-C).
 """
@@ -25,12 +25,12 @@ import os
 import sys
 from pathlib import Path
 
-from .._media import MIN_FPS, check_gif_size, write_gif, write_mp4, write_png_frames
 from .._optional import optional, require
 from ..errors import OutputExistsError, SmplmocapError, UsageError
 from ..pipeline import input_kind, load_trial
-from ..render import output_frame_indices, parse_frames, render_frames
-from ..scene import MotionSequence
+from ..view._media import MIN_FPS, check_gif_size, write_gif, write_mp4, write_png_frames
+from ..view.render import output_frame_indices, parse_frames, render_frames
+from ..view.scene import MotionSequence
 from ._args import (
     add_capture_arguments,
     add_out_fps_argument,

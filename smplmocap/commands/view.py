@@ -18,11 +18,11 @@ import sys
 from pathlib import Path
 
 from .._io import check_can_write
-from ..controls import HELP_LINES, SPEEDS
 from ..errors import SmplmocapError, UsageError
 from ..pipeline import input_kind, load_trial
-from ..scene import MotionSequence
-from ..window import Viewer, require_pygame
+from ..view.controls import HELP_LINES, SPEEDS
+from ..view.scene import MotionSequence
+from ..view.window import Viewer, require_pygame
 from ._args import (
     add_capture_arguments,
     check_positive,

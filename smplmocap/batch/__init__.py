@@ -1,0 +1,1 @@
+"""Converting whole libraries: the local batch and a Dask cluster."""

@@ -1,0 +1,1 @@
+"""Rotations and kinematic trees: the math every layer shares."""

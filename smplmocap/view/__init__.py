@@ -1,0 +1,1 @@
+"""Drawing: per-frame scene data (no GL), GL drawables, the window, offscreen rendering, the notebook player."""
