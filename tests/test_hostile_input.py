@@ -453,18 +453,18 @@ def test_amass_layouts_still_load(tmp_path):
 
 def test_too_many_frames_refused(tmp_path, monkeypatch, capsys):
     """A motion longer than limits.MAX_FRAMES (a 2 M-frame motion made an 0.8 GB GLB)."""
-    from smplmocap import limits
+    from smplmocap.body import smpl_motion
 
-    monkeypatch.setattr(limits, "MAX_FRAMES", 3)
+    monkeypatch.setattr(smpl_motion, "MAX_FRAMES", 3)  # where the .npz reader looks it up
     p = _npz(tmp_path)
     msg = cli_error(capsys, ["export", p, "-o", tmp_path / "o.glb"])
     assert "4 frames, more than the 3 allowed" in msg
 
 
 def test_large_export_warns(tmp_path, monkeypatch, caplog):
-    from smplmocap import limits
+    from smplmocap.commands import export
 
-    monkeypatch.setattr(limits, "WARN_OUTPUT_BYTES", 1000)
+    monkeypatch.setattr(export, "WARN_OUTPUT_BYTES", 1000)  # where the command looks it up
     rc = main(["export", str(_npz(tmp_path)), "-o", str(tmp_path / "o.bvh")])
     assert rc == 0
     assert "4 frames make an output of about" in caplog.text

@@ -117,6 +117,49 @@ def test_the_import_graph_has_no_cycle_and_no_import_inside_a_function():
     assert not cycles, f"import cycles: {cycles}"
 
 
+#: the layers of docs/ARCHITECTURE.md ("The layout"), bottom first: a module imports only from
+#: its own layer and those below
+LAYERS: list[tuple[str, ...]] = [
+    ("errors", "limits", "_numbers", "_optional", "_io", "_npz", "_frames", "_version", "_moved",
+     "samples"),
+    ("geometry",),
+    ("body",),
+    ("smpl_model",),
+    ("_synthetic",),  # a made-up SMPLModel for tests and benchmarks
+    ("capture",),
+    ("asf_amc", "formats"),
+    ("retargeting",),
+    ("imitator",),
+    ("fidelity_report",),
+    ("pipeline",),
+    ("export",),
+    ("view",),
+    ("batch",),
+    ("commands",),
+    ("cli",),
+    ("viewer", "__main__"),
+    ("",),  # the package top
+]
+
+
+def _layer(module: str) -> int:
+    head = module.split(".")[1] if "." in module else ""
+    for i, names in enumerate(LAYERS):
+        if head in names:
+            return i
+    raise AssertionError(f"{module} is in no layer of LAYERS (add it, and to docs/ARCHITECTURE.md)")
+
+
+def test_imports_run_down_the_layers():
+    modules = _modules()
+    up = []
+    for m, path in modules.items():
+        for target, line, _ in _imports(path, modules):
+            if _layer(target) > _layer(m):
+                up.append(f"{path.relative_to(PKG)}:{line}: {m} imports {target}, a layer above it")
+    assert not up, "\n".join(up)
+
+
 def test_the_cycle_check_sees_a_cycle(tmp_path):
     """The check above can fail: two modules importing each other (one inside a function)."""
     a = tmp_path / "a.py"
