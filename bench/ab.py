@@ -330,7 +330,7 @@ def w_export_bvh(c: Ctx):
     import smplmocap
 
     _, smpl, model = _retargeted()
-    return lambda: smplmocap.export.bvh(smpl, model, c.out(".bvh"))
+    return lambda: smplmocap.export_bvh(smpl, model, c.out(".bvh"))
 
 
 def w_export_mesh(c: Ctx):

@@ -73,10 +73,14 @@ class _OldPaths:
         new = f"smplmocap.{MOVED[head]}" + (f".{tail}" if tail else "")
         warnings.warn(f"smplmocap.{old} moved to {new}; import it from there", DeprecationWarning,
                       stacklevel=2)
-        return importlib.import_module(new)
+        module = importlib.import_module(new)
+        spec.loader_state = module.__spec__  # the import system sets __spec__ to this alias's
+        return module
 
     def exec_module(self, module: ModuleType) -> None:
-        """The module ran already, under its new name."""
+        """The module ran already, under its new name; it keeps its own spec (importlib.resources
+        and reload read it)."""
+        module.__spec__ = module.__spec__.loader_state
 
 
 def install() -> None:

@@ -132,7 +132,11 @@ def test_import_core_without_gui_libraries():
         "for m in ['pygame','OpenGL','imageio','pygltflib','tqdm','torch','trimesh','numba']:\n"
         "    sys.modules[m] = None\n"
         "import smplmocap\n"
-        "from smplmocap import asf_amc, smpl_model, imitator, smpl_motion, rotations, cli\n"
+        "from smplmocap import asf_amc, smpl_model, imitator, pipeline, fidelity_report, cli\n"
+        "from smplmocap.body import smpl_motion\n"
+        "from smplmocap.capture import fk, mocap\n"
+        "from smplmocap.formats import bvh\n"
+        "from smplmocap.geometry import rotations\n"
         "cli.build_parser()\n"
         "m = smpl_model.SMPLModel.load()\n"
         "m.forward([[0.1] * 72] * 3); m.pose_frame([0.1] * 72)\n"  # the NumPy backend, no Numba

@@ -557,17 +557,17 @@ def test_units_length_bounded(tmp_path, capsys, length):
 
 
 def test_numerical_failures_are_one_line(tmp_path, capsys, monkeypatch):
-    import smplmocap.pipeline
+    import smplmocap.batch.local  # where convert looks retarget_motion up
 
     def broken(*a, **k):
         raise np.linalg.LinAlgError("SVD did not converge")
 
-    monkeypatch.setattr(smplmocap.pipeline, "retarget_motion", broken)
+    monkeypatch.setattr(smplmocap.batch.local, "retarget_motion", broken)
     msg = cli_error(capsys, ["convert", A, M, "-o", tmp_path / "o.npz"])
     assert "did not converge" in msg
 
     def no_memory(*a, **k):
         raise MemoryError()
 
-    monkeypatch.setattr(smplmocap.pipeline, "retarget_motion", no_memory)
+    monkeypatch.setattr(smplmocap.batch.local, "retarget_motion", no_memory)
     assert "out of memory" in cli_error(capsys, ["convert", A, M, "-o", tmp_path / "o.npz"])

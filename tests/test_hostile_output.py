@@ -105,7 +105,8 @@ def test_forbidden_folder_named_before_the_work(tmp_path, capsys, monkeypatch):
     is made; test_readonly_folder below is a real refusal.)"""
     import tempfile
 
-    import smplmocap.pipeline
+    import smplmocap.batch.local
+    import smplmocap.commands.export
 
     def refuse(*args, dir=None, prefix="", suffix="", **kw):
         raise PermissionError(13, "Permission denied", f"{dir}/{prefix}xyz{suffix}")
@@ -114,7 +115,8 @@ def test_forbidden_folder_named_before_the_work(tmp_path, capsys, monkeypatch):
         raise AssertionError("the conversion ran before the output was checked")
 
     monkeypatch.setattr(tempfile, "mkstemp", refuse)
-    monkeypatch.setattr(smplmocap.pipeline, "read_motion", no_work)
+    for where in (smplmocap.batch.local, smplmocap.commands.export):  # where each looks it up
+        monkeypatch.setattr(where, "read_motion", no_work)
     out = tmp_path / "o.npz"
     for argv in (["convert", A, M, "-o", out], ["export", A, M, "-o", out.with_suffix(".bvh")]):
         msg = cli_error(capsys, argv)

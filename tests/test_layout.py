@@ -189,6 +189,7 @@ def test_an_old_module_path_imports_the_moved_module_with_a_warning(old):
     with pytest.warns(DeprecationWarning, match=f"smplmocap.{old} moved to smplmocap.{_moved.MOVED[old]}"):
         mod = importlib.import_module(f"smplmocap.{old}")
     assert mod is new  # one module object: patching the old name patches the real one
+    assert mod.__spec__.name == new.__name__  # its own spec, not the alias's
     assert not (PKG / f"{old}.py").exists()
 
 

@@ -103,7 +103,7 @@ def test_without_threadpoolctl_nothing_is_switched_and_the_forward_pass_runs():
     code = (
         "import sys; sys.modules['threadpoolctl'] = None\n"
         "import numpy as np\n"
-        "from smplmocap import _parallel\n"
+        "from smplmocap.body import _parallel\n"
         "from smplmocap.smpl_model import SMPLModel\n"
         "assert _parallel.numpy_openblas() is None\n"
         "with _parallel.single_threaded_blas() as ok:\n"

@@ -127,7 +127,9 @@ def test_an_error_after_the_progress_bar_starts_on_its_own_line(tmp_path, egl, m
         next(frames), next(frames)
         raise RenderError(f"{out}: could not write it: No space left on device")
 
-    monkeypatch.setattr(_media, "write_mp4", failing_writer)
+    import smplmocap.commands.render
+
+    monkeypatch.setattr(smplmocap.commands.render, "write_mp4", failing_writer)  # where it is looked up
     out = tmp_path / "x.mp4"
     rc = cli.main(["render", ASF, AMC, "-o", str(out), "--size", "64x48", "--frames", "0:40"])
     err = capsys.readouterr().err
