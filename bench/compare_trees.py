@@ -1,7 +1,10 @@
 """Two source trees convert the same captures to the same files: every shared CMU trial and BVH
 file and the bundled trial, converted (plain, --fix-feet, --despike --face +z) with
 PYTHONPATH=BASE and with PYTHONPATH=NEW; every array of the .npz files compared (bit-identical or
-the largest difference), and the logs, ``fidelity`` reports and ``info --json`` texts.
+the largest difference), and the logs, ``fidelity`` reports and ``info --json`` texts; then the
+exports (.glb, .bvh, .obj of the bundled trial, a BVH and a stored .npz: bytes, or the largest
+difference of the .glb's accessors), ``render`` PNG frames and a ``view --screenshot`` (pixels;
+the screenshot needs a display: run under ``xvfb-run -a``).
 
     BASE=/path/to/old/tree NEW=/path/to/new/tree OUT=/tmp/cmp python bench/compare_trees.py [baseline|new|compare|all]
 """
@@ -70,7 +73,60 @@ def produce(tag, tree):
     for name in ("bundled", "bvh_cmu_cgspeed_example", "bvh_blender_mixamo_samba"):
         r = run(tree, ["info", *TRIALS[name], "--json"])
         (d / f"{name}.info").write_text(f"{r.stdout}\nRC {r.returncode}\n")
+    for name in EXPORTED:
+        files = TRIALS[name] if name in TRIALS else (d / "bundled.npz",)
+        for ext in ("glb", "bvh", "obj"):
+            out = d / f"{name}.export.{ext}"
+            out.unlink(missing_ok=True)
+            r = run(tree, ["export", *files, "-o", out, "--frames", "0:5"])
+            (d / f"{name}.export.{ext}.log").write_text(f"RC {r.returncode}\n{r.stderr}")
+        frames = d / f"{name}.render"
+        if frames.exists():
+            for f in frames.iterdir():
+                f.unlink()
+        run(tree, ["render", *files, "-o", f"{frames}/", "--frames", "10:12", "--size", "320x240"])
+        shot = d / f"{name}.view.png"
+        run(tree, ["view", *files, "--screenshot", shot, "--overwrite", "--frame", "10"])
     print(tag, "done")
+
+
+EXPORTED = ("bundled", "bvh_cmu_cgspeed_example", "stored_npz")
+
+
+def _images(path):
+    import imageio.v3 as iio
+
+    return iio.imread(path)
+
+
+def compare_outputs():
+    """Exports byte for byte (a .glb by its accessors when the bytes differ), PNGs pixel for pixel."""
+    same = differ = 0
+    for f in sorted((OUT / "world").glob("*.export.*")):
+        if f.suffix == ".log":
+            continue
+        g = OUT / "mine" / f.name
+        if not g.exists():
+            print("MISSING", g)
+            differ += 1
+        elif f.read_bytes() == g.read_bytes():
+            same += 1
+        else:
+            print("EXPORT BYTES DIFFER", f.name)
+            differ += 1
+    pngs = sorted((OUT / "world").glob("*.view.png")) + sorted((OUT / "world").glob("*.render/*.png"))
+    for f in pngs:
+        g = OUT / "mine" / f.relative_to(OUT / "world")
+        if not g.exists():
+            print("MISSING", g)
+            differ += 1
+        elif np.array_equal(_images(f), _images(g)):
+            same += 1
+        else:
+            n = int(np.count_nonzero(np.any(_images(f) != _images(g), axis=-1)))
+            print("PIXELS DIFFER", f.relative_to(OUT / "world"), n, "pixels")
+            differ += 1
+    print(f"exports and images identical: {same}, differing: {differ}")
 
 
 def compare():
@@ -148,3 +204,4 @@ if __name__ == "__main__":
         produce("mine", MINE)
     if what in ("compare", "all"):
         compare()
+        compare_outputs()

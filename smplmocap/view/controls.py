@@ -22,7 +22,7 @@ from .scene import (
     whole_motion_camera,
 )
 
-__all__ = ["HELP_LINES", "SPEEDS", "Controls", "Playback", "ViewerState", "hud_lines"]
+__all__ = ["HELP_LINES", "SPEEDS", "Controls", "Playback", "ViewerState", "WindowSize", "hud_lines"]
 
 SPEEDS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 
@@ -108,11 +108,25 @@ class Playback:
         return True
 
 
+class WindowSize:
+    """``WindowSize(pygame)()``: the open window's (width, height) in pixels, at least 1 each.
+    The window hands one to :class:`Controls` (a callable here, so that the controls ask this
+    module, not the window, for the size)."""
+
+    def __init__(self, pygame: Any) -> None:
+        self.pygame = pygame
+
+    def __call__(self) -> tuple[int, int]:
+        w, h = self.pygame.display.get_window_size()
+        return max(1, int(w)), max(1, int(h))
+
+
 class Controls:
     """Keys, mouse and time applied to a state, a playback clock and a camera.
 
     pygame : the pygame module (event types, key codes); seq : the sequence shown;
-    size : returns the window's (width, height) in pixels.
+    size : returns the window's (width, height) in pixels (:class:`WindowSize`; tests pass
+    their own).
     """
 
     def __init__(

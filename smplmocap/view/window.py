@@ -27,10 +27,19 @@ from .._io import atomic_path
 from .._optional import require
 from ..errors import DisplayUnavailableError
 from ..retargeting.feet import trial_feet
-from .controls import HELP_LINES, SCREENSHOT, SPEEDS, Controls, Playback, ViewerState, hud_lines
+from .controls import (
+    HELP_LINES,
+    SCREENSHOT,
+    SPEEDS,
+    Controls,
+    Playback,
+    ViewerState,
+    WindowSize,
+    hud_lines,
+)
 from .gl import gl_errors, read_pixels
 from .gl.drawables import ContactMarks, View
-from .gl.hud import Hud
+from .gl.hud import Hud, PygameText
 from .gl.renderer import SceneRenderer
 from .scene import Camera, DrawOptions, MotionSequence
 
@@ -105,14 +114,14 @@ class Viewer:
         self._set_multisample(self.multisample)
         self.scene = SceneRenderer(self.seq).make_renderable()
         self._fonts = {"normal": pygame.font.Font(None, 22), "small": pygame.font.Font(None, 20)}
-        self.hud = Hud(self._rasterise, "smplmocap viewer keys")
+        self.hud = Hud(PygameText(pygame, self._fonts), "smplmocap viewer keys")
         self.hud.make_renderable(GL, self.scene.programs)
         # the drawing modules load no capture code at import (tests/test_render.py): the
         # contacts come with the trial, computed only when a window opens on it
         self.feet = trial_feet(trial)  # the trial's contacts and figures, for C and the HUD
         self.contact_marks = ContactMarks()
         self.contact_marks.make_renderable(GL, self.scene.programs)
-        self.controls = Controls(pygame, self.seq, lambda: self.size, speed=speed, loop=loop,
+        self.controls = Controls(pygame, self.seq, WindowSize(pygame), speed=speed, loop=loop,
                                  start_frame=start_frame)  # fmt: skip
         self._last_tick = time.perf_counter()
 
@@ -141,12 +150,6 @@ class Viewer:
         pygame.display.set_caption(self.title)
         pygame.key.set_repeat(300, 40)
 
-    def _rasterise(self, text: str, size: str, rgb: tuple[int, int, int]) -> tuple[bytes, int, int]:
-        surf = self._fonts[size].render(text, True, rgb)
-        surf = surf.convert_alpha() if self.pygame.display.get_surface() else surf
-        tw, th = surf.get_size()
-        return self.pygame.image.tobytes(surf, "RGBA", False), tw, th
-
     @property
     def title(self) -> str:
         t = self.trial
@@ -156,8 +159,7 @@ class Viewer:
 
     @property
     def size(self) -> tuple[int, int]:
-        w, h = self.pygame.display.get_window_size()
-        return max(1, int(w)), max(1, int(h))
+        return WindowSize(self.pygame)()
 
     # -- state and input (the Controls') ---------------------------------------------------
     @property
@@ -174,7 +176,7 @@ class Viewer:
 
     def reset(self, *, start_frame: int = 0) -> None:
         """Back to the starting state: fresh controls and camera, no queued events."""
-        self.controls = Controls(self.pygame, self.seq, lambda: self.size, start_frame=start_frame)
+        self.controls = Controls(self.pygame, self.seq, WindowSize(self.pygame), start_frame=start_frame)
         self.render_fps = 0.0
         self._frame_times = []
         self.pygame.event.clear()

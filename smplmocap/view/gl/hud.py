@@ -1,9 +1,9 @@
 """The 2-D overlay drawn over the scene, in window pixels (y down): text lines on a panel at
 the top left, the frame slider at the bottom, and the key list in the middle.
 
-Text is rasterised by the caller (the window's fonts) through ``rasterise(text, size, rgb) ->
-(RGBA bytes, width, height)`` with ``size`` ``"normal"`` or ``"small"``; each line becomes a
-texture, kept while the same text is shown.
+Text is rasterised through ``rasterise(text, size, rgb) -> (RGBA bytes, width, height)`` with
+``size`` ``"normal"`` or ``"small"`` (:class:`PygameText`: the window's fonts); each line becomes
+a texture, kept while the same text is shown.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from .shaders import Program
 
 log = logging.getLogger(__name__)
 
-__all__ = ["SLIDER_HEIGHT", "SLIDER_MARGIN", "Hud", "Rasterise"]
+__all__ = ["SLIDER_HEIGHT", "SLIDER_MARGIN", "Hud", "PygameText", "Rasterise"]
 
 Rasterise = Callable[[str, str, tuple[int, int, int]], tuple[bytes, int, int]]
 
@@ -31,6 +31,21 @@ SLIDER_MARGIN = 16  # pixels from the window's sides to the slider's ends
 
 _TEXT = (25, 25, 30)
 _MAX_TEXTURES = 200  # bounded: past this every texture is dropped; texts are cheap to redo
+
+
+class PygameText:
+    """A :data:`Rasterise` of pygame fonts: ``fonts`` maps ``"normal"`` / ``"small"`` to a
+    ``pygame.font.Font``. The window makes one; the HUD calls it (here, not back in the window)."""
+
+    def __init__(self, pygame: Any, fonts: dict[str, Any]) -> None:
+        self.pygame = pygame
+        self.fonts = fonts
+
+    def __call__(self, text: str, size: str, rgb: tuple[int, int, int]) -> tuple[bytes, int, int]:
+        surf = self.fonts[size].render(text, True, rgb)
+        surf = surf.convert_alpha() if self.pygame.display.get_surface() else surf
+        tw, th = surf.get_size()
+        return self.pygame.image.tobytes(surf, "RGBA", False), tw, th
 
 
 class Hud(Drawable):
