@@ -212,8 +212,8 @@ def test_the_public_export_functions_stay_functions_after_their_modules_load():
     modules are imported (a submodule of the same name used to replace it)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
-        import smplmocap.export  # noqa: F401
-        import smplmocap.export.bvh  # noqa: F401
+        import smplmocap.export
+        import smplmocap.export.bvh
 
         for old in _moved.MOVED:
             importlib.import_module(f"smplmocap.{old}")
