@@ -6,7 +6,7 @@ exports (.glb, .bvh, .obj of the bundled trial, a BVH and a stored .npz: bytes, 
 difference of the .glb's accessors), ``render`` PNG frames and a ``view --screenshot`` (pixels;
 the screenshot needs a display: run under ``xvfb-run -a``).
 
-    BASE=/path/to/old/tree NEW=/path/to/new/tree OUT=/tmp/cmp python bench/compare_trees.py [baseline|new|compare|all]
+    BASE=/path/to/old/tree NEW=/path/to/new/tree OUT=/tmp/cmp python bench/compare_trees.py [baseline|new|compare|all] [outputs]
 """
 
 import os
@@ -56,10 +56,10 @@ def run(tree, args, **kw):
     )
 
 
-def produce(tag, tree):
+def produce(tag, tree, outputs_only=False):
     d = OUT / tag
     d.mkdir(exist_ok=True)
-    for name, files in TRIALS.items():
+    for name, files in {} if outputs_only else TRIALS.items():
         for v, extra in VARIANTS.items():
             if v and name not in FIX_ON:
                 continue
@@ -70,21 +70,25 @@ def produce(tag, tree):
             (d / f"{name}{v}.log").write_text(r.stderr)
         r = run(tree, ["fidelity", *files])
         (d / f"{name}.fid").write_text(f"{r.stdout}\nRC {r.returncode}\n{r.stderr}")
-    for name in ("bundled", "bvh_cmu_cgspeed_example", "bvh_blender_mixamo_samba"):
+    for name in () if outputs_only else ("bundled", "bvh_cmu_cgspeed_example", "bvh_blender_mixamo_samba"):
         r = run(tree, ["info", *TRIALS[name], "--json"])
         (d / f"{name}.info").write_text(f"{r.stdout}\nRC {r.returncode}\n")
     for name in EXPORTED:
         files = TRIALS[name] if name in TRIALS else (d / "bundled.npz",)
         for ext in ("glb", "bvh", "obj"):
-            out = d / f"{name}.export.{ext}"
+            out = d / f"{name}.export.{'mesh' if ext == 'obj' else ext}"
+            if out.is_dir():
+                for f in out.iterdir():
+                    f.unlink()
             out.unlink(missing_ok=True)
-            r = run(tree, ["export", *files, "-o", out, "--frames", "0:5"])
+            mesh = ["--format", "obj"] if ext == "obj" else []  # a folder of one .obj per frame
+            r = run(tree, ["export", *files, "-o", f"{out}/" if mesh else out, "--frames", "0:5", *mesh])
             (d / f"{name}.export.{ext}.log").write_text(f"RC {r.returncode}\n{r.stderr}")
         frames = d / f"{name}.render"
         if frames.exists():
             for f in frames.iterdir():
                 f.unlink()
-        run(tree, ["render", *files, "-o", f"{frames}/", "--frames", "10:12", "--size", "320x240"])
+        run(tree, ["render", *files, "-o", f"{frames}/", "--frames", "10:40:10", "--size", "320x240"])
         shot = d / f"{name}.view.png"
         run(tree, ["view", *files, "--screenshot", shot, "--overwrite", "--frame", "10"])
     print(tag, "done")
@@ -102,17 +106,17 @@ def _images(path):
 def compare_outputs():
     """Exports byte for byte (a .glb by its accessors when the bytes differ), PNGs pixel for pixel."""
     same = differ = 0
-    for f in sorted((OUT / "world").glob("*.export.*")):
-        if f.suffix == ".log":
-            continue
-        g = OUT / "mine" / f.name
+    exports = [f for f in sorted((OUT / "world").glob("*.export.*")) if f.suffix != ".log"]
+    exports = [g for f in exports for g in (sorted(f.iterdir()) if f.is_dir() else [f])]
+    for f in exports:
+        g = OUT / "mine" / f.relative_to(OUT / "world")
         if not g.exists():
             print("MISSING", g)
             differ += 1
         elif f.read_bytes() == g.read_bytes():
             same += 1
         else:
-            print("EXPORT BYTES DIFFER", f.name)
+            print("EXPORT BYTES DIFFER", f.relative_to(OUT / "world"))
             differ += 1
     pngs = sorted((OUT / "world").glob("*.view.png")) + sorted((OUT / "world").glob("*.render/*.png"))
     for f in pngs:
@@ -198,10 +202,11 @@ def compare():
 
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "all"
+    outputs_only = sys.argv[2:] == ["outputs"]  # redo only the exports and images
     if what in ("baseline",):
-        produce("world", WORLD)
+        produce("world", WORLD, outputs_only)
     if what in ("new", "all"):
-        produce("mine", MINE)
+        produce("mine", MINE, outputs_only)
     if what in ("compare", "all"):
         compare()
         compare_outputs()
