@@ -198,7 +198,11 @@ def _needs(module: str, what: str) -> None:
     """New features are found by their module: the baseline has no such module at all."""
     import importlib.util
 
-    if importlib.util.find_spec(module) is None:
+    try:
+        found = importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:  # its package is missing too (a module of a newer layout)
+        found = False
+    if not found:
         raise Unavailable(f"no {what} ({module})")
 
 
