@@ -28,17 +28,14 @@ How it is read (the decisions):
   pose of the current frame as the bones' own transforms, and the rest only there), else the
   nodes' own (unanimated) transforms.
 
-ufbx's Python objects are only valid while their scene is open, and the 0.0.5 bindings crash
-when one is dropped and the same element fetched again: each scene is read inside one function
-that fetches every object once, keeps them all until it has copied what it needs into NumPy,
-and frees the scene last (:func:`_read_scene`).
+The ufbx side (loading the scene, copying the take) is :mod:`smplmocap.formats._fbx_scene`,
+which runs in a child process of its own and imports only NumPy and ufbx; :func:`assemble` here
+composes the world transforms from what it copied.
 """
 
 from __future__ import annotations
 
-import gc
 import logging
-import math
 import os
 import pickle
 import subprocess
@@ -56,22 +53,15 @@ import smplmocap.limits as limits  # noqa: PLR0402 (`from .. import` would impor
 
 from .._io import read_head
 from .._optional import require
-from ..errors import LocatedError
+from ._fbx_scene import FBX_MAGIC, FBXReadError, scene_outcome  # re-exported: the reader's
 from .bvh import BVH
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FBX", "FBX_MAGIC", "FBXReadError", "is_fbx", "read_fbx"]
-
-#: the first bytes of a binary FBX file
-FBX_MAGIC = b"Kaydara FBX Binary  \x00"
+__all__ = ["FBX", "FBX_MAGIC", "FBXReadError", "assemble", "is_fbx", "read_fbx"]
 
 #: the channels of every joint in :meth:`FBX.to_bvh` (rotation ``Rz Rx Ry``)
 BVH_CHANNELS = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
-
-
-class FBXReadError(LocatedError):
-    """An FBX file that cannot be read or holds no usable motion; the message names the file."""
 
 
 def is_fbx(path: str | os.PathLike[str]) -> bool:
@@ -168,9 +158,6 @@ class FBX:
         return self.to_bvh().to_capture(1.0)
 
 
-_AXIS_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")  # ufbx CoordinateAxis order
-
-
 def _fail(path: str | None, msg: str) -> FBXReadError:
     return FBXReadError(msg, path=path)
 
@@ -217,268 +204,74 @@ def read_fbx(
 
 
 def _read_isolated(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX:
-    """:func:`_read_scene` in a fresh Python process (``python -m smplmocap.formats.fbx``), so that a
+    """:func:`_fbx_scene.scene_outcome` in a fresh Python process (``python -m
+    smplmocap.formats._fbx_scene``), so that a
     crash inside ufbx's C code, which its 0.0.5 bindings can have when a wrapper outlives its
     scene, ends that process with a one-line error and never the caller's (a notebook kernel, a
     test run, a pool worker). A new interpreter inherits nothing: no other scene's wrappers, no
-    threads. The request and the result travel as pickles between this module and itself."""
+    threads. The request and the result (plain values) travel as pickles."""
     bounds = {k: v for k, v in vars(limits).items() if k.isupper() and isinstance(v, (int, float))}
     request = pickle.dumps((data, take, path, bounds), protocol=pickle.HIGHEST_PROTOCOL)
     env = dict(os.environ)
     here = str(Path(__file__).resolve().parents[2])  # this smplmocap, whatever the child's path
     rest = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
     env["PYTHONPATH"] = os.pathsep.join([here, *rest])
-    proc = subprocess.run([sys.executable, "-m", "smplmocap.formats.fbx"], input=request,
+    proc = subprocess.run([sys.executable, "-m", "smplmocap.formats._fbx_scene"], input=request,
                           capture_output=True, env=env, check=False)  # fmt: skip
     if proc.returncode != 0:
         log.debug("%s: the FBX reader exited with %s: %s", path, proc.returncode, proc.stderr[-2000:])
         raise _fail(path, f"the FBX reader (ufbx) crashed on this file (exit code {proc.returncode})")
-    kind, value = pickle.loads(proc.stdout)  # our own child's answer
+    kind, value = pickle.loads(proc.stdout)  # our own child's answer: plain values only
     if kind == "error":
         raise _fail(path, value)
-    return value
-
-
-def _child_main() -> None:
-    """``python -m smplmocap.formats.fbx``: read the pickled (bytes, take, path, the caller's
-    :mod:`smplmocap.limits`) on stdin, write ("ok", FBX) or ("error", the one-line reason)
-    pickled on stdout."""
-    ufbx = require("ufbx", "fbx", why="reading FBX")
-    data, take, path, bounds = pickle.loads(sys.stdin.buffer.read())
-    for name, value in bounds.items():
-        setattr(limits, name, value)
-    outcome = _scene_outcome(ufbx, data, take, path)
-    if isinstance(outcome, Exception):
-        result: tuple[str, Any] = ("error", getattr(outcome, "reason", str(outcome)))
-    else:
-        result = ("ok", outcome)
-    sys.stdout.buffer.write(pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
-    sys.stdout.flush()
-    os._exit(0)  # no interpreter teardown: nothing of ufbx is collected after its scene
+    return assemble(value)
 
 
 def _read_scene(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX:
-    """Load ``data`` in ufbx, copy what :class:`FBX` needs, free the scene (see the module
-    docstring on why every ufbx object is fetched once and kept until the scene is freed).
+    """Load ``data`` in ufbx in this process, copy what :class:`FBX` needs, free the scene (see
+    :mod:`smplmocap.formats._fbx_scene` on why every ufbx object is fetched once and kept until
+    the scene is freed).
 
     A failure is raised from here, whose frame never held a ufbx object: a traceback that
     keeps such an object alive past the scene's end crashes the interpreter when the garbage
     collector reaches it."""
-    outcome = _scene_outcome(ufbx, data, take, path)
+    outcome = scene_outcome(ufbx, data, take, path)
     if isinstance(outcome, Exception):
         raise outcome
-    return outcome
+    return assemble(outcome)
 
 
-def _scene_outcome(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX | Exception:
-    try:
-        scene = ufbx.load_memory(
-            data,
-            # ufbx 0.0.5 drops every node of an ASCII file when told to skip geometry
-            ignore_geometry=data.startswith(FBX_MAGIC),
-            ignore_embedded=True,
-            load_external_files=False,
-            file_format=ufbx.FileFormat.FBX,
-            no_format_from_content=True,
-            no_format_from_extension=True,
-            target_axes=ufbx.axes_right_handed_y_up,
-            target_unit_meters=1.0,
-            space_conversion=ufbx.SpaceConversion.TRANSFORM_ROOT,
-            inherit_mode_handling=ufbx.InheritModeHandling.COMPENSATE,
-        )
-    except ufbx.UfbxError as exc:
-        reason = f"{type(exc).__name__}: {exc}"
-        return _fail(path, f"not a readable FBX file ({reason})")
-    outcome: FBX | Exception
-    held: list[Any] = []  # every ufbx object fetched, alive until the scene is freed
-    try:
-        outcome = _extract(ufbx, scene, take, path, held)
-    except FBXReadError as exc:
-        outcome = _fail(path, exc.reason)
-    except Exception as exc:
-        log.debug("%s: reading the scene failed", path, exc_info=True)
-        outcome = _fail(path, f"cannot read its animation ({type(exc).__name__}: {exc})")
-    held.clear()
-    gc.collect()  # the failed _extract's frame and its ufbx objects, while the scene lives
-    scene.free()
-    del scene
-    return outcome
-
-
-def _extract(ufbx: Any, scene: Any, take: str | None, path: str | None, held: list[Any]) -> FBX:
-    def hold(obj: Any) -> Any:
-        held.append(obj)
-        return obj
-
-    meta = hold(scene.metadata)
-    settings = hold(scene.settings)
-    version, is_ascii, creator = int(meta.version), bool(meta.ascii), str(meta.creator)
-    if version < 7000:
-        raise _fail(path, f"FBX version {version}; FBX 7.0 and later are read")
-    file_up = _file_up(ufbx, settings, held)
-    file_unit = float(settings.original_unit_meters)
-    fps = float(settings.frames_per_second)
-    if not (math.isfinite(fps) and 0 < fps <= limits.MAX_FPS):
-        raise _fail(path, f"frame rate {fps:g} from its time mode is not a usable capture rate")
-
-    nodes = [hold(n) for n in hold(scene.nodes)]
-    index = {int(n.element_id): i for i, n in enumerate(nodes)}
-    parent = []
-    for n in nodes:
-        p = hold(n.parent)
-        parent.append(-1 if p is None else index.get(int(p.element_id), -1))
-    bone = [n.attrib_type == ufbx.ElementType.BONE for n in nodes]
-    # the bone trees: each bone's nearest bone ancestor
-    bone_parent = []
-    for i in range(len(nodes)):
-        a = parent[i]
-        while a >= 0 and not bone[a]:
-            a = parent[a]
-        bone_parent.append(a)
-    bones = [i for i in range(len(nodes)) if bone[i]]
-    if not bones:
-        raise _fail(path, "no armature: the file has no bones (LimbNode nodes), only "
-                    f"{len(nodes) - 1} other nodes")  # fmt: skip
-    root_of: dict[int, int] = {}
-    for i in bones:
-        r = i
-        while bone_parent[r] >= 0:
-            r = bone_parent[r]
-        root_of[i] = r
-    sizes: dict[int, int] = {}
-    for r in root_of.values():
-        sizes[r] = sizes.get(r, 0) + 1
-    root = max(sizes, key=lambda r: (sizes[r], -r))
-    if len(sizes) > 1:
-        log.info("%s: %d bone trees; reading the largest, under %r (%d bones)",
-                 path, len(sizes), nodes[root].name, sizes[root])  # fmt: skip
-    # joints parents first (depth first from the root, children in file order)
-    kids: dict[int, list[int]] = {}
-    for i in bones:
-        if bone_parent[i] >= 0 and root_of[i] == root:
-            kids.setdefault(bone_parent[i], []).append(i)
-    order: list[int] = []
-    stack = [root]
-    while stack:
-        i = stack.pop()
-        order.append(i)
-        stack.extend(reversed(kids.get(i, [])))
-    if len(order) > limits.MAX_BONES:
-        raise _fail(path, f"{len(order)} bones, over the {limits.MAX_BONES} accepted")
-    pos_of = {i: k for k, i in enumerate(order)}
-    names = tuple(str(nodes[i].name) for i in order)
-    parents = np.array([pos_of.get(bone_parent[i], -1) for i in order], dtype=np.int64)
-    parents[0] = -1
-
-    # the nodes whose transforms make up the bones' worlds: the bones and their ancestors
-    chain: list[int] = []
-    seen: set[int] = set()
-    for i in order:
-        a, up = i, []
-        while a >= 0 and a not in seen:
-            up.append(a)
-            seen.add(a)
-            a = parent[a]
-        chain.extend(reversed(up))
-    chain.sort(key=lambda i: int(nodes[i].node_depth))
-
-    stacks = [hold(s) for s in hold(scene.anim_stacks)]
-    animated = []
-    for s in stacks:
-        layers = [hold(layer) for layer in hold(s.layers)]
-        if any(len(hold(layer.anim_values)) for layer in layers):
-            animated.append(s)
-    names_animated = tuple(str(s.name) for s in animated)
-    if take is not None:
-        pick = [s for s in stacks if str(s.name) == take]
-        if not pick:
-            listed = ", ".join(repr(str(s.name)) for s in stacks) or "none"
-            raise _fail(path, f"no take named {take!r} (takes: {listed})")
-        stack_ = pick[0]
-    elif len(animated) == 1:
-        stack_ = animated[0]
-    elif not animated:
-        raise _fail(path, "no animated take: the file's animation stacks have no curves "
-                    "(a model without motion)")  # fmt: skip
-    else:
-        listed = ", ".join(repr(n) for n in names_animated)
-        raise _fail(path, f"{len(animated)} animated takes ({listed}): choose one with --take NAME")
-    t0, t1 = float(stack_.time_begin), float(stack_.time_end)
-    span = (t1 - t0) * fps
-    if not math.isfinite(span) or span < 0:
-        raise _fail(path, f"take {str(stack_.name)!r} has a time span {t0:g}..{t1:g} s")
-    frames = math.floor(span + 1e-6) + 1
-    if frames > limits.MAX_FRAMES or frames * len(chain) > limits.MAX_FBX_SAMPLES:
-        raise _fail(path, f"take {str(stack_.name)!r}: {frames} frames of {len(order)} bones, "
-                    f"over the {limits.MAX_FRAMES} frames / {limits.MAX_FBX_SAMPLES} bone "
-                    "samples accepted")  # fmt: skip
-    anim = hold(stack_.anim)
-
-    def matrix(t: Any) -> list[float]:
-        return [*t.translation, *t.rotation, *t.scale]
-
-    rest = np.array([matrix(nodes[i].local_transform) for i in chain], dtype=np.float64)
-    bind: dict[int, NDArray[np.float64]] = {}  # bone -> its bind pose world matrix
-    for i in order:
-        pose = hold(nodes[i].bind_pose)
-        if pose is not None:
-            bone_pose = hold(ufbx.get_bone_pose(pose, nodes[i]))
-            if bone_pose is not None:
-                bind[i] = _matrix(bone_pose.bone_to_world)
-    raw = np.empty((frames, len(chain), 10))
-    chain_nodes = [nodes[i] for i in chain]
-    for f in range(frames):
-        time = t0 + f / fps
-        raw[f] = [matrix(n.evaluate_transform(anim, time)) for n in chain_nodes]
-    # from here on, NumPy only
-    cpar = np.array([chain.index(parent[i]) if parent[i] in seen else -1 for i in chain])
-    rest_w = _compose(_local_matrices(rest[None]), cpar)[0]  # (N, 4, 4)
-    world = _compose(_local_matrices(raw), cpar)  # (F, N, 4, 4)
-    at = [chain.index(i) for i in order]
+def assemble(take: dict[str, Any]) -> FBX:
+    """The :class:`FBX` of what :func:`_fbx_scene.scene_outcome` copied from a scene: the
+    world transforms composed from each frame's locals, the rest from the bind pose where the
+    file has one. NumPy only."""
+    path = take["path"]
+    cpar = np.asarray(take["chain_parents"], np.int64)
+    rest_w = _compose(_local_matrices(take["rest_locals"][None]), cpar)[0]  # (N, 4, 4)
+    world = _compose(_local_matrices(take["locals"]), cpar)  # (F, N, 4, 4)
+    at = take["order"]
     rest_w, world = rest_w[at], world[:, at]
-    if bind:
-        rest_w = _bind_rest(rest_w, parents, [bind.get(i) for i in order])
+    if any(b is not None for b in take["bind"]):
+        rest_w = _bind_rest(rest_w, take["parents"], take["bind"])
     if not (np.isfinite(world).all() and np.isfinite(rest_w).all()):
         raise _fail(path, "non-finite bone transforms in the take")
     return FBX(
-        names=names,
-        parents=parents,
+        names=take["names"],
+        parents=take["parents"],
         rest_rotmats=_orthonormal(rest_w[:, :3, :3]),
         rest_positions=rest_w[:, :3, 3].copy(),
         rotmats=_orthonormal(world[..., :3, :3]),
         positions=world[..., :3, 3].copy(),
-        fps=fps,
-        take=str(stack_.name),
-        takes=names_animated,
-        file_up=file_up,
-        file_unit_m=file_unit,
-        version=version,
-        ascii=is_ascii,
-        creator=creator,
+        fps=take["fps"],
+        take=take["take"],
+        takes=take["takes"],
+        file_up=take["file_up"],
+        file_unit_m=take["file_unit_m"],
+        version=take["version"],
+        ascii=take["ascii"],
+        creator=take["creator"],
         path=path,
     )
-
-
-def _file_up(ufbx: Any, settings: Any, held: list[Any]) -> str:
-    """The up axis the file declares (``"+y"`` ...): ufbx's ``original_axis_up``, else the
-    ``UpAxis`` / ``UpAxisSign`` global settings (Blender's exporter), else ``"?"``."""
-    axis = int(settings.original_axis_up)
-    if 0 <= axis < 6:
-        return _AXIS_NAMES[axis]
-    props = settings.props
-    held.append(props)
-    up = int(ufbx.find_int(props, "UpAxis", -1))
-    sign = int(ufbx.find_int(props, "UpAxisSign", 1))
-    if up not in (0, 1, 2):
-        return "?"
-    return ("-" if sign < 0 else "+") + "xyz"[up]
-
-
-def _matrix(m: Any) -> NDArray[np.float64]:
-    """A ufbx Matrix (four column Vec3s, affine) as (4, 4)."""
-    out = np.eye(4)
-    out[:3, :] = np.array([list(m.c0), list(m.c1), list(m.c2), list(m.c3)], dtype=np.float64).T
-    return out
 
 
 def _bind_rest(
@@ -529,11 +322,3 @@ def _orthonormal(m: NDArray[np.float64]) -> NDArray[np.float64]:
         u[flip, :, -1] *= -1
         r = u @ vt
     return r
-
-
-if __name__ == "__main__":
-    # the child of _read_isolated: run as the real module, whose FBX class is what the parent
-    # unpickles (this file run as __main__ is another module, with another FBX class)
-    from smplmocap.formats.fbx import _child_main as _main  # noqa: PLW0406
-
-    _main()
