@@ -8,6 +8,7 @@ in a reviewer's tool.
 from __future__ import annotations
 
 import ast
+import graphlib
 import importlib
 import subprocess
 import sys
@@ -22,9 +23,9 @@ from smplmocap import _moved
 PKG = Path(smplmocap.__file__).resolve().parent
 
 
-def _module_name(path: Path) -> tuple[str, str]:
-    """('smplmocap.a.b', its package) of a source file."""
-    parts = ["smplmocap", *path.relative_to(PKG).with_suffix("").parts]
+def _module_name(path: Path, root: Path = PKG) -> tuple[str, str]:
+    """('smplmocap.a.b', its package) of a source file under the package folder ``root``."""
+    parts = ["smplmocap", *path.relative_to(root).with_suffix("").parts]
     if parts[-1] == "__init__":
         parts = parts[:-1]
         return ".".join(parts), ".".join(parts)
@@ -39,9 +40,9 @@ def _modules() -> dict[str, Path]:
     }
 
 
-def _imports(path: Path, modules: dict[str, Path]) -> list[tuple[str, int, bool]]:
+def _imports(path: Path, modules: dict[str, Path], root: Path = PKG) -> list[tuple[str, int, bool]]:
     """(imported smplmocap module, line, inside a function) for each import in ``path``."""
-    me, pkg = _module_name(path)
+    me, pkg = _module_name(path, root)
     tree = ast.parse(path.read_text(encoding="utf-8"))
     inside: set[int] = set()
     for node in ast.walk(tree):
@@ -80,41 +81,10 @@ def test_the_import_graph_has_no_cycle_and_no_import_inside_a_function():
     assert not hidden, "imports inside functions (import at module level; optional extras go " \
         "through smplmocap._optional):\n" + "\n".join(hidden)
 
-    # Tarjan's strongly connected components
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on_stack: set[str] = set()
-    cycles: list[list[str]] = []
-    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10_000))
-
-    def visit(v: str) -> None:
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on_stack.add(v)
-        for w in graph.get(v, ()):
-            if w not in graph:
-                continue
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on_stack:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = []
-            while True:
-                w = stack.pop()
-                on_stack.discard(w)
-                comp.append(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                cycles.append(sorted(comp))
-
-    for v in graph:
-        if v not in index:
-            visit(v)
-    assert not cycles, f"import cycles: {cycles}"
+    try:
+        graphlib.TopologicalSorter(graph).prepare()
+    except graphlib.CycleError as exc:
+        raise AssertionError(f"an import cycle: {' -> '.join(exc.args[1])}") from None
 
 
 #: the layers of docs/ARCHITECTURE.md ("The layout"), bottom first: a module imports only from
@@ -167,14 +137,10 @@ def test_the_cycle_check_sees_a_cycle(tmp_path):
     b = tmp_path / "b.py"
     b.write_text("def f():\n    from .a import y\n")
     fake = {"smplmocap.a": a, "smplmocap.b": b}
-    global PKG
-    old = PKG
-    PKG = tmp_path
-    try:
-        assert _imports(a, fake) == [("smplmocap.b", 1, False)]
-        assert _imports(b, fake) == [("smplmocap.a", 2, True)]
-    finally:
-        PKG = old
+    assert _imports(a, fake, tmp_path) == [("smplmocap.b", 1, False)]
+    assert _imports(b, fake, tmp_path) == [("smplmocap.a", 2, True)]
+    with pytest.raises(graphlib.CycleError):
+        graphlib.TopologicalSorter({"smplmocap.a": {"smplmocap.b"}, "smplmocap.b": {"smplmocap.a"}}).prepare()
 
 
 def test_the_design_cards_modules_stay_at_the_top():

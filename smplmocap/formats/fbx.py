@@ -53,7 +53,7 @@ import smplmocap.limits as limits  # noqa: PLR0402 (`from .. import` would impor
 
 from .._io import read_head
 from .._optional import require
-from ._fbx_scene import FBX_MAGIC, FBXReadError, scene_outcome  # re-exported: the reader's
+from ._fbx_scene import FBX_MAGIC, FBXReadError  # re-exported: the reader's
 from .bvh import BVH
 
 log = logging.getLogger(__name__)
@@ -176,7 +176,7 @@ def read_fbx(
     that is not FBX, one without bones, without an animated take or with several (and no
     ``take``), and one over :mod:`smplmocap.limits`; MissingDependencyError without ufbx.
     """
-    ufbx = require("ufbx", "fbx", why="reading FBX")
+    require("ufbx", "fbx", why="reading FBX")  # the one-line message here, before a child runs
     if isinstance(source, bytes):
         data = source
     else:
@@ -200,10 +200,10 @@ def read_fbx(
         head = data[:32].lstrip()
         what = "an OBJ mesh" if head[:2] in (b"# ", b"v ", b"o ", b"mt", b"g ") else "not FBX"
         raise _fail(path, f"{what}: an FBX file starts with 'Kaydara FBX Binary' or '; FBX'")
-    return _read_isolated(ufbx, data, take, path)
+    return _read_isolated(data, take, path)
 
 
-def _read_isolated(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX:
+def _read_isolated(data: bytes, take: str | None, path: str | None) -> FBX:
     """:func:`_fbx_scene.scene_outcome` in a fresh Python process (``python -m
     smplmocap.formats._fbx_scene``), so that a
     crash inside ufbx's C code, which its 0.0.5 bindings can have when a wrapper outlives its
@@ -225,20 +225,6 @@ def _read_isolated(ufbx: Any, data: bytes, take: str | None, path: str | None) -
     if kind == "error":
         raise _fail(path, value)
     return assemble(value)
-
-
-def _read_scene(ufbx: Any, data: bytes, take: str | None, path: str | None) -> FBX:
-    """Load ``data`` in ufbx in this process, copy what :class:`FBX` needs, free the scene (see
-    :mod:`smplmocap.formats._fbx_scene` on why every ufbx object is fetched once and kept until
-    the scene is freed).
-
-    A failure is raised from here, whose frame never held a ufbx object: a traceback that
-    keeps such an object alive past the scene's end crashes the interpreter when the garbage
-    collector reaches it."""
-    outcome = scene_outcome(ufbx, data, take, path)
-    if isinstance(outcome, Exception):
-        raise outcome
-    return assemble(outcome)
 
 
 def assemble(take: dict[str, Any]) -> FBX:

@@ -121,7 +121,8 @@ class Viewer:
         self.feet = trial_feet(trial)  # the trial's contacts and figures, for C and the HUD
         self.contact_marks = ContactMarks()
         self.contact_marks.make_renderable(GL, self.scene.programs)
-        self.controls = Controls(pygame, self.seq, WindowSize(pygame), speed=speed, loop=loop,
+        self._window_size = WindowSize(pygame)
+        self.controls = Controls(pygame, self.seq, self._window_size, speed=speed, loop=loop,
                                  start_frame=start_frame)  # fmt: skip
         self._last_tick = time.perf_counter()
 
@@ -159,7 +160,7 @@ class Viewer:
 
     @property
     def size(self) -> tuple[int, int]:
-        return WindowSize(self.pygame)()
+        return self._window_size()
 
     # -- state and input (the Controls') ---------------------------------------------------
     @property
@@ -176,7 +177,7 @@ class Viewer:
 
     def reset(self, *, start_frame: int = 0) -> None:
         """Back to the starting state: fresh controls and camera, no queued events."""
-        self.controls = Controls(self.pygame, self.seq, WindowSize(self.pygame), start_frame=start_frame)
+        self.controls = Controls(self.pygame, self.seq, self._window_size, start_frame=start_frame)
         self.render_fps = 0.0
         self._frame_times = []
         self.pygame.event.clear()
